@@ -1,0 +1,29 @@
+# The signal table: the single source for topic fields, CSV/bag columns and
+# (later) the CAN mapping. SI units only; "1" marks a dimensionless signal.
+# direction: sensor = rig/sim -> host, command = host -> rig/sim.
+# Each sensor/command message is one sensor_msgs/JointState whose `name` lists
+# signal names and `position` holds their values in the units below.
+topics:
+  sensors: /hydraulics/sensors
+  command: /hydraulics/command
+  setpoint: /hydraulics/setpoint
+signals:
+  # --- sensors --------------------------------------------------------------
+  - {name: pump_pressure,      direction: sensor,  unit: Pa,      min: -1.0e5, max: 4.5e7,  description: pump outlet / line pressure}
+  - {name: control_pressure,   direction: sensor,  unit: Pa,      min: -1.0e5, max: 4.5e7,  description: pushing (control) cylinder pressure of the displacement system}
+  - {name: swash_angle,        direction: sensor,  unit: rad,     min: -0.40,  max: 0.40,   description: swash plate angle}
+  - {name: coil_current,       direction: sensor,  unit: A,       min: -0.1,   max: 5.0,    description: proportional solenoid current}
+  - {name: spool_position,     direction: sensor,  unit: m,       min: -0.01,  max: 0.01,   description: control valve spool position}
+  - {name: drive_speed,        direction: sensor,  unit: rad/s,   min: -400.0, max: 400.0,  description: pump shaft speed}
+  - {name: drive_torque,       direction: sensor,  unit: N*m,     min: -500.0, max: 500.0,  description: pump shaft torque}
+  - {name: pump_flow,          direction: sensor,  unit: m^3/s,   min: -2.0e-3, max: 2.0e-3, description: pump delivered flow}
+  - {name: load_flow,          direction: sensor,  unit: m^3/s,   min: -2.0e-3, max: 2.0e-3, description: flow through the load valve}
+  - {name: cylinder_position,  direction: sensor,  unit: m,       min: -0.01,  max: 1.0,    description: cylinder rod position}
+  - {name: cylinder_pressure_a, direction: sensor, unit: Pa,      min: -1.0e5, max: 4.5e7,  description: cylinder cap-side chamber pressure}
+  - {name: cylinder_pressure_b, direction: sensor, unit: Pa,      min: -1.0e5, max: 4.5e7,  description: cylinder rod-side chamber pressure}
+  # --- commands -------------------------------------------------------------
+  - {name: valve_voltage,      direction: command, unit: V,       min: 0.0,    max: 24.0,   safe: 0.0,   description: EP control valve solenoid voltage}
+  - {name: drive_speed_setpoint, direction: command, unit: rad/s, min: 0.0,    max: 320.0,  safe: 157.08, description: prime mover speed set point}
+  - {name: load_valve_opening, direction: command, unit: "1",     min: 0.0,    max: 1.0,    safe: 1.0,   description: proportional load (throttle) valve opening}
+  - {name: directional_valve,  direction: command, unit: "1",     min: -1.0,   max: 1.0,    safe: 0.0,   description: directional valve to the cylinder, -1 retract .. 1 extend}
+  - {name: enable,             direction: command, unit: "1",     min: 0.0,    max: 1.0,    safe: 0.0,   description: rig enable (1 = run)}

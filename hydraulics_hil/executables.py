@@ -1,0 +1,9 @@
+"""The project's executables: name -> ``module:function``.
+
+setup.py turns these into console scripts (installed into lib/hydraulics_hil/
+so that ``ros2 run hydraulics_hil <name>`` finds them); ``./hil run <name>``
+starts them from the venv. This file must import nothing: setup.py reads it.
+"""
+EXECUTABLES = {
+    "sim_node": "hydraulics_sim.sim_node:main",
+}

@@ -1,0 +1,96 @@
+"""ROS-side helpers shared by the nodes: message conversion, QoS, diagnostics,
+and the ``main()`` runner. The only module of hydraulics_hil that imports rclpy."""
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+# One stamped message per direction per cycle; reliable so that losses are real losses.
+# Deep enough for 0.5 s at 1 kHz: this VM stalls a process for up to ~65 ms now and
+# then, and the sim node publishes the steps it catches up on in one burst.
+SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500,
+                        reliability=ReliabilityPolicy.RELIABLE)
+DIAGNOSTIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                            reliability=ReliabilityPolicy.RELIABLE)
+
+LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
+          "error": DiagnosticStatus.ERROR, "stale": DiagnosticStatus.STALE}
+
+
+def signal_message(names: Sequence[str], values: Sequence[float], stamp) -> JointState:
+    """A signal-table message: ``name`` = signal names, ``position`` = SI values."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(names)
+    msg.position = [float(v) for v in values]
+    return msg
+
+
+def declare_parameters(node: Node, parameters: dict[str, tuple[object, str]]) -> dict[str, object]:
+    """Declare ``{name: (default, help)}`` and return the values in force."""
+    for name, (default, _help) in parameters.items():
+        node.declare_parameter(name, default)
+    return {name: node.get_parameter(name).value for name in parameters}
+
+
+def diagnostic_array(node: Node, name: str, level: str, message: str,
+                     values: dict[str, object]) -> DiagnosticArray:
+    status = DiagnosticStatus(level=LEVELS[level], name=name, message=message,
+                              hardware_id=node.get_fully_qualified_name(),
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = node.get_clock().now().to_msg()
+    return array
+
+
+def _print_help(prog: str, description: str, parameters: dict[str, tuple[object, str]]) -> None:
+    print(f"usage: {prog} [--ros-args -p NAME:=VALUE ... --params-file FILE.yaml]\n\n{description}\n")
+    print("parameters:")
+    width = max(len(n) for n in parameters)
+    for name, (default, text) in parameters.items():
+        print(f"  {name:<{width}}  {text} (default: {default!r})")
+
+
+def run_node(make_node: Callable[[], Node], description: str,
+             parameters: dict[str, tuple[object, str]], args: list[str] | None = None) -> int:
+    """Standard ``main()``: ``--help``, rclpy init with ROS args, spin, clean stop.
+
+    Spins with ``rclpy.experimental.EventsExecutor`` (lower CPU and jitter than the
+    single-threaded executor at 1 kHz, see ARCHITECTURE.md) and never calls its
+    ``spin_until_future_complete`` without a timeout (known hang).
+    """
+    args = sys.argv if args is None else args
+    plain = rclpy.utilities.remove_ros_args(args)
+    if any(a in ("-h", "--help") for a in plain[1:]):
+        _print_help(plain[0].rsplit("/", 1)[-1], description, parameters)
+        return 0
+    if len(plain) > 1:
+        print(f"unexpected arguments {plain[1:]}; node parameters go after --ros-args "
+              f"(see --help)", file=sys.stderr)
+        return 2
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=args)
+    node = executor = None
+    try:
+        node = make_node()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok():  # EventsExecutor.spin() does not wake on SIGINT/SIGTERM
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,105 @@
+"""Sim node: steps a plant at a fixed rate and publishes its sensor message.
+
+Subscribes the command message, validates it (NaN, range, staleness) through
+:class:`hydraulics_hil.commands.CommandGate`, steps the plant one period per
+timer tick, publishes ``/hydraulics/sensors`` and, every
+``diagnostics_period_s``, its health on ``/diagnostics``.
+"""
+from __future__ import annotations
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+
+from hydraulics_hil.commands import CommandGate
+from hydraulics_hil.paths import load_yaml
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, declare_parameters, diagnostic_array,
+                                run_node, signal_message)
+from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.plants import make_plant
+
+MAX_CATCH_UP = 200  # steps the node may run in one tick to catch up with the wall clock
+
+PARAMETERS = {
+    "plant": ("fixed_pump_line", "plant model, a name from hydraulics_sim.plants.PLANTS"),
+    "plant_config": ("bench_fixed_pump.yaml", "plant parameter file (path, or a file in config/)"),
+    "rate_hz": (1000.0, "plant step and sensor publishing rate [Hz]"),
+    "command_timeout_s": (0.1, "no valid command for this long -> safe state [s]; 0 = never"),
+    "diagnostics_period_s": (1.0, "period of the /diagnostics message [s]"),
+    "signals": ("signals.yaml", "signal table file"),
+}
+
+
+class SimNode(Node):
+    """Plant in the loop, driven by a wall-clock timer."""
+
+    def __init__(self) -> None:
+        super().__init__("hydraulics_sim")
+        cfg = declare_parameters(self, PARAMETERS)
+        table = load_signal_table(str(cfg["signals"]))
+        self.plant = make_plant(str(cfg["plant"]), load_yaml(str(cfg["plant_config"])))
+        self.gate = CommandGate(table, float(cfg["command_timeout_s"]))
+        self.plant_command_index = [self.gate.names.index(n) for n in self.plant.command_names]
+        self.period = 1.0 / float(cfg["rate_hz"])
+        self.steps = 0
+        self.late_ticks = 0      # ticks that had to catch up missed steps
+        self.dropped_steps = 0   # steps given up after a stall longer than MAX_CATCH_UP periods
+        self._t0: float | None = None
+        self._t0_ns = 0
+        self.publisher = self.create_publisher(JointState, table.topics["sensors"], SIGNAL_QOS)
+        self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
+        self.create_subscription(JointState, table.topics["command"], self.on_command, SIGNAL_QOS)
+        self.create_timer(self.period, self.on_tick)
+        self.create_timer(float(cfg["diagnostics_period_s"]), self.on_diagnostics)
+        self.get_logger().info(f"plant {cfg['plant']} at {cfg['rate_hz']} Hz, "
+                               f"sensors on {table.topics['sensors']}")
+
+    def on_command(self, msg: JointState) -> None:
+        reason = self.gate.update(msg.name, msg.position, time.monotonic())
+        if reason is not None:
+            self.get_logger().warning(f"command rejected ({reason}): {dict(zip(msg.name, msg.position))}",
+                                      throttle_duration_sec=1.0)
+
+    def on_tick(self) -> None:
+        """Advance the plant to the wall clock: normally one step; after a scheduling
+        stall, the missed steps too (each published, so no sample is lost), at most
+        ``MAX_CATCH_UP`` of them; beyond that the plant falls behind and says so."""
+        now = time.monotonic()
+        if self._t0 is None:
+            self._t0 = now
+            self._t0_ns = self.get_clock().now().nanoseconds
+        due = int((now - self._t0) / self.period) + 1 - self.steps
+        if due > MAX_CATCH_UP:
+            self.dropped_steps += due - MAX_CATCH_UP
+            self._t0 += (due - MAX_CATCH_UP) * self.period
+            due = MAX_CATCH_UP
+        if due > 1:
+            self.late_ticks += 1
+        command = self.gate.current(now)[self.plant_command_index]
+        for _ in range(due):
+            self.plant.step(command, self.period)
+            self.steps += 1
+            stamp = Time(nanoseconds=self._t0_ns + round(self.steps * self.period * 1e9)).to_msg()
+            self.publisher.publish(signal_message(self.plant.sensor_names, self.plant.sensors(), stamp))
+
+    def on_diagnostics(self) -> None:
+        stale = self.gate.is_stale(time.monotonic())
+        values = {"steps": self.steps, "late_ticks": self.late_ticks,
+                  "dropped_steps": self.dropped_steps,
+                  "commands_accepted": self.gate.accepted, "command_stale": stale,
+                  "stale_events": self.gate.stale_events,
+                  **{f"rejected_{k}": v for k, v in sorted(self.gate.rejected.items())}}
+        level = "warn" if stale or self.gate.rejected else "ok"
+        message = "no valid command: safe state" if stale else "running"
+        self.diagnostics.publish(diagnostic_array(self, "hydraulics_sim: plant", level, message, values))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(SimNode, __doc__.strip().splitlines()[0], PARAMETERS, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,31 @@
+"""ament_python package hydraulics_hil (see package.xml)."""
+import runpy
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "hydraulics_hil"
+
+# Executables: `ros2 run hydraulics_hil <name>` on a ROS 2 install (colcon puts
+# them into lib/hydraulics_hil/), console scripts of the venv on a pip install.
+NODES = runpy.run_path("hydraulics_hil/executables.py")["EXECUTABLES"]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=["hydraulics_hil*", "hydraulics_sim*", "hydraulics_ctrl*",
+                                    "hydraulics_can*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.*"))),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="hydraulics_hil developers",
+    maintainer_email="hydraulics-hil@example.com",
+    description="Hardware-in-the-loop stack for hydraulic pumps and actuators",
+    license="Apache-2.0",
+    python_requires=">=3.10",
+    entry_points={"console_scripts": [f"{name} = {target}" for name, target in NODES.items()]},
+)

@@ -1,0 +1,68 @@
+"""Helpers for tests that start nodes as separate processes and talk to them."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class NodeProcess:
+    """A project executable started as its own process (``python -m hydraulics_hil.run``)."""
+
+    def __init__(self, exe: str, *args: str, params: dict[str, object] | None = None,
+                 params_file: str | None = None) -> None:
+        ros_args: list[str] = []
+        if params_file or params:
+            ros_args.append("--ros-args")
+        if params_file:
+            ros_args += ["--params-file", params_file]
+        for name, value in (params or {}).items():
+            ros_args += ["-p", f"{name}:={value}"]
+        self.command = [sys.executable, "-m", "hydraulics_hil.run", exe, *args, *ros_args]
+        self.process = subprocess.Popen(self.command, cwd=ROOT, stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, text=True, env=os.environ.copy())
+        self.output = ""
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        if self.alive():
+            self.process.send_signal(sig)
+        try:
+            self.output, _ = self.process.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.output, _ = self.process.communicate()
+            raise AssertionError(f"{self.command} did not stop within {timeout} s:\n{self.output}")
+        return self.process.returncode
+
+    def __enter__(self) -> NodeProcess:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def spin_until(node, predicate: Callable[[], bool], timeout: float) -> bool:
+    """Spin ``node`` (single-threaded) until ``predicate()`` or ``timeout`` [s]."""
+    import rclpy
+
+    executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    deadline = time.monotonic() + timeout
+    try:
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            executor.spin_once(timeout_sec=0.01)
+        return predicate()
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()

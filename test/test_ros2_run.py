@@ -1,0 +1,80 @@
+"""`ros2 run hydraulics_hil <exe>` compatibility: build with colcon, resolve every
+executable through the ament index exactly as ros2run does
+(``get_package_prefix(pkg)/lib/pkg/<exe>``), and start each one."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hydraulics_hil.executables import EXECUTABLES
+
+ROOT = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+
+RESOLVE = """
+import os, sys
+from ament_index_python.packages import get_package_prefix
+prefix = get_package_prefix('hydraulics_hil')
+for exe in sys.argv[1:]:
+    path = os.path.join(prefix, 'lib', 'hydraulics_hil', exe)
+    assert os.path.isfile(path) and os.access(path, os.X_OK), path
+    print(path)
+"""
+
+
+@pytest.fixture(scope="module")
+def install_space(tmp_path_factory):
+    work = tmp_path_factory.mktemp("colcon")
+    src = work / "src" / "hydraulics_hil"
+    # a clean copy of the package, as a user's workspace would hold it
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".venv", ".git", "build", "install", "log",
+                                                             "*.egg-info", "__pycache__", ".pytest_cache"))
+    env = {**os.environ, "PATH": f"{BIN}:{os.environ['PATH']}"}
+    result = subprocess.run([str(BIN / "colcon"), "build", "--base-paths", "src"], cwd=work, env=env,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return work / "install"
+
+
+def sourced(install: Path, command: str, timeout: float = 60, **kwargs) -> subprocess.CompletedProcess:
+    """Run ``command`` in bash after ``source install/setup.bash``, as a ROS user would."""
+    env = {k: v for k, v in os.environ.items() if k not in ("AMENT_PREFIX_PATH", "PYTHONPATH")}
+    env["PATH"] = f"{BIN}:{env['PATH']}"
+    return subprocess.run(["bash", "-c", f"source {install}/setup.bash && {command}"], env=env, cwd=install,
+                          capture_output=True, text=True, timeout=timeout, **kwargs)
+
+
+def test_every_executable_resolves_and_starts(install_space):
+    resolved = sourced(install_space, f"python -c \"{RESOLVE}\" {' '.join(EXECUTABLES)}")
+    assert resolved.returncode == 0, resolved.stderr
+    paths = resolved.stdout.split()
+    assert len(paths) == len(EXECUTABLES)
+    for path in paths:
+        assert path.startswith(str(install_space))
+        started = sourced(install_space, f"{path} --help")
+        assert started.returncode == 0, started.stderr
+        assert "parameters:" in started.stdout
+
+
+def test_installed_sim_node_runs_from_the_install_space(install_space):
+    """A real run of the resolved sim_node: its code and config come from install/."""
+    where = sourced(install_space, "python -c 'import hydraulics_sim, hydraulics_hil.paths as p; "
+                                   "print(hydraulics_sim.__file__); print(p.config_dir())'")
+    module_file, config = where.stdout.split()
+    assert module_file.startswith(str(install_space)) and config.startswith(str(install_space)), where.stdout
+    exe = install_space / "hydraulics_hil" / "lib" / "hydraulics_hil" / "sim_node"
+    process = subprocess.Popen(["bash", "-c", f"source {install_space}/setup.bash && exec {exe} "
+                                f"--ros-args --params-file {config}/sim_node.yaml -p rate_hz:=200.0"],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=install_space)
+    time.sleep(3.0)
+    assert process.poll() is None, process.communicate()[0]
+    process.send_signal(2)
+    output, _ = process.communicate(timeout=10)
+    assert process.returncode == 0, output
+    assert "plant fixed_pump_line at 200.0 Hz" in output

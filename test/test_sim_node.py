@@ -1,0 +1,109 @@
+"""The sim node as its own process: rate, loss, content against physics, and
+its handling of bad commands, seen from another process over DDS."""
+from __future__ import annotations
+
+import math
+import signal
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+
+from hydraulics_hil.paths import load_yaml
+from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS, signal_message
+
+from nodes import NodeProcess, spin_until
+
+OMEGA = 157.08
+
+
+@pytest.fixture
+def ros_node():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("sim_node_test", context=context)
+    yield node
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def test_sim_node_rate_and_physics_across_processes(ros_node):
+    samples: list[tuple[int, int, dict[str, float]]] = []  # (received ns, seq, values)
+    diagnostics: list[dict[str, str]] = []
+
+    def on_sensors(msg: JointState, info) -> None:
+        samples.append((info["received_timestamp"], info["publication_sequence_number"],
+                        dict(zip(msg.name, msg.position))))
+
+    ros_node.create_subscription(JointState, "/hydraulics/sensors", on_sensors, SIGNAL_QOS)
+    ros_node.create_subscription(
+        DiagnosticArray, "/diagnostics",
+        lambda m: diagnostics.extend({kv.key: kv.value for kv in s.values} for s in m.status), DIAGNOSTIC_QOS)
+    command = ros_node.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+    opening = 0.5
+
+    def send(values: dict[str, float]) -> None:
+        command.publish(signal_message(values.keys(), values.values(), ros_node.get_clock().now().to_msg()))
+
+    ros_node.create_timer(0.01, lambda: send({"drive_speed_setpoint": OMEGA, "load_valve_opening": opening,
+                                              "enable": 1.0}))
+    with NodeProcess("sim_node", params_file="config/sim_node.yaml") as sim:
+        assert spin_until(ros_node, lambda: len(samples) > 0, timeout=20.0), sim.output
+        start = len(samples)
+        spin_until(ros_node, lambda: False, timeout=3.0)
+        window = samples[start:]
+        # bad commands from a third party are rejected and counted, and do not disturb the plant
+        send({"load_valve_opening": math.nan})
+        send({"load_valve_opening": 7.0})
+        spin_until(ros_node, lambda: any(int(d.get("rejected_not_finite", 0)) >= 1
+                                         and int(d.get("rejected_out_of_range", 0)) >= 1
+                                         for d in diagnostics), timeout=3.0)
+        assert sim.alive()
+    assert sim.process.returncode == 0, sim.output
+
+    seconds = (window[-1][0] - window[0][0]) * 1e-9
+    rate = (len(window) - 1) / seconds  # receive side, includes catch-up bursts
+    assert rate == pytest.approx(1000.0, rel=0.05), f"sensor rate {rate:.1f} Hz"
+    seq = np.array([s for _, s, _ in window])
+    assert np.all(np.diff(seq) == 1), "lost or reordered sensor messages"
+    # steady state: line pressure equals the throttle's Bernoulli pressure (seed 000 Eq. (2))
+    params = load_yaml("bench_fixed_pump.yaml")
+    q = params["displacement_m3_per_rev"] * OMEGA / (2 * math.pi)
+    area = params["discharge_coefficient"] * params["load_valve_area_m2"] * opening
+    expected = params["density_kg_m3"] / 2 * (q / area) ** 2
+    last = window[-1][2]
+    assert last["pump_pressure"] == pytest.approx(expected, rel=0.01)
+    assert last["drive_speed"] == pytest.approx(OMEGA, rel=1e-3)
+    assert diagnostics, "no /diagnostics from the sim node"
+    assert max(int(d["commands_accepted"]) for d in diagnostics) > 100
+
+
+def test_sim_node_goes_safe_without_commands(ros_node):
+    """No command at all: the rig stays disabled (drive at rest, no pressure) and says so."""
+    samples: list[dict[str, float]] = []
+    diagnostics: list[str] = []
+    ros_node.create_subscription(JointState, "/hydraulics/sensors",
+                                 lambda m: samples.append(dict(zip(m.name, m.position))), SIGNAL_QOS)
+    ros_node.create_subscription(DiagnosticArray, "/diagnostics",
+                                 lambda m: diagnostics.extend(s.message for s in m.status), DIAGNOSTIC_QOS)
+    with NodeProcess("sim_node", params={"diagnostics_period_s": 0.2}) as sim:
+        assert spin_until(ros_node, lambda: len(samples) > 500 and diagnostics, timeout=20.0), sim.output
+    assert samples[-1]["drive_speed"] == 0.0 and samples[-1]["pump_pressure"] == 0.0
+    assert any("safe state" in m for m in diagnostics)
+
+
+def test_sim_node_stops_cleanly_on_sigterm():
+    with NodeProcess("sim_node") as sim:
+        import time
+        time.sleep(2.0)
+        assert sim.alive(), sim.output
+        assert sim.stop(signal.SIGTERM) == 0, sim.output
+
+
+def test_sim_node_refuses_a_wrong_config():
+    sim = NodeProcess("sim_node", params={"plant": "no_such_plant"})
+    assert sim.process.wait(timeout=20) != 0
+    sim.stop()
+    assert "available: fixed_pump_line" in sim.output
