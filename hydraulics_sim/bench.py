@@ -1,0 +1,249 @@
+"""The EP pump bench as a Python object: configuration -> parameter vector,
+simulation (single, batched, and the ``solve_ivp`` reference), sensor effects.
+
+    bench = Bench.from_config("bench_ep.yaml", effects=["spool_friction"])
+    result = bench.simulate(inputs, dt=1e-3)      # inputs: (T, 5) per layout.INPUTS
+    result["displacement_ratio"]                  # (T,) array, SI units
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hydraulics_hil.paths import ConfigError, load_yaml
+from hydraulics_sim import solver
+from hydraulics_sim.effects import EFFECTS
+from hydraulics_sim.models import ep_bench
+from hydraulics_sim.models.layout import EFFECT_PARAMETERS, INPUTS, N_INPUTS, N_STATES, P, PHYSICS, S
+
+# shape parameters of effects: not switched, always at these values unless the config sets them
+SHAPE_DEFAULTS = {"spool_friction_velocity": 1.0e-4, "cylinder_stribeck_velocity": 0.01,
+                  "air_polytropic_index": 1.4, "speed_ripple_order": 9.0}
+OUTPUTS = ep_bench.OUTPUTS
+
+
+@dataclass
+class Bench:
+    """Nominal parameters, the effects switched on, and their magnitudes."""
+
+    physics: dict[str, float]
+    effect_settings: dict[str, dict[str, float]]
+    enabled: tuple[str, ...] = ()
+    model: str = "detailed"
+    shape: dict[str, float] = field(default_factory=lambda: dict(SHAPE_DEFAULTS))
+
+    @classmethod
+    def from_config(cls, path: str = "bench_ep.yaml", model: str | None = None,
+                    effects: Iterable[str] | None = None) -> Bench:
+        """Load a bench file (see config/bench_ep.yaml). ``model`` and ``effects``
+        override the file's ``model`` and ``enabled_effects``.
+
+        Raises:
+            ConfigError: unknown or missing parameters, unknown effects, bad model name.
+        """
+        raw = load_yaml(path)
+        physics = {k: float(v) for k, v in (raw.get("parameters") or {}).items()}
+        missing = [name for name, _ in PHYSICS if name not in physics and name != "model_reduced"]
+        unknown = [k for k in physics if k not in P]
+        if missing or unknown:
+            raise ConfigError(f"{path}: missing parameters {missing}, unknown parameters {unknown}")
+        settings = {name: {k: float(v) for k, v in (values or {}).items()}
+                    for name, values in (raw.get("effects") or {}).items()}
+        bench = cls(physics=physics, effect_settings=settings,
+                    model=model or str(raw.get("model", "detailed")))
+        for name, values in settings.items():
+            if name not in EFFECTS:
+                raise ConfigError(f"{path}: unknown effect {name!r}; known: {', '.join(EFFECTS)}")
+            for key in values:
+                if key not in EFFECTS[name].parameters and key not in SHAPE_DEFAULTS:
+                    raise ConfigError(f"{path}: effect {name!r} has no parameter {key!r}")
+        return bench.with_effects(raw.get("enabled_effects") or () if effects is None else effects)
+
+    def with_effects(self, effects: Iterable[str], **overrides: float) -> Bench:
+        """A copy with exactly ``effects`` on (at their configured magnitudes, or
+        ``overrides``), everything else neutral."""
+        effects = tuple(effects)
+        for name in effects:
+            if name not in EFFECTS:
+                raise ConfigError(f"unknown effect {name!r}; known: {', '.join(EFFECTS)}")
+        if self.model not in ("detailed", "reduced"):
+            raise ConfigError(f"model must be 'detailed' or 'reduced', not {self.model!r}")
+        settings = {k: dict(v) for k, v in self.effect_settings.items()}
+        for key, value in overrides.items():
+            owner = [n for n in effects if key in EFFECTS[n].parameters]
+            if not owner:
+                raise ConfigError(f"{key!r} is not a parameter of the enabled effects {effects}")
+            settings.setdefault(owner[0], {})[key] = float(value)
+        return Bench(physics=dict(self.physics), effect_settings=settings, enabled=effects,
+                     model=self.model, shape=dict(self.shape))
+
+    def with_model(self, model: str) -> Bench:
+        bench = Bench(self.physics, self.effect_settings, self.enabled, model, dict(self.shape))
+        return bench.with_effects(self.enabled)
+
+    def effect_values(self, name: str) -> dict[str, float]:
+        """The parameters of effect ``name`` in force (neutral if it is off)."""
+        values = EFFECTS[name].neutral()
+        if name in self.enabled:
+            values.update({k: v for k, v in self.effect_settings.get(name, {}).items()
+                           if k in values})
+        return values
+
+    def parameter_vector(self) -> np.ndarray:
+        """The compiled model's ``p`` (layout.PARAMETERS order)."""
+        p = np.zeros(len(P))
+        for name, value in self.physics.items():
+            p[P[name]] = value
+        p[P["model_reduced"]] = 1.0 if self.model == "reduced" else 0.0
+        for name, value in self.shape.items():
+            p[P[name]] = value
+        for name, cls in EFFECTS.items():
+            if cls.kind == "model":
+                for key, value in self.effect_values(name).items():
+                    p[P[key]] = value
+        for name, _unit in EFFECT_PARAMETERS:  # every effect slot must be owned or shaped
+            assert name in SHAPE_DEFAULTS or any(name in c.parameters for c in EFFECTS.values()), name
+        return p
+
+    def initial_state(self) -> np.ndarray:
+        """The bench at rest: no pressure, no current, swash plate at its spring's neutral angle."""
+        y = np.zeros(N_STATES)
+        y[S["swash_angle"]] = min(max(self.physics["restoring_spring_neutral_angle"],
+                                      self.physics["swash_min_angle"]), self.physics["swash_max_angle"])
+        return y
+
+    def simulate(self, inputs: np.ndarray, dt: float = 1e-3, y0: np.ndarray | None = None,
+                 rtol: float = solver.DEFAULT_RTOL) -> SimResult:
+        """Run ``inputs`` (T, 5) through the fixed-step solver, one row per ``dt`` [s]."""
+        inputs = _check_inputs(inputs)
+        y0 = self.initial_state() if y0 is None else np.asarray(y0, dtype=float)
+        states = np.empty((inputs.shape[0], N_STATES))
+        out = np.empty((inputs.shape[0], ep_bench.N_OUTPUTS))
+        substeps = solver.simulate(y0, inputs, self.parameter_vector(), dt, solver.DEFAULT_ATOL * rtol / 1e-3,
+                                   rtol, states, out)
+        return SimResult(dt=dt, outputs=out, states=states, substeps=int(substeps))
+
+
+def simulate_batch(params: np.ndarray, inputs: np.ndarray, y0: np.ndarray, dt: float = 1e-3,
+                   rtol: float = solver.DEFAULT_RTOL) -> np.ndarray:
+    """Outputs (B, T, n_outputs) of parameter sets ``params`` (B, n_params) on shared inputs."""
+    inputs = _check_inputs(inputs)
+    params = np.ascontiguousarray(params, dtype=float)
+    y0 = np.broadcast_to(np.asarray(y0, dtype=float), (params.shape[0], N_STATES)).copy()
+    out = np.empty((params.shape[0], inputs.shape[0], ep_bench.N_OUTPUTS))
+    solver.simulate_batch(y0, inputs, params, dt, solver.DEFAULT_ATOL * rtol / 1e-3, rtol, out)
+    return out
+
+
+def reference_simulate(bench: Bench, inputs: np.ndarray, dt: float = 1e-3, rtol: float = 1e-8) -> SimResult:
+    """The accuracy reference: ``scipy.integrate.solve_ivp`` (Radau) on the same
+    right-hand side, restarted wherever the inputs change (zero-order hold) and at
+    each limit-stop contact, with the same stop handling (seed 002 Remark 1)."""
+    from scipy.integrate import solve_ivp
+
+    inputs = _check_inputs(inputs)
+    p = bench.parameter_vector()
+    y = bench.initial_state()
+    atol = solver.DEFAULT_ATOL * rtol / 1e-3
+    dy = np.empty(N_STATES)
+    states = np.empty((inputs.shape[0], N_STATES))
+    out = np.empty((inputs.shape[0], ep_bench.N_OUTPUTS))
+    changes = np.flatnonzero(np.any(np.diff(inputs, axis=0) != 0, axis=1)) + 1
+    bounds = np.concatenate(([0], changes, [inputs.shape[0]]))
+
+    def fun(t, state, u):
+        ep_bench.rhs(t, state, u, p, dy)
+        return dy.copy()
+
+    for start, stop_ in zip(bounds[:-1], bounds[1:]):
+        u = inputs[start]
+        t_eval = (np.arange(start, stop_) + 1) * dt
+        t0 = start * dt
+        collected = []
+        while True:
+            events = _stop_events(p)
+            sol = solve_ivp(fun, (t0, t_eval[-1]), y, method="Radau", rtol=rtol, atol=atol, args=(u,),
+                            t_eval=t_eval[t_eval > t0 + 1e-15], events=events, dense_output=False)
+            if sol.status < 0:
+                raise RuntimeError(f"solve_ivp failed at t = {t0:.4f} s: {sol.message}")
+            collected.extend(sol.y.T)
+            if sol.status == 1:  # a stop was reached: hold it (project) and go on
+                t_hit = max(ev[0] for ev in sol.t_events if len(ev))
+                y = next(ev[0] for ev in sol.y_events if len(ev)).copy()
+                ep_bench.project(_nudge(y, p), p)
+                t0 = t_hit
+                continue
+            y = sol.y[:, -1].copy()
+            ep_bench.project(y, p)
+            break
+        block = np.array(collected[-len(t_eval):])
+        for k, row in enumerate(block):
+            states[start + k] = row
+            ep_bench.outputs(row, u, p, out[start + k])
+    return SimResult(dt=dt, outputs=out, states=states, substeps=0)
+
+
+def _nudge(y: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Put a state that an event found at a stop exactly onto it (and past it by
+    nothing), so the held dynamics apply."""
+    for i_state, lo, hi in _STOP_SLOTS(p):
+        if abs(y[i_state] - hi) < 1e-9 * max(1.0, abs(hi)):
+            y[i_state] = hi + 1e-15
+        elif abs(y[i_state] - lo) < 1e-9 * max(1.0, abs(lo)):
+            y[i_state] = lo - 1e-15
+    return y
+
+
+def _STOP_SLOTS(p):  # noqa: N802 - reads like the constant table it is
+    return ((S["swash_angle"], p[P["swash_min_angle"]], p[P["swash_max_angle"]]),
+            (S["spool_position"], -p[P["spool_max_stroke"]], p[P["spool_max_stroke"]]),
+            (S["cylinder_position"], 0.0, p[P["cylinder_stroke"]]))
+
+
+def _stop_events(p):
+    events = []
+    for i_state, lo, hi in _STOP_SLOTS(p):
+        for bound, direction in ((hi, 1.0), (lo, -1.0)):
+            def event(t, state, u, i_state=i_state, bound=bound):
+                return state[i_state] - bound
+            event.terminal = True
+            event.direction = direction
+            events.append(event)
+    return events
+
+
+@dataclass
+class SimResult:
+    """Outputs of a run: ``result["pump_pressure"]`` etc. (ep_bench.OUTPUTS), SI units."""
+
+    dt: float
+    outputs: np.ndarray
+    states: np.ndarray
+    substeps: int
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.outputs[:, OUTPUTS.index(name)]
+
+    @property
+    def time(self) -> np.ndarray:
+        return (np.arange(self.outputs.shape[0]) + 1) * self.dt
+
+
+def _check_inputs(inputs: np.ndarray) -> np.ndarray:
+    inputs = np.ascontiguousarray(inputs, dtype=float)
+    if inputs.ndim != 2 or inputs.shape[1] != N_INPUTS:
+        raise ValueError(f"inputs must be (T, {N_INPUTS}) in the order {INPUTS}, got {inputs.shape}")
+    if not np.all(np.isfinite(inputs)):
+        raise ValueError("inputs contain NaN or inf")
+    return inputs
+
+
+def inputs_from(columns: Mapping[str, np.ndarray | float], length: int) -> np.ndarray:
+    """Build an input array from named columns (missing ones: 0, enable: 1)."""
+    u = np.zeros((length, N_INPUTS))
+    u[:, INPUTS.index("enable")] = 1.0
+    for name, values in columns.items():
+        u[:, INPUTS.index(name)] = values
+    return u

@@ -1,0 +1,196 @@
+"""Registry of unmodelled-effect terms: name -> class.
+
+Each effect is a named term with parameters whose *neutral* value switches it
+off exactly (the term is multiplied by, or is, that parameter). ``model``
+effects enter the compiled right-hand side where the physics puts them (a
+force, torque or flow balance of :mod:`hydraulics_sim.models.ep_bench`);
+``sensor`` effects act on the measured signals (:class:`SensorModel`).
+
+Add one by writing a class and decorating it with :func:`register_effect`:
+a model effect names existing parameter slots (for instance a "worn valve"
+that combines leak area and overlap); a sensor effect implements ``apply``.
+The gap diagnosis enumerates :data:`EFFECTS` as its candidates.
+"""
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from hydraulics_sim.models.layout import P
+
+
+class Effect:
+    """Base class. ``parameters``: name -> neutral value (switches the effect off);
+    ``enters``: where it acts (shown to users and in the gap report)."""
+
+    name: ClassVar[str]
+    kind: ClassVar[str] = "model"
+    enters: ClassVar[str]
+    source: ClassVar[str]
+    parameters: ClassVar[dict[str, float]]
+
+    @classmethod
+    def neutral(cls) -> dict[str, float]:
+        return dict(cls.parameters)
+
+
+EFFECTS: dict[str, type[Effect]] = {}
+
+
+def register_effect(cls: type[Effect]) -> type[Effect]:
+    """Class decorator: add ``cls`` to :data:`EFFECTS` under ``cls.name``."""
+    if cls.kind == "model":
+        unknown = [k for k in cls.parameters if k not in P]
+        if unknown:
+            raise ValueError(f"effect {cls.name!r}: {unknown} are not model parameters "
+                             f"(hydraulics_sim/models/layout.py)")
+    EFFECTS[cls.name] = cls
+    return cls
+
+
+@register_effect
+class SpoolFriction(Effect):
+    name = "spool_friction"
+    enters = "spool force balance, seed 002 (12b): Stribeck-type friction F_d"
+    source = "seed 002 (12b), Fig. 5"
+    parameters = {"spool_static_friction": 0.0, "spool_coulomb_friction": 0.0, "spool_stribeck_coefficient": 0.0}
+
+
+@register_effect
+class SwashFriction(Effect):
+    name = "swash_friction"
+    enters = "swash plate torque balance, seed 002 (4a): Coulomb term k_c sign(omega_s)"
+    source = "seed 002 (4a)"
+    parameters = {"swash_coulomb_friction": 0.0}
+
+
+@register_effect
+class ValveDeadband(Effect):
+    name = "valve_deadband"
+    enters = "control valve flow, seed 002 (8): overlap gamma and small leak opening in the dead band"
+    source = "seed 002 (8), Fig. 4"
+    parameters = {"valve_overlap": 0.0, "valve_leak_area": 0.0}
+
+
+@register_effect
+class VolumetricLoss(Effect):
+    name = "volumetric_loss"
+    enters = "pump flow balance, seed 002 (9): leakage q_l(p_h, omega_c) rising with pressure"
+    source = "seed 002 (9), Fig. 3"
+    parameters = {"leak_p": 0.0, "leak_pw": 0.0, "leak_w": 0.0}
+
+
+@register_effect
+class TorqueLoss(Effect):
+    name = "torque_loss"
+    enters = "shaft torque balance, seed 002 (4b), (6): T_d(p_h, omega_c)"
+    source = "seed 002 (6), Fig. 3"
+    parameters = {"torque_loss_0": 0.0, "torque_loss_w": 0.0, "torque_loss_p": 0.0, "torque_loss_pw": 0.0}
+
+
+@register_effect
+class FlowForces(Effect):
+    name = "flow_forces"
+    enters = "spool force balance, seed 002 (13): jet force 2 alpha_v cos(phi_jet) A dp"
+    source = "seed 002 (13); jet angle 69 deg from seed 000"
+    parameters = {"flow_force_factor": 0.0}
+
+
+@register_effect
+class FeedbackOffset(Effect):
+    name = "feedback_offset"
+    enters = "feedback spring force, seed 002 (14): offset F_0 (asymmetry of the EP map (15))"
+    source = "seed 002 (14), (15)"
+    parameters = {"feedback_offset_force": 0.0}
+
+
+@register_effect
+class EntrainedAir(Effect):
+    name = "entrained_air"
+    enters = "every pressure build-up equation: pressure-dependent effective bulk modulus"
+    source = "Merritt, Hydraulic Control Systems, sec. 2.5"
+    parameters = {"air_fraction": 0.0}
+
+
+@register_effect
+class CylinderFriction(Effect):
+    name = "cylinder_friction"
+    enters = "cylinder force balance: Stribeck friction"
+    source = "seed 001 sec. 4.2.4 (measured friction vs velocity)"
+    parameters = {"cylinder_coulomb_friction": 0.0, "cylinder_static_friction": 0.0}
+
+
+@register_effect
+class CylinderLeakage(Effect):
+    name = "cylinder_leakage"
+    enters = "cylinder chamber flow balances, seed 001 sec. 3.4: C_ip (p1 - p2), C_ep p"
+    source = "seed 001 sec. 3.4"
+    parameters = {"cylinder_internal_leakage": 0.0, "cylinder_external_leakage": 0.0}
+
+
+@register_effect
+class DriveSpeedRipple(Effect):
+    name = "drive_speed_ripple"
+    enters = "drive speed: omega_ref (1 + a sin(k theta_c)), k per revolution"
+    source = "seed 001 (servo speed fluctuation)"
+    parameters = {"speed_ripple_amplitude": 0.0}
+
+
+class SensorEffect(Effect):
+    kind = "sensor"
+
+    @classmethod
+    def apply(cls, values: np.ndarray, settings: dict[str, float], dt: float, ranges: np.ndarray,
+              rng: np.random.Generator) -> np.ndarray:
+        """Transform measured signals ``values`` (T, n_signals); ``ranges`` (n_signals, 2)."""
+        raise NotImplementedError
+
+
+@register_effect
+class SensorDelay(SensorEffect):
+    name = "sensor_delay"
+    enters = "every measured signal: transport delay (whole samples)"
+    source = "bench electronics"
+    parameters = {"delay_s": 0.0}
+
+    @classmethod
+    def apply(cls, values, settings, dt, ranges, rng):
+        n = int(round(settings["delay_s"] / dt))
+        if n <= 0:
+            return values
+        delayed = np.empty_like(values)
+        delayed[n:] = values[:-n]
+        delayed[:n] = values[0]
+        return delayed
+
+
+@register_effect
+class SensorNoise(SensorEffect):
+    name = "sensor_noise"
+    enters = "every measured signal: white Gaussian noise, std = relative_std * signal range"
+    source = "bench electronics"
+    parameters = {"relative_std": 0.0}
+
+    @classmethod
+    def apply(cls, values, settings, dt, ranges, rng):
+        std = settings["relative_std"] * (ranges[:, 1] - ranges[:, 0])
+        if not np.any(std > 0):
+            return values
+        return values + rng.standard_normal(values.shape) * std
+
+
+@register_effect
+class SensorQuantisation(SensorEffect):
+    name = "sensor_quantisation"
+    enters = "every measured signal: ADC with the given bits over the signal range (0 = off)"
+    source = "bench electronics"
+    parameters = {"bits": 0.0}
+
+    @classmethod
+    def apply(cls, values, settings, dt, ranges, rng):
+        bits = int(settings["bits"])
+        if bits <= 0:
+            return values
+        lsb = (ranges[:, 1] - ranges[:, 0]) / (2 ** bits - 1)
+        return ranges[:, 0] + np.round((values - ranges[:, 0]) / lsb) * lsb

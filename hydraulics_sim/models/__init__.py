@@ -1,0 +1,1 @@
+"""Plant models as plain, numba-compiled functions ``rhs(t, y, u, p, dy)``."""

@@ -1,0 +1,408 @@
+"""Right-hand side of the EP axial piston pump bench, ``rhs(t, y, u, p, dy)``.
+
+The unit is the self-supplied, electro-proportional (EP) variable-displacement
+axial piston unit of seed 002 (Zeman, Kemmetmueller, Kugi, IFAC-PapersOnLine
+48-1, 2015), mounted on a bench: a speed-controlled drive turns it, it feeds a
+line volume loaded by a proportional throttle valve and a relief valve (the
+rig of seed 000, SAE 2011-01-2278) and, through a 4/3 directional valve, a
+double-acting cylinder with a mass load (seed 001, Processes 2022, 10, 786,
+sec. 3.4).
+
+Layout of ``y``, ``u`` and ``p``: :mod:`hydraulics_sim.models.layout`. All SI.
+``p[model_reduced] = 1`` selects the reduced-order model of seed 002 sec. 3;
+its fast states (swash rate, control pressure, spool velocity) then have zero
+derivative here and are given algebraically by :func:`algebraic_states`.
+
+Where the extracted seed text is garbled, the equation was rebuilt from the
+physics; each such place says so. The two-edge valve (``valve_flows``) is a
+generalisation of seed 002 (8), (10), (13) to a 3/3 closed-centre valve whose
+both metering edges leak slightly in the dead band (seed 002 Fig. 4); outside
+the dead band it reduces to (8).
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from hydraulics_sim.models.layout import INPUTS, PARAMETERS, STATES
+
+for _i, (_name, _unit) in enumerate(STATES):
+    globals()[f"Y_{_name.upper()}"] = _i
+for _i, _name in enumerate(INPUTS):
+    globals()[f"U_{_name.upper()}"] = _i
+for _i, (_name, _unit) in enumerate(PARAMETERS):
+    globals()[f"P_{_name.upper()}"] = _i
+
+JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+
+@nb.njit(**JIT)
+def signed_sqrt(dp, p_t):
+    """Turbulent orifice law ``sign(dp) sqrt(|dp|)`` [Pa^0.5], made smooth below the
+    transition pressure ``p_t`` (laminar near zero: slope ``1/sqrt(p_t)``), so that
+    the Jacobian stays finite at equal pressures. Equals sqrt(|dp|) to 0.1 % for
+    ``|dp| > 30 p_t``."""
+    return dp / math.sqrt(math.sqrt(dp * dp + p_t * p_t))
+
+
+@nb.njit(**JIT)
+def ramp(x, width):
+    """Smooth max(x, 0) [same unit as x]: the slight shaping of the valve's opening
+    area near the dead band, seed 002 Fig. 4 (``width`` -> 0 gives the ideal edge)."""
+    if width <= 0.0:
+        return max(x, 0.0)
+    z = x / width
+    if z > 30.0:
+        return x
+    return width * math.log1p(math.exp(z))
+
+
+@nb.njit(**JIT)
+def effective_bulk_modulus(pressure, p):
+    """Bulk modulus of oil with entrained air [Pa] (the usual isothermal/polytropic
+    mixture law, e.g. Merritt, Hydraulic Control Systems, sec. 2.5): with air volume
+    fraction x at atmospheric pressure p0 and polytropic index n,
+    ``beta_e = beta (1 + x (p0/p)^(1/n)) / (1 + x (p0/p)^(1/n) beta / (n p))``.
+    Neutral: ``air_fraction = 0`` gives ``beta``."""
+    beta = p[P_BULK_MODULUS]
+    x = p[P_AIR_FRACTION]
+    if x <= 0.0:
+        return beta
+    n = p[P_AIR_POLYTROPIC_INDEX]
+    pa = max(pressure + 1.0e5, 1.0e4)  # absolute pressure [Pa]
+    r = x * (1.0e5 / pa) ** (1.0 / n)
+    return beta * (1.0 + r) / (1.0 + r * beta / (n * pa))
+
+
+@nb.njit(**JIT)
+def valve_flows(s_v, p_h, p_a, p):
+    """Control valve flow into the pushing cylinder and its jet force.
+
+    Returns ``(q_a, q_d, f_jet)``: net flow into the pushing chamber [m^3/s], flow
+    taken from the supply (seed 002 (10)) [m^3/s], and flow force on the spool
+    (seed 002 (13)) [N]. Edge areas: ``A_P = A_leak + w ramp(s_v - gamma)``,
+    ``A_T = A_leak + w ramp(-s_v - gamma)`` with overlap gamma (seed 002 Fig. 4).
+    Edge flows: seed 002 (8) ``alpha_v A sqrt(2 dp / rho)``.
+    """
+    gamma = p[P_VALVE_OVERLAP]
+    width = 0.05 * gamma
+    w = p[P_VALVE_AREA_GRADIENT]
+    area_p = p[P_VALVE_LEAK_AREA] + w * ramp(s_v - gamma, width)
+    area_t = p[P_VALVE_LEAK_AREA] + w * ramp(-s_v - gamma, width)
+    k = p[P_VALVE_DISCHARGE_COEFFICIENT] * math.sqrt(2.0 / p[P_DENSITY])
+    p_t = p[P_ORIFICE_TRANSITION_PRESSURE]
+    q_d = k * area_p * signed_sqrt(p_h - p_a, p_t)
+    q_t = k * area_t * signed_sqrt(p_a - p[P_TANK_PRESSURE], p_t)
+    # (13): F = 2 alpha_v cos(phi_jet) A dp, on both edges, scaled by the flow_forces effect
+    c = 2.0 * p[P_VALVE_DISCHARGE_COEFFICIENT] * math.cos(p[P_JET_ANGLE]) * p[P_FLOW_FORCE_FACTOR]
+    f_jet = c * (area_p * (p_h - p_a) - area_t * (p_a - p[P_TANK_PRESSURE]))
+    return q_d - q_t, q_d, f_jet
+
+
+@nb.njit(**JIT)
+def displaced_volume(phi, p):
+    """Geometric displacement ``V_p = 2 n_p r_p A_p tan(phi_s)`` [m^3/rev], seed 002 after (4b)."""
+    return 2.0 * p[P_N_PISTONS] * p[P_PISTON_PITCH_RADIUS] * p[P_PISTON_AREA] * math.tan(phi)
+
+
+@nb.njit(**JIT)
+def restoring_force(phi, p):
+    """Restoring spring with pre-tension, seed 002 (5) [N]."""
+    phi_hat = p[P_RESTORING_SPRING_NEUTRAL_ANGLE]
+    return (p[P_RESTORING_SPRING_RATE] * p[P_ACTUATOR_RADIUS] * (math.tan(phi) - math.tan(phi_hat))
+            + p[P_RESTORING_SPRING_PRETENSION] * math.tanh(p[P_RESTORING_SPRING_SHARPNESS] * (phi - phi_hat)))
+
+
+@nb.njit(**JIT)
+def stationary_control_pressure(phi, p_h, p):
+    """Explicit stationary pushing-cylinder pressure, seed 002 (25) [Pa]:
+    ``p_a = (A_2 p_h + F_fs - T_s / r_a) / A_1``, swivel torque ``T_s = c_s p_h``."""
+    t_s = p[P_SWIVEL_TORQUE_COEFFICIENT] * p_h
+    return (p[P_PULLING_AREA] * p_h + restoring_force(phi, p) - t_s / p[P_ACTUATOR_RADIUS]) / p[P_PUSHING_AREA]
+
+
+@nb.njit(**JIT)
+def spool_forces(s_v, w_v, i, phi, f_jet, p, with_friction):
+    """Net spool force without inertia [N], seed 002 (12b): ``-c0 s_v - F_d - F_fb - F_jet + F_m(i)``,
+    with F_d the Stribeck-type friction (12b), F_fb the feedback spring (14) and
+    F_m = k_m i (linear magnet; seed 002 fits F_m from the EP map (15))."""
+    c0 = p[P_CENTERING_SPRING_RATE] + p[P_FEEDBACK_SPRING_RATE]
+    f_fb = p[P_FEEDBACK_SPRING_RATE] * p[P_FEEDBACK_RADIUS] * math.sin(phi) + p[P_FEEDBACK_OFFSET_FORCE]
+    f_d = p[P_SPOOL_VISCOUS_DAMPING] * w_v
+    if with_friction:
+        k_h = p[P_SPOOL_STATIC_FRICTION]
+        k_c = p[P_SPOOL_COULOMB_FRICTION]
+        if k_h != 0.0 or k_c != 0.0:
+            # sign(w_v) regularised over spool_friction_velocity (Karnopp-free smooth form)
+            f_d += (k_c + (k_h - k_c) * math.exp(-p[P_SPOOL_STRIBECK_COEFFICIENT] * w_v * w_v)) * math.tanh(
+                w_v / p[P_SPOOL_FRICTION_VELOCITY])
+    return -c0 * s_v - f_d - f_fb - f_jet + p[P_MAGNET_FORCE_GAIN] * i
+
+
+@nb.njit(**JIT)
+def stop(x, v, a, lo, hi):
+    """Limit stops as in seed 002 Remark 1: at a stop, position and velocity are held
+    while the acceleration pushes into it. Returns ``(dx, dv)``."""
+    if x >= hi and a >= 0.0 and v >= 0.0:
+        return 0.0, 0.0
+    if x <= lo and a <= 0.0 and v <= 0.0:
+        return 0.0, 0.0
+    return v, a
+
+
+@nb.njit(**JIT)
+def directional_valve_flows(u_dir, p_h, p_1, p_2, p):
+    """4/3 proportional directional valve, closed centre: P->A and B->T for u > 0,
+    P->B and A->T for u < 0, orifice law seed 000 (2). Returns (q_from_line, q_1, q_2) [m^3/s]."""
+    k = p[P_LOAD_VALVE_DISCHARGE_COEFFICIENT] * p[P_DIRECTIONAL_VALVE_AREA] * math.sqrt(2.0 / p[P_DENSITY])
+    p_t = p[P_ORIFICE_TRANSITION_PRESSURE]
+    p_tank = p[P_TANK_PRESSURE]
+    if u_dir >= 0.0:
+        q_in = k * u_dir * signed_sqrt(p_h - p_1, p_t)
+        return q_in, q_in, -k * u_dir * signed_sqrt(p_2 - p_tank, p_t)
+    q_in = -k * u_dir * signed_sqrt(p_h - p_2, p_t)
+    return q_in, k * u_dir * signed_sqrt(p_1 - p_tank, p_t), q_in
+
+
+@nb.njit(**JIT)
+def cylinder_friction(v, p):
+    """Stribeck friction of the cylinder [N]: ``(F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v/v_eps)``
+    plus viscous ``b v`` (the seed 001 sec. 4.2.4 measurement fitted a Fourier map; this is
+    the physical form it approximates)."""
+    f = p[P_CYLINDER_VISCOUS_FRICTION] * v
+    f_c = p[P_CYLINDER_COULOMB_FRICTION]
+    f_s = p[P_CYLINDER_STATIC_FRICTION]
+    if f_c != 0.0 or f_s != 0.0:
+        v_s = p[P_CYLINDER_STRIBECK_VELOCITY]
+        f += (f_c + (f_s - f_c) * math.exp(-(v / v_s) ** 2)) * math.tanh(v / (0.05 * v_s))
+    return f
+
+
+@nb.njit(**JIT)
+def pump_leakage(p_h, omega_c, p):
+    """Volumetric loss ``q_l(p_h, omega_c)`` [m^3/s], seed 002 (9) with a polynomial as
+    Fig. 3: ``c_p p + c_pw p omega + c_w omega``, leakage rising with pressure."""
+    return p[P_LEAK_P] * p_h + p[P_LEAK_PW] * p_h * omega_c + p[P_LEAK_W] * omega_c
+
+
+@nb.njit(**JIT)
+def torque_loss(p_h, omega_c, p):
+    """Torque loss polynomial ``T_d = sum c_ij p^i omega^j``, seed 002 (6) [N*m], i, j <= 1."""
+    return (p[P_TORQUE_LOSS_0] + p[P_TORQUE_LOSS_W] * omega_c + p[P_TORQUE_LOSS_P] * p_h
+            + p[P_TORQUE_LOSS_PW] * p_h * omega_c)
+
+
+@nb.njit(**JIT)
+def swash_dynamics(phi, omega_s, p_a, p_h, omega_c, p):
+    """Swash plate acceleration, seed 002 (3b) with (2a), (4a) [rad/s^2].
+
+    Inertia (2a), rebuilt from the kinematics (the pistons at r_p and the actuator
+    pistons at r_a move axially with ``r tan(phi)``): ``D_s = J_s + (r_p^2 m_p n_p / 2
+    + (m_1 + m_2) r_a^2) / cos^4(phi)``; (2b) ``D_c = J_c + r_p^2 m_p n_p (2 + tan^2 phi)/2``;
+    centrifugal term ``Phi_s = dD_c/dphi omega_c^2 / 2 - dD_s/dphi omega_s^2 / 2``.
+    """
+    r_a = p[P_ACTUATOR_RADIUS]
+    c = math.cos(phi)
+    cos2 = c * c
+    k_p = p[P_PISTON_PITCH_RADIUS] ** 2 * p[P_PISTON_MASS] * p[P_N_PISTONS]
+    k_s = 0.5 * k_p + (p[P_PUSHING_MASS] + p[P_PULLING_MASS]) * r_a * r_a
+    d_s = p[P_SWASH_INERTIA] + k_s / (cos2 * cos2)
+    dds = 4.0 * k_s * math.sin(phi) / (cos2 * cos2 * c)
+    ddc = k_p * math.tan(phi) / cos2
+    phi_s = 0.5 * ddc * omega_c * omega_c - 0.5 * dds * omega_s * omega_s
+    t_s = p[P_SWIVEL_TORQUE_COEFFICIENT] * p_h
+    q_s = ((r_a * (p[P_PUSHING_AREA] * p_a - p[P_PULLING_AREA] * p_h - restoring_force(phi, p)) + t_s) / cos2
+           - p[P_SWASH_VISCOUS_FRICTION] * omega_s
+           - p[P_SWASH_COULOMB_FRICTION] * math.tanh(omega_s / 1.0e-3))
+    return (phi_s + q_s) / d_s
+
+
+@nb.njit(**JIT)
+def algebraic_states(y, u, p, out):
+    """Copy ``y`` to ``out`` and, for the reduced model, fill in its quasi-stationary
+    states: control pressure (25), swash rate (23) and spool velocity (20)."""
+    for k in range(y.shape[0]):
+        out[k] = y[k]
+    if p[P_MODEL_REDUCED] < 0.5:
+        return
+    phi = y[Y_SWASH_ANGLE]
+    p_h = y[Y_PUMP_PRESSURE]
+    p_a = stationary_control_pressure(phi, p_h, p)
+    p_a = min(max(p_a, p[P_TANK_PRESSURE]), max(p_h, p[P_TANK_PRESSURE]))
+    q_a, _q_d, f_jet = valve_flows(y[Y_SPOOL_POSITION], p_h, p_a, p)
+    out[Y_CONTROL_PRESSURE] = p_a
+    c = math.cos(phi)
+    out[Y_SWASH_RATE] = c * c * q_a / (p[P_PUSHING_AREA] * p[P_ACTUATOR_RADIUS])
+    out[Y_SPOOL_VELOCITY] = spool_forces(y[Y_SPOOL_POSITION], 0.0, y[Y_COIL_CURRENT], phi, f_jet, p,
+                                         False) / p[P_SPOOL_VISCOUS_DAMPING]
+
+
+@nb.njit(**JIT)
+def rhs(t, y, u, p, dy):
+    """dy/dt of the bench, in place. ``t`` [s], ``y``/``u``/``p`` per layout.py."""
+    reduced = p[P_MODEL_REDUCED] >= 0.5
+    phi = y[Y_SWASH_ANGLE]
+    omega_s = y[Y_SWASH_RATE]
+    p_a = y[Y_CONTROL_PRESSURE]
+    i = y[Y_COIL_CURRENT]
+    s_v = y[Y_SPOOL_POSITION]
+    w_v = y[Y_SPOOL_VELOCITY]
+    p_h = y[Y_PUMP_PRESSURE]
+    omega_c = y[Y_DRIVE_SPEED]
+    x = y[Y_CYLINDER_POSITION]
+    v = y[Y_CYLINDER_VELOCITY]
+    p_1 = y[Y_CYLINDER_PRESSURE_A]
+    p_2 = y[Y_CYLINDER_PRESSURE_B]
+    enabled = u[U_ENABLE] >= 0.5
+    phi_max = p[P_SWASH_MAX_ANGLE]
+    r_a = p[P_ACTUATOR_RADIUS]
+    a_1 = p[P_PUSHING_AREA]
+    cos2 = math.cos(phi) ** 2
+
+    # coil current (11): L di/dt = -R i + u; a disabled rig drives no current
+    voltage = u[U_VALVE_VOLTAGE] if enabled else 0.0
+    dy[Y_COIL_CURRENT] = (voltage - p[P_COIL_RESISTANCE] * i) / p[P_COIL_INDUCTANCE]
+
+    if reduced:
+        # quasi-stationary control pressure (25), limited to the pressures the valve can connect
+        p_a = stationary_control_pressure(phi, p_h, p)
+        p_a = min(max(p_a, p[P_TANK_PRESSURE]), max(p_h, p[P_TANK_PRESSURE]))
+        q_a, q_d, f_jet = valve_flows(s_v, p_h, p_a, p)
+        # spool (20): k_v ds_v/dt = -c0 s_v - F_fb - F_jet + F_m(i), friction neglected (dither)
+        ds_v = spool_forces(s_v, 0.0, i, phi, f_jet, p, False) / p[P_SPOOL_VISCOUS_DAMPING]
+        s_max = p[P_SPOOL_MAX_STROKE]
+        if (s_v >= s_max and ds_v > 0.0) or (s_v <= -s_max and ds_v < 0.0):
+            ds_v = 0.0
+        dy[Y_SPOOL_POSITION] = ds_v
+        dy[Y_SPOOL_VELOCITY] = 0.0
+        # slow swash dynamics (23): dphi/dt = cos^2(phi) q_a / (A_1 r_a)
+        dphi = cos2 * q_a / (a_1 * r_a)
+        if (phi >= phi_max and dphi > 0.0) or (phi <= p[P_SWASH_MIN_ANGLE] and dphi < 0.0):
+            dphi = 0.0
+        dy[Y_SWASH_ANGLE] = dphi
+        dy[Y_SWASH_RATE] = 0.0
+        dy[Y_CONTROL_PRESSURE] = 0.0
+        omega_s = dphi
+    else:
+        q_a, q_d, f_jet = valve_flows(s_v, p_h, p_a, p)
+        # spool (12) with limit stops (Remark 1 applied to the spool)
+        a_v = spool_forces(s_v, w_v, i, phi, f_jet, p, True) / p[P_SPOOL_MASS]
+        s_max = p[P_SPOOL_MAX_STROKE]
+        dy[Y_SPOOL_POSITION], dy[Y_SPOOL_VELOCITY] = stop(s_v, w_v, a_v, -s_max, s_max)
+        # swash plate (3a), (3b) with limit stops (Remark 1)
+        a_s = swash_dynamics(phi, omega_s, p_a, p_h, omega_c, p)
+        dy[Y_SWASH_ANGLE], dy[Y_SWASH_RATE] = stop(phi, omega_s, a_s, p[P_SWASH_MIN_ANGLE], phi_max)
+        # pushing-cylinder pressure (7)
+        volume_a = p[P_PUSHING_DEAD_VOLUME] + a_1 * r_a * math.tan(phi)
+        dy[Y_CONTROL_PRESSURE] = effective_bulk_modulus(p_a, p) / volume_a * (
+            -a_1 * r_a * dy[Y_SWASH_ANGLE] / cos2 + q_a)
+        omega_s = dy[Y_SWASH_ANGLE]
+
+    # drive: speed-controlled (seed 002 sec. 4: the dynamics of the shaft are not
+    # considered), first-order speed loop; ripple = speed modulation at the given order
+    ripple = 1.0 + p[P_SPEED_RIPPLE_AMPLITUDE] * math.sin(p[P_SPEED_RIPPLE_ORDER] * y[Y_SHAFT_ANGLE])
+    omega_ref = u[U_DRIVE_SPEED_SETPOINT] * ripple if enabled else 0.0
+    dy[Y_DRIVE_SPEED] = (omega_ref - omega_c) / p[P_DRIVE_TIME_CONSTANT]
+    dy[Y_SHAFT_ANGLE] = omega_c
+
+    # pump flow (9): ideal - loss + pulling-cylinder displacement flow - displacement-system flow (10)
+    q_p = (displaced_volume(phi, p) / (2.0 * math.pi) * omega_c - pump_leakage(p_h, omega_c, p)
+           + p[P_PULLING_AREA] * r_a * omega_s / cos2 - q_d)
+
+    # load throttle, seed 000 (2), and relief valve (linear above cracking)
+    k_l = p[P_LOAD_VALVE_DISCHARGE_COEFFICIENT] * p[P_LOAD_VALVE_AREA] * math.sqrt(2.0 / p[P_DENSITY])
+    opening = min(max(u[U_LOAD_VALVE_OPENING], 0.0), 1.0)
+    q_load = k_l * opening * signed_sqrt(p_h - p[P_TANK_PRESSURE], p[P_ORIFICE_TRANSITION_PRESSURE])
+    q_relief = p[P_RELIEF_GRADIENT] * max(p_h - p[P_RELIEF_CRACK_PRESSURE], 0.0)
+
+    # directional valve and cylinder, seed 001 sec. 3.4 (flow equations of both chambers)
+    u_dir = min(max(u[U_DIRECTIONAL_VALVE], -1.0), 1.0) if enabled else 0.0
+    q_line, q_1, q_2 = directional_valve_flows(u_dir, p_h, p_1, p_2, p)
+    a_c1 = p[P_CYLINDER_AREA_A]
+    a_c2 = p[P_CYLINDER_AREA_B]
+    q_int = p[P_CYLINDER_INTERNAL_LEAKAGE] * (p_1 - p_2)
+    c_ext = p[P_CYLINDER_EXTERNAL_LEAKAGE]
+    force = p_1 * a_c1 - p_2 * a_c2 - p[P_LOAD_FORCE] - cylinder_friction(v, p)
+    dy[Y_CYLINDER_POSITION], dy[Y_CYLINDER_VELOCITY] = stop(x, v, force / p[P_LOAD_MASS], 0.0,
+                                                            p[P_CYLINDER_STROKE])
+    v_eff = dy[Y_CYLINDER_POSITION]
+    dy[Y_CYLINDER_PRESSURE_A] = effective_bulk_modulus(p_1, p) / (p[P_CYLINDER_DEAD_VOLUME_A] + a_c1 * x) * (
+        q_1 - a_c1 * v_eff - q_int - c_ext * p_1)
+    dy[Y_CYLINDER_PRESSURE_B] = effective_bulk_modulus(p_2, p) / (
+        p[P_CYLINDER_DEAD_VOLUME_B] + a_c2 * (p[P_CYLINDER_STROKE] - x)) * (q_2 + a_c2 * v_eff + q_int - c_ext * p_2)
+
+    # line volume pressure, seed 002 (18) with the bench's outflows
+    dy[Y_PUMP_PRESSURE] = effective_bulk_modulus(p_h, p) / p[P_LINE_VOLUME] * (q_p - q_load - q_relief - q_line)
+
+
+@nb.njit(**JIT)
+def project(y, p):
+    """Enforce the limit stops after a step (seed 002 Remark 1): a state past its stop is
+    set onto it and its velocity into the stop removed (inelastic contact). Wraps the
+    shaft angle to [0, 2 pi)."""
+    phi_max = p[P_SWASH_MAX_ANGLE]
+    if y[Y_SWASH_ANGLE] > phi_max:
+        y[Y_SWASH_ANGLE] = phi_max
+        y[Y_SWASH_RATE] = min(y[Y_SWASH_RATE], 0.0)
+    elif y[Y_SWASH_ANGLE] < p[P_SWASH_MIN_ANGLE]:
+        y[Y_SWASH_ANGLE] = p[P_SWASH_MIN_ANGLE]
+        y[Y_SWASH_RATE] = max(y[Y_SWASH_RATE], 0.0)
+    s_max = p[P_SPOOL_MAX_STROKE]
+    if y[Y_SPOOL_POSITION] > s_max:
+        y[Y_SPOOL_POSITION] = s_max
+        y[Y_SPOOL_VELOCITY] = min(y[Y_SPOOL_VELOCITY], 0.0)
+    elif y[Y_SPOOL_POSITION] < -s_max:
+        y[Y_SPOOL_POSITION] = -s_max
+        y[Y_SPOOL_VELOCITY] = max(y[Y_SPOOL_VELOCITY], 0.0)
+    stroke = p[P_CYLINDER_STROKE]
+    if y[Y_CYLINDER_POSITION] > stroke:
+        y[Y_CYLINDER_POSITION] = stroke
+        y[Y_CYLINDER_VELOCITY] = min(y[Y_CYLINDER_VELOCITY], 0.0)
+    elif y[Y_CYLINDER_POSITION] < 0.0:
+        y[Y_CYLINDER_POSITION] = 0.0
+        y[Y_CYLINDER_VELOCITY] = max(y[Y_CYLINDER_VELOCITY], 0.0)
+    if y[Y_SHAFT_ANGLE] >= 2.0 * math.pi or y[Y_SHAFT_ANGLE] < 0.0:
+        y[Y_SHAFT_ANGLE] = y[Y_SHAFT_ANGLE] % (2.0 * math.pi)
+
+
+@nb.njit(**JIT)
+def outputs(y, u, p, out):
+    """Bench quantities a sensor sees, in the order of :data:`OUTPUTS` (SI units)."""
+    full = np.empty(y.shape[0])
+    algebraic_states(y, u, p, full)
+    phi = full[Y_SWASH_ANGLE]
+    p_h = full[Y_PUMP_PRESSURE]
+    omega_c = full[Y_DRIVE_SPEED]
+    cos2 = math.cos(phi) ** 2
+    _q_a, q_d, _f = valve_flows(full[Y_SPOOL_POSITION], p_h, full[Y_CONTROL_PRESSURE], p)
+    q_p = (displaced_volume(phi, p) / (2.0 * math.pi) * omega_c - pump_leakage(p_h, omega_c, p)
+           + p[P_PULLING_AREA] * p[P_ACTUATOR_RADIUS] * full[Y_SWASH_RATE] / cos2 - q_d)
+    k_l = p[P_LOAD_VALVE_DISCHARGE_COEFFICIENT] * p[P_LOAD_VALVE_AREA] * math.sqrt(2.0 / p[P_DENSITY])
+    opening = min(max(u[U_LOAD_VALVE_OPENING], 0.0), 1.0)
+    q_load = k_l * opening * signed_sqrt(p_h - p[P_TANK_PRESSURE], p[P_ORIFICE_TRANSITION_PRESSURE])
+    # shaft torque: ideal (seed 002 (4b), V_p p_h / 2 pi) plus the torque loss (6)
+    torque = displaced_volume(phi, p) / (2.0 * math.pi) * p_h + torque_loss(p_h, omega_c, p)
+    out[0] = p_h
+    out[1] = full[Y_CONTROL_PRESSURE]
+    out[2] = phi
+    out[3] = full[Y_COIL_CURRENT]
+    out[4] = full[Y_SPOOL_POSITION]
+    out[5] = omega_c
+    out[6] = torque
+    out[7] = q_p
+    out[8] = q_load
+    out[9] = full[Y_CYLINDER_POSITION]
+    out[10] = full[Y_CYLINDER_PRESSURE_A]
+    out[11] = full[Y_CYLINDER_PRESSURE_B]
+    out[12] = math.tan(phi) / math.tan(p[P_SWASH_MAX_ANGLE])  # normalised displacement alpha
+    out[13] = q_p * p_h  # hydraulic output power [W]
+    out[14] = torque * omega_c  # shaft input power [W]
+
+
+OUTPUTS = ("pump_pressure", "control_pressure", "swash_angle", "coil_current", "spool_position",
+           "drive_speed", "drive_torque", "pump_flow", "load_flow", "cylinder_position",
+           "cylinder_pressure_a", "cylinder_pressure_b", "displacement_ratio", "hydraulic_power",
+           "shaft_power")
+N_OUTPUTS = len(OUTPUTS)

@@ -1,0 +1,214 @@
+"""Fixed-output-step stiff solver for the bench model, compiled with numba.
+
+Each output step (e.g. 1 ms) is covered by substeps of Verwer's two-stage
+L-stable Rosenbrock-W method "ROS2" (gamma = 1 + 1/sqrt(2); Verwer, Spee,
+Blom, Hundsdorfer, SIAM J. Sci. Comput. 20 (1999) 1456-1480). As a W-method it
+keeps order 2 with an approximate Jacobian, so the finite-difference Jacobian
+is formed once per output step and reused by its substeps. The embedded
+first-order solution gives an error estimate; a substep whose scaled error
+exceeds 1 is halved (down to ``dt / 2**MAX_HALVINGS``), and the next substep
+may grow again. Inputs are held constant over an output step (zero-order
+hold, as a 1 kHz controller applies them). After each substep the limit stops
+are enforced (seed 002 Remark 1).
+
+Deterministic: the same ``y0, U, p`` give bit-identical results.
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from hydraulics_sim.models import ep_bench
+from hydraulics_sim.models.layout import N_STATES
+
+GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+MAX_HALVINGS = 10
+
+# typical magnitude of each state: finite-difference steps and absolute tolerances
+STATE_SCALE = np.array([0.3, 10.0, 1.0e7, 1.0, 1.0e-3, 0.1, 1.0e7, 100.0, 0.1, 0.1, 1.0e7, 1.0e7, 10.0])
+assert STATE_SCALE.size == N_STATES
+DEFAULT_RTOL = 1.0e-3
+DEFAULT_ATOL = 1.0e-4 * STATE_SCALE
+DEFAULT_ATOL[12] = 1.0  # shaft angle: only the ripple phase depends on it
+
+JIT = ep_bench.JIT
+rhs = ep_bench.rhs
+project = ep_bench.project
+outputs = ep_bench.outputs
+N_OUTPUTS = ep_bench.N_OUTPUTS
+
+
+@nb.njit(**JIT)
+def _lu_factor(a, piv):
+    """In-place LU with partial pivoting (small dense n); False if singular."""
+    n = a.shape[0]
+    for k in range(n):
+        m = k
+        big = abs(a[k, k])
+        for r in range(k + 1, n):
+            if abs(a[r, k]) > big:
+                big = abs(a[r, k])
+                m = r
+        if big == 0.0:
+            return False
+        piv[k] = m
+        if m != k:
+            for c in range(n):
+                a[k, c], a[m, c] = a[m, c], a[k, c]
+        inv = 1.0 / a[k, k]
+        for r in range(k + 1, n):
+            f = a[r, k] * inv
+            if f != 0.0:
+                a[r, k] = f
+                for c in range(k + 1, n):
+                    a[r, c] -= f * a[k, c]
+    return True
+
+
+@nb.njit(**JIT)
+def _lu_solve(a, piv, b):
+    n = a.shape[0]
+    for k in range(n):
+        m = piv[k]
+        if m != k:
+            b[k], b[m] = b[m], b[k]
+    for r in range(1, n):
+        s = b[r]
+        for c in range(r):
+            s -= a[r, c] * b[c]
+        b[r] = s
+    for r in range(n - 1, -1, -1):
+        s = b[r]
+        for c in range(r + 1, n):
+            s -= a[r, c] * b[c]
+        b[r] = s / a[r, r]
+
+
+@nb.njit(**JIT)
+def _jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
+    n = y.shape[0]
+    for j in range(n):
+        h = 1.5e-8 * max(abs(y[j]), STATE_SCALE[j])
+        for k in range(n):
+            ytmp[k] = y[k]
+        ytmp[j] += h
+        rhs(t, ytmp, u, p, ftmp)
+        for k in range(n):
+            jac[k, j] = (ftmp[k] - f0[k]) / h
+
+
+@nb.njit(**JIT)
+def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv):
+    """Advance ``y`` in place from ``t`` to ``t + dt``. Returns ``(h_next, substeps, rejected)``.
+
+    ``work`` is a (6, n) scratch array; ``jac`` and ``w`` (n, n); ``piv`` int (n,).
+    """
+    n = y.shape[0]
+    f0 = work[0]
+    k1 = work[1]
+    k2 = work[2]
+    ytmp = work[3]
+    ftmp = work[4]
+    err = work[5]
+    rhs(t, y, u, p, f0)
+    _jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
+    remaining = dt
+    h = min(h_try, dt)
+    h_min = dt / 2.0 ** MAX_HALVINGS
+    substeps = 0
+    rejected = 0
+    h_factored = -1.0
+    tt = t
+    while remaining > 1e-15 * dt:
+        h = min(h, remaining)
+        if h != h_factored:
+            gh = GAMMA * h
+            for r in range(n):
+                for c in range(n):
+                    w[r, c] = -gh * jac[r, c]
+                w[r, r] += 1.0
+            _lu_factor(w, piv)
+            h_factored = h
+        if substeps > 0 or rejected > 0:
+            rhs(tt, y, u, p, f0)
+        for k in range(n):
+            k1[k] = f0[k]
+        _lu_solve(w, piv, k1)
+        for k in range(n):
+            ytmp[k] = y[k] + h * k1[k]
+        rhs(tt + h, ytmp, u, p, ftmp)
+        for k in range(n):
+            k2[k] = ftmp[k] - 2.0 * k1[k]
+        _lu_solve(w, piv, k2)
+        # error of the embedded first-order solution y + h k1: 0.5 h (k1 + k2)
+        e_max = 0.0
+        for k in range(n):
+            err[k] = y[k] + 1.5 * h * k1[k] + 0.5 * h * k2[k]
+            scale = atol[k] + rtol * max(abs(y[k]), abs(err[k]))
+            e = abs(0.5 * h * (k1[k] + k2[k])) / scale
+            if e > e_max:
+                e_max = e
+        if (e_max > 1.0 or not math.isfinite(e_max)) and h > h_min:
+            h *= 0.5
+            rejected += 1
+            continue
+        for k in range(n):
+            y[k] = err[k]
+        project(y, p)
+        tt += h
+        remaining -= h
+        substeps += 1
+        if e_max < 0.25:
+            h = min(2.0 * h, dt)
+    return h, substeps, rejected
+
+
+@nb.njit(**JIT)
+def simulate(y0, inputs, p, dt, atol, rtol, out_y, out):
+    """Run ``inputs`` (T, n_inputs), one row per output step of ``dt`` [s], from ``y0``.
+
+    Writes the state after each step to ``out_y`` (T, n) and the outputs to ``out``
+    (T, N_OUTPUTS). Returns the total number of substeps. ``y0`` is not modified.
+    """
+    n = y0.shape[0]
+    y = y0.copy()
+    work = np.empty((6, n))
+    jac = np.empty((n, n))
+    w = np.empty((n, n))
+    piv = np.empty(n, dtype=np.int64)
+    h = dt
+    total = 0
+    for k in range(inputs.shape[0]):
+        u = inputs[k]
+        h, substeps, _rej = step(k * dt, y, u, p, dt, h, atol, rtol, work, jac, w, piv)
+        total += substeps
+        for j in range(n):
+            out_y[k, j] = y[j]
+        outputs(y, u, p, out[k])
+    return total
+
+
+@nb.njit(parallel=True, **JIT)
+def simulate_batch(y0, inputs, params, dt, atol, rtol, out):
+    """Simulate a batch of parameter sets ``params`` (B, n_params) on the same ``inputs``
+    (T, n_inputs) from ``y0`` (B, n), in parallel over the batch. Outputs to ``out``
+    (B, T, N_OUTPUTS). Returns substeps per member (B,)."""
+    batch = params.shape[0]
+    n = y0.shape[1]
+    counts = np.zeros(batch, dtype=np.int64)
+    for b in nb.prange(batch):
+        y = y0[b].copy()
+        work = np.empty((6, n))
+        jac = np.empty((n, n))
+        w = np.empty((n, n))
+        piv = np.empty(n, dtype=np.int64)
+        h = dt
+        p = params[b]
+        for k in range(inputs.shape[0]):
+            u = inputs[k]
+            h, substeps, _rej = step(k * dt, y, u, p, dt, h, atol, rtol, work, jac, w, piv)
+            counts[b] += substeps
+            outputs(y, u, p, out[b, k])
+    return counts
