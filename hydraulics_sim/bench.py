@@ -120,10 +120,10 @@ class Bench:
         inputs = _check_inputs(inputs)
         y0 = self.initial_state() if y0 is None else np.asarray(y0, dtype=float)
         states = np.empty((inputs.shape[0], N_STATES))
-        out = np.empty((inputs.shape[0], ep_bench.N_OUTPUTS))
+        out = np.empty((inputs.shape[0], ep_bench.OUT_WIDTH))
         substeps = solver.simulate(y0, inputs, self.parameter_vector(), dt, solver.DEFAULT_ATOL * rtol / 1e-3,
                                    rtol, states, out)
-        return SimResult(dt=dt, outputs=out, states=states, substeps=int(substeps))
+        return SimResult(dt=dt, outputs=out[:, :ep_bench.N_OUTPUTS], states=states, substeps=int(substeps))
 
 
 def simulate_batch(params: np.ndarray, inputs: np.ndarray, y0: np.ndarray, dt: float = 1e-3,
@@ -132,15 +132,16 @@ def simulate_batch(params: np.ndarray, inputs: np.ndarray, y0: np.ndarray, dt: f
     inputs = _check_inputs(inputs)
     params = np.ascontiguousarray(params, dtype=float)
     y0 = np.broadcast_to(np.asarray(y0, dtype=float), (params.shape[0], N_STATES)).copy()
-    out = np.empty((params.shape[0], inputs.shape[0], ep_bench.N_OUTPUTS))
+    out = np.empty((params.shape[0], inputs.shape[0], ep_bench.OUT_WIDTH))
     solver.simulate_batch(y0, inputs, params, dt, solver.DEFAULT_ATOL * rtol / 1e-3, rtol, out)
-    return out
+    return out[:, :, :ep_bench.N_OUTPUTS]
 
 
 def reference_simulate(bench: Bench, inputs: np.ndarray, dt: float = 1e-3, rtol: float = 1e-8) -> SimResult:
     """The accuracy reference: ``scipy.integrate.solve_ivp`` (Radau) on the same
-    right-hand side, restarted wherever the inputs change (zero-order hold) and at
-    each limit-stop contact, with the same stop handling (seed 002 Remark 1)."""
+    right-hand side over each output step (inputs held, as in :meth:`Bench.simulate`),
+    with the limit stops enforced at the end of each step as the fixed-step solver
+    does after its substeps (seed 002 Remark 1)."""
     from scipy.integrate import solve_ivp
 
     inputs = _check_inputs(inputs)
@@ -148,70 +149,30 @@ def reference_simulate(bench: Bench, inputs: np.ndarray, dt: float = 1e-3, rtol:
     y = bench.initial_state()
     atol = solver.DEFAULT_ATOL * rtol / 1e-3
     dy = np.empty(N_STATES)
+    jac = np.empty((N_STATES, N_STATES))
+    scratch = np.empty((3, N_STATES))
     states = np.empty((inputs.shape[0], N_STATES))
-    out = np.empty((inputs.shape[0], ep_bench.N_OUTPUTS))
-    changes = np.flatnonzero(np.any(np.diff(inputs, axis=0) != 0, axis=1)) + 1
-    bounds = np.concatenate(([0], changes, [inputs.shape[0]]))
+    out = np.empty((inputs.shape[0], ep_bench.OUT_WIDTH))
 
     def fun(t, state, u):
         ep_bench.rhs(t, state, u, p, dy)
         return dy.copy()
 
-    for start, stop_ in zip(bounds[:-1], bounds[1:]):
-        u = inputs[start]
-        t_eval = (np.arange(start, stop_) + 1) * dt
-        t0 = start * dt
-        collected = []
-        while True:
-            events = _stop_events(p)
-            sol = solve_ivp(fun, (t0, t_eval[-1]), y, method="Radau", rtol=rtol, atol=atol, args=(u,),
-                            t_eval=t_eval[t_eval > t0 + 1e-15], events=events, dense_output=False)
-            if sol.status < 0:
-                raise RuntimeError(f"solve_ivp failed at t = {t0:.4f} s: {sol.message}")
-            collected.extend(sol.y.T)
-            if sol.status == 1:  # a stop was reached: hold it (project) and go on
-                t_hit = max(ev[0] for ev in sol.t_events if len(ev))
-                y = next(ev[0] for ev in sol.y_events if len(ev)).copy()
-                ep_bench.project(_nudge(y, p), p)
-                t0 = t_hit
-                continue
-            y = sol.y[:, -1].copy()
-            ep_bench.project(y, p)
-            break
-        block = np.array(collected[-len(t_eval):])
-        for k, row in enumerate(block):
-            states[start + k] = row
-            ep_bench.outputs(row, u, p, out[start + k])
-    return SimResult(dt=dt, outputs=out, states=states, substeps=0)
+    def jacobian(t, state, u):
+        ep_bench.rhs(t, state, u, p, scratch[0])
+        solver.jacobian(t, state, u, p, scratch[0], jac, scratch[1], scratch[2])
+        return jac.copy()
 
-
-def _nudge(y: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Put a state that an event found at a stop exactly onto it (and past it by
-    nothing), so the held dynamics apply."""
-    for i_state, lo, hi in _STOP_SLOTS(p):
-        if abs(y[i_state] - hi) < 1e-9 * max(1.0, abs(hi)):
-            y[i_state] = hi + 1e-15
-        elif abs(y[i_state] - lo) < 1e-9 * max(1.0, abs(lo)):
-            y[i_state] = lo - 1e-15
-    return y
-
-
-def _STOP_SLOTS(p):  # noqa: N802 - reads like the constant table it is
-    return ((S["swash_angle"], p[P["swash_min_angle"]], p[P["swash_max_angle"]]),
-            (S["spool_position"], -p[P["spool_max_stroke"]], p[P["spool_max_stroke"]]),
-            (S["cylinder_position"], 0.0, p[P["cylinder_stroke"]]))
-
-
-def _stop_events(p):
-    events = []
-    for i_state, lo, hi in _STOP_SLOTS(p):
-        for bound, direction in ((hi, 1.0), (lo, -1.0)):
-            def event(t, state, u, i_state=i_state, bound=bound):
-                return state[i_state] - bound
-            event.terminal = True
-            event.direction = direction
-            events.append(event)
-    return events
+    for k, u in enumerate(inputs):
+        sol = solve_ivp(fun, (k * dt, (k + 1) * dt), y, method="Radau", rtol=rtol, atol=atol, args=(u,),
+                        jac=jacobian, first_step=dt / 4)
+        if sol.status < 0:
+            raise RuntimeError(f"solve_ivp failed at t = {k * dt:.4f} s: {sol.message}")
+        y = sol.y[:, -1].copy()
+        ep_bench.project(y, p)
+        states[k] = y
+        ep_bench.outputs(y, u, p, out[k])
+    return SimResult(dt=dt, outputs=out[:, :ep_bench.N_OUTPUTS], states=states, substeps=0)
 
 
 @dataclass

@@ -24,10 +24,15 @@ from hydraulics_sim.models import ep_bench
 from hydraulics_sim.models.layout import N_STATES
 
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+JACOBIAN_EVERY = 8  # output steps between Jacobian updates when nothing else calls for one
+INPUT_SCALE = np.array([24.0, 300.0, 1.0, 1.0, 1.0])  # V, rad/s, 1, 1, 1 (layout.INPUTS)
+INPUT_CHANGE = 0.01
 MAX_HALVINGS = 10
 
 # typical magnitude of each state: finite-difference steps and absolute tolerances
-STATE_SCALE = np.array([0.3, 10.0, 1.0e7, 1.0, 1.0e-3, 0.1, 1.0e7, 100.0, 0.1, 0.1, 1.0e7, 1.0e7, 10.0])
+# (velocities of the fast mechanical states are checked loosely: their error reaches the
+# positions, which are checked tightly, only integrated over a substep)
+STATE_SCALE = np.array([0.3, 100.0, 1.0e7, 1.0, 1.0e-3, 10.0, 1.0e7, 100.0, 0.1, 1.0, 1.0e7, 1.0e7, 10.0])
 assert STATE_SCALE.size == N_STATES
 DEFAULT_RTOL = 1.0e-3
 DEFAULT_ATOL = 1.0e-4 * STATE_SCALE
@@ -36,6 +41,7 @@ DEFAULT_ATOL[12] = 1.0  # shaft angle: only the ripple phase depends on it
 JIT = ep_bench.JIT
 rhs = ep_bench.rhs
 project = ep_bench.project
+beyond_stop = ep_bench.beyond_stop
 outputs = ep_bench.outputs
 N_OUTPUTS = ep_bench.N_OUTPUTS
 
@@ -87,7 +93,7 @@ def _lu_solve(a, piv, b):
 
 
 @nb.njit(**JIT)
-def _jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
+def jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
     n = y.shape[0]
     for j in range(n):
         h = 1.5e-8 * max(abs(y[j]), STATE_SCALE[j])
@@ -100,10 +106,13 @@ def _jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
 
 
 @nb.njit(**JIT)
-def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv):
+def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored):
     """Advance ``y`` in place from ``t`` to ``t + dt``. Returns ``(h_next, substeps, rejected)``.
 
     ``work`` is a (6, n) scratch array; ``jac`` and ``w`` (n, n); ``piv`` int (n,).
+    ``refresh``: form the Jacobian anew (else reuse ``jac`` from an earlier step,
+    which a W-method allows; see :func:`needs_refresh`). ``factored[0]`` holds the
+    substep ``w`` was factored for (negative: none), so an unchanged ``W`` is reused.
     """
     n = y.shape[0]
     f0 = work[0]
@@ -113,13 +122,15 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv):
     ftmp = work[4]
     err = work[5]
     rhs(t, y, u, p, f0)
-    _jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
+    h_factored = factored[0]
+    if refresh:
+        jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
+        h_factored = -1.0
     remaining = dt
     h = min(h_try, dt)
     h_min = dt / 2.0 ** MAX_HALVINGS
     substeps = 0
     rejected = 0
-    h_factored = -1.0
     tt = t
     while remaining > 1e-15 * dt:
         h = min(h, remaining)
@@ -150,19 +161,46 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv):
             e = abs(0.5 * h * (k1[k] + k2[k])) / scale
             if e > e_max:
                 e_max = e
-        if (e_max > 1.0 or not math.isfinite(e_max)) and h > h_min:
+        # A substep that runs into a limit stop is not refined further than dt/8: the
+        # stop makes the right-hand side jump, so the error estimate would not shrink
+        # with h and the step size would collapse towards the contact (Zeno).
+        contact = h <= 0.125 * dt and beyond_stop(err, p)
+        if (e_max > 1.0 or not math.isfinite(e_max)) and h > h_min and not contact:
             h *= 0.5
             rejected += 1
             continue
         for k in range(n):
             y[k] = err[k]
-        project(y, p)
+        if project(y, p):
+            # a stop was reached: the frozen Jacobian still describes free motion, which
+            # would move the held state off its stop in the next stage; form it anew
+            rhs(tt + h, y, u, p, f0)
+            jacobian(tt + h, y, u, p, f0, jac, ytmp, ftmp)
+            h_factored = -1.0
         tt += h
         remaining -= h
         substeps += 1
         if e_max < 0.25:
             h = min(2.0 * h, dt)
+    factored[0] = h_factored
     return h, substeps, rejected
+
+
+@nb.njit(**JIT)
+def needs_refresh(k, u, u_ref, last_rejected):
+    """Jacobian policy: anew every JACOBIAN_EVERY steps, after a step that had to
+    shrink its substeps, and when an input has moved by more than INPUT_CHANGE of
+    its scale since the last update (then ``u_ref`` takes the new inputs)."""
+    refresh = k % JACOBIAN_EVERY == 0 or last_rejected > 0
+    if not refresh:
+        for j in range(u.shape[0]):
+            if abs(u[j] - u_ref[j]) > INPUT_CHANGE * INPUT_SCALE[j]:
+                refresh = True
+                break
+    if refresh:
+        for j in range(u.shape[0]):
+            u_ref[j] = u[j]
+    return refresh
 
 
 @nb.njit(**JIT)
@@ -180,9 +218,13 @@ def simulate(y0, inputs, p, dt, atol, rtol, out_y, out):
     piv = np.empty(n, dtype=np.int64)
     h = dt
     total = 0
+    rejected = 0
+    u_ref = inputs[0].copy()
+    factored = np.full(1, -1.0)
     for k in range(inputs.shape[0]):
         u = inputs[k]
-        h, substeps, _rej = step(k * dt, y, u, p, dt, h, atol, rtol, work, jac, w, piv)
+        h, substeps, rejected = step(k * dt, y, u, p, dt, h, atol, rtol, work, jac, w, piv,
+                                     needs_refresh(k, u, u_ref, rejected), factored)
         total += substeps
         for j in range(n):
             out_y[k, j] = y[j]
@@ -206,9 +248,13 @@ def simulate_batch(y0, inputs, params, dt, atol, rtol, out):
         piv = np.empty(n, dtype=np.int64)
         h = dt
         p = params[b]
+        rejected = 0
+        u_ref = inputs[0].copy()
+        factored = np.full(1, -1.0)
         for k in range(inputs.shape[0]):
             u = inputs[k]
-            h, substeps, _rej = step(k * dt, y, u, p, dt, h, atol, rtol, work, jac, w, piv)
+            h, substeps, rejected = step(k * dt, y, u, p, dt, h, atol, rtol, work, jac, w, piv,
+                                         needs_refresh(k, u, u_ref, rejected), factored)
             counts[b] += substeps
             outputs(y, u, p, out[b, k])
     return counts

@@ -338,39 +338,44 @@ def rhs(t, y, u, p, dy):
 
 
 @nb.njit(**JIT)
+def beyond_stop(y, p):
+    """True if a limited state (swash angle, spool, cylinder) is past its stop."""
+    return (y[Y_SWASH_ANGLE] > p[P_SWASH_MAX_ANGLE] or y[Y_SWASH_ANGLE] < p[P_SWASH_MIN_ANGLE]
+            or abs(y[Y_SPOOL_POSITION]) > p[P_SPOOL_MAX_STROKE]
+            or y[Y_CYLINDER_POSITION] > p[P_CYLINDER_STROKE] or y[Y_CYLINDER_POSITION] < 0.0)
+
+
+@nb.njit(**JIT)
+def _clamp(y, i_x, i_v, lo, hi):
+    if y[i_x] > hi:
+        y[i_x] = hi
+        y[i_v] = min(y[i_v], 0.0)
+        return True
+    if y[i_x] < lo:
+        y[i_x] = lo
+        y[i_v] = max(y[i_v], 0.0)
+        return True
+    return False
+
+
+@nb.njit(**JIT)
 def project(y, p):
     """Enforce the limit stops after a step (seed 002 Remark 1): a state past its stop is
     set onto it and its velocity into the stop removed (inelastic contact). Wraps the
-    shaft angle to [0, 2 pi)."""
-    phi_max = p[P_SWASH_MAX_ANGLE]
-    if y[Y_SWASH_ANGLE] > phi_max:
-        y[Y_SWASH_ANGLE] = phi_max
-        y[Y_SWASH_RATE] = min(y[Y_SWASH_RATE], 0.0)
-    elif y[Y_SWASH_ANGLE] < p[P_SWASH_MIN_ANGLE]:
-        y[Y_SWASH_ANGLE] = p[P_SWASH_MIN_ANGLE]
-        y[Y_SWASH_RATE] = max(y[Y_SWASH_RATE], 0.0)
-    s_max = p[P_SPOOL_MAX_STROKE]
-    if y[Y_SPOOL_POSITION] > s_max:
-        y[Y_SPOOL_POSITION] = s_max
-        y[Y_SPOOL_VELOCITY] = min(y[Y_SPOOL_VELOCITY], 0.0)
-    elif y[Y_SPOOL_POSITION] < -s_max:
-        y[Y_SPOOL_POSITION] = -s_max
-        y[Y_SPOOL_VELOCITY] = max(y[Y_SPOOL_VELOCITY], 0.0)
-    stroke = p[P_CYLINDER_STROKE]
-    if y[Y_CYLINDER_POSITION] > stroke:
-        y[Y_CYLINDER_POSITION] = stroke
-        y[Y_CYLINDER_VELOCITY] = min(y[Y_CYLINDER_VELOCITY], 0.0)
-    elif y[Y_CYLINDER_POSITION] < 0.0:
-        y[Y_CYLINDER_POSITION] = 0.0
-        y[Y_CYLINDER_VELOCITY] = max(y[Y_CYLINDER_VELOCITY], 0.0)
+    shaft angle to [0, 2 pi). Returns True if a stop was reached."""
+    hit = _clamp(y, Y_SWASH_ANGLE, Y_SWASH_RATE, p[P_SWASH_MIN_ANGLE], p[P_SWASH_MAX_ANGLE])
+    hit |= _clamp(y, Y_SPOOL_POSITION, Y_SPOOL_VELOCITY, -p[P_SPOOL_MAX_STROKE], p[P_SPOOL_MAX_STROKE])
+    hit |= _clamp(y, Y_CYLINDER_POSITION, Y_CYLINDER_VELOCITY, 0.0, p[P_CYLINDER_STROKE])
     if y[Y_SHAFT_ANGLE] >= 2.0 * math.pi or y[Y_SHAFT_ANGLE] < 0.0:
         y[Y_SHAFT_ANGLE] = y[Y_SHAFT_ANGLE] % (2.0 * math.pi)
+    return hit
 
 
 @nb.njit(**JIT)
 def outputs(y, u, p, out):
-    """Bench quantities a sensor sees, in the order of :data:`OUTPUTS` (SI units)."""
-    full = np.empty(y.shape[0])
+    """Bench quantities a sensor sees, in the order of :data:`OUTPUTS` (SI units).
+    ``out`` needs N_OUTPUTS + N_STATES slots: the tail is scratch."""
+    full = out[N_OUTPUTS:]
     algebraic_states(y, u, p, full)
     phi = full[Y_SWASH_ANGLE]
     p_h = full[Y_PUMP_PRESSURE]
@@ -401,8 +406,10 @@ def outputs(y, u, p, out):
     out[14] = torque * omega_c  # shaft input power [W]
 
 
+N_STATES = len(STATES)
 OUTPUTS = ("pump_pressure", "control_pressure", "swash_angle", "coil_current", "spool_position",
            "drive_speed", "drive_torque", "pump_flow", "load_flow", "cylinder_position",
            "cylinder_pressure_a", "cylinder_pressure_b", "displacement_ratio", "hydraulic_power",
            "shaft_power")
 N_OUTPUTS = len(OUTPUTS)
+OUT_WIDTH = N_OUTPUTS + N_STATES  # rows given to outputs() carry this much (tail = scratch)
