@@ -1,0 +1,51 @@
+"""What the rig's sensors make of the plant's outputs: the sensor effects
+(delay, noise, quantisation, see :mod:`hydraulics_sim.effects`) applied to
+the signals of the signal table, offline on whole runs or sample by sample."""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.effects import EFFECTS
+from hydraulics_sim.models.ep_bench import OUTPUTS
+
+SENSOR_EFFECTS = ("sensor_delay", "sensor_noise", "sensor_quantisation")  # order of the signal chain
+
+
+class SensorModel:
+    """Sensor chain for the signal-table sensors the bench provides.
+
+    Args:
+        settings: effect name -> its parameters (neutral values switch it off).
+        dt: sample period [s].
+        seed: noise seed (runs are reproducible).
+    """
+
+    def __init__(self, settings: dict[str, dict[str, float]], dt: float, seed: int = 0) -> None:
+        table = load_signal_table()
+        self.names = tuple(s.name for s in table.of("sensor") if s.name in OUTPUTS)
+        self.columns = np.array([OUTPUTS.index(n) for n in self.names])
+        self.ranges = np.array([[table.by_name(n).minimum, table.by_name(n).maximum] for n in self.names])
+        self.settings = {name: {**EFFECTS[name].neutral(), **settings.get(name, {})} for name in SENSOR_EFFECTS}
+        self.dt = dt
+        self.rng = np.random.default_rng(seed)
+        self.delay_samples = int(round(self.settings["sensor_delay"]["delay_s"] / dt))
+        self._buffer: deque[np.ndarray] = deque(maxlen=self.delay_samples + 1)
+
+    def measure(self, outputs: np.ndarray) -> np.ndarray:
+        """Whole run: plant outputs (T, n_outputs) -> measured signals (T, len(names))."""
+        values = np.asarray(outputs)[:, self.columns]
+        for name in SENSOR_EFFECTS:
+            values = EFFECTS[name].apply(values, self.settings[name], self.dt, self.ranges, self.rng)
+        return values
+
+    def sample(self, outputs: np.ndarray) -> np.ndarray:
+        """One sample at a time (the sim node): the same chain, delay by a ring buffer."""
+        raw = np.asarray(outputs)[self.columns]
+        self._buffer.append(raw)
+        values = self._buffer[0][None, :]  # the oldest: delay_samples ago (the first sample until then)
+        for name in SENSOR_EFFECTS[1:]:
+            values = EFFECTS[name].apply(values, self.settings[name], self.dt, self.ranges, self.rng)
+        return values[0]

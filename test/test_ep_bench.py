@@ -1,0 +1,175 @@
+"""The EP pump bench (seed 002 unit, seed 000/001 bench parts) against physics:
+conservation, the EP map (15), limit stops, power, reduced vs detailed model,
+and the solver against solve_ivp."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hydraulics_sim import scenarios
+from hydraulics_sim.bench import Bench, inputs_from, reference_simulate, simulate_batch
+from hydraulics_sim.effects import EFFECTS
+
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    """The reference bench with every effect neutral."""
+    return Bench.from_config(effects=[])
+
+
+def ep_map_alpha(bench: Bench, current: np.ndarray, offset: float = 0.0) -> np.ndarray:
+    """Seed 002 (15): c_fb r_fb sin(phi) + F_0 = F_m(i) = k_m i, solved for alpha."""
+    p = bench.physics
+    s = (p["magnet_force_gain"] * current - offset) / (p["feedback_spring_rate"] * p["feedback_radius"])
+    phi = np.arcsin(np.clip(s, -1, 1))
+    return np.tan(phi) / math.tan(p["swash_max_angle"])
+
+
+def branches(result, low=0.03, high=0.97, bins=40):
+    """Mean alpha per current bin on the rising and the falling half of a triangle sweep."""
+    n = len(result["coil_current"])
+    i, a = result["coil_current"], result["displacement_ratio"]
+    edges = np.linspace(0.1, 1.1, bins + 1)
+    up, down = [], []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        rising = (np.arange(n) < n // 2) & (i >= lo) & (i < hi)
+        falling = (np.arange(n) >= n // 2) & (i >= lo) & (i < hi)
+        up.append(a[rising].mean() if rising.any() else np.nan)
+        down.append(a[falling].mean() if falling.any() else np.nan)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    up, down = np.array(up), np.array(down)
+    keep = np.isfinite(up) & np.isfinite(down) & (up > low) & (up < high) & (down > low) & (down < high)
+    return centres[keep], up[keep], down[keep]
+
+
+def test_line_volume_mass_balance(nominal):
+    """Integrated net flow into the line equals V/beta * delta p (seed 002 (18)), within 0.5 %."""
+    dt = 1e-4
+    t = np.arange(int(1.5 / dt)) * dt
+    u = inputs_from({"valve_voltage": np.where(t < 0.6, 6.0, 9.0),
+                     "drive_speed_setpoint": scenarios.NOMINAL_SPEED,
+                     "load_valve_opening": np.select([t < 0.4, t < 0.9], [0.45, 0.8], 0.55)}, t.size)
+    r = nominal.simulate(u, dt=dt)
+    p = r["pump_pressure"]
+    assert p.max() < nominal.physics["relief_crack_pressure"]
+    net = r["pump_flow"] - r["load_flow"]
+    volume = np.sum(0.5 * (net[1:] + net[:-1])) * dt  # trapezoid over the output grid
+    compressed = nominal.physics["line_volume"] / nominal.physics["bulk_modulus"] * (p[-1] - p[0])
+    assert abs(p[-1] - p[0]) > 2e6
+    assert volume == pytest.approx(compressed, rel=5e-3)
+
+
+def test_ep_map_without_effects_matches_seed_equation_15(nominal):
+    # below alpha ~ 0.2 the line pressure is too low for the self-supplied unit to pull the
+    # plate under its spring's neutral angle: the map holds where the unit can control
+    r = nominal.simulate(scenarios.slow_sweep(20.0, opening=0.3))
+    current, up, down = branches(r, low=0.2)
+    assert len(current) > 20
+    assert np.max(np.abs(up - down)) < 0.01  # same map up and down, within 1 % of full stroke
+    assert np.max(np.abs(up - ep_map_alpha(nominal, current))) < 0.01
+    assert np.max(np.abs(down - ep_map_alpha(nominal, current))) < 0.01
+
+
+def test_spool_friction_opens_a_hysteresis_loop_that_grows_with_the_force(nominal):
+    widths = []
+    for force in (0.0, 4.0, 8.0):
+        bench = nominal.with_effects(["spool_friction"], spool_static_friction=1.5 * force,
+                                     spool_coulomb_friction=force)
+        _, up, down = branches(bench.simulate(scenarios.slow_sweep(20.0, opening=0.3)), low=0.2)
+        widths.append(np.max(np.abs(down - up)))  # loop width (stick-slip makes the branches jump)
+    assert widths[0] < 0.01  # without friction: only the lag of the 20 s sweep
+    assert widths[1] > widths[0] + 0.02
+    assert widths[2] > 1.5 * widths[1]
+
+
+def nrmse(a, b):
+    return float(np.sqrt(np.mean((a - b) ** 2)) / np.ptp(b))
+
+
+def test_reduced_model_tracks_the_detailed_one():
+    """Seed 002 sec. 4: the reduced model almost preserves the detailed model's accuracy."""
+    detailed = Bench.from_config(model="detailed")
+    reduced = Bench.from_config(model="reduced")
+    slow = scenarios.slow_sweep(20.0, opening=0.5)
+    fast = scenarios.full_stroke(1.0)
+    a_slow = nrmse(reduced.simulate(slow)["displacement_ratio"], detailed.simulate(slow)["displacement_ratio"])
+    a_fast = nrmse(reduced.simulate(fast)["displacement_ratio"], detailed.simulate(fast)["displacement_ratio"])
+    assert a_slow <= 0.02, a_slow
+    assert a_fast <= 0.06, a_fast
+
+
+def test_limit_stops_hold_and_release():
+    bench = Bench.from_config()
+    r = bench.simulate(scenarios.mixed(2.0))
+    alpha = r["displacement_ratio"]
+    assert alpha.max() <= 1.0 and alpha.min() >= 0.0
+    at_max = np.flatnonzero(alpha >= 1.0 - 1e-12)
+    assert at_max.size > 50  # the 16 V phase drives the plate onto its stop and holds it there
+    released = at_max[-1] + 1
+    assert alpha[released + 100] < 0.9  # and it leaves the stop when the command drops
+    spool = r["spool_position"]
+    assert np.all(np.abs(spool) <= bench.physics["spool_max_stroke"])
+    x = r["cylinder_position"]
+    assert x.min() >= 0.0 and x.max() <= bench.physics["cylinder_stroke"]
+
+
+def test_hydraulic_power_never_exceeds_shaft_power():
+    """Energy per 20 ms window: the pump cannot deliver more than the shaft puts in."""
+    bench = Bench.from_config(effects=["volumetric_loss", "torque_loss", "flow_forces", "valve_deadband"])
+    r = bench.simulate(scenarios.mixed(2.0))
+    hydraulic = r["hydraulic_power"].reshape(-1, 20).sum(axis=1)
+    shaft = r["shaft_power"].reshape(-1, 20).sum(axis=1)
+    assert np.all(hydraulic <= shaft + 1e-9 * np.abs(shaft).max())
+    assert shaft.max() > 1e4  # the run does real work (tens of kW)
+
+
+def test_fixed_step_solver_matches_solve_ivp_radau():
+    """Against Radau at rtol 1e-8: NRMSE <= 0.5 % on alpha, pump pressure and cylinder position."""
+    bench = Bench.from_config()
+    u = scenarios.mixed(0.5)
+    fixed = bench.simulate(u)
+    reference = reference_simulate(bench, u, rtol=1e-8)
+    for name in ("displacement_ratio", "pump_pressure", "cylinder_position"):
+        assert nrmse(fixed[name], reference[name]) <= 0.005, name
+
+
+def test_runs_are_deterministic_and_the_batch_equals_single_runs():
+    bench = Bench.from_config(effects=["spool_friction", "entrained_air"])
+    u = scenarios.mixed(0.4)
+    first, second = bench.simulate(u), bench.simulate(u)
+    assert np.array_equal(first.outputs, second.outputs)
+    other = bench.with_effects(["volumetric_loss"])
+    batch = simulate_batch(np.stack([bench.parameter_vector(), other.parameter_vector()]), u,
+                           bench.initial_state())
+    assert np.array_equal(batch[0], first.outputs)
+    assert np.array_equal(batch[1], other.simulate(u).outputs)
+
+
+def test_every_model_effect_is_off_at_its_neutral_value(nominal):
+    u = scenarios.mixed(0.4)
+    reference = nominal.simulate(u).outputs
+    for name, cls in EFFECTS.items():
+        if cls.kind != "model":
+            continue
+        neutral = nominal.with_effects([name], **cls.neutral()).simulate(u).outputs
+        assert np.array_equal(neutral, reference), name
+        switched = nominal.with_effects([name]).simulate(u).outputs
+        assert not np.array_equal(switched, reference), f"{name} at its configured magnitude does nothing"
+
+
+def test_bad_configuration_is_refused(tmp_path):
+    from hydraulics_hil.paths import ConfigError
+    with pytest.raises(ConfigError, match="unknown effect"):
+        Bench.from_config(effects=["no_such_effect"])
+    with pytest.raises(ConfigError, match="model must be"):
+        Bench.from_config(model="fast")
+    bad = tmp_path / "bench.yaml"
+    bad.write_text("parameters: {bulk_modulus: 1.6e9}\n")
+    with pytest.raises(ConfigError, match="missing parameters"):
+        Bench.from_config(str(bad))
+    with pytest.raises(ValueError, match="NaN"):
+        Bench.from_config().simulate(np.full((10, 5), np.nan))
