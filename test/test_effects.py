@@ -1,0 +1,152 @@
+"""Each unmodelled effect moves the bench the way the physics says it must."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hydraulics_sim import scenarios
+from hydraulics_sim.bench import Bench, inputs_from
+from hydraulics_sim.effects import EFFECTS, Effect, register_effect
+from hydraulics_sim.sensors import SensorModel
+
+SPEED = scenarios.NOMINAL_SPEED
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return Bench.from_config(effects=[])
+
+
+def hold(voltage=8.0, opening=0.5, seconds=1.5, direction=0.0):
+    n = int(seconds / 1e-3)
+    return inputs_from({"valve_voltage": voltage, "drive_speed_setpoint": SPEED, "load_valve_opening": opening,
+                        "directional_valve": direction}, n)
+
+
+def test_volumetric_loss_costs_more_flow_at_high_pressure(nominal):
+    leaky = nominal.with_effects(["volumetric_loss"])
+    deficits = []
+    for opening in (0.9, 0.35):  # low and high line pressure at the same displacement command
+        a, b = nominal.simulate(hold(opening=opening)), leaky.simulate(hold(opening=opening))
+        deficits.append((a["pump_flow"][-1] - b["pump_flow"][-1], b["pump_pressure"][-1]))
+    (low_loss, low_p), (high_loss, high_p) = deficits
+    assert high_p > 2 * low_p
+    assert 0 < low_loss < high_loss
+    # the loss is the configured polynomial q_l = c_p p + c_pw p omega at the operating point
+    c = leaky.effect_values("volumetric_loss")
+    expected = c["leak_p"] * high_p + c["leak_pw"] * high_p * SPEED
+    assert high_loss == pytest.approx(expected, rel=0.1)
+
+
+def test_torque_loss_adds_the_polynomial_to_the_shaft_torque(nominal):
+    lossy = nominal.with_effects(["torque_loss"])
+    a, b = nominal.simulate(hold()), lossy.simulate(hold())
+    c = lossy.effect_values("torque_loss")
+    p_h, omega = b["pump_pressure"][-1], b["drive_speed"][-1]
+    expected = c["torque_loss_0"] + c["torque_loss_w"] * omega + c["torque_loss_p"] * p_h
+    assert b["drive_torque"][-1] - a["drive_torque"][-1] == pytest.approx(expected, rel=0.01)
+
+
+def test_feedback_offset_shifts_the_ep_map_by_f0(nominal):
+    """Seed 002 (15): c_fb r_fb sin(phi) = k_m i - F_0, so F_0 lowers phi at a given current."""
+    offset = nominal.with_effects(["feedback_offset"])
+    f0 = offset.effect_values("feedback_offset")["feedback_offset_force"]
+    a, b = nominal.simulate(hold(voltage=7.0)), offset.simulate(hold(voltage=7.0))
+    k = nominal.physics["feedback_spring_rate"] * nominal.physics["feedback_radius"]
+    shift = math.asin(math.sin(a["swash_angle"][-1]) - f0 / k) - a["swash_angle"][-1]
+    assert b["swash_angle"][-1] - a["swash_angle"][-1] == pytest.approx(shift, rel=0.05)
+
+
+def test_dead_band_delays_the_response_to_a_small_step(nominal):
+    t = np.arange(1500) * 1e-3
+    u = inputs_from({"valve_voltage": np.where(t < 1.0, 6.0, 6.4), "drive_speed_setpoint": SPEED,
+                     "load_valve_opening": 0.4}, t.size)
+
+    def t50(result):
+        a = result["displacement_ratio"]
+        start, end = a[999], a[-1]
+        return np.argmax((a[1000:] - start) >= 0.5 * (end - start))
+
+    assert t50(nominal.with_effects(["valve_deadband"]).simulate(u)) > t50(nominal.simulate(u)) + 2
+
+
+def test_entrained_air_softens_the_line(nominal):
+    """Closing the load valve: pressure rises as beta_e/V * Q, slower with air in the oil."""
+    t = np.arange(600) * 1e-3
+    u = inputs_from({"valve_voltage": 8.0, "drive_speed_setpoint": SPEED,
+                     "load_valve_opening": np.where(t < 0.4, 0.8, 0.0)}, t.size)
+    a, b = nominal.simulate(u), nominal.with_effects(["entrained_air"]).simulate(u)
+    rise_a = a["pump_pressure"][410] - a["pump_pressure"][400]
+    rise_b = b["pump_pressure"][410] - b["pump_pressure"][400]
+    assert 0 < rise_b < 0.9 * rise_a
+
+
+def test_flow_forces_slow_the_full_stroke(nominal):
+    u = scenarios.full_stroke(1.0)
+
+    def t90(result):
+        a = result["displacement_ratio"]
+        return np.argmax(a[300:] >= a[300] + 0.9 * (a[640] - a[300]))
+
+    assert t90(nominal.with_effects(["flow_forces"]).simulate(u)) > t90(nominal.simulate(u))
+
+
+def test_cylinder_friction_and_leakage_slow_the_rod(nominal):
+    u = hold(voltage=9.0, opening=0.2, seconds=1.0, direction=0.5)
+    x0 = nominal.simulate(u)["cylinder_position"][-1]
+    assert x0 > 0.01
+    for name in ("cylinder_friction", "cylinder_leakage"):
+        assert nominal.with_effects([name]).simulate(u)["cylinder_position"][-1] < x0 - 1e-4, name
+
+
+def test_drive_speed_ripple_appears_at_its_order(nominal):
+    rippled = nominal.with_effects(["drive_speed_ripple"], speed_ripple_amplitude=0.05)
+    speed = rippled.simulate(hold(seconds=2.0))["drive_speed"][1000:]
+    spectrum = np.abs(np.fft.rfft(speed - speed.mean()))
+    freq = np.fft.rfftfreq(speed.size, 1e-3)
+    expected = rippled.shape["speed_ripple_order"] * SPEED / (2 * math.pi)  # 9 per rev at 25 Hz = 225 Hz
+    assert abs(freq[np.argmax(spectrum)] - expected) < 2.0
+    assert np.ptp(nominal.simulate(hold(seconds=2.0))["drive_speed"][1000:]) < 1e-6
+
+
+def test_sensor_effects(nominal):
+    r = nominal.simulate(hold(seconds=0.5))
+    dt = 1e-3
+    clean = SensorModel({}, dt).measure(r.outputs)
+    delayed = SensorModel({"sensor_delay": {"delay_s": 0.005}}, dt).measure(r.outputs)
+    assert np.array_equal(delayed[5:], clean[:-5])  # shifted by exactly the delay
+    noisy = SensorModel({"sensor_noise": {"relative_std": 0.001}}, dt, seed=3)
+    residual = noisy.measure(r.outputs) - clean
+    i_p = noisy.names.index("pump_pressure")
+    span = noisy.ranges[i_p, 1] - noisy.ranges[i_p, 0]
+    assert np.std(residual[:, i_p]) == pytest.approx(0.001 * span, rel=0.1)
+    quantised = SensorModel({"sensor_quantisation": {"bits": 10}}, dt).measure(r.outputs)
+    lsb = span / 1023
+    steps = (quantised[:, i_p] - noisy.ranges[i_p, 0]) / lsb
+    assert np.allclose(steps, np.round(steps)) and np.max(np.abs(quantised - clean)[:, i_p]) <= lsb / 2 + 1e-6
+    # streaming gives the same as the whole-run chain
+    stream = SensorModel({"sensor_delay": {"delay_s": 0.005}}, dt)
+    assert np.array_equal(np.array([stream.sample(row) for row in r.outputs]), delayed)
+
+
+def test_a_user_effect_is_one_registered_class(nominal):
+    @register_effect
+    class WornValve(Effect):
+        name = "worn_valve_test"
+        enters = "control valve: leak and overlap together"
+        source = "test"
+        parameters = {"valve_overlap": 0.0, "valve_leak_area": 0.0}
+
+    try:
+        bench = nominal.with_effects(["worn_valve_test"], valve_overlap=1e-4, valve_leak_area=3e-9)
+        from hydraulics_sim.models.layout import P
+        assert bench.parameter_vector()[P["valve_overlap"]] == 1e-4
+        u = hold(seconds=0.3)
+        assert not np.array_equal(bench.simulate(u).outputs, nominal.simulate(u).outputs)
+        with pytest.raises(ValueError, match="not model parameters"):
+            register_effect(type("Bad", (Effect,), {"name": "bad", "enters": "", "source": "",
+                                                    "parameters": {"no_such_slot": 0.0}}))
+    finally:
+        EFFECTS.pop("worn_valve_test", None)
