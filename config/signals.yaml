@@ -22,7 +22,7 @@ signals:
   - {name: cylinder_pressure_a, direction: sensor, unit: Pa,      min: -1.0e5, max: 4.5e7,  description: cylinder cap-side chamber pressure}
   - {name: cylinder_pressure_b, direction: sensor, unit: Pa,      min: -1.0e5, max: 4.5e7,  description: cylinder rod-side chamber pressure}
   # --- commands -------------------------------------------------------------
-  - {name: valve_voltage,      direction: command, unit: V,       min: 0.0,    max: 24.0,   safe: 0.0,   description: EP control valve solenoid voltage}
+  - {name: valve_voltage,      direction: command, unit: V,       min: -24.0,  max: 24.0,   safe: 0.0,   description: "EP control valve effective solenoid voltage u = u1 - u2 (seed 002 (11)); 0 = minimum displacement"}
   - {name: drive_speed_setpoint, direction: command, unit: rad/s, min: 0.0,    max: 320.0,  safe: 157.08, description: prime mover speed set point}
   - {name: load_valve_opening, direction: command, unit: "1",     min: 0.0,    max: 1.0,    safe: 1.0,   description: proportional load (throttle) valve opening}
   - {name: directional_valve,  direction: command, unit: "1",     min: -1.0,   max: 1.0,    safe: 0.0,   description: directional valve to the cylinder, -1 retract .. 1 extend}

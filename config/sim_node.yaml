@@ -1,8 +1,9 @@
 # Parameters of the sim node: ./hil run sim_node --ros-args --params-file config/sim_node.yaml
 /**:
   ros__parameters:
-    plant: fixed_pump_line          # a name from hydraulics_sim.plants.PLANTS
-    plant_config: bench_fixed_pump.yaml
-    rate_hz: 1000.0                 # sensor publishing and plant step rate
+    plant: ep_bench                 # a name from hydraulics_sim.plants.PLANTS
+    plant_config: bench_ep.yaml     # for fixed_pump_line: bench_fixed_pump.yaml
+    rate_hz: 1000.0                 # plant step and sensor publishing rate
+    lockstep: false                 # true: one step per command, /clock published
     command_timeout_s: 0.1          # no good command for this long -> safe state
     diagnostics_period_s: 1.0

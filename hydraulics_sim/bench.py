@@ -43,7 +43,12 @@ class Bench:
         Raises:
             ConfigError: unknown or missing parameters, unknown effects, bad model name.
         """
-        raw = load_yaml(path)
+        return cls.from_mapping(load_yaml(path), str(path), model=model, effects=effects)
+
+    @classmethod
+    def from_mapping(cls, raw: Mapping, path: str = "<bench>", model: str | None = None,
+                     effects: Iterable[str] | None = None) -> Bench:
+        """As :meth:`from_config`, from an already loaded mapping (``path`` names it in errors)."""
         physics = {k: float(v) for k, v in (raw.get("parameters") or {}).items()}
         missing = [name for name, _ in PHYSICS if name not in physics and name != "model_reduced"]
         unknown = [k for k in physics if k not in P]

@@ -1,9 +1,14 @@
 """Sim node: steps a plant at a fixed rate and publishes its sensor message.
 
 Subscribes the command message, validates it (NaN, range, staleness) through
-:class:`hydraulics_hil.commands.CommandGate`, steps the plant one period per
-timer tick, publishes ``/hydraulics/sensors`` and, every
-``diagnostics_period_s``, its health on ``/diagnostics``.
+:class:`hydraulics_hil.commands.CommandGate`, steps the plant, publishes
+``/hydraulics/sensors`` and, every ``diagnostics_period_s``, its health on
+``/diagnostics``.
+
+Real-time mode: a wall-clock timer steps the plant once per period.
+Lockstep mode (``lockstep:=true``): the node publishes sample k (stamp k*dt)
+and ``/clock``, and advances to k+1 only when a command stamped k*dt arrives,
+so a run is deterministic and as fast as the controller answers.
 """
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from hydraulics_hil.commands import CommandGate
@@ -24,8 +30,9 @@ from hydraulics_sim.plants import make_plant
 MAX_CATCH_UP = 200  # steps the node may run in one tick to catch up with the wall clock
 
 PARAMETERS = {
-    "plant": ("fixed_pump_line", "plant model, a name from hydraulics_sim.plants.PLANTS"),
-    "plant_config": ("bench_fixed_pump.yaml", "plant parameter file (path, or a file in config/)"),
+    "plant": ("ep_bench", "plant model, a name from hydraulics_sim.plants.PLANTS"),
+    "plant_config": ("bench_ep.yaml", "plant parameter file (path, or a file in config/)"),
+    "lockstep": (False, "advance one step per command stamped with the last sample's time; publish /clock"),
     "rate_hz": (1000.0, "plant step and sensor publishing rate [Hz]"),
     "command_timeout_s": (0.1, "no valid command for this long -> safe state [s]; 0 = never"),
     "diagnostics_period_s": (1.0, "period of the /diagnostics message [s]"),
@@ -45,16 +52,24 @@ class SimNode(Node):
         self.plant_command_index = [self.gate.names.index(n) for n in self.plant.command_names]
         self.period = 1.0 / float(cfg["rate_hz"])
         self.steps = 0
+        self.stale_lockstep_commands = 0
         self.late_ticks = 0      # ticks that had to catch up missed steps
         self.dropped_steps = 0   # steps given up after a stall longer than MAX_CATCH_UP periods
         self._t0: float | None = None
         self._t0_ns = 0
         self.publisher = self.create_publisher(JointState, table.topics["sensors"], SIGNAL_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
-        self.create_subscription(JointState, table.topics["command"], self.on_command, SIGNAL_QOS)
-        self.create_timer(self.period, self.on_tick)
+        self.lockstep = bool(cfg["lockstep"])
+        self.create_subscription(JointState, table.topics["command"],
+                                 self.on_lockstep_command if self.lockstep else self.on_command, SIGNAL_QOS)
+        if self.lockstep:
+            self.clock = self.create_publisher(Clock, "/clock", SIGNAL_QOS)
+            self.create_timer(0.1, self.publish_sample)  # repeat sample k until its command arrives
+        else:
+            self.create_timer(self.period, self.on_tick)
         self.create_timer(float(cfg["diagnostics_period_s"]), self.on_diagnostics)
-        self.get_logger().info(f"plant {cfg['plant']} at {cfg['rate_hz']} Hz, "
+        mode = "lockstep" if self.lockstep else "real time"
+        self.get_logger().info(f"plant {cfg['plant']} at {cfg['rate_hz']} Hz ({mode}), "
                                f"sensors on {table.topics['sensors']}")
 
     def on_command(self, msg: JointState) -> None:
@@ -85,10 +100,33 @@ class SimNode(Node):
             stamp = Time(nanoseconds=self._t0_ns + round(self.steps * self.period * 1e9)).to_msg()
             self.publisher.publish(signal_message(self.plant.sensor_names, self.plant.sensors(), stamp))
 
+    def sample_stamp_ns(self) -> int:
+        return round(self.steps * self.period * 1e9)
+
+    def publish_sample(self) -> None:
+        """Lockstep: (re)publish the current sample and /clock at sim time k*dt."""
+        stamp = Time(nanoseconds=self.sample_stamp_ns()).to_msg()
+        self.clock.publish(Clock(clock=stamp))
+        self.publisher.publish(signal_message(self.plant.sensor_names, self.plant.sensors(), stamp))
+
+    def on_lockstep_command(self, msg: JointState) -> None:
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp_ns != self.sample_stamp_ns():
+            self.stale_lockstep_commands += 1  # an answer to an older sample (or a repeat)
+            return
+        sim_now = self.steps * self.period
+        if self.gate.update(msg.name, msg.position, sim_now) is not None:
+            self.get_logger().warning("lockstep command rejected", throttle_duration_sec=1.0)
+        command = self.gate.current(sim_now)[self.plant_command_index]
+        self.plant.step(command, self.period)
+        self.steps += 1
+        self.publish_sample()
+
     def on_diagnostics(self) -> None:
-        stale = self.gate.is_stale(time.monotonic())
+        stale = False if self.lockstep else self.gate.is_stale(time.monotonic())
         values = {"steps": self.steps, "late_ticks": self.late_ticks,
-                  "dropped_steps": self.dropped_steps,
+                  "dropped_steps": self.dropped_steps, "sim_time_s": round(self.steps * self.period, 6),
+                  "ignored_lockstep_commands": self.stale_lockstep_commands,
                   "commands_accepted": self.gate.accepted, "command_stale": stale,
                   "stale_events": self.gate.stale_events,
                   **{f"rejected_{k}": v for k, v in sorted(self.gate.rejected.items())}}

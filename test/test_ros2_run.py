@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -72,9 +73,18 @@ def test_installed_sim_node_runs_from_the_install_space(install_space):
     process = subprocess.Popen(["bash", "-c", f"source {install_space}/setup.bash && exec {exe} "
                                 f"--ros-args --params-file {config}/sim_node.yaml -p rate_hz:=200.0"],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=install_space)
-    time.sleep(3.0)
-    assert process.poll() is None, process.communicate()[0]
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(process.stdout.readline, "")), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 120  # the first start compiles the model (numba) into install/
+    while time.monotonic() < deadline and not any("plant ep_bench at 200.0 Hz" in line for line in lines):
+        assert process.poll() is None, "".join(lines)
+        time.sleep(0.2)
+    time.sleep(1.0)
+    assert process.poll() is None, "".join(lines)
     process.send_signal(2)
-    output, _ = process.communicate(timeout=10)
+    process.wait(timeout=10)
+    reader.join(timeout=5)
+    output = "".join(lines)
     assert process.returncode == 0, output
-    assert "plant fixed_pump_line at 200.0 Hz" in output
+    assert "plant ep_bench at 200.0 Hz" in output

@@ -49,7 +49,8 @@ def test_sim_node_rate_and_physics_across_processes(ros_node):
 
     ros_node.create_timer(0.01, lambda: send({"drive_speed_setpoint": OMEGA, "load_valve_opening": opening,
                                               "enable": 1.0}))
-    with NodeProcess("sim_node", params_file="config/sim_node.yaml") as sim:
+    with NodeProcess("sim_node", params_file="config/sim_node.yaml",
+                     params={"plant": "fixed_pump_line", "plant_config": "bench_fixed_pump.yaml"}) as sim:
         assert spin_until(ros_node, lambda: len(samples) > 0, timeout=20.0), sim.output
         start = len(samples)
         spin_until(ros_node, lambda: False, timeout=3.0)
@@ -88,7 +89,8 @@ def test_sim_node_goes_safe_without_commands(ros_node):
                                  lambda m: samples.append(dict(zip(m.name, m.position))), SIGNAL_QOS)
     ros_node.create_subscription(DiagnosticArray, "/diagnostics",
                                  lambda m: diagnostics.extend(s.message for s in m.status), DIAGNOSTIC_QOS)
-    with NodeProcess("sim_node", params={"diagnostics_period_s": 0.2}) as sim:
+    with NodeProcess("sim_node", params={"diagnostics_period_s": 0.2, "plant": "fixed_pump_line",
+                                         "plant_config": "bench_fixed_pump.yaml"}) as sim:
         assert spin_until(ros_node, lambda: len(samples) > 500 and diagnostics, timeout=20.0), sim.output
     assert samples[-1]["drive_speed"] == 0.0 and samples[-1]["pump_pressure"] == 0.0
     assert any("safe state" in m for m in diagnostics)
@@ -106,4 +108,43 @@ def test_sim_node_refuses_a_wrong_config():
     sim = NodeProcess("sim_node", params={"plant": "no_such_plant"})
     assert sim.process.wait(timeout=20) != 0
     sim.stop()
-    assert "available: fixed_pump_line" in sim.output
+    assert "available: ep_bench, fixed_pump_line" in sim.output
+
+
+def run_lockstep(ros_node, inputs: np.ndarray) -> np.ndarray:
+    """Drive a lockstep sim node: answer sample k (stamp k ms) with command row k."""
+    from builtin_interfaces.msg import Time as StampMsg
+
+    from hydraulics_sim.models.layout import INPUTS
+    samples: dict[int, list[float]] = {}
+    command = ros_node.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+
+    def on_sensors(msg: JointState) -> None:
+        k = round((msg.header.stamp.sec * 1e9 + msg.header.stamp.nanosec) / 1e6)
+        if k in samples:
+            return
+        samples[k] = list(msg.position)
+        if k < len(inputs):
+            reply = signal_message(INPUTS, inputs[k], StampMsg(sec=msg.header.stamp.sec,
+                                                               nanosec=msg.header.stamp.nanosec))
+            command.publish(reply)
+
+    subscription = ros_node.create_subscription(JointState, "/hydraulics/sensors", on_sensors, SIGNAL_QOS)
+    with NodeProcess("sim_node", params={"lockstep": True, "command_timeout_s": 0.0}) as sim:
+        assert spin_until(ros_node, lambda: len(samples) > len(inputs), timeout=60.0), (len(samples), sim.output)
+    ros_node.destroy_subscription(subscription)
+    ros_node.destroy_publisher(command)
+    return np.array([samples[k] for k in range(1, len(inputs) + 1)])
+
+
+def test_lockstep_runs_are_identical_and_equal_the_offline_simulation(ros_node):
+    from hydraulics_sim import scenarios
+    from hydraulics_sim.bench import Bench
+    from hydraulics_sim.sensors import SensorModel
+
+    inputs = scenarios.full_stroke(0.5)
+    first = run_lockstep(ros_node, inputs)
+    second = run_lockstep(ros_node, inputs)
+    assert np.array_equal(first, second)
+    offline = SensorModel({}, 1e-3).measure(Bench.from_config().simulate(inputs).outputs)
+    assert np.array_equal(first, offline)

@@ -7,6 +7,7 @@ from typing import Protocol
 
 import numpy as np
 
+from hydraulics_sim.plants.ep_bench import EPBenchPlant
 from hydraulics_sim.plants.fixed_pump_line import FixedPumpLine
 
 
@@ -21,7 +22,7 @@ class Plant(Protocol):
     def sensors(self) -> np.ndarray: ...
 
 
-PLANTS: dict[str, type] = {"fixed_pump_line": FixedPumpLine}
+PLANTS: dict[str, type] = {"ep_bench": EPBenchPlant, "fixed_pump_line": FixedPumpLine}
 
 
 def register_plant(name: str, cls: type) -> None:

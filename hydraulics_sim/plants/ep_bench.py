@@ -1,0 +1,72 @@
+"""The EP pump bench (:mod:`hydraulics_sim.bench`) as a step-by-step plant for the sim node."""
+from __future__ import annotations
+
+import numpy as np
+
+from hydraulics_sim import solver
+from hydraulics_sim.bench import Bench
+from hydraulics_sim.models import ep_bench
+from hydraulics_sim.models.layout import INPUTS, N_STATES
+from hydraulics_sim.sensors import SensorModel
+
+
+class EPBenchPlant:
+    """One output step per :meth:`step`, the same solver and Jacobian policy as
+    :func:`hydraulics_sim.solver.simulate`, so a node run equals an offline run.
+
+    Args:
+        params: a bench file's contents (config/bench_ep.yaml); optional keys
+            ``sensor_seed`` (noise seed) and ``dt`` (step used for the sensor delay).
+    """
+
+    command_names = INPUTS
+
+    def __init__(self, params: dict) -> None:
+        self.bench = Bench.from_mapping(params, "plant_config")
+        self.p = self.bench.parameter_vector()
+        self.dt = float(params.get("dt", 1e-3))
+        self.settings = {name: self.bench.effect_values(name) for name in self.bench.enabled
+                         if name.startswith("sensor_")}
+        self.seed = int(params.get("sensor_seed", 0))
+        self.sensors_model = SensorModel(self.settings, self.dt, self.seed)
+        self.sensor_names = self.sensors_model.names
+        self.atol = solver.DEFAULT_ATOL
+        self.rtol = solver.DEFAULT_RTOL
+        self.reset()
+
+    def reset(self) -> None:
+        self.y = self.bench.initial_state()
+        self.t = 0.0
+        self.k = 0
+        self.h = self.dt
+        self.rejected = 0
+        self.u_ref = np.zeros(len(INPUTS))
+        self.factored = np.full(1, -1.0)
+        self.work = np.empty((6, N_STATES))
+        self.jac = np.empty((N_STATES, N_STATES))
+        self.w = np.empty((N_STATES, N_STATES))
+        self.piv = np.empty(N_STATES, dtype=np.int64)
+        self.out = np.empty(ep_bench.OUT_WIDTH)
+        self.sensors_model = SensorModel(self.settings, self.dt, self.seed)
+        ep_bench.outputs(self.y, np.zeros(len(INPUTS)), self.p, self.out)
+        self._measured = self.sensors_model.sample(self.out[:ep_bench.N_OUTPUTS])
+
+    def step(self, command: np.ndarray, dt: float) -> None:
+        u = np.ascontiguousarray(command, dtype=float)
+        if self.k == 0:
+            self.u_ref[:] = u
+        refresh = solver.needs_refresh(self.k, u, self.u_ref, self.rejected)
+        self.h, _substeps, self.rejected = solver.step(
+            self.t, self.y, u, self.p, dt, self.h, self.atol, self.rtol, self.work, self.jac, self.w,
+            self.piv, refresh, self.factored)
+        self.t += dt
+        self.k += 1
+        ep_bench.outputs(self.y, u, self.p, self.out)
+        self._measured = self.sensors_model.sample(self.out[:ep_bench.N_OUTPUTS])
+
+    def sensors(self) -> np.ndarray:
+        return self._measured
+
+    def true_outputs(self) -> dict[str, float]:
+        """The plant's true values (no sensor effects), by output name."""
+        return dict(zip(ep_bench.OUTPUTS, self.out[:ep_bench.N_OUTPUTS]))
