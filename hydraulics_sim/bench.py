@@ -19,7 +19,7 @@ from hydraulics_sim.models import ep_bench
 from hydraulics_sim.models.layout import EFFECT_PARAMETERS, INPUTS, N_INPUTS, N_STATES, P, PHYSICS, S
 
 # shape parameters of effects: not switched, always at these values unless the config sets them
-SHAPE_DEFAULTS = {"spool_friction_velocity": 1.0e-4, "cylinder_stribeck_velocity": 0.01,
+SHAPE_DEFAULTS = {"spool_friction_velocity": 1.0e-3, "cylinder_stribeck_velocity": 0.01,
                   "air_polytropic_index": 1.4, "speed_ripple_order": 9.0}
 OUTPUTS = ep_bench.OUTPUTS
 
@@ -126,7 +126,7 @@ class Bench:
         y0 = self.initial_state() if y0 is None else np.asarray(y0, dtype=float)
         states = np.empty((inputs.shape[0], N_STATES))
         out = np.empty((inputs.shape[0], ep_bench.OUT_WIDTH))
-        substeps = solver.simulate(y0, inputs, self.parameter_vector(), dt, solver.DEFAULT_ATOL * rtol / 1e-3,
+        substeps = solver.simulate(y0, inputs, self.parameter_vector(), dt, solver.atol_for(rtol),
                                    rtol, states, out)
         return SimResult(dt=dt, outputs=out[:, :ep_bench.N_OUTPUTS], states=states, substeps=int(substeps))
 
@@ -138,7 +138,7 @@ def simulate_batch(params: np.ndarray, inputs: np.ndarray, y0: np.ndarray, dt: f
     params = np.ascontiguousarray(params, dtype=float)
     y0 = np.broadcast_to(np.asarray(y0, dtype=float), (params.shape[0], N_STATES)).copy()
     out = np.empty((params.shape[0], inputs.shape[0], ep_bench.OUT_WIDTH))
-    solver.simulate_batch(y0, inputs, params, dt, solver.DEFAULT_ATOL * rtol / 1e-3, rtol, out)
+    solver.simulate_batch(y0, inputs, params, dt, solver.atol_for(rtol), rtol, out)
     return out[:, :, :ep_bench.N_OUTPUTS]
 
 
@@ -152,7 +152,7 @@ def reference_simulate(bench: Bench, inputs: np.ndarray, dt: float = 1e-3, rtol:
     inputs = _check_inputs(inputs)
     p = bench.parameter_vector()
     y = bench.initial_state()
-    atol = solver.DEFAULT_ATOL * rtol / 1e-3
+    atol = solver.atol_for(rtol)
     dy = np.empty(N_STATES)
     jac = np.empty((N_STATES, N_STATES))
     scratch = np.empty((3, N_STATES))

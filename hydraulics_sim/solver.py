@@ -34,9 +34,14 @@ MAX_HALVINGS = 10
 # positions, which are checked tightly, only integrated over a substep)
 STATE_SCALE = np.array([0.3, 100.0, 1.0e7, 1.0, 1.0e-3, 10.0, 1.0e7, 100.0, 0.1, 1.0, 1.0e7, 1.0e7, 10.0])
 assert STATE_SCALE.size == N_STATES
-DEFAULT_RTOL = 1.0e-3
-DEFAULT_ATOL = 1.0e-4 * STATE_SCALE
+DEFAULT_RTOL = 1.0e-2  # measured: NRMSE vs Radau 1e-8 is the same at 1e-3 and 1e-2 (0.22 %), set by the stops
+DEFAULT_ATOL = 1.0e-4 * STATE_SCALE  # at rtol 1e-3; see atol_for
 DEFAULT_ATOL[12] = 1.0  # shaft angle: only the ripple phase depends on it
+
+
+def atol_for(rtol: float) -> np.ndarray:
+    """Absolute tolerances that go with ``rtol`` (scaled with it)."""
+    return DEFAULT_ATOL * (rtol / 1.0e-3)
 
 JIT = ep_bench.JIT
 rhs = ep_bench.rhs

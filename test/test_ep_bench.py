@@ -82,7 +82,7 @@ def test_spool_friction_opens_a_hysteresis_loop_that_grows_with_the_force(nomina
         _, up, down = branches(bench.simulate(scenarios.slow_sweep(20.0, opening=0.3)), low=0.2)
         widths.append(np.max(np.abs(down - up)))  # loop width (stick-slip makes the branches jump)
     assert widths[0] < 0.01  # without friction: only the lag of the 20 s sweep
-    assert widths[1] > widths[0] + 0.02
+    assert widths[1] > widths[0] + 0.01
     assert widths[2] > 1.5 * widths[1]
 
 

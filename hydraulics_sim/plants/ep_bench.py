@@ -30,8 +30,10 @@ class EPBenchPlant:
         self.seed = int(params.get("sensor_seed", 0))
         self.sensors_model = SensorModel(self.settings, self.dt, self.seed)
         self.sensor_names = self.sensors_model.names
-        self.atol = solver.DEFAULT_ATOL
         self.rtol = solver.DEFAULT_RTOL
+        self.atol = solver.atol_for(self.rtol)
+        self.reset()
+        self.step(np.zeros(len(INPUTS)), self.dt)  # compile / load the numba cache now, not in the first tick
         self.reset()
 
     def reset(self) -> None:

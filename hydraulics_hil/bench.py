@@ -1,0 +1,24 @@
+"""``./hil bench NAME``: the project's benchmarks. Each prints a readable table
+and ends with one line of JSON holding its figures (units in the key names)."""
+from __future__ import annotations
+
+import importlib
+import sys
+
+BENCHMARKS = {
+    "sim": ("hydraulics_sim.benchmark", "plant solver: real-time factors, batch throughput, solve_ivp ratio"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] in ("list", "-h", "--help") or argv[0] not in BENCHMARKS:
+        print("usage: ./hil bench NAME [args]\n\nbenchmarks:")
+        for name, (_module, text) in BENCHMARKS.items():
+            print(f"  {name:<8} {text}")
+        return 0 if argv and argv[0] in ("list", "-h", "--help") else 2
+    return importlib.import_module(BENCHMARKS[argv[0]][0]).main(argv[1:])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

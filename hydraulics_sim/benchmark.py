@@ -1,0 +1,127 @@
+"""Plant solver benchmark (``./hil bench sim``).
+
+Measures, in one run on this machine:
+- real-time factor (simulated s per wall s, one core, 1 kHz output) of the
+  detailed and the reduced model, all effects off and all on, on two scenarios:
+  ``mixed`` (2 s: steps, sweep, load steps, both swash stops, cylinder motion)
+  and ``sweep`` (10 s slow triangular sweep of seed 002 Fig. 6);
+- batch throughput: 256 parameter sets (random effect magnitudes) on the mixed
+  scenario in parallel (numba, all cores), simulated s per wall s summed;
+- the speed ratio to ``scipy.integrate.solve_ivp`` (Radau) at equal accuracy:
+  both are scored against Radau at rtol 1e-8; the cheapest Radau tolerance that
+  is at least as accurate as the fixed-step solver is timed against it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+
+from hydraulics_sim import scenarios
+from hydraulics_sim.bench import Bench, reference_simulate, simulate_batch
+from hydraulics_sim.effects import EFFECTS
+from hydraulics_sim.models.layout import P
+from hydraulics_sim.sensors import SensorModel
+
+MODEL_EFFECTS = tuple(name for name, cls in EFFECTS.items() if cls.kind == "model")
+SENSOR_EFFECTS = tuple(name for name, cls in EFFECTS.items() if cls.kind == "sensor")
+ACCURACY_SIGNALS = ("displacement_ratio", "pump_pressure", "cylinder_position")
+
+
+def _best_time(function, repeats: int) -> tuple[float, object]:
+    best, result = float("inf"), None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = function()
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
+def nrmse(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((a - b) ** 2)) / max(np.ptp(b), 1e-300))
+
+
+def worst_nrmse(result, reference) -> float:
+    return max(nrmse(result[n], reference[n]) for n in ACCURACY_SIGNALS)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="./hil bench sim", description=__doc__.splitlines()[0])
+    parser.add_argument("--batch", type=int, default=256, help="parameter sets in the batch run")
+    parser.add_argument("--quick", action="store_true", help="shorter runs (for a smoke test)")
+    args = parser.parse_args(argv)
+    figures: dict[str, float] = {}
+    print(f"plant solver benchmark on {os.cpu_count()} cores (numba threads: "
+          f"{os.environ.get('NUMBA_NUM_THREADS', 'all')})\n")
+    base = Bench.from_config(effects=[])
+    runs = {"mixed": scenarios.mixed(2.0), "sweep": scenarios.slow_sweep(4.0 if args.quick else 10.0)}
+    Bench.from_config().simulate(runs["mixed"][:5])  # compile (or load the numba cache) outside the timing
+    print(f"{'model':<9}{'effects':<9}{'scenario':<10}{'simulated s':>12}{'wall ms':>10}{'RTF':>9}{'substeps/step':>15}")
+    for model in ("detailed", "reduced"):
+        for label, effects in (("off", ()), ("all on", MODEL_EFFECTS + SENSOR_EFFECTS)):
+            bench = base.with_model(model).with_effects(effects)
+            sensors = SensorModel({n: bench.effect_values(n) for n in SENSOR_EFFECTS if n in effects}, 1e-3)
+            for name, inputs in runs.items():
+                def run(bench=bench, inputs=inputs, sensors=sensors):
+                    result = bench.simulate(inputs)
+                    sensors.measure(result.outputs)
+                    return result
+                wall, result = _best_time(run, 3)
+                simulated = inputs.shape[0] * 1e-3
+                rtf = simulated / wall
+                key = f"rtf_{model}_{name}_effects_{'on' if effects else 'off'}"
+                figures[key] = round(rtf, 1)
+                print(f"{model:<9}{label:<9}{name:<10}{simulated:>12.1f}{wall * 1e3:>10.1f}{rtf:>9.0f}"
+                      f"{result.substeps / inputs.shape[0]:>15.2f}")
+
+    # batch: random effect magnitudes around the configured ones
+    rng = np.random.default_rng(1)
+    configured = Bench.from_config().with_effects(MODEL_EFFECTS)
+    params = np.tile(configured.parameter_vector(), (args.batch, 1))
+    for name in MODEL_EFFECTS:
+        for key in EFFECTS[name].parameters:
+            params[:, P[key]] *= rng.uniform(0.0, 2.0, args.batch)
+    inputs = runs["mixed"]
+    simulate_batch(params[:2], inputs[:5], configured.initial_state())
+    wall, _ = _best_time(lambda: simulate_batch(params, inputs, configured.initial_state()), 1)
+    throughput = args.batch * inputs.shape[0] * 1e-3 / wall
+    figures["batch_size"] = args.batch
+    figures["batch_simulated_s_per_wall_s"] = round(throughput, 1)
+    print(f"\nbatch of {args.batch} parameter sets x {inputs.shape[0] * 1e-3:.1f} s (mixed): "
+          f"{wall:.2f} s wall, {throughput:.0f} simulated s per wall s")
+
+    # solve_ivp at equal accuracy (scored against Radau rtol 1e-8)
+    short = scenarios.mixed(0.5)
+    bench = Bench.from_config()
+    t_ref, reference = _best_time(lambda: reference_simulate(bench, short, rtol=1e-8), 1)
+    t_fixed, fixed = _best_time(lambda: bench.simulate(short), 5)
+    e_fixed = worst_nrmse(fixed, reference)
+    print(f"\naccuracy on mixed 0.5 s vs Radau rtol 1e-8 ({t_ref:.1f} s): fixed-step worst NRMSE "
+          f"{100 * e_fixed:.3f} % in {t_fixed * 1e3:.1f} ms")
+    print(f"{'solve_ivp Radau rtol':>22}{'worst NRMSE %':>15}{'wall s':>9}")
+    matched = None
+    for rtol in (1e-3, 1e-4, 1e-5, 1e-6):
+        t_ivp, result = _best_time(lambda rtol=rtol: reference_simulate(bench, short, rtol=rtol), 1)
+        error = worst_nrmse(result, reference)
+        print(f"{rtol:>22.0e}{100 * error:>15.3f}{t_ivp:>9.2f}")
+        if error <= e_fixed:
+            matched = (rtol, t_ivp)
+            break
+    if matched is None:
+        matched = (rtol, t_ivp)
+        print("  (no tested Radau tolerance reached the fixed-step accuracy; ratio to the tightest tried)")
+    ratio = matched[1] / t_fixed
+    figures["fixed_step_worst_nrmse_pct"] = round(100 * e_fixed, 4)
+    figures["solve_ivp_matching_rtol"] = matched[0]
+    figures["speedup_vs_solve_ivp_equal_accuracy"] = round(ratio, 1)
+    print(f"fixed-step solver is {ratio:.0f}x faster than solve_ivp (Radau, rtol {matched[0]:.0e}) "
+          f"at equal or better accuracy")
+    print(json.dumps(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
