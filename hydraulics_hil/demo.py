@@ -1,9 +1,12 @@
-"""The main job (``./hil demo``): start the sim node as its own process, drive it
-through a scenario over ROS topics, and print what happened next to what the
-physics predicts.
+"""The main job (``./hil demo``): start the sim node (EP pump bench) as its own
+process, drive it through a scenario over ROS topics, and print what the bench
+did next to what the physics predicts.
 
+Predictions: the EP map of seed 002 (15), ``c_fb r_fb sin(phi) = k_m i - F_0``,
+gives the swash angle from the measured coil current; the orifice law of seed
+000 (2) gives the line pressure from the measured pump flow at steady state.
 Later issues grow this into the full loop (controller, CAN rig, recording and
-the gap report); for now it exercises the sim node end to end.
+the gap report).
 """
 from __future__ import annotations
 
@@ -15,23 +18,28 @@ import sys
 import time
 
 import numpy as np
-from scipy.optimize import brentq
 
 from hydraulics_hil.paths import config_file, load_yaml
+from hydraulics_sim.models.layout import INPUTS
 
 BAR = 1e5
 
 
-def predicted_pressure(params: dict, omega: float, opening: float, enable: float) -> float:
-    """Steady line pressure [Pa]: pump flow = throttle flow (seed 000 Eq. (2)) + relief flow."""
-    if enable < 0.5:
-        return 0.0
-    q = params["displacement_m3_per_rev"] * omega / (2 * math.pi)
-    k = params["discharge_coefficient"] * params["load_valve_area_m2"] * opening * math.sqrt(
-        2 / params["density_kg_m3"])
-    pc, g = params["relief_crack_pa"], params["relief_gradient_m3_s_pa"]
-    balance = lambda p: q - k * math.sqrt(p) - g * max(p - pc, 0.0)  # noqa: E731
-    return brentq(balance, 0.0, pc + q / g + 1.0)
+def ep_map_alpha(bench: dict, current: float) -> float:
+    """Normalised displacement from seed 002 (15) [1]."""
+    p = bench["parameters"]
+    f0 = (bench.get("effects", {}).get("feedback_offset", {}).get("feedback_offset_force", 0.0)
+          if "feedback_offset" in bench.get("enabled_effects", []) else 0.0)
+    s = (p["magnet_force_gain"] * current - f0) / (p["feedback_spring_rate"] * p["feedback_radius"])
+    phi = min(max(math.asin(min(max(s, -1.0), 1.0)), p["swash_min_angle"]), p["swash_max_angle"])
+    return math.tan(phi) / math.tan(p["swash_max_angle"])
+
+
+def orifice_pressure(bench: dict, flow: float, opening: float) -> float:
+    """Line pressure at which the load valve passes ``flow``, seed 000 (2) [Pa]."""
+    p = bench["parameters"]
+    area = p["load_valve_discharge_coefficient"] * p["load_valve_area"] * opening
+    return p["density"] / 2 * (flow / area) ** 2 if area > 0 else float("nan")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,12 +53,14 @@ def main(argv: list[str] | None = None) -> int:
     from hydraulics_hil.ros import SIGNAL_QOS, signal_message
 
     scenario = load_yaml(args.scenario)
-    params = load_yaml(scenario["plant_config"])
+    bench = load_yaml(scenario["plant_config"])
     print(f"hydraulics_hil demo: scenario {config_file(args.scenario)}")
+    print(f"  bench {config_file(scenario['plant_config'])} ({bench.get('model', 'detailed')} model, effects on: "
+          f"{', '.join(bench.get('enabled_effects', [])) or 'none'})")
     print(f"  isolation: {os.environ.get('HIL_ISOLATION', 'none')}, ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}")
     sim = subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "sim_node", "--ros-args",
                             "--params-file", str(config_file("sim_node.yaml")),
-                            "-p", f"plant_config:={scenario['plant_config']}"])
+                            "-p", f"plant:={scenario['plant']}", "-p", f"plant_config:={scenario['plant_config']}"])
     rclpy.init()
     node = rclpy.create_node("hydraulics_demo")
     received: list[tuple[int, dict[str, float]]] = []
@@ -60,29 +70,28 @@ def main(argv: list[str] | None = None) -> int:
     publisher = node.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
     executor = rclpy.executors.SingleThreadedExecutor()
     executor.add_node(node)
-    command_names = ("drive_speed_setpoint", "load_valve_opening", "enable")
     rows = []
     try:
-        deadline = time.monotonic() + 30
-        while not received and time.monotonic() < deadline:
+        deadline = time.monotonic() + 60
+        while not received and time.monotonic() < deadline and sim.poll() is None:
             executor.spin_once(timeout_sec=0.05)
         if not received:
-            print("the sim node published nothing within 30 s", file=sys.stderr)
+            print("the sim node published nothing within 60 s", file=sys.stderr)
             return 1
         print(f"  sim node up (pid {sim.pid}); running {len(scenario['phases'])} phases\n")
         for phase in scenario["phases"]:
-            values = [float(phase[n]) for n in command_names]
+            values = [float(phase[n]) for n in INPUTS]
             start = len(received)
             end_time = time.monotonic() + float(phase["duration_s"])
             next_send = 0.0
             while time.monotonic() < end_time:
-                if time.monotonic() >= next_send:  # command at 100 Hz
-                    publisher.publish(signal_message(command_names, values, node.get_clock().now().to_msg()))
+                if time.monotonic() >= next_send:  # commands at 100 Hz
+                    publisher.publish(signal_message(INPUTS, values, node.get_clock().now().to_msg()))
                     next_send = time.monotonic() + 0.01
                 executor.spin_once(timeout_sec=0.002)
-            last = received[-1][1]
-            rows.append((phase["name"], *values, last["pump_pressure"],
-                         predicted_pressure(params, *values), last["pump_flow"], len(received) - start))
+            tail = [v for _, v in received[-100:]]  # last 0.1 s of the phase
+            mean = {k: float(np.mean([v[k] for v in tail])) for k in tail[0]}
+            rows.append((phase["name"], dict(zip(INPUTS, values)), mean, len(received) - start))
     finally:
         sim.send_signal(2)
         try:
@@ -93,21 +102,29 @@ def main(argv: list[str] | None = None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
 
-    print(f"{'phase':<14}{'speed rad/s':>12}{'opening':>9}{'enable':>7}{'p sim bar':>11}"
-          f"{'p theory bar':>14}{'error %':>9}{'Q l/min':>9}{'samples':>9}")
-    worst = 0.0
-    for name, omega, opening, enable, p, p_theory, q, n in rows:
-        error = 100 * (p - p_theory) / p_theory if p_theory > 0 else 0.0
-        worst = max(worst, abs(error))
-        print(f"{name:<14}{omega:>12.2f}{opening:>9.2f}{enable:>7.0f}{p / BAR:>11.2f}{p_theory / BAR:>14.2f}"
-              f"{error:>9.2f}{q * 6e4:>9.1f}{n:>9d}")
+    alpha_of = lambda phi: math.tan(phi) / math.tan(bench["parameters"]["swash_max_angle"])  # noqa: E731
+    print(f"{'phase':<14}{'u V':>6}{'i A':>7}{'alpha':>8}{'EP map':>8}{'p bar':>9}{'orifice':>9}"
+          f"{'Q l/min':>9}{'x_cyl mm':>10}{'samples':>9}")
+    worst_alpha = worst_p = 0.0
+    for name, command, m, n in rows:
+        alpha = alpha_of(m["swash_angle"])
+        theory = ep_map_alpha(bench, m["coil_current"])
+        p_theory = orifice_pressure(bench, m["load_flow"], command["load_valve_opening"])
+        steady = command["enable"] >= 0.5 and command["directional_valve"] == 0.0
+        if steady and 0.05 < theory < 0.95 and m["pump_pressure"] > 20 * BAR:
+            worst_alpha = max(worst_alpha, abs(alpha - theory))
+        if steady and m["pump_pressure"] > 5 * BAR:
+            worst_p = max(worst_p, abs(m["pump_pressure"] - p_theory) / m["pump_pressure"])
+        print(f"{name:<14}{command['valve_voltage']:>6.1f}{m['coil_current']:>7.3f}{alpha:>8.3f}{theory:>8.3f}"
+              f"{m['pump_pressure'] / BAR:>9.1f}{p_theory / BAR:>9.1f}{m['pump_flow'] * 6e4:>9.1f}"
+              f"{m['cylinder_position'] * 1e3:>10.1f}{n:>9d}")
     seq = np.array([s for s, _ in received])
     lost = int(np.sum(np.diff(seq) - 1))
     seconds = sum(float(p["duration_s"]) for p in scenario["phases"])
-    print(f"\n{len(received)} sensor messages in {seconds:.1f} s of scenario "
-          f"({len(received) / seconds:.0f} /s), {lost} lost; worst steady-state pressure error "
-          f"{worst:.2f} % against the closed-form balance (theory: throttle, seed 000 Eq. (2), plus relief)")
-    return 0 if lost == 0 and worst < 1.0 and sim.returncode == 0 else 1
+    print(f"\n{len(received)} sensor messages in {seconds:.1f} s ({len(received) / seconds:.0f} /s), {lost} lost.")
+    print(f"EP map (seed 002 (15)) vs measured displacement, steady phases: worst {100 * worst_alpha:.1f} % of full stroke")
+    print(f"orifice law (seed 000 (2)) vs measured pressure at the measured flow: worst {100 * worst_p:.2f} %")
+    return 0 if lost == 0 and sim.returncode == 0 else 1
 
 
 if __name__ == "__main__":

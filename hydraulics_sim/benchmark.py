@@ -77,21 +77,30 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{model:<9}{label:<9}{name:<10}{simulated:>12.1f}{wall * 1e3:>10.1f}{rtf:>9.0f}"
                       f"{result.substeps / inputs.shape[0]:>15.2f}")
 
-    # batch: random effect magnitudes around the configured ones
+    # batch: (a) the reference bench as configured, its physics parameters perturbed by
+    # up to +-10 % (what a recalibration fit simulates); (b) every model effect on at a
+    # random magnitude between 0 and 2x the configured one (what the effect search simulates)
     rng = np.random.default_rng(1)
-    configured = Bench.from_config().with_effects(MODEL_EFFECTS)
-    params = np.tile(configured.parameter_vector(), (args.batch, 1))
+    inputs = runs["mixed"]
+    configured = Bench.from_config()
+    recalibration = np.tile(configured.parameter_vector(), (args.batch, 1))
+    for name in ("bulk_modulus", "line_volume", "load_valve_area", "magnet_force_gain", "feedback_spring_rate",
+                 "restoring_spring_rate", "valve_area_gradient", "spool_viscous_damping"):
+        recalibration[:, P[name]] *= rng.uniform(0.9, 1.1, args.batch)
+    all_effects = Bench.from_config().with_effects(MODEL_EFFECTS)
+    search = np.tile(all_effects.parameter_vector(), (args.batch, 1))
     for name in MODEL_EFFECTS:
         for key in EFFECTS[name].parameters:
-            params[:, P[key]] *= rng.uniform(0.0, 2.0, args.batch)
-    inputs = runs["mixed"]
-    simulate_batch(params[:2], inputs[:5], configured.initial_state())
-    wall, _ = _best_time(lambda: simulate_batch(params, inputs, configured.initial_state()), 1)
-    throughput = args.batch * inputs.shape[0] * 1e-3 / wall
+            search[:, P[key]] *= rng.uniform(0.0, 2.0, args.batch)
+    simulate_batch(search[:2], inputs[:5], configured.initial_state())
+    print(f"\n{'batch (mixed 2 s)':<44}{'sets':>6}{'wall s':>9}{'simulated s/s':>15}")
+    for label, key, params in (("configured bench, physics +-10 %", "batch_recalibration", recalibration),
+                               ("all effects on, random magnitudes", "batch_all_effects", search)):
+        wall, _ = _best_time(lambda params=params: simulate_batch(params, inputs, configured.initial_state()), 1)
+        throughput = args.batch * inputs.shape[0] * 1e-3 / wall
+        figures[f"{key}_simulated_s_per_wall_s"] = round(throughput, 1)
+        print(f"{label:<44}{args.batch:>6}{wall:>9.2f}{throughput:>15.0f}")
     figures["batch_size"] = args.batch
-    figures["batch_simulated_s_per_wall_s"] = round(throughput, 1)
-    print(f"\nbatch of {args.batch} parameter sets x {inputs.shape[0] * 1e-3:.1f} s (mixed): "
-          f"{wall:.2f} s wall, {throughput:.0f} simulated s per wall s")
 
     # solve_ivp at equal accuracy (scored against Radau rtol 1e-8)
     short = scenarios.mixed(0.5)
