@@ -113,10 +113,12 @@ class ModelBasedAngleController:
     dither: Dither = field(default_factory=Dither)
     _integral: float = 0.0
     _alpha_ref: float | None = None
+    _phi_ref: float | None = None
 
     def reset(self) -> None:
         self._integral = 0.0
         self._alpha_ref = None
+        self._phi_ref = None
 
     def update(self, alpha_target: float, measured: dict[str, float], dt: float) -> float:
         if self._alpha_ref is None:
@@ -126,8 +128,12 @@ class ModelBasedAngleController:
         alpha_ref = self._alpha_ref
         phi = measured["swash_angle"]
         phi_ref = self.model.angle(alpha_ref)
+        rate_ref = 0.0 if self._phi_ref is None else (phi_ref - self._phi_ref) / dt
+        self._phi_ref = phi_ref
         gain = self.model.angle_rate_gain(phi, measured.get("pump_pressure", 1.0e7))
-        current = (self.model.current_for(alpha_ref) + self.bandwidth * (phi_ref - phi) / gain
+        # reduced model: dphi/dt = gain (i - i_map(phi)); ask for the reference's rate plus
+        # a correction at the closed-loop bandwidth
+        current = (self.model.current_for(alpha_ref) + (rate_ref + self.bandwidth * (phi_ref - phi)) / gain
                    + self._integral)
         voltage = self.model.coil_resistance * current
         error = alpha_ref - self.model.alpha(phi)

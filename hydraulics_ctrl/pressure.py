@@ -40,12 +40,15 @@ class FlowLossMap:
     @classmethod
     def identify(cls, pressure: Sequence[float], speed: Sequence[float], alpha: Sequence[float],
                  flow: Sequence[float], displacement: float) -> FlowLossMap:
-        """Least squares on steady samples: ``ideal(alpha, omega) - measured flow``."""
+        """Least squares on steady samples: ``ideal(alpha, omega) - measured flow``.
+        Data at one speed cannot separate ``c_p`` from ``c_pw``: then ``c_pw = 0``."""
         p, w, a, q = (np.asarray(x, dtype=float) for x in (pressure, speed, alpha, flow))
         ideal = displacement * a * w / (2.0 * math.pi)
-        design = np.column_stack([np.ones_like(p), p, p * w])
-        coefficients, *_ = np.linalg.lstsq(design, ideal - q, rcond=None)
-        return cls(tuple(float(c) for c in coefficients))
+        one_speed = np.ptp(w) < 0.05 * max(float(np.mean(np.abs(w))), 1e-9)
+        columns = [np.ones_like(p), p] if one_speed else [np.ones_like(p), p, p * w]
+        coefficients, *_ = np.linalg.lstsq(np.column_stack(columns), ideal - q, rcond=None)
+        c = [float(x) for x in coefficients] + ([0.0] if one_speed else [])
+        return cls((c[0], c[1], c[2]))
 
 
 @dataclass
@@ -74,9 +77,9 @@ class ModelBasedPressureController:
     line_volume: float
     bulk_modulus: float
     flow_loss: FlowLossMap = field(default_factory=FlowLossMap)
-    kp: float = 1.0e-8
-    ki: float = 6.0e-7
-    setpoint_rate: float = 5.0e7
+    kp: float = 2.0e-8
+    ki: float = 1.0e-7
+    setpoint_rate: float = 1.0e7
     conductance_filter_s: float = 0.02
     integration_zone: float = 5.0e5
     correction_limit: float = 0.3
@@ -107,5 +110,9 @@ class ModelBasedPressureController:
         q_load = self._conductance * math.sqrt(max(self._p_ref, 0.0))
         needed = q_load + self.flow_loss(self._p_ref, speed) + self.line_volume / self.bulk_modulus * dp_ref
         alpha_ff = needed / (self.displacement * speed / (2.0 * math.pi))
+        # no integration while the set point ramps: the inner loop's lag would wind it up
+        saved = self._pid.integral
         correction = self._pid.update(self._p_ref - measured["pump_pressure"], dt)
+        if step != 0.0:
+            self._pid.integral = saved
         return min(max(alpha_ff + correction, 0.0), 1.0)
