@@ -52,6 +52,7 @@ class SimNode(Node):
         self.plant_command_index = [self.gate.names.index(n) for n in self.plant.command_names]
         self.period = 1.0 / float(cfg["rate_hz"])
         self.steps = 0
+        self.ticks = 0
         self.stale_lockstep_commands = 0
         self.late_ticks = 0      # ticks that had to catch up missed steps
         self.dropped_steps = 0   # steps given up after a stall longer than MAX_CATCH_UP periods
@@ -72,8 +73,14 @@ class SimNode(Node):
         self.get_logger().info(f"plant {cfg['plant']} at {cfg['rate_hz']} Hz ({mode}), "
                                f"sensors on {table.topics['sensors']}")
 
+    def tick_clock(self) -> float:
+        """The command gate's time base: timer ticks x period. It stands still while the
+        machine stalls (this VM pauses processes for up to ~0.17 s), so a stall that froze
+        the controller too does not count as a missing command."""
+        return self.ticks * self.period
+
     def on_command(self, msg: JointState) -> None:
-        reason = self.gate.update(msg.name, msg.position, time.monotonic())
+        reason = self.gate.update(msg.name, msg.position, self.tick_clock())
         if reason is not None:
             self.get_logger().warning(f"command rejected ({reason}): {dict(zip(msg.name, msg.position))}",
                                       throttle_duration_sec=1.0)
@@ -93,7 +100,8 @@ class SimNode(Node):
             due = MAX_CATCH_UP
         if due > 1:
             self.late_ticks += 1
-        command = self.gate.current(now)[self.plant_command_index]
+        self.ticks += 1
+        command = self.gate.current(self.tick_clock())[self.plant_command_index]
         for _ in range(due):
             self.plant.step(command, self.period)
             self.steps += 1
@@ -123,7 +131,7 @@ class SimNode(Node):
         self.publish_sample()
 
     def on_diagnostics(self) -> None:
-        stale = False if self.lockstep else self.gate.is_stale(time.monotonic())
+        stale = False if self.lockstep else self.gate.is_stale(self.tick_clock())
         values = {"steps": self.steps, "late_ticks": self.late_ticks,
                   "dropped_steps": self.dropped_steps, "sim_time_s": round(self.steps * self.period, 6),
                   "ignored_lockstep_commands": self.stale_lockstep_commands,

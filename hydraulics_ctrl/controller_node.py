@@ -1,0 +1,164 @@
+"""Controller node: sensor message in, command message out at a fixed rate.
+
+Pressure mode runs the cascade pressure -> swash angle -> valve voltage; angle
+mode only the inner loop. Set points come from ``/hydraulics/setpoint``
+(JointState with ``pressure_setpoint`` [Pa] or ``alpha_setpoint`` [1]) and from
+an optional scenario file. Missing or stale sensor data for longer than
+``sensor_timeout_s`` puts the command into the safe state of the signal table
+(valve neutral, minimum displacement, rig disabled) and says so on
+``/diagnostics``; NaN or out-of-range sensor values are rejected and counted.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hydraulics_ctrl.loop import ControlLoop, load_phases
+from hydraulics_hil.paths import load_yaml
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, declare_parameters, diagnostic_array, run_node,
+                                signal_message)
+from hydraulics_hil.signals import load_signal_table
+
+PARAMETERS = {
+    "mode": ("pressure", "pressure (cascade) or angle (inner loop only)"),
+    "controller": ("model", "model (model-based) or pid (baseline)"),
+    "rate_hz": (1000.0, "command rate [Hz]"),
+    "lockstep": (False, "answer each sensor sample with a command stamped with its time (sim node lockstep)"),
+    "bench_config": ("bench_ep.yaml", "bench file with the unit's nominal parameters"),
+    "scenario": ("", "scenario file with set-point phases; empty: set points from the topic"),
+    "sensor_timeout_s": (0.02, "no valid sensor data for this long -> safe state [s]"),
+    "diagnostics_period_s": (1.0, "period of /diagnostics [s]"),
+    "pressure_min_pa": (0.0, "lowest accepted pressure set point [Pa]"),
+    "pressure_max_pa": (3.0e7, "highest accepted pressure set point [Pa]"),
+    "alpha_min": (0.0, "lowest displacement set point [1]"),
+    "alpha_max": (1.0, "highest displacement set point [1]"),
+    "dither_amplitude_v": (5.0, "dither on the valve voltage [V]"),
+    "dither_frequency_hz": (100.0, "dither frequency [Hz]"),
+    "angle_bandwidth_rad_s": (20.0, "model-based angle loop bandwidth [rad/s]"),
+    "angle_integral_gain": (3.0, "model-based angle loop integral gain [A/s]"),
+    "angle_setpoint_rate": (20.0, "displacement set-point rate limit [1/s]"),
+    "angle_kp": (1.0, "PID angle loop proportional gain [V]"),
+    "angle_ki": (100.0, "PID angle loop integral gain [V/s]"),
+    "pressure_kp": (2.0e-8, "pressure loop proportional gain [1/Pa]"),
+    "pressure_ki": (1.0e-7, "model-based pressure PI integral gain [1/(Pa s)]"),
+    "pressure_pid_ki": (1.0e-6, "PID pressure loop integral gain [1/(Pa s)]"),
+    "pressure_setpoint_rate_pa_s": (1.0e7, "pressure set-point rate limit [Pa/s]"),
+    "flow_loss_c0": (1.09e-7, "flow loss map constant [m^3/s]"),
+    "flow_loss_c_p": (1.68e-12, "flow loss map pressure slope [m^3/(s Pa)]"),
+    "flow_loss_c_pw": (0.0, "flow loss map pressure*speed term [m^3/(s Pa rad/s)]"),
+    "drive_speed_setpoint": (157.08, "drive speed command when no scenario sets it [rad/s]"),
+    "load_valve_opening": (0.4, "load valve command when no scenario sets it [1]"),
+    "signals": ("signals.yaml", "signal table file"),
+}
+
+
+class ControllerNode(Node):
+    """Thin adapter over :class:`hydraulics_ctrl.loop.ControlLoop`."""
+
+    def __init__(self) -> None:
+        super().__init__("hydraulics_controller")
+        cfg = declare_parameters(self, PARAMETERS)
+        self.table = load_signal_table(str(cfg["signals"]))
+        self.loop = ControlLoop(self.table, cfg, load_yaml(str(cfg["bench_config"])))
+        self.phases = load_phases(load_yaml(str(cfg["scenario"]))) if cfg["scenario"] else []
+        self.phase_index = -1
+        self.phase_start: float | None = None
+        self.period = 1.0 / float(cfg["rate_hz"])
+        self.names = self.table.names("command")
+        self.publisher = self.create_publisher(JointState, self.table.topics["command"], SIGNAL_QOS)
+        self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
+        self.lockstep = bool(cfg["lockstep"])
+        self.create_subscription(JointState, self.table.topics["sensors"],
+                                 self.on_lockstep_sensors if self.lockstep else self.on_sensors, SIGNAL_QOS)
+        self.create_subscription(JointState, self.table.topics["setpoint"], self.on_setpoint, SIGNAL_QOS)
+        if not self.lockstep:
+            self.create_timer(self.period, self.on_tick)
+        self._last_stamp_ns: int | None = None
+        self.create_timer(float(cfg["diagnostics_period_s"]), self.on_diagnostics)
+        self.cycles = 0
+        self.overruns = 0
+        self.periods: list[float] = []
+        self.compute: list[float] = []
+        self._last_tick: float | None = None
+        self.get_logger().info(f"{cfg['controller']} {cfg['mode']} control at {cfg['rate_hz']} Hz"
+                               + (f", scenario {cfg['scenario']}" if self.phases else ""))
+
+    def on_sensors(self, msg: JointState) -> None:
+        reason = self.loop.on_sensors(msg.name, msg.position, time.monotonic())
+        if reason:
+            self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
+
+    def on_lockstep_sensors(self, msg: JointState) -> None:
+        """Lockstep: one control cycle per new sample, the command carries the sample's stamp."""
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp_ns == self._last_stamp_ns:
+            return  # a repeat of the sample already answered
+        self._last_stamp_ns = stamp_ns
+        start = time.monotonic()
+        sim_time = stamp_ns * 1e-9
+        reason = self.loop.on_sensors(msg.name, msg.position, sim_time)
+        if reason:
+            self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
+        self.advance_scenario(sim_time)
+        command = self.loop.cycle(sim_time, self.period)
+        self.publisher.publish(signal_message(self.names, [command[n] for n in self.names], msg.header.stamp))
+        self.cycles += 1
+        self.compute.append(time.monotonic() - start)
+
+    def on_setpoint(self, msg: JointState) -> None:
+        for name, value in zip(msg.name, msg.position):
+            if not self.loop.set_setpoint(name, value):
+                self.get_logger().warning(f"set point {name}={value} refused", throttle_duration_sec=1.0)
+
+    def advance_scenario(self, now: float) -> None:
+        if not self.phases or self.loop.sensors is None:
+            return
+        if self.phase_start is None or (self.phase_index < len(self.phases) - 1
+                                        and now - self.phase_start >= self.phases[self.phase_index].duration_s):
+            self.phase_index += 1
+            self.phase_start = now
+            self.loop.apply_phase(self.phases[self.phase_index])
+            self.get_logger().info(f"scenario phase {self.phase_index + 1}/{len(self.phases)}")
+
+    def on_tick(self) -> None:
+        start = time.monotonic()
+        if self._last_tick is not None:
+            gap = start - self._last_tick
+            self.periods.append(gap)
+            if gap > 1.5 * self.period:
+                self.overruns += 1
+        self._last_tick = start
+        self.advance_scenario(start)
+        command = self.loop.cycle(start, self.period)
+        self.publisher.publish(signal_message(self.names, [command[n] for n in self.names],
+                                              self.get_clock().now().to_msg()))
+        self.cycles += 1
+        self.compute.append(time.monotonic() - start)
+
+    def on_diagnostics(self) -> None:
+        periods = np.array(self.periods or [0.0]) * 1e3
+        compute = np.array(self.compute or [0.0]) * 1e3
+        values = {"cycles": self.cycles, "overruns": self.overruns, "safe_state": self.loop.safe,
+                  "safe_entries": self.loop.safe_entries, "period_median_ms": round(float(np.median(periods)), 3),
+                  "period_max_ms": round(float(periods.max()), 3),
+                  "compute_max_ms": round(float(compute.max()), 3), "limited_setpoints": self.loop.limited_setpoints,
+                  **{f"rejected_{k}": v for k, v in sorted(self.loop.rejected.items())},
+                  **{k: round(v, 6) for k, v in self.loop.setpoint.items()}}
+        stale = self.loop.safe
+        message = "sensor data missing or stale: safe state" if stale else "controlling"
+        self.diagnostics.publish(diagnostic_array(self, "hydraulics_ctrl: controller",
+                                                  "error" if stale else "ok", message, values))
+        self.periods.clear()
+        self.compute.clear()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(ControllerNode, __doc__.strip().splitlines()[0], PARAMETERS, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,157 @@
+"""The controller node's core, without ROS: sensor validation, staleness, set-point
+limits, scenario phases and the cascade (pressure -> angle -> voltage)."""
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+from hydraulics_ctrl.angle import Dither, EPModel, ModelBasedAngleController, PIDAngleController
+from hydraulics_ctrl.pressure import FlowLossMap, ModelBasedPressureController, PIDPressureController
+from hydraulics_hil.signals import SignalTable
+
+REQUIRED = {"pressure": ("pump_pressure", "swash_angle", "drive_speed", "load_flow"),
+            "angle": ("swash_angle", "pump_pressure")}
+
+
+@dataclass
+class Phase:
+    duration_s: float
+    values: dict[str, float]
+
+
+def load_phases(raw: dict) -> list[Phase]:
+    """Scenario phases from a scenario file's mapping (see config/scenario_pressure.yaml)."""
+    phases = []
+    for i, entry in enumerate(raw.get("phases") or []):
+        try:
+            duration = float(entry["duration_s"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"scenario phase #{i} needs a numeric duration_s: {entry!r}") from exc
+        phases.append(Phase(duration, {k: float(v) for k, v in entry.items() if k != "duration_s"}))
+    if not phases:
+        raise ValueError("scenario has no phases")
+    return phases
+
+
+class ControlLoop:
+    """One control cycle per :meth:`cycle`. Validates sensor samples against the
+    signal table, falls back to the safe command when they are stale, limits set
+    points, and runs the configured cascade."""
+
+    def __init__(self, table: SignalTable, cfg: dict, bench: dict) -> None:
+        self.table = table
+        self.mode = str(cfg["mode"])
+        if self.mode not in REQUIRED:
+            raise ValueError(f"mode must be one of {sorted(REQUIRED)}, not {self.mode!r}")
+        kind = str(cfg["controller"])
+        if kind not in ("model", "pid"):
+            raise ValueError(f"controller must be 'model' or 'pid', not {kind!r}")
+        model = EPModel.from_bench(bench)
+        dither = Dither(float(cfg["dither_amplitude_v"]), float(cfg["dither_frequency_hz"]))
+        command_limits = table.by_name("valve_voltage")
+        if kind == "model":
+            self.inner = ModelBasedAngleController(
+                model, bandwidth=float(cfg["angle_bandwidth_rad_s"]), integral_gain=float(cfg["angle_integral_gain"]),
+                setpoint_rate=float(cfg["angle_setpoint_rate"]), u_min=command_limits.minimum,
+                u_max=command_limits.maximum, dither=dither)
+        else:
+            self.inner = PIDAngleController(model.swash_max_angle, kp=float(cfg["angle_kp"]),
+                                            ki=float(cfg["angle_ki"]), integration_zone=10.0,
+                                            u_min=command_limits.minimum, u_max=command_limits.maximum,
+                                            dither=dither)
+        p = bench["parameters"]
+        displacement = 2 * p["n_pistons"] * p["piston_pitch_radius"] * p["piston_area"] * math.tan(p["swash_max_angle"])
+        if kind == "model":
+            self.outer = ModelBasedPressureController(
+                displacement, p["line_volume"], p["bulk_modulus"],
+                FlowLossMap((float(cfg["flow_loss_c0"]), float(cfg["flow_loss_c_p"]), float(cfg["flow_loss_c_pw"]))),
+                kp=float(cfg["pressure_kp"]), ki=float(cfg["pressure_ki"]),
+                setpoint_rate=float(cfg["pressure_setpoint_rate_pa_s"]))
+        else:
+            self.outer = PIDPressureController(float(cfg["pressure_kp"]), float(cfg["pressure_pid_ki"]),
+                                               integration_zone=math.inf)
+        self.limits = {"pressure_setpoint": (float(cfg["pressure_min_pa"]), float(cfg["pressure_max_pa"])),
+                       "alpha_setpoint": (float(cfg["alpha_min"]), float(cfg["alpha_max"]))}
+        # Staleness is counted in control cycles without a new valid sample, not in wall
+        # time: after a stall of the whole machine (this VM pauses processes for up to
+        # ~65 ms) the pending samples are still good, and rclpy skips the missed ticks.
+        self.timeout_cycles = max(1, round(float(cfg["sensor_timeout_s"]) * float(cfg["rate_hz"])))
+        self.cycles_without_sensor = 0
+        self.extra = {"drive_speed_setpoint": float(cfg["drive_speed_setpoint"]),
+                      "load_valve_opening": float(cfg["load_valve_opening"]), "directional_valve": 0.0}
+        self.setpoint = {"pressure_setpoint": 0.0, "alpha_setpoint": 0.0}
+        self.sensors: dict[str, float] | None = None
+        self.last_sensor_time: float | None = None
+        self.rejected: Counter[str] = Counter()
+        self.limited_setpoints = 0
+        self.safe = False
+        self.safe_entries = 0
+
+    # --- inputs -------------------------------------------------------------
+    def on_sensors(self, names, values, now: float) -> str | None:
+        """A sensor message; returns why it was rejected, or None."""
+        sample = {}
+        for name, value in zip(names, values):
+            try:
+                signal = self.table.by_name(name)
+            except KeyError:
+                continue  # not ours: ignore, do not reject the rest
+            if not math.isfinite(value):
+                return self._reject("not_finite")
+            if not signal.minimum <= value <= signal.maximum:
+                return self._reject("out_of_range")
+            sample[name] = float(value)
+        missing = [n for n in REQUIRED[self.mode] if n not in sample]
+        if missing:
+            return self._reject("missing_signal")
+        self.sensors = sample
+        self.last_sensor_time = now
+        self.cycles_without_sensor = 0
+        return None
+
+    def _reject(self, reason: str) -> str:
+        self.rejected[reason] += 1
+        return reason
+
+    def set_setpoint(self, name: str, value: float) -> bool:
+        """Set ``pressure_setpoint`` [Pa] or ``alpha_setpoint`` [1], limited; False if refused."""
+        if name not in self.limits or not math.isfinite(value):
+            self._reject("bad_setpoint")
+            return False
+        low, high = self.limits[name]
+        if not low <= value <= high:
+            self.limited_setpoints += 1
+        self.setpoint[name] = min(max(value, low), high)
+        return True
+
+    def apply_phase(self, phase: Phase) -> None:
+        for name, value in phase.values.items():
+            if name in ("pressure_setpoint", "alpha_setpoint"):
+                self.set_setpoint(name, value)
+            elif name in self.extra:
+                self.extra[name] = value
+            else:
+                raise ValueError(f"scenario sets unknown value {name!r}")
+
+    # --- one cycle ------------------------------------------------------------
+    def stale(self) -> bool:
+        return self.sensors is None or self.cycles_without_sensor > self.timeout_cycles
+
+    def cycle(self, now: float, dt: float) -> dict[str, float]:
+        """The command for this cycle (by signal name)."""
+        self.cycles_without_sensor += 1
+        if self.stale():
+            if not self.safe:
+                self.safe_entries += 1
+                self.inner.reset()
+                self.outer.reset()
+            self.safe = True
+            return self.table.safe_command()
+        self.safe = False
+        if self.mode == "pressure":
+            alpha_ref = self.outer.update(self.setpoint["pressure_setpoint"], self.sensors, dt)
+        else:
+            alpha_ref = self.setpoint["alpha_setpoint"]
+        voltage = self.inner.update(alpha_ref, self.sensors, dt)
+        return {"valve_voltage": voltage, **self.extra, "enable": 1.0}

@@ -1,0 +1,124 @@
+"""Sim node and controller node as separate processes, closing the loop over DDS."""
+from __future__ import annotations
+
+import math
+import signal
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+
+from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS, signal_message
+from hydraulics_hil.signals import load_signal_table
+
+from nodes import NodeProcess, spin_until
+
+TIMEOUT_S = 0.02
+PERIOD_S = 1e-3
+
+
+@pytest.fixture
+def ros_node():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("closed_loop_test", context=context)
+    yield node
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+class Recorder:
+    """Everything the test process sees on the loop's topics, with receive times [ns]."""
+
+    def __init__(self, node) -> None:
+        self.sensors: list[tuple[int, dict[str, float]]] = []
+        self.commands: list[tuple[int, int, dict[str, float]]] = []  # (received, stamp, values)
+        self.diagnostics: list[tuple[str, dict[str, str]]] = []
+        node.create_subscription(JointState, "/hydraulics/sensors", self.on_sensors, SIGNAL_QOS)
+        node.create_subscription(JointState, "/hydraulics/command", self.on_command, SIGNAL_QOS)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, DIAGNOSTIC_QOS)
+
+    def on_sensors(self, msg, info):
+        self.sensors.append((info["received_timestamp"], dict(zip(msg.name, msg.position))))
+
+    def on_command(self, msg, info):
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self.commands.append((info["received_timestamp"], stamp, dict(zip(msg.name, msg.position))))
+
+    def on_diagnostics(self, msg):
+        for status in msg.status:
+            self.diagnostics.append((status.message, {kv.key: kv.value for kv in status.values}))
+
+
+def is_safe(command: dict[str, float]) -> bool:
+    safe = load_signal_table().safe_command()
+    return all(command[k] == v for k, v in safe.items())
+
+
+def test_pressure_loop_in_lockstep_across_processes(ros_node):
+    """Sim and controller in lockstep (deterministic, independent of this VM's stalls):
+    the scenario's 80 bar, a load step at 4 s, 100 bar from 7 s; band +-0.03 MPa once settled."""
+    seen = Recorder(ros_node)
+    with NodeProcess("sim_node", params={"lockstep": True}) as sim, NodeProcess(
+            "controller_node", params_file="config/controller.yaml",
+            params={"scenario": "scenario_pressure.yaml", "lockstep": True}) as ctrl:
+        assert spin_until(ros_node, lambda: len(seen.sensors) > 10000, timeout=120.0), (sim.output, ctrl.output)
+    t = np.arange(len(seen.sensors)) * PERIOD_S
+    pressure = np.array([s["pump_pressure"] for _, s in seen.sensors])
+    for start, end, target in ((3.5, 4.0, 8.0e6), (6.5, 7.0, 8.0e6), (9.5, 10.0, 1.0e7)):
+        window = (t >= start) & (t < end)
+        assert np.max(np.abs(pressure[window] - target)) <= 0.03e6, (start, np.max(np.abs(pressure[window] - target)))
+
+
+def test_controller_goes_safe_within_three_cycles_when_the_sim_dies(ros_node):
+    seen = Recorder(ros_node)
+    with NodeProcess("sim_node") as sim, NodeProcess(
+            "controller_node", params_file="config/controller.yaml",
+            params={"scenario": "scenario_pressure.yaml", "sensor_timeout_s": TIMEOUT_S}) as ctrl:
+        assert spin_until(ros_node, lambda: len(seen.sensors) > 2000, timeout=60.0), sim.output
+        assert any(not is_safe(c) for _, _, c in seen.commands[-100:]), "the controller never took control"
+        sim.process.send_signal(signal.SIGKILL)
+        sim.process.wait(timeout=10)
+        spin_until(ros_node, lambda: False, timeout=1.5)
+        assert ctrl.alive(), ctrl.output
+    last_sensor = seen.sensors[-1][0]
+    late = [c for _, stamp, c in seen.commands if stamp > last_sensor + TIMEOUT_S * 1e9]
+    assert len(late) > 100, "the controller stopped publishing after the sim died"
+    unsafe_late = [c for c in late if not is_safe(c)]
+    assert len(unsafe_late) <= 3, f"{len(unsafe_late)} commands after the timeout were not the safe state"
+    assert any("safe state" in message for message, _ in seen.diagnostics[-3:]), seen.diagnostics[-3:]
+    commands = np.array([[c[k] for k in sorted(c)] for _, _, c in seen.commands])
+    assert np.all(np.isfinite(commands))
+
+
+def test_controller_rejects_nan_and_out_of_range_sensor_values(ros_node):
+    seen = Recorder(ros_node)
+    sensors = ros_node.create_publisher(JointState, "/hydraulics/sensors", SIGNAL_QOS)
+    good = {"pump_pressure": 5.0e6, "swash_angle": 0.1, "drive_speed": 157.0, "load_flow": 3.0e-4,
+            "control_pressure": 2.0e6}
+    values = dict(good)
+
+    def publish():
+        sensors.publish(signal_message(values.keys(), values.values(), ros_node.get_clock().now().to_msg()))
+
+    ros_node.create_timer(PERIOD_S, publish)
+    with NodeProcess("controller_node", params_file="config/controller.yaml",
+                     params={"sensor_timeout_s": TIMEOUT_S, "diagnostics_period_s": 0.2}) as ctrl:
+        assert spin_until(ros_node, lambda: any(not is_safe(c) for _, _, c in seen.commands), 60.0), ctrl.output
+        values["pump_pressure"] = math.nan
+        spin_until(ros_node, lambda: False, timeout=0.5)
+        values["pump_pressure"] = 1.0e9  # beyond the sensor's range
+        spin_until(ros_node, lambda: False, timeout=0.5)
+        values.update(good)
+        spin_until(ros_node, lambda: False, timeout=0.5)
+        assert ctrl.alive(), ctrl.output
+    counts = seen.diagnostics[-1][1]
+    assert int(counts.get("rejected_not_finite", 0)) > 100
+    assert int(counts.get("rejected_out_of_range", 0)) > 100
+    commands = [c for _, _, c in seen.commands]
+    assert all(math.isfinite(v) for c in commands for v in c.values())
+    # only bad samples for 0.5 s: the controller went safe, and came back when good ones returned
+    assert any(is_safe(c) for c in commands[len(commands) // 3:])
+    assert not is_safe(commands[-1])
