@@ -41,7 +41,9 @@ class Recorder:
         node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, DIAGNOSTIC_QOS)
 
     def on_sensors(self, msg, info):
-        self.sensors.append((info["received_timestamp"], dict(zip(msg.name, msg.position))))
+        values = dict(zip(msg.name, msg.position))
+        values["stamp_s"] = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.sensors.append((info["received_timestamp"], values))
 
     def on_command(self, msg, info):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -64,9 +66,14 @@ def test_pressure_loop_in_lockstep_across_processes(ros_node):
     with NodeProcess("sim_node", params={"lockstep": True}) as sim, NodeProcess(
             "controller_node", params_file="config/controller.yaml",
             params={"scenario": "scenario_pressure.yaml", "lockstep": True}) as ctrl:
-        assert spin_until(ros_node, lambda: len(seen.sensors) > 10000, timeout=120.0), (sim.output, ctrl.output)
-    t = np.arange(len(seen.sensors)) * PERIOD_S
-    pressure = np.array([s["pump_pressure"] for _, s in seen.sensors])
+        assert spin_until(ros_node, lambda: seen.sensors and seen.sensors[-1][1]['stamp_s'] > 10.0, timeout=180.0), (sim.output, ctrl.output)
+    # keyed by the sample's time: lockstep repeats a sample while it waits, and this
+    # monitoring process may drop samples when it falls 500 behind the loop (keep-last QoS)
+    samples = {round(s["stamp_s"] / PERIOD_S): s for _, s in seen.sensors}
+    steps = np.array(sorted(samples))
+    assert steps.size > 0.5 * steps[-1], "the monitor saw too few samples to judge"
+    t = steps * PERIOD_S
+    pressure = np.array([samples[k]["pump_pressure"] for k in steps])
     for start, end, target in ((3.5, 4.0, 8.0e6), (6.5, 7.0, 8.0e6), (9.5, 10.0, 1.0e7)):
         window = (t >= start) & (t < end)
         assert np.max(np.abs(pressure[window] - target)) <= 0.03e6, (start, np.max(np.abs(pressure[window] - target)))
