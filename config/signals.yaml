@@ -12,7 +12,7 @@ signals:
   - {name: pump_pressure,      direction: sensor,  unit: Pa,      min: -1.0e5, max: 4.5e7,  description: pump outlet / line pressure}
   - {name: control_pressure,   direction: sensor,  unit: Pa,      min: -1.0e5, max: 4.5e7,  description: pushing (control) cylinder pressure of the displacement system}
   - {name: swash_angle,        direction: sensor,  unit: rad,     min: -0.40,  max: 0.40,   description: swash plate angle}
-  - {name: coil_current,       direction: sensor,  unit: A,       min: -0.1,   max: 5.0,    description: proportional solenoid current}
+  - {name: coil_current,       direction: sensor,  unit: A,       min: -3.0,   max: 3.0,    description: "effective solenoid current i = i1 - i2 of the two magnets (seed 002 (11)); +-24 V over 10 ohm"}
   - {name: spool_position,     direction: sensor,  unit: m,       min: -0.01,  max: 0.01,   description: control valve spool position}
   - {name: drive_speed,        direction: sensor,  unit: rad/s,   min: -400.0, max: 400.0,  description: pump shaft speed}
   - {name: drive_torque,       direction: sensor,  unit: N*m,     min: -500.0, max: 500.0,  description: pump shaft torque}

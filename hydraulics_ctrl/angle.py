@@ -88,7 +88,8 @@ class PIDAngleController:
 
     def update(self, alpha_ref: float, measured: dict[str, float], dt: float) -> float:
         alpha = math.tan(measured["swash_angle"]) / self.tan_max
-        return self.pid.update(alpha_ref - alpha, dt) + self.dither(dt)
+        u = self.pid.update(alpha_ref - alpha, dt) + self.dither(dt)
+        return min(max(u, self.pid.u_min), self.pid.u_max)
 
 
 @dataclass
@@ -140,4 +141,4 @@ class ModelBasedAngleController:
         if abs(error) < self.integration_zone and (
                 self.u_min < voltage < self.u_max or (voltage >= self.u_max) == (error < 0)):
             self._integral += self.integral_gain * error * dt
-        return min(max(voltage, self.u_min), self.u_max) + self.dither(dt)
+        return min(max(voltage + self.dither(dt), self.u_min), self.u_max)

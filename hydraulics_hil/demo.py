@@ -1,12 +1,12 @@
-"""The main job (``./hil demo``): start the sim node (EP pump bench) as its own
-process, drive it through a scenario over ROS topics, and print what the bench
-did next to what the physics predicts.
+"""The main job (``./hil demo``): the closed loop of the EP pump bench.
 
-Predictions: the EP map of seed 002 (15), ``c_fb r_fb sin(phi) = k_m i - F_0``,
-gives the swash angle from the measured coil current; the orifice law of seed
-000 (2) gives the line pressure from the measured pump flow at steady state.
-Later issues grow this into the full loop (controller, CAN rig, recording and
-the gap report).
+Starts the sim node (EP pump bench, seed 002) and the controller node
+(model-based pressure control: flow feed-forward in the spirit of seed 001 over
+the inverse-EP-map angle loop) as separate processes, runs the pressure
+scenario in lockstep (deterministic, as fast as the two processes answer each
+other), watches the topics from this process, and prints per phase how well
+the pressure is held. With ``--controller pid`` the baseline runs instead.
+Later issues add the CAN rig, recording and the gap report.
 """
 from __future__ import annotations
 
@@ -19,112 +19,105 @@ import time
 
 import numpy as np
 
+from hydraulics_ctrl.loop import load_phases
 from hydraulics_hil.paths import config_file, load_yaml
-from hydraulics_sim.models.layout import INPUTS
 
 BAR = 1e5
+PERIOD_S = 1e-3
 
 
-def ep_map_alpha(bench: dict, current: float) -> float:
-    """Normalised displacement from seed 002 (15) [1]."""
-    p = bench["parameters"]
-    f0 = (bench.get("effects", {}).get("feedback_offset", {}).get("feedback_offset_force", 0.0)
-          if "feedback_offset" in bench.get("enabled_effects", []) else 0.0)
-    s = (p["magnet_force_gain"] * current - f0) / (p["feedback_spring_rate"] * p["feedback_radius"])
-    phi = min(max(math.asin(min(max(s, -1.0), 1.0)), p["swash_min_angle"]), p["swash_max_angle"])
-    return math.tan(phi) / math.tan(p["swash_max_angle"])
+def start(exe: str, *ros_args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", exe, "--ros-args", *ros_args])
 
 
-def orifice_pressure(bench: dict, flow: float, opening: float) -> float:
-    """Line pressure at which the load valve passes ``flow``, seed 000 (2) [Pa]."""
-    p = bench["parameters"]
-    area = p["load_valve_discharge_coefficient"] * p["load_valve_area"] * opening
-    return p["density"] / 2 * (flow / area) ** 2 if area > 0 else float("nan")
+def stop(process: subprocess.Popen) -> int:
+    if process.poll() is None:
+        process.send_signal(2)
+    try:
+        return process.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        return process.wait()
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="./hil demo", description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="demo_scenario.yaml", help="scenario file")
+    parser.add_argument("--scenario", default="scenario_pressure.yaml", help="controller scenario file")
+    parser.add_argument("--controller", default="model", choices=("model", "pid"))
     args = parser.parse_args(argv)
 
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from hydraulics_hil.ros import SIGNAL_QOS, signal_message
+    from hydraulics_hil.ros import SIGNAL_QOS
 
-    scenario = load_yaml(args.scenario)
-    bench = load_yaml(scenario["plant_config"])
-    print(f"hydraulics_hil demo: scenario {config_file(args.scenario)}")
-    print(f"  bench {config_file(scenario['plant_config'])} ({bench.get('model', 'detailed')} model, effects on: "
-          f"{', '.join(bench.get('enabled_effects', [])) or 'none'})")
+    phases = load_phases(load_yaml(args.scenario))
+    duration = sum(p.duration_s for p in phases)
+    bench = load_yaml("bench_ep.yaml")
+    print("hydraulics_hil demo: closed-loop pressure control of the EP pump bench")
+    print(f"  scenario {config_file(args.scenario)} ({duration:.0f} s), controller: {args.controller}")
+    print(f"  bench {config_file('bench_ep.yaml')}, effects on: {', '.join(bench.get('enabled_effects', []))}")
     print(f"  isolation: {os.environ.get('HIL_ISOLATION', 'none')}, ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}")
-    sim = subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "sim_node", "--ros-args",
-                            "--params-file", str(config_file("sim_node.yaml")),
-                            "-p", f"plant:={scenario['plant']}", "-p", f"plant_config:={scenario['plant_config']}"])
+    sim = start("sim_node", "-p", "lockstep:=true")
+    ctrl = start("controller_node", "--params-file", str(config_file("controller.yaml")),
+                 "-p", f"scenario:={args.scenario}", "-p", "lockstep:=true", "-p", f"controller:={args.controller}")
     rclpy.init()
     node = rclpy.create_node("hydraulics_demo")
-    received: list[tuple[int, dict[str, float]]] = []
-    node.create_subscription(JointState, "/hydraulics/sensors",
-                             lambda m, info: received.append((info["publication_sequence_number"],
-                                                              dict(zip(m.name, m.position)))), SIGNAL_QOS)
-    publisher = node.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+    samples: dict[int, dict[str, float]] = {}
+
+    def on_sensors(msg: JointState) -> None:
+        k = round((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9) / PERIOD_S)
+        samples[k] = dict(zip(msg.name, msg.position))
+
+    node.create_subscription(JointState, "/hydraulics/sensors", on_sensors, SIGNAL_QOS)
     executor = rclpy.executors.SingleThreadedExecutor()
     executor.add_node(node)
-    rows = []
+    wall_start = time.monotonic()
+    last_report = 0.0
     try:
-        deadline = time.monotonic() + 60
-        while not received and time.monotonic() < deadline and sim.poll() is None:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and (not samples or max(samples) * PERIOD_S < duration):
+            if sim.poll() is not None or ctrl.poll() is not None:
+                print("a node died: sim_node" if sim.poll() is not None else "a node died: controller_node",
+                      file=sys.stderr)
+                return 1
             executor.spin_once(timeout_sec=0.05)
-        if not received:
-            print("the sim node published nothing within 60 s", file=sys.stderr)
+            if samples and time.monotonic() - last_report > 2.0:
+                last_report = time.monotonic()
+                print(f"  ... sim time {max(samples) * PERIOD_S:5.1f} s of {duration:.0f} s", flush=True)
+        if not samples or max(samples) * PERIOD_S < duration:
+            print("the loop did not finish the scenario within 300 s", file=sys.stderr)
             return 1
-        print(f"  sim node up (pid {sim.pid}); running {len(scenario['phases'])} phases\n")
-        for phase in scenario["phases"]:
-            values = [float(phase[n]) for n in INPUTS]
-            start = len(received)
-            end_time = time.monotonic() + float(phase["duration_s"])
-            next_send = 0.0
-            while time.monotonic() < end_time:
-                if time.monotonic() >= next_send:  # commands at 100 Hz
-                    publisher.publish(signal_message(INPUTS, values, node.get_clock().now().to_msg()))
-                    next_send = time.monotonic() + 0.01
-                executor.spin_once(timeout_sec=0.002)
-            tail = [v for _, v in received[-100:]]  # last 0.1 s of the phase
-            mean = {k: float(np.mean([v[k] for v in tail])) for k in tail[0]}
-            rows.append((phase["name"], dict(zip(INPUTS, values)), mean, len(received) - start))
     finally:
-        sim.send_signal(2)
-        try:
-            sim.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
+        codes = stop(ctrl), stop(sim)
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-
-    alpha_of = lambda phi: math.tan(phi) / math.tan(bench["parameters"]["swash_max_angle"])  # noqa: E731
-    print(f"{'phase':<14}{'u V':>6}{'i A':>7}{'alpha':>8}{'EP map':>8}{'p bar':>9}{'orifice':>9}"
-          f"{'Q l/min':>9}{'x_cyl mm':>10}{'samples':>9}")
-    worst_alpha = worst_p = 0.0
-    for name, command, m, n in rows:
-        alpha = alpha_of(m["swash_angle"])
-        theory = ep_map_alpha(bench, m["coil_current"])
-        p_theory = orifice_pressure(bench, m["load_flow"], command["load_valve_opening"])
-        steady = command["enable"] >= 0.5 and command["directional_valve"] == 0.0
-        if steady and 0.05 < theory < 0.95 and m["pump_pressure"] > 20 * BAR:
-            worst_alpha = max(worst_alpha, abs(alpha - theory))
-        if steady and m["pump_pressure"] > 5 * BAR:
-            worst_p = max(worst_p, abs(m["pump_pressure"] - p_theory) / m["pump_pressure"])
-        print(f"{name:<14}{command['valve_voltage']:>6.1f}{m['coil_current']:>7.3f}{alpha:>8.3f}{theory:>8.3f}"
-              f"{m['pump_pressure'] / BAR:>9.1f}{p_theory / BAR:>9.1f}{m['pump_flow'] * 6e4:>9.1f}"
-              f"{m['cylinder_position'] * 1e3:>10.1f}{n:>9d}")
-    seq = np.array([s for s, _ in received])
-    lost = int(np.sum(np.diff(seq) - 1))
-    seconds = sum(float(p["duration_s"]) for p in scenario["phases"])
-    print(f"\n{len(received)} sensor messages in {seconds:.1f} s ({len(received) / seconds:.0f} /s), {lost} lost.")
-    print(f"EP map (seed 002 (15)) vs measured displacement, steady phases: worst {100 * worst_alpha:.1f} % of full stroke")
-    print(f"orifice law (seed 000 (2)) vs measured pressure at the measured flow: worst {100 * worst_p:.2f} %")
-    return 0 if lost == 0 and sim.returncode == 0 else 1
+    wall = time.monotonic() - wall_start
+    steps = np.array(sorted(samples))
+    t = steps * PERIOD_S
+    pressure = np.array([samples[k]["pump_pressure"] for k in steps])
+    tan_max = math.tan(bench["parameters"]["swash_max_angle"])
+    alpha = np.tan([samples[k]["swash_angle"] for k in steps]) / tan_max
+    flow = np.array([samples[k]["pump_flow"] for k in steps])
+    print(f"\n{'phase':<7}{'time s':>12}{'set bar':>9}{'load':>6}{'p mean bar':>12}{'band MPa':>10}"
+          f"{'alpha':>7}{'Q l/min':>9}")
+    begin, worst = 0.0, 0.0
+    for i, phase in enumerate(phases, 1):
+        end = begin + phase.duration_s
+        window = (t >= end - 0.5) & (t < end)
+        target = phase.values["pressure_setpoint"]
+        band = float(np.max(np.abs(pressure[window] - target)))
+        worst = max(worst, band)
+        print(f"{i:<7}{begin:>5.1f}-{end:<6.1f}{target / BAR:>9.1f}{phase.values.get('load_valve_opening', 0):>6.2f}"
+              f"{np.mean(pressure[window]) / BAR:>12.2f}{band / 1e6:>10.4f}{np.mean(alpha[window]):>7.3f}"
+              f"{np.mean(flow[window]) * 6e4:>9.1f}")
+        begin = end
+    print(f"\n{steps.size} of {steps[-1] + 1} samples seen, {duration:.0f} s of sim time in {wall:.1f} s wall "
+          f"(lockstep, {steps[-1] / wall:.0f} steps/s across the two processes).")
+    print(f"pressure band over the settled windows (last 0.5 s of each phase): +-{worst / 1e6:.4f} MPa "
+          f"(seed 001 reports +-0.12 MPa with PID and +-0.037 MPa with its compensation)")
+    return 0 if codes == (0, 0) else 1
 
 
 if __name__ == "__main__":

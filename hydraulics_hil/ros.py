@@ -75,15 +75,23 @@ def run_node(make_node: Callable[[], Node], description: str,
         print(f"unexpected arguments {plain[1:]}; node parameters go after --ros-args "
               f"(see --help)", file=sys.stderr)
         return 2
+    import signal
+
     from rclpy.experimental import EventsExecutor
 
-    rclpy.init(args=args)
+    stop_requested = []
+
+    def request_stop(signum, frame):  # noqa: ARG001 - signal handler signature
+        stop_requested.append(signum)  # finish the callback in progress, then leave the loop
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = executor = None
     try:
         node = make_node()
         executor = EventsExecutor()
         executor.add_node(node)
-        while rclpy.ok():  # EventsExecutor.spin() does not wake on SIGINT/SIGTERM
+        while rclpy.ok() and not stop_requested:  # EventsExecutor.spin() does not wake on signals
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -93,4 +101,6 @@ def run_node(make_node: Callable[[], Node], description: str,
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
