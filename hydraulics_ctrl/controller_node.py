@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hydraulics_ctrl.loop import ControlLoop, load_phases
+from hydraulics_hil.loopstats import LoopStats, SequenceCounter
 from hydraulics_hil.paths import load_yaml
 from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, declare_parameters, diagnostic_array, run_node,
                                 signal_message)
@@ -80,15 +80,21 @@ class ControllerNode(Node):
         self._last_stamp_ns: int | None = None
         self.create_timer(float(cfg["diagnostics_period_s"]), self.on_diagnostics)
         self.cycles = 0
-        self.overruns = 0
-        self.periods: list[float] = []
-        self.compute: list[float] = []
-        self._last_tick: float | None = None
+        self.stats = LoopStats(self.period)
+        self.sensor_sequence = SequenceCounter()
+        self._sample_stamp_ns: int | None = None
         self.get_logger().info(f"{cfg['controller']} {cfg['mode']} control at {cfg['rate_hz']} Hz"
                                + (f", scenario {cfg['scenario']}" if self.phases else ""))
 
     def on_sensors(self, msg: JointState) -> None:
+        # (rclpy's EventsExecutor cannot pass message info: a (msg, info) callback fails with
+        # "SystemError: null argument"; losses are counted from the samples' stamps, which
+        # the sim node sets to its step times)
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self.sensor_sequence.update(round(stamp_ns / (self.period * 1e9)))
         reason = self.loop.on_sensors(msg.name, msg.position, time.monotonic())
+        if reason is None:
+            self._sample_stamp_ns = stamp_ns
         if reason:
             self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
 
@@ -107,7 +113,7 @@ class ControllerNode(Node):
         command = self.loop.cycle(sim_time, self.period)
         self.publisher.publish(signal_message(self.names, [command[n] for n in self.names], msg.header.stamp))
         self.cycles += 1
-        self.compute.append(time.monotonic() - start)
+        self.stats.compute.append(time.monotonic() - start)
 
     def on_setpoint(self, msg: JointState) -> None:
         for name, value in zip(msg.name, msg.position):
@@ -126,34 +132,27 @@ class ControllerNode(Node):
 
     def on_tick(self) -> None:
         start = time.monotonic()
-        if self._last_tick is not None:
-            gap = start - self._last_tick
-            self.periods.append(gap)
-            if gap > 1.5 * self.period:
-                self.overruns += 1
-        self._last_tick = start
+        self.stats.tick(start)
         self.advance_scenario(start)
         command = self.loop.cycle(start, self.period)
-        self.publisher.publish(signal_message(self.names, [command[n] for n in self.names],
-                                              self.get_clock().now().to_msg()))
+        now = self.get_clock().now()
+        self.publisher.publish(signal_message(self.names, [command[n] for n in self.names], now.to_msg()))
         self.cycles += 1
-        self.compute.append(time.monotonic() - start)
+        self.stats.compute.append(time.monotonic() - start)
+        if not self.loop.safe and self._sample_stamp_ns is not None:
+            # sensor-to-command latency: the sample's time at the sim to this command's publication
+            self.stats.latency.append((now.nanoseconds - self._sample_stamp_ns) * 1e-9)
 
     def on_diagnostics(self) -> None:
-        periods = np.array(self.periods or [0.0]) * 1e3
-        compute = np.array(self.compute or [0.0]) * 1e3
-        values = {"cycles": self.cycles, "overruns": self.overruns, "safe_state": self.loop.safe,
-                  "safe_entries": self.loop.safe_entries, "period_median_ms": round(float(np.median(periods)), 3),
-                  "period_max_ms": round(float(periods.max()), 3),
-                  "compute_max_ms": round(float(compute.max()), 3), "limited_setpoints": self.loop.limited_setpoints,
+        values = {"cycles": self.cycles, "safe_state": self.loop.safe, "safe_entries": self.loop.safe_entries,
+                  **self.stats.summary(), "sensor_messages": self.sensor_sequence.received,
+                  "lost_sensor_messages": self.sensor_sequence.lost, "limited_setpoints": self.loop.limited_setpoints,
                   **{f"rejected_{k}": v for k, v in sorted(self.loop.rejected.items())},
                   **{k: round(v, 6) for k, v in self.loop.setpoint.items()}}
         stale = self.loop.safe
         message = "sensor data missing or stale: safe state" if stale else "controlling"
         self.diagnostics.publish(diagnostic_array(self, "hydraulics_ctrl: controller",
                                                   "error" if stale else "ok", message, values))
-        self.periods.clear()
-        self.compute.clear()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -21,6 +21,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from hydraulics_hil.commands import CommandGate
+from hydraulics_hil.loopstats import LoopStats
 from hydraulics_hil.paths import load_yaml
 from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, declare_parameters, diagnostic_array,
                                 run_node, signal_message)
@@ -53,6 +54,7 @@ class SimNode(Node):
         self.period = 1.0 / float(cfg["rate_hz"])
         self.steps = 0
         self.ticks = 0
+        self.stats = LoopStats(self.period)
         self.stale_lockstep_commands = 0
         self.late_ticks = 0      # ticks that had to catch up missed steps
         self.dropped_steps = 0   # steps given up after a stall longer than MAX_CATCH_UP periods
@@ -90,6 +92,7 @@ class SimNode(Node):
         stall, the missed steps too (each published, so no sample is lost), at most
         ``MAX_CATCH_UP`` of them; beyond that the plant falls behind and says so."""
         now = time.monotonic()
+        self.stats.tick(now)
         if self._t0 is None:
             self._t0 = now
             self._t0_ns = self.get_clock().now().nanoseconds
@@ -135,6 +138,7 @@ class SimNode(Node):
         values = {"steps": self.steps, "late_ticks": self.late_ticks,
                   "dropped_steps": self.dropped_steps, "sim_time_s": round(self.steps * self.period, 6),
                   "ignored_lockstep_commands": self.stale_lockstep_commands,
+                  **self.stats.summary(),
                   "commands_accepted": self.gate.accepted, "command_stale": stale,
                   "stale_events": self.gate.stale_events,
                   **{f"rejected_{k}": v for k, v in sorted(self.gate.rejected.items())}}

@@ -1,0 +1,56 @@
+"""Loop timing and message-loss bookkeeping shared by the nodes (pure Python)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+class LoopStats:
+    """Periods, compute times and latencies of a fixed-rate loop since start [s]."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self.periods: list[float] = []
+        self.compute: list[float] = []
+        self.latency: list[float] = []
+        self.overruns = 0
+        self._last: float | None = None
+
+    def tick(self, now: float) -> None:
+        if self._last is not None:
+            gap = now - self._last
+            self.periods.append(gap)
+            if gap > 1.5 * self.period_s:
+                self.overruns += 1
+        self._last = now
+
+    def summary(self) -> dict[str, float]:
+        """Run-long figures in ms: period jitter |T - T0| median/p99/max, compute and latency."""
+        out: dict[str, float] = {"overruns": self.overruns}
+        if self.periods:
+            jitter = np.abs(np.array(self.periods) - self.period_s) * 1e3
+            out.update(jitter_median_ms=float(np.median(jitter)), jitter_p99_ms=float(np.percentile(jitter, 99)),
+                       jitter_max_ms=float(jitter.max()))
+        if self.compute:
+            c = np.array(self.compute) * 1e3
+            out.update(compute_median_ms=float(np.median(c)), compute_max_ms=float(c.max()))
+        if self.latency:
+            lat = np.array(self.latency) * 1e3
+            out.update(latency_median_ms=float(np.median(lat)), latency_p99_ms=float(np.percentile(lat, 99)))
+        return {k: round(v, 4) if isinstance(v, float) else v for k, v in out.items()}
+
+
+class SequenceCounter:
+    """Counts messages lost between one publisher and us from a number that rises by
+    one per message (rclpy's ``publication_sequence_number``, or a sample index)."""
+
+    def __init__(self) -> None:
+        self.received = 0
+        self.lost = 0
+        self._last: int | None = None
+
+    def update(self, sequence: int) -> None:
+        self.received += 1
+        if self._last is not None and sequence > self._last + 1:
+            self.lost += sequence - self._last - 1
+        if self._last is None or sequence > self._last:
+            self._last = sequence
