@@ -7,6 +7,7 @@ import sys
 
 BENCHMARKS = {
     "sim": ("hydraulics_sim.benchmark", "plant solver: real-time factors, batch throughput, solve_ivp ratio"),
+    "loop": ("hydraulics_ctrl.benchmark", "closed loop sim + controller at 1 kHz: loss, jitter, latency, CPU"),
 }
 
 
