@@ -108,7 +108,8 @@ class SimNode(Node):
         for _ in range(due):
             self.plant.step(command, self.period)
             self.steps += 1
-            stamp = Time(nanoseconds=self._t0_ns + round(self.steps * self.period * 1e9)).to_msg()
+            # the state after this step is the plant at the tick that made it due
+            stamp = Time(nanoseconds=self._t0_ns + round((self.steps - 1) * self.period * 1e9)).to_msg()
             self.publisher.publish(signal_message(self.plant.sensor_names, self.plant.sensors(), stamp))
 
     def sample_stamp_ns(self) -> int:
