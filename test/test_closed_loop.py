@@ -90,11 +90,16 @@ def test_controller_goes_safe_within_three_cycles_when_the_sim_dies(ros_node):
         sim.process.wait(timeout=10)
         spin_until(ros_node, lambda: False, timeout=1.5)
         assert ctrl.alive(), ctrl.output
+    # The timeout is counted in the controller's cycles (one command each): after the last
+    # sample, at most timeout + 3 cycles may still carry control commands, then only the safe state.
     last_sensor = seen.sensors[-1][0]
-    late = [c for _, stamp, c in seen.commands if stamp > last_sensor + TIMEOUT_S * 1e9]
-    assert len(late) > 100, "the controller stopped publishing after the sim died"
-    unsafe_late = [c for c in late if not is_safe(c)]
-    assert len(unsafe_late) <= 3, f"{len(unsafe_late)} commands after the timeout were not the safe state"
+    after = [c for _, stamp, c in seen.commands if stamp > last_sensor]
+    assert len(after) > 100, "the controller stopped publishing after the sim died"
+    first_safe = next(i for i, c in enumerate(after) if is_safe(c))
+    assert first_safe <= round(TIMEOUT_S / PERIOD_S) + 3, f"safe state only after {first_safe} cycles"
+    assert all(is_safe(c) for c in after[first_safe:])
+    safe_stamp = [stamp for _, stamp, c in seen.commands if stamp > last_sensor and is_safe(c)][0]
+    assert (safe_stamp - last_sensor) * 1e-9 < TIMEOUT_S + 0.1  # and in wall time, despite this VM's stalls
     assert any("safe state" in message for message, _ in seen.diagnostics[-3:]), seen.diagnostics[-3:]
     commands = np.array([[c[k] for k in sorted(c)] for _, _, c in seen.commands])
     assert np.all(np.isfinite(commands))
