@@ -26,6 +26,7 @@ class Signal:
     maximum: float
     description: str = ""
     safe: float | None = None  # safe-state value (commands only)
+    can: str | None = None     # "MESSAGE.signal" in the rig's DBC file
 
     def in_range(self, value: float) -> bool:
         return math.isfinite(value) and self.minimum <= value <= self.maximum
@@ -66,7 +67,8 @@ def _parse(raw: object, source: Path) -> SignalTable:
                 name=str(entry["name"]), direction=str(entry["direction"]), unit=str(entry["unit"]),
                 minimum=float(entry["min"]), maximum=float(entry["max"]),
                 description=str(entry.get("description", "")),
-                safe=None if entry.get("safe") is None else float(entry["safe"]))
+                safe=None if entry.get("safe") is None else float(entry["safe"]),
+                can=None if entry.get("can") is None else str(entry["can"]))
         except (KeyError, TypeError, ValueError) as exc:
             raise ConfigError(f"{source}: signal #{i} ({entry!r}) is malformed: {exc}") from exc
         if signal.direction not in DIRECTIONS:

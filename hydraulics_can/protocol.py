@@ -1,0 +1,201 @@
+"""The rig's CAN protocol (config/rig.dbc) mapped onto the signal table.
+
+Encoding and decoding are cantools'; this module adds what a rig link needs on
+top: which frames carry which table signals, the command frame's rolling
+counter and CRC-8 checksum, validation of every received frame (unknown id,
+wrong length, bad checksum or counter, values outside the table's range), and
+the bus load of a set of frame rates. No ROS imports.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cantools
+
+from hydraulics_hil.paths import config_file
+from hydraulics_hil.signals import SignalTable, load_signal_table
+
+COMMAND_MESSAGE = "HOST_COMMAND"
+HOST_HEARTBEAT = "HOST_HEARTBEAT"
+RIG_STATUS = "RIG_STATUS"
+COUNTER = "command_counter"
+CHECKSUM = "command_checksum"
+# default rates [Hz]: three sensor frames and the command at the 1 kHz loop rate, heartbeats at 100 Hz
+DEFAULT_RATES = {"RIG_SENSORS_1": 1000.0, "RIG_SENSORS_2": 1000.0, "RIG_SENSORS_3": 1000.0,
+                 COMMAND_MESSAGE: 1000.0, RIG_STATUS: 100.0, HOST_HEARTBEAT: 100.0}
+
+
+class ProtocolError(Exception):
+    """A frame that must not be used. ``kind`` names the reason (counted on /diagnostics)."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
+def crc8_sae_j1850(data: bytes) -> int:
+    """CRC-8 SAE J1850 (poly 0x1D, init 0xFF, final XOR 0xFF); check value of b"123456789" is 0x4B."""
+    crc = 0xFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
+def frame_bits(payload_bytes: int, extended: bool = False) -> int:
+    """Worst-case bits on the wire of a classic CAN data frame, bit stuffing included
+    (Davis et al., "Controller Area Network (CAN) schedulability analysis", 2007):
+    ``g + 8 s + 13 + floor((g + 8 s - 1) / 4)`` with g = 34 (11-bit id) or 54 (29-bit)."""
+    g = 54 if extended else 34
+    return g + 8 * payload_bytes + 13 + (g + 8 * payload_bytes - 1) // 4
+
+
+@dataclass(frozen=True)
+class Frame:
+    arbitration_id: int
+    data: bytes
+
+
+class RigProtocol:
+    """The DBC plus the signal table.
+
+    Args:
+        dbc: DBC file (path, or a file in config/).
+        table: the signal table (default: config/signals.yaml).
+
+    Raises:
+        ProtocolError: (kind ``config``) the table and the DBC disagree.
+    """
+
+    def __init__(self, dbc: str = "rig.dbc", table: SignalTable | None = None) -> None:
+        self.table = table or load_signal_table()
+        self.db = cantools.database.load_file(str(config_file(dbc)))
+        self.by_id = {m.frame_id: m for m in self.db.messages}
+        self.signal_of: dict[str, tuple[str, str]] = {}
+        for signal in self.table.signals:
+            if signal.can is None:
+                continue
+            message_name, signal_name = signal.can.split(".")
+            try:
+                dbc_signal = self.db.get_message_by_name(message_name).get_signal_by_name(signal_name)
+            except KeyError as exc:
+                raise ProtocolError("config", f"{signal.name}: {signal.can} is not in {dbc}") from exc
+            if (dbc_signal.unit or "1") != signal.unit:
+                raise ProtocolError("config", f"{signal.name}: unit {signal.unit!r} in the table, "
+                                              f"{dbc_signal.unit!r} in {dbc}")
+            self.signal_of[signal.name] = (message_name, signal_name)
+        self.sensor_messages = sorted({self.signal_of[s.name][0] for s in self.table.of("sensor")
+                                       if s.name in self.signal_of})
+        self.command = self.db.get_message_by_name(COMMAND_MESSAGE)
+        self.ids = sorted(self.by_id)
+
+    # --- host side ------------------------------------------------------------------
+    def encode_command(self, values: dict[str, float], counter: int) -> Frame:
+        """The command frame for table-named ``values`` (every command signal needed).
+
+        Raises:
+            ProtocolError: a value is missing, not finite or outside the signal's range
+                (such a command is never sent).
+        """
+        fields = {}
+        for signal in self.table.of("command"):
+            value = values.get(signal.name)
+            if value is None:
+                raise ProtocolError("missing_signal", f"command lacks {signal.name}")
+            if not signal.in_range(float(value)):
+                raise ProtocolError("out_of_range", f"command {signal.name}={value} outside "
+                                                    f"[{signal.minimum}, {signal.maximum}] {signal.unit}")
+            fields[self.signal_of[signal.name][1]] = float(value)
+        fields[COUNTER] = counter % 16
+        fields[CHECKSUM] = 0
+        data = bytearray(self.command.encode(fields))
+        data[7] = crc8_sae_j1850(bytes(data[:7]))
+        return Frame(self.command.frame_id, bytes(data))
+
+    def decode_sensors(self, arbitration_id: int, data: bytes) -> dict[str, float]:
+        """Table-named sensor values of one sensor frame.
+
+        Raises:
+            ProtocolError: unknown_id, wrong_dlc, not_sensor_frame, out_of_range.
+        """
+        message = self._message(arbitration_id, data)
+        if message.name not in self.sensor_messages:
+            raise ProtocolError("not_sensor_frame", f"frame 0x{arbitration_id:X} ({message.name}) carries no sensors")
+        raw = message.decode(bytes(data), decode_choices=False)
+        values = {}
+        for name, (message_name, signal_name) in self.signal_of.items():
+            if message_name == message.name:
+                value = float(raw[signal_name])
+                signal = self.table.by_name(name)
+                if not signal.in_range(value):
+                    raise ProtocolError("out_of_range", f"{name}={value} {signal.unit} outside "
+                                                        f"[{signal.minimum}, {signal.maximum}]")
+                values[name] = value
+        return values
+
+    # --- rig side (virtual rig) --------------------------------------------------------
+    def encode_sensors(self, values: dict[str, float]) -> list[Frame]:
+        """Sensor frames for table-named ``values`` (clipped to the DBC's range, as a
+        transducer saturates)."""
+        frames = []
+        for message_name in self.sensor_messages:
+            message = self.db.get_message_by_name(message_name)
+            fields = {}
+            for signal in message.signals:
+                table_name = next(n for n, (m, s) in self.signal_of.items() if m == message_name and s == signal.name)
+                fields[signal.name] = min(max(float(values[table_name]), signal.minimum), signal.maximum)
+            frames.append(Frame(message.frame_id, bytes(message.encode(fields))))
+        return frames
+
+    def decode_command(self, arbitration_id: int, data: bytes, last_counter: int | None) -> tuple[dict[str, float], int]:
+        """Table-named command values and the frame's counter.
+
+        Raises:
+            ProtocolError: unknown_id, wrong_dlc, not_command_frame, bad_checksum, bad_counter
+                (the counter must advance by one, modulo 16), out_of_range.
+        """
+        message = self._message(arbitration_id, data)
+        if message.name != COMMAND_MESSAGE:
+            raise ProtocolError("not_command_frame", f"frame 0x{arbitration_id:X} ({message.name}) is no command")
+        if crc8_sae_j1850(bytes(data[:7])) != data[7]:
+            raise ProtocolError("bad_checksum", f"command checksum 0x{data[7]:02X} is wrong")
+        raw = message.decode(bytes(data), decode_choices=False)
+        counter = int(raw[COUNTER])
+        if last_counter is not None and counter != (last_counter + 1) % 16:
+            raise ProtocolError("bad_counter", f"command counter {counter} after {last_counter}")
+        values = {}
+        for signal in self.table.of("command"):
+            value = float(raw[self.signal_of[signal.name][1]])
+            if not signal.in_range(value):
+                raise ProtocolError("out_of_range", f"command {signal.name}={value} outside its range")
+            values[signal.name] = value
+        return values, counter
+
+    # --- both --------------------------------------------------------------------------
+    def _message(self, arbitration_id: int, data: bytes):
+        message = self.by_id.get(arbitration_id)
+        if message is None:
+            raise ProtocolError("unknown_id", f"unknown frame id 0x{arbitration_id:X}")
+        if len(data) != message.length:
+            raise ProtocolError("wrong_dlc", f"{message.name}: {len(data)} bytes, expected {message.length}")
+        return message
+
+    def bus_load(self, rates: dict[str, float] | None = None, bitrate: float = 1.0e6) -> float:
+        """Fraction of a classic CAN bus at ``bitrate`` [bit/s] the frames at ``rates`` [Hz] use."""
+        rates = DEFAULT_RATES if rates is None else rates
+        bits = sum(rate * frame_bits(self.db.get_message_by_name(name).length,
+                                     self.db.get_message_by_name(name).is_extended_frame)
+                   for name, rate in rates.items())
+        return bits / bitrate
+
+    def resolution(self) -> dict[str, tuple[float, str]]:
+        """LSB of each table signal on the bus, with its unit."""
+        out = {}
+        for name, (message_name, signal_name) in self.signal_of.items():
+            signal = self.db.get_message_by_name(message_name).get_signal_by_name(signal_name)
+            out[name] = (float(signal.scale), signal.unit or "1")
+        return out
+
+    def __repr__(self) -> str:
+        return f"RigProtocol({len(self.db.messages)} frames, bus load {100 * self.bus_load():.1f} %)"
