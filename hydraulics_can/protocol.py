@@ -89,6 +89,7 @@ class RigProtocol:
                                        if s.name in self.signal_of})
         self.command = self.db.get_message_by_name(COMMAND_MESSAGE)
         self.ids = sorted(self.by_id)
+        self.sensor_signal_names = tuple(n for n, (m, _s) in self.signal_of.items() if m in self.sensor_messages)
 
     # --- host side ------------------------------------------------------------------
     def encode_command(self, values: dict[str, float], counter: int) -> Frame:
@@ -123,16 +124,18 @@ class RigProtocol:
         if message.name not in self.sensor_messages:
             raise ProtocolError("not_sensor_frame", f"frame 0x{arbitration_id:X} ({message.name}) carries no sensors")
         raw = message.decode(bytes(data), decode_choices=False)
-        values = {}
-        for name, (message_name, signal_name) in self.signal_of.items():
-            if message_name == message.name:
-                value = float(raw[signal_name])
-                signal = self.table.by_name(name)
-                if not signal.in_range(value):
-                    raise ProtocolError("out_of_range", f"{name}={value} {signal.unit} outside "
-                                                        f"[{signal.minimum}, {signal.maximum}]")
-                values[name] = value
-        return values
+        return {name: self._checked(name, message, raw[signal_name])
+                for name, (message_name, signal_name) in self.signal_of.items() if message_name == message.name}
+
+    def _checked(self, name: str, message, raw_value) -> float:
+        """A decoded value within the table's range (half an LSB of rounding allowed, then clipped)."""
+        signal = self.table.by_name(name)
+        lsb = float(message.get_signal_by_name(self.signal_of[name][1]).scale)
+        value = float(raw_value)
+        if not (signal.minimum - 0.5 * lsb <= value <= signal.maximum + 0.5 * lsb):
+            raise ProtocolError("out_of_range", f"{name}={value} {signal.unit} outside "
+                                                f"[{signal.minimum}, {signal.maximum}]")
+        return min(max(value, signal.minimum), signal.maximum)
 
     # --- rig side (virtual rig) --------------------------------------------------------
     def encode_sensors(self, values: dict[str, float]) -> list[Frame]:
@@ -164,12 +167,8 @@ class RigProtocol:
         counter = int(raw[COUNTER])
         if last_counter is not None and counter != (last_counter + 1) % 16:
             raise ProtocolError("bad_counter", f"command counter {counter} after {last_counter}")
-        values = {}
-        for signal in self.table.of("command"):
-            value = float(raw[self.signal_of[signal.name][1]])
-            if not signal.in_range(value):
-                raise ProtocolError("out_of_range", f"command {signal.name}={value} outside its range")
-            values[signal.name] = value
+        values = {s.name: self._checked(s.name, message, raw[self.signal_of[s.name][1]])
+                  for s in self.table.of("command")}
         return values, counter
 
     # --- both --------------------------------------------------------------------------

@@ -7,4 +7,5 @@ starts them from the venv. This file must import nothing: setup.py reads it.
 EXECUTABLES = {
     "sim_node": "hydraulics_sim.sim_node:main",
     "controller_node": "hydraulics_ctrl.controller_node:main",
+    "virtual_rig": "hydraulics_can.virtual_rig:main",
 }

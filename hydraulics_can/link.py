@@ -1,0 +1,96 @@
+"""Host side of the rig link, without ROS: sensor frames in, command frames out.
+
+Collects the sensor frames of a cycle into one sample (stamped with the kernel
+receive time of its last frame), watches the rig's status frame as heartbeat,
+counts every rejected frame by kind, and builds command frames that never carry
+a command derived from stale or invalid data: when the rig's heartbeat is lost,
+or the command given is stale or invalid, the frame carries the safe state.
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import can
+
+from hydraulics_can.protocol import RIG_STATUS, Frame, ProtocolError, RigProtocol
+
+
+class RigLink:
+    """Args:
+        protocol: the rig protocol.
+        heartbeat_timeout_s: rig status older than this -> rig lost [s].
+    """
+
+    def __init__(self, protocol: RigProtocol, heartbeat_timeout_s: float = 0.05) -> None:
+        self.protocol = protocol
+        self.heartbeat_timeout = heartbeat_timeout_s
+        self.status_id = protocol.db.get_message_by_name(RIG_STATUS).frame_id
+        self.last_frame_of_cycle = max(protocol.db.get_message_by_name(m).frame_id for m in protocol.sensor_messages)
+        self.pending: dict[str, float] = {}
+        self.rejected: Counter[str] = Counter()
+        self.error_frames = 0
+        self.samples = 0
+        self.last_status_time: float | None = None
+        self.last_status_counter: int | None = None
+        self.rig_state: int | None = None
+        self.rig_faults = 0
+        self.counter = 0
+        self.heartbeat_losses = 0
+        self._alive = False
+
+    def on_message(self, message: can.Message) -> tuple[float, dict[str, float]] | None:
+        """Feed one received frame; returns ``(receive time [s], sample)`` when a cycle's
+        sample is complete, else None."""
+        if message.is_error_frame:
+            self.error_frames += 1
+            return None
+        try:
+            if message.arbitration_id == self.status_id:
+                self._on_status(message)
+                return None
+            values = self.protocol.decode_sensors(message.arbitration_id, bytes(message.data))
+        except ProtocolError as error:
+            self.rejected[error.kind] += 1
+            return None
+        self.pending.update(values)
+        if message.arbitration_id == self.last_frame_of_cycle:
+            complete = len(self.pending) == len(self.protocol.sensor_signal_names)
+            sample, self.pending = self.pending, {}
+            if not complete:
+                self.rejected["incomplete_cycle"] += 1
+                return None
+            self.samples += 1
+            return message.timestamp, sample
+        return None
+
+    def _on_status(self, message: can.Message) -> None:
+        raw = self.protocol.db.get_message_by_name(RIG_STATUS).decode(bytes(message.data))
+        counter = int(raw["rig_counter"])
+        if self.last_status_counter is not None and counter != (self.last_status_counter + 1) % 16:
+            self.rejected["status_counter_jump"] += 1
+        self.last_status_counter = counter
+        self.last_status_time = message.timestamp
+        self.rig_state = int(raw["rig_state"])
+        self.rig_faults = int(raw["fault_bits"])
+
+    def rig_alive(self, now: float) -> bool:
+        alive = self.last_status_time is not None and now - self.last_status_time <= self.heartbeat_timeout
+        if self._alive and not alive:
+            self.heartbeat_losses += 1
+        self._alive = alive
+        return alive
+
+    def command_frame(self, command: dict[str, float] | None, now: float) -> tuple[Frame, bool]:
+        """The next command frame and whether it carries the safe state. ``command`` is
+        None when the host's command is stale."""
+        safe = (command is None or not self.rig_alive(now)
+                or any(not math.isfinite(v) for v in command.values()))
+        values = self.protocol.table.safe_command() if safe else command
+        try:
+            frame = self.protocol.encode_command(values, self.counter)
+        except ProtocolError as error:  # an invalid command: count it, send the safe state
+            self.rejected[f"command_{error.kind}"] += 1
+            frame, safe = self.protocol.encode_command(self.protocol.table.safe_command(), self.counter), True
+        self.counter = (self.counter + 1) % 16
+        return frame, safe

@@ -1,0 +1,138 @@
+"""Virtual rig: a stand-in for the rig electronics that speaks config/rig.dbc on a
+CAN bus, backed by the plant model of hydraulics_sim.
+
+Every 1 ms it takes the newest valid command frame, steps the plant, and sends
+the three sensor frames; every 10 ms its status frame (rolling counter, state,
+fault bits). Like a rig controller it goes to its safe state (the signal
+table's safe command: valve neutral, drive stopped) when no valid command has
+arrived for ``command_timeout_s``, and counts rejected frames. No ROS.
+
+Run: ``./hil run virtual_rig --interface udp_multicast --channel 239.74.163.2``
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from collections import Counter
+
+import can
+import numpy as np
+
+from hydraulics_can.protocol import RIG_STATUS, ProtocolError, RigProtocol
+from hydraulics_hil.paths import load_yaml
+from hydraulics_sim.models.layout import INPUTS
+from hydraulics_sim.plants import make_plant
+
+STATE_READY, STATE_RUNNING, STATE_SAFE = 1, 2, 3
+FAULT_COMMAND_TIMEOUT = 1 << 4
+FAULT_BAD_COMMAND = 1 << 5
+
+
+class VirtualRig:
+    """Rig logic over a python-can bus; call :meth:`cycle` once per period."""
+
+    def __init__(self, bus: can.BusABC, plant, protocol: RigProtocol, period_s: float = 1e-3,
+                 command_timeout_s: float = 0.05) -> None:
+        self.bus = bus
+        self.plant = plant
+        self.protocol = protocol
+        self.period = period_s
+        self.timeout_cycles = max(1, round(command_timeout_s / period_s))
+        self.command = protocol.table.safe_command()
+        self.last_counter: int | None = None
+        self.cycles_without_command = self.timeout_cycles + 1
+        self.rejected: Counter[str] = Counter()
+        self.cycles = 0
+        self.status_counter = 0
+        self.bad_command_seen = False
+
+    @property
+    def safe(self) -> bool:
+        return self.cycles_without_command > self.timeout_cycles
+
+    def read_commands(self) -> None:
+        """Drain the receive queue; keep the newest valid command."""
+        while (message := self.bus.recv(0.0)) is not None:
+            if message.is_error_frame or message.arbitration_id != self.protocol.command.frame_id:
+                continue
+            try:
+                values, self.last_counter = self.protocol.decode_command(
+                    message.arbitration_id, bytes(message.data), self.last_counter)
+            except ProtocolError as error:
+                self.rejected[error.kind] += 1
+                self.bad_command_seen = True
+                if error.kind == "bad_counter":  # resynchronise on the next frame
+                    self.last_counter = None
+                continue
+            self.command = values
+            self.cycles_without_command = 0
+
+    def cycle(self) -> None:
+        self.read_commands()
+        self.cycles_without_command += 1
+        command = self.protocol.table.safe_command() if self.safe else self.command
+        self.plant.step(np.array([command[name] for name in INPUTS]), self.period)
+        measured = dict(zip(self.plant.sensor_names, self.plant.sensors()))
+        for frame in self.protocol.encode_sensors(measured):
+            self._send(frame.arbitration_id, frame.data)
+        if self.cycles % max(1, round(0.01 / self.period)) == 0:
+            self.send_status()
+        self.cycles += 1
+
+    def send_status(self) -> None:
+        message = self.protocol.db.get_message_by_name(RIG_STATUS)
+        faults = (FAULT_COMMAND_TIMEOUT if self.safe else 0) | (FAULT_BAD_COMMAND if self.bad_command_seen else 0)
+        data = message.encode({"rig_counter": self.status_counter % 16,
+                               "rig_state": STATE_SAFE if self.safe else STATE_RUNNING, "estop": 0,
+                               "fault_bits": faults, "commands_rejected": min(sum(self.rejected.values()), 65535)})
+        self.status_counter += 1
+        self.bad_command_seen = False
+        self._send(message.frame_id, data)
+
+    def _send(self, arbitration_id: int, data: bytes) -> None:
+        try:
+            self.bus.send(can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=False), timeout=0.01)
+        except can.CanError:
+            self.rejected["send_failed"] += 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="virtual_rig", description=__doc__.splitlines()[0])
+    parser.add_argument("--interface", default="socketcan", help="python-can interface (socketcan, udp_multicast, virtual)")
+    parser.add_argument("--channel", default="vcan0")
+    parser.add_argument("--bitrate", type=int, default=1_000_000)
+    parser.add_argument("--plant-config", default="bench_ep.yaml", help="bench file (effects of this 'rig')")
+    parser.add_argument("--effects", default=None, help="comma-separated effects to switch on (default: the file's)")
+    parser.add_argument("--rate", type=float, default=1000.0, help="cycle rate [Hz]")
+    parser.add_argument("--command-timeout", type=float, default=0.05, help="safe state after this [s]")
+    args = parser.parse_args(argv)
+    config = load_yaml(args.plant_config)
+    if args.effects is not None:
+        config["enabled_effects"] = [e for e in args.effects.split(",") if e]
+    plant = make_plant("ep_bench", config)
+    protocol = RigProtocol()
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.append(True))
+    with can.Bus(interface=args.interface, channel=args.channel, bitrate=args.bitrate,
+                 can_filters=[{"can_id": protocol.command.frame_id, "can_mask": 0x7FF, "extended": False}]) as bus:
+        rig = VirtualRig(bus, plant, protocol, 1.0 / args.rate, args.command_timeout)
+        print(f"virtual rig on {args.interface}:{args.channel}, effects: {', '.join(plant.bench.enabled) or 'none'}",
+              flush=True)
+        next_time = time.monotonic()
+        while not stop:
+            rig.cycle()
+            next_time += rig.period
+            delay = next_time - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -0.2:  # fell far behind (machine stall): do not run a burst
+                next_time = time.monotonic()
+    print(f"virtual rig stopped after {rig.cycles} cycles; rejected frames: {dict(rig.rejected)}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""Host link and virtual rig over python-can's virtual bus (one process): the loop
+closes through the DBC protocol, the rig goes safe without commands, the host
+never sends commands when the rig's heartbeat is lost, bad frames are counted."""
+from __future__ import annotations
+
+import math
+
+import can
+import numpy as np
+import pytest
+
+from hydraulics_can.link import RigLink
+from hydraulics_can.protocol import RigProtocol
+from hydraulics_can.virtual_rig import STATE_RUNNING, STATE_SAFE, VirtualRig
+from hydraulics_ctrl.angle import EPModel, ModelBasedAngleController
+from hydraulics_hil.paths import load_yaml
+from hydraulics_sim.plants import make_plant
+
+PERIOD = 1e-3
+
+
+@pytest.fixture
+def buses(request):
+    channel = f"test_{request.node.name}"
+    rig_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    host_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    third = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    yield rig_bus, host_bus, third
+    for bus in (rig_bus, host_bus, third):
+        bus.shutdown()
+
+
+def drain(bus, link):
+    samples = []
+    while (message := bus.recv(0.0)) is not None:
+        out = link.on_message(message)
+        if out:
+            samples.append(out)
+    return samples
+
+
+def test_loop_closes_through_the_protocol_and_matches_the_direct_plant(buses):
+    rig_bus, host_bus, _ = buses
+    protocol = RigProtocol()
+    bench = load_yaml("bench_ep.yaml")
+    rig = VirtualRig(rig_bus, make_plant("ep_bench", bench), protocol, PERIOD)
+    link = RigLink(protocol)
+    controller = ModelBasedAngleController(EPModel.from_bench(bench), bandwidth=20.0, integral_gain=3.0)
+    sample, now, alphas = None, 0.0, []
+    for k in range(1500):
+        rig.cycle()
+        for stamp, values in drain(host_bus, link):
+            sample = values
+        now = k * PERIOD
+        if sample is not None:
+            voltage = controller.update(0.6, sample, PERIOD)
+            command = {"valve_voltage": voltage, "drive_speed_setpoint": 157.08, "load_valve_opening": 0.3,
+                       "directional_valve": 0.0, "enable": 1.0}
+            alphas.append(math.tan(sample["swash_angle"]) / math.tan(bench["parameters"]["swash_max_angle"]))
+        else:
+            command = None
+        # the rig's status frame is the heartbeat: use the bus time base
+        frame, safe = link.command_frame(command, link.last_status_time or 0.0)
+        host_bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
+    assert link.samples >= 1490 and not link.rejected and not rig.rejected
+    assert rig.protocol.table and rig.safe is False and link.rig_state == STATE_RUNNING
+    assert np.mean(alphas[-200:]) == pytest.approx(0.6, abs=0.01)  # the set point reached over CAN
+
+
+def test_rig_goes_safe_when_commands_stop_and_counts_bad_frames(buses):
+    rig_bus, host_bus, third = buses
+    protocol = RigProtocol()
+    rig = VirtualRig(rig_bus, make_plant("ep_bench", load_yaml("bench_ep.yaml")), protocol, PERIOD,
+                     command_timeout_s=0.02)
+    link = RigLink(protocol)
+    good = {"valve_voltage": 8.0, "drive_speed_setpoint": 157.08, "load_valve_opening": 0.3,
+            "directional_valve": 0.0, "enable": 1.0}
+    for k in range(300):
+        frame, _ = link.command_frame(good, 0.0 if link.last_status_time is None else link.last_status_time)
+        host_bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
+        rig.cycle()
+        drain(host_bus, link)
+    assert not rig.safe and rig.command["enable"] == 1.0
+    # a third party injects malformed command frames: wrong length, bad checksum, replayed counter
+    third.send(can.Message(arbitration_id=0x201, data=bytes(5), is_extended_id=False))
+    corrupted = bytearray(frame.data)
+    corrupted[0] ^= 0xFF
+    third.send(can.Message(arbitration_id=0x201, data=bytes(corrupted), is_extended_id=False))
+    third.send(can.Message(arbitration_id=0x201, data=frame.data, is_extended_id=False))
+    rig.cycle()
+    assert rig.rejected["wrong_dlc"] == 1 and rig.rejected["bad_checksum"] == 1 and rig.rejected["bad_counter"] == 1
+    # commands stop: safe state within the timeout
+    for _ in range(25):
+        rig.cycle()
+    assert rig.safe
+    drain(host_bus, link)
+    assert link.rig_state == STATE_SAFE
+
+
+def test_host_sends_only_the_safe_state_without_a_rig_heartbeat(buses):
+    protocol = RigProtocol()
+    link = RigLink(protocol, heartbeat_timeout_s=0.05)
+    good = {"valve_voltage": 8.0, "drive_speed_setpoint": 157.08, "load_valve_opening": 0.3,
+            "directional_valve": 0.0, "enable": 1.0}
+    frame, safe = link.command_frame(good, now=10.0)  # no status frame ever received
+    assert safe
+    values, _ = protocol.decode_command(frame.arbitration_id, frame.data, None)
+    assert values == pytest.approx(protocol.table.safe_command(), abs=1e-3)  # within an LSB
+    frame, safe = link.command_frame(None, now=10.0)  # stale host command
+    assert safe
+    frame, safe = link.command_frame({**good, "valve_voltage": math.nan}, now=10.0)
+    assert safe
+    # unknown ids and error frames are counted, not fatal
+    assert link.on_message(can.Message(arbitration_id=0x7AB, data=bytes(8), is_extended_id=False)) is None
+    assert link.on_message(can.Message(is_error_frame=True)) is None
+    assert link.rejected["unknown_id"] == 1 and link.error_frames == 1
