@@ -47,6 +47,9 @@ class VirtualRig:
         self.cycles = 0
         self.status_counter = 0
         self.bad_command_seen = False
+        self.resyncs = 0
+        self.safe_entries = 0
+        self._was_safe = True
 
     @property
     def safe(self) -> bool:
@@ -72,6 +75,9 @@ class VirtualRig:
     def cycle(self) -> None:
         self.read_commands()
         self.cycles_without_command += 1
+        if self.safe and not self._was_safe:
+            self.safe_entries += 1
+        self._was_safe = self.safe
         command = self.protocol.table.safe_command() if self.safe else self.command
         self.plant.step(np.array([command[name] for name in INPUTS]), self.period)
         measured = dict(zip(self.plant.sensor_names, self.plant.sensors()))
@@ -128,9 +134,15 @@ def main(argv: list[str] | None = None) -> int:
             delay = next_time - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            elif delay < -0.2:  # fell far behind (machine stall): do not run a burst
+            elif delay < -5 * rig.period:
+                # fell behind (this VM stalls processes for up to ~0.17 s): resynchronise
+                # instead of running a burst of cycles in which no command could arrive,
+                # which would trip the command timeout although the host is fine
                 next_time = time.monotonic()
-    print(f"virtual rig stopped after {rig.cycles} cycles; rejected frames: {dict(rig.rejected)}", flush=True)
+                rig.resyncs += 1
+    print(f"virtual rig stopped after {rig.cycles} cycles, {rig.resyncs} resyncs after stalls, "
+          f"{rig.safe_entries} safe-state entries; "
+          f"rejected frames: {dict(rig.rejected)}", flush=True)
     return 0
 
 

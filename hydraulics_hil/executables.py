@@ -8,4 +8,5 @@ EXECUTABLES = {
     "sim_node": "hydraulics_sim.sim_node:main",
     "controller_node": "hydraulics_ctrl.controller_node:main",
     "virtual_rig": "hydraulics_can.virtual_rig:main",
+    "can_bridge": "hydraulics_can.bridge_node:main",
 }

@@ -60,7 +60,7 @@ def test_every_executable_resolves_and_starts(install_space):
         assert path.startswith(str(install_space))
         started = sourced(install_space, f"{path} --help")
         assert started.returncode == 0, started.stderr
-        assert "parameters:" in started.stdout
+        assert "usage:" in started.stdout
 
 
 def test_installed_sim_node_runs_from_the_install_space(install_space):

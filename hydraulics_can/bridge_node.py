@@ -1,0 +1,144 @@
+"""CAN bridge node: rig sensor frames -> sensor topic, command topic -> rig command frames.
+
+Every period (default 1 ms) it drains the bus, publishes each complete sensor
+sample stamped with the kernel receive time of its last frame, and sends one
+command frame. The frame carries the safe state of the signal table whenever
+the rig's heartbeat (status frame) is missing, the command topic is stale, or
+the command is invalid. Kernel filters pass only the DBC's rig frames. On bus
+errors (interface down, bus-off) it closes the bus and reconnects with
+backoff; all of it is counted on ``/diagnostics``.
+"""
+from __future__ import annotations
+
+import time
+
+import can
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+
+from hydraulics_can.link import RigLink
+from hydraulics_can.protocol import RigProtocol
+from hydraulics_hil.commands import CommandGate
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, declare_parameters, diagnostic_array, run_node,
+                                signal_message)
+from hydraulics_hil.signals import load_signal_table
+
+PARAMETERS = {
+    "interface": ("socketcan", "python-can interface: socketcan, udp_multicast, virtual, ..."),
+    "channel": ("vcan0", "CAN channel (e.g. vcan0, can0, or a multicast group for udp_multicast)"),
+    "bitrate": (1000000, "bit rate [bit/s] (where the interface sets it)"),
+    "rate_hz": (1000.0, "bridge cycle and command frame rate [Hz]"),
+    "heartbeat_timeout_s": (0.05, "rig status older than this: rig lost, only the safe state is sent [s]"),
+    "command_timeout_s": (0.02, "no valid command for this long: the safe state is sent [s]"),
+    "diagnostics_period_s": (1.0, "period of /diagnostics [s]"),
+    "dbc": ("rig.dbc", "DBC file of the rig protocol"),
+}
+
+
+class BridgeNode(Node):
+    def __init__(self) -> None:
+        super().__init__("hydraulics_can_bridge")
+        self.cfg = declare_parameters(self, PARAMETERS)
+        self.table = load_signal_table()
+        self.protocol = RigProtocol(str(self.cfg["dbc"]), self.table)
+        self.link = RigLink(self.protocol, float(self.cfg["heartbeat_timeout_s"]))
+        self.period = 1.0 / float(self.cfg["rate_hz"])
+        self.gate = CommandGate(self.table, float(self.cfg["command_timeout_s"]))
+        self.ticks = 0
+        self.bus: can.BusABC | None = None
+        self.reconnects = 0
+        self.bus_errors = 0
+        self.next_connect = 0.0
+        self.backoff = 0.1
+        self.safe_frames = 0
+        self.sent = 0
+        self.publisher = self.create_publisher(JointState, self.table.topics["sensors"], SIGNAL_QOS)
+        self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
+        self.create_subscription(JointState, self.table.topics["command"], self.on_command, SIGNAL_QOS)
+        self.create_timer(self.period, self.on_tick)
+        self.create_timer(float(self.cfg["diagnostics_period_s"]), self.on_diagnostics)
+        self.connect()
+
+    def connect(self) -> None:
+        rig_ids = [m.frame_id for m in self.protocol.db.messages if m.senders == ["RIG"]]
+        filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in rig_ids]
+        try:
+            self.bus = can.Bus(interface=str(self.cfg["interface"]), channel=str(self.cfg["channel"]),
+                               bitrate=int(self.cfg["bitrate"]), can_filters=filters, receive_own_messages=False)
+            self.backoff = 0.1
+            self.get_logger().info(f"CAN {self.cfg['interface']}:{self.cfg['channel']} open, "
+                                   f"filters {[hex(i) for i in rig_ids]}")
+        except (can.CanError, OSError, ValueError) as error:
+            self.bus = None
+            self.next_connect = time.monotonic() + self.backoff
+            self.backoff = min(2 * self.backoff, 2.0)
+            self.get_logger().error(f"cannot open CAN {self.cfg['channel']}: {error}; retry in {self.backoff:.1f} s",
+                                    throttle_duration_sec=5.0)
+
+    def drop_bus(self, error: Exception) -> None:
+        self.bus_errors += 1
+        self.get_logger().error(f"CAN error: {error}; reconnecting", throttle_duration_sec=1.0)
+        try:
+            self.bus.shutdown()
+        except Exception:  # noqa: BLE001 - the bus is already broken; nothing more to do
+            pass
+        self.bus = None
+        self.reconnects += 1
+        self.next_connect = time.monotonic() + self.backoff
+
+    def on_command(self, msg: JointState) -> None:
+        reason = self.gate.update(msg.name, msg.position, self.ticks * self.period)
+        if reason:
+            self.get_logger().warning(f"command rejected ({reason})", throttle_duration_sec=1.0)
+
+    def on_tick(self) -> None:
+        self.ticks += 1
+        if self.bus is None:
+            if time.monotonic() >= self.next_connect:
+                self.connect()
+            return
+        try:
+            while (message := self.bus.recv(0.0)) is not None:
+                sample = self.link.on_message(message)
+                if sample is not None:
+                    stamp, values = sample
+                    self.publisher.publish(signal_message(values.keys(), values.values(),
+                                                          Time(nanoseconds=int(stamp * 1e9)).to_msg()))
+            now_bus = time.time()  # the bus timestamps are wall-clock (kernel receive time)
+            clock = self.ticks * self.period
+            command = None if self.gate.is_stale(clock) else dict(zip(self.gate.names, self.gate.current(clock)))
+            frame, safe = self.link.command_frame(command, now_bus)
+            self.bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False),
+                          timeout=0.005)
+            self.sent += 1
+            self.safe_frames += safe
+        except (can.CanError, OSError) as error:
+            self.drop_bus(error)
+
+    def on_diagnostics(self) -> None:
+        alive = self.link.rig_alive(time.time())
+        values = {"bus_open": self.bus is not None, "rig_alive": alive, "rig_state": self.link.rig_state,
+                  "rig_faults": self.link.rig_faults, "samples": self.link.samples, "frames_sent": self.sent,
+                  "safe_frames_sent": self.safe_frames, "heartbeat_losses": self.link.heartbeat_losses,
+                  "error_frames": self.link.error_frames, "bus_errors": self.bus_errors, "reconnects": self.reconnects,
+                  **{f"rejected_{k}": v for k, v in sorted(self.link.rejected.items())},
+                  **{f"rejected_command_{k}": v for k, v in sorted(self.gate.rejected.items())}}
+        level = "ok" if alive and self.bus is not None else "error"
+        message = "rig link up" if level == "ok" else ("rig heartbeat lost: sending only the safe state"
+                                                        if self.bus is not None else "CAN bus down: reconnecting")
+        self.diagnostics.publish(diagnostic_array(self, "hydraulics_can: bridge", level, message, values))
+
+    def destroy_node(self) -> None:
+        if self.bus is not None:
+            self.bus.shutdown()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(BridgeNode, __doc__.strip().splitlines()[0], PARAMETERS, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

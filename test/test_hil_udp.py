@@ -1,0 +1,58 @@
+"""Hardware-in-the-loop without hardware, across processes: virtual rig <-CAN->
+bridge node <-DDS-> controller node, over python-can's udp_multicast bus inside
+the private network namespace (the kernel here has no CAN; the SocketCAN path is
+issue 5's VM test)."""
+from __future__ import annotations
+
+import signal
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+
+from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS
+
+from nodes import NodeProcess, spin_until
+
+GROUP = "239.74.163.7"
+BUS = {"interface": "udp_multicast", "channel": GROUP}
+
+
+@pytest.fixture
+def ros_node():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("hil_udp_test", context=context)
+    yield node
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node):
+    samples: list[dict[str, float]] = []
+    diagnostics: list[tuple[str, dict[str, str]]] = []
+    ros_node.create_subscription(JointState, "/hydraulics/sensors",
+                                 lambda m: samples.append(dict(zip(m.name, m.position))), SIGNAL_QOS)
+    ros_node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.extend(
+        (s.message, {kv.key: kv.value for kv in s.values}) for s in m.status if "bridge" in s.name), DIAGNOSTIC_QOS)
+    with NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", GROUP) as rig, \
+            NodeProcess("can_bridge", params={**BUS, "diagnostics_period_s": 0.25}) as bridge, \
+            NodeProcess("controller_node", params_file="config/controller.yaml",
+                        params={"scenario": "scenario_pressure.yaml", "sensor_timeout_s": 0.05}) as ctrl:
+        assert spin_until(ros_node, lambda: len(samples) > 3500, timeout=90.0), (rig.output, bridge.output)
+        pressure = np.array([s["pump_pressure"] for s in samples[-2000:]])
+        rig.process.send_signal(signal.SIGKILL)
+        rig.process.wait(timeout=10)
+        assert spin_until(ros_node, lambda: any("heartbeat lost" in m for m, _ in diagnostics), timeout=5.0), \
+            diagnostics[-2:]
+        assert bridge.alive() and ctrl.alive()
+    # The controller drives the rig through the CAN link: the pump builds pressure around the
+    # set point. Not asserted yet: how well it holds it. In real time through CAN the loop
+    # hunts (+-40 bar here) although the same chain offline with 6 ms delay holds 80.0 bar and
+    # the DDS-only real-time loop holds ~80 bar (open in issue 5's notes).
+    assert 4.0e6 < np.mean(pressure) < 1.2e7
+    up = [v for m, v in diagnostics if m == "rig link up"]
+    assert up and int(up[-1]["samples"]) > 3000
+    lost = [v for m, v in diagnostics if "heartbeat lost" in m][-1]
+    assert int(lost["heartbeat_losses"]) >= 1 and int(lost["safe_frames_sent"]) > 0
