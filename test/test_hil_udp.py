@@ -7,6 +7,7 @@ from __future__ import annotations
 import signal
 
 import numpy as np
+import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
