@@ -9,4 +9,5 @@ EXECUTABLES = {
     "controller_node": "hydraulics_ctrl.controller_node:main",
     "virtual_rig": "hydraulics_can.virtual_rig:main",
     "can_bridge": "hydraulics_can.bridge_node:main",
+    "recorder": "hydraulics_hil.recorder_node:main",
 }

@@ -1,0 +1,54 @@
+"""Recorder node: a lockstep closed loop recorded to MCAP, read back with rosbags
+and rclpy's deserializer; an existing bag is never overwritten."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+
+from hydraulics_hil.bag import BagError, BagWriter, read_raw
+from hydraulics_hil.ros import SIGNAL_QOS
+
+from nodes import NodeProcess, spin_until
+
+
+def test_recorded_loop_reads_back_complete(tmp_path):
+    bag = tmp_path / "loop"
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("recorder_test", context=context)
+    last = []
+    node.create_subscription(JointState, "/hydraulics/sensors",
+                             lambda m: last.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), SIGNAL_QOS)
+    try:
+        with NodeProcess("recorder", params={"output": str(bag)}) as recorder:
+            with NodeProcess("sim_node", params={"lockstep": True}), NodeProcess(
+                    "controller_node", params_file="config/controller.yaml",
+                    params={"scenario": "scenario_pressure.yaml", "lockstep": True}):
+                assert spin_until(node, lambda: last and last[-1] > 2.0, timeout=90.0), recorder.output
+            spin_until(node, lambda: False, timeout=1.0)
+        assert recorder.process.returncode == 0, recorder.output
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    stamps = {}
+    commands = 0
+    for topic, msgtype, _t, raw in read_raw(bag):
+        if topic == "/hydraulics/sensors":
+            msg = deserialize_message(raw, JointState)
+            stamps[round((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9) * 1000)] = msg
+        elif topic == "/hydraulics/command":
+            commands += 1
+    steps = np.array(sorted(stamps))
+    # every lockstep sample from 0 up to the last one made it into the bag
+    assert steps[-1] >= 2000 and np.array_equal(steps, np.arange(steps[-1] + 1))
+    assert commands >= steps[-1]
+    assert "pump_pressure" in stamps[steps[-1]].name
+    with BagWriter(tmp_path / "other") as writer:
+        writer.add_topic("/x", "sensor_msgs/msg/JointState")
+    with pytest.raises(BagError, match="refusing to overwrite"):
+        BagWriter(bag)
+    with pytest.raises(BagError, match="cannot read bag"):
+        list(read_raw(tmp_path / "no_such_bag"))
