@@ -10,4 +10,5 @@ EXECUTABLES = {
     "virtual_rig": "hydraulics_can.virtual_rig:main",
     "can_bridge": "hydraulics_can.bridge_node:main",
     "recorder": "hydraulics_hil.recorder_node:main",
+    "bag_to_csv": "hydraulics_hil.csvio:main",
 }

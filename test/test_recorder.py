@@ -48,6 +48,18 @@ def test_recorded_loop_reads_back_complete(tmp_path):
     assert "pump_pressure" in stamps[steps[-1]].name
     with BagWriter(tmp_path / "other") as writer:
         writer.add_topic("/x", "sensor_msgs/msg/JointState")
+    # CSV export: one row per sample, SI units in the header, commands joined; and back
+    from hydraulics_hil.csvio import bag_to_table, read_csv, write_csv
+    columns = bag_to_table(bag)
+    assert columns["time"].size == steps.size
+    assert np.allclose(np.diff(columns["time"]), 1e-3)
+    assert np.array_equal(columns["pump_pressure"], [stamps[k].position[list(stamps[k].name).index("pump_pressure")]
+                                                     for k in steps])
+    assert np.nanmax(columns["enable"]) == 1.0
+    write_csv(columns, tmp_path / "loop.csv")
+    again = read_csv(tmp_path / "loop.csv")
+    assert set(again) == set(columns) and all(np.array_equal(again[k], columns[k], equal_nan=True) for k in columns)
+    assert open(tmp_path / "loop.csv").readline().startswith("time [s],pump_pressure [Pa]")
     with pytest.raises(BagError, match="refusing to overwrite"):
         BagWriter(bag)
     with pytest.raises(BagError, match="cannot read bag"):

@@ -1,0 +1,101 @@
+"""Bag <-> CSV: one row per sensor sample, one column per signal of the signal
+table (SI unit in the header), time in seconds; the command in force at each
+sample is joined in. These are the formats the gap diagnosis reads.
+
+    ./hil run bag_to_csv BAG OUT.csv
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from hydraulics_hil.bag import read_raw
+from hydraulics_hil.signals import load_signal_table
+
+
+def header(name: str, unit: str) -> str:
+    return f"{name} [{unit}]"
+
+
+def bag_to_table(path: str | Path) -> dict[str, np.ndarray]:
+    """Columns by signal name (plus ``time``) from a bag's sensor and command topics.
+    Time [s] = the sensor samples' stamps; commands are held from their receive time."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    table = load_signal_table()
+    sensors, commands = [], []
+    for topic, _type, t_ns, raw in read_raw(path, [table.topics["sensors"], table.topics["command"]]):
+        msg = deserialize_message(raw, JointState)
+        values = dict(zip(msg.name, msg.position))
+        if topic == table.topics["sensors"]:
+            sensors.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t_ns, values))
+        else:
+            commands.append((t_ns, values))
+    if not sensors:
+        raise ValueError(f"{path}: no sensor messages on {table.topics['sensors']}")
+    sensors.sort(key=lambda s: s[0])
+    # a lockstep sim repeats its sample while it waits for the command: keep each sample once
+    sensors = [s for i, s in enumerate(sensors) if i == 0 or s[0] != sensors[i - 1][0]]
+    columns: dict[str, list[float]] = {"time": [s[0] for s in sensors]}
+    for signal in table.of("sensor"):
+        columns[signal.name] = [s[2].get(signal.name, np.nan) for s in sensors]
+    command_times = np.array([c[0] for c in commands], dtype=np.int64)
+    for signal in table.of("command"):
+        held = []
+        for _stamp, t_ns, _values in sensors:
+            i = np.searchsorted(command_times, t_ns, side="right") - 1
+            held.append(commands[i][1].get(signal.name, np.nan) if i >= 0 else np.nan)
+        columns[signal.name] = held
+    return {k: np.asarray(v, dtype=float) for k, v in columns.items()}
+
+
+def write_csv(columns: dict[str, np.ndarray], out: str | Path) -> None:
+    table = load_signal_table()
+    names = [n for n in columns if n != "time"]
+    with open(out, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["time [s]"] + [header(n, table.by_name(n).unit) for n in names])
+        for i in range(columns["time"].size):
+            writer.writerow([repr(float(columns["time"][i]))] + [repr(float(columns[n][i])) for n in names])
+
+
+def read_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Columns by signal name from a CSV written by :func:`write_csv` (units checked).
+
+    Raises:
+        ValueError: a column is not a known signal or has the wrong unit.
+    """
+    table = load_signal_table()
+    with open(path, newline="", encoding="utf-8") as handle:
+        rows = list(csv.reader(handle))
+    names = []
+    for column in rows[0]:
+        name, _, unit = column.partition(" [")
+        unit = unit.rstrip("]")
+        expected = "s" if name == "time" else table.by_name(name).unit
+        if unit != expected:
+            raise ValueError(f"{path}: column {name!r} is in {unit!r}, expected {expected!r} (SI)")
+        names.append(name)
+    data = np.array(rows[1:], dtype=float)
+    return {name: data[:, i] for i, name in enumerate(names)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bag_to_csv", description="rosbag2 bag -> CSV of the signal table")
+    parser.add_argument("bag")
+    parser.add_argument("csv")
+    args = parser.parse_args(argv)
+    columns = bag_to_table(args.bag)
+    write_csv(columns, args.csv)
+    print(f"{args.csv}: {columns['time'].size} rows, {len(columns) - 1} signals, "
+          f"{columns['time'][-1] - columns['time'][0]:.3f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
