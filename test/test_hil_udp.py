@@ -45,8 +45,9 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node):
         pressure = np.array([s["pump_pressure"] for s in samples[-2000:]])
         rig.process.send_signal(signal.SIGKILL)
         rig.process.wait(timeout=10)
-        assert spin_until(ros_node, lambda: any("heartbeat lost" in m for m, _ in diagnostics), timeout=5.0), \
-            diagnostics[-2:]
+        killed_at = len(diagnostics)  # (before the rig came up, the bridge reported it lost too)
+        assert spin_until(ros_node, lambda: any("heartbeat lost" in m for m, _ in diagnostics[killed_at:]),
+                          timeout=5.0), diagnostics[-2:]
         assert bridge.alive() and ctrl.alive()
     # The controller drives the rig through the CAN link: the pump builds pressure around the
     # set point. Not asserted yet: how well it holds it. In real time through CAN the loop
@@ -55,5 +56,5 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node):
     assert 4.0e6 < np.mean(pressure) < 1.2e7
     up = [v for m, v in diagnostics if m == "rig link up"]
     assert up and int(up[-1]["samples"]) > 3000
-    lost = [v for m, v in diagnostics if "heartbeat lost" in m][-1]
+    lost = [v for m, v in diagnostics[killed_at:] if "heartbeat lost" in m][-1]
     assert int(lost["heartbeat_losses"]) >= 1 and int(lost["safe_frames_sent"]) > 0
