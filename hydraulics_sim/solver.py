@@ -215,6 +215,12 @@ def simulate(y0, inputs, p, dt, atol, rtol, out_y, out):
     Writes the state after each step to ``out_y`` (T, n) and the outputs to ``out``
     (T, N_OUTPUTS). Returns the total number of substeps. ``y0`` is not modified.
     """
+    return _run(y0, inputs, p, dt, atol, rtol, out, out_y, True)
+
+
+@nb.njit(**JIT)
+def _run(y0, inputs, p, dt, atol, rtol, out, out_y, keep_states):
+    """The output-step loop shared by :func:`simulate` and :func:`simulate_batch`."""
     n = y0.shape[0]
     y = y0.copy()
     work = np.empty((6, n))
@@ -231,8 +237,9 @@ def simulate(y0, inputs, p, dt, atol, rtol, out_y, out):
         h, substeps, rejected = step(k * dt, y, u, p, dt, h, atol, rtol, work, jac, w, piv,
                                      needs_refresh(k, u, u_ref, rejected), factored)
         total += substeps
-        for j in range(n):
-            out_y[k, j] = y[j]
+        if keep_states:
+            for j in range(n):
+                out_y[k, j] = y[j]
         outputs(y, u, p, out[k])
     return total
 
@@ -243,23 +250,8 @@ def simulate_batch(y0, inputs, params, dt, atol, rtol, out):
     (T, n_inputs) from ``y0`` (B, n), in parallel over the batch. Outputs to ``out``
     (B, T, N_OUTPUTS). Returns substeps per member (B,)."""
     batch = params.shape[0]
-    n = y0.shape[1]
     counts = np.zeros(batch, dtype=np.int64)
+    no_states = np.empty((1, 1))
     for b in nb.prange(batch):
-        y = y0[b].copy()
-        work = np.empty((6, n))
-        jac = np.empty((n, n))
-        w = np.empty((n, n))
-        piv = np.empty(n, dtype=np.int64)
-        h = dt
-        p = params[b]
-        rejected = 0
-        u_ref = inputs[0].copy()
-        factored = np.full(1, -1.0)
-        for k in range(inputs.shape[0]):
-            u = inputs[k]
-            h, substeps, rejected = step(k * dt, y, u, p, dt, h, atol, rtol, work, jac, w, piv,
-                                         needs_refresh(k, u, u_ref, rejected), factored)
-            counts[b] += substeps
-            outputs(y, u, p, out[b, k])
+        counts[b] = _run(y0[b], inputs, params[b], dt, atol, rtol, out[b], no_states, False)
     return counts

@@ -48,3 +48,17 @@ def clean_fastdds_shm():
             os.unlink(path)
         except OSError:
             pass
+
+
+@pytest.fixture
+def ros_node(request):
+    """An rclpy node in the test process, on its own context (cleaned up after the test)."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(f"test_{request.node.name[:40]}".replace("[", "_").replace("]", "_")
+                             .replace("-", "_").replace(".", "_"), context=context)
+    yield node
+    node.destroy_node()
+    rclpy.shutdown(context=context)

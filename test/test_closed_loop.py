@@ -19,15 +19,6 @@ TIMEOUT_S = 0.02
 PERIOD_S = 1e-3
 
 
-@pytest.fixture
-def ros_node():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("closed_loop_test", context=context)
-    yield node
-    node.destroy_node()
-    rclpy.shutdown(context=context)
-
 
 class Recorder:
     """Everything the test process sees on the loop's topics, with receive times [ns]."""

@@ -20,15 +20,6 @@ GROUP = "239.74.163.7"
 BUS = {"interface": "udp_multicast", "channel": GROUP}
 
 
-@pytest.fixture
-def ros_node():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("hil_udp_test", context=context)
-    yield node
-    node.destroy_node()
-    rclpy.shutdown(context=context)
-
 
 def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node):
     samples: list[dict[str, float]] = []

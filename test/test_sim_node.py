@@ -19,15 +19,6 @@ from nodes import NodeProcess, spin_until
 OMEGA = 157.08
 
 
-@pytest.fixture
-def ros_node():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("sim_node_test", context=context)
-    yield node
-    node.destroy_node()
-    rclpy.shutdown(context=context)
-
 
 def test_sim_node_rate_and_physics_across_processes(ros_node):
     samples: list[tuple[int, int, dict[str, float]]] = []  # (received ns, seq, values)
