@@ -12,6 +12,7 @@ Run: ``./hil run virtual_rig --interface udp_multicast --channel 239.74.163.2``
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
@@ -34,7 +35,8 @@ class VirtualRig:
     """Rig logic over a python-can bus; call :meth:`cycle` once per period."""
 
     def __init__(self, bus: can.BusABC, plant, protocol: RigProtocol, period_s: float = 1e-3,
-                 command_timeout_s: float = 0.05) -> None:
+                 command_timeout_s: float = 0.05, dither_amplitude_v: float = 0.0,
+                 dither_frequency_hz: float = 100.0) -> None:
         self.bus = bus
         self.plant = plant
         self.protocol = protocol
@@ -48,6 +50,10 @@ class VirtualRig:
         self.status_counter = 0
         self.bad_command_seen = False
         self.resyncs = 0
+        # the valve amplifier's own dither (as rig electronics generate it), added to the
+        # commanded voltage: a host stall then cannot freeze the dither at a peak
+        self.dither_amplitude = dither_amplitude_v
+        self.dither_frequency = dither_frequency_hz
         self.safe_entries = 0
         self._was_safe = True
 
@@ -78,7 +84,11 @@ class VirtualRig:
         if self.safe and not self._was_safe:
             self.safe_entries += 1
         self._was_safe = self.safe
-        command = self.protocol.table.safe_command() if self.safe else self.command
+        command = dict(self.protocol.table.safe_command() if self.safe else self.command)
+        if self.dither_amplitude and not self.safe:
+            limits = self.protocol.table.by_name("valve_voltage")
+            dither = self.dither_amplitude * math.sin(2.0 * math.pi * self.dither_frequency * self.cycles * self.period)
+            command["valve_voltage"] = min(max(command["valve_voltage"] + dither, limits.minimum), limits.maximum)
         self.plant.step(np.array([command[name] for name in INPUTS]), self.period)
         measured = dict(zip(self.plant.sensor_names, self.plant.sensors()))
         for frame in self.protocol.encode_sensors(measured):
@@ -113,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--effects", default=None, help="comma-separated effects to switch on (default: the file's)")
     parser.add_argument("--rate", type=float, default=1000.0, help="cycle rate [Hz]")
     parser.add_argument("--command-timeout", type=float, default=0.05, help="safe state after this [s]")
+    parser.add_argument("--dither", type=float, default=5.0, help="valve amplifier dither amplitude [V] (0: off)")
+    parser.add_argument("--dither-frequency", type=float, default=100.0, help="dither frequency [Hz]")
     args = parser.parse_args(argv)
     config = load_yaml(args.plant_config)
     if args.effects is not None:
@@ -124,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, lambda *_: stop.append(True))
     with can.Bus(interface=args.interface, channel=args.channel, bitrate=args.bitrate,
                  can_filters=[{"can_id": protocol.command.frame_id, "can_mask": 0x7FF, "extended": False}]) as bus:
-        rig = VirtualRig(bus, plant, protocol, 1.0 / args.rate, args.command_timeout)
+        rig = VirtualRig(bus, plant, protocol, 1.0 / args.rate, args.command_timeout, args.dither,
+                         args.dither_frequency)
         print(f"virtual rig on {args.interface}:{args.channel}, effects: {', '.join(plant.bench.enabled) or 'none'}",
               flush=True)
         next_time = time.monotonic()

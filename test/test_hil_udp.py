@@ -31,7 +31,9 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node):
     with NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", GROUP) as rig, \
             NodeProcess("can_bridge", params={**BUS, "diagnostics_period_s": 0.25}) as bridge, \
             NodeProcess("controller_node", params_file="config/controller.yaml",
-                        params={"scenario": "scenario_pressure.yaml", "sensor_timeout_s": 0.05}) as ctrl:
+                        # the rig's valve amplifier dithers (virtual_rig --dither 5): none over the bus
+                        params={"scenario": "scenario_pressure.yaml", "sensor_timeout_s": 0.05,
+                                "dither_amplitude_v": 0.0}) as ctrl:
         assert spin_until(ros_node, lambda: len(samples) > 3500, timeout=90.0), (rig.output, bridge.output)
         pressure = np.array([s["pump_pressure"] for s in samples[-2000:]])
         rig.process.send_signal(signal.SIGKILL)
@@ -41,9 +43,9 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node):
                           timeout=5.0), diagnostics[-2:]
         assert bridge.alive() and ctrl.alive()
     # The controller drives the rig through the CAN link: the pump builds pressure around the
-    # set point. Not asserted yet: how well it holds it. In real time through CAN the loop
-    # hunts (+-40 bar here) although the same chain offline with 6 ms delay holds 80.0 bar and
-    # the DDS-only real-time loop holds ~80 bar (open in issue 5's notes).
+    # set point. Not asserted yet: how well it holds it. In real time through CAN on this
+    # 2-core VM the loop still swings by up to +-20 bar at times (CPU contention: 4 processes),
+    # although the same chain offline with 6 ms delay holds 80.0 bar (open in issue 5's notes).
     assert 4.0e6 < np.mean(pressure) < 1.2e7
     up = [v for m, v in diagnostics if m == "rig link up"]
     assert up and int(up[-1]["samples"]) > 3000
