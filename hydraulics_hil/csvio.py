@@ -1,6 +1,9 @@
 """Bag <-> CSV: one row per sensor sample, one column per signal of the signal
-table (SI unit in the header), time in seconds; the command in force at each
-sample is joined in. These are the formats the gap diagnosis reads.
+table (SI unit in the header), time in seconds. The command columns of row k
+hold the command applied over the step from sample k to sample k+1: in a
+lockstep recording the command stamped with sample k's time, otherwise the
+last command received before sample k+1. These are the formats the replay and
+the gap diagnosis read.
 
     ./hil run bag_to_csv BAG OUT.csv
 """
@@ -35,7 +38,7 @@ def bag_to_table(path: str | Path) -> dict[str, np.ndarray]:
         if topic == table.topics["sensors"]:
             sensors.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t_ns, values))
         else:
-            commands.append((t_ns, values))
+            commands.append((t_ns, msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, values))
     if not sensors:
         raise ValueError(f"{path}: no sensor messages on {table.topics['sensors']}")
     sensors.sort(key=lambda s: s[0])
@@ -44,13 +47,18 @@ def bag_to_table(path: str | Path) -> dict[str, np.ndarray]:
     columns: dict[str, list[float]] = {"time": [s[0] for s in sensors]}
     for signal in table.of("sensor"):
         columns[signal.name] = [s[2].get(signal.name, np.nan) for s in sensors]
-    command_times = np.array([c[0] for c in commands], dtype=np.int64)
+    commands.sort(key=lambda c: c[0])
+    received = np.array([c[0] for c in commands], dtype=np.int64)
+    by_stamp = {c[1]: c[2] for c in commands}
+    applied = []
+    for k, (stamp, _t_ns, _values) in enumerate(sensors):
+        answer = by_stamp.get(round(stamp * 1e9))  # lockstep: the answer to this very sample
+        if answer is None and k + 1 < len(sensors):
+            i = np.searchsorted(received, sensors[k + 1][1], side="right") - 1
+            answer = commands[i][2] if i >= 0 else None
+        applied.append(answer or {})
     for signal in table.of("command"):
-        held = []
-        for _stamp, t_ns, _values in sensors:
-            i = np.searchsorted(command_times, t_ns, side="right") - 1
-            held.append(commands[i][1].get(signal.name, np.nan) if i >= 0 else np.nan)
-        columns[signal.name] = held
+        columns[signal.name] = [a.get(signal.name, np.nan) for a in applied]
     return {k: np.asarray(v, dtype=float) for k, v in columns.items()}
 
 

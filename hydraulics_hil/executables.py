@@ -11,4 +11,5 @@ EXECUTABLES = {
     "can_bridge": "hydraulics_can.bridge_node:main",
     "recorder": "hydraulics_hil.recorder_node:main",
     "bag_to_csv": "hydraulics_hil.csvio:main",
+    "replay": "hydraulics_sim.replay:main",
 }
