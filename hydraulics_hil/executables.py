@@ -10,6 +10,7 @@ EXECUTABLES = {
     "virtual_rig": "hydraulics_can.virtual_rig:main",
     "can_bridge": "hydraulics_can.bridge_node:main",
     "recorder": "hydraulics_hil.recorder_node:main",
+    "player": "hydraulics_hil.player_node:main",
     "bag_to_csv": "hydraulics_hil.csvio:main",
     "replay": "hydraulics_sim.replay:main",
 }

@@ -88,7 +88,11 @@ def run_node(make_node: Callable[[], Node], description: str,
     rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = executor = None
     try:
-        node = make_node()
+        try:
+            node = make_node()
+        except Exception as error:  # noqa: BLE001 - configuration errors: say what, no traceback
+            print(f"{plain[0].rsplit('/', 1)[-1]}: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
+            return 2
         executor = EventsExecutor()
         executor.add_node(node)
         while rclpy.ok() and not stop_requested:  # EventsExecutor.spin() does not wake on signals

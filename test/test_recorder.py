@@ -74,6 +74,40 @@ def test_recorded_loop_reads_back_complete(tmp_path):
     broken["valve_voltage"][5] = np.nan
     with pytest.raises(ValueError, match="NaN commands"):
         replay(broken, Bench.from_config())
+    # play it back at a quarter of the (lockstep, faster than real time) recording's speed:
+    # the same messages, in four times the recorded span
+    played = []
+    recorded = [deserialize_message(raw, JointState) for _t, _m, _ts, raw in read_raw(bag, ["/hydraulics/sensors"])]
+    stamps_ns = [t for _t, _m, t, _raw in read_raw(bag, ["/hydraulics/sensors"])]
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("player_test", context=context)
+    node.create_subscription(JointState, "/replayed/sensors", lambda m: played.append(m), SIGNAL_QOS)
+    try:
+        with NodeProcess("player", params={"bag": str(bag), "rate": 0.25, "wait_for_subscriber_s": 20.0,
+                                           "remap": '["/hydraulics/sensors:=/hydraulics/replayed/sensors"]'
+                                           .replace("/hydraulics/replayed", "/replayed")}) as player:
+            spin_until(node, lambda: len(played) > 0, timeout=30.0)
+            start = __import__("time").monotonic()
+            spin_until(node, lambda: len(played) >= len(recorded), timeout=60.0)
+            wall = __import__("time").monotonic() - start
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    assert len(played) == len(recorded), player.output
+    assert all(list(a.position) == list(b.position) for a, b in zip(played, recorded))
+    span = (stamps_ns[-1] - stamps_ns[0]) * 1e-9
+    assert wall == pytest.approx(span / 0.25, rel=0.25)
+    # a truncated bag: a clear error that names the file, no traceback
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for item in bag.iterdir():
+        data = item.read_bytes()
+        (broken / item.name).write_bytes(data[: len(data) // 2] if item.suffix == ".mcap" else data)
+    bad = NodeProcess("player", params={"bag": str(broken)})
+    assert bad.process.wait(timeout=30) == 2
+    bad.stop()
+    assert "cannot read bag" in bad.output and str(broken) in bad.output and "Traceback" not in bad.output
     with pytest.raises(BagError, match="refusing to overwrite"):
         BagWriter(bag)
     with pytest.raises(BagError, match="cannot read bag"):

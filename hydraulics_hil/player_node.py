@@ -1,0 +1,107 @@
+"""Player node: publishes a rosbag2 bag's messages with their recorded timing.
+
+Options: a rate factor, a start offset, looping, topic remapping
+(``remap: ["/a:=/b"]``), and an as-fast-as-possible mode that publishes
+``/clock`` from the bag's time for sim-time consumers. Bags from the recorder
+and from ``ros2 bag record`` (MCAP or sqlite3) play the same way. A bag that
+cannot be read stops the node with an error naming the file.
+"""
+from __future__ import annotations
+
+import time
+
+from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+
+from hydraulics_hil.bag import BagError, read_raw
+from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS, declare_parameters, run_node
+
+PARAMETERS = {
+    "bag": ("", "bag directory to play"),
+    "rate": (1.0, "playback speed factor (2.0 = twice as fast)"),
+    "start_offset_s": (0.0, "skip this much of the bag's beginning [s]"),
+    "loop": (False, "start again at the end"),
+    "remap": ([""], "topic remappings FROM:=TO"),
+    "fast": (False, "as fast as possible, publishing /clock from the bag's time"),
+    "wait_for_subscriber_s": (0.0, "wait up to this long for a subscriber on any played topic before playing [s]"),
+}
+
+
+class PlayerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("hydraulics_player")
+        cfg = declare_parameters(self, PARAMETERS)
+        if not cfg["bag"]:
+            raise BagError("no bag given: -p bag:=PATH")
+        self.bag = str(cfg["bag"])
+        self.rate = float(cfg["rate"])
+        if not self.rate > 0:
+            raise BagError(f"rate must be positive, not {self.rate}")
+        remap = dict(item.split(":=", 1) for item in cfg["remap"] if item)
+        self.messages = []
+        types = {}
+        for topic, msgtype, t_ns, raw in read_raw(self.bag):  # raises BagError naming the bag
+            self.messages.append((remap.get(topic, topic), t_ns, raw))
+            types[remap.get(topic, topic)] = msgtype
+        if not self.messages:
+            raise BagError(f"{self.bag}: no messages")
+        self.messages.sort(key=lambda m: m[1])
+        start = self.messages[0][1] + int(float(cfg["start_offset_s"]) * 1e9)
+        self.messages = [m for m in self.messages if m[1] >= start]
+        self.t0_bag = start
+        self.loop = bool(cfg["loop"])
+        self.fast = bool(cfg["fast"])
+        self.publishers_ = {}
+        for topic, msgtype in types.items():
+            qos = DIAGNOSTIC_QOS if msgtype.startswith("diagnostic_msgs") else SIGNAL_QOS
+            self.publishers_[topic] = self.create_publisher(get_message(msgtype), topic, qos)
+        self.clock = self.create_publisher(Clock, "/clock", SIGNAL_QOS) if self.fast else None
+        self.index = 0
+        self.published = 0
+        self.wait_until = time.monotonic() + float(cfg["wait_for_subscriber_s"])
+        self.t0_wall: float | None = None
+        self.create_timer(0.0005, self.on_tick)
+        self.get_logger().info(f"playing {self.bag}: {len(self.messages)} messages on {sorted(types)}, "
+                               f"rate {self.rate}" + (", as fast as possible" if self.fast else ""))
+
+    def on_tick(self) -> None:
+        if self.t0_wall is None:
+            if (not any(p.get_subscription_count() for p in self.publishers_.values())
+                    and time.monotonic() < self.wait_until):
+                return
+            self.t0_wall = time.monotonic()
+        if self.index >= len(self.messages):
+            if not self.loop:
+                return
+            self.index = 0
+            self.t0_wall = time.monotonic()
+        elapsed_bag_ns = (time.monotonic() - self.t0_wall) * self.rate * 1e9
+        budget = 200 if self.fast else len(self.messages)
+        while self.index < len(self.messages) and budget > 0:
+            topic, t_ns, raw = self.messages[self.index]
+            if not self.fast and t_ns - self.t0_bag > elapsed_bag_ns:
+                break
+            if self.clock is not None:
+                self.clock.publish(Clock(clock=Time(nanoseconds=t_ns).to_msg()))
+            self.publishers_[topic].publish(raw)
+            self.index += 1
+            self.published += 1
+            budget -= 1
+        if self.index >= len(self.messages) and not self.loop:
+            self.get_logger().info(f"end of {self.bag}: {self.published} messages published")
+
+
+def get_message(msgtype: str):
+    """The message class of ``pkg/msg/Name``."""
+    import importlib
+    package, _msg, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlayerNode, __doc__.strip().splitlines()[0], PARAMETERS, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
