@@ -1,0 +1,80 @@
+"""``./hil launch SETUP``: start a whole setup from config/setups.yaml and supervise it.
+
+Each node runs as its own process. The launcher prints where the bag goes,
+stops every node cleanly on Ctrl-C (or after ``--duration``), and exits
+non-zero naming the node if one dies. This is the project's stand-in for
+``ros2 launch``, which PyPI does not publish.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import subprocess
+import sys
+import time
+
+from hydraulics_hil.executables import EXECUTABLES
+from hydraulics_hil.paths import ConfigError, config_dir, load_yaml
+
+
+def build(setup: dict, values: dict[str, str]) -> list[list[str]]:
+    commands = []
+    for node in setup["nodes"]:
+        exe, *args = [str(part).format(**values) for part in node]
+        if exe not in EXECUTABLES:
+            raise ConfigError(f"setups.yaml: unknown executable {exe!r}; known: {', '.join(EXECUTABLES)}")
+        commands.append([sys.executable, "-m", "hydraulics_hil.run", exe, *args])
+    return commands
+
+
+def main(argv: list[str] | None = None) -> int:
+    setups = load_yaml("setups.yaml")["setups"]
+    parser = argparse.ArgumentParser(prog="./hil launch", description=__doc__.splitlines()[0])
+    parser.add_argument("setup", choices=sorted(setups))
+    parser.add_argument("--bag", default=time.strftime("recordings/%Y%m%d_%H%M%S"), help="bag directory to create")
+    parser.add_argument("--interface", default="socketcan", help="python-can interface (hil setups)")
+    parser.add_argument("--channel", default="vcan0", help="CAN channel (hil setups)")
+    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: run until Ctrl-C)")
+    args = parser.parse_args(argv)
+    setup = setups[args.setup]
+    values = {"config": str(config_dir()), "bag": args.bag, "interface": args.interface, "channel": args.channel}
+    commands = build(setup, values)
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.append(True))
+    print(f"setup {args.setup}: {setup.get('description', '')}\nrecording to {args.bag}", flush=True)
+    processes = []
+    for command in commands:
+        processes.append((command[3], subprocess.Popen(command)))
+        time.sleep(0.2)
+    died = None
+    end = time.monotonic() + args.duration if args.duration > 0 else None
+    while not stop and died is None and (end is None or time.monotonic() < end):
+        for name, process in processes:
+            if process.poll() is not None:
+                died = (name, process.returncode)
+                break
+        time.sleep(0.1)
+    for _name, process in reversed(processes):
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    codes = {}
+    for name, process in processes:
+        try:
+            codes[name] = process.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            codes[name] = process.wait()
+    if died is not None:
+        print(f"node {died[0]} died (exit status {died[1]}); stopped the others", file=sys.stderr)
+        return 1
+    failed = {n: c for n, c in codes.items() if c != 0}
+    if failed:
+        print(f"nodes did not stop cleanly: {failed}", file=sys.stderr)
+        return 1
+    print(f"stopped; bag: {args.bag}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
