@@ -92,7 +92,7 @@ class ControllerNode(Node):
         # the sim node sets to its step times)
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self.sensor_sequence.update(round(stamp_ns / (self.period * 1e9)))
-        reason = self.loop.on_sensors(msg.name, msg.position, time.monotonic())
+        reason = self.loop.on_sensors(msg.name, msg.position)
         if reason is None:
             self._sample_stamp_ns = stamp_ns
         if reason:
@@ -106,7 +106,7 @@ class ControllerNode(Node):
         self._last_stamp_ns = stamp_ns
         start = time.monotonic()
         sim_time = stamp_ns * 1e-9
-        reason = self.loop.on_sensors(msg.name, msg.position, sim_time)
+        reason = self.loop.on_sensors(msg.name, msg.position)
         if reason:
             self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
         self.advance_scenario(sim_time)

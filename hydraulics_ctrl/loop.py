@@ -82,14 +82,13 @@ class ControlLoop:
                       "load_valve_opening": float(cfg["load_valve_opening"]), "directional_valve": 0.0}
         self.setpoint = {"pressure_setpoint": 0.0, "alpha_setpoint": 0.0}
         self.sensors: dict[str, float] | None = None
-        self.last_sensor_time: float | None = None
         self.rejected: Counter[str] = Counter()
         self.limited_setpoints = 0
         self.safe = False
         self.safe_entries = 0
 
     # --- inputs -------------------------------------------------------------
-    def on_sensors(self, names, values, now: float) -> str | None:
+    def on_sensors(self, names, values) -> str | None:
         """A sensor message; returns why it was rejected, or None."""
         sample = {}
         for name, value in zip(names, values):
@@ -106,7 +105,6 @@ class ControlLoop:
         if missing:
             return self._reject("missing_signal")
         self.sensors = sample
-        self.last_sensor_time = now
         self.cycles_without_sensor = 0
         return None
 
@@ -136,6 +134,7 @@ class ControlLoop:
 
     # --- one cycle ------------------------------------------------------------
     def stale(self) -> bool:
+        """No valid sample yet, or none for more than the timeout (in control cycles)."""
         return self.sensors is None or self.cycles_without_sensor > self.timeout_cycles
 
     def cycle(self, now: float, dt: float) -> dict[str, float]:

@@ -1,17 +1,22 @@
 """Loop timing and message-loss bookkeeping shared by the nodes (pure Python)."""
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
+
+WINDOW = 300_000  # samples kept for the percentiles: 5 min at 1 kHz, bounded memory on long runs
 
 
 class LoopStats:
-    """Periods, compute times and latencies of a fixed-rate loop since start [s]."""
+    """Periods, compute times and latencies of a fixed-rate loop [s], over the last
+    ``WINDOW`` samples; overruns are counted over the whole run."""
 
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
-        self.periods: list[float] = []
-        self.compute: list[float] = []
-        self.latency: list[float] = []
+        self.periods: deque[float] = deque(maxlen=WINDOW)
+        self.compute: deque[float] = deque(maxlen=WINDOW)
+        self.latency: deque[float] = deque(maxlen=WINDOW)
         self.overruns = 0
         self._last: float | None = None
 

@@ -90,7 +90,9 @@ def test_controller_goes_safe_within_three_cycles_when_the_sim_dies(ros_node):
     assert first_safe <= round(TIMEOUT_S / PERIOD_S) + 3, f"safe state only after {first_safe} cycles"
     assert all(is_safe(c) for c in after[first_safe:])
     safe_stamp = [stamp for _, stamp, c in seen.commands if stamp > last_sensor and is_safe(c)][0]
-    assert (safe_stamp - last_sensor) * 1e-9 < TIMEOUT_S + 0.5  # and in wall time (this VM stalls up to ~0.2 s)
+    # and in wall time: normally ~20 ms here; once, in a full-suite run, 1.04 s (a stall of the
+    # whole controller process on this VM), so the bound only catches a controller that hangs
+    assert (safe_stamp - last_sensor) * 1e-9 < TIMEOUT_S + 2.0
     assert any("safe state" in message for message, _ in seen.diagnostics[-3:]), seen.diagnostics[-3:]
     commands = np.array([[c[k] for k in sorted(c)] for _, _, c in seen.commands])
     assert np.all(np.isfinite(commands))

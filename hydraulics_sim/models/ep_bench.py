@@ -195,6 +195,22 @@ def torque_loss(p_h, omega_c, p):
 
 
 @nb.njit(**JIT)
+def pump_flow(phi, omega_s, p_h, omega_c, q_d, cos2, p):
+    """Delivered pump flow, seed 002 (9) [m^3/s]: ideal - loss + pulling-cylinder
+    displacement flow - displacement-system flow q_d (10)."""
+    return (displaced_volume(phi, p) / (2.0 * math.pi) * omega_c - pump_leakage(p_h, omega_c, p)
+            + p[P_PULLING_AREA] * p[P_ACTUATOR_RADIUS] * omega_s / cos2 - q_d)
+
+
+@nb.njit(**JIT)
+def load_flow(p_h, u, p):
+    """Flow through the load throttle, seed 000 (2) [m^3/s], opening limited to [0, 1]."""
+    k_l = p[P_LOAD_VALVE_DISCHARGE_COEFFICIENT] * p[P_LOAD_VALVE_AREA] * math.sqrt(2.0 / p[P_DENSITY])
+    opening = min(max(u[U_LOAD_VALVE_OPENING], 0.0), 1.0)
+    return k_l * opening * signed_sqrt(p_h - p[P_TANK_PRESSURE], p[P_ORIFICE_TRANSITION_PRESSURE])
+
+
+@nb.njit(**JIT)
 def swash_dynamics(phi, omega_s, p_a, p_h, omega_c, p):
     """Swash plate acceleration, seed 002 (3b) with (2a), (4a) [rad/s^2].
 
@@ -307,14 +323,9 @@ def rhs(t, y, u, p, dy):
     dy[Y_DRIVE_SPEED] = (omega_ref - omega_c) / p[P_DRIVE_TIME_CONSTANT]
     dy[Y_SHAFT_ANGLE] = omega_c
 
-    # pump flow (9): ideal - loss + pulling-cylinder displacement flow - displacement-system flow (10)
-    q_p = (displaced_volume(phi, p) / (2.0 * math.pi) * omega_c - pump_leakage(p_h, omega_c, p)
-           + p[P_PULLING_AREA] * r_a * omega_s / cos2 - q_d)
-
+    q_p = pump_flow(phi, omega_s, p_h, omega_c, q_d, cos2, p)
     # load throttle, seed 000 (2), and relief valve (linear above cracking)
-    k_l = p[P_LOAD_VALVE_DISCHARGE_COEFFICIENT] * p[P_LOAD_VALVE_AREA] * math.sqrt(2.0 / p[P_DENSITY])
-    opening = min(max(u[U_LOAD_VALVE_OPENING], 0.0), 1.0)
-    q_load = k_l * opening * signed_sqrt(p_h - p[P_TANK_PRESSURE], p[P_ORIFICE_TRANSITION_PRESSURE])
+    q_load = load_flow(p_h, u, p)
     q_relief = p[P_RELIEF_GRADIENT] * max(p_h - p[P_RELIEF_CRACK_PRESSURE], 0.0)
 
     # directional valve and cylinder, seed 001 sec. 3.4 (flow equations of both chambers)
@@ -382,11 +393,8 @@ def outputs(y, u, p, out):
     omega_c = full[Y_DRIVE_SPEED]
     cos2 = math.cos(phi) ** 2
     _q_a, q_d, _f = valve_flows(full[Y_SPOOL_POSITION], p_h, full[Y_CONTROL_PRESSURE], p)
-    q_p = (displaced_volume(phi, p) / (2.0 * math.pi) * omega_c - pump_leakage(p_h, omega_c, p)
-           + p[P_PULLING_AREA] * p[P_ACTUATOR_RADIUS] * full[Y_SWASH_RATE] / cos2 - q_d)
-    k_l = p[P_LOAD_VALVE_DISCHARGE_COEFFICIENT] * p[P_LOAD_VALVE_AREA] * math.sqrt(2.0 / p[P_DENSITY])
-    opening = min(max(u[U_LOAD_VALVE_OPENING], 0.0), 1.0)
-    q_load = k_l * opening * signed_sqrt(p_h - p[P_TANK_PRESSURE], p[P_ORIFICE_TRANSITION_PRESSURE])
+    q_p = pump_flow(phi, full[Y_SWASH_RATE], p_h, omega_c, q_d, cos2, p)
+    q_load = load_flow(p_h, u, p)
     # shaft torque: ideal (seed 002 (4b), V_p p_h / 2 pi) plus the torque loss (6)
     torque = displaced_volume(phi, p) / (2.0 * math.pi) * p_h + torque_loss(p_h, omega_c, p)
     out[0] = p_h
