@@ -50,23 +50,29 @@ def is_safe(command: dict[str, float]) -> bool:
     return all(command[k] == v for k, v in safe.items())
 
 
-def test_pressure_loop_in_lockstep_across_processes(ros_node):
+def test_pressure_loop_in_lockstep_across_processes(ros_node, tmp_path):
     """Sim and controller in lockstep (deterministic, independent of this VM's stalls):
-    the scenario's 80 bar, a load step at 4 s, 100 bar from 7 s; band +-0.03 MPa once settled."""
+    the scenario's 80 bar, a load step at 4 s, 100 bar from 7 s; band +-0.03 MPa once settled.
+    The samples are taken from the recorder's bag: a Python monitor here drops messages when
+    the lockstep loop (~2,000 steps/s) outruns it."""
+    from hydraulics_hil.csvio import bag_to_table
+
     seen = Recorder(ros_node)
-    with NodeProcess("sim_node", params={"lockstep": True}) as sim, NodeProcess(
-            "controller_node", params_file="config/controller.yaml",
-            params={"scenario": "scenario_pressure.yaml", "lockstep": True}) as ctrl:
-        assert spin_until(ros_node, lambda: seen.sensors and seen.sensors[-1][1]['stamp_s'] > 10.0, timeout=180.0), (sim.output, ctrl.output)
-    # keyed by the sample's time: lockstep repeats a sample while it waits, and this
-    # monitoring process may drop samples when it falls 500 behind the loop (keep-last QoS)
-    samples = {round(s["stamp_s"] / PERIOD_S): s for _, s in seen.sensors}
-    steps = np.array(sorted(samples))
-    assert steps.size > 0.5 * steps[-1], "the monitor saw too few samples to judge"
-    t = steps * PERIOD_S
-    pressure = np.array([samples[k]["pump_pressure"] for k in steps])
+    bag = tmp_path / "lockstep"
+    with NodeProcess("recorder", params={"output": str(bag)}) as recorder:
+        with NodeProcess("sim_node", params={"lockstep": True}) as sim, NodeProcess(
+                "controller_node", params_file="config/controller.yaml",
+                params={"scenario": "scenario_pressure.yaml", "lockstep": True}) as ctrl:
+            assert spin_until(ros_node, lambda: seen.sensors and seen.sensors[-1][1]["stamp_s"] > 10.0,
+                              timeout=180.0), (sim.output, ctrl.output)
+        spin_until(ros_node, lambda: False, timeout=0.5)
+    assert recorder.process.returncode == 0, recorder.output
+    columns = bag_to_table(bag)
+    t, pressure = columns["time"], columns["pump_pressure"]
+    assert np.array_equal(np.round(t / PERIOD_S), np.arange(t.size)), "the bag lacks lockstep samples"
     for start, end, target in ((3.5, 4.0, 8.0e6), (6.5, 7.0, 8.0e6), (9.5, 10.0, 1.0e7)):
         window = (t >= start) & (t < end)
+        assert window.sum() >= 499
         assert np.max(np.abs(pressure[window] - target)) <= 0.03e6, (start, np.max(np.abs(pressure[window] - target)))
 
 
