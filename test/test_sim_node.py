@@ -41,7 +41,9 @@ def test_sim_node_rate_and_physics_across_processes(ros_node):
     ros_node.create_timer(0.01, lambda: send({"drive_speed_setpoint": OMEGA, "load_valve_opening": opening,
                                               "enable": 1.0}))
     with NodeProcess("sim_node", params_file="config/sim_node.yaml",
-                     params={"plant": "fixed_pump_line", "plant_config": "bench_fixed_pump.yaml"}) as sim:
+                     # a slow test process must not trip the sim's command timeout: this test is about physics
+                     params={"plant": "fixed_pump_line", "plant_config": "bench_fixed_pump.yaml",
+                             "command_timeout_s": 2.0}) as sim:
         assert spin_until(ros_node, lambda: len(samples) > 0, timeout=20.0), sim.output
         start = len(samples)
         spin_until(ros_node, lambda: False, timeout=3.0)
