@@ -46,3 +46,55 @@ def mixed(duration: float = 2.0, dt: float = 1e-3) -> np.ndarray:
     direction = np.select([x < 0.55, x < 0.8], [0.0, 0.6], -0.5)
     return inputs_from({"valve_voltage": v, "drive_speed_setpoint": NOMINAL_SPEED,
                         "load_valve_opening": opening, "directional_valve": direction}, t.size)
+
+
+def _steps(rng: np.random.Generator, t: np.ndarray, low: float, high: float, dwell: tuple[float, float]) -> np.ndarray:
+    """Piecewise-constant levels drawn in [low, high], each held for a random dwell [s]."""
+    out = np.empty_like(t)
+    start = 0
+    while start < t.size:
+        n = max(1, int(round(rng.uniform(*dwell) / (t[1] - t[0]))))
+        out[start:start + n] = rng.uniform(low, high)
+        start += n
+    return out
+
+
+def _smooth(rng: np.random.Generator, t: np.ndarray, low: float, high: float, f_max: float) -> np.ndarray:
+    """A multisine in [low, high]: four random frequencies up to ``f_max`` [Hz], random phases."""
+    freqs = rng.uniform(0.2, f_max, 4)
+    phases = rng.uniform(0, 2 * np.pi, 4)
+    wave = sum(np.sin(2 * np.pi * f * t + ph) for f, ph in zip(freqs, phases)) / 4.0
+    wave = (wave - wave.min()) / max(wave.max() - wave.min(), 1e-12)
+    return low + (high - low) * wave
+
+
+def identification(duration: float = 24.0, dt: float = 1e-3, seed: int = 0, block_s: float = 4.0) -> np.ndarray:
+    """An open-loop identification run for the gap diagnosis, in blocks of ``block_s``:
+    even blocks are step sequences, odd blocks smooth multisines of every command
+    (valve voltage 1-14 V, load valve 0.15-0.6, drive speed 1100-1800 rpm, short
+    cylinder strokes both ways), so that a training split of the step blocks and
+    a held-out split of the smooth blocks see different excitation of the same
+    operating range. Deterministic for a given ``seed``."""
+    rng = np.random.default_rng(seed)
+    n_block = int(round(block_s / dt))
+    n = int(round(duration / dt))
+    columns = {k: np.empty(n) for k in ("valve_voltage", "load_valve_opening", "drive_speed_setpoint",
+                                        "directional_valve")}
+    rpm = np.pi / 30.0
+    for b, start in enumerate(range(0, n, n_block)):
+        tb = np.arange(min(n_block, n - start)) * dt
+        end = start + tb.size
+        if b % 2 == 0:
+            columns["valve_voltage"][start:end] = _steps(rng, tb, 1.0, 14.0, (0.15, 0.5))
+            columns["load_valve_opening"][start:end] = _steps(rng, tb, 0.15, 0.6, (0.4, 1.0))
+            columns["drive_speed_setpoint"][start:end] = _steps(rng, tb, 1100 * rpm, 1800 * rpm, (0.8, 1.5))
+            stroke = np.zeros(tb.size)
+            for k, t0 in enumerate(np.arange(0.5, block_s - 0.5, 1.0)):  # pulses, alternating direction
+                stroke[(tb >= t0) & (tb < t0 + 0.25)] = 0.4 if k % 2 == 0 else -0.4
+            columns["directional_valve"][start:end] = stroke
+        else:
+            columns["valve_voltage"][start:end] = _smooth(rng, tb, 1.0, 14.0, 4.0)
+            columns["load_valve_opening"][start:end] = _smooth(rng, tb, 0.15, 0.6, 1.0)
+            columns["drive_speed_setpoint"][start:end] = _smooth(rng, tb, 1100 * rpm, 1800 * rpm, 0.5)
+            columns["directional_valve"][start:end] = 0.4 * np.sin(2 * np.pi * 1.0 * tb) * (np.abs(np.sin(np.pi * tb / block_s)) > 0.2)
+    return inputs_from(columns, n)

@@ -1,0 +1,18 @@
+"""Sim-to-real gap diagnosis: where the sim departs from a rig recording, which
+unmodelled effect of the registry causes it, and how far the gap shrinks once it
+is added, scored on held-out data with different excitation. No ROS imports.
+
+    from hydraulics_sim.diagnosis import diagnose
+    result = diagnose("rig.csv", "bench_ep.yaml")      # or a rosbag2 bag directory
+    result.headline()                                  # where / which / how far
+    result.write_report("report/")                     # report.html + summary.json
+
+Stages (one module each): :mod:`.recording` (load, check, prepare),
+:mod:`.metrics` (noise floor, gap, alignment), :mod:`.where`, :mod:`.candidates`
+(fits and ranking), :mod:`.report`; :mod:`.blinded` is the benchmark on
+withheld effects.
+"""
+from hydraulics_sim.diagnosis.recording import DiagnosisError
+from hydraulics_sim.diagnosis.run import Diagnosis, diagnose
+
+__all__ = ["Diagnosis", "DiagnosisError", "diagnose"]

@@ -1,0 +1,270 @@
+"""Candidate explanations of a gap and their fits.
+
+A candidate is an unmodelled effect of the registry (:data:`hydraulics_sim.effects.EFFECTS`)
+that the sim configuration leaves off, or the baseline "recalibrate the nominal
+parameters only". An effect enters the compiled model where the physics puts it
+(its parameter slots in the force, torque and flow balances); the fit searches
+its magnitude: the effect's parameter vector is ``scale x`` the magnitudes
+configured for it in the bench file (the shape of e.g. a Stribeck curve is kept,
+its size is fitted). Feedback-spring offset may take either sign.
+
+Every evaluation is a full replay of the recording through the batched solver
+(:func:`hydraulics_sim.bench.simulate_batch`, candidates in parallel), reduced at
+once to per-window sums of squared residuals, so that training loss, held-out
+gap and bootstraps come from the same numbers.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hydraulics_sim.bench import Bench, simulate_batch
+from hydraulics_sim.diagnosis.metrics import Scorer
+from hydraulics_sim.diagnosis.recording import Prepared
+from hydraulics_sim.effects import EFFECTS
+from hydraulics_sim.models.layout import P
+from hydraulics_sim.sensors import SensorModel
+
+RECALIBRATE = "recalibrate_nominal"
+# nominal parameters the recalibration baseline may move (the ones a bench file is least sure of)
+RECALIBRATED = ("bulk_modulus", "load_valve_discharge_coefficient", "magnet_force_gain",
+                "restoring_spring_pretension", "swash_viscous_friction", "cylinder_viscous_friction")
+SIGNED = {"feedback_offset"}          # effects whose magnitude may be negative
+SCALES = np.geomspace(0.02, 50.0, 12)  # first grid of magnitudes (x configured value)
+BATCH = 16                              # parameter sets per solver call (memory: 16 x T x 28 doubles)
+
+
+@dataclass(eq=False)  # hashed by identity: used as a key of fixed settings
+class Candidate:
+    name: str
+    reference: dict[str, float]       # parameter -> value at scale 1 (SI)
+    enters: str
+    signed: bool = False
+
+    def apply(self, p: np.ndarray, scale: float) -> None:
+        for key, value in self.reference.items():
+            p[P[key]] = EFFECTS[self.name].parameters[key] + scale * (value - EFFECTS[self.name].parameters[key])
+
+    def values(self, scale: float) -> dict[str, float]:
+        neutral = EFFECTS[self.name].parameters
+        return {k: neutral[k] + scale * (v - neutral[k]) for k, v in self.reference.items()}
+
+
+def effect_candidates(bench: Bench, names: list[str] | None = None) -> tuple[list[Candidate], list[str]]:
+    """The model effects the bench leaves off (or ``names``), each with its configured
+    magnitudes as the reference. Returns (candidates, notes on the ones left out)."""
+    out, notes = [], []
+    for name, cls in EFFECTS.items():
+        if names is not None and name not in names:
+            continue
+        if cls.kind != "model":
+            if names is not None:
+                notes.append(f"{name}: a sensor effect; the time offset is estimated by the alignment, "
+                             f"noise is the floor the gap is measured above")
+            continue
+        if name in bench.enabled:
+            notes.append(f"{name}: already on in the sim configuration")
+            continue
+        configured = bench.effect_settings.get(name, {})
+        reference = {k: configured.get(k, 0.0) for k in cls.parameters}
+        if all(reference[k] == cls.parameters[k] for k in reference):
+            notes.append(f"{name}: no magnitude configured in the bench file's effects section; cannot fit its scale")
+            continue
+        out.append(Candidate(name, reference, cls.enters, signed=name in SIGNED))
+    return out, notes
+
+
+@dataclass
+class Evaluation:
+    label: str
+    settings: dict[str, float]        # candidate -> scale (recalibration: parameter -> factor)
+    sse: np.ndarray                   # (n_windows, n_signals)
+
+
+@dataclass
+class Evaluator:
+    """Runs parameter sets through the replay and keeps every evaluation."""
+
+    prepared: Prepared
+    scorer: Scorer
+    base: np.ndarray                  # nominal parameter vector of the sim configuration
+    progress: Callable[[int], None] = lambda n: None
+    evaluations: list[Evaluation] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.columns = SensorModel({}, self.prepared.dt).columns[self.prepared.columns]
+
+    def simulate(self, params: np.ndarray) -> np.ndarray:
+        """Measured-signal outputs (B, T-1, n_signals) of parameter sets ``params``."""
+        out = simulate_batch(params, self.prepared.inputs, self.prepared.y0, dt=self.prepared.dt)
+        return out[:, :, self.columns]
+
+    def run(self, labelled: list[tuple[str, dict[str, float], np.ndarray]]) -> list[Evaluation]:
+        """Evaluate (label, settings, parameter vector) triples in batches."""
+        done = []
+        for start in range(0, len(labelled), BATCH):
+            chunk = labelled[start:start + BATCH]
+            sims = self.simulate(np.array([c[2] for c in chunk]))
+            for (label, settings, _p), sim in zip(chunk, sims):
+                done.append(Evaluation(label, settings, self.scorer.window_sse(sim)))
+            self.progress(len(chunk))
+        self.evaluations.extend(done)
+        return done
+
+    def params(self, settings: dict[Candidate, float]) -> np.ndarray:
+        p = self.base.copy()
+        for candidate, scale in settings.items():
+            candidate.apply(p, scale)
+        return p
+
+
+@dataclass
+class Fit:
+    """The best training fit of one candidate (or combination) and its evaluations."""
+
+    name: str
+    evaluations: list[Evaluation]
+    best: Evaluation
+    parameters: dict[str, float]      # fitted values, SI
+    uncertainty: dict[str, tuple[float, float]] = field(default_factory=dict)  # 5-95 % bootstrap range
+
+
+def _grid(candidate: Candidate) -> np.ndarray:
+    return np.concatenate([-SCALES[::-2][::-1], SCALES]) if candidate.signed else SCALES
+
+
+def fit_effects(evaluator: Evaluator, candidates: list[Candidate], fixed: dict[Candidate, float] | None = None,
+                label_prefix: str = "", grids: dict[str, np.ndarray] | None = None) -> dict[str, Fit]:
+    """Fit each candidate's scale on the training windows (others ``fixed``): a log grid
+    for all candidates in one batched run, then a finer grid between the best point's
+    neighbours, then the parabola through the best three (in log scale)."""
+    fixed = dict(fixed or {})
+    score = evaluator.scorer.train_loss
+    grids = grids or {c.name: _grid(c) for c in candidates}
+    first = []
+    for c in candidates:
+        for s in grids[c.name]:
+            first.append((label_prefix + c.name, {c.name: float(s)}, evaluator.params({**fixed, c: float(s)})))
+    evals = evaluator.run(first)
+    by_name: dict[str, list[Evaluation]] = {c.name: [] for c in candidates}
+    for e in evals:
+        by_name[next(iter(e.settings))].append(e)
+    second = []
+    for c in candidates:
+        scales = np.array([e.settings[c.name] for e in by_name[c.name]])
+        losses = np.array([score(e.sse) for e in by_name[c.name]])
+        i = int(np.argmin(losses))
+        lo, hi = scales[max(i - 1, 0)], scales[min(i + 1, scales.size - 1)]
+        if lo * hi > 0:   # same sign: geometric steps
+            fine = np.geomspace(lo, hi, 7)[1:-1]
+        else:
+            fine = np.linspace(lo, hi, 7)[1:-1]
+        fine = [s for s in fine if not np.any(np.isclose(s, scales))]
+        second += [(label_prefix + c.name, {c.name: float(s)}, evaluator.params({**fixed, c: float(s)})) for s in fine]
+    for e in evaluator.run(second):
+        by_name[next(iter(e.settings))].append(e)
+    third = []
+    for c in candidates:
+        s_best = _parabola([e.settings[c.name] for e in by_name[c.name]], [score(e.sse) for e in by_name[c.name]])
+        if s_best is not None:
+            third.append((label_prefix + c.name, {c.name: s_best}, evaluator.params({**fixed, c: s_best})))
+    for e in evaluator.run(third):
+        by_name[next(iter(e.settings))].append(e)
+    fits = {}
+    for c in candidates:
+        best = min(by_name[c.name], key=lambda e: score(e.sse))
+        fits[c.name] = Fit(label_prefix + c.name, by_name[c.name], best, c.values(best.settings[c.name]))
+    return fits
+
+
+def _parabola(scales: list[float], losses: list[float]) -> float | None:
+    """Minimum of the parabola through the best point and its two neighbours (log scale
+    when they share a sign), or None."""
+    order = np.argsort(scales)
+    s, l = np.asarray(scales)[order], np.asarray(losses)[order]
+    i = int(np.argmin(l))
+    if i == 0 or i == s.size - 1:
+        return None
+    x = np.log(np.abs(s[i - 1:i + 2])) if np.all(s[i - 1:i + 2] > 0) or np.all(s[i - 1:i + 2] < 0) else s[i - 1:i + 2]
+    y = l[i - 1:i + 2]
+    denom = (x[0] - x[1]) * (x[0] - x[2]) * (x[1] - x[2])
+    a = (x[2] * (y[1] - y[0]) + x[1] * (y[0] - y[2]) + x[0] * (y[2] - y[1])) / denom
+    b = (x[2] ** 2 * (y[0] - y[1]) + x[1] ** 2 * (y[2] - y[0]) + x[0] ** 2 * (y[1] - y[2])) / denom
+    if a <= 0:
+        return None
+    xm = float(np.clip(-b / (2 * a), x[0], x[2]))
+    if np.all(s[i - 1:i + 2] > 0):
+        return float(np.exp(xm))
+    if np.all(s[i - 1:i + 2] < 0):
+        return -float(np.exp(xm))
+    return xm
+
+
+def fit_recalibration(evaluator: Evaluator, bench: Bench, iterations: int = 4, step: float = 0.05) -> Fit:
+    """Baseline: Levenberg-Marquardt on log factors of :data:`RECALIBRATED` nominal
+    parameters (finite-difference Jacobian, one batched run per iteration), training
+    windows only. No effect term is added."""
+    names = [n for n in RECALIBRATED if bench.physics.get(n, 0.0) != 0.0]
+    scorer = evaluator.scorer
+    train_mask = np.isin(scorer.split.window, scorer.split.train)
+    idx = np.flatnonzero(train_mask)[::4]
+
+    def params_for(theta: np.ndarray) -> np.ndarray:
+        p = evaluator.base.copy()
+        for name, t in zip(names, theta):
+            p[P[name]] = bench.physics[name] * np.exp(t)
+        return p
+
+    def residual(sim: np.ndarray) -> np.ndarray:
+        return ((scorer.rig[idx] - sim[scorer.sim_slice][idx]) / scorer.scale).ravel()
+
+    theta = np.zeros(len(names))
+    lam = 1e-2
+    evals: list[Evaluation] = []
+    current = None
+    for _ in range(iterations):
+        thetas = [theta] + [theta + step * np.eye(len(names))[j] for j in range(len(names))]
+        sims = evaluator.simulate(np.array([params_for(t) for t in thetas]))
+        evaluator.progress(len(thetas))
+        r0 = residual(sims[0])
+        if current is None:
+            current = Evaluation(RECALIBRATE, dict(zip(names, np.exp(theta))), scorer.window_sse(sims[0]))
+            evals.append(current)
+        jac = np.column_stack([(residual(s) - r0) / step for s in sims[1:]])
+        jtj, jtr = jac.T @ jac, jac.T @ r0
+        trials = []
+        for factor in (lam, lam * 10, lam * 100):
+            delta = -np.linalg.solve(jtj + factor * np.diag(np.diag(jtj) + 1e-12), jtr)
+            trials.append((factor, np.clip(theta + delta, -1.5, 1.5)))
+        sims = evaluator.simulate(np.array([params_for(t) for _, t in trials]))
+        evaluator.progress(len(trials))
+        candidates = [Evaluation(RECALIBRATE, dict(zip(names, np.exp(t))), scorer.window_sse(s))
+                      for (_, t), s in zip(trials, sims)]
+        evals += candidates
+        k = int(np.argmin([scorer.train_loss(e.sse) for e in candidates]))
+        if scorer.train_loss(candidates[k].sse) < scorer.train_loss(current.sse):
+            current, theta, lam = candidates[k], trials[k][1], trials[k][0] / 3
+        else:
+            lam *= 100
+    evaluator.evaluations.extend(evals)
+    parameters = {n: bench.physics[n] * f for n, f in current.settings.items()}
+    return Fit(RECALIBRATE, evals, current, parameters)
+
+
+def bootstrap_parameters(fit: Fit, candidate: Candidate, scorer: Scorer, rng: np.random.Generator,
+                         n: int = 200) -> dict[str, tuple[float, float]]:
+    """5-95 % range of the fitted parameters when the training windows are resampled."""
+    scales = np.array([e.settings[candidate.name] for e in fit.evaluations])
+    sse = np.array([e.sse for e in fit.evaluations])          # (E, W, S)
+    train = scorer.split.train
+    picks = []
+    per_window = sse[:, train, :].sum(axis=2)                  # (E, n_train)
+    for _ in range(n):
+        sample = rng.integers(0, train.size, train.size)
+        losses = per_window[:, sample].sum(axis=1)
+        s = _parabola(list(scales), list(losses))
+        picks.append(scales[int(np.argmin(losses))] if s is None else s)
+    lo, hi = np.percentile(picks, [5, 95])
+    return {k: tuple(sorted((candidate.values(lo)[k], candidate.values(hi)[k]))) for k in candidate.reference}

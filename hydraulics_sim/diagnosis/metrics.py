@@ -1,0 +1,177 @@
+"""Residual bookkeeping shared by every stage: signal scales, the sensor-noise
+floor, the noise-corrected gap, the time alignment, and the split into
+training and held-out windows.
+
+The **gap** of a signal is its normalised RMS residual *beyond sensor noise*:
+``g = sqrt(max(MSE - sigma_noise^2, 0)) / range`` with ``range`` the signal's
+recorded span (0.5 to 99.5 percentile) and ``sigma_noise`` estimated from the
+residual's white floor. The total gap is the RMS of the signals' gaps. A sim
+that matches the rig up to sensor noise has a gap of zero.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal as sps
+
+from hydraulics_sim.diagnosis.recording import DiagnosisError, Prepared
+
+NOISE_BAND = (0.4, 1.0)  # fraction of Nyquist over which the residual's white floor is read
+
+
+def noise_std(residual: np.ndarray, dt: float) -> np.ndarray:
+    """Std of white sensor noise in each column of ``residual`` (T, n): the median
+    of the Welch PSD over the top of the band (robust to narrow lines such as
+    ripple or dither harmonics) times the bandwidth (one-sided PSD = 2 sigma^2 dt)."""
+    fs = 1.0 / dt
+    f, psd = sps.welch(residual - residual.mean(axis=0), fs=fs, nperseg=min(256, residual.shape[0]), axis=0)
+    band = (f >= NOISE_BAND[0] * fs / 2) & (f <= NOISE_BAND[1] * fs / 2)
+    return np.sqrt(np.median(psd[band], axis=0) * fs / 2.0)
+
+
+def signal_range(values: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """Recorded span of each column (0.5-99.5 percentile), at least 20 noise stds."""
+    span = np.percentile(values, 99.5, axis=0) - np.percentile(values, 0.5, axis=0)
+    return np.maximum(span, np.maximum(20.0 * noise, 1e-12))
+
+
+@dataclass
+class Alignment:
+    """Rig sample ``j + 1 + lag`` is compared with sim sample ``j`` (sim row j follows
+    command row j). ``lag > 0``: the rig's sensors lag the commands more than the sim says."""
+
+    lag: int
+    offset_s: float                # sub-sample estimate [s]
+    signal: str                    # the signal it was read from
+    curve: np.ndarray              # (lags, cost) searched
+
+    def slices(self, n_rows: int) -> tuple[slice, slice]:
+        """(sim slice, rig slice) of equal length for a recording of ``n_rows`` rows."""
+        lo = max(0, -1 - self.lag)
+        hi = min(n_rows - 2, n_rows - 2 - self.lag)
+        return slice(lo, hi + 1), slice(lo + 1 + self.lag, hi + 2 + self.lag)
+
+
+def align(prepared: Prepared, sim: np.ndarray, max_lag_s: float = 0.05) -> Alignment:
+    """Estimate the time offset between the recorded commands and sensors against the
+    nominal sim ``sim`` (T-1, n_signals). Read from the coil current when it is
+    recorded (its RL dynamics, seed 002 (11), are the best-known part of the model and
+    no hydraulic effect moves it), else from all signals together."""
+    n = prepared.time.size
+    use = [prepared.signals.index("coil_current")] if "coil_current" in prepared.signals else list(range(sim.shape[1]))
+    if "coil_current" in prepared.signals and np.std(prepared.measured[:, use[0]]) < 1e-3:
+        use = list(range(sim.shape[1]))
+    scale = np.std(prepared.measured[:, use], axis=0) + 1e-12
+    max_lag = int(round(max_lag_s / prepared.dt))
+    lags = np.arange(-max_lag, max_lag + 1)
+    cost = np.empty(lags.size)
+    for i, lag in enumerate(lags):
+        a = Alignment(int(lag), 0.0, "", np.empty(0))
+        s_sim, s_rig = a.slices(n)
+        d = (prepared.measured[s_rig][:, use] - sim[s_sim][:, use]) / scale
+        cost[i] = np.mean(d * d)
+    best = int(np.argmin(cost))
+    offset = float(lags[best])
+    if 0 < best < lags.size - 1:  # parabola through the minimum
+        c0, c1, c2 = cost[best - 1:best + 2]
+        denom = c0 - 2 * c1 + c2
+        if denom > 0:
+            offset += 0.5 * (c0 - c2) / denom
+    name = prepared.signals[use[0]] if len(use) == 1 else "all signals"
+    return Alignment(int(lags[best]), offset * prepared.dt, name, np.column_stack([lags * prepared.dt, cost]))
+
+
+@dataclass
+class Split:
+    """Windows over the aligned samples and their split into training and held-out blocks."""
+
+    window: np.ndarray            # (N,) window index of each aligned sample, -1 = warm-up
+    n_windows: int
+    train: np.ndarray             # window indices
+    held_out: np.ndarray
+    window_s: float
+    block_s: float
+    window_start_s: np.ndarray    # (n_windows,)
+
+
+def split(time: np.ndarray, block_s: float, window_s: float, warmup_s: float) -> Split:
+    """Blocks of ``block_s`` alternate: even blocks train, odd blocks are held out
+    (the generator's even blocks are step sequences, odd ones smooth multisines:
+    different excitation). Each block is cut into windows of ``window_s`` (the unit
+    of the bootstrap)."""
+    per_block = max(1, int(round(block_s / window_s)))
+    window = np.floor(time / window_s).astype(int)
+    window[time < warmup_s] = -1
+    n_windows = int(window.max()) + 1
+    counts = np.bincount(window[window >= 0], minlength=n_windows)
+    full = np.flatnonzero(counts >= 0.5 * window_s / max(np.median(np.diff(time)), 1e-12))
+    block = full // per_block
+    train, held = full[block % 2 == 0], full[block % 2 == 1]
+    if train.size == 0 or held.size == 0:
+        raise DiagnosisError(f"{time[-1] - time[0]:.1f} s of recording is too short to tell candidates apart: "
+                             f"need at least {warmup_s + 2 * block_s:.1f} s (a training and a held-out block "
+                             f"of {block_s:g} s)")
+    return Split(window=window, n_windows=n_windows, train=train, held_out=held, window_s=window_s,
+                 block_s=block_s, window_start_s=np.arange(n_windows) * window_s)
+
+
+@dataclass
+class Scorer:
+    """Turns a simulated run into per-window sums of squared normalised residuals."""
+
+    rig: np.ndarray               # (N, n_signals) aligned recorded values
+    scale: np.ndarray             # (n_signals,) ranges
+    noise: np.ndarray             # (n_signals,) noise std, SI
+    split: Split
+    sim_slice: slice
+
+    def window_sse(self, sim: np.ndarray) -> np.ndarray:
+        """(n_windows, n_signals) sums of ((rig - sim) / range)^2 of one run (T-1, n_signals)."""
+        d = (self.rig - sim[self.sim_slice]) / self.scale
+        keep = self.split.window >= 0
+        out = np.zeros((self.split.n_windows, d.shape[1]))
+        np.add.at(out, self.split.window[keep], d[keep] ** 2)
+        return out
+
+    @property
+    def counts(self) -> np.ndarray:
+        w = self.split.window
+        return np.bincount(w[w >= 0], minlength=self.split.n_windows).astype(float)
+
+    def gaps(self, sse: np.ndarray, windows: np.ndarray) -> np.ndarray:
+        """Per-signal gap (fraction of range, noise removed) over ``windows``.
+        ``sse``: (n_windows, n_signals) or (B, n_windows, n_signals)."""
+        counts = self.counts[windows]
+        mse = sse[..., windows, :].sum(axis=-2) / counts.sum()
+        return np.sqrt(np.maximum(mse - (self.noise / self.scale) ** 2, 0.0))
+
+    @staticmethod
+    def total(gaps: np.ndarray) -> np.ndarray:
+        return np.sqrt(np.mean(gaps ** 2, axis=-1))
+
+    def train_loss(self, sse: np.ndarray) -> np.ndarray:
+        return sse[..., self.split.train, :].sum(axis=(-2, -1))
+
+
+def check_units(prepared: Prepared, sim: np.ndarray) -> None:
+    """A recorded signal whose span differs from the sim's by a factor typical of a
+    unit mix-up (bar vs Pa, deg vs rad, l/min vs m^3/s ...) is an error, not a gap.
+
+    Raises:
+        DiagnosisError: names the signal, the ratio and the likely unit.
+    """
+    known = {1e-5: "bar instead of Pa", 1e-6: "MPa instead of Pa", 180 / np.pi: "degrees instead of rad",
+             6e4: "l/min instead of m^3/s", 1e3: "mm or milli-units instead of SI", 30 / np.pi: "rpm instead of rad/s"}
+    for j, name in enumerate(prepared.signals):
+        rig = np.percentile(np.abs(prepared.measured[:, j]), 99)
+        model = np.percentile(np.abs(sim[:, j]), 99)
+        if rig <= 0 or model <= 0:
+            continue
+        ratio = rig / model
+        if ratio < 0.05 or ratio > 20:
+            guess = min(known, key=lambda r: abs(np.log(ratio / r)))
+            hint = f" ({known[guess]}?)" if abs(np.log(ratio / guess)) < 0.7 else ""
+            raise DiagnosisError(f"{prepared.source}: {name} is {ratio:.3g} times what the sim predicts for the "
+                                 f"recorded commands{hint}; the recording must be in SI units "
+                                 f"(config/signals.yaml)")

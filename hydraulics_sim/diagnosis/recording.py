@@ -1,0 +1,139 @@
+"""Load and check a rig recording for the diagnosis, and prepare what the
+replay needs: inputs, initial state, measured signals, scales and splits.
+
+Row k of a recording holds the sensor sample k and the command applied from
+sample k to k+1 (:mod:`hydraulics_hil.csvio`), so row k+1 of the replay follows
+from the command of row k (as :func:`hydraulics_sim.replay.replay`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.bench import Bench
+from hydraulics_sim.models.layout import INPUTS, S
+from hydraulics_sim.sensors import SensorModel
+
+REQUIRED_SENSORS = ("pump_pressure", "swash_angle")  # without these the EP bench cannot be judged
+# states set from the first samples of the recording (the rig need not start at rest)
+INITIAL_FROM_SIGNALS = ("swash_angle", "control_pressure", "coil_current", "spool_position", "pump_pressure",
+                        "drive_speed", "cylinder_position", "cylinder_pressure_a", "cylinder_pressure_b")
+
+
+class DiagnosisError(Exception):
+    """A recording or configuration the diagnosis cannot work with; the message says why and what to do."""
+
+
+@dataclass
+class Prepared:
+    """A recording ready for the diagnosis (all arrays on the recording's sample grid)."""
+
+    source: str
+    dt: float
+    time: np.ndarray              # (T,) [s]
+    inputs: np.ndarray            # (T-1, 5): command applied from row k to k+1
+    signals: tuple[str, ...]      # sensor signals compared (recorded and simulated)
+    columns: np.ndarray           # (len(signals),) their columns in SensorModel order
+    measured: np.ndarray          # (T, n_signals) recorded values, SI
+    y0: np.ndarray                # initial state of the replay
+    unused: tuple[str, ...]       # sensor signals of the model the recording lacks
+
+
+def load(path: str | Path) -> dict[str, np.ndarray]:
+    """Columns of a recording (CSV from bag_to_csv, or a rosbag2 bag directory).
+
+    Raises:
+        DiagnosisError: the file is missing or cannot be read (names the file).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise DiagnosisError(f"{path}: no such recording")
+    try:
+        if path.is_dir():
+            from hydraulics_hil.csvio import bag_to_table
+            return bag_to_table(path)
+        from hydraulics_hil.csvio import read_csv
+        return read_csv(path)
+    except DiagnosisError:
+        raise
+    except (ValueError, KeyError, OSError, IndexError) as error:
+        raise DiagnosisError(f"{path}: cannot read the recording: {error}") from error
+
+
+def prepare(columns: dict[str, np.ndarray], bench: Bench, source: str = "<recording>",
+            min_duration_s: float = 0.0) -> Prepared:
+    """Check a recording against what the model needs and build the replay's inputs.
+
+    Raises:
+        DiagnosisError: missing command or required sensor signals, NaN commands,
+            an irregular or too short time base, no excitation.
+    """
+    table = load_signal_table()
+    if "time" not in columns:
+        raise DiagnosisError(f"{source}: no time column")
+    missing_cmd = [n for n in INPUTS if n not in columns]
+    if missing_cmd:
+        raise DiagnosisError(f"{source}: the recording lacks the command signals {missing_cmd}; the replay "
+                             f"needs every command ({', '.join(INPUTS)})")
+    sensor_model = SensorModel({}, 1e-3)
+    present = [n for n in sensor_model.names if n in columns and np.isfinite(columns[n]).mean() > 0.99]
+    lacking = [n for n in REQUIRED_SENSORS if n not in present]
+    if lacking:
+        raise DiagnosisError(f"{source}: the recording lacks the sensor signals {lacking} the model needs "
+                             f"(present: {', '.join(present) or 'none'})")
+    time = np.asarray(columns["time"], dtype=float)
+    if time.size < 10:
+        raise DiagnosisError(f"{source}: only {time.size} samples")
+    steps = np.diff(time)
+    dt = float(np.median(steps))
+    if not (dt > 0 and np.allclose(steps, dt, rtol=0.05, atol=1e-5)):
+        raise DiagnosisError(f"{source}: the time base is irregular (steps {steps.min() * 1e3:.3f} to "
+                             f"{steps.max() * 1e3:.3f} ms); resample the recording to a fixed rate first")
+    duration = time[-1] - time[0]
+    if duration < min_duration_s:
+        raise DiagnosisError(f"{source}: {duration:.1f} s of recording is too short to tell candidates apart: "
+                             f"need at least {min_duration_s:.1f} s (a training and a held-out block of excitation)")
+    inputs = np.column_stack([columns[n] for n in INPUTS])[:-1].astype(float)
+    if not np.all(np.isfinite(inputs)):
+        bad = sorted({INPUTS[j] for j in np.argwhere(~np.isfinite(inputs))[:, 1]})
+        raise DiagnosisError(f"{source}: NaN commands in {bad} (a gap in the command topic?)")
+    for name in INPUTS:
+        signal = table.by_name(name)
+        values = columns[name]
+        if np.any(values < signal.minimum - 1e-9) or np.any(values > signal.maximum + 1e-9):
+            raise DiagnosisError(f"{source}: command {name} leaves [{signal.minimum}, {signal.maximum}] "
+                                 f"{signal.unit}: wrong units?")
+    if np.std(inputs[:, INPUTS.index("valve_voltage")]) < 1e-3 and np.std(inputs[:, INPUTS.index("load_valve_opening")]) < 1e-4:
+        raise DiagnosisError(f"{source}: the valve voltage and the load valve never change: no excitation to "
+                             f"diagnose from")
+    signals = tuple(present)
+    measured = np.column_stack([np.asarray(columns[n], dtype=float) for n in signals])
+    measured = _fill_gaps(measured)
+    y0 = bench.initial_state()
+    head = measured[:5].mean(axis=0)
+    for name in INITIAL_FROM_SIGNALS:
+        if name in signals:
+            y0[S[name]] = head[signals.index(name)]
+    y0[S["swash_angle"]] = np.clip(y0[S["swash_angle"]], bench.physics["swash_min_angle"],
+                                   bench.physics["swash_max_angle"])
+    y0[S["cylinder_position"]] = np.clip(y0[S["cylinder_position"]], 0.0, bench.physics["cylinder_stroke"])
+    y0[S["spool_position"]] = np.clip(y0[S["spool_position"]], -bench.physics["spool_max_stroke"],
+                                      bench.physics["spool_max_stroke"])
+    return Prepared(source=source, dt=dt, time=time - time[0], inputs=np.ascontiguousarray(inputs),
+                    signals=signals, columns=np.array([sensor_model.names.index(n) for n in signals]),
+                    measured=measured, y0=y0, unused=tuple(n for n in sensor_model.names if n not in signals))
+
+
+def _fill_gaps(values: np.ndarray) -> np.ndarray:
+    """Replace the few (< 1 %) non-finite samples by linear interpolation (they are
+    counted out of nothing: the rows stay, so the time base is kept)."""
+    out = values.copy()
+    for j in range(out.shape[1]):
+        bad = ~np.isfinite(out[:, j])
+        if bad.any():
+            idx = np.arange(out.shape[0])
+            out[bad, j] = np.interp(idx[bad], idx[~bad], out[~bad, j])
+    return out

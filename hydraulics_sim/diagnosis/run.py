@@ -1,0 +1,343 @@
+"""The diagnosis pipeline: recording -> replay -> align -> WHERE -> WHICH -> HOW FAR."""
+from __future__ import annotations
+
+import sys
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hydraulics_hil.paths import load_yaml
+from hydraulics_sim.bench import Bench
+from hydraulics_sim.diagnosis import candidates as cand
+from hydraulics_sim.diagnosis import metrics, recording, where
+from hydraulics_sim.diagnosis.recording import DiagnosisError
+
+GAP_SIGNIFICANT = 0.002     # total held-out gap (fraction of range) below which the sim agrees within noise
+MIN_REDUCTION = 0.5         # a named explanation removes at least half the held-out gap ...
+MIN_REDUCTION_LOW = 0.25    # ... and at least a quarter in 95 % of the bootstrap resamples
+SECOND_GAIN = 0.3           # a second effect must cut the gap left by the first by a further 30 %
+AMBIGUOUS_MARGIN = 0.05     # two candidates closer than this in reduction, neither clearly on top
+PAIR_CANDIDATES = 4
+BOOTSTRAP = 300
+
+
+class Progress:
+    """A progress bar on stderr for the solver runs (the long part)."""
+
+    def __init__(self, total: int, label: str = "diagnosis", stream=sys.stderr, enabled: bool = True) -> None:
+        self.total, self.done, self.label, self.stream, self.enabled = max(total, 1), 0, label, stream, enabled
+        self.start = _time.monotonic()
+        self._last = -1.0
+
+    def __call__(self, n: int) -> None:
+        self.done += n
+        if self.done > self.total:
+            self.total = self.done
+        now = _time.monotonic()
+        if not self.enabled or (now - self._last < 0.5 and self.done < self.total):
+            return
+        self._last = now
+        frac = self.done / self.total
+        elapsed = now - self.start
+        eta = elapsed / frac - elapsed if frac > 0 else 0.0
+        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+        end = "\n" if self.done >= self.total else "\r"
+        print(f"\r{self.label} [{bar}] {100 * frac:3.0f} %  {self.done}/{self.total} replays  "
+              f"{elapsed:5.1f} s elapsed, ~{eta:4.0f} s left", end=end, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.enabled and self.done < self.total:
+            self.total = self.done
+            self(0)
+
+
+@dataclass
+class Diagnosis:
+    """Everything the diagnosis found; :meth:`summary` is the JSON, :meth:`headline` the short answer."""
+
+    source: str
+    config: str
+    duration_s: float
+    dt: float
+    signals: tuple[str, ...]
+    unused_signals: tuple[str, ...]
+    alignment: metrics.Alignment
+    noise: dict[str, float]
+    where: dict
+    ranking: list[dict]
+    outcome: dict
+    how_far: dict
+    notes: list[str]
+    wall_s: float
+    split: dict
+    traces: dict = field(repr=False, default_factory=dict)   # for the report's plots
+
+    def headline(self) -> str:
+        o = self.outcome
+        lines = []
+        top = self.where["per_signal"][0]
+        regime = next((r for r in self.where["regimes"] if r["density"] > 1.0), None)
+        band = self.where["bands"][0] if self.where["bands"] else None
+        where_text = f"largest gap in {top['signal']} ({top['gap_pct']:.2f} % of range beyond noise)"
+        if regime:
+            where_text += f", {regime['density']:.1f}x denser when {regime['variable']} is {regime['regime']}"
+        if band and band["share"] > 0:
+            where_text += f", {100 * band['share']:.0f} % of it in {band['signal']} at " \
+                          f"{band['band_hz'][0]:g}-{band['band_hz'][1]:g} Hz"
+        lines.append(f"WHERE: {where_text}; time offset {1e3 * self.alignment.offset_s:+.1f} ms removed")
+        lines.append(f"WHICH: {o['text']}")
+        hf = self.how_far
+        lines.append(f"HOW FAR (held-out): total gap {100 * hf['before_pct'] / 100:.3f} % -> "
+                     f"{100 * hf['after_pct'] / 100:.3f} % of range ({hf['shrink_pct']:.0f} % shrink)"
+                     if hf.get("after_pct") is not None else
+                     f"HOW FAR (held-out): total gap {hf['before_pct']:.3f} % of range; nothing added")
+        return "\n".join(lines)
+
+    def summary(self) -> dict:
+        spectrum = {k: v for k, v in self.where.items() if k != "spectrum"}
+        return {"recording": self.source, "sim_config": self.config, "duration_s": self.duration_s,
+                "sample_period_s": self.dt, "signals": list(self.signals),
+                "signals_not_recorded": list(self.unused_signals),
+                "alignment": {"lag_samples": self.alignment.lag, "offset_s": self.alignment.offset_s,
+                              "from_signal": self.alignment.signal},
+                "noise_std": self.noise, "split": self.split, "where": spectrum, "ranking": self.ranking,
+                "outcome": self.outcome, "how_far": self.how_far, "notes": self.notes, "wall_s": self.wall_s}
+
+    def write_report(self, out_dir: str | Path) -> Path:
+        from hydraulics_sim.diagnosis.report import write_report
+        return write_report(self, Path(out_dir))
+
+
+def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.yaml", effects: list[str] | None = None,
+             candidates: list[str] | None = None, block_s: float = 4.0, window_s: float = 1.0,
+             warmup_s: float = 0.5, progress: bool = True, seed: int = 0) -> Diagnosis:
+    """Diagnose the gap between a rig recording and the sim.
+
+    Args:
+        recording_path: CSV (bag_to_csv), rosbag2 bag directory, or columns (dict).
+        config: bench file of the sim (nominal parameters, effects on, effect magnitudes).
+        effects: override the bench file's ``enabled_effects`` (the sim as it stands).
+        candidates: effects to consider (default: every model effect the sim leaves off).
+        block_s: length of the alternating training / held-out blocks [s].
+        window_s: bootstrap unit [s]; warmup_s: start of the replay not scored [s].
+
+    Raises:
+        DiagnosisError: unreadable recording, missing signals, wrong units, too short.
+    """
+    started = _time.monotonic()
+    bench = Bench.from_mapping(load_yaml(config), str(config), effects=effects)
+    if isinstance(recording_path, dict):
+        columns, source = recording_path, "<columns>"
+    else:
+        columns, source = recording.load(recording_path), str(recording_path)
+    prepared = recording.prepare(columns, bench, source, min_duration_s=warmup_s + 2 * block_s)
+    effect_list, notes = cand.effect_candidates(bench, candidates)
+    if not effect_list:
+        raise DiagnosisError(f"no candidate effects to try (the sim configuration has them all on?): {notes}")
+    base = bench.parameter_vector()
+    # nominal replay, units, alignment
+    evaluator = cand.Evaluator(prepared, None, base)  # scorer set below
+    nominal = evaluator.simulate(base[None, :])[0]
+    metrics.check_units(prepared, nominal)
+    alignment = metrics.align(prepared, nominal)
+    sim_slice, rig_slice = alignment.slices(prepared.time.size)
+    rig = prepared.measured[rig_slice]
+    time_axis = prepared.time[1:][sim_slice]
+    sp = metrics.split(time_axis, block_s, window_s, warmup_s)
+    noise = metrics.noise_std(rig - nominal[sim_slice], prepared.dt)
+    scale = metrics.signal_range(rig, noise)
+    scorer = metrics.Scorer(rig=rig, scale=scale, noise=noise, split=sp, sim_slice=sim_slice)
+    evaluator.scorer = scorer
+    if alignment.lag != 0:
+        notes.append(f"the sensors lag the commands by {1e3 * alignment.offset_s:.1f} ms more than the sim "
+                     f"(from {alignment.signal}): removed before the analysis (a transport/sensor delay or an "
+                     f"offset between the command and sensor clocks)")
+    # WHERE
+    inputs_aligned = prepared.inputs[sim_slice]
+    loc = where.locate(prepared.signals, rig, nominal[sim_slice], inputs_aligned, scale, noise, prepared.dt,
+                       sp.window >= 0, bench.physics["swash_max_angle"], bench.physics["swash_min_angle"])
+    for w in loc["windows"]:
+        w["start_s"] = float(time_axis[w["start_index"]])
+        w["end_s"] = w["start_s"] + 0.5
+    nominal_eval = cand.Evaluation("nominal", {}, scorer.window_sse(nominal))
+    before_held = scorer.gaps(nominal_eval.sse, sp.held_out)
+    before_total = float(scorer.total(before_held))
+    # WHICH
+    n_grid = sum(len(cand._grid(c)) + 6 for c in effect_list)
+    bar = Progress(n_grid + 40, enabled=progress)
+    evaluator.progress = bar
+    fits = cand.fit_effects(evaluator, effect_list)
+    recal = cand.fit_recalibration(evaluator, bench)
+    all_fits = {**fits, cand.RECALIBRATE: recal}
+    rng = np.random.default_rng(seed)
+    names = list(all_fits)
+    sse_best = np.array([all_fits[n].best.sse for n in names])
+    boot = _bootstrap_reduction(scorer, nominal_eval.sse, sse_best, rng)
+    reductions = 1.0 - scorer.total(scorer.gaps(sse_best, sp.held_out)) / max(before_total, 1e-300)
+    order = np.argsort(-reductions)
+    ranking = []
+    for rank, i in enumerate(order):
+        n = names[i]
+        fit = all_fits[n]
+        if n != cand.RECALIBRATE:
+            c = next(c for c in effect_list if c.name == n)
+            fit.uncertainty = cand.bootstrap_parameters(fit, c, scorer, rng)
+        after = scorer.gaps(fit.best.sse, sp.held_out)
+        ranking.append({"rank": rank + 1, "candidate": n,
+                        "enters": "nominal parameters: " + ", ".join(cand.RECALIBRATED) if n == cand.RECALIBRATE
+                        else next(c.enters for c in effect_list if c.name == n),
+                        "held_out_gap_pct": 100 * float(scorer.total(after)),
+                        "held_out_reduction_pct": 100 * float(reductions[i]),
+                        "reduction_ci_pct": [100 * float(x) for x in np.percentile(boot[:, i], [5, 95])],
+                        "p_top": float(np.mean(np.argmax(boot, axis=1) == i)),
+                        "train_loss": float(scorer.train_loss(fit.best.sse)),
+                        "parameters": fit.parameters,
+                        "parameter_range_5_95": {k: list(v) for k, v in fit.uncertainty.items()}})
+    outcome, chosen = _decide(ranking, before_total, effect_list)
+    # forward selection of a second effect
+    pair_rows = []
+    if outcome["verdict"] == "effect":
+        first = next(c for c in effect_list if c.name == chosen[0])
+        s1 = all_fits[first.name].best.settings[first.name]
+        after1 = float(scorer.total(scorer.gaps(all_fits[first.name].best.sse, sp.held_out)))
+        if after1 > GAP_SIGNIFICANT:
+            others = [next(c for c in effect_list if c.name == r["candidate"]) for r in ranking
+                      if r["candidate"] not in (first.name, cand.RECALIBRATE)][:PAIR_CANDIDATES]
+            grids = {}
+            for c in others:
+                s = all_fits[c.name].best.settings[c.name]
+                grids[c.name] = (np.abs(s) if abs(s) > 1e-3 else 0.3) * np.sign(s or 1) * np.array([0.1, 0.3, 0.6, 1.0, 1.6, 3.0])
+                if c.signed:
+                    grids[c.name] = np.concatenate([grids[c.name], -grids[c.name]])
+            bar.total += sum(len(g) + 6 for g in grids.values()) + 12
+            pair_fits = cand.fit_effects(evaluator, others, fixed={first: s1}, label_prefix=first.name + " + ",
+                                         grids=grids)
+            for name, pf in pair_fits.items():
+                g = float(scorer.total(scorer.gaps(pf.best.sse, sp.held_out)))
+                pair_rows.append({"effects": [first.name, name], "held_out_gap_pct": 100 * g,
+                                  "held_out_reduction_pct": 100 * (1 - g / before_total),
+                                  "scales": {first.name: s1, name: pf.best.settings[name]},
+                                  "parameters": {first.name: first.values(s1), name: pf.parameters}})
+            pair_rows.sort(key=lambda r: r["held_out_gap_pct"])
+            best_pair = pair_rows[0] if pair_rows else None
+            if best_pair and best_pair["held_out_gap_pct"] / 100 < (1 - SECOND_GAIN) * after1:
+                second = next(c for c in others if c.name == best_pair["effects"][1])
+                # refit the first effect with the second in place (short grid around its value)
+                s2 = best_pair["scales"][second.name]
+                refit = cand.fit_effects(evaluator, [first], fixed={second: s2}, label_prefix=second.name + " + ",
+                                         grids={first.name: s1 * np.array([0.5, 0.75, 1.0, 1.33, 2.0])})
+                g = float(scorer.total(scorer.gaps(refit[first.name].best.sse, sp.held_out)))
+                if g < best_pair["held_out_gap_pct"] / 100:
+                    s1 = refit[first.name].best.settings[first.name]
+                    best_pair.update(held_out_gap_pct=100 * g, held_out_reduction_pct=100 * (1 - g / before_total),
+                                     scales={first.name: s1, second.name: s2},
+                                     parameters={first.name: first.values(s1), second.name: second.values(s2)})
+                chosen = [first.name, second.name]
+                outcome = {"verdict": "effects", "named": chosen,
+                           "text": f"{first.name} and {second.name} together (forward selection): held-out gap "
+                                   f"-{best_pair['held_out_reduction_pct']:.0f} %, against "
+                                   f"-{ranking[0]['held_out_reduction_pct']:.0f} % for {first.name} alone"}
+    bar.close()
+    # HOW FAR, and traces for the report
+    settings: dict = {}
+    if outcome["verdict"] == "effects":
+        settings = {next(c for c in effect_list if c.name == n): s for n, s in best_pair["scales"].items()}
+        p_after = evaluator.params(settings)
+        parameters = best_pair["parameters"]
+    elif outcome["verdict"] in ("effect", "ambiguous"):
+        c = next(c for c in effect_list if c.name == chosen[0])
+        p_after = evaluator.params({c: all_fits[c.name].best.settings[c.name]})
+        parameters = {c.name: all_fits[c.name].parameters}
+    elif outcome["verdict"] == "recalibrate":
+        p_after = base.copy()
+        for name, value in recal.parameters.items():
+            p_after[cand.P[name]] = value
+        parameters = {cand.RECALIBRATE: recal.parameters}
+    else:
+        p_after, parameters = None, {}
+    how_far = {"before_pct": 100 * before_total,
+               "before_per_signal_pct": {s: 100 * float(g) for s, g in zip(prepared.signals, before_held)}}
+    traces = {"time": time_axis, "rig": rig, "nominal": nominal[sim_slice], "inputs": inputs_aligned,
+              "held_out_mask": np.isin(sp.window, sp.held_out), "scale": scale, "where_spectrum": loc["spectrum"]}
+    if p_after is not None:
+        after_sim = evaluator.simulate(p_after[None, :])[0]
+        after_eval = scorer.window_sse(after_sim)
+        after_held = scorer.gaps(after_eval, sp.held_out)
+        after_total = float(scorer.total(after_held))
+        how_far.update(after_pct=100 * after_total, shrink_pct=100 * (1 - after_total / max(before_total, 1e-300)),
+                       after_per_signal_pct={s: 100 * float(g) for s, g in zip(prepared.signals, after_held)},
+                       added=chosen, parameters=parameters,
+                       parameter_range_5_95={n: next((r["parameter_range_5_95"] for r in ranking
+                                                      if r["candidate"] == n), {}) for n in chosen})
+        traces["after"] = after_sim[sim_slice]
+    return Diagnosis(source=source, config=str(config), duration_s=float(prepared.time[-1]), dt=prepared.dt,
+                     signals=prepared.signals, unused_signals=prepared.unused, alignment=alignment,
+                     noise={s: float(v) for s, v in zip(prepared.signals, noise)}, where=loc, ranking=ranking,
+                     outcome={**outcome, "pairs": pair_rows}, how_far=how_far, notes=notes,
+                     wall_s=_time.monotonic() - started,
+                     split={"block_s": block_s, "window_s": window_s, "warmup_s": warmup_s,
+                            "train_windows": int(sp.train.size), "held_out_windows": int(sp.held_out.size),
+                            "rule": "alternating blocks: even blocks train, odd blocks held out",
+                            "excitation_difference": _excitation_difference(inputs_aligned, sp)},
+                     traces=traces)
+
+
+def _bootstrap_reduction(scorer: metrics.Scorer, nominal_sse: np.ndarray, sse_best: np.ndarray,
+                         rng: np.random.Generator) -> np.ndarray:
+    """(BOOTSTRAP, n_candidates) held-out reductions over resampled held-out windows."""
+    held = scorer.split.held_out
+    counts = scorer.counts
+    noise = (scorer.noise / scorer.scale) ** 2
+    out = np.empty((BOOTSTRAP, sse_best.shape[0]))
+    for b in range(BOOTSTRAP):
+        idx = held[rng.integers(0, held.size, held.size)]
+        n = counts[idx].sum()
+        g0 = np.sqrt(np.mean(np.maximum(nominal_sse[idx].sum(axis=0) / n - noise, 0.0)))
+        g = np.sqrt(np.mean(np.maximum(sse_best[:, idx].sum(axis=1) / n - noise, 0.0), axis=1))
+        out[b] = 1.0 - g / max(g0, 1e-300)
+    return out
+
+
+def _decide(ranking: list[dict], before_total: float, effect_list) -> tuple[dict, list[str]]:
+    best = ranking[0]
+    if before_total < GAP_SIGNIFICANT:
+        return ({"verdict": "no_gap", "named": [],
+                 "text": f"the sim agrees with the rig within sensor noise (held-out gap {100 * before_total:.3f} % "
+                         f"of range, threshold {100 * GAP_SIGNIFICANT:.2f} %): no effect to add"}, [])
+    if best["held_out_reduction_pct"] < 100 * MIN_REDUCTION or best["reduction_ci_pct"][0] < 100 * MIN_REDUCTION_LOW:
+        return ({"verdict": "unexplained", "named": [],
+                 "text": f"no candidate explains it: the best, {best['candidate']}, removes only "
+                         f"{best['held_out_reduction_pct']:.0f} % of the held-out gap "
+                         f"(5-95 %: {best['reduction_ci_pct'][0]:.0f} to {best['reduction_ci_pct'][1]:.0f} %)"}, [])
+    if best["candidate"] == "recalibrate_nominal":
+        return ({"verdict": "recalibrate", "named": [best["candidate"]],
+                 "text": f"recalibrating the nominal parameters explains it (held-out gap "
+                         f"-{best['held_out_reduction_pct']:.0f} %); no unmodelled effect is needed"}, [best["candidate"]])
+    second = ranking[1]
+    if (best["held_out_reduction_pct"] - second["held_out_reduction_pct"] < 100 * AMBIGUOUS_MARGIN
+            and best["p_top"] < 0.7):
+        return ({"verdict": "ambiguous", "named": [best["candidate"]],
+                 "text": f"{best['candidate']} or {second['candidate']}: both remove about "
+                         f"{best['held_out_reduction_pct']:.0f} % of the held-out gap; the excitation in this "
+                         f"recording does not tell them apart (record more varied excitation)"}, [best["candidate"]])
+    values = ", ".join(f"{k} = {v:.4g}" for k, v in best["parameters"].items())
+    return ({"verdict": "effect", "named": [best["candidate"]],
+             "text": f"{best['candidate']} ({values}): held-out gap -{best['held_out_reduction_pct']:.0f} % "
+                     f"(5-95 %: {best['reduction_ci_pct'][0]:.0f} to {best['reduction_ci_pct'][1]:.0f} %, "
+                     f"top in {100 * best['p_top']:.0f} % of bootstrap resamples)"}, [best["candidate"]])
+
+
+def _excitation_difference(inputs: np.ndarray, sp: metrics.Split) -> dict:
+    """How the training and held-out commands differ: RMS rate of change of the valve
+    voltage (steps give large, smooth sweeps small) and its std, per split."""
+    from hydraulics_sim.models.layout import INPUTS
+    v = inputs[:, INPUTS.index("valve_voltage")]
+    rate = np.abs(np.diff(v, prepend=v[0]))
+    out = {}
+    for name, windows in (("train", sp.train), ("held_out", sp.held_out)):
+        m = np.isin(sp.window, windows)
+        out[name] = {"valve_voltage_std_V": float(np.std(v[m])),
+                     "valve_voltage_step_fraction": float(np.mean(rate[m] > 0.05))}
+    return out
