@@ -8,6 +8,7 @@ import sys
 BENCHMARKS = {
     "sim": ("hydraulics_sim.benchmark", "plant solver: real-time factors, batch throughput, solve_ivp ratio"),
     "loop": ("hydraulics_ctrl.benchmark", "closed loop sim + controller at 1 kHz: loss, jitter, latency, CPU"),
+    "diagnosis": ("hydraulics_sim.diagnosis.benchmark", "blinded gap diagnosis: recordings with hidden effects, accuracy, shrink, speed"),
 }
 
 

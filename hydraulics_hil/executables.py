@@ -13,4 +13,6 @@ EXECUTABLES = {
     "player": "hydraulics_hil.player_node:main",
     "bag_to_csv": "hydraulics_hil.csvio:main",
     "replay": "hydraulics_sim.replay:main",
+    "rig_recordings": "hydraulics_can.rig_recordings:main",
+    "diagnose": "hydraulics_sim.diagnosis.cli:main",
 }

@@ -68,13 +68,19 @@ def _smooth(rng: np.random.Generator, t: np.ndarray, low: float, high: float, f_
     return low + (high - low) * wave
 
 
-def identification(duration: float = 24.0, dt: float = 1e-3, seed: int = 0, block_s: float = 4.0) -> np.ndarray:
+def identification(duration: float = 24.0, dt: float = 1e-3, seed: int = 0, block_s: float = 4.0,
+                   dither_v: float = 0.0, dither_hz: float = 100.0) -> np.ndarray:
     """An open-loop identification run for the gap diagnosis, in blocks of ``block_s``:
     even blocks are step sequences, odd blocks smooth multisines of every command
     (valve voltage 1-14 V, load valve 0.15-0.6, drive speed 1100-1800 rpm, short
     cylinder strokes both ways), so that a training split of the step blocks and
     a held-out split of the smooth blocks see different excitation of the same
-    operating range. Deterministic for a given ``seed``."""
+    operating range. An optional dither (``dither_v`` at ``dither_hz``, seed 002's
+    rig practice against spool friction) rides on the valve voltage; it is off by
+    default: 5 V at 100 Hz costs the solver 3-6x the time and cuts the stick-slip
+    sensitivity of a spool with friction only about 8x (a 1 um difference in spool
+    position still moves the swash angle by ~1e-3 rad rms instead of 8e-3 rad).
+    Deterministic for a given ``seed``."""
     rng = np.random.default_rng(seed)
     n_block = int(round(block_s / dt))
     n = int(round(duration / dt))
@@ -97,4 +103,7 @@ def identification(duration: float = 24.0, dt: float = 1e-3, seed: int = 0, bloc
             columns["load_valve_opening"][start:end] = _smooth(rng, tb, 0.15, 0.6, 1.0)
             columns["drive_speed_setpoint"][start:end] = _smooth(rng, tb, 1100 * rpm, 1800 * rpm, 0.5)
             columns["directional_valve"][start:end] = 0.4 * np.sin(2 * np.pi * 1.0 * tb) * (np.abs(np.sin(np.pi * tb / block_s)) > 0.2)
+    t = np.arange(n) * dt
+    columns["valve_voltage"] = np.clip(columns["valve_voltage"] + dither_v * np.sin(2 * np.pi * dither_hz * t),
+                                       -24.0, 24.0)
     return inputs_from(columns, n)

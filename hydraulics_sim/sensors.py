@@ -39,7 +39,12 @@ class SensorModel:
         values = np.asarray(outputs)[:, self.columns]
         for name in SENSOR_EFFECTS:
             values = EFFECTS[name].apply(values, self.settings[name], self.dt, self.ranges, self.rng)
-        return values
+        return self.saturate(values)
+
+    def saturate(self, values: np.ndarray) -> np.ndarray:
+        """A transducer reads no further than its range (the signal table's min/max),
+        as the rig's sensors and the DBC do."""
+        return np.clip(values, self.ranges[:, 0], self.ranges[:, 1])
 
     def sample(self, outputs: np.ndarray) -> np.ndarray:
         """One sample at a time (the sim node): the same chain, delay by a ring buffer."""
@@ -48,4 +53,4 @@ class SensorModel:
         values = self._buffer[0][None, :]  # the oldest: delay_samples ago (the first sample until then)
         for name in SENSOR_EFFECTS[1:]:
             values = EFFECTS[name].apply(values, self.settings[name], self.dt, self.ranges, self.rng)
-        return values[0]
+        return self.saturate(values)[0]

@@ -32,7 +32,9 @@ RECALIBRATE = "recalibrate_nominal"
 RECALIBRATED = ("bulk_modulus", "load_valve_discharge_coefficient", "magnet_force_gain",
                 "restoring_spring_pretension", "swash_viscous_friction", "cylinder_viscous_friction")
 SIGNED = {"feedback_offset"}          # effects whose magnitude may be negative
-SCALES = np.geomspace(0.02, 50.0, 12)  # first grid of magnitudes (x configured value)
+SCALES = np.geomspace(0.03, 30.0, 10)  # first grid of magnitudes (x configured value)
+ZOOM_ROUNDS = 3                         # refinements around the best magnitude
+ZOOM_TOP = 3                            # candidates refined beyond the first round
 BATCH = 16                              # parameter sets per solver call (memory: 16 x T x 28 doubles)
 
 
@@ -94,12 +96,15 @@ class Evaluator:
     evaluations: list[Evaluation] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        self.columns = SensorModel({}, self.prepared.dt).columns[self.prepared.columns]
+        sensors = SensorModel({}, self.prepared.dt)
+        self.columns = sensors.columns[self.prepared.columns]
+        self.limits = sensors.ranges[self.prepared.columns]   # transducer range (SensorModel.saturate)
 
     def simulate(self, params: np.ndarray) -> np.ndarray:
         """Measured-signal outputs (B, T-1, n_signals) of parameter sets ``params``."""
         out = simulate_batch(params, self.prepared.inputs, self.prepared.y0, dt=self.prepared.dt)
-        return out[:, :, self.columns]
+        # what the rig's transducers would read: saturated at their range
+        return np.clip(out[:, :, self.columns], self.limits[:, 0], self.limits[:, 1])
 
     def run(self, labelled: list[tuple[str, dict[str, float], np.ndarray]]) -> list[Evaluation]:
         """Evaluate (label, settings, parameter vector) triples in batches."""
@@ -147,28 +152,30 @@ def fit_effects(evaluator: Evaluator, candidates: list[Candidate], fixed: dict[C
     for c in candidates:
         for s in grids[c.name]:
             first.append((label_prefix + c.name, {c.name: float(s)}, evaluator.params({**fixed, c: float(s)})))
-    evals = evaluator.run(first)
     by_name: dict[str, list[Evaluation]] = {c.name: [] for c in candidates}
-    for e in evals:
+    for e in evaluator.run(first):
         by_name[next(iter(e.settings))].append(e)
-    second = []
-    for c in candidates:
-        scales = np.array([e.settings[c.name] for e in by_name[c.name]])
-        losses = np.array([score(e.sse) for e in by_name[c.name]])
-        i = int(np.argmin(losses))
-        lo, hi = scales[max(i - 1, 0)], scales[min(i + 1, scales.size - 1)]
-        if lo * hi > 0:   # same sign: geometric steps
-            fine = np.geomspace(lo, hi, 7)[1:-1]
-        else:
-            fine = np.linspace(lo, hi, 7)[1:-1]
-        fine = [s for s in fine if not np.any(np.isclose(s, scales))]
-        second += [(label_prefix + c.name, {c.name: float(s)}, evaluator.params({**fixed, c: float(s)})) for s in fine]
-    for e in evaluator.run(second):
-        by_name[next(iter(e.settings))].append(e)
+    # zoom in on the best point: all candidates once, the most promising ZOOM_TOP further
+    # (friction and dead band make the loss narrow around the true magnitude)
+    active = list(candidates)
+    for round_ in range(ZOOM_ROUNDS):
+        if round_ == 1:
+            active = sorted(candidates, key=lambda c: min(score(e.sse) for e in by_name[c.name]))[:ZOOM_TOP]
+        batch = []
+        for c in active:
+            scales = np.array(sorted(e.settings[c.name] for e in by_name[c.name]))
+            losses = {e.settings[c.name]: score(e.sse) for e in by_name[c.name]}
+            i = int(np.argmin([losses[x] for x in scales]))
+            lo, hi = scales[max(i - 1, 0)], scales[min(i + 1, scales.size - 1)]
+            fine = np.geomspace(lo, hi, 7)[1:-1] if lo * hi > 0 else np.linspace(lo, hi, 7)[1:-1]
+            fine = [x for x in fine if not np.any(np.isclose(x, scales, rtol=1e-4))]
+            batch += [(label_prefix + c.name, {c.name: float(x)}, evaluator.params({**fixed, c: float(x)})) for x in fine]
+        for e in evaluator.run(batch):
+            by_name[next(iter(e.settings))].append(e)
     third = []
-    for c in candidates:
+    for c in active:
         s_best = _parabola([e.settings[c.name] for e in by_name[c.name]], [score(e.sse) for e in by_name[c.name]])
-        if s_best is not None:
+        if s_best is not None and not np.any(np.isclose(s_best, [e.settings[c.name] for e in by_name[c.name]], rtol=1e-4)):
             third.append((label_prefix + c.name, {c.name: s_best}, evaluator.params({**fixed, c: s_best})))
     for e in evaluator.run(third):
         by_name[next(iter(e.settings))].append(e)
@@ -190,6 +197,8 @@ def _parabola(scales: list[float], losses: list[float]) -> float | None:
     x = np.log(np.abs(s[i - 1:i + 2])) if np.all(s[i - 1:i + 2] > 0) or np.all(s[i - 1:i + 2] < 0) else s[i - 1:i + 2]
     y = l[i - 1:i + 2]
     denom = (x[0] - x[1]) * (x[0] - x[2]) * (x[1] - x[2])
+    if denom == 0 or not np.isfinite(denom):
+        return None
     a = (x[2] * (y[1] - y[0]) + x[1] * (y[0] - y[2]) + x[0] * (y[2] - y[1])) / denom
     b = (x[2] ** 2 * (y[0] - y[1]) + x[1] ** 2 * (y[2] - y[0]) + x[0] ** 2 * (y[1] - y[2])) / denom
     if a <= 0:

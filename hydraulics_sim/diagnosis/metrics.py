@@ -116,6 +116,15 @@ def split(time: np.ndarray, block_s: float, window_s: float, warmup_s: float) ->
                  block_s=block_s, window_start_s=np.arange(n_windows) * window_s)
 
 
+def tolerant_square(rig: np.ndarray, sim: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Squared normalised residual, each sample the smallest of rig - sim at the same
+    sample and one sample earlier or later (see :meth:`Scorer.window_sse`)."""
+    d2 = ((rig - sim) / scale) ** 2
+    d2[1:] = np.minimum(d2[1:], ((rig[1:] - sim[:-1]) / scale) ** 2)
+    d2[:-1] = np.minimum(d2[:-1], ((rig[:-1] - sim[1:]) / scale) ** 2)
+    return d2
+
+
 @dataclass
 class Scorer:
     """Turns a simulated run into per-window sums of squared normalised residuals."""
@@ -127,12 +136,18 @@ class Scorer:
     sim_slice: slice
 
     def window_sse(self, sim: np.ndarray) -> np.ndarray:
-        """(n_windows, n_signals) sums of ((rig - sim) / range)^2 of one run (T-1, n_signals)."""
-        d = (self.rig - sim[self.sim_slice]) / self.scale
+        """(n_windows, n_signals) sums of squared normalised residuals of one run (T-1, n_signals).
+
+        Each sample's residual is the smallest of rig - sim at the same sample and at
+        one sample earlier or later: a sharp event (a rod reaching its stop, a chamber
+        draining) that the sim places within one sample of the rig is within the
+        sampling resolution, not a gap (a 12 MPa drop over 3 samples shifted by a
+        fraction of a sample otherwise counts as MPa of residual)."""
+        d2 = tolerant_square(self.rig, sim[self.sim_slice], self.scale)
         keep = self.split.window >= 0
-        out = np.zeros((self.split.n_windows, d.shape[1]))
-        np.add.at(out, self.split.window[keep], d[keep] ** 2)
-        return out
+        w = self.split.window[keep]
+        return np.column_stack([np.bincount(w, weights=d2[keep, j], minlength=self.split.n_windows)
+                                for j in range(d2.shape[1])])
 
     @property
     def counts(self) -> np.ndarray:

@@ -17,6 +17,7 @@ from hydraulics_sim.bench import Bench
 from hydraulics_sim.models.layout import INPUTS, S
 from hydraulics_sim.sensors import SensorModel
 
+SLOW_STATES = ("cylinder_position", "cylinder_pressure_a", "cylinder_pressure_b")
 REQUIRED_SENSORS = ("pump_pressure", "swash_angle")  # without these the EP bench cannot be judged
 # states set from the first samples of the recording (the rig need not start at rest)
 INITIAL_FROM_SIGNALS = ("swash_angle", "control_pressure", "coil_current", "spool_position", "pump_pressure",
@@ -113,13 +114,19 @@ def prepare(columns: dict[str, np.ndarray], bench: Bench, source: str = "<record
     measured = np.column_stack([np.asarray(columns[n], dtype=float) for n in signals])
     measured = _fill_gaps(measured)
     y0 = bench.initial_state()
-    head = measured[:5].mean(axis=0)
     for name in INITIAL_FROM_SIGNALS:
         if name in signals:
-            y0[S[name]] = head[signals.index(name)]
+            # trapped cylinder chambers and the rod change slowly: average their first 100 ms
+            # against sensor noise; the fast states take the first sample
+            n = max(1, int(round(0.1 / dt))) if name in SLOW_STATES else 1
+            y0[S[name]] = measured[:n, signals.index(name)].mean()
     y0[S["swash_angle"]] = np.clip(y0[S["swash_angle"]], bench.physics["swash_min_angle"],
                                    bench.physics["swash_max_angle"])
-    y0[S["cylinder_position"]] = np.clip(y0[S["cylinder_position"]], 0.0, bench.physics["cylinder_stroke"])
+    stroke = bench.physics["cylinder_stroke"]
+    y0[S["cylinder_position"]] = np.clip(y0[S["cylinder_position"]], 0.0, stroke)
+    for stop in (0.0, stroke):   # a rod within 1 mm of an end stop rests on it (sensor noise is ~mm)
+        if abs(y0[S["cylinder_position"]] - stop) < 1e-3:
+            y0[S["cylinder_position"]] = stop
     y0[S["spool_position"]] = np.clip(y0[S["spool_position"]], -bench.physics["spool_max_stroke"],
                                       bench.physics["spool_max_stroke"])
     return Prepared(source=source, dt=dt, time=time - time[0], inputs=np.ascontiguousarray(inputs),

@@ -15,9 +15,9 @@ from hydraulics_sim.diagnosis import metrics, recording, where
 from hydraulics_sim.diagnosis.recording import DiagnosisError
 
 GAP_SIGNIFICANT = 0.002     # total held-out gap (fraction of range) below which the sim agrees within noise
-MIN_REDUCTION = 0.5         # a named explanation removes at least half the held-out gap ...
-MIN_REDUCTION_LOW = 0.25    # ... and at least a quarter in 95 % of the bootstrap resamples
-SECOND_GAIN = 0.3           # a second effect must cut the gap left by the first by a further 30 %
+MIN_REDUCTION = 0.3         # a named explanation removes at least 30 % of the held-out gap ...
+MIN_REDUCTION_LOW = 0.15    # ... and at least 15 % in 95 % of the bootstrap resamples (or is top in 90 % of them)
+SECOND_GAIN = 0.6           # a second effect must remove 60 % of the gap the first one leaves
 AMBIGUOUS_MARGIN = 0.05     # two candidates closer than this in reduction, neither clearly on top
 PAIR_CANDIDATES = 4
 BOOTSTRAP = 300
@@ -306,7 +306,8 @@ def _decide(ranking: list[dict], before_total: float, effect_list) -> tuple[dict
         return ({"verdict": "no_gap", "named": [],
                  "text": f"the sim agrees with the rig within sensor noise (held-out gap {100 * before_total:.3f} % "
                          f"of range, threshold {100 * GAP_SIGNIFICANT:.2f} %): no effect to add"}, [])
-    if best["held_out_reduction_pct"] < 100 * MIN_REDUCTION or best["reduction_ci_pct"][0] < 100 * MIN_REDUCTION_LOW:
+    robust = best["reduction_ci_pct"][0] >= 100 * MIN_REDUCTION_LOW or best["p_top"] >= 0.9
+    if best["held_out_reduction_pct"] < 100 * MIN_REDUCTION or not robust:
         return ({"verdict": "unexplained", "named": [],
                  "text": f"no candidate explains it: the best, {best['candidate']}, removes only "
                          f"{best['held_out_reduction_pct']:.0f} % of the held-out gap "

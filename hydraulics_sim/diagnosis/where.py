@@ -10,6 +10,7 @@ import numpy as np
 from scipy import signal as sps
 
 from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.diagnosis.metrics import tolerant_square
 from hydraulics_sim.models.layout import INPUTS
 
 BANDS_HZ = ((0.0, 1.0), (1.0, 10.0), (10.0, 50.0), (50.0, 200.0), (200.0, 500.0))
@@ -67,7 +68,8 @@ def locate(signals: tuple[str, ...], rig: np.ndarray, sim: np.ndarray, inputs: n
     resid = (rig - sim) / scale
     noise_n = noise / scale
     mse = np.mean(resid ** 2, axis=0)
-    gap = np.sqrt(np.maximum(mse - noise_n ** 2, 0.0))
+    # the gap as the scores count it: events within one sample are not a gap (metrics.tolerant_square)
+    gap = np.sqrt(np.maximum(np.mean(tolerant_square(rig, sim, scale), axis=0) - noise_n ** 2, 0.0))
     per_signal = sorted(({"signal": s, "unit": table.by_name(s).unit, "nrmse_pct": 100 * float(np.sqrt(mse[j])),
                           "gap_pct": 100 * float(gap[j]), "noise_pct": 100 * float(noise_n[j]),
                           "rmse": float(np.sqrt(mse[j]) * scale[j]), "range": float(scale[j])}

@@ -1,0 +1,47 @@
+"""``./hil run diagnose RECORDING [options]``: the gap diagnosis from the command line.
+
+    ./hil run diagnose rig.csv --plant-config bench_ep.yaml --out report/
+    ./hil run diagnose runs/rig1 --effects flow_forces,valve_deadband   # a bag, the sim's effects
+
+Prints the headline (where, which effect, how far the gap shrank) and writes
+``report.html`` and ``summary.json`` into ``--out``. Exit 0 on a diagnosis
+(whatever it found), 2 on a recording or configuration it cannot work with.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from hydraulics_hil.paths import ConfigError
+from hydraulics_sim.diagnosis.recording import DiagnosisError
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="diagnose", description=__doc__.splitlines()[0])
+    parser.add_argument("recording", help="CSV from bag_to_csv, or a rosbag2 bag directory")
+    parser.add_argument("--plant-config", default="bench_ep.yaml", help="the sim's bench file")
+    parser.add_argument("--effects", default=None,
+                        help="comma-separated effects the sim has on (default: the bench file's enabled_effects)")
+    parser.add_argument("--candidates", default=None, help="comma-separated candidate effects (default: all left off)")
+    parser.add_argument("--block", type=float, default=4.0, help="training / held-out block length [s]")
+    parser.add_argument("--out", default="diagnosis_report", help="directory for report.html and summary.json")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    from hydraulics_sim.diagnosis import diagnose
+
+    def split(text):
+        return None if text is None else [e for e in text.split(",") if e]
+    try:
+        result = diagnose(args.recording, args.plant_config, effects=split(args.effects),
+                          candidates=split(args.candidates), block_s=args.block, progress=not args.no_progress)
+    except (DiagnosisError, ConfigError) as error:
+        print(f"diagnose: {error}", file=sys.stderr)
+        return 2
+    path = result.write_report(args.out)
+    print(result.headline())
+    print(f"report: {path}  (JSON: {path.with_name('summary.json')}); {result.wall_s:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

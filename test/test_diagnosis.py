@@ -1,0 +1,192 @@
+"""Gap diagnosis: each stage against a known answer, and a slice of the blinded
+benchmark end to end (recordings from the virtual rig over the DBC)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hydraulics_sim import scenarios
+from hydraulics_sim.bench import Bench
+from hydraulics_sim.diagnosis import DiagnosisError, diagnose, metrics, recording, where
+from hydraulics_sim.models import ep_bench
+from hydraulics_sim.models.layout import INPUTS
+from hydraulics_sim.sensors import SensorModel
+
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return Bench.from_config("bench_ep.yaml", effects=[])
+
+
+def synthetic(bench: Bench, inputs: np.ndarray, noise: float = 0.001, delay: int = 0, seed: int = 3) -> dict:
+    """A recording of ``bench`` (the 'rig') in the csvio convention, with sensor noise
+    (fraction of the table range) and a sensor delay of ``delay`` samples."""
+    result = bench.simulate(inputs)
+    first = np.empty(ep_bench.OUT_WIDTH)
+    ep_bench.outputs(bench.initial_state(), inputs[0], bench.parameter_vector(), first)
+    outputs = np.vstack([first[None, :ep_bench.N_OUTPUTS], result.outputs])
+    sensors = SensorModel({"sensor_noise": {"relative_std": noise}, "sensor_delay": {"delay_s": delay * DT}}, DT, seed)
+    measured = sensors.measure(outputs)
+    columns = {"time": np.arange(outputs.shape[0]) * DT}
+    columns.update({n: measured[:, i] for i, n in enumerate(sensors.names)})
+    for j, n in enumerate(INPUTS):
+        columns[n] = np.append(inputs[:, j], inputs[-1, j])
+    return columns
+
+
+def test_noise_floor_read_through_a_spectral_line_and_slow_signal():
+    rng = np.random.default_rng(0)
+    t = np.arange(60000) * DT
+    sigma = 0.013
+    x = 2.0 * np.sin(2 * np.pi * 0.7 * t) + 0.05 * np.sin(2 * np.pi * 225 * t) + sigma * rng.standard_normal(t.size)
+    assert metrics.noise_std(x[:, None], DT)[0] == pytest.approx(sigma, rel=0.05)
+
+
+def test_known_time_offset_is_recovered(nominal):
+    inputs = scenarios.identification(10.0, seed=2)
+    columns = synthetic(nominal, inputs, delay=7)
+    prepared = recording.prepare(columns, nominal)
+    sim = nominal.simulate(prepared.inputs, y0=prepared.y0)
+    cols = SensorModel({}, DT).columns[prepared.columns]
+    alignment = metrics.align(prepared, sim.outputs[:, cols])
+    assert alignment.lag == 7
+    assert alignment.offset_s == pytest.approx(7e-3, abs=0.5e-3)
+    assert alignment.signal == "coil_current"
+
+
+def test_residual_is_localised_to_its_regime_and_band(nominal):
+    """A 225 Hz residual on the pump pressure only above 200 bar: WHERE must name the
+    >= 200 bar regime, the pump pressure, and the 200-500 Hz band with its peak."""
+    inputs = scenarios.identification(16.0, seed=5)
+    sim = nominal.simulate(inputs)
+    names = SensorModel({}, DT).names
+    cols = SensorModel({}, DT).columns
+    clean = sim.outputs[:, cols]
+    rig = clean.copy()
+    p = rig[:, names.index("pump_pressure")]
+    t = np.arange(p.size) * DT
+    rig[:, names.index("pump_pressure")] += np.where(p > 2.05e7, 4e5 * np.sin(2 * np.pi * 225 * t), 0.0)
+    rig += np.random.default_rng(1).standard_normal(rig.shape) * 1e-4 * np.abs(rig).max(axis=0)
+    noise = metrics.noise_std(rig - clean, DT)
+    scale = metrics.signal_range(rig, noise)
+    result = where.locate(names, rig, clean, inputs, scale, noise, DT, t > 0.5,
+                          nominal.physics["swash_max_angle"], nominal.physics["swash_min_angle"])
+    assert result["per_signal"][0]["signal"] == "pump_pressure"
+    pressure_rows = [r for r in result["regimes"] if r["variable"] == "pump pressure"]
+    assert max(pressure_rows, key=lambda r: r["density"])["regime"] == ">= 200 bar"
+    top_band = result["bands"][0]
+    assert (top_band["signal"], top_band["band_hz"]) == ("pump_pressure", [200.0, 500.0])
+    assert top_band["peak_hz"] == pytest.approx(225, abs=2)
+    assert top_band["share"] > 0.9
+
+
+def test_cylinder_friction_residual_is_in_the_cylinder_after_it_first_moves(nominal):
+    """Rod friction acts only once the rod moves (then it also holds the rod, and the
+    trapped chamber pressures, where the frictionless rod would go on): the gap is in
+    the cylinder signals and no top window precedes the first opening of the valve."""
+    inputs = scenarios.identification(16.0, seed=5)
+    rig = nominal.with_effects(["cylinder_friction"]).simulate(inputs)
+    sim = nominal.simulate(inputs)
+    sensors = SensorModel({}, DT)
+    a, b = rig.outputs[:, sensors.columns], sim.outputs[:, sensors.columns]
+    noise = np.full(a.shape[1], 1e-12)
+    t = np.arange(a.shape[0]) * DT
+    result = where.locate(sensors.names, a, b, inputs, metrics.signal_range(a, noise), noise, DT, t > 0.5,
+                          nominal.physics["swash_max_angle"], nominal.physics["swash_min_angle"])
+    assert result["per_signal"][0]["signal"].startswith("cylinder_pressure")
+    first_motion = int(np.argmax(np.abs(inputs[:, INPUTS.index("directional_valve")]) > 0.05))
+    assert first_motion >= 500
+    assert all(w["start_index"] >= first_motion for w in result["windows"])
+    before = slice(0, first_motion)
+    assert np.abs(a[before] - b[before]).max() == 0.0
+
+
+def test_known_effect_named_fitted_and_gap_shrinks(nominal):
+    """Feedback-spring offset at 1.4x the configured 3 N hidden in a noisy recording."""
+    inputs = scenarios.identification(12.0, seed=11)
+    rig = nominal.with_effects(["feedback_offset"], feedback_offset_force=4.2)
+    result = diagnose(synthetic(rig, inputs, noise=0.0015), "bench_ep.yaml", effects=[], progress=False)
+    assert result.outcome["verdict"] == "effect"
+    assert result.outcome["named"] == ["feedback_offset"]
+    assert result.how_far["parameters"]["feedback_offset"]["feedback_offset_force"] == pytest.approx(4.2, rel=0.1)
+    assert result.how_far["shrink_pct"] >= 80
+    low, high = result.ranking[0]["parameter_range_5_95"]["feedback_offset_force"]
+    assert low <= 4.2 * 1.1 and high >= 4.2 * 0.9
+    assert result.ranking[0]["p_top"] > 0.9
+
+
+def test_no_effect_gives_no_false_positive(nominal):
+    inputs = scenarios.identification(12.0, seed=12)
+    result = diagnose(synthetic(nominal, inputs, noise=0.002), "bench_ep.yaml", effects=[], progress=False)
+    assert result.outcome["verdict"] == "no_gap"
+    assert result.outcome["named"] == []
+    assert result.how_far["before_pct"] < 0.2
+
+
+def test_clear_errors_for_bad_recordings(nominal, tmp_path):
+    inputs = scenarios.identification(12.0, seed=1)
+    good = synthetic(nominal, inputs)
+    lacking = {k: v for k, v in good.items() if k != "swash_angle"}
+    with pytest.raises(DiagnosisError, match="lacks the sensor signals.*swash_angle"):
+        diagnose(lacking, effects=[], progress=False)
+    no_command = {k: v for k, v in good.items() if k != "load_valve_opening"}
+    with pytest.raises(DiagnosisError, match="command signals.*load_valve_opening"):
+        diagnose(no_command, effects=[], progress=False)
+    short = {k: v[:5000] for k, v in good.items()}
+    with pytest.raises(DiagnosisError, match="too short to tell candidates apart"):
+        diagnose(short, effects=[], progress=False)
+    in_bar = dict(good, pump_pressure=good["pump_pressure"] / 1e5)
+    with pytest.raises(DiagnosisError, match="bar instead of Pa"):
+        diagnose(in_bar, effects=[], progress=False)
+    nan_cmd = dict(good, valve_voltage=np.where(np.arange(good["time"].size) == 500, np.nan, good["valve_voltage"]))
+    with pytest.raises(DiagnosisError, match="NaN commands"):
+        diagnose(nan_cmd, effects=[], progress=False)
+    # the command line: one clear line, exit 2, no traceback
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time [s],pump_pressure [bar]\n0.0,1.0\n")
+    run = subprocess.run([sys.executable, "-m", "hydraulics_sim.diagnosis.cli", str(bad)], capture_output=True, text=True)
+    assert run.returncode == 2
+    assert "expected 'Pa'" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_blinded_slice_end_to_end(tmp_path):
+    """Three cases recorded from the virtual rig over the DBC: no effect, one effect,
+    two effects. The diagnosis sees only the CSV files (through the command line);
+    the scorer compares with the key."""
+    from hydraulics_can.rig_recordings import generate
+    from hydraulics_sim.diagnosis.benchmark import score
+
+    cases = [{"case": "a", "effects": {}, "noise_relative_std": 0.0015, "scenario_seed": 21, "noise_seed": 1},
+             {"case": "b", "effects": {"volumetric_loss": 1.6}, "noise_relative_std": 0.001,
+              "scenario_seed": 22, "noise_seed": 2},
+             {"case": "c", "effects": {"feedback_offset": 0.8, "cylinder_leakage": 1.3},
+              "noise_relative_std": 0.0012, "scenario_seed": 23, "noise_seed": 3}]
+    key = tmp_path / "key" / "answer_key.json"
+    key.parent.mkdir()
+    generate(tmp_path / "run", duration_s=16.0, key_path=key, cases=cases, progress=False)
+    out = tmp_path / "diagnoses"
+    out.mkdir()
+    for case in cases:
+        report = tmp_path / f"report_{case['case']}"
+        run = subprocess.run([sys.executable, "-m", "hydraulics_sim.diagnosis.cli",
+                              str(tmp_path / "run" / "recordings" / f"{case['case']}.csv"), "--effects", "",
+                              "--out", str(report), "--no-progress"], capture_output=True, text=True)
+        assert run.returncode == 0, run.stderr
+        assert "WHERE:" in run.stdout and "WHICH:" in run.stdout and "HOW FAR" in run.stdout
+        html = (report / "report.html").read_text()
+        assert html.count("<img src=\"data:image/png;base64,") >= 4 and "reduction 5-95 %" in html
+        (out / f"{case['case']}.json").write_text((report / "summary.json").read_text())
+    figures = score(out, key)
+    by_case = {r["case"]: r for r in figures["cases"]}
+    assert by_case["a"]["named"] == []
+    assert by_case["b"]["named"] == ["volumetric_loss"] and by_case["b"]["shrink_pct"] >= 80
+    assert sorted(by_case["c"]["named"]) == ["cylinder_leakage", "feedback_offset"]
+    summary = json.loads((out / "b.json").read_text())
+    fitted = summary["how_far"]["parameters"]["volumetric_loss"]["leak_p"]
+    assert fitted == pytest.approx(1.6 * 1.5e-12, rel=0.15)
