@@ -1,22 +1,23 @@
 # Setups for the launcher: ./hil launch SETUP [--bag DIR] [--interface I --channel C] [--duration S]
-# {config} = the config directory, {bag} = the bag directory, {interface}/{channel} = the CAN bus.
+# {config} = the config directory, {bag} = the bag directory, {interface}/{channel} = the CAN bus,
+# {scenario} = the controller's scenario file, {rig_effects} = the virtual rig's effects (comma-separated).
 setups:
   sim:
     description: sim node + controller + recorder (software in the loop)
     nodes:
       - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml"]
-      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:=scenario_pressure.yaml"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   hil-virtual:
     description: virtual rig + CAN bridge + controller + recorder (the whole HIL loop without hardware)
     nodes:
-      - [virtual_rig, --interface, "{interface}", --channel, "{channel}"]
+      - [virtual_rig, --interface, "{interface}", --channel, "{channel}", --effects, "{rig_effects}"]
       - [can_bridge, --ros-args, -p, "interface:={interface}", -p, "channel:={channel}"]
-      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:=scenario_pressure.yaml", -p, "dither_amplitude_v:=0.0"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   hil:
     description: CAN bridge + controller + recorder, for a real rig on the given CAN channel
     nodes:
       - [can_bridge, --ros-args, -p, "interface:={interface}", -p, "channel:={channel}"]
-      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:=scenario_pressure.yaml"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}"]
       - [recorder, --ros-args, -p, "output:={bag}"]

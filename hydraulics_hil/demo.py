@@ -1,6 +1,22 @@
-"""The main job (``./hil demo``): the closed loop of the EP pump bench.
+"""The main job (``./hil demo``): the sim-to-rig gap story end to end.
 
-Starts the sim node (EP pump bench, seed 002) and the controller node
+1. The HIL loop: virtual rig (the EP bench with a *hidden* effect and sensor
+   noise switched on) <-CAN (config/rig.dbc)-> the bridge's link core <-> the
+   controller core, on config/scenario_gap_demo.yaml, in lockstep over a
+   python-can virtual bus (:mod:`hydraulics_can.lockstep_hil`), recorded as the
+   rig's CSV. ``--realtime`` runs ``./hil launch hil-virtual`` instead (separate
+   processes over udp_multicast and DDS, in real time): on a machine that stalls
+   processes for tens of ms, as this VM does, such a recording is not one a replay
+   can follow (the rig's plant pauses while the host clock runs on).
+2. The pure sim loop on the same scenario (``./hil launch sim``: sim node and
+   controller node as separate processes, real time), recorded to a bag.
+3. Both bags to CSV; the closed loops compared block by block.
+4. The gap diagnosis of the rig recording against the sim's configuration
+   (which was never told the hidden effect): prints the headline (where, which
+   effect, how far the gap shrank) and writes the HTML report.
+
+``./hil demo --loop-only`` runs the earlier closed-loop pressure demo:
+starts the sim node (EP pump bench, seed 002) and the controller node
 (model-based pressure control: flow feed-forward in the spirit of seed 001 over
 the inverse-EP-map angle loop) as separate processes, runs the pressure
 scenario in lockstep (deterministic, as fast as the two processes answer each
@@ -42,9 +58,18 @@ def stop(process: subprocess.Popen) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="./hil demo", description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="scenario_pressure.yaml", help="controller scenario file")
+    parser.add_argument("--loop-only", action="store_true", help="only the lockstep closed-loop pressure demo")
+    parser.add_argument("--scenario", default=None, help="controller scenario file")
     parser.add_argument("--controller", default="model", choices=("model", "pid"))
+    parser.add_argument("--hidden-effect", default="entrained_air",
+                        help="effect switched on in the virtual rig only ('random': drawn, printed at the end)")
+    parser.add_argument("--out", default="runs/demo", help="where bags, CSVs and the report go")
+    parser.add_argument("--realtime", action="store_true",
+                        help="the HIL loop as separate real-time processes over udp_multicast (see above)")
     args = parser.parse_args(argv)
+    if not args.loop_only:
+        return gap_demo(args)
+    args.scenario = args.scenario or "scenario_pressure.yaml"
 
     import rclpy
     from sensor_msgs.msg import JointState
@@ -118,6 +143,92 @@ def main(argv: list[str] | None = None) -> int:
     print(f"pressure band over the settled windows (last 0.5 s of each phase): +-{worst / 1e6:.4f} MPa "
           f"(seed 001 reports +-0.12 MPa with PID and +-0.037 MPa with its compensation)")
     return 0 if codes == (0, 0) else 1
+
+
+def gap_demo(args) -> int:
+    from pathlib import Path
+
+    from hydraulics_hil import launch
+    from hydraulics_hil.csvio import bag_to_table, write_csv
+    from hydraulics_sim.diagnosis import DiagnosisError, diagnose
+    from hydraulics_sim.effects import EFFECTS
+
+    scenario = args.scenario or "scenario_gap_demo.yaml"
+    duration = sum(p.duration_s for p in load_phases(load_yaml(scenario)))
+    bench = load_yaml("bench_ep.yaml")
+    sim_effects = list(bench.get("enabled_effects") or [])
+    rng = np.random.default_rng()
+    choices = [n for n, c in EFFECTS.items() if c.kind == "model" and n not in sim_effects and n != "drive_speed_ripple"]
+    hidden = str(rng.choice(choices)) if args.hidden_effect == "random" else args.hidden_effect
+    if hidden not in choices:
+        print(f"--hidden-effect must be one of {', '.join(choices)} or random", file=sys.stderr)
+        return 2
+    out = Path(args.out) / time.strftime("%Y%m%d_%H%M%S")
+    out.mkdir(parents=True, exist_ok=True)
+    channel = f"239.74.{rng.integers(1, 250)}.{rng.integers(1, 250)}"
+    print("hydraulics_hil demo: why do the sim and the rig disagree?")
+    print(f"  scenario {config_file(scenario)} ({duration:.0f} s); sim effects: {', '.join(sim_effects)}")
+    print(f"  the virtual rig has one more effect switched on, hidden from the diagnosis"
+          f"{'' if args.hidden_effect == 'random' else ': ' + hidden}")
+    print(f"  isolation: {os.environ.get('HIL_ISOLATION', 'none')}, ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}\n")
+    started = time.monotonic()
+    rig_effects = sim_effects + [hidden, "sensor_noise"]
+    tables = {}
+    if args.realtime:
+        print("[1/4] HIL loop: virtual rig <-CAN-> bridge <-DDS-> controller, real time, recording", flush=True)
+        code = launch.main(["hil-virtual", "--interface", "udp_multicast", "--channel", channel,
+                            "--bag", str(out / "rig"), "--scenario", scenario, "--duration", f"{duration + 3:.1f}",
+                            "--rig-effects", ",".join(rig_effects)])
+        if code != 0:
+            return code
+        tables["rig"] = bag_to_table(out / "rig")
+    else:
+        from hydraulics_can.lockstep_hil import run as run_hil
+        print("[1/4] HIL loop: virtual rig <-CAN (DBC, virtual bus)-> link -> controller, lockstep, recording",
+              flush=True)
+        rig_config = dict(bench, enabled_effects=rig_effects, sensor_seed=int(rng.integers(0, 2 ** 31)))
+        tables["rig"] = run_hil(rig_config, scenario)
+    print("[2/4] sim loop: sim node <-DDS-> controller on the same scenario, recording", flush=True)
+    code = launch.main(["sim", "--bag", str(out / "sim"), "--scenario", scenario, "--duration", f"{duration + 3:.1f}"])
+    if code != 0:
+        return code
+    print("[3/4] bags -> CSV", flush=True)
+    tables["sim"] = bag_to_table(out / "sim")
+    for name in ("rig", "sim"):
+        write_csv(tables[name], out / f"{name}.csv")
+        print(f"  {out / (name + '.csv')}: {tables[name]['time'].size} samples")
+    _compare_loops(tables["rig"], tables["sim"])
+    print("[4/4] gap diagnosis of the rig recording (the sim configuration only; the hidden effect is not told)",
+          flush=True)
+    try:
+        result = diagnose(out / "rig.csv", "bench_ep.yaml", time_base="index" if args.realtime else "stamps")
+    except DiagnosisError as error:
+        print(f"diagnosis: {error}", file=sys.stderr)
+        return 1
+    report = result.write_report(out / "report")
+    print("\n" + result.headline())
+    named = result.outcome["named"]
+    print(f"\nhidden effect: {hidden}; the diagnosis named {', '.join(named) or 'nothing'} "
+          f"({'right' if named[:1] == [hidden] else 'not the hidden one'})")
+    print(f"report: {report}\nsummary: {report.with_name('summary.json')}\n"
+          f"recordings: {out / 'rig.csv'}, {out / 'sim'} (bag); {time.monotonic() - started:.0f} s in all")
+    return 0
+
+
+def _compare_loops(rig: dict, sim: dict, block_s: float = 4.0) -> None:
+    """Closed loop against closed loop: mean pump pressure per block (time from each
+    recording's first sample)."""
+    print(f"  closed loops compared, mean pump pressure per {block_s:g} s block [bar]:")
+    t_r, t_s = rig["time"] - rig["time"][0], sim["time"] - sim["time"][0]
+    end = min(t_r[-1], t_s[-1])
+    rows = []
+    for b in range(int(end // block_s)):
+        m_r = (t_r >= b * block_s) & (t_r < (b + 1) * block_s)
+        m_s = (t_s >= b * block_s) & (t_s < (b + 1) * block_s)
+        rows.append((np.mean(rig["pump_pressure"][m_r]) / BAR, np.mean(sim["pump_pressure"][m_s]) / BAR))
+    print("    block " + "".join(f"{b:>8}" for b in range(len(rows))))
+    print("    rig   " + "".join(f"{r:>8.1f}" for r, _ in rows))
+    print("    sim   " + "".join(f"{s:>8.1f}" for _, s in rows))
 
 
 if __name__ == "__main__":

@@ -14,5 +14,6 @@ EXECUTABLES = {
     "bag_to_csv": "hydraulics_hil.csvio:main",
     "replay": "hydraulics_sim.replay:main",
     "rig_recordings": "hydraulics_can.rig_recordings:main",
+    "lockstep_hil": "hydraulics_can.lockstep_hil:main",
     "diagnose": "hydraulics_sim.diagnosis.cli:main",
 }

@@ -34,10 +34,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bag", default=time.strftime("recordings/%Y%m%d_%H%M%S"), help="bag directory to create")
     parser.add_argument("--interface", default="socketcan", help="python-can interface (hil setups)")
     parser.add_argument("--channel", default="vcan0", help="CAN channel (hil setups)")
+    parser.add_argument("--rig-effects", default=None,
+                        help="effects of the virtual rig, comma-separated (default: the bench file's)")
+    parser.add_argument("--scenario", default="scenario_pressure.yaml", help="the controller's scenario file")
     parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: run until Ctrl-C)")
     args = parser.parse_args(argv)
     setup = setups[args.setup]
-    values = {"config": str(config_dir()), "bag": args.bag, "interface": args.interface, "channel": args.channel}
+    rig_effects = args.rig_effects
+    if rig_effects is None:
+        rig_effects = ",".join(load_yaml("bench_ep.yaml").get("enabled_effects") or [])
+    values = {"config": str(config_dir()), "bag": args.bag, "interface": args.interface, "channel": args.channel,
+              "rig_effects": rig_effects, "scenario": args.scenario}
     commands = build(setup, values)
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):

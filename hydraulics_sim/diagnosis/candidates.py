@@ -34,7 +34,9 @@ RECALIBRATED = ("bulk_modulus", "load_valve_discharge_coefficient", "magnet_forc
 SIGNED = {"feedback_offset"}          # effects whose magnitude may be negative
 SCALES = np.geomspace(0.03, 30.0, 10)  # first grid of magnitudes (x configured value)
 ZOOM_ROUNDS = 3                         # refinements around the best magnitude
-ZOOM_TOP = 3                            # candidates refined beyond the first round
+ZOOM_TOP = 5                            # candidates that get the dense second grid
+ZOOM_DEEP = 3                           # candidates zoomed further ...
+ZOOM_BASINS = 2                         # ... around this many distinct local minima
 BATCH = 16                              # parameter sets per solver call (memory: 16 x T x 28 doubles)
 
 
@@ -94,6 +96,7 @@ class Evaluator:
     base: np.ndarray                  # nominal parameter vector of the sim configuration
     progress: Callable[[int], None] = lambda n: None
     evaluations: list[Evaluation] = field(default_factory=list)
+    failed: int = 0                   # runs whose outputs were not finite (scored as infinitely bad)
 
     def __post_init__(self) -> None:
         sensors = SensorModel({}, self.prepared.dt)
@@ -113,7 +116,11 @@ class Evaluator:
             chunk = labelled[start:start + BATCH]
             sims = self.simulate(np.array([c[2] for c in chunk]))
             for (label, settings, _p), sim in zip(chunk, sims):
-                done.append(Evaluation(label, settings, self.scorer.window_sse(sim)))
+                sse = self.scorer.window_sse(sim)
+                if not np.all(np.isfinite(sse)):   # a run that left the model's valid range
+                    sse = np.full_like(sse, np.inf)
+                    self.failed += 1
+                done.append(Evaluation(label, settings, sse))
             self.progress(len(chunk))
         self.evaluations.extend(done)
         return done
@@ -155,23 +162,26 @@ def fit_effects(evaluator: Evaluator, candidates: list[Candidate], fixed: dict[C
     by_name: dict[str, list[Evaluation]] = {c.name: [] for c in candidates}
     for e in evaluator.run(first):
         by_name[next(iter(e.settings))].append(e)
-    # zoom in on the best point: all candidates once, the most promising ZOOM_TOP further
-    # (friction and dead band make the loss narrow around the true magnitude)
-    active = list(candidates)
-    for round_ in range(ZOOM_ROUNDS):
-        if round_ == 1:
-            active = sorted(candidates, key=lambda c: min(score(e.sse) for e in by_name[c.name]))[:ZOOM_TOP]
+    # zoom in. The loss over a magnitude is rugged where an event (a stop contact, a
+    # lightly damped chamber) comes or goes with the magnitude: minima of almost equal
+    # training loss sit 30 % apart with higher ground between. So: a dense second grid
+    # for the most promising candidates, then zooms around the two best local minima.
+    def ranked():
+        return sorted(candidates, key=lambda c: min(score(e.sse) for e in by_name[c.name]))
+
+    for round_, (first_rank, last_rank, n_points, basins) in enumerate(
+            [(0, ZOOM_TOP, 11, 1), (ZOOM_TOP, None, 3, 1)] + [(0, ZOOM_DEEP, 4, ZOOM_BASINS)] * (ZOOM_ROUNDS - 1)):
+        active = ranked()[first_rank:last_rank] if round_ != 1 else ranked_after_grid[first_rank:last_rank]
+        if round_ == 0:
+            ranked_after_grid = ranked()
         batch = []
         for c in active:
-            scales = np.array(sorted(e.settings[c.name] for e in by_name[c.name]))
-            losses = {e.settings[c.name]: score(e.sse) for e in by_name[c.name]}
-            i = int(np.argmin([losses[x] for x in scales]))
-            lo, hi = scales[max(i - 1, 0)], scales[min(i + 1, scales.size - 1)]
-            fine = np.geomspace(lo, hi, 7)[1:-1] if lo * hi > 0 else np.linspace(lo, hi, 7)[1:-1]
-            fine = [x for x in fine if not np.any(np.isclose(x, scales, rtol=1e-4))]
-            batch += [(label_prefix + c.name, {c.name: float(x)}, evaluator.params({**fixed, c: float(x)})) for x in fine]
+            for x in _zoom_points([e.settings[c.name] for e in by_name[c.name]],
+                                  [score(e.sse) for e in by_name[c.name]], n_points, basins):
+                batch.append((label_prefix + c.name, {c.name: float(x)}, evaluator.params({**fixed, c: float(x)})))
         for e in evaluator.run(batch):
             by_name[next(iter(e.settings))].append(e)
+    active = ranked()[:ZOOM_DEEP]
     third = []
     for c in active:
         s_best = _parabola([e.settings[c.name] for e in by_name[c.name]], [score(e.sse) for e in by_name[c.name]])
@@ -184,6 +194,31 @@ def fit_effects(evaluator: Evaluator, candidates: list[Candidate], fixed: dict[C
         best = min(by_name[c.name], key=lambda e: score(e.sse))
         fits[c.name] = Fit(label_prefix + c.name, by_name[c.name], best, c.values(best.settings[c.name]))
     return fits
+
+
+def expected_runs(grid_sizes: list[int]) -> int:
+    """About how many replays :func:`fit_effects` makes (for the progress bar)."""
+    n = len(grid_sizes)
+    return (sum(grid_sizes) + 11 * min(n, ZOOM_TOP) + 3 * max(0, n - ZOOM_TOP)
+            + 4 * ZOOM_BASINS * min(n, ZOOM_DEEP) * (ZOOM_ROUNDS - 1) + min(n, ZOOM_DEEP))
+
+
+def _zoom_points(scales: list[float], losses: list[float], n_points: int, basins: int) -> list[float]:
+    """New magnitudes between the neighbours of the ``basins`` best local minima."""
+    order = np.argsort(scales)
+    x, y = np.asarray(scales)[order], np.asarray(losses)[order]
+    minima = [i for i in range(x.size) if (i == 0 or y[i] <= y[i - 1]) and (i == x.size - 1 or y[i] <= y[i + 1])]
+    chosen: list[int] = []
+    for i in sorted(minima, key=lambda i: y[i]):   # distinct basins: at least 10 % apart
+        if len(chosen) < basins and all(abs(x[i] - x[j]) > 0.1 * max(abs(x[i]), abs(x[j])) for j in chosen):
+            chosen.append(i)
+    minima = chosen
+    out = []
+    for i in minima:
+        lo, hi = x[max(i - 1, 0)], x[min(i + 1, x.size - 1)]
+        fine = np.geomspace(lo, hi, n_points + 2)[1:-1] if lo * hi > 0 else np.linspace(lo, hi, n_points + 2)[1:-1]
+        out += [v for v in fine if not np.any(np.isclose(v, x, rtol=1e-4)) and not np.any(np.isclose(v, out, rtol=1e-4))]
+    return out
 
 
 def _parabola(scales: list[float], losses: list[float]) -> float | None:

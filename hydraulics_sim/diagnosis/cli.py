@@ -24,6 +24,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="comma-separated effects the sim has on (default: the bench file's enabled_effects)")
     parser.add_argument("--candidates", default=None, help="comma-separated candidate effects (default: all left off)")
     parser.add_argument("--block", type=float, default=4.0, help="training / held-out block length [s]")
+    parser.add_argument("--time-base", default="stamps", choices=("stamps", "index"),
+                        help="index: each row is one rig cycle (host stamps jitter)")
     parser.add_argument("--out", default="diagnosis_report", help="directory for report.html and summary.json")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
@@ -33,7 +35,8 @@ def main(argv: list[str] | None = None) -> int:
         return None if text is None else [e for e in text.split(",") if e]
     try:
         result = diagnose(args.recording, args.plant_config, effects=split(args.effects),
-                          candidates=split(args.candidates), block_s=args.block, progress=not args.no_progress)
+                          candidates=split(args.candidates), block_s=args.block, progress=not args.no_progress,
+                          time_base=args.time_base)
     except (DiagnosisError, ConfigError) as error:
         print(f"diagnose: {error}", file=sys.stderr)
         return 2

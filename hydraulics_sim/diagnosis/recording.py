@@ -65,8 +65,13 @@ def load(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def prepare(columns: dict[str, np.ndarray], bench: Bench, source: str = "<recording>",
-            min_duration_s: float = 0.0) -> Prepared:
+            min_duration_s: float = 0.0, time_base: str = "stamps", notes: list[str] | None = None) -> Prepared:
     """Check a recording against what the model needs and build the replay's inputs.
+
+    ``time_base``: ``stamps`` (the recorded times must be regular) or ``index`` (each
+    row is one rig cycle at the median period, whatever the stamps say: for a rig
+    whose cycles are paced by its own timer while the host stamps jitter, such as
+    the virtual rig on a loaded machine; the jitter is reported in ``notes``).
 
     Raises:
         DiagnosisError: missing command or required sensor signals, NaN commands,
@@ -90,9 +95,19 @@ def prepare(columns: dict[str, np.ndarray], bench: Bench, source: str = "<record
         raise DiagnosisError(f"{source}: only {time.size} samples")
     steps = np.diff(time)
     dt = float(np.median(steps))
+    if time_base not in ("stamps", "index"):
+        raise DiagnosisError(f"time_base must be 'stamps' or 'index', not {time_base!r}")
+    if time_base == "index" and dt > 0:
+        late = np.abs(steps - dt) > 0.5 * dt
+        if notes is not None and late.any():
+            notes.append(f"time base by sample index at {dt * 1e3:.3f} ms: {int(late.sum())} of {steps.size} stamp "
+                         f"steps were off by more than half a period (largest {steps.max() * 1e3:.1f} ms)")
+        time = time[0] + np.arange(time.size) * dt
+        steps = np.diff(time)
     if not (dt > 0 and np.allclose(steps, dt, rtol=0.05, atol=1e-5)):
         raise DiagnosisError(f"{source}: the time base is irregular (steps {steps.min() * 1e3:.3f} to "
-                             f"{steps.max() * 1e3:.3f} ms); resample the recording to a fixed rate first")
+                             f"{steps.max() * 1e3:.3f} ms); resample the recording to a fixed rate first, or, if each row is "
+                             f"one rig cycle, use time_base='index' (--time-base index)")
     duration = time[-1] - time[0]
     if duration < min_duration_s:
         raise DiagnosisError(f"{source}: {duration:.1f} s of recording is too short to tell candidates apart: "

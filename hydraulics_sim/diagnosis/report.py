@@ -45,12 +45,12 @@ def _overlay(d, names: list[str]) -> str:
     import matplotlib.pyplot as plt
     tr = d.traces
     t, held = tr["time"], tr["held_out_mask"]
-    # the held-out block with the largest nominal gap
-    block = np.floor(t / d.split["block_s"]).astype(int)
+    # the held-out half second with the largest nominal gap, and a little before it
+    slot = np.floor(t / 0.5).astype(int)
     resid = np.mean(((tr["rig"] - tr["nominal"]) / tr["scale"]) ** 2, axis=1)
-    scores = {b: resid[(block == b) & held].mean() for b in np.unique(block[held])}
+    scores = {b: resid[(slot == b) & held].mean() for b in np.unique(slot[held & (t >= d.split["warmup_s"])])}
     b = max(scores, key=scores.get)
-    m = block == b
+    m = (t >= 0.5 * b - 0.1) & (t < 0.5 * b + 0.5)
     table = load_signal_table()
     fig, axes = plt.subplots(len(names), 1, figsize=(10, 2.2 * len(names)), sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], names):
@@ -64,7 +64,8 @@ def _overlay(d, names: list[str]) -> str:
         ax.set_ylabel(f"{name}\n[{unit}]", fontsize=8)
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8, loc="upper right")
-    axes[0, 0].set_title(f"held-out block {b} ({t[m][0]:.1f}-{t[m][-1]:.1f} s), the one with the largest gap", fontsize=9)
+    axes[0, 0].set_title(f"held-out data, {t[m][0]:.2f}-{t[m][-1]:.2f} s: the half second with the largest gap",
+                         fontsize=9)
     axes[-1, 0].set_xlabel("time [s]")
     return _png(fig)
 

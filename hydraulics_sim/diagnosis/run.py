@@ -89,8 +89,8 @@ class Diagnosis:
         lines.append(f"WHERE: {where_text}; time offset {1e3 * self.alignment.offset_s:+.1f} ms removed")
         lines.append(f"WHICH: {o['text']}")
         hf = self.how_far
-        lines.append(f"HOW FAR (held-out): total gap {100 * hf['before_pct'] / 100:.3f} % -> "
-                     f"{100 * hf['after_pct'] / 100:.3f} % of range ({hf['shrink_pct']:.0f} % shrink)"
+        lines.append(f"HOW FAR (held-out): total gap {hf['before_pct']:.3f} % -> "
+                     f"{hf['after_pct']:.3f} % of range ({hf['shrink_pct']:.0f} % shrink)"
                      if hf.get("after_pct") is not None else
                      f"HOW FAR (held-out): total gap {hf['before_pct']:.3f} % of range; nothing added")
         return "\n".join(lines)
@@ -112,7 +112,7 @@ class Diagnosis:
 
 def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.yaml", effects: list[str] | None = None,
              candidates: list[str] | None = None, block_s: float = 4.0, window_s: float = 1.0,
-             warmup_s: float = 0.5, progress: bool = True, seed: int = 0) -> Diagnosis:
+             warmup_s: float = 0.5, progress: bool = True, seed: int = 0, time_base: str = "stamps") -> Diagnosis:
     """Diagnose the gap between a rig recording and the sim.
 
     Args:
@@ -122,6 +122,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
         candidates: effects to consider (default: every model effect the sim leaves off).
         block_s: length of the alternating training / held-out blocks [s].
         window_s: bootstrap unit [s]; warmup_s: start of the replay not scored [s].
+        time_base: ``stamps`` or ``index`` (see :func:`.recording.prepare`).
 
     Raises:
         DiagnosisError: unreadable recording, missing signals, wrong units, too short.
@@ -132,8 +133,11 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
         columns, source = recording_path, "<columns>"
     else:
         columns, source = recording.load(recording_path), str(recording_path)
-    prepared = recording.prepare(columns, bench, source, min_duration_s=warmup_s + 2 * block_s)
-    effect_list, notes = cand.effect_candidates(bench, candidates)
+    notes: list[str] = []
+    prepared = recording.prepare(columns, bench, source, min_duration_s=warmup_s + 2 * block_s,
+                                 time_base=time_base, notes=notes)
+    effect_list, candidate_notes = cand.effect_candidates(bench, candidates)
+    notes += candidate_notes
     if not effect_list:
         raise DiagnosisError(f"no candidate effects to try (the sim configuration has them all on?): {notes}")
     base = bench.parameter_vector()
@@ -165,8 +169,8 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     before_held = scorer.gaps(nominal_eval.sse, sp.held_out)
     before_total = float(scorer.total(before_held))
     # WHICH
-    n_grid = sum(len(cand._grid(c)) + 6 for c in effect_list)
-    bar = Progress(n_grid + 40, enabled=progress)
+    n_runs = cand.expected_runs([len(cand._grid(c)) for c in effect_list])
+    bar = Progress(n_runs + 40, enabled=progress)
     evaluator.progress = bar
     fits = cand.fit_effects(evaluator, effect_list)
     recal = cand.fit_recalibration(evaluator, bench)
@@ -211,7 +215,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
                 grids[c.name] = (np.abs(s) if abs(s) > 1e-3 else 0.3) * np.sign(s or 1) * np.array([0.1, 0.3, 0.6, 1.0, 1.6, 3.0])
                 if c.signed:
                     grids[c.name] = np.concatenate([grids[c.name], -grids[c.name]])
-            bar.total += sum(len(g) + 6 for g in grids.values()) + 12
+            bar.total += cand.expected_runs([len(g) for g in grids.values()]) + 12
             pair_fits = cand.fit_effects(evaluator, others, fixed={first: s1}, label_prefix=first.name + " + ",
                                          grids=grids)
             for name, pf in pair_fits.items():
