@@ -52,8 +52,8 @@ def plan_cases(n_cases: int, seed: int) -> list[dict]:
     """Case list: about 1/8 without hidden effect, 1/5 with two, the rest one effect,
     every type used; magnitudes and noise random."""
     rng = np.random.default_rng(seed)
-    n_none = max(1, round(n_cases / 8))
-    n_two = max(1, round(n_cases / 5))
+    n_none = max(1, round(n_cases / 8)) if n_cases >= 3 else 0
+    n_two = max(1, round(n_cases / 5)) if n_cases >= 3 else 0
     n_one = n_cases - n_none - n_two
     effects: list[list[str]] = [[]] * n_none
     effects += [[HIDDEN_TYPES[i % len(HIDDEN_TYPES)]] for i in range(n_one)]

@@ -26,14 +26,15 @@ def header(name: str, unit: str) -> str:
 
 def bag_to_table(path: str | Path) -> dict[str, np.ndarray]:
     """Columns by signal name (plus ``time``) from a bag's sensor and command topics.
-    Time [s] = the sensor samples' stamps; commands are held from their receive time."""
-    from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import JointState
+    Time [s] = the sensor samples' stamps; commands are held from their receive time.
+    Needs no ROS install: the CDR bytes are decoded by rosbags' Jazzy type store."""
+    from rosbags.typesys import Stores, get_typestore
 
+    typestore = get_typestore(Stores.ROS2_JAZZY)
     table = load_signal_table()
     sensors, commands = [], []
     for topic, _type, t_ns, raw in read_raw(path, [table.topics["sensors"], table.topics["command"]]):
-        msg = deserialize_message(raw, JointState)
+        msg = typestore.deserialize_cdr(raw, "sensor_msgs/msg/JointState")
         values = dict(zip(msg.name, msg.position))
         if topic == table.topics["sensors"]:
             sensors.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t_ns, values))

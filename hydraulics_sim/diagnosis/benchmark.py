@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -99,12 +100,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.speed_duration > 0:
         speed_dir = out / "speed"
         speed_key = out / "key" / "speed_key.json"
-        generate(speed_dir, 1, args.speed_duration, args.seed + 1000, key_path=speed_key, progress=False)
+        # one hidden effect, so that the forward selection for a second one runs too
+        speed_case = [{"case": "speed", "effects": {"volumetric_loss": 1.3}, "noise_relative_std": 0.001,
+                       "scenario_seed": args.seed + 1000, "noise_seed": args.seed + 1001}]
+        generate(speed_dir, 1, args.speed_duration, args.seed + 1000, key_path=speed_key, progress=False,
+                 cases=speed_case)
         csv_path = next((speed_dir / "recordings").glob("*.csv"))
         result = diagnose(csv_path, "bench_ep.yaml", effects=[], progress=False)
         n_candidates = len(result.ranking) - 1
-        print(f"speed: {args.speed_duration:g} s recording at 1 kHz, {n_candidates} effect candidates + recalibration: "
-              f"{result.wall_s:.1f} s on this machine (target <= 60 s for 10 candidates)")
+        print(f"speed: {args.speed_duration:g} s recording at 1 kHz (hidden volumetric_loss, named: "
+              f"{', '.join(result.outcome['named']) or 'nothing'}), {n_candidates} effect candidates + recalibration: "
+              f"{result.wall_s:.1f} s on {os.cpu_count()} cores (target <= 60 s for 10 candidates)")
         result_json.update(speed_recording_s=args.speed_duration, speed_candidates=n_candidates,
                            speed_wall_s=round(result.wall_s, 1))
     (out / "score.json").write_text(json.dumps(figures, indent=1, default=float))

@@ -20,8 +20,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hydraulics_sim import solver
 from hydraulics_sim.bench import Bench, simulate_batch
-from hydraulics_sim.diagnosis.metrics import Scorer
+from hydraulics_sim.diagnosis.metrics import Scorer, batch_window_sse
+from hydraulics_sim.models import ep_bench
 from hydraulics_sim.diagnosis.recording import Prepared
 from hydraulics_sim.effects import EFFECTS
 from hydraulics_sim.models.layout import P
@@ -109,14 +111,27 @@ class Evaluator:
         # what the rig's transducers would read: saturated at their range
         return np.clip(out[:, :, self.columns], self.limits[:, 0], self.limits[:, 1])
 
+    def window_sse(self, params: np.ndarray) -> np.ndarray:
+        """(B, n_windows, n_signals) of parameter sets ``params``: the solver writes into
+        one reused buffer, a compiled kernel reduces it (no per-run temporaries)."""
+        n = params.shape[0]
+        if getattr(self, "_buffer", None) is None or self._buffer.shape[0] < n:
+            self._buffer = np.empty((max(n, BATCH), self.prepared.inputs.shape[0], ep_bench.OUT_WIDTH))
+        out = self._buffer[:n]
+        y0 = np.ascontiguousarray(np.broadcast_to(self.prepared.y0, (n, self.prepared.y0.size)))
+        solver.simulate_batch(y0, self.prepared.inputs, np.ascontiguousarray(params), self.prepared.dt,
+                              solver.atol_for(solver.DEFAULT_RTOL), solver.DEFAULT_RTOL, out)
+        sc = self.scorer
+        return batch_window_sse(out, self.columns, np.ascontiguousarray(self.limits[:, 0]),
+                                np.ascontiguousarray(self.limits[:, 1]), sc.sim_slice.start, sc.rig, sc.scale,
+                                sc.split.window, sc.split.n_windows)
+
     def run(self, labelled: list[tuple[str, dict[str, float], np.ndarray]]) -> list[Evaluation]:
         """Evaluate (label, settings, parameter vector) triples in batches."""
         done = []
         for start in range(0, len(labelled), BATCH):
             chunk = labelled[start:start + BATCH]
-            sims = self.simulate(np.array([c[2] for c in chunk]))
-            for (label, settings, _p), sim in zip(chunk, sims):
-                sse = self.scorer.window_sse(sim)
+            for (label, settings, _p), sse in zip(chunk, self.window_sse(np.array([c[2] for c in chunk]))):
                 if not np.all(np.isfinite(sse)):   # a run that left the model's valid range
                     sse = np.full_like(sse, np.inf)
                     self.failed += 1
@@ -228,6 +243,8 @@ def _parabola(scales: list[float], losses: list[float]) -> float | None:
     s, l = np.asarray(scales)[order], np.asarray(losses)[order]
     i = int(np.argmin(l))
     if i == 0 or i == s.size - 1:
+        return None
+    if not np.all(np.isfinite(l[i - 1:i + 2])):
         return None
     x = np.log(np.abs(s[i - 1:i + 2])) if np.all(s[i - 1:i + 2] > 0) or np.all(s[i - 1:i + 2] < 0) else s[i - 1:i + 2]
     y = l[i - 1:i + 2]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from scipy import signal as sps
 
@@ -123,6 +124,33 @@ def tolerant_square(rig: np.ndarray, sim: np.ndarray, scale: np.ndarray) -> np.n
     d2[1:] = np.minimum(d2[1:], ((rig[1:] - sim[:-1]) / scale) ** 2)
     d2[:-1] = np.minimum(d2[:-1], ((rig[:-1] - sim[1:]) / scale) ** 2)
     return d2
+
+
+@nb.njit(parallel=True, cache=True)
+def batch_window_sse(out, columns, low, high, sim_start, rig, scale, window, n_windows):
+    """Per-window sums of :func:`tolerant_square` for a whole batch of raw solver outputs
+    ``out`` (B, T, width): selects the measured columns, saturates them at the
+    transducer range [low, high] and compares with ``rig`` (N, S) starting at sim row
+    ``sim_start``; in parallel over the batch, without temporaries."""
+    n_batch, n, n_sig = out.shape[0], rig.shape[0], rig.shape[1]
+    result = np.zeros((n_batch, n_windows, n_sig))
+    for b in nb.prange(n_batch):
+        for i in range(n):
+            w = window[i]
+            if w < 0:
+                continue
+            for s in range(n_sig):
+                best = np.inf
+                for shift in (-1, 0, 1):
+                    j = i + shift
+                    if j < 0 or j >= n:
+                        continue
+                    v = min(max(out[b, sim_start + j, columns[s]], low[s]), high[s])
+                    r = (rig[i, s] - v) / scale[s]
+                    if r * r < best:
+                        best = r * r
+                result[b, w, s] += best
+    return result
 
 
 @dataclass
