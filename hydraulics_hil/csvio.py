@@ -94,6 +94,38 @@ def read_csv(path: str | Path) -> dict[str, np.ndarray]:
     return {name: data[:, i] for i, name in enumerate(names)}
 
 
+def table_to_bag(columns: dict[str, np.ndarray], out: str | Path, storage: str = "mcap") -> int:
+    """CSV columns (as :func:`read_csv` returns them) -> a rosbag2 bag with the sensor and
+    command topics (sensor_msgs/JointState, SI), the inverse of :func:`bag_to_table`:
+    the command of row k is stamped and received at sample k's time, as a lockstep
+    recording holds it. No ROS install needed. Returns the number of messages."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from hydraulics_hil.bag import BagWriter
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    joint_state = typestore.types["sensor_msgs/msg/JointState"]
+    header = typestore.types["std_msgs/msg/Header"]
+    stamp_type = typestore.types["builtin_interfaces/msg/Time"]
+    table = load_signal_table()
+    groups = {table.topics["sensors"]: [s.name for s in table.of("sensor") if s.name in columns],
+              table.topics["command"]: [s.name for s in table.of("command") if s.name in columns]}
+    count = 0
+    with BagWriter(out, storage=storage) as writer:
+        for topic in groups:
+            writer.add_topic(topic, "sensor_msgs/msg/JointState")
+        for k, t in enumerate(columns["time"]):
+            ns = int(round(float(t) * 1e9))
+            for topic, names in groups.items():
+                msg = joint_state(header=header(stamp=stamp_type(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
+                                                frame_id=""),
+                                  name=names, position=np.array([columns[n][k] for n in names], dtype=float),
+                                  velocity=np.empty(0), effort=np.empty(0))
+                writer.write(topic, ns, bytes(typestore.serialize_cdr(msg, "sensor_msgs/msg/JointState")))
+                count += 1
+    return count
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bag_to_csv", description="rosbag2 bag -> CSV of the signal table")
     parser.add_argument("bag")
@@ -103,6 +135,17 @@ def main(argv: list[str] | None = None) -> int:
     write_csv(columns, args.csv)
     print(f"{args.csv}: {columns['time'].size} rows, {len(columns) - 1} signals, "
           f"{columns['time'][-1] - columns['time'][0]:.3f} s")
+    return 0
+
+
+def main_to_bag(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="csv_to_bag", description="CSV of the signal table -> rosbag2 bag")
+    parser.add_argument("csv")
+    parser.add_argument("bag", help="bag directory to create (refused if it exists)")
+    parser.add_argument("--storage", default="mcap", choices=("mcap", "sqlite3"))
+    args = parser.parse_args(argv)
+    count = table_to_bag(read_csv(args.csv), args.bag, args.storage)
+    print(f"{args.bag}: {count} messages")
     return 0
 
 

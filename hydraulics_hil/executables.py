@@ -12,6 +12,7 @@ EXECUTABLES = {
     "recorder": "hydraulics_hil.recorder_node:main",
     "player": "hydraulics_hil.player_node:main",
     "bag_to_csv": "hydraulics_hil.csvio:main",
+    "csv_to_bag": "hydraulics_hil.csvio:main_to_bag",
     "replay": "hydraulics_sim.replay:main",
     "rig_recordings": "hydraulics_can.rig_recordings:main",
     "lockstep_hil": "hydraulics_can.lockstep_hil:main",

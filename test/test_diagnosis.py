@@ -190,3 +190,24 @@ def test_blinded_slice_end_to_end(tmp_path):
     summary = json.loads((out / "b.json").read_text())
     fitted = summary["how_far"]["parameters"]["volumetric_loss"]["leak_p"]
     assert fitted == pytest.approx(1.6 * 1.5e-12, rel=0.15)
+
+
+def test_diagnosis_reads_a_bag_without_ros(nominal, tmp_path):
+    """CSV -> bag (rosbags only) -> diagnosis in a process where rclpy cannot be imported:
+    the laptop case. The bag gives the same columns as the CSV."""
+    from hydraulics_hil.csvio import bag_to_table, table_to_bag
+
+    inputs = scenarios.identification(10.0, seed=4)
+    columns = synthetic(nominal.with_effects(["volumetric_loss"]), inputs)
+    table_to_bag(columns, tmp_path / "rig")
+    back = bag_to_table(tmp_path / "rig")
+    assert set(back) == set(columns)
+    for name in columns:
+        assert np.allclose(back[name], columns[name], rtol=0, atol=1e-9), name
+    code = ("import sys; sys.modules['rclpy'] = None\n"
+            "from hydraulics_sim.diagnosis.cli import main\n"
+            f"sys.exit(main([{str(tmp_path / 'rig')!r}, '--effects', '', '--candidates', 'volumetric_loss,feedback_offset',"
+            f" '--out', {str(tmp_path / 'report')!r}, '--no-progress']))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert "WHICH: volumetric_loss" in run.stdout
