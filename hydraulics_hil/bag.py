@@ -1,6 +1,12 @@
 """rosbag2 bags through rosbags (no ROS needed): writing raw CDR messages as
 received, and reading them back. Bags are version 9 with Jazzy type hashes, so
-``ros2 bag info`` / ``ros2 bag play`` on a full install read them."""
+``ros2 bag info`` / ``ros2 bag play`` on a full install read them.
+
+A *split* recording (:class:`SplitBagWriter`) is a directory of complete bags
+``part_0000``, ``part_0001`` ...: each part is closed (index and metadata
+written) when it reaches its duration or size, so a recorder killed with
+SIGKILL loses at most the part it was writing. :func:`read_raw` reads a single
+bag or a split recording alike."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -60,16 +66,104 @@ class BagWriter:
             self.writer = None
 
 
-def read_raw(path: str | Path, topics: list[str] | None = None):
-    """Yield ``(topic, msgtype, timestamp_ns, raw)`` of a bag, in time order.
+PART = "part_{:04d}"
+
+
+class SplitBagWriter:
+    """Write raw messages to a split recording: a directory of complete bags, a new
+    part every ``max_duration_s`` (of message time) or ``max_bytes`` (of payload),
+    whichever comes first (0 = no limit).
 
     Raises:
-        BagError: the bag is missing or unreadable (the message names the file).
+        BagError: as :class:`BagWriter`.
     """
-    try:
-        with Reader(Path(path)) as reader:
-            connections = [c for c in reader.connections if topics is None or c.topic in topics]
-            for connection, timestamp, raw in reader.messages(connections=connections):
-                yield connection.topic, connection.msgtype, timestamp, bytes(raw)
-    except Exception as error:  # rosbags raises several types; name the bag and the reason
-        raise BagError(f"cannot read bag {path}: {error}") from error
+
+    def __init__(self, path: str | Path, storage: str = "mcap", max_duration_s: float = 0.0,
+                 max_bytes: int = 0) -> None:
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f"{self.path} exists: refusing to overwrite a recording (choose another name)")
+        if storage not in STORAGE:
+            raise BagError(f"storage must be one of {sorted(STORAGE)}, not {storage!r}")
+        self.path.mkdir(parents=True)
+        self.storage, self.max_ns, self.max_bytes = storage, int(max_duration_s * 1e9), int(max_bytes)
+        self.topics: dict[str, str] = {}
+        self.part: BagWriter | None = None
+        self.parts = 0
+        self.count = 0
+        self._start_ns = 0
+        self._bytes = 0
+
+    def __enter__(self) -> SplitBagWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        self.topics[topic] = msgtype
+        if self.part is not None:
+            self.part.add_topic(topic, msgtype)
+
+    def _roll(self, timestamp_ns: int) -> None:
+        if self.part is not None:
+            self.part.close()
+        self.part = BagWriter(self.path / PART.format(self.parts), self.storage)
+        self.part.writer.open()
+        for topic, msgtype in self.topics.items():
+            self.part.add_topic(topic, msgtype)
+        self.parts += 1
+        self._start_ns, self._bytes = timestamp_ns, 0
+
+    def write(self, topic: str, timestamp_ns: int, raw: bytes) -> None:
+        if (self.part is None or (self.max_ns and timestamp_ns - self._start_ns >= self.max_ns)
+                or (self.max_bytes and self._bytes >= self.max_bytes)):
+            self._roll(timestamp_ns)
+        self.part.write(topic, timestamp_ns, raw)
+        self._bytes += len(raw)
+        self.count += 1
+
+    def close(self) -> None:
+        if self.part is None:   # nothing was written: still leave a readable (empty) bag
+            self._roll(0)
+        self.part.close()
+
+
+def bag_parts(path: str | Path) -> list[Path]:
+    """The bags of a recording: ``[path]`` for a single bag, the parts of a split one."""
+    path = Path(path)
+    if (path / "metadata.yaml").exists() or not path.is_dir():
+        return [path]
+    parts = sorted(p for p in path.iterdir() if p.is_dir() and p.name.startswith("part_"))
+    return parts or [path]
+
+
+def read_raw(path: str | Path, topics: list[str] | None = None, partial: bool = False, skipped: list | None = None):
+    """Yield ``(topic, msgtype, timestamp_ns, raw)`` of a bag or a split recording, in
+    time order.
+
+    Args:
+        partial: play what is readable: a part that cannot be read (the one a killed
+            recorder was writing) or the damaged tail of a bag is skipped, and
+            ``(file, position, reason)`` is appended to ``skipped``, instead of raising.
+
+    Raises:
+        BagError: the bag is missing or unreadable; the message names the file and the
+            position (messages read before the damage).
+    """
+    for part in bag_parts(path):
+        count = 0
+        try:
+            with Reader(part) as reader:
+                connections = [c for c in reader.connections if topics is None or c.topic in topics]
+                for connection, timestamp, raw in reader.messages(connections=connections):
+                    count += 1
+                    yield connection.topic, connection.msgtype, timestamp, bytes(raw)
+        except Exception as error:  # rosbags raises several types; name the bag, the position, the reason
+            where = f"{part}" + (f" after message {count}" if count else "")
+            if not partial:
+                raise BagError(f"cannot read bag {where}: {error}"
+                               + (" (a split recording: parts before it are complete; read with partial)"
+                                  if part != Path(path) else "")) from error
+            if skipped is not None:
+                skipped.append((str(part), count, str(error)))

@@ -24,7 +24,7 @@ def header(name: str, unit: str) -> str:
     return f"{name} [{unit}]"
 
 
-def bag_to_table(path: str | Path) -> dict[str, np.ndarray]:
+def bag_to_table(path: str | Path, partial: bool = False) -> dict[str, np.ndarray]:
     """Columns by signal name (plus ``time``) from a bag's sensor and command topics.
     Time [s] = the sensor samples' stamps; commands are held from their receive time.
     Needs no ROS install: the CDR bytes are decoded by rosbags' Jazzy type store."""
@@ -33,7 +33,7 @@ def bag_to_table(path: str | Path) -> dict[str, np.ndarray]:
     typestore = get_typestore(Stores.ROS2_JAZZY)
     table = load_signal_table()
     sensors, commands = [], []
-    for topic, _type, t_ns, raw in read_raw(path, [table.topics["sensors"], table.topics["command"]]):
+    for topic, _type, t_ns, raw in read_raw(path, [table.topics["sensors"], table.topics["command"]], partial=partial):
         msg = typestore.deserialize_cdr(raw, "sensor_msgs/msg/JointState")
         values = dict(zip(msg.name, msg.position))
         if topic == table.topics["sensors"]:
@@ -130,8 +130,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bag_to_csv", description="rosbag2 bag -> CSV of the signal table")
     parser.add_argument("bag")
     parser.add_argument("csv")
+    parser.add_argument("--partial", action="store_true", help="export what is readable of a damaged recording")
     args = parser.parse_args(argv)
-    columns = bag_to_table(args.bag)
+    columns = bag_to_table(args.bag, partial=args.partial)
     write_csv(columns, args.csv)
     print(f"{args.csv}: {columns['time'].size} rows, {len(columns) - 1} signals, "
           f"{columns['time'][-1] - columns['time'][0]:.3f} s")

@@ -24,6 +24,7 @@ PARAMETERS = {
     "loop": (False, "start again at the end"),
     "remap": ([""], "topic remappings FROM:=TO"),
     "fast": (False, "as fast as possible, publishing /clock from the bag's time"),
+    "partial": (False, "play what is readable of a damaged bag or split recording (skipped parts are logged)"),
     "wait_for_subscriber_s": (0.0, "wait up to this long for a subscriber on any played topic before playing [s]"),
 }
 
@@ -41,9 +42,12 @@ class PlayerNode(Node):
         remap = dict(item.split(":=", 1) for item in cfg["remap"] if item)
         self.messages = []
         types = {}
-        for topic, msgtype, t_ns, raw in read_raw(self.bag):  # raises BagError naming the bag
-            self.messages.append((remap.get(topic, topic), t_ns, raw))
+        skipped: list = []
+        for topic, msgtype, t_ns, raw in read_raw(self.bag, partial=bool(cfg["partial"]), skipped=skipped):
+            self.messages.append((remap.get(topic, topic), t_ns, raw))   # raises BagError naming the bag
             types[remap.get(topic, topic)] = msgtype
+        for file, position, reason in skipped:
+            self.get_logger().warning(f"skipped the unreadable rest of {file} after message {position}: {reason}")
         if not self.messages:
             raise BagError(f"{self.bag}: no messages")
         self.messages.sort(key=lambda m: m[1])

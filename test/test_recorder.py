@@ -8,7 +8,7 @@ import rclpy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
-from hydraulics_hil.bag import BagError, BagWriter, read_raw
+from hydraulics_hil.bag import BagError, BagWriter, bag_parts, read_raw
 from hydraulics_hil.ros import SIGNAL_QOS
 
 from nodes import NodeProcess, spin_until
@@ -101,14 +101,51 @@ def test_recorded_loop_reads_back_complete(tmp_path):
     # a truncated bag: a clear error that names the file, no traceback
     broken = tmp_path / "broken"
     broken.mkdir()
-    for item in bag.iterdir():
+    for item in bag_parts(bag)[0].iterdir():   # the first part of the split recording
         data = item.read_bytes()
         (broken / item.name).write_bytes(data[: len(data) // 2] if item.suffix == ".mcap" else data)
     bad = NodeProcess("player", params={"bag": str(broken)})
     assert bad.process.wait(timeout=30) == 2
     bad.stop()
     assert "cannot read bag" in bad.output and str(broken) in bad.output and "Traceback" not in bad.output
+    # asked to, it plays what is readable of the damaged bag and says what it skipped
+    skipped = []
+    kept = list(read_raw(broken, partial=True, skipped=skipped))
+    assert len(skipped) == 1 and skipped[0][0] == str(broken) and skipped[0][1] == len(kept)
     with pytest.raises(BagError, match="refusing to overwrite"):
         BagWriter(bag)
     with pytest.raises(BagError, match="cannot read bag"):
         list(read_raw(tmp_path / "no_such_bag"))
+
+
+def test_split_recording_and_sigkill_durability(tmp_path):
+    """The recorder splits into complete parts (1 s here); after SIGKILL every part but
+    the one being written reads back, so at most one part's span is lost. Reading the
+    killed recording without ``partial`` names the damaged part; with it, the readable
+    parts come back."""
+    import signal
+    import time
+
+    bag = tmp_path / "split"
+    with NodeProcess("sim_node", params={"command_timeout_s": 5.0}):
+        recorder = NodeProcess("recorder", params={"output": str(bag), "split_duration_s": 1.0})
+        time.sleep(6.0)
+        killed_at = time.time_ns()
+        recorder.process.send_signal(signal.SIGKILL)
+        recorder.process.wait(timeout=10)
+        recorder.stop()
+    parts = sorted(p.name for p in bag.iterdir())
+    assert len(parts) >= 3, parts
+    with pytest.raises(BagError, match=r"cannot read bag .*part_\d{4}"):
+        list(read_raw(bag))
+    skipped = []
+    readable = list(read_raw(bag, ["/hydraulics/sensors"], partial=True, skipped=skipped))
+    assert len(skipped) == 1 and skipped[0][0].endswith(parts[-1])   # only the part being written is lost
+    received = [t for _topic, _m, t, _raw in readable]
+    assert received == sorted(received) and len(received) > 1000
+    lost_s = (killed_at - received[-1]) * 1e-9
+    assert lost_s <= 1.0 + 0.5, f"{lost_s:.2f} s lost"          # one part (1 s) plus stall slack
+    # no sample lost across the part boundaries: the sim's 1 ms sample stamps run on without a hole
+    steps = [round((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) * 1000)
+             for m in (deserialize_message(raw, JointState) for _t, _m, _ts, raw in readable)]
+    assert np.array_equal(np.diff(steps), np.ones(len(steps) - 1)), "a sample is missing between parts"
