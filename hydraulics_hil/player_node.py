@@ -29,6 +29,9 @@ PARAMETERS = {
 }
 
 
+FAST_BURST = 4  # messages per tick in fast mode (~8,000 messages/s at most: a Python subscriber keeps up)
+
+
 class PlayerNode(Node):
     def __init__(self) -> None:
         super().__init__("hydraulics_player")
@@ -46,6 +49,11 @@ class PlayerNode(Node):
         for topic, msgtype, t_ns, raw in read_raw(self.bag, partial=bool(cfg["partial"]), skipped=skipped):
             self.messages.append((remap.get(topic, topic), t_ns, raw))   # raises BagError naming the bag
             types[remap.get(topic, topic)] = msgtype
+        if bool(cfg["fast"]) and any(m[0] == "/clock" for m in self.messages):
+            # the player's own /clock (the bag's time) replaces the recorded one: two clocks would fight
+            self.messages = [m for m in self.messages if m[0] != "/clock"]
+            types.pop("/clock", None)
+            self.get_logger().info("fast mode: the recorded /clock is not replayed; the player publishes its own")
         for file, position, reason in skipped:
             self.get_logger().warning(f"skipped the unreadable rest of {file} after message {position}: {reason}")
         if not self.messages:
@@ -81,7 +89,9 @@ class PlayerNode(Node):
             self.index = 0
             self.t0_wall = time.monotonic()
         elapsed_bag_ns = (time.monotonic() - self.t0_wall) * self.rate * 1e9
-        budget = 200 if self.fast else len(self.messages)
+        # fast: a bounded burst per 0.5 ms tick, so that (Python) subscribers with a
+        # keep-last 500 history keep up instead of losing what overflows
+        budget = FAST_BURST if self.fast else len(self.messages)
         while self.index < len(self.messages) and budget > 0:
             topic, t_ns, raw = self.messages[self.index]
             if not self.fast and t_ns - self.t0_bag > elapsed_bag_ns:

@@ -98,6 +98,29 @@ def test_recorded_loop_reads_back_complete(tmp_path):
     assert all(list(a.position) == list(b.position) for a, b in zip(played, recorded))
     span = (stamps_ns[-1] - stamps_ns[0]) * 1e-9
     assert wall == pytest.approx(span / 0.25, rel=0.25)
+    # as fast as possible, with /clock from the bag's time for sim-time consumers
+    from rosgraph_msgs.msg import Clock
+    fast, clock = [], []
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("player_fast_test", context=context)
+    node.create_subscription(JointState, "/hydraulics/sensors", lambda m: fast.append(m), SIGNAL_QOS)
+    node.create_subscription(Clock, "/clock", lambda m: clock.append(m.clock.sec * 1_000_000_000 + m.clock.nanosec),
+                             SIGNAL_QOS)
+    try:
+        with NodeProcess("player", params={"bag": str(bag), "fast": True, "wait_for_subscriber_s": 20.0}):
+            spin_until(node, lambda: len(fast) > 0, timeout=30.0)
+            start = __import__("time").monotonic()
+            spin_until(node, lambda: len(fast) >= len(recorded), timeout=60.0)
+            fast_wall = __import__("time").monotonic() - start
+            spin_until(node, lambda: clock and clock[-1] >= stamps_ns[-1], timeout=10.0)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    assert len(fast) == len(recorded)
+    assert all(list(a.position) == list(b.position) for a, b in zip(fast, recorded))
+    assert clock == sorted(clock) and clock[-1] >= stamps_ns[-1]
+    assert fast_wall < 0.5 * span / 0.25   # far faster than the quarter-speed run
     # a truncated bag: a clear error that names the file, no traceback
     broken = tmp_path / "broken"
     broken.mkdir()
