@@ -178,3 +178,19 @@ def test_split_recording_and_sigkill_durability(tmp_path):
     steps = [round((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) * 1000)
              for m in (deserialize_message(raw, JointState) for _t, _m, _ts, raw in readable)]
     assert np.array_equal(np.diff(steps), np.ones(len(steps) - 1)), "a sample is missing between parts"
+
+
+def test_split_by_size_gives_complete_parts_in_order(tmp_path):
+    """Split by payload size (sqlite3 storage here): every part is a complete bag of at
+    most the limit plus one message, and reading the set gives every message in order."""
+    from hydraulics_hil.bag import SplitBagWriter
+
+    payload = bytes(1000)
+    with SplitBagWriter(tmp_path / "sized", storage="sqlite3", max_bytes=10_000) as writer:
+        writer.add_topic("/x", "std_msgs/msg/ByteMultiArray")
+        for k in range(95):
+            writer.write("/x", 1_000_000 * k, payload)
+    parts = bag_parts(tmp_path / "sized")
+    assert len(parts) == 10 and all((p / "metadata.yaml").exists() for p in parts)
+    stamps = [t for _topic, _type, t, _raw in read_raw(tmp_path / "sized")]
+    assert stamps == [1_000_000 * k for k in range(95)]
