@@ -32,8 +32,12 @@ from hydraulics_sim.plants import make_plant
 
 
 def run(rig_config: dict, scenario: str = "scenario_gap_demo.yaml", controller: str = "controller.yaml",
-        dt: float = 1e-3, overrides: dict | None = None) -> dict[str, np.ndarray]:
-    """Run the scenario through the lockstep HIL loop; returns the recorded columns."""
+        dt: float = 1e-3, overrides: dict | None = None, interface: str = "virtual", channel: str | None = None,
+        duration_s: float | None = None) -> dict[str, np.ndarray]:
+    """Run the scenario (or its first ``duration_s``) through the lockstep HIL loop on a
+    python-can bus (default: a private ``virtual`` one; ``socketcan``/``vcan0`` in the
+    SocketCAN VM tests, with the kernel filters the bridge and the rig use); returns
+    the recorded columns."""
     table = load_signal_table()
     protocol = RigProtocol()
     raw = load_yaml(controller)
@@ -41,13 +45,18 @@ def run(rig_config: dict, scenario: str = "scenario_gap_demo.yaml", controller: 
     cfg.update({"dither_amplitude_v": 0.0, **(overrides or {})})
     loop = ControlLoop(table, cfg, load_yaml(str(cfg["bench_config"])))
     phases = load_phases(load_yaml(scenario))
-    steps = int(round(sum(p.duration_s for p in phases) / dt))
+    steps = int(round((duration_s or sum(p.duration_s for p in phases)) / dt))
     names = protocol.sensor_signal_names
     rows = np.full((steps, len(names)), np.nan)
     applied = np.empty((steps, len(INPUTS)))
-    channel = f"lockstep-hil-{uuid.uuid4().hex[:8]}"
+    channel = channel or f"lockstep-hil-{uuid.uuid4().hex[:8]}"
     phase, phase_end, counter = -1, 0.0, None
-    with can.Bus(interface="virtual", channel=channel) as rig_bus, can.Bus(interface="virtual", channel=channel) as host_bus:
+    rig_ids = sorted({protocol.db.get_message_by_name(m).frame_id for m in protocol.sensor_messages}
+                     | {protocol.db.get_message_by_name("RIG_STATUS").frame_id})
+    rig_filters = [{"can_id": protocol.command.frame_id, "can_mask": 0x7FF, "extended": False}]
+    host_filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in rig_ids]
+    with can.Bus(interface=interface, channel=channel, can_filters=rig_filters) as rig_bus, \
+            can.Bus(interface=interface, channel=channel, can_filters=host_filters) as host_bus:
         rig = VirtualRig(rig_bus, make_plant("ep_bench", rig_config), protocol, period_s=dt)
         link = RigLink(protocol)
         frame, _ = link.command_frame(None, 0.0)
