@@ -24,6 +24,9 @@ def pytest_configure(config):
     if capture is not None:
         capture.stop_global_capturing()  # give the re-executed session the real stdout
     os.chdir(config.invocation_params.dir)
+    # the SocketCAN VM's kernel and QEMU need the network: fetch them before leaving it
+    import subprocess
+    subprocess.run([str(ROOT / "tools" / "vm" / "ensure-kernel.sh")], stdout=subprocess.DEVNULL, check=False)
     wrapper = str(ROOT / "tools" / "netns-exec")
     os.execv(wrapper, [wrapper, sys.executable, "-m", "pytest", *config.invocation_params.args])
 
