@@ -74,6 +74,20 @@ def measure(rate: float, seconds: float) -> dict:
         received.setdefault(k, time.time())
 
     node.create_subscription(JointState, "/hydraulics/sensors", on_sensors, SIGNAL_QOS)
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from hydraulics_hil.ros import DIAGNOSTIC_QOS
+    bridge_counts: dict[str, int] = {}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == "hydraulics_can: bridge":
+                values = {kv.key: kv.value for kv in status.values}
+                bridge_counts["samples"] = int(values.get("samples", 0))
+                bridge_counts["rejected"] = sum(int(v) for k, v in values.items() if k.startswith("rejected_")
+                                                and not k.startswith("rejected_command_"))
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, DIAGNOSTIC_QOS)
     time.sleep(3.0)   # bridge and discovery up
     spawn = mp.get_context("spawn")   # a fresh interpreter: no rclpy state in the rig stand-in
     queue = spawn.Queue()
@@ -96,7 +110,9 @@ def measure(rate: float, seconds: float) -> dict:
             "cycles_lost": len(sent) - len([k for k in received if 0 <= k < len(sent)]),
             "latency_median_ms": float(np.median(latency)) if latency.size else float("nan"),
             "latency_p99_ms": float(np.percentile(latency, 99)) if latency.size else float("nan"),
-            "bridge_cpu_pct": 100 * cpu}
+            "bridge_cpu_pct": 100 * cpu,
+            # cycles the bridge decoded (its /diagnostics, once a second): loss before or after it
+            "bridge_samples": bridge_counts.get("samples", -1), "bridge_rejected": bridge_counts.get("rejected", -1)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -106,10 +122,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     rows = [measure(float(r), args.seconds) for r in args.rates.split(",")]
     print(f"CAN bridge benchmark, udp_multicast in the private netns, {args.seconds:g} s per rate\n")
-    print(f"{'cycles/s':>9} {'frames/s':>9} {'sent':>7} {'lost':>6} {'CAN->topic median ms':>21} {'p99 ms':>8} {'bridge CPU %':>13}")
+    print(f"{'cycles/s':>9} {'frames/s':>9} {'sent':>7} {'at bridge':>10} {'rejected':>9} {'lost':>6} "
+          f"{'CAN->topic median ms':>21} {'p99 ms':>8} {'bridge CPU %':>13}")
     for r in rows:
-        print(f"{r['cycle_rate_hz']:>9.0f} {r['frames_per_s']:>9.0f} {r['cycles_sent']:>7} {r['cycles_lost']:>6} "
+        print(f"{r['cycle_rate_hz']:>9.0f} {r['frames_per_s']:>9.0f} {r['cycles_sent']:>7} {r['bridge_samples']:>10} "
+              f"{r['bridge_rejected']:>9} {r['cycles_lost']:>6} "
               f"{r['latency_median_ms']:>21.3f} {r['latency_p99_ms']:>8.3f} {r['bridge_cpu_pct']:>13.1f}")
+    print("'at bridge': complete cycles the bridge decoded (its /diagnostics, counted since it started); "
+          "'lost': cycles that never reached the monitor")
     print("targets: >= 8,000 frames/s with zero loss, p99 CAN-to-topic <= 0.5 ms; topic-to-CAN not measured")
     figures = {}
     for r in rows:
@@ -117,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
         figures.update({f"frames_per_s_{tag}": round(r["frames_per_s"]), f"cycles_lost_{tag}": r["cycles_lost"],
                         f"latency_median_ms_{tag}": round(r["latency_median_ms"], 3),
                         f"latency_p99_ms_{tag}": round(r["latency_p99_ms"], 3),
-                        f"bridge_cpu_pct_{tag}": round(r["bridge_cpu_pct"], 1)})
+                        f"bridge_cpu_pct_{tag}": round(r["bridge_cpu_pct"], 1),
+                        f"cycles_decoded_at_bridge_{tag}": r["bridge_samples"]})
     print(json.dumps(figures))
     return 0
 
