@@ -132,7 +132,7 @@ class CylinderLeakage(Effect):
 @register_effect
 class DriveSpeedRipple(Effect):
     name = "drive_speed_ripple"
-    enters = "drive speed: omega_ref (1 + a sin(k theta_c)), k per revolution"
+    enters = "pump shaft speed: omega_c (1 + a sin(k theta_c)), k per revolution (flow, torque, shaft angle)"
     source = "seed 001 (servo speed fluctuation)"
     parameters = {"speed_ripple_amplitude": 0.0}
 

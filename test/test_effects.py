@@ -107,7 +107,10 @@ def test_drive_speed_ripple_appears_at_its_order(nominal):
     spectrum = np.abs(np.fft.rfft(speed - speed.mean()))
     freq = np.fft.rfftfreq(speed.size, 1e-3)
     expected = rippled.shape["speed_ripple_order"] * SPEED / (2 * math.pi)  # 9 per rev at 25 Hz = 225 Hz
-    assert abs(freq[np.argmax(spectrum)] - expected) < 2.0
+    assert abs(freq[np.argmax(spectrum)] - expected) < 3.0   # 1 Hz bins; the ripple slows the mean revolution by sqrt(1 - a^2)
+    # the ripple is on the shaft speed itself: amplitude a * omega (not filtered by the drive's lag)
+    amplitude = 2.0 * np.abs(np.fft.rfft((speed - speed.mean()) * np.hanning(speed.size))).max() / np.hanning(speed.size).sum()
+    assert amplitude == pytest.approx(0.05 * SPEED, rel=0.1)
     assert np.ptp(nominal.simulate(hold(seconds=2.0))["drive_speed"][1000:]) < 1e-6
 
 

@@ -60,6 +60,13 @@ def ramp(x, width):
 
 
 @nb.njit(**JIT)
+def shaft_speed(y, p):
+    """Pump shaft speed [rad/s]: the drive's mean speed state times the speed ripple
+    ``1 + a sin(k theta_c)`` of order k per revolution (drive_speed_ripple; a = 0: off)."""
+    return y[Y_DRIVE_SPEED] * (1.0 + p[P_SPEED_RIPPLE_AMPLITUDE] * math.sin(p[P_SPEED_RIPPLE_ORDER] * y[Y_SHAFT_ANGLE]))
+
+
+@nb.njit(**JIT)
 def effective_bulk_modulus(pressure, p):
     """Bulk modulus of oil with entrained air [Pa] (the usual isothermal/polytropic
     mixture law, e.g. Merritt, Hydraulic Control Systems, sec. 2.5): with air volume
@@ -266,7 +273,7 @@ def rhs(t, y, u, p, dy):
     s_v = y[Y_SPOOL_POSITION]
     w_v = y[Y_SPOOL_VELOCITY]
     p_h = y[Y_PUMP_PRESSURE]
-    omega_c = y[Y_DRIVE_SPEED]
+    omega_c = shaft_speed(y, p)
     x = y[Y_CYLINDER_POSITION]
     v = y[Y_CYLINDER_VELOCITY]
     p_1 = y[Y_CYLINDER_PRESSURE_A]
@@ -317,10 +324,10 @@ def rhs(t, y, u, p, dy):
         omega_s = dy[Y_SWASH_ANGLE]
 
     # drive: speed-controlled (seed 002 sec. 4: the dynamics of the shaft are not
-    # considered), first-order speed loop; ripple = speed modulation at the given order
-    ripple = 1.0 + p[P_SPEED_RIPPLE_AMPLITUDE] * math.sin(p[P_SPEED_RIPPLE_ORDER] * y[Y_SHAFT_ANGLE])
-    omega_ref = u[U_DRIVE_SPEED_SETPOINT] * ripple if enabled else 0.0
-    dy[Y_DRIVE_SPEED] = (omega_ref - omega_c) / p[P_DRIVE_TIME_CONSTANT]
+    # considered), first-order speed loop on the mean speed; the ripple rides on the
+    # shaft speed itself (shaft_speed), as a servo drive's speed fluctuation does (seed 001)
+    omega_ref = u[U_DRIVE_SPEED_SETPOINT] if enabled else 0.0
+    dy[Y_DRIVE_SPEED] = (omega_ref - y[Y_DRIVE_SPEED]) / p[P_DRIVE_TIME_CONSTANT]
     dy[Y_SHAFT_ANGLE] = omega_c
 
     q_p = pump_flow(phi, omega_s, p_h, omega_c, q_d, cos2, p)
@@ -390,7 +397,7 @@ def outputs(y, u, p, out):
     algebraic_states(y, u, p, full)
     phi = full[Y_SWASH_ANGLE]
     p_h = full[Y_PUMP_PRESSURE]
-    omega_c = full[Y_DRIVE_SPEED]
+    omega_c = shaft_speed(full, p)
     cos2 = math.cos(phi) ** 2
     _q_a, q_d, _f = valve_flows(full[Y_SPOOL_POSITION], p_h, full[Y_CONTROL_PRESSURE], p)
     q_p = pump_flow(phi, full[Y_SWASH_RATE], p_h, omega_c, q_d, cos2, p)
