@@ -184,11 +184,10 @@ def fit_effects(evaluator: Evaluator, candidates: list[Candidate], fixed: dict[C
     def ranked():
         return sorted(candidates, key=lambda c: min(score(e.sse) for e in by_name[c.name]))
 
-    for round_, (first_rank, last_rank, n_points, basins) in enumerate(
-            [(0, ZOOM_TOP, 11, 1), (ZOOM_TOP, None, 3, 1)] + [(0, ZOOM_DEEP, 4, ZOOM_BASINS)] * (ZOOM_ROUNDS - 1)):
-        active = ranked()[first_rank:last_rank] if round_ != 1 else ranked_after_grid[first_rank:last_rank]
-        if round_ == 0:
-            ranked_after_grid = ranked()
+    after_grid = ranked()   # the dense grid and the sparse one split the candidates as the first grid ranked them
+    schedule = [(after_grid[:ZOOM_TOP], 11, 1), (after_grid[ZOOM_TOP:], 3, 1)]
+    for round_ in range(2 + ZOOM_ROUNDS - 1):
+        active, n_points, basins = schedule[round_] if round_ < 2 else (ranked()[:ZOOM_DEEP], 4, ZOOM_BASINS)
         batch = []
         for c in active:
             for x in _zoom_points([e.settings[c.name] for e in by_name[c.name]],

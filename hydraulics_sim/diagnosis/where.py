@@ -31,7 +31,6 @@ def regimes(rig: dict[str, np.ndarray], inputs: np.ndarray, dt: float, swash_max
     n = int(round(SMOOTH_S / dt))
     out: dict[str, np.ndarray] = {}
     p_bar = _smooth(rig["pump_pressure"], n) / 1e5
-    out["pump pressure"] = np.digitize(p_bar, [50, 100, 200]).astype(object)
     out["pump pressure"] = np.array(["< 50 bar", "50-100 bar", "100-200 bar", ">= 200 bar"], dtype=object)[
         np.digitize(p_bar, [50, 100, 200])]
     phi = _smooth(rig["swash_angle"], n)
