@@ -73,6 +73,7 @@ class PlayerNode(Node):
         self.published = 0
         self.wait_until = time.monotonic() + float(cfg["wait_for_subscriber_s"])
         self.t0_wall: float | None = None
+        self._clock_held = 0.0
         self.create_timer(0.0005, self.on_tick)
         self.get_logger().info(f"playing {self.bag}: {len(self.messages)} messages on {sorted(types)}, "
                                f"rate {self.rate}" + (", as fast as possible" if self.fast else ""))
@@ -85,6 +86,7 @@ class PlayerNode(Node):
             self.t0_wall = time.monotonic()
         if self.index >= len(self.messages):
             if not self.loop:
+                self._hold_clock()
                 return
             self.index = 0
             self.t0_wall = time.monotonic()
@@ -104,6 +106,15 @@ class PlayerNode(Node):
             budget -= 1
         if self.index >= len(self.messages) and not self.loop:
             self.get_logger().info(f"end of {self.bag}: {self.published} messages published")
+
+    def _hold_clock(self) -> None:
+        """Fast mode, after the end: repeat the bag's last time at 10 Hz, so that a sim-time
+        consumer whose keep-last history overflowed (it lost the last /clock) still sees the end."""
+        now = time.monotonic()
+        if self.clock is None or now < self._clock_held:
+            return
+        self._clock_held = now + 0.1
+        self.clock.publish(Clock(clock=Time(nanoseconds=self.messages[-1][1]).to_msg()))
 
 
 def get_message(msgtype: str):

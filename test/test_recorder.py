@@ -111,9 +111,11 @@ def test_recorded_loop_reads_back_complete(tmp_path):
         with NodeProcess("player", params={"bag": str(bag), "fast": True, "wait_for_subscriber_s": 20.0}):
             spin_until(node, lambda: len(fast) > 0, timeout=30.0)
             start = __import__("time").monotonic()
-            spin_until(node, lambda: len(fast) >= len(recorded), timeout=60.0)
+            # done when the player's /clock reaches the bag's end (messages lost to a stall of this
+            # process never arrive, so waiting for all of them would time out instead)
+            spin_until(node, lambda: clock and clock[-1] >= stamps_ns[-1], timeout=60.0)
             fast_wall = __import__("time").monotonic() - start
-            spin_until(node, lambda: clock and clock[-1] >= stamps_ns[-1], timeout=10.0)
+            spin_until(node, lambda: len(fast) >= len(recorded), timeout=1.0)
     finally:
         node.destroy_node()
         rclpy.shutdown(context=context)
