@@ -10,6 +10,7 @@ parameters:
   density: 860.0                     # kg/m^3, HLP46 datasheet
   tank_pressure: 0.0                 # Pa gauge
   orifice_transition_pressure: 5.0e4 # Pa, laminar-turbulent smoothing of the orifice law (numerical choice)
+  cavitation_pressure: -0.9e5        # Pa gauge (10 kPa abs): gas release/cavitation floor of mineral oil, the usual 0.1 bar abs
   # rotating group
   n_pistons: 9                       # typical for axial piston units of this size
   piston_pitch_radius: 0.035         # m, typical for 45 cm^3/rev

@@ -1,2 +1,29 @@
 """hydraulics_sim: plant models, unmodelled-effect terms, the solver, the sim
 node, and the sim-to-real gap diagnosis. Only ``sim_node`` imports rclpy."""
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+
+def _numba_cache_dir() -> str:
+    """A numba cache directory keyed by the hash of this package's sources.
+
+    numba checks a cached function against its own file only: after an edit of
+    ``models/ep_bench.py`` the cached ``solver`` would still run the old model. Keying
+    the directory by all sources makes every edit start from a fresh cache."""
+    digest = hashlib.sha1()
+    root = Path(__file__).resolve().parent
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode())
+        digest.update(path.read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return str(base / "hydraulics_hil" / "numba" / digest.hexdigest()[:16])
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    os.environ["NUMBA_CACHE_DIR"] = _numba_cache_dir()
+    if "numba" in sys.modules:  # imported before us: numba read its config already
+        sys.modules["numba"].config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]

@@ -117,6 +117,27 @@ def test_limit_stops_hold_and_release():
     assert x.min() >= 0.0 and x.max() <= bench.physics["cylinder_stroke"]
 
 
+def test_chamber_pressures_stop_at_the_cavitation_floor_and_leave_it():
+    """A rod at speed stopped by closing the directional valve: the mass rebounds and
+    draws a chamber empty. Oil cannot hold tension: the pressure stops at the cavitation
+    pressure (gauge, about 0.1 bar absolute) instead of going further negative, and
+    rises again when the rod comes back."""
+    bench = Bench.from_config(effects=[])
+    p_cav = bench.physics["cavitation_pressure"]
+    assert -1.0e5 < p_cav < 0.0  # below atmospheric, above vacuum
+    n = 1500
+    valve = np.zeros(n)
+    valve[100:600] = 1.0  # extend for 0.5 s, then closed centre
+    r = bench.simulate(inputs_from({"valve_voltage": 14.0, "drive_speed_setpoint": 157.0,
+                                    "directional_valve": valve}, n))
+    chambers = np.stack([r["cylinder_pressure_a"], r["cylinder_pressure_b"], r["pump_pressure"],
+                         r["control_pressure"]])
+    assert chambers.min() >= p_cav
+    on_floor = np.flatnonzero(r["cylinder_pressure_b"] <= p_cav + 1.0)
+    assert on_floor.size > 0 and on_floor[0] > 600  # reached after the valve closed
+    assert r["cylinder_pressure_b"][on_floor[-1] + 20] > 1.0e6  # and left again (> 10 bar)
+
+
 def test_hydraulic_power_never_exceeds_shaft_power():
     """Energy per 20 ms window: the pump cannot deliver more than the shaft puts in."""
     bench = Bench.from_config(effects=["volumetric_loss", "torque_loss", "flow_forces", "valve_deadband"])

@@ -353,12 +353,30 @@ def rhs(t, y, u, p, dy):
 
     # line volume pressure, seed 002 (18) with the bench's outflows
     dy[Y_PUMP_PRESSURE] = effective_bulk_modulus(p_h, p) / p[P_LINE_VOLUME] * (q_p - q_load - q_relief - q_line)
+    cavitation_floor(y, p, dy)
+
+
+PRESSURE_STATES = (Y_CONTROL_PRESSURE, Y_PUMP_PRESSURE, Y_CYLINDER_PRESSURE_A, Y_CYLINDER_PRESSURE_B)
+
+
+@nb.njit(**JIT)
+def cavitation_floor(y, p, dy):
+    """No oil volume's pressure falls below the cavitation pressure [Pa gauge]: a volume
+    drawn empty there releases gas/vapour instead (the usual lumped treatment, e.g.
+    Merritt sec. 2.5; the vapour volume itself is not tracked, so refilling it costs no
+    flow). A pressure on the floor may only rise (a stop for the pressure state)."""
+    p_cav = p[P_CAVITATION_PRESSURE]
+    for j in PRESSURE_STATES:
+        if y[j] <= p_cav and dy[j] < 0.0:
+            dy[j] = 0.0
 
 
 @nb.njit(**JIT)
 def beyond_stop(y, p):
-    """True if a limited state (swash angle, spool, cylinder) is past its stop."""
+    """True if a limited state (swash angle, spool, cylinder, chamber pressure) is past its stop."""
     return (y[Y_SWASH_ANGLE] > p[P_SWASH_MAX_ANGLE] or y[Y_SWASH_ANGLE] < p[P_SWASH_MIN_ANGLE]
+            or y[Y_CYLINDER_PRESSURE_A] < p[P_CAVITATION_PRESSURE]
+            or y[Y_CYLINDER_PRESSURE_B] < p[P_CAVITATION_PRESSURE]
             or abs(y[Y_SPOOL_POSITION]) > p[P_SPOOL_MAX_STROKE]
             or y[Y_CYLINDER_POSITION] > p[P_CYLINDER_STROKE] or y[Y_CYLINDER_POSITION] < 0.0)
 
@@ -384,6 +402,10 @@ def project(y, p):
     hit = _clamp(y, Y_SWASH_ANGLE, Y_SWASH_RATE, p[P_SWASH_MIN_ANGLE], p[P_SWASH_MAX_ANGLE])
     hit |= _clamp(y, Y_SPOOL_POSITION, Y_SPOOL_VELOCITY, -p[P_SPOOL_MAX_STROKE], p[P_SPOOL_MAX_STROKE])
     hit |= _clamp(y, Y_CYLINDER_POSITION, Y_CYLINDER_VELOCITY, 0.0, p[P_CYLINDER_STROKE])
+    for j in PRESSURE_STATES:  # cavitation floor (see cavitation_floor)
+        if y[j] < p[P_CAVITATION_PRESSURE]:
+            y[j] = p[P_CAVITATION_PRESSURE]
+            hit = True
     if y[Y_SHAFT_ANGLE] >= 2.0 * math.pi or y[Y_SHAFT_ANGLE] < 0.0:
         y[Y_SHAFT_ANGLE] = y[Y_SHAFT_ANGLE] % (2.0 * math.pi)
     return hit

@@ -37,6 +37,7 @@ PHYSICS = (
     ("model_reduced", "1"),           # 0: detailed model (seed 002 sec. 2.1), 1: reduced (sec. 3)
     # fluid
     ("bulk_modulus", "Pa"), ("density", "kg/m^3"), ("tank_pressure", "Pa"), ("orifice_transition_pressure", "Pa"),
+    ("cavitation_pressure", "Pa"),  # gauge; floor of every oil volume's pressure
     # rotating group, seed 002 (2), (4), (9)
     ("n_pistons", "1"), ("piston_pitch_radius", "m"), ("piston_area", "m^2"), ("piston_mass", "kg"),
     ("swash_inertia", "kg*m^2"), ("barrel_inertia", "kg*m^2"), ("swash_max_angle", "rad"),
