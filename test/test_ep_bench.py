@@ -11,6 +11,7 @@ import pytest
 from hydraulics_sim import scenarios
 from hydraulics_sim.bench import Bench, inputs_from, reference_simulate, simulate_batch
 from hydraulics_sim.effects import EFFECTS
+from hydraulics_sim.models.layout import STATES
 
 DT = 1e-3
 
@@ -133,9 +134,25 @@ def test_chamber_pressures_stop_at_the_cavitation_floor_and_leave_it():
     chambers = np.stack([r["cylinder_pressure_a"], r["cylinder_pressure_b"], r["pump_pressure"],
                          r["control_pressure"]])
     assert chambers.min() >= p_cav
-    on_floor = np.flatnonzero(r["cylinder_pressure_b"] <= p_cav + 1.0)
+    on_floor = np.flatnonzero(r["cylinder_pressure_b"] <= p_cav + 5.0e3)  # within 0.05 bar
     assert on_floor.size > 0 and on_floor[0] > 600  # reached after the valve closed
     assert r["cylinder_pressure_b"][on_floor[-1] + 20] > 1.0e6  # and left again (> 10 bar)
+
+
+def test_a_small_initial_difference_does_not_grow_through_cavitation(nominal):
+    """The bench is dissipative: 5 kPa more in one chamber at the start must not grow into
+    a different run, also where a closing valve makes the rod ring and a chamber cavitate
+    (seed 11 closes the valve on the moving rod at 0.75 s). A hard pressure stop did
+    that numerically (2 % of the range apart); Radau keeps the two runs 0.01 bar apart."""
+    inputs = scenarios.identification(12.0, seed=11)
+    a = nominal.simulate(inputs)
+    y0 = nominal.initial_state()
+    y0[[name for name, _unit in STATES].index("cylinder_pressure_a")] += 5.0e3
+    b = nominal.simulate(inputs, y0=y0)
+    assert a["cylinder_pressure_a"].min() < nominal.physics["cavitation_pressure"] + 0.1e5  # it cavitates
+    for name in ("cylinder_pressure_a", "cylinder_pressure_b", "cylinder_position", "pump_pressure"):
+        rms = np.sqrt(np.mean((a[name] - b[name]) ** 2))
+        assert rms < 0.005 * np.ptp(a[name]), name
 
 
 def test_hydraulic_power_never_exceeds_shaft_power():

@@ -359,24 +359,34 @@ def rhs(t, y, u, p, dy):
 PRESSURE_STATES = (Y_CONTROL_PRESSURE, Y_PUMP_PRESSURE, Y_CYLINDER_PRESSURE_A, Y_CYLINDER_PRESSURE_B)
 
 
+CAVITATION_BAND = 0.5e5  # Pa: width above the floor over which a falling pressure slows down
+
+
 @nb.njit(**JIT)
 def cavitation_floor(y, p, dy):
     """No oil volume's pressure falls below the cavitation pressure [Pa gauge]: a volume
     drawn empty there releases gas/vapour instead (the usual lumped treatment, e.g.
-    Merritt sec. 2.5; the vapour volume itself is not tracked, so refilling it costs no
-    flow). A pressure on the floor may only rise (a stop for the pressure state)."""
+    Merritt sec. 2.5: the effective bulk modulus collapses near the vapour pressure; the
+    vapour volume itself is not tracked, so refilling it costs no flow). A falling
+    pressure within CAVITATION_BAND of the floor is slowed by the smoothstep
+    ``3 z^2 - 2 z^3`` of its distance z to the floor (1 at the band's top, 0 on the
+    floor), so it approaches the floor without crossing it and the right-hand side
+    stays continuously differentiable in the pressure (a hard stop made the frozen
+    Jacobian of the W-method wrong at every contact). A rising pressure is not slowed."""
     p_cav = p[P_CAVITATION_PRESSURE]
     for j in PRESSURE_STATES:
-        if y[j] <= p_cav and dy[j] < 0.0:
-            dy[j] = 0.0
+        if dy[j] < 0.0:
+            z = (y[j] - p_cav) / CAVITATION_BAND
+            if z < 1.0:
+                z = max(z, 0.0)
+                dy[j] *= z * z * (3.0 - 2.0 * z)
 
 
 @nb.njit(**JIT)
 def beyond_stop(y, p):
-    """True if a limited state (swash angle, spool, cylinder, chamber pressure) is past its stop."""
+    """True if a limited state (swash angle, spool, cylinder) is past its stop."""
     return (y[Y_SWASH_ANGLE] > p[P_SWASH_MAX_ANGLE] or y[Y_SWASH_ANGLE] < p[P_SWASH_MIN_ANGLE]
-            or y[Y_CYLINDER_PRESSURE_A] < p[P_CAVITATION_PRESSURE]
-            or y[Y_CYLINDER_PRESSURE_B] < p[P_CAVITATION_PRESSURE]
+
             or abs(y[Y_SPOOL_POSITION]) > p[P_SPOOL_MAX_STROKE]
             or y[Y_CYLINDER_POSITION] > p[P_CYLINDER_STROKE] or y[Y_CYLINDER_POSITION] < 0.0)
 
