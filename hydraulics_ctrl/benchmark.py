@@ -35,6 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-monitor", action="store_true",
                         help="do not subscribe to the 1 kHz topics here (on 2 cores the monitor competes "
                              "with the two nodes); losses then come from the controller's count only")
+    parser.add_argument("--realtime", type=int, default=0, metavar="PRIORITY",
+                        help="run both nodes SCHED_FIFO at this priority (1-99), the sim pinned to CPU 0 and "
+                             "the controller to CPU 1 (HIL_RT_PRIORITY / HIL_CPUS, as on a bench PC)")
     args = parser.parse_args(argv)
 
     import rclpy
@@ -43,11 +46,16 @@ def main(argv: list[str] | None = None) -> int:
 
     from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS
 
+    def environment(cpu: int) -> dict[str, str]:
+        if not args.realtime:
+            return dict(os.environ)
+        return dict(os.environ, HIL_RT_PRIORITY=str(args.realtime), HIL_CPUS=str(cpu % (os.cpu_count() or 1)))
+
     procs = {
-        "sim_node": subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "sim_node"]),
+        "sim_node": subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "sim_node"], env=environment(0)),
         "controller_node": subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "controller_node",
                                              "--ros-args", "--params-file", str(config_file("controller.yaml")),
-                                             "-p", "scenario:=scenario_pressure.yaml"]),
+                                             "-p", "scenario:=scenario_pressure.yaml"], env=environment(1)),
     }
     rclpy.init()
     node = rclpy.create_node("loop_benchmark")
@@ -126,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{counters['command'].lost} lost")
     print("note: the whole-run figures of the nodes include start-up; this VM pauses processes now and then")
     figures = {
-        "seconds": round(wall, 1), "monitor": not args.no_monitor,
+        "seconds": round(wall, 1), "monitor": not args.no_monitor, "rt_priority": args.realtime,
         "lost_sensor_samples_at_controller": int(f(ctrl, "lost_sensor_messages")),
         "lost_sensor_msgs_at_monitor": counters["sensors"].lost,
         "lost_command_msgs_at_monitor": counters["command"].lost,

@@ -1,5 +1,9 @@
 """Controller node: sensor message in, command message out at a fixed rate.
 
+By default each valid sensor sample is answered at once (``trigger: sensor``: the
+rate is the sensor rate, the latency only transport and compute); the node's own
+timer keeps the command going (safe state included) when samples stop.
+
 Pressure mode runs the cascade pressure -> swash angle -> valve voltage; angle
 mode only the inner loop. Set points come from ``/hydraulics/setpoint``
 (JointState with ``pressure_setpoint`` [Pa] or ``alpha_setpoint`` [1]) and from
@@ -27,6 +31,8 @@ PARAMETERS = {
     "mode": ("pressure", "pressure (cascade) or angle (inner loop only)"),
     "controller": ("model", "model (model-based) or pid (baseline)"),
     "rate_hz": (1000.0, "command rate [Hz]"),
+    "trigger": ("sensor", "sensor: a cycle as soon as a valid sample arrives (lowest latency; the timer only "
+                          "stands in when samples stop), timer: cycles on the node's own timer"),
     "lockstep": (False, "answer each sensor sample with a command stamped with its time (sim node lockstep)"),
     "bench_config": ("bench_ep.yaml", "bench file with the unit's nominal parameters"),
     "scenario": ("", "scenario file with set-point phases; empty: set points from the topic"),
@@ -83,6 +89,10 @@ class ControllerNode(Node):
         self.stats = LoopStats(self.period)
         self.sensor_sequence = SequenceCounter()
         self._sample_stamp_ns: int | None = None
+        if str(cfg["trigger"]) not in ("sensor", "timer"):
+            raise ValueError(f"trigger must be 'sensor' or 'timer', not {cfg['trigger']!r}")
+        self.sensor_triggered = str(cfg["trigger"]) == "sensor"
+        self._last_cycle = 0.0
         self.get_logger().info(f"{cfg['controller']} {cfg['mode']} control at {cfg['rate_hz']} Hz"
                                + (f", scenario {cfg['scenario']}" if self.phases else ""))
 
@@ -95,6 +105,8 @@ class ControllerNode(Node):
         reason = self.loop.on_sensors(msg.name, msg.position)
         if reason is None:
             self._sample_stamp_ns = stamp_ns
+            if self.sensor_triggered:
+                self.run_cycle()
         if reason:
             self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
 
@@ -131,7 +143,13 @@ class ControllerNode(Node):
             self.get_logger().info(f"scenario phase {self.phase_index + 1}/{len(self.phases)}")
 
     def on_tick(self) -> None:
+        if self.sensor_triggered and time.monotonic() - self._last_cycle < 1.5 * self.period:
+            return  # the samples drive the cycles; the timer stands in only when they stop
+        self.run_cycle()
+
+    def run_cycle(self) -> None:
         start = time.monotonic()
+        self._last_cycle = start
         self.stats.tick(start)
         self.advance_scenario(start)
         command = self.loop.cycle(start, self.period)

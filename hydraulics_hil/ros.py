@@ -58,6 +58,37 @@ def _print_help(prog: str, description: str, parameters: dict[str, tuple[object,
         print(f"  {name:<{width}}  {text} (default: {default!r})")
 
 
+def realtime_from_environment() -> str:
+    """Real-time scheduling for a 1 kHz node on a test bench, from the environment:
+    ``HIL_RT_PRIORITY`` (1-99: SCHED_FIFO at that priority; unset or 0: normal) and
+    ``HIL_CPUS`` (comma-separated CPU numbers to pin the process to). Applied to the
+    calling thread before rclpy starts its threads, so they inherit it. Returns what was
+    applied (for the log). Raises ValueError for a bad value or a refusal by the kernel
+    (no CAP_SYS_NICE / RLIMIT_RTPRIO)."""
+    import os
+
+    applied = []
+    cpus = os.environ.get("HIL_CPUS", "").strip()
+    if cpus:
+        try:
+            wanted = {int(c) for c in cpus.split(",")}
+            os.sched_setaffinity(0, wanted)
+        except (ValueError, OSError) as error:
+            raise ValueError(f"HIL_CPUS={cpus!r}: {error}") from None
+        applied.append(f"CPUs {sorted(wanted)}")
+    priority = os.environ.get("HIL_RT_PRIORITY", "").strip()
+    if priority and priority != "0":
+        try:
+            level = int(priority)
+            if not 1 <= level <= 99:
+                raise ValueError("must be 1-99")
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(level))
+        except (ValueError, OSError) as error:
+            raise ValueError(f"HIL_RT_PRIORITY={priority!r}: {error}") from None
+        applied.append(f"SCHED_FIFO {level}")
+    return ", ".join(applied)
+
+
 def run_node(make_node: Callable[[], Node], description: str,
              parameters: dict[str, tuple[object, str]], args: list[str] | None = None) -> int:
     """Standard ``main()``: ``--help``, rclpy init with ROS args, spin, clean stop.
@@ -75,6 +106,7 @@ def run_node(make_node: Callable[[], Node], description: str,
         print(f"unexpected arguments {plain[1:]}; node parameters go after --ros-args "
               f"(see --help)", file=sys.stderr)
         return 2
+    import gc
     import signal
 
     from rclpy.experimental import EventsExecutor
@@ -85,6 +117,11 @@ def run_node(make_node: Callable[[], Node], description: str,
         stop_requested.append(signum)  # finish the callback in progress, then leave the loop
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        realtime_from_environment()  # before rclpy.init: the DDS threads inherit it
+    except ValueError as error:
+        print(f"{plain[0].rsplit('/', 1)[-1]}: cannot start: {error}", file=sys.stderr)
+        return 2
     rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = executor = None
     try:
@@ -95,6 +132,10 @@ def run_node(make_node: Callable[[], Node], description: str,
             return 2
         executor = EventsExecutor()
         executor.add_node(node)
+        # what exists now lives as long as the node: out of the collector's way, so that
+        # its full collections stay short in the 1 kHz loop
+        gc.collect()
+        gc.freeze()
         while rclpy.ok() and not stop_requested:  # EventsExecutor.spin() does not wake on signals
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -9,14 +9,17 @@ from pathlib import Path
 
 
 def _numba_cache_dir() -> str:
-    """A numba cache directory keyed by the hash of this package's sources.
+    """A numba cache directory keyed by the hash of the compiled sources.
 
     numba checks a cached function against its own file only: after an edit of
     ``models/ep_bench.py`` the cached ``solver`` would still run the old model. Keying
-    the directory by all sources makes every edit start from a fresh cache."""
+    the directory by every file that uses numba and by the models (whose constants
+    compiled code reads) makes such an edit start from a fresh cache."""
     digest = hashlib.sha1()
     root = Path(__file__).resolve().parent
     for path in sorted(root.rglob("*.py")):
+        if path.parent.name != "models" and b"numba" not in path.read_bytes():
+            continue
         digest.update(path.relative_to(root).as_posix().encode())
         digest.update(path.read_bytes())
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")

@@ -96,7 +96,10 @@ class SimNode(Node):
         if self._t0 is None:
             self._t0 = now
             self._t0_ns = self.get_clock().now().nanoseconds
-        due = int((now - self._t0) / self.period) + 1 - self.steps
+        # steps due by now: ticks are counted to the nearest period, so a tick that fires
+        # a little earlier than the first one did (the first carries start-up latency) is
+        # still on time (a floor here published every sample one tick late: +1 ms latency)
+        due = int((now - self._t0) / self.period + 0.5) + 1 - self.steps
         if due > MAX_CATCH_UP:
             self.dropped_steps += due - MAX_CATCH_UP
             self._t0 += (due - MAX_CATCH_UP) * self.period
@@ -104,6 +107,13 @@ class SimNode(Node):
         if due > 1:
             self.late_ticks += 1
         self.ticks += 1
+        if due == 1:
+            # keep the sample grid on the ticks' median phase (a slow phase lock, at most
+            # 2 us per tick): the stamps stay regular and a sample's stamp is when its tick ran
+            error = (now - self._t0) - self.steps * self.period
+            shift = min(max(0.01 * error, -0.002 * self.period), 0.002 * self.period)
+            self._t0 += shift
+            self._t0_ns += round(shift * 1e9)
         command = self.gate.current(self.tick_clock())[self.plant_command_index]
         for _ in range(due):
             self.plant.step(command, self.period)

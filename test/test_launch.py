@@ -30,3 +30,21 @@ def test_a_dying_node_is_named_and_the_launcher_fails(tmp_path):
                     "--duration", "30")
     assert result.returncode == 1
     assert "node virtual_rig died" in result.stderr
+
+
+def test_realtime_scheduling_from_the_environment():
+    """HIL_RT_PRIORITY / HIL_CPUS put a node's process on SCHED_FIFO and pinned CPUs (CI runs
+    as root); a bad value is refused with the variable's name."""
+    import os
+    import subprocess
+    import sys
+
+    probe = ("import os; from hydraulics_hil.ros import realtime_from_environment as r; print(r()); "
+             "print(os.sched_getscheduler(0) == os.SCHED_FIFO, os.sched_getparam(0).sched_priority, "
+             "sorted(os.sched_getaffinity(0)))")
+    env = dict(os.environ, HIL_RT_PRIORITY="20", HIL_CPUS="0")
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[1] == "True 20 [0]", out.stdout + out.stderr
+    env["HIL_RT_PRIORITY"] = "high"
+    bad = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
+    assert bad.returncode != 0 and "HIL_RT_PRIORITY='high'" in bad.stderr
