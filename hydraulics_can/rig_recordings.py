@@ -38,12 +38,11 @@ from hydraulics_sim import scenarios
 from hydraulics_sim.models.layout import INPUTS
 from hydraulics_sim.plants import make_plant
 
-# effect types hidden in the cases. drive_speed_ripple is left out: the ripple enters the
-# speed reference and the drive's 50 ms lag filters its 225 Hz to ~0.02 rad/s, far below
-# any speed sensor's noise (see the issue notes); sensor effects are the alignment's and
-# the noise floor's business, not candidates.
+# effect types hidden in the cases: every model effect of the registry (sensor effects are
+# the alignment's and the noise floor's business, not candidates)
 HIDDEN_TYPES = ("spool_friction", "swash_friction", "valve_deadband", "volumetric_loss", "torque_loss",
-                "flow_forces", "feedback_offset", "entrained_air", "cylinder_friction", "cylinder_leakage")
+                "flow_forces", "feedback_offset", "entrained_air", "cylinder_friction", "cylinder_leakage",
+                "drive_speed_ripple")
 MAGNITUDE = (0.5, 2.0)          # x the bench file's magnitude, log-uniform
 NOISE_STD = (0.0005, 0.002)     # relative sensor noise (x signal range of the table), uniform
 
