@@ -1,15 +1,20 @@
 """CAN bridge node: rig sensor frames -> sensor topic, command topic -> rig command frames.
 
-Every period (default 1 ms) it drains the bus, publishes each complete sensor
-sample stamped with the kernel receive time of its last frame, and sends one
-command frame. The frame carries the safe state of the signal table whenever
-the rig's heartbeat (status frame) is missing, the command topic is stale, or
-the command is invalid. Kernel filters pass only the DBC's rig frames. On bus
-errors (interface down, bus-off) it closes the bus and reconnects with
-backoff; all of it is counted on ``/diagnostics``.
+A reader thread takes the rig's frames off the bus as they arrive (python-can
+``recv`` with a timeout, which waits in the kernel without the GIL) and
+publishes each complete sensor sample at once, stamped with the kernel receive
+time of its last frame. A command from the topic goes out as a command frame
+at once; the 1 ms timer sends one only when none went out for 1.5 periods
+(the safe state when commands stopped). The frame carries the safe state of
+the signal table whenever the rig's heartbeat (status frame) is missing, the
+command topic is stale, or the command is invalid. Kernel filters pass only the
+DBC's rig frames. On bus errors (interface down, bus-off) it closes the bus and
+reconnects with backoff; all of it is counted on ``/diagnostics``.
 """
 from __future__ import annotations
 
+import socket
+import threading
 import time
 
 import can
@@ -54,6 +59,11 @@ class BridgeNode(Node):
         self.backoff = 0.1
         self.safe_frames = 0
         self.sent = 0
+        self.last_sent = 0.0
+        self.lock = threading.Lock()  # the link's state: reader thread vs executor
+        self.reader: threading.Thread | None = None
+        self.reader_stop = threading.Event()
+        self.reader_error: Exception | None = None
         self.publisher = self.create_publisher(JointState, self.table.topics["sensors"], SIGNAL_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.create_subscription(JointState, self.table.topics["command"], self.on_command, SIGNAL_QOS)
@@ -68,6 +78,12 @@ class BridgeNode(Node):
             self.bus = can.Bus(interface=str(self.cfg["interface"]), channel=str(self.cfg["channel"]),
                                bitrate=int(self.cfg["bitrate"]), can_filters=filters, receive_own_messages=False)
             self.backoff = 0.1
+            enlarge_receive_buffer(self.bus)
+            self.reader_error = None
+            self.reader_stop = threading.Event()
+            self.reader = threading.Thread(target=self.read_frames, args=(self.bus, self.reader_stop),
+                                           name="can_reader", daemon=True)
+            self.reader.start()
             self.get_logger().info(f"CAN {self.cfg['interface']}:{self.cfg['channel']} open, "
                                    f"filters {[hex(i) for i in rig_ids]}")
         except (can.CanError, OSError, ValueError) as error:
@@ -77,9 +93,34 @@ class BridgeNode(Node):
             self.get_logger().error(f"cannot open CAN {self.cfg['channel']}: {error}; retry in {self.backoff:.1f} s",
                                     throttle_duration_sec=5.0)
 
+    def read_frames(self, bus: can.BusABC, stop: threading.Event) -> None:
+        """Reader thread: frames -> link -> sensor topic, until ``stop`` or a bus error
+        (left in ``reader_error`` for the executor to reconnect)."""
+        try:
+            while not stop.is_set():
+                message = bus.recv(0.05)
+                if message is None:
+                    continue
+                with self.lock:
+                    sample = self.link.on_message(message)
+                if sample is not None:
+                    stamp, values = sample
+                    self.publisher.publish(signal_message(values.keys(), values.values(),
+                                                          Time(nanoseconds=int(stamp * 1e9)).to_msg()))
+        except (can.CanError, OSError, ValueError) as error:
+            if not stop.is_set():
+                self.reader_error = error
+
+    def stop_reader(self) -> None:
+        self.reader_stop.set()
+        if self.reader is not None and self.reader is not threading.current_thread():
+            self.reader.join(timeout=1.0)
+        self.reader = None
+
     def drop_bus(self, error: Exception) -> None:
         self.bus_errors += 1
         self.get_logger().error(f"CAN error: {error}; reconnecting", throttle_duration_sec=1.0)
+        self.stop_reader()
         try:
             self.bus.shutdown()
         except Exception:  # noqa: BLE001 - the bus is already broken; nothing more to do
@@ -92,33 +133,41 @@ class BridgeNode(Node):
         reason = self.gate.update(msg.name, msg.position, self.ticks * self.period)
         if reason:
             self.get_logger().warning(f"command rejected ({reason})", throttle_duration_sec=1.0)
+        elif self.bus is not None:
+            self.send_command()  # at once: topic-to-CAN latency is the executor's only
 
     def on_tick(self) -> None:
         self.ticks += 1
+        if self.bus is not None and self.reader_error is not None:
+            self.drop_bus(self.reader_error)
         if self.bus is None:
             if time.monotonic() >= self.next_connect:
                 self.connect()
             return
-        try:
-            while (message := self.bus.recv(0.0)) is not None:
-                sample = self.link.on_message(message)
-                if sample is not None:
-                    stamp, values = sample
-                    self.publisher.publish(signal_message(values.keys(), values.values(),
-                                                          Time(nanoseconds=int(stamp * 1e9)).to_msg()))
-            now_bus = time.time()  # the bus timestamps are wall-clock (kernel receive time)
-            clock = self.ticks * self.period
-            command = None if self.gate.is_stale(clock) else dict(zip(self.gate.names, self.gate.current(clock)))
+        if time.monotonic() - self.last_sent >= 1.5 * self.period:
+            self.send_command()  # no command came: keep the frames (and the safe state) going
+
+    def send_command(self) -> None:
+        """One command frame: the topic's command, or the safe state when it is stale,
+        invalid, or the rig's heartbeat is missing."""
+        now_bus = time.time()  # the bus timestamps are wall-clock (kernel receive time)
+        clock = self.ticks * self.period
+        command = None if self.gate.is_stale(clock) else dict(zip(self.gate.names, self.gate.current(clock)))
+        with self.lock:
             frame, safe = self.link.command_frame(command, now_bus)
+        try:
             self.bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False),
                           timeout=0.005)
-            self.sent += 1
-            self.safe_frames += safe
         except (can.CanError, OSError) as error:
             self.drop_bus(error)
+            return
+        self.last_sent = time.monotonic()
+        self.sent += 1
+        self.safe_frames += safe
 
     def on_diagnostics(self) -> None:
-        alive = self.link.rig_alive(time.time())
+        with self.lock:
+            alive = self.link.rig_alive(time.time())
         values = {"bus_open": self.bus is not None, "rig_alive": alive, "rig_state": self.link.rig_state,
                   "rig_faults": self.link.rig_faults, "samples": self.link.samples, "frames_sent": self.sent,
                   "safe_frames_sent": self.safe_frames, "heartbeat_losses": self.link.heartbeat_losses,
@@ -131,9 +180,33 @@ class BridgeNode(Node):
         self.diagnostics.publish(diagnostic_array(self, "hydraulics_can: bridge", level, message, values))
 
     def destroy_node(self) -> None:
+        self.stop_reader()
         if self.bus is not None:
             self.bus.shutdown()
         super().destroy_node()
+
+
+RECEIVE_BUFFER_BYTES = 4 << 20  # ~1 s of frames at 8,000 frames/s (the kernel doubles and caps it)
+
+
+def enlarge_receive_buffer(bus: can.BusABC) -> None:
+    """A larger socket receive buffer, so that a stall of this process does not overflow
+    it (socketcan and udp_multicast; other interfaces keep theirs). As root SO_RCVBUFFORCE
+    passes net.core.rmem_max."""
+    sockets = [getattr(bus, "socket", None)]
+    multicast = getattr(bus, "_multicast", None)
+    sockets.append(getattr(multicast, "_socket", None))
+    for sock in sockets:
+        if not isinstance(sock, socket.socket):
+            continue
+        for option in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+            if option is None:
+                continue
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, option, RECEIVE_BUFFER_BYTES)
+                break
+            except OSError:
+                continue
 
 
 def main(args: list[str] | None = None) -> int:
