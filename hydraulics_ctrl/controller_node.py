@@ -89,6 +89,7 @@ class ControllerNode(Node):
         self.stats = LoopStats(self.period)
         self.sensor_sequence = SequenceCounter()
         self._sample_stamp_ns: int | None = None
+        self._first_stamp_ns: int | None = None
         if str(cfg["trigger"]) not in ("sensor", "timer"):
             raise ValueError(f"trigger must be 'sensor' or 'timer', not {cfg['trigger']!r}")
         self.sensor_triggered = str(cfg["trigger"]) == "sensor"
@@ -101,7 +102,10 @@ class ControllerNode(Node):
         # "SystemError: null argument"; losses are counted from the samples' stamps, which
         # the sim node sets to its step times)
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self.sensor_sequence.update(round(stamp_ns / (self.period * 1e9)))
+        if self._first_stamp_ns is None:
+            self._first_stamp_ns = stamp_ns
+        # the sim's stamps: a 1 ms grid shifted by its phase lock by < 1/4 period
+        self.sensor_sequence.update(round((stamp_ns - self._first_stamp_ns) / (self.period * 1e9)))
         reason = self.loop.on_sensors(msg.name, msg.position)
         if reason is None:
             self._sample_stamp_ns = stamp_ns

@@ -44,6 +44,16 @@ class LoopStats:
         return {k: round(v, 4) if isinstance(v, float) else v for k, v in out.items()}
 
 
+def sample_indices(stamps_ns, period_s: float = 1e-3):
+    """Step index of each sample stamp of a real-time sim node, counted from the first:
+    its stamps are on a grid of ``period_s`` that the node's phase lock shifts by less
+    than a quarter period, so the index is the rounded distance to the first stamp."""
+    import numpy as np
+
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    return np.rint((stamps - stamps[0]) / (period_s * 1e9)).astype(np.int64)
+
+
 class SequenceCounter:
     """Counts messages lost between one publisher and us from a number that rises by
     one per message (rclpy's ``publication_sequence_number``, or a sample index)."""

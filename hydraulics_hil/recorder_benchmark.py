@@ -4,8 +4,8 @@ Starts the sim node and the controller node (1 kHz sensors and commands, as
 ``./hil launch sim``) and the recorder with its default 5 s parts, lets them run
 for ``--seconds`` (default 600), stops the recorder with SIGINT, and checks the
 bag: every sensor sample the sim published is in it (the sim's 1 ms sample
-stamps run on without a hole), commands counted against samples, bag size,
-parts, write rate.
+stamps run on without a hole), every command the controller says it published
+is in it (its own cycle count on /diagnostics), bag size, parts, write rate.
 
     ./hil bench recorder [--seconds 600]
 """
@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hydraulics_hil.loopstats import sample_indices
 from hydraulics_hil.paths import config_file
 
 
@@ -30,56 +31,92 @@ def _start(exe: str, *args: str) -> subprocess.Popen:
                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="bench recorder", description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=600.0)
-    args = parser.parse_args(argv)
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def commands_against_controller(messages) -> tuple[int, int]:
+    """Commands in the bag against the controller's own count: between its first and its
+    last ``/diagnostics`` in the bag, the commands recorded with a stamp in that span, and
+    the rise of the ``cycles`` it reports (one command per cycle). The controller stamps
+    both with its clock from its one executor thread, so the two must be equal.
+    ``messages``: deserialised ``(topic, msg)`` in bag order. Returns ``(recorded, published)``."""
+    fences = []
+    for topic, msg in messages:
+        if topic == "/diagnostics":
+            for status in msg.status:
+                if status.name == "hydraulics_ctrl: controller":
+                    values = {kv.key: kv.value for kv in status.values}
+                    fences.append((stamp_ns(msg), int(values["cycles"])))
+    if len(fences) < 2:
+        raise RuntimeError("fewer than two controller diagnostics in the bag: cannot count its commands")
+    (t0, c0), (t1, c1) = fences[0], fences[-1]
+    recorded = sum(1 for topic, msg in messages if topic == "/hydraulics/command" and t0 < stamp_ns(msg) <= t1)
+    return recorded, c1 - c0
+
+
+def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
+    """Record sim + controller at 1 kHz for ``seconds``; return the figures."""
     from rosbags.typesys import Stores, get_typestore
 
     from hydraulics_hil.bag import bag_parts, read_raw
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
-    bag = Path(tempfile.mkdtemp(prefix="bench_recorder_")) / "run"
+    bag = bag or Path(tempfile.mkdtemp(prefix="bench_recorder_")) / "run"
     sim = _start("sim_node", "--ros-args", "--params-file", str(config_file("sim_node.yaml")))
     ctrl = _start("controller_node", "--ros-args", "--params-file", str(config_file("controller.yaml")),
                   "-p", "scenario:=scenario_pressure.yaml")
     time.sleep(3.0)
     recorder = _start("recorder", "--ros-args", "-p", f"output:={bag}")
     started = time.monotonic()
-    while time.monotonic() - started < args.seconds:
-        time.sleep(min(10.0, args.seconds - (time.monotonic() - started)))
-        print(f"\r  recording: {time.monotonic() - started:5.0f} of {args.seconds:.0f} s", end="", file=sys.stderr,
-              flush=True)
-    print(file=sys.stderr)
+    while time.monotonic() - started < seconds:
+        time.sleep(min(10.0, seconds - (time.monotonic() - started)))
+        if progress:
+            print(f"\r  recording: {time.monotonic() - started:5.0f} of {seconds:.0f} s", end="", file=sys.stderr,
+                  flush=True)
+    if progress:
+        print(file=sys.stderr)
     recorder.send_signal(signal.SIGINT)
     code = recorder.wait(timeout=60)
     for process in (ctrl, sim):
         process.send_signal(signal.SIGINT)
         process.wait(timeout=30)
-    steps, commands = [], 0
-    for topic, _type, _t, raw in read_raw(bag, ["/hydraulics/sensors", "/hydraulics/command"]):
-        if topic == "/hydraulics/sensors":
-            stamp = typestore.deserialize_cdr(raw, "sensor_msgs/msg/JointState").header.stamp
-            steps.append(round((stamp.sec + stamp.nanosec * 1e-9) * 1000))
-        else:
-            commands += 1
-    steps = np.array(steps)
+    types = {"/hydraulics/sensors": "sensor_msgs/msg/JointState", "/hydraulics/command": "sensor_msgs/msg/JointState",
+             "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
+    messages = [(topic, typestore.deserialize_cdr(raw, types[topic]))
+                for topic, _type, _t, raw in read_raw(bag, list(types))]
+    steps = sample_indices([stamp_ns(m) for topic, m in messages if topic == "/hydraulics/sensors"])
+    commands = sum(1 for topic, _m in messages if topic == "/hydraulics/command")
+    recorded, published = commands_against_controller(messages)
     missing = int(steps[-1] - steps[0] + 1 - np.unique(steps).size)
     size = sum(f.stat().st_size for f in bag.rglob("*") if f.is_file())
     span = (steps[-1] - steps[0]) * 1e-3
-    rows = [("recorded span [s]", f"{span:.1f}"), ("sensor samples in the bag", f"{steps.size}"),
-            ("sensor samples missing (stamp holes)", f"{missing}"), ("command messages", f"{commands}"),
-            ("commands per sensor sample", f"{commands / max(steps.size, 1):.4f}"),
-            ("parts", f"{len(bag_parts(bag))}"), ("bag size [MB]", f"{size / 1e6:.1f}"),
-            ("write rate [msg/s]", f"{(steps.size + commands) / max(span, 1e-9):.0f}"),
-            ("recorder exit status", f"{code}")]
-    print(f"recorder benchmark: sim + controller at 1 kHz, {args.seconds:.0f} s, bag {bag}\n")
+    return {"seconds": seconds, "span_s": round(span, 1), "sensor_samples": int(steps.size),
+            "lost_sensor_samples": missing, "command_msgs": commands,
+            "commands_published_in_span": published, "commands_recorded_in_span": recorded,
+            "lost_command_msgs": published - recorded, "parts": len(bag_parts(bag)),
+            "bag_mb": round(size / 1e6, 1), "write_rate_msg_s": round((steps.size + commands) / max(span, 1e-9)),
+            "recorder_exit": code, "bag": str(bag)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench recorder", description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=600.0)
+    args = parser.parse_args(argv)
+    f = run(args.seconds)
+    rows = [("recorded span [s]", f["span_s"]), ("sensor samples in the bag", f["sensor_samples"]),
+            ("sensor samples missing (stamp holes)", f["lost_sensor_samples"]),
+            ("command messages", f["command_msgs"]),
+            ("commands the controller published (between its first and last diagnostics)",
+             f["commands_published_in_span"]),
+            ("  of them in the bag", f["commands_recorded_in_span"]),
+            ("parts", f["parts"]), ("bag size [MB]", f["bag_mb"]), ("write rate [msg/s]", f["write_rate_msg_s"]),
+            ("recorder exit status", f["recorder_exit"])]
+    print(f"recorder benchmark: sim + controller at 1 kHz, {args.seconds:.0f} s, bag {f['bag']}\n")
     for name, value in rows:
-        print(f"  {name:<38} {value:>12}")
-    print(json.dumps({"seconds": args.seconds, "span_s": round(span, 1), "sensor_samples": int(steps.size),
-                      "lost_sensor_samples": missing, "command_msgs": commands, "parts": len(bag_parts(bag)),
-                      "bag_mb": round(size / 1e6, 1), "recorder_exit": code}))
-    return 0 if missing == 0 and code == 0 else 1
+        print(f"  {name:<76} {value:>10}")
+    print(json.dumps({k: v for k, v in f.items() if k != "bag"}))
+    return 0 if f["lost_sensor_samples"] == 0 and f["lost_command_msgs"] == 0 and f["recorder_exit"] == 0 else 1
 
 
 if __name__ == "__main__":

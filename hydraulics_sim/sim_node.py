@@ -60,6 +60,7 @@ class SimNode(Node):
         self.dropped_steps = 0   # steps given up after a stall longer than MAX_CATCH_UP periods
         self._t0: float | None = None
         self._t0_ns = 0
+        self._phase = 0.0  # the grid's shift by the phase lock [s]
         self.publisher = self.create_publisher(JointState, table.topics["sensors"], SIGNAL_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.lockstep = bool(cfg["lockstep"])
@@ -109,9 +110,12 @@ class SimNode(Node):
         self.ticks += 1
         if due == 1:
             # keep the sample grid on the ticks' median phase (a slow phase lock, at most
-            # 2 us per tick): the stamps stay regular and a sample's stamp is when its tick ran
+            # 2 us per tick and 1/4 period in all): the stamps stay regular, a sample's stamp
+            # is when its tick ran, and (stamp - first stamp) / period stays the step index
             error = (now - self._t0) - self.steps * self.period
             shift = min(max(0.01 * error, -0.002 * self.period), 0.002 * self.period)
+            shift = min(max(self._phase + shift, -0.25 * self.period), 0.25 * self.period) - self._phase
+            self._phase += shift
             self._t0 += shift
             self._t0_ns += round(shift * 1e9)
         command = self.gate.current(self.tick_clock())[self.plant_command_index]

@@ -9,6 +9,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from hydraulics_hil.bag import BagError, BagWriter, bag_parts, read_raw
+from hydraulics_hil.loopstats import sample_indices
 from hydraulics_hil.ros import SIGNAL_QOS
 
 from nodes import NodeProcess, spin_until
@@ -177,8 +178,8 @@ def test_split_recording_and_sigkill_durability(tmp_path):
     lost_s = (killed_at - received[-1]) * 1e-9
     assert lost_s <= 1.0 + 0.5, f"{lost_s:.2f} s lost"          # one part (1 s) plus stall slack
     # no sample lost across the part boundaries: the sim's 1 ms sample stamps run on without a hole
-    steps = [round((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) * 1000)
-             for m in (deserialize_message(raw, JointState) for _t, _m, _ts, raw in readable)]
+    steps = sample_indices([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                            for m in (deserialize_message(raw, JointState) for _t, _m, _ts, raw in readable)])
     assert np.array_equal(np.diff(steps), np.ones(len(steps) - 1)), "a sample is missing between parts"
 
 
@@ -196,3 +197,19 @@ def test_split_by_size_gives_complete_parts_in_order(tmp_path):
     assert len(parts) == 10 and all((p / "metadata.yaml").exists() for p in parts)
     stamps = [t for _topic, _type, t, _raw in read_raw(tmp_path / "sized")]
     assert stamps == [1_000_000 * k for k in range(95)]
+
+
+def test_ten_minutes_at_the_default_rates_lose_nothing(tmp_path):
+    """Issue 6: sim + controller at 1 kHz recorded for 10 minutes with the default 5 s
+    parts. Every sensor sample is in the bag (the sim's 1 ms stamps have no hole) and
+    every command the controller reports on /diagnostics as published between its first
+    and last report in the bag is in the bag (counted against the publisher)."""
+    from hydraulics_hil.recorder_benchmark import run
+
+    figures = run(600.0, bag=tmp_path / "ten_minutes", progress=False)
+    assert figures["recorder_exit"] == 0
+    assert figures["span_s"] >= 590.0
+    assert figures["lost_sensor_samples"] == 0, figures
+    assert figures["commands_published_in_span"] > 500_000, figures
+    assert figures["lost_command_msgs"] == 0, figures
+    assert figures["parts"] >= 118   # 5 s parts
