@@ -40,6 +40,7 @@ PARAMETERS = {
     "diagnostics_period_s": (1.0, "period of /diagnostics [s]"),
     "dbc": ("rig.dbc", "DBC file of the rig protocol"),
 }
+MAX_BACKOFF_S = 2.0  # longest wait between reconnect attempts (0.1 s, doubling)
 
 
 class BridgeNode(Node):
@@ -77,7 +78,6 @@ class BridgeNode(Node):
         try:
             self.bus = can.Bus(interface=str(self.cfg["interface"]), channel=str(self.cfg["channel"]),
                                bitrate=int(self.cfg["bitrate"]), can_filters=filters, receive_own_messages=False)
-            self.backoff = 0.1
             enlarge_receive_buffer(self.bus)
             self.reader_error = None
             self.reader_stop = threading.Event()
@@ -89,9 +89,9 @@ class BridgeNode(Node):
         except (can.CanError, OSError, ValueError) as error:
             self.bus = None
             self.next_connect = time.monotonic() + self.backoff
-            self.backoff = min(2 * self.backoff, 2.0)
             self.get_logger().error(f"cannot open CAN {self.cfg['channel']}: {error}; retry in {self.backoff:.1f} s",
                                     throttle_duration_sec=5.0)
+            self.backoff = min(2 * self.backoff, MAX_BACKOFF_S)
 
     def read_frames(self, bus: can.BusABC, stop: threading.Event) -> None:
         """Reader thread: frames -> link -> sensor topic, until ``stop`` or a bus error
@@ -101,6 +101,7 @@ class BridgeNode(Node):
                 message = bus.recv(0.05)
                 if message is None:
                     continue
+                self.backoff = 0.1  # frames flow: the next failure starts the backoff afresh
                 with self.lock:
                     sample = self.link.on_message(message)
                 if sample is not None:
@@ -128,6 +129,7 @@ class BridgeNode(Node):
         self.bus = None
         self.reconnects += 1
         self.next_connect = time.monotonic() + self.backoff
+        self.backoff = min(2 * self.backoff, MAX_BACKOFF_S)  # an interface that opens but fails at once
 
     def on_command(self, msg: JointState) -> None:
         reason = self.gate.update(msg.name, msg.position, self.ticks * self.period)

@@ -20,4 +20,4 @@ def test_socketcan_checks_in_a_debian_kernel_vm():
                          timeout=1500)
     print(run.stdout[-4000:], run.stderr[-2000:])
     assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-2000:]
-    assert "4 passed" in run.stdout
+    assert "5 passed" in run.stdout

@@ -133,3 +133,140 @@ def test_hil_loop_closes_over_vcan_with_the_controller():
     pressure = columns["pump_pressure"]
     assert np.all(np.isfinite(pressure))
     assert np.mean(pressure[-300:]) == pytest.approx(8.0e6, abs=0.2e6)
+
+
+def test_bridge_node_over_vcan_kernel_stamps_commands_and_recovery(protocol):
+    """The bridge *node* (rclpy, its own process, python-can socketcan on vcan0) between a
+    rig played by this test (sensor cycles at 100 Hz with the cycle number in the pump
+    pressure, status heartbeats) and ROS topics:
+    - each sample's stamp is the kernel receive time of its cycle's last frame (the same
+      skb time a monitor socket reads for that frame), not the time Python got it;
+    - a command published on the topic goes out as a command frame (valve voltage and
+      enable as sent, counter and checksum valid);
+    - vcan0 down for a second and up again: the bridge counts the bus error, reconnects,
+      and samples flow again, without a crash."""
+    import os
+    import sys
+    import threading
+    from pathlib import Path
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+
+    from hydraulics_can.protocol import COMMAND_MESSAGE
+    from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS, signal_message
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))   # test/nodes.py
+    from nodes import NodeProcess, spin_until
+
+    os.environ.setdefault("ROS_LOG_DIR", "/run/tmp/roslog")
+    status = protocol.db.get_message_by_name(RIG_STATUS)
+    command_id = protocol.db.get_message_by_name(COMMAND_MESSAGE).frame_id
+    last_id = RigLink(protocol).last_frame_of_cycle
+    first_id = protocol.db.get_message_by_name(protocol.signal_of["pump_pressure"][0]).frame_id
+    assert first_id != last_id
+    values = mid_values(protocol)
+    stop = threading.Event()
+    kernel_time: dict[int, float] = {}     # cycle -> monitor's kernel timestamp of its last frame
+    command_frames: list[bytes] = []
+    rig_errors = []
+
+    def rig():
+        with can.Bus(interface="socketcan", channel=CHANNEL) as bus:
+            k = 0
+            while not stop.is_set():
+                k += 1
+                try:
+                    bus.send(can.Message(arbitration_id=status.frame_id, is_extended_id=False,
+                                         data=status.encode({"rig_counter": k % 16, "rig_state": 2, "estop": 0,
+                                                             "fault_bits": 0, "commands_rejected": 0})))
+                    values["pump_pressure"] = 1.0e3 * (k % 40000)   # the cycle number, 1 kPa per cycle
+                    for frame in protocol.encode_sensors(values):
+                        bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
+                                             is_extended_id=False))
+                except (can.CanError, OSError) as error:
+                    rig_errors.append(error)
+                time.sleep(0.01)
+
+    def monitor():
+        filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in (first_id, last_id, command_id)]
+        bus = can.Bus(interface="socketcan", channel=CHANNEL, can_filters=filters)
+        cycle = None
+        while not stop.is_set():
+            try:
+                message = bus.recv(0.05)
+            except (can.CanError, OSError):   # vcan0 went down: reopen, as the bridge does
+                bus.shutdown()
+                time.sleep(0.1)
+                bus = can.Bus(interface="socketcan", channel=CHANNEL, can_filters=filters)
+                continue
+            if message is None:
+                continue
+            if message.arbitration_id == command_id:
+                command_frames.append(bytes(message.data))
+            elif message.arbitration_id == first_id:
+                cycle = round(protocol.decode_sensors(first_id, bytes(message.data))["pump_pressure"] / 1e3)
+            elif cycle is not None:
+                kernel_time[cycle] = message.timestamp
+                cycle = None
+        bus.shutdown()
+
+    samples, bridge_diagnostics = [], []
+    rclpy.init()
+    node = rclpy.create_node("vcan_check")
+    node.create_subscription(JointState, "/hydraulics/sensors", samples.append, SIGNAL_QOS)
+    node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: bridge_diagnostics.extend(
+        {kv.key: kv.value for kv in s.values} for s in m.status if "bridge" in s.name), DIAGNOSTIC_QOS)
+    commands = node.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+    command = dict(protocol.table.safe_command(), valve_voltage=7.5, enable=1.0, drive_speed_setpoint=100.0)
+    threads = [threading.Thread(target=rig, daemon=True), threading.Thread(target=monitor, daemon=True)]
+    try:
+        with NodeProcess("can_bridge", params={"interface": "socketcan", "channel": CHANNEL,
+                                               "heartbeat_timeout_s": 0.5, "command_timeout_s": 0.5,
+                                               "diagnostics_period_s": 0.5}) as bridge:
+            for thread in threads:
+                thread.start()
+            assert spin_until(node, lambda: len(samples) >= 100, timeout=120.0), bridge.output
+            for _ in range(100):
+                commands.publish(signal_message(command.keys(), command.values(), node.get_clock().now().to_msg()))
+                spin_until(node, lambda: False, timeout=0.01)
+            before_down = len(samples)
+            subprocess.run(["ip", "link", "set", CHANNEL, "down"], check=True)
+            spin_until(node, lambda: False, timeout=1.0)
+            subprocess.run(["ip", "link", "set", CHANNEL, "up"], check=True)
+            down_at = len(bridge_diagnostics)
+            assert spin_until(node, lambda: len(samples) >= before_down + 100, timeout=60.0), bridge.output
+            assert spin_until(node, lambda: any(int(d["reconnects"]) >= 1 for d in bridge_diagnostics[down_at:]),
+                              timeout=10.0), bridge_diagnostics[-1:]
+            assert bridge.alive(), bridge.output
+    finally:
+        stop.set()
+        for thread in threads:
+            thread.join(timeout=2.0)
+        node.destroy_node()
+        rclpy.shutdown()
+    # kernel receive times: the bridge's stamp of a cycle = the monitor's skb time of its last frame
+    matched = []
+    for msg in samples:
+        cycle = round(dict(zip(msg.name, msg.position))["pump_pressure"] / 1e3)
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if cycle in kernel_time:
+            matched.append(stamp - kernel_time[cycle])
+    matched = np.array(matched)
+    print(f"bridge node on vcan0: {len(samples)} samples, {matched.size} matched to kernel times, max |stamp - "
+          f"skb time| {np.max(np.abs(matched)) * 1e6:.3f} us; {len(command_frames)} command frames; rig send errors "
+          f"while down {len(rig_errors)}; last diagnostics {bridge_diagnostics[-1] if bridge_diagnostics else None}")
+    assert matched.size > 150
+    assert np.max(np.abs(matched)) < 2e-6, matched[np.argsort(-np.abs(matched))[:10]]
+    # the command as published, in valid frames (counter and checksum checked by decode)
+    decoded, last = [], None
+    for data in command_frames:
+        try:
+            values_, last = protocol.decode_command(command_id, data, last)
+            decoded.append(values_)
+        except Exception:  # noqa: BLE001 - a counter restart after the reconnect
+            last = None
+    assert any(v["valve_voltage"] == pytest.approx(7.5, abs=0.01) and v["enable"] == 1.0 for v in decoded)
+    # reconnects with a growing backoff (0.1 s doubling), not at a fixed rate, while vcan0 is down for 1 s
+    assert 1 <= int(bridge_diagnostics[-1]["reconnects"]) <= 6, bridge_diagnostics[-1]
