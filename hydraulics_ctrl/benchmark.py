@@ -57,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
                                              "--ros-args", "--params-file", str(config_file("controller.yaml")),
                                              "-p", "scenario:=scenario_pressure.yaml"], env=environment(1)),
     }
+    if args.realtime:   # the monitor just below the nodes: above everything else, so that it is not starved
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(1, args.realtime - 1)))
     rclpy.init()
     node = rclpy.create_node("loop_benchmark")
     counters = {"sensors": SequenceCounter(), "command": SequenceCounter()}
