@@ -28,9 +28,10 @@ import numpy as np
 from hydraulics_ctrl.benchmark import cpu_seconds
 
 GROUP = "239.74.163.77"
+BUS = {"interface": "udp_multicast", "channel": GROUP}  # --interface/--channel change it (vcan0 in the VM)
 
 
-def _rig(rate: float, seconds: float, start_at: float, out) -> None:
+def _rig(rate: float, seconds: float, start_at: float, out, bus_config: dict) -> None:
     import can
 
     from hydraulics_can.protocol import COMMAND_MESSAGE, RIG_STATUS, RigProtocol
@@ -44,7 +45,7 @@ def _rig(rate: float, seconds: float, start_at: float, out) -> None:
     stop = threading.Event()
 
     def listen() -> None:   # the rig's receive side: the bridge's command frames
-        with can.Bus(interface="udp_multicast", channel=GROUP) as rx:
+        with can.Bus(**bus_config) as rx:
             while not stop.is_set():
                 message = rx.recv(0.05)
                 if message is not None and message.arbitration_id == command_id:
@@ -55,7 +56,7 @@ def _rig(rate: float, seconds: float, start_at: float, out) -> None:
 
     listener = threading.Thread(target=listen, daemon=True)
     listener.start()
-    with can.Bus(interface="udp_multicast", channel=GROUP) as bus:
+    with can.Bus(**bus_config) as bus:
         while time.time() < start_at:
             time.sleep(0.001)
         n = int(rate * seconds)
@@ -89,13 +90,13 @@ def command_index(voltage: float) -> int:
     return round((voltage + 20.0) / 0.001)
 
 
-def measure(rate: float, seconds: float, realtime: int = 0) -> dict:
+def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3.0) -> dict:
     import rclpy
     from sensor_msgs.msg import JointState
 
     from hydraulics_hil.ros import SIGNAL_QOS
     bridge = subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "can_bridge", "--ros-args", "-p",
-                               "interface:=udp_multicast", "-p", f"channel:={GROUP}"],
+                               f"interface:={BUS['interface']}", "-p", f"channel:={BUS['channel']}"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                               env=dict(os.environ, HIL_RT_PRIORITY=str(realtime)))
     rclpy.init()
@@ -128,14 +129,14 @@ def measure(rate: float, seconds: float, realtime: int = 0) -> dict:
     command_pub = node.create_publisher(JointState, table.topics["command"], SIGNAL_QOS)
     command = dict(table.safe_command(), enable=1.0, drive_speed_setpoint=157.0)
     published: dict[int, float] = {}
-    time.sleep(3.0)   # bridge and discovery up
+    time.sleep(startup_s)   # bridge and discovery up
     spawn = mp.get_context("spawn")   # a fresh interpreter: no rclpy state in the rig stand-in
     queue = spawn.Queue()
-    start_at = time.time() + 1.0
-    rig = spawn.Process(target=_rig, args=(rate, seconds, start_at, queue))
+    start_at = time.time() + max(1.0, startup_s / 2)   # the rig stand-in's interpreter starts first (VM: ~20 s)
+    rig = spawn.Process(target=_rig, args=(rate, seconds, start_at, queue, dict(BUS)))
     rig.start()
     cpu0, wall0 = cpu_seconds(bridge.pid), time.monotonic()
-    end = time.monotonic() + seconds + 3.0
+    end = time.monotonic() + (start_at - time.time()) + seconds + 3.0
     # while the rig runs; only at the 1 kHz operating point: above it the monitor and the rig
     # stand-in (which also hears its own sensor frames) fall behind an extra stream on 2 cores
     commands_from, commands_until = (start_at + 0.5, start_at + seconds) if rate <= 1000.0 else (0.0, 0.0)
@@ -150,7 +151,7 @@ def measure(rate: float, seconds: float, realtime: int = 0) -> dict:
             published[k] = time.time()
             command_pub.publish(signal_message(command.keys(), command.values(), node.get_clock().now().to_msg()))
     cpu = (cpu_seconds(bridge.pid) - cpu0) / (time.monotonic() - wall0)
-    sent, achieved, arrived = queue.get(timeout=30)
+    sent, achieved, arrived = queue.get(timeout=30 + startup_s)
     rig.join(timeout=10)
     bridge.send_signal(2)
     bridge.wait(timeout=15)
@@ -176,9 +177,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rates", default="1000,2667", help="sensor cycles per second (3.1 frames each)")
     parser.add_argument("--realtime", type=int, default=0, metavar="PRIORITY",
                         help="run the bridge SCHED_FIFO at this priority (HIL_RT_PRIORITY)")
+    parser.add_argument("--startup", type=float, default=3.0, help="wait for the bridge to come up [s] (VM: ~40)")
+    parser.add_argument("--interface", default="udp_multicast", help="python-can interface (socketcan in the VM)")
+    parser.add_argument("--channel", default=GROUP, help="channel (vcan0 in the VM)")
     args = parser.parse_args(argv)
-    rows = [measure(float(r), args.seconds, args.realtime) for r in args.rates.split(",")]
-    print(f"CAN bridge benchmark, udp_multicast in the private netns, {args.seconds:g} s per rate"
+    BUS.update(interface=args.interface, channel=args.channel)
+    rows = [measure(float(r), args.seconds, args.realtime, args.startup) for r in args.rates.split(",")]
+    print(f"CAN bridge benchmark, {args.interface} {args.channel}, {args.seconds:g} s per rate"
           + (f", bridge SCHED_FIFO {args.realtime}" if args.realtime else "") + "\n")
     print(f"{'cycles/s':>9} {'frames/s':>9} {'sent':>7} {'at bridge':>10} {'rejected':>9} {'lost':>6} "
           f"{'CAN->topic median ms':>21} {'p99 ms':>8} {'bridge CPU %':>13} {'commands':>9} {'arrived':>8} "
