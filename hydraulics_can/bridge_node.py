@@ -108,7 +108,7 @@ class BridgeNode(Node):
                     stamp, values = sample
                     self.publisher.publish(signal_message(values.keys(), values.values(),
                                                           Time(nanoseconds=int(stamp * 1e9)).to_msg()))
-        except (can.CanError, OSError, ValueError) as error:
+        except Exception as error:  # noqa: BLE001 - any failure: the executor reconnects, never a silent stall
             if not stop.is_set():
                 self.reader_error = error
 
