@@ -35,24 +35,17 @@ def stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def commands_against_controller(messages) -> tuple[int, int]:
+def commands_against_controller(command_stamps_ns, fences) -> tuple[int, int]:
     """Commands in the bag against the controller's own count: between its first and its
     last ``/diagnostics`` in the bag, the commands recorded with a stamp in that span, and
     the rise of the ``cycles`` it reports (one command per cycle). The controller stamps
     both with its clock from its one executor thread, so the two must be equal.
-    ``messages``: deserialised ``(topic, msg)`` in bag order. Returns ``(recorded, published)``."""
-    fences = []
-    for topic, msg in messages:
-        if topic == "/diagnostics":
-            for status in msg.status:
-                if status.name == "hydraulics_ctrl: controller":
-                    values = {kv.key: kv.value for kv in status.values}
-                    fences.append((stamp_ns(msg), int(values["cycles"])))
+    ``fences``: ``(stamp [ns], cycles)`` of its diagnostics. Returns ``(recorded, published)``."""
     if len(fences) < 2:
         raise RuntimeError("fewer than two controller diagnostics in the bag: cannot count its commands")
     (t0, c0), (t1, c1) = fences[0], fences[-1]
-    recorded = sum(1 for topic, msg in messages if topic == "/hydraulics/command" and t0 < stamp_ns(msg) <= t1)
-    return recorded, c1 - c0
+    stamps = np.asarray(command_stamps_ns, dtype=np.int64)
+    return int(np.count_nonzero((stamps > t0) & (stamps <= t1))), c1 - c0
 
 
 def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
@@ -83,11 +76,17 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
         process.wait(timeout=30)
     types = {"/hydraulics/sensors": "sensor_msgs/msg/JointState", "/hydraulics/command": "sensor_msgs/msg/JointState",
              "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
-    messages = [(topic, typestore.deserialize_cdr(raw, types[topic]))
-                for topic, _type, _t, raw in read_raw(bag, list(types))]
-    steps = sample_indices([stamp_ns(m) for topic, m in messages if topic == "/hydraulics/sensors"])
-    commands = sum(1 for topic, _m in messages if topic == "/hydraulics/command")
-    recorded, published = commands_against_controller(messages)
+    stamps: dict[str, list[int]] = {topic: [] for topic in types}
+    fences = []   # the controller's (stamp, cycles) from /diagnostics
+    for topic, _type, _t, raw in read_raw(bag, list(types)):
+        msg = typestore.deserialize_cdr(raw, types[topic])
+        stamps[topic].append(stamp_ns(msg))
+        if topic == "/diagnostics":
+            fences += [(stamp_ns(msg), int({kv.key: kv.value for kv in status.values}["cycles"]))
+                       for status in msg.status if status.name == "hydraulics_ctrl: controller"]
+    steps = sample_indices(stamps["/hydraulics/sensors"])
+    commands = len(stamps["/hydraulics/command"])
+    recorded, published = commands_against_controller(stamps["/hydraulics/command"], fences)
     missing = int(steps[-1] - steps[0] + 1 - np.unique(steps).size)
     size = sum(f.stat().st_size for f in bag.rglob("*") if f.is_file())
     span = (steps[-1] - steps[0]) * 1e-3

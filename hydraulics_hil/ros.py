@@ -106,7 +106,6 @@ def run_node(make_node: Callable[[], Node], description: str,
         print(f"unexpected arguments {plain[1:]}; node parameters go after --ros-args "
               f"(see --help)", file=sys.stderr)
         return 2
-    import gc
     import signal
 
     from rclpy.experimental import EventsExecutor
@@ -117,25 +116,24 @@ def run_node(make_node: Callable[[], Node], description: str,
         stop_requested.append(signum)  # finish the callback in progress, then leave the loop
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    prog = plain[0].rsplit("/", 1)[-1]
     try:
-        realtime_from_environment()  # before rclpy.init: the DDS threads inherit it
+        applied = realtime_from_environment()  # before rclpy.init: the DDS threads inherit it
     except ValueError as error:
-        print(f"{plain[0].rsplit('/', 1)[-1]}: cannot start: {error}", file=sys.stderr)
+        print(f"{prog}: cannot start: {error}", file=sys.stderr)
         return 2
+    if applied:
+        print(f"{prog}: real-time scheduling: {applied}", file=sys.stderr)
     rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = executor = None
     try:
         try:
             node = make_node()
         except Exception as error:  # noqa: BLE001 - configuration errors: say what, no traceback
-            print(f"{plain[0].rsplit('/', 1)[-1]}: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
+            print(f"{prog}: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
             return 2
         executor = EventsExecutor()
         executor.add_node(node)
-        # what exists now lives as long as the node: out of the collector's way, so that
-        # its full collections stay short in the 1 kHz loop
-        gc.collect()
-        gc.freeze()
         while rclpy.ok() and not stop_requested:  # EventsExecutor.spin() does not wake on signals
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -268,5 +268,9 @@ def test_bridge_node_over_vcan_kernel_stamps_commands_and_recovery(protocol):
         except Exception:  # noqa: BLE001 - a counter restart after the reconnect
             last = None
     assert any(v["valve_voltage"] == pytest.approx(7.5, abs=0.01) and v["enable"] == 1.0 for v in decoded)
-    # reconnects with a growing backoff (0.1 s doubling), not at a fixed rate, while vcan0 is down for 1 s
-    assert 1 <= int(bridge_diagnostics[-1]["reconnects"]) <= 6, bridge_diagnostics[-1]
+    # every bus error led to one reconnect, and they came with a growing wait (0.1 s doubling:
+    # attempts at about 0.1, 0.3, 0.7, 1.5 s into the 1 s outage), not at the fixed 0.1 s that
+    # gave 10 in that second before; more than one: the open-then-fail path was retried
+    final = bridge_diagnostics[-1]   # measured: 4 reconnects for 4 bus errors
+    assert int(final["reconnects"]) == int(final["bus_errors"]), final
+    assert 2 <= int(final["reconnects"]) <= 5, final
