@@ -5,7 +5,10 @@ A reader thread takes the rig's frames off the bus as they arrive (python-can
 publishes each complete sensor sample at once, stamped with the kernel receive
 time of its last frame. A command from the topic goes out as a command frame
 at once; the 1 ms timer sends one only when none went out for 1.5 periods
-(the safe state when commands stopped). The frame carries the safe state of
+(the safe state when commands stopped). The command topic is read for its
+newest message only (depth 1), and a command older by its stamp than
+``command_timeout_s`` is rejected as stale: a node that fell behind must not
+pass old decisions to the rig as if they were new. The frame carries the safe state of
 the signal table whenever the rig's heartbeat (status frame) is missing, the
 command topic is stale, or the command is invalid. Kernel filters pass only the
 DBC's rig frames. On bus errors (interface down, bus-off) it closes the bus and
@@ -26,7 +29,7 @@ from sensor_msgs.msg import JointState
 from hydraulics_can.link import RigLink
 from hydraulics_can.protocol import RigProtocol
 from hydraulics_hil.commands import CommandGate
-from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, declare_parameters, diagnostic_array, run_node,
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, SIGNAL_QOS, declare_parameters, diagnostic_array, run_node,
                                 signal_message)
 from hydraulics_hil.signals import load_signal_table
 
@@ -67,7 +70,9 @@ class BridgeNode(Node):
         self.reader_error: Exception | None = None
         self.publisher = self.create_publisher(JointState, self.table.topics["sensors"], SIGNAL_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
-        self.create_subscription(JointState, self.table.topics["command"], self.on_command, SIGNAL_QOS)
+        # newest command only: when this node falls behind, a backlog of commands would
+        # reach the rig late (measured before: ~170 ms behind on the real-time HIL loop)
+        self.create_subscription(JointState, self.table.topics["command"], self.on_command, LATEST_QOS)
         self.create_timer(self.period, self.on_tick)
         self.create_timer(float(self.cfg["diagnostics_period_s"]), self.on_diagnostics)
         self.connect()
@@ -132,7 +137,10 @@ class BridgeNode(Node):
         self.backoff = min(2 * self.backoff, MAX_BACKOFF_S)  # an interface that opens but fails at once
 
     def on_command(self, msg: JointState) -> None:
-        reason = self.gate.update(msg.name, msg.position, self.ticks * self.period)
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        # the controller stamps a command with its clock when it publishes it (0: unknown)
+        age = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9 if stamp_ns > 0 else None
+        reason = self.gate.update(msg.name, msg.position, self.ticks * self.period, age)
         if reason:
             self.get_logger().warning(f"command rejected ({reason})", throttle_duration_sec=1.0)
         elif self.bus is not None:

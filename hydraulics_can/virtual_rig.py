@@ -134,8 +134,14 @@ def main(argv: list[str] | None = None) -> int:
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
-    with can.Bus(interface=args.interface, channel=args.channel, bitrate=args.bitrate,
-                 can_filters=[{"can_id": protocol.command.frame_id, "can_mask": 0x7FF, "extended": False}]) as bus:
+    # Kernel filters on SocketCAN. Elsewhere python-can filters in software, and then
+    # recv(0) returns None at the first frame it filters out although more are queued:
+    # on udp_multicast the rig hears its own 3 sensor frames per cycle, so the drain in
+    # read_commands stopped early and the commands queued up (measured: applied ~170 ms
+    # late, the real-time HIL loop hunting by tens of bar). There, read_commands filters.
+    filters = ([{"can_id": protocol.command.frame_id, "can_mask": 0x7FF, "extended": False}]
+               if args.interface == "socketcan" else None)
+    with can.Bus(interface=args.interface, channel=args.channel, bitrate=args.bitrate, can_filters=filters) as bus:
         rig = VirtualRig(bus, plant, protocol, 1.0 / args.rate, args.command_timeout, args.dither,
                          args.dither_frequency)
         print(f"virtual rig on {args.interface}:{args.channel}, effects: {', '.join(plant.bench.enabled) or 'none'}",

@@ -67,9 +67,10 @@ class ControlLoop:
                 displacement, p["line_volume"], p["bulk_modulus"],
                 FlowLossMap((float(cfg["flow_loss_c0"]), float(cfg["flow_loss_c_p"]), float(cfg["flow_loss_c_pw"]))),
                 kp=float(cfg["pressure_kp"]), ki=float(cfg["pressure_ki"]),
-                setpoint_rate=float(cfg["pressure_setpoint_rate_pa_s"]))
+                setpoint_rate=float(cfg["pressure_setpoint_rate_pa_s"]),
+                plate_bandwidth=float(cfg["pressure_plate_bandwidth_rad_s"]))
         else:
-            self.outer = PIDPressureController(float(cfg["pressure_kp"]), float(cfg["pressure_pid_ki"]),
+            self.outer = PIDPressureController(float(cfg["pressure_pid_kp"]), float(cfg["pressure_pid_ki"]),
                                                integration_zone=math.inf)
         self.limits = {"pressure_setpoint": (float(cfg["pressure_min_pa"]), float(cfg["pressure_max_pa"])),
                        "alpha_setpoint": (float(cfg["alpha_min"]), float(cfg["alpha_max"]))}

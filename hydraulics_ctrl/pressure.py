@@ -53,22 +53,37 @@ class FlowLossMap:
 
 @dataclass
 class ModelBasedPressureController:
-    """Flow feed-forward in the spirit of seed 001: the flow the system needs now,
-    ``q = q_load(p_ref) + q_loss(p_ref) + V/beta dp_ref/dt``, turned into a
-    displacement ``alpha_ff = q / (D omega / 2 pi)``, plus a PI correction on the
-    pressure error. The set point is rate-limited so that the compression flow
-    it asks for stays within what the pump can give (no overshoot).
+    """Flow feed-forward in the spirit of seed 001, with model following.
+
+    Feed-forward: the displacement that delivers the flow the system needs at the
+    target pressure, ``alpha_ff = (q_load(p*) + q_loss(p*)) / (D omega / 2 pi)``
+    (load flow, pump flow loss; seed 001 sec. 4.2). Reference model: the line volume
+    (seed 002 (18)) fed by a plate that follows ``alpha_ff`` at the inner loop's
+    bandwidth, ``dalpha_m/dt = w_p (alpha_ff - alpha_m)``,
+    ``dp_m/dt = beta/V (alpha_m D omega / 2 pi - q_load(p_m) - q_loss(p_m))``, which
+    settles at ``p*``. A PI corrects the plant's departure from that trajectory,
+    ``alpha = alpha_ff + PI(p_m - p)``.
+
+    Why not a rate-limited set point with a compression-flow feed-forward: that asks
+    the plate to overshoot its final angle during the ramp and come back at its end,
+    and on a unit with valve overlap and spool friction the plate sticks on that
+    reversal, so the pressure overshoots (1.5-1.8 bar on a 20 bar step, issue 4 notes).
+    Here the plate moves one way to its final angle and the pressure rises along the
+    line's own response: no reversal, no overshoot.
 
     Args:
         displacement: full displacement D [m^3/rev]; line_volume [m^3]; bulk_modulus [Pa].
         flow_loss: identified :class:`FlowLossMap`.
-        kp, ki: PI on the pressure error [1/Pa, 1/(Pa s)].
-        setpoint_rate: set-point rate limit [Pa/s].
+        kp, ki: PI on the model-following error [1/Pa, 1/(Pa s)].
+        setpoint_rate: rate limit of the target [Pa/s] (inf: none; the reference model
+            already shapes the approach).
+        plate_bandwidth: the closed inner loop's effective bandwidth in the reference
+            model [rad/s] (below its design value: dead band and friction slow it).
         conductance_filter_s: time constant of the load estimate [s].
 
-    The load flow at the set point comes from the load's orifice conductance
+    The load flow at a pressure comes from the load's orifice conductance
     ``G = q_load / sqrt(p)`` (seed 000 (2)) estimated from the flow meter and the
-    pressure: ``q_load(p_ref) = G sqrt(p_ref)``. Feeding the measured flow forward
+    pressure: ``q_load(p) = G sqrt(p)``. Feeding the measured flow forward
     directly would close a positive loop (more pressure, more load flow, more
     displacement) that only the lags stop.
     """
@@ -77,14 +92,17 @@ class ModelBasedPressureController:
     line_volume: float
     bulk_modulus: float
     flow_loss: FlowLossMap = field(default_factory=FlowLossMap)
-    kp: float = 2.0e-8
-    ki: float = 1.0e-7
-    setpoint_rate: float = 1.0e7
+    kp: float = 4.0e-8
+    ki: float = 2.0e-7
+    setpoint_rate: float = math.inf
+    plate_bandwidth: float = 12.0
     conductance_filter_s: float = 0.02
     integration_zone: float = 5.0e5
     correction_limit: float = 0.3
     _pid: PID = field(init=False)
-    _p_ref: float | None = None
+    _target: float | None = None
+    _p_model: float | None = None
+    _alpha_model: float | None = None
     _conductance: float | None = None
 
     def __post_init__(self) -> None:
@@ -93,26 +111,43 @@ class ModelBasedPressureController:
 
     def reset(self) -> None:
         self._pid.reset()
-        self._p_ref = None
+        self._target = None
+        self._p_model = None
+        self._alpha_model = None
         self._conductance = None
 
+    @property
+    def model_pressure(self) -> float | None:
+        """The reference model's pressure [Pa] (the trajectory the PI holds the plant to)."""
+        return self._p_model
+
+    def _demand(self, pressure: float, speed: float) -> float:
+        """Flow the bench takes at ``pressure`` [m^3/s]: load throttle and pump flow loss."""
+        return self._conductance * math.sqrt(max(pressure, 0.0)) + self.flow_loss(pressure, speed)
+
     def update(self, p_target: float, measured: dict[str, float], dt: float) -> float:
-        if self._p_ref is None:
-            self._p_ref = measured["pump_pressure"]
-        step = min(max(p_target - self._p_ref, -self.setpoint_rate * dt), self.setpoint_rate * dt)
-        self._p_ref += step
-        dp_ref = step / dt
-        p_meas = max(measured["pump_pressure"], 1.0e5)
-        g = measured["load_flow"] / math.sqrt(p_meas)
+        p_meas = measured["pump_pressure"]
+        if self._target is None:
+            self._target = p_meas
+        limit = self.setpoint_rate * dt
+        self._target += min(max(p_target - self._target, -limit), limit)
+        g = measured["load_flow"] / math.sqrt(max(p_meas, 1.0e5))
         self._conductance = g if self._conductance is None else (
             self._conductance + dt / (self.conductance_filter_s + dt) * (g - self._conductance))
         speed = max(measured["drive_speed"], 1.0)
-        q_load = self._conductance * math.sqrt(max(self._p_ref, 0.0))
-        needed = q_load + self.flow_loss(self._p_ref, speed) + self.line_volume / self.bulk_modulus * dp_ref
-        alpha_ff = needed / (self.displacement * speed / (2.0 * math.pi))
-        # no integration while the set point ramps: the inner loop's lag would wind it up
-        saved = self._pid.integral
-        correction = self._pid.update(self._p_ref - measured["pump_pressure"], dt)
-        if step != 0.0:
-            self._pid.integral = saved
+        full_flow = self.displacement * speed / (2.0 * math.pi)  # [m^3/s] at alpha = 1
+        alpha_ff = min(max(self._demand(self._target, speed) / full_flow, 0.0), 1.0)
+        if self._p_model is None:  # start on the plant's present state
+            self._p_model = p_meas
+            self._alpha_model = min(max(self._demand(p_meas, speed) / full_flow, 0.0), 1.0)
+        # reference model, linearly implicit Euler: stable also near zero pressure, where
+        # the orifice's dq/dp = G / (2 sqrt(p)) makes the line's time constant tiny
+        self._alpha_model += min(dt * self.plate_bandwidth, 1.0) * (alpha_ff - self._alpha_model)
+        k = self.bulk_modulus / self.line_volume  # [Pa/m^3]
+        p_m = self._p_model
+        slope = (self._conductance / (2.0 * math.sqrt(max(p_m, 1.0e4)))
+                 + self.flow_loss(p_m + 1.0, speed) - self.flow_loss(p_m, speed))  # d demand/dp [m^3/(s Pa)]
+        flow = self._alpha_model * full_flow - self._demand(p_m, speed)
+        self._p_model = max(p_m + dt * k * flow / (1.0 + dt * k * max(slope, 0.0)), 0.0)
+        correction = self._pid.update(self._p_model - p_meas, dt)
         return min(max(alpha_ff + correction, 0.0), 1.0)

@@ -42,11 +42,17 @@ class CommandGate:
         self.stale_events = 0
         self._was_stale = False
 
-    def update(self, names: Sequence[str], values: Sequence[float], now: float) -> str | None:
+    def update(self, names: Sequence[str], values: Sequence[float], now: float,
+               age_s: float | None = None) -> str | None:
         """Apply a command message. Returns None if accepted, else why it was rejected.
 
-        A message is taken whole or not at all: one bad value rejects it.
+        A message is taken whole or not at all: one bad value rejects it. ``age_s``:
+        how old the message is by its stamp [s] (None: unknown); one older than the
+        timeout is rejected as ``stale`` (a queue somewhere held it back: acting on it
+        would apply an old decision as if it were new).
         """
+        if age_s is not None and self.timeout_s > 0 and age_s > self.timeout_s:
+            return self._reject("stale")
         if len(names) != len(values):
             return self._reject("length_mismatch")
         indices = []

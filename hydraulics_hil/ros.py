@@ -17,6 +17,9 @@ from sensor_msgs.msg import JointState
 # then, and the sim node publishes the steps it catches up on in one burst.
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500,
                         reliability=ReliabilityPolicy.RELIABLE)
+# a command stream read for its newest value: a node that falls behind takes the latest
+# command, not a backlog of old ones (which would apply each decision late)
+LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
 DIAGNOSTIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                             reliability=ReliabilityPolicy.RELIABLE)
 

@@ -115,20 +115,28 @@ def pressure_run(bench, kind: str, loss: FlowLossMap):
     return run(plant, control, 8000)
 
 
+NOISE_DRAWS = range(5)  # sensor-noise seeds: the figures must hold for each draw, not for a lucky one
+
+
 def test_pressure_control_under_load_steps(bench):
     """Band = max |p_true - p_ref| once settled (last 0.5 s before each change and at
-    the end), same definition for both controllers."""
-    loss = flow_loss_from_calibration(bench)
-    bands, overshoot = {}, {}
-    for kind in ("pid", "model"):
-        trace = pressure_run(bench, kind, loss)
-        error = trace.true["pump_pressure"] - trace.setpoint
-        windows = [(2.5, 3.0), (5.5, 6.0), (7.5, 8.0)]
-        bands[kind] = max(np.max(np.abs(error[(trace.time >= a) & (trace.time < b)])) for a, b in windows)
-        after_step = trace.time >= 6.0
-        overshoot[kind] = float(np.max(trace.true["pump_pressure"][after_step]) - 100e5)
-    assert bands["model"] <= 0.03e6, bands
-    assert bands["model"] * 3 <= bands["pid"], bands
-    # the issue's "no overshoot" is not reached yet (issue 4 notes): the model-based controller
-    # overshoots a 20 bar set-point step by about 1.6 bar; it must at least beat the PID
-    assert overshoot["model"] < overshoot["pid"], overshoot
+    the end), same definition for both controllers, over five sensor-noise draws (a
+    controller's band is the widest of its runs). Overshoot: how far the true pressure
+    rises above the new set point after the 80 -> 100 bar step; "without overshoot"
+    is read as never leaving the settled band (0.03 MPa) on the far side."""
+    bands = {"pid": [], "model": []}
+    overshoot = {"pid": [], "model": []}
+    for seed in NOISE_DRAWS:
+        draw = {**bench, "sensor_seed": seed}
+        loss = flow_loss_from_calibration(draw)
+        for kind in ("pid", "model"):
+            trace = pressure_run(draw, kind, loss)
+            error = trace.true["pump_pressure"] - trace.setpoint
+            windows = [(2.5, 3.0), (5.5, 6.0), (7.5, 8.0)]
+            bands[kind].append(max(np.max(np.abs(error[(trace.time >= a) & (trace.time < b)])) for a, b in windows))
+            after_step = trace.time >= 6.0
+            overshoot[kind].append(float(np.max(trace.true["pump_pressure"][after_step]) - 100e5))
+    assert max(bands["model"]) <= 0.03e6, bands
+    assert max(bands["model"]) * 3 <= max(bands["pid"]), bands
+    assert max(overshoot["model"]) <= 0.03e6, overshoot  # the PID: 6.2 bar
+    assert min(overshoot["pid"]) > 3 * max(overshoot["model"]), overshoot

@@ -42,11 +42,12 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node):
         assert spin_until(ros_node, lambda: any("heartbeat lost" in m for m, _ in diagnostics[killed_at:]),
                           timeout=5.0), diagnostics[-2:]
         assert bridge.alive() and ctrl.alive()
-    # The controller drives the rig through the CAN link: the pump builds pressure around the
-    # set point. Not asserted yet: how well it holds it. In real time through CAN on this
-    # 2-core VM the loop still swings by up to +-20 bar at times (CPU contention: 4 processes),
-    # although the same chain offline with 6 ms delay holds 80.0 bar (open in issue 5's notes).
-    assert 4.0e6 < np.mean(pressure) < 1.2e7
+    # The controller holds the rig's pump at the 80 bar set point through the CAN link, in
+    # real time. (Before the virtual rig drained its socket fully, its commands arrived
+    # ~170 ms late on udp_multicast and this loop hunted by +-20 bar and more.) Short
+    # stalls of this 2-core VM still kick it at times: the band is on 90 % of the samples.
+    assert abs(np.median(pressure) - 8.0e6) < 1.5e5, np.percentile(pressure, [5, 50, 95])
+    assert np.mean(np.abs(pressure - 8.0e6) < 3.0e5) >= 0.9, np.percentile(pressure, [5, 50, 95])
     up = [v for m, v in diagnostics if m == "rig link up"]
     assert up and int(up[-1]["samples"]) > 3000
     lost = [v for m, v in diagnostics[killed_at:] if "heartbeat lost" in m][-1]

@@ -51,3 +51,15 @@ def test_gate_rejects_bad_commands_and_keeps_the_last_good_one():
     assert gate.is_stale(1.11)
     assert list(gate.current(1.11)) == list(safe)
     assert gate.stale_events == 2  # once at start, once now
+
+
+def test_gate_rejects_a_command_older_than_its_timeout_by_its_stamp():
+    """A command held back in a queue (older than the timeout by its stamp) is not applied."""
+    table = load_signal_table()
+    gate = CommandGate(table, timeout_s=0.02)
+    assert gate.update(["valve_voltage", "enable"], [12.0, 1.0], now=1.0, age_s=0.001) is None
+    assert gate.update(["valve_voltage", "enable"], [3.0, 1.0], now=1.001, age_s=0.17) == "stale"
+    assert gate.rejected["stale"] == 1
+    assert gate.value(gate.current(1.002), "valve_voltage") == 12.0  # the old decision did not land
+    assert gate.update(["valve_voltage", "enable"], [3.0, 1.0], now=1.003, age_s=None) is None  # age unknown
+    assert gate.value(gate.current(1.004), "valve_voltage") == 3.0
