@@ -197,7 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     print("'at bridge': complete cycles the bridge decoded (its /diagnostics, counted since it started); "
           "'lost': cycles that never reached the monitor")
     print("topic->CAN: 1 kHz commands published here (index in the valve voltage) to their frame at the rig stand-in,"
-          " at the 1 kHz operating point only")
+          " at the 1 kHz operating point only; the bridge reads the newest command (depth 1), so a command that a"
+          " newer one replaced before the bridge's executor got to it is not sent ('commands - arrived')")
     print("targets: >= 8,000 frames/s with zero loss, p99 CAN-to-topic <= 0.5 ms")
     figures = {"bridge_rt_priority": args.realtime}
     for r in rows:
@@ -207,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
                         f"latency_p99_ms_{tag}": round(r["latency_p99_ms"], 3),
                         f"bridge_cpu_pct_{tag}": round(r["bridge_cpu_pct"], 1),
                         f"cycles_decoded_at_bridge_{tag}": r["bridge_samples"],
-                        f"commands_lost_{tag}": r["commands_published"] - r["commands_arrived"],
+                        f"commands_superseded_{tag}": r["commands_published"] - r["commands_arrived"],
                         f"command_latency_median_ms_{tag}": round(r["command_latency_median_ms"], 3),
                         f"command_latency_p99_ms_{tag}": round(r["command_latency_p99_ms"], 3)})
     print(json.dumps(figures))
