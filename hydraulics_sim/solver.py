@@ -97,11 +97,51 @@ def _lu_solve(a, piv, b):
         b[r] = s / a[r, r]
 
 
+def _colour_columns(pattern: np.ndarray) -> np.ndarray:
+    """Greedy colouring of the Jacobian's columns: columns that share no row get the same
+    colour and are perturbed together (Curtis, Powell, Reid, IMA J. Appl. Math. 13 (1974)
+    117-119). A column that no derivative reads gets -1 (its Jacobian column is zero)."""
+    colours = np.full(pattern.shape[1], -1, dtype=np.int64)
+    rows_of_colour: list[np.ndarray] = []
+    for j in sorted(range(pattern.shape[1]), key=lambda c: -int(pattern[:, c].sum())):
+        if not pattern[:, j].any():
+            continue
+        for c, rows in enumerate(rows_of_colour):
+            if not (rows & pattern[:, j]).any():
+                colours[j] = c
+                rows_of_colour[c] = rows | pattern[:, j]
+                break
+        else:
+            colours[j] = len(rows_of_colour)
+            rows_of_colour.append(pattern[:, j].copy())
+    return colours
+
+
+PATTERN_DETAILED = ep_bench.jacobian_pattern(False)
+PATTERN_REDUCED = ep_bench.jacobian_pattern(True)
+COLOURS_DETAILED = _colour_columns(PATTERN_DETAILED)
+COLOURS_REDUCED = _colour_columns(PATTERN_REDUCED)
+N_COLOURS_DETAILED = int(COLOURS_DETAILED.max()) + 1
+N_COLOURS_REDUCED = int(COLOURS_REDUCED.max()) + 1
+# states that take part in the implicit stage equations: the reduced model's frozen states
+# (swash rate, control pressure, spool velocity) have dy = 0 and no derivative reads them,
+# so their rows and columns of W = I - gamma h J are the identity and they drop out of the LU
+ACTIVE_DETAILED = np.flatnonzero(PATTERN_DETAILED.any(axis=0) | PATTERN_DETAILED.any(axis=1)).astype(np.int64)
+ACTIVE_REDUCED = np.flatnonzero(PATTERN_REDUCED.any(axis=0) | PATTERN_REDUCED.any(axis=1)).astype(np.int64)
+WORK_ROWS = 7  # rows of the ``work`` scratch array of :func:`step`
+
+
 @nb.njit(**JIT)
-def jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
+def _fd_step(y, j):
+    return 1.5e-8 * max(abs(y[j]), STATE_SCALE[j])
+
+
+@nb.njit(**JIT)
+def jacobian_dense(t, y, u, p, f0, jac, ytmp, ftmp):
+    """Forward-difference Jacobian, one column per rhs call (the reference for :func:`jacobian`)."""
     n = y.shape[0]
     for j in range(n):
-        h = 1.5e-8 * max(abs(y[j]), STATE_SCALE[j])
+        h = _fd_step(y, j)
         for k in range(n):
             ytmp[k] = y[k]
         ytmp[j] += h
@@ -111,13 +151,53 @@ def jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
 
 
 @nb.njit(**JIT)
+def jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
+    """Forward-difference Jacobian with grouped columns (``ep_bench.jacobian_pattern``):
+    one rhs call per colour, 9 instead of 13 (detailed) and 7 (reduced). Equal to
+    :func:`jacobian_dense` entry for entry where the pattern holds."""
+    n = y.shape[0]
+    reduced = p[ep_bench.P_MODEL_REDUCED] >= 0.5
+    colours = COLOURS_REDUCED if reduced else COLOURS_DETAILED
+    pattern = PATTERN_REDUCED if reduced else PATTERN_DETAILED
+    n_colours = N_COLOURS_REDUCED if reduced else N_COLOURS_DETAILED
+    for r in range(n):
+        for c in range(n):
+            jac[r, c] = 0.0
+    for colour in range(n_colours):
+        for k in range(n):
+            ytmp[k] = y[k]
+        for j in range(n):
+            if colours[j] == colour:
+                ytmp[j] += _fd_step(y, j)
+        rhs(t, ytmp, u, p, ftmp)
+        for j in range(n):
+            if colours[j] == colour:
+                h = _fd_step(y, j)
+                for r in range(n):
+                    if pattern[r, j]:
+                        jac[r, j] = (ftmp[r] - f0[r]) / h
+
+
+@nb.njit(**JIT)
+def _solve_active(w, piv, active, b, scratch):
+    """``b <- W^-1 b`` on the active states (the others' rows of W are the identity)."""
+    na = active.shape[0]
+    for a in range(na):
+        scratch[a] = b[active[a]]
+    _lu_solve(w, piv, scratch[:na])
+    for a in range(na):
+        b[active[a]] = scratch[a]
+
+
+@nb.njit(**JIT)
 def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored):
     """Advance ``y`` in place from ``t`` to ``t + dt``. Returns ``(h_next, substeps, rejected)``.
 
-    ``work`` is a (6, n) scratch array; ``jac`` and ``w`` (n, n); ``piv`` int (n,).
+    ``work`` is a (WORK_ROWS, n) scratch array; ``jac`` and ``w`` (n, n); ``piv`` int (n,).
     ``refresh``: form the Jacobian anew (else reuse ``jac`` from an earlier step,
     which a W-method allows; see :func:`needs_refresh`). ``factored[0]`` holds the
     substep ``w`` was factored for (negative: none), so an unchanged ``W`` is reused.
+    ``W`` is formed and factored on the model's active states only (its top-left block).
     """
     n = y.shape[0]
     f0 = work[0]
@@ -126,6 +206,10 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     ytmp = work[3]
     ftmp = work[4]
     err = work[5]
+    scratch = work[6]
+    active = ACTIVE_REDUCED if p[ep_bench.P_MODEL_REDUCED] >= 0.5 else ACTIVE_DETAILED
+    na = active.shape[0]
+    wa = w[:na, :na]
     rhs(t, y, u, p, f0)
     h_factored = factored[0]
     if refresh:
@@ -141,23 +225,23 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         h = min(h, remaining)
         if h != h_factored:
             gh = GAMMA * h
-            for r in range(n):
-                for c in range(n):
-                    w[r, c] = -gh * jac[r, c]
-                w[r, r] += 1.0
-            _lu_factor(w, piv)
+            for r in range(na):
+                for c in range(na):
+                    wa[r, c] = -gh * jac[active[r], active[c]]
+                wa[r, r] += 1.0
+            _lu_factor(wa, piv)
             h_factored = h
         if substeps > 0 or rejected > 0:
             rhs(tt, y, u, p, f0)
         for k in range(n):
             k1[k] = f0[k]
-        _lu_solve(w, piv, k1)
+        _solve_active(wa, piv, active, k1, scratch)
         for k in range(n):
             ytmp[k] = y[k] + h * k1[k]
         rhs(tt + h, ytmp, u, p, ftmp)
         for k in range(n):
             k2[k] = ftmp[k] - 2.0 * k1[k]
-        _lu_solve(w, piv, k2)
+        _solve_active(wa, piv, active, k2, scratch)
         # error of the embedded first-order solution y + h k1: 0.5 h (k1 + k2)
         e_max = 0.0
         for k in range(n):
@@ -223,7 +307,7 @@ def _run(y0, inputs, p, dt, atol, rtol, out, out_y, keep_states):
     """The output-step loop shared by :func:`simulate` and :func:`simulate_batch`."""
     n = y0.shape[0]
     y = y0.copy()
-    work = np.empty((6, n))
+    work = np.empty((WORK_ROWS, n))
     jac = np.empty((n, n))
     w = np.empty((n, n))
     piv = np.empty(n, dtype=np.int64)

@@ -211,3 +211,50 @@ def test_bad_configuration_is_refused(tmp_path):
         Bench.from_config(str(bad))
     with pytest.raises(ValueError, match="NaN"):
         Bench.from_config().simulate(np.full((10, 5), np.nan))
+
+
+@pytest.mark.parametrize("model", ["detailed", "reduced"])
+def test_jacobian_structure_holds_and_grouped_columns_equal_dense_differences(model):
+    """The solver's Jacobian perturbs columns that share no row together, by the structure
+    declared in ep_bench.jacobian_pattern. At random states (stops, cavitation floor and
+    relief included), inputs (both valve directions, disabled) and effect magnitudes: every
+    dependency the dense finite differences find is in the pattern, and the grouped
+    Jacobian equals the dense one entry for entry."""
+    from hydraulics_sim import solver
+    from hydraulics_sim.models import ep_bench
+    from hydraulics_sim.models.layout import P
+
+    rng = np.random.default_rng(7)
+    model_effects = [name for name, cls in EFFECTS.items() if cls.kind == "model"]
+    bench = Bench.from_config().with_model(model).with_effects(model_effects)
+    phys = bench.physics
+    pattern = ep_bench.jacobian_pattern(model == "reduced")
+    n = len(STATES)
+    jac_d, jac_g = np.empty((n, n)), np.empty((n, n))
+    f0, ytmp, ftmp = np.empty(n), np.empty(n), np.empty(n)
+    found = np.zeros((n, n), dtype=bool)
+    for trial in range(300):
+        p = bench.parameter_vector()
+        for name in model_effects:
+            for key in EFFECTS[name].parameters:
+                p[P[key]] *= rng.uniform(0.0, 2.0)
+        stroke, s_max = phys["cylinder_stroke"], phys["spool_max_stroke"]
+        y = np.array([rng.uniform(0.0, phys["swash_max_angle"]), rng.normal(0, 1.0), rng.uniform(-0.9e5, 3e7),
+                      rng.uniform(-1, 2.5), rng.uniform(-s_max, s_max), rng.normal(0, 0.05),
+                      rng.uniform(-0.9e5, 3.6e7), rng.uniform(0, 200), rng.uniform(0, stroke), rng.normal(0, 0.2),
+                      rng.uniform(-0.9e5, 3e7), rng.uniform(-0.9e5, 3e7), rng.uniform(0, 2 * math.pi)])
+        if trial % 5 == 0:  # on a stop
+            y[0] = phys["swash_max_angle"] if trial % 10 else 0.0
+            y[4] = s_max if trial % 10 else -s_max
+            y[8] = stroke if trial % 10 else 0.0
+        u = np.array([rng.uniform(0, 24), rng.uniform(0, 200), rng.uniform(0, 1), rng.uniform(-1, 1),
+                      float(trial % 7 != 0)])
+        ep_bench.rhs(0.0, y, u, p, f0)
+        solver.jacobian_dense(0.0, y, u, p, f0, jac_d, ytmp, ftmp)
+        solver.jacobian(0.0, y, u, p, f0, jac_g, ytmp, ftmp)
+        outside = (jac_d != 0) & ~pattern
+        assert not outside.any(), [(STATES[r][0], STATES[c][0]) for r, c in zip(*np.nonzero(outside))]
+        assert np.array_equal(jac_g, jac_d), np.argwhere(jac_g != jac_d)
+        found |= jac_d != 0
+    # the pattern is not padded much: most declared dependencies show up somewhere
+    assert found.sum() >= 0.8 * pattern.sum(), (found.sum(), pattern.sum())

@@ -460,3 +460,48 @@ OUTPUTS = ("pump_pressure", "control_pressure", "swash_angle", "coil_current", "
            "shaft_power")
 N_OUTPUTS = len(OUTPUTS)
 OUT_WIDTH = N_OUTPUTS + N_STATES  # rows given to outputs() carry this much (tail = scratch)
+
+
+# --- structure of the Jacobian ---------------------------------------------------------
+# Which states each derivative reads (row: derivative, entries: states), read off rhs()
+# above; the solver perturbs columns that share no row together (fewer rhs calls per
+# finite-difference Jacobian). test_ep_bench.py checks it against dense finite
+# differences at random states, inputs and effect magnitudes: a new dependency in rhs()
+# must be added here.
+_SWASH = ("swash_angle", "swash_rate", "control_pressure", "pump_pressure", "drive_speed", "shaft_angle")
+_SPOOL = ("swash_angle", "control_pressure", "coil_current", "spool_position", "spool_velocity", "pump_pressure")
+_CYLINDER = ("cylinder_position", "cylinder_velocity", "cylinder_pressure_a", "cylinder_pressure_b")
+_DETAILED_READS = {
+    "swash_angle": _SWASH,            # stop(phi, omega_s, a_s), a_s from (3b), (4a)
+    "swash_rate": _SWASH,
+    "control_pressure": _SWASH + ("spool_position",),   # (7): dphi, q_a(s_v, p_h, p_a), V_a(phi)
+    "coil_current": ("coil_current",),                  # (11)
+    "spool_position": _SPOOL,         # (12) with f_jet (13), feedback (14)
+    "spool_velocity": _SPOOL,
+    "pump_pressure": _SWASH + ("spool_position", "cylinder_pressure_a", "cylinder_pressure_b"),  # (18), (9), (10)
+    "drive_speed": ("drive_speed",),
+    "cylinder_position": _CYLINDER,
+    "cylinder_velocity": _CYLINDER,
+    "cylinder_pressure_a": _CYLINDER + ("pump_pressure",),
+    "cylinder_pressure_b": _CYLINDER + ("pump_pressure",),
+    "shaft_angle": ("drive_speed", "shaft_angle"),
+}
+_REDUCED_PLATE = ("swash_angle", "spool_position", "pump_pressure")  # (23) with p_a from (25)
+_REDUCED_READS = {
+    **_DETAILED_READS,
+    "swash_angle": _REDUCED_PLATE,
+    "swash_rate": (),
+    "control_pressure": (),
+    "spool_position": _REDUCED_PLATE + ("coil_current",),  # (20)
+    "spool_velocity": (),
+    "pump_pressure": _REDUCED_PLATE + ("drive_speed", "shaft_angle", "cylinder_pressure_a", "cylinder_pressure_b"),
+}
+
+
+def jacobian_pattern(reduced: bool) -> np.ndarray:
+    """Boolean (N_STATES, N_STATES): True where d(dy_row)/d(y_col) can be nonzero."""
+    index = {name: i for i, (name, _unit) in enumerate(STATES)}
+    pattern = np.zeros((len(STATES), len(STATES)), dtype=np.bool_)
+    for row, reads in (_REDUCED_READS if reduced else _DETAILED_READS).items():
+        pattern[index[row], [index[c] for c in reads]] = True
+    return pattern

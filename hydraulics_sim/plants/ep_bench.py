@@ -44,7 +44,7 @@ class EPBenchPlant:
         self.rejected = 0
         self.u_ref = np.zeros(len(INPUTS))
         self.factored = np.full(1, -1.0)
-        self.work = np.empty((6, N_STATES))
+        self.work = np.empty((solver.WORK_ROWS, N_STATES))
         self.jac = np.empty((N_STATES, N_STATES))
         self.w = np.empty((N_STATES, N_STATES))
         self.piv = np.empty(N_STATES, dtype=np.int64)
