@@ -141,3 +141,26 @@ def test_lockstep_runs_are_identical_and_equal_the_offline_simulation(ros_node):
     assert np.array_equal(first, second)
     offline = SensorModel({}, 1e-3).measure(Bench.from_config().simulate(inputs).outputs)
     assert np.array_equal(first, offline)
+
+
+def test_loop_statistics_percentiles_match_the_exact_ones_and_stay_cheap():
+    """The nodes' run-long timing figures (hydraulics_hil.loopstats): percentiles within
+    the bins' resolution of numpy's exact ones on a skewed sample with outliers (what loop
+    jitter looks like), zeros counted as zeros, the maximum exact."""
+    import numpy as np
+
+    from hydraulics_hil.loopstats import Distribution
+
+    rng = np.random.default_rng(3)
+    values = np.concatenate([rng.lognormal(np.log(50e-6), 0.6, 100_000), rng.uniform(5e-3, 40e-3, 700),
+                             np.zeros(500)])
+    rng.shuffle(values)
+    d = Distribution()
+    for v in values:
+        d.append(float(v))
+    assert len(d) == values.size
+    assert d.max == values.max()
+    for q in (1, 50, 90, 99, 99.9):
+        exact = np.percentile(values, q)
+        assert d.percentile(q) == pytest.approx(exact, rel=0.012, abs=1e-7), q
+    assert d.percentile(0.2) == 0.0
