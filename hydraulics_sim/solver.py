@@ -4,7 +4,10 @@ Each output step (e.g. 1 ms) is covered by substeps of Verwer's two-stage
 L-stable Rosenbrock-W method "ROS2" (gamma = 1 + 1/sqrt(2); Verwer, Spee,
 Blom, Hundsdorfer, SIAM J. Sci. Comput. 20 (1999) 1456-1480). As a W-method it
 keeps order 2 with an approximate Jacobian, so the finite-difference Jacobian
-is formed once per output step and reused by its substeps. The embedded
+is formed once per output step and reused by its substeps. Two more liberties the
+W-method allows: the Jacobian's columns are grouped by the model's declared structure
+(fewer right-hand-side calls), and the reduced model keeps only its stiff states (the
+oil pressures) in the implicit stage equations (ACTIVE_REDUCED). The embedded
 first-order solution gives an error estimate; a substep whose scaled error
 exceeds 1 is halved (down to ``dt / 2**MAX_HALVINGS``), and the next substep
 may grow again. Inputs are held constant over an output step (zero-order
@@ -125,11 +128,37 @@ COLOURS_DETAILED = _colour_columns(PATTERN_DETAILED)
 COLOURS_REDUCED = _colour_columns(PATTERN_REDUCED)
 N_COLOURS_DETAILED = int(COLOURS_DETAILED.max()) + 1
 N_COLOURS_REDUCED = int(COLOURS_REDUCED.max()) + 1
-# states that take part in the implicit stage equations: the reduced model's frozen states
-# (swash rate, control pressure, spool velocity) have dy = 0 and no derivative reads them,
-# so their rows and columns of W = I - gamma h J are the identity and they drop out of the LU
+# States in the implicit stage equations, ``W = I - gamma h J[S, S]`` (identity elsewhere):
+# a W-method keeps its order with any approximate Jacobian (Verwer et al. 1999); the states
+# left out are integrated by the explicit part of the scheme (with J = 0, ROS2 is Heun's
+# method, stable for |h lambda| < 2), and the error guard halves a substep where that fails.
+# - detailed model: every state that moves (all 13; the swash plate and spool oscillate at
+#   ~1 kHz with the flow forces, eigenvalues -500 +- 6300j at 1 ms steps: they must be in S);
+# - reduced model (seed 002 sec. 3): what the reduction leaves stiff on a 1 ms grid are the
+#   oil volumes' pressures (bulk modulus over a volume times an orifice conductance): pump
+#   line and cylinder chambers. Its other modes are slower than ~900 1/s on the reference
+#   bench (Jacobian eigenvalues along the mixed scenario). Measured on mixed 2 s against
+#   Radau rtol 1e-8: worst NRMSE 0.22 % (effects off) / 0.11 % (all on) with S = these 3
+#   states, 0.36 / 0.30 % with all 10 moving states, at 1.3-1.7x the speed; also fewer
+#   substeps, because the finite differences of the stop states across their switching
+#   points (e.g. d(dv)/dv ~ -1.7e9 1/s at a cylinder stop) no longer enter W.
 ACTIVE_DETAILED = np.flatnonzero(PATTERN_DETAILED.any(axis=0) | PATTERN_DETAILED.any(axis=1)).astype(np.int64)
-ACTIVE_REDUCED = np.flatnonzero(PATTERN_REDUCED.any(axis=0) | PATTERN_REDUCED.any(axis=1)).astype(np.int64)
+ACTIVE_REDUCED = np.array([ep_bench.Y_PUMP_PRESSURE, ep_bench.Y_CYLINDER_PRESSURE_A, ep_bench.Y_CYLINDER_PRESSURE_B],
+                          dtype=np.int64)
+
+
+def _restrict(colours: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, int]:
+    """Colours of the active columns only (renumbered), -1 for the others."""
+    out = np.full_like(colours, -1)
+    used = sorted({int(colours[j]) for j in active if colours[j] >= 0})
+    for j in active:
+        if colours[j] >= 0:
+            out[j] = used.index(int(colours[j]))
+    return out, len(used)
+
+
+STAGE_COLOURS_DETAILED, N_STAGE_COLOURS_DETAILED = _restrict(COLOURS_DETAILED, ACTIVE_DETAILED)
+STAGE_COLOURS_REDUCED, N_STAGE_COLOURS_REDUCED = _restrict(COLOURS_REDUCED, ACTIVE_REDUCED)
 WORK_ROWS = 7  # rows of the ``work`` scratch array of :func:`step`
 
 
@@ -153,15 +182,10 @@ def jacobian_dense(t, y, u, p, f0, jac, ytmp, ftmp):
 
 
 @nb.njit(**JIT)
-def jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
-    """Forward-difference Jacobian with grouped columns (``ep_bench.jacobian_pattern``):
-    one rhs call per colour, 9 instead of 13 (detailed) and 7 (reduced). Equal to
-    :func:`jacobian_dense` entry for entry where the pattern holds."""
+def _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, colours, n_colours, pattern):
+    """Forward differences of the columns with a colour, one rhs call per colour (columns
+    of one colour share no row of ``pattern``); the other columns are zero."""
     n = y.shape[0]
-    reduced = p[ep_bench.P_MODEL_REDUCED] >= 0.5
-    colours = COLOURS_REDUCED if reduced else COLOURS_DETAILED
-    pattern = PATTERN_REDUCED if reduced else PATTERN_DETAILED
-    n_colours = N_COLOURS_REDUCED if reduced else N_COLOURS_DETAILED
     for r in range(n):
         for c in range(n):
             jac[r, c] = 0.0
@@ -178,6 +202,29 @@ def jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
                 for r in range(n):
                     if pattern[r, j]:
                         jac[r, j] = (ftmp[r] - f0[r]) / h
+
+
+@nb.njit(**JIT)
+def jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
+    """Forward-difference Jacobian with grouped columns (``ep_bench.jacobian_pattern``):
+    one rhs call per colour, 9 instead of 13 (detailed) and 7 (reduced). Equal to
+    :func:`jacobian_dense` entry for entry where the pattern holds."""
+    if p[ep_bench.P_MODEL_REDUCED] >= 0.5:
+        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, COLOURS_REDUCED, N_COLOURS_REDUCED, PATTERN_REDUCED)
+    else:
+        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, COLOURS_DETAILED, N_COLOURS_DETAILED, PATTERN_DETAILED)
+
+
+@nb.njit(**JIT)
+def stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
+    """The columns of the Jacobian the stage equations use (ACTIVE_*): all 13 of the
+    detailed model (9 rhs calls), the 3 pressures of the reduced one (3 calls)."""
+    if p[ep_bench.P_MODEL_REDUCED] >= 0.5:
+        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, STAGE_COLOURS_REDUCED, N_STAGE_COLOURS_REDUCED,
+                             PATTERN_REDUCED)
+    else:
+        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, STAGE_COLOURS_DETAILED, N_STAGE_COLOURS_DETAILED,
+                             PATTERN_DETAILED)
 
 
 @nb.njit(**JIT)
@@ -199,7 +246,8 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     ``refresh``: form the Jacobian anew (else reuse ``jac`` from an earlier step,
     which a W-method allows; see :func:`needs_refresh`). ``factored[0]`` holds the
     substep ``w`` was factored for (negative: none), so an unchanged ``W`` is reused.
-    ``W`` is formed and factored on the model's active states only (its top-left block).
+    ``W`` is formed and factored on the model's ACTIVE_* states only (its top-left block);
+    the other states take the explicit part of the scheme.
     """
     n = y.shape[0]
     f0 = work[0]
@@ -215,7 +263,7 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     rhs(t, y, u, p, f0)
     h_factored = factored[0]
     if refresh:
-        jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
+        stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
         h_factored = -1.0
     remaining = dt
     h = min(h_try, dt)
@@ -266,7 +314,7 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
             # a stop was reached: the frozen Jacobian still describes free motion, which
             # would move the held state off its stop in the next stage; form it anew
             rhs(tt + h, y, u, p, f0)
-            jacobian(tt + h, y, u, p, f0, jac, ytmp, ftmp)
+            stage_jacobian(tt + h, y, u, p, f0, jac, ytmp, ftmp)
             h_factored = -1.0
         tt += h
         remaining -= h

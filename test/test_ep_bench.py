@@ -165,9 +165,13 @@ def test_hydraulic_power_never_exceeds_shaft_power():
     assert shaft.max() > 1e4  # the run does real work (tens of kW)
 
 
-def test_fixed_step_solver_matches_solve_ivp_radau():
-    """Against Radau at rtol 1e-8: NRMSE <= 0.5 % on alpha, pump pressure and cylinder position."""
-    bench = Bench.from_config()
+@pytest.mark.parametrize("model,effects", [("detailed", None), ("reduced", None), ("reduced", "all")])
+def test_fixed_step_solver_matches_solve_ivp_radau(model, effects):
+    """Against Radau at rtol 1e-8: NRMSE <= 0.5 % on alpha, pump pressure and cylinder position
+    (the reduced model's W-method keeps only its pressures implicit: solver.ACTIVE_REDUCED)."""
+    bench = Bench.from_config().with_model(model)
+    if effects == "all":
+        bench = bench.with_effects([name for name, cls in EFFECTS.items() if cls.kind == "model"])
     u = scenarios.mixed(0.5)
     fixed = bench.simulate(u)
     reference = reference_simulate(bench, u, rtol=1e-8)
