@@ -4,7 +4,7 @@ Each output step (e.g. 1 ms) is covered by substeps of Verwer's two-stage
 L-stable Rosenbrock-W method "ROS2" (gamma = 1 + 1/sqrt(2); Verwer, Spee,
 Blom, Hundsdorfer, SIAM J. Sci. Comput. 20 (1999) 1456-1480). As a W-method it
 keeps order 2 with an approximate Jacobian, so the finite-difference Jacobian
-is formed once per output step and reused by its substeps. Two more liberties the
+is formed at most once per output step (see needs_refresh) and reused by substeps. Two more liberties the
 W-method allows: the Jacobian's columns are grouped by the model's declared structure
 (fewer right-hand-side calls), and the reduced model keeps only its stiff states (the
 oil pressures) in the implicit stage equations (ACTIVE_REDUCED). The embedded
