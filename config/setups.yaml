@@ -5,8 +5,9 @@ setups:
   sim:
     description: sim node + controller + recorder (software in the loop)
     nodes:
-      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml"]
-      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}"]
+      # the valve amplifier dithers in the plant, as on the rig (virtual_rig --dither 5): none from the controller
+      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "dither_amplitude_v:=5.0"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   hil-virtual:
     description: virtual rig + CAN bridge + controller + recorder (the whole HIL loop without hardware)

@@ -12,6 +12,7 @@ so a run is deterministic and as fast as the controller answers.
 """
 from __future__ import annotations
 
+import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -38,6 +39,8 @@ PARAMETERS = {
     "command_timeout_s": (0.1, "no valid command for this long -> safe state [s]; 0 = never"),
     "diagnostics_period_s": (1.0, "period of the /diagnostics message [s]"),
     "signals": ("signals.yaml", "signal table file"),
+    "dither_amplitude_v": (0.0, "valve amplifier dither added to the commanded valve voltage [V] (0: off)"),
+    "dither_frequency_hz": (100.0, "valve amplifier dither frequency [Hz]"),
 }
 
 
@@ -52,6 +55,18 @@ class SimNode(Node):
         self.gate = CommandGate(table, float(cfg["command_timeout_s"]))
         self.plant_command_index = [self.gate.names.index(n) for n in self.plant.command_names]
         self.period = 1.0 / float(cfg["rate_hz"])
+        # the valve amplifier's dither, as the rig electronics (and the virtual rig) add it to
+        # the commanded voltage: generated per plant step, so a stall of the controller
+        # cannot hold it at a peak (controller-side dither held by a late command kicked the
+        # plate: 10-15 bar spikes in the real-time sim loop)
+        self.dither_amplitude = float(cfg["dither_amplitude_v"])
+        self.dither_frequency = float(cfg["dither_frequency_hz"])
+        if self.dither_amplitude and "valve_voltage" not in self.plant.command_names:
+            raise ValueError(f"dither_amplitude_v: plant {cfg['plant']!r} has no valve_voltage command")
+        if self.dither_amplitude:
+            self._valve = list(self.plant.command_names).index("valve_voltage")
+            limits = table.by_name("valve_voltage")
+            self._valve_limits = (limits.minimum, limits.maximum)
         self.steps = 0
         self.ticks = 0
         self.stats = LoopStats(self.period)
@@ -118,13 +133,23 @@ class SimNode(Node):
             self._phase += shift
             self._t0 += shift
             self._t0_ns += round(shift * 1e9)
+        stale = self.gate.is_stale(self.tick_clock())
         command = self.gate.current(self.tick_clock())[self.plant_command_index]
         for _ in range(due):
-            self.plant.step(command, self.period)
+            self.plant.step(self.dithered(command, stale), self.period)
             self.steps += 1
             # the state after this step is the plant at the tick that made it due
             stamp = Time(nanoseconds=self._t0_ns + round((self.steps - 1) * self.period * 1e9)).to_msg()
             self.publisher.publish(signal_message(self.plant.sensor_names, self.plant.sensors(), stamp))
+
+    def dithered(self, command, stale: bool):
+        """The plant command of the next step with the amplifier dither (none in the safe state)."""
+        if not self.dither_amplitude or stale:
+            return command
+        u = command.copy()
+        dither = self.dither_amplitude * math.sin(2.0 * math.pi * self.dither_frequency * self.steps * self.period)
+        u[self._valve] = min(max(u[self._valve] + dither, self._valve_limits[0]), self._valve_limits[1])
+        return u
 
     def sample_stamp_ns(self) -> int:
         return round(self.steps * self.period * 1e9)
@@ -144,7 +169,7 @@ class SimNode(Node):
         if self.gate.update(msg.name, msg.position, sim_now) is not None:
             self.get_logger().warning("lockstep command rejected", throttle_duration_sec=1.0)
         command = self.gate.current(sim_now)[self.plant_command_index]
-        self.plant.step(command, self.period)
+        self.plant.step(self.dithered(command, self.gate.is_stale(sim_now)), self.period)
         self.steps += 1
         self.publish_sample()
 

@@ -164,3 +164,33 @@ def test_loop_statistics_percentiles_match_the_exact_ones_and_stay_cheap():
         exact = np.percentile(values, q)
         assert d.percentile(q) == pytest.approx(exact, rel=0.012, abs=1e-7), q
     assert d.percentile(0.2) == 0.0
+
+
+def test_sim_node_valve_amplifier_dither_drives_the_coil_as_its_rl_circuit(ros_node):
+    """``dither_amplitude_v`` adds the rig amplifier's dither per plant step: at a constant
+    command of 6 V, the coil current (seed 002 (11), L di/dt = u - R i) has the mean u/R and
+    a 100 Hz component of amplitude A / |R + j w L|."""
+    from hydraulics_hil.loopstats import sample_indices
+
+    samples: list[tuple[int, float]] = []
+    ros_node.create_subscription(JointState, "/hydraulics/sensors", lambda m: samples.append(
+        (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, dict(zip(m.name, m.position))["coil_current"])),
+        SIGNAL_QOS)
+    command = ros_node.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+    values = {"valve_voltage": 6.0, "drive_speed_setpoint": OMEGA, "load_valve_opening": 0.4, "enable": 1.0}
+    ros_node.create_timer(0.005, lambda: command.publish(
+        signal_message(values.keys(), values.values(), ros_node.get_clock().now().to_msg())))
+    with NodeProcess("sim_node", params_file="config/sim_node.yaml",
+                     params={"dither_amplitude_v": 5.0, "dither_frequency_hz": 100.0, "command_timeout_s": 2.0}) as sim:
+        assert spin_until(ros_node, lambda: len(samples) > 0, timeout=20.0), sim.output
+        spin_until(ros_node, lambda: False, timeout=1.0)  # the coil's 5 ms transient
+        start = len(samples)
+        spin_until(ros_node, lambda: len(samples) > start + 1500, timeout=10.0)
+    stamps, current = (np.array(x) for x in zip(*samples[start:]))
+    t = sample_indices(stamps) * 1e-3
+    basis = np.column_stack([np.ones_like(t), np.sin(2 * np.pi * 100 * t), np.cos(2 * np.pi * 100 * t)])
+    (mean, a, b), *_ = np.linalg.lstsq(basis, current, rcond=None)
+    p = load_yaml("bench_ep.yaml")["parameters"]
+    r, inductance = p["coil_resistance"], p["coil_inductance"]
+    assert mean == pytest.approx(6.0 / r, rel=0.02)
+    assert math.hypot(a, b) == pytest.approx(5.0 / abs(complex(r, 2 * np.pi * 100 * inductance)), rel=0.05)
