@@ -89,7 +89,11 @@ def test_controller_goes_safe_within_three_cycles_when_the_sim_dies(ros_node):
         assert ctrl.alive(), ctrl.output
     # The timeout is counted in the controller's cycles (one command each): after the last
     # sample, at most timeout + 3 cycles may still carry control commands, then only the safe state.
-    last_sensor = seen.sensors[-1][0]
+    # "after" by the stamps (sim step time and controller publish time, one wall clock), not by
+    # when this process received them: a monitor that lags by a second (seen once in a full
+    # CI run: 2000 samples took it > 4 s) would receive the last sample after nearly all
+    # the commands that followed it were published
+    last_sensor = round(max(v["stamp_s"] for _, v in seen.sensors) * 1e9)
     after = [c for _, stamp, c in seen.commands if stamp > last_sensor]
     assert len(after) > 100, "the controller stopped publishing after the sim died"
     first_safe = next(i for i, c in enumerate(after) if is_safe(c))
