@@ -37,6 +37,11 @@ class FlowLossMap:
         c0, cp, cpw = self.coefficients
         return c0 + cp * pressure + cpw * pressure * speed
 
+    def slope(self, speed: float) -> float:
+        """d q_loss / d p [m^3/(s Pa)] at ``speed``."""
+        _c0, cp, cpw = self.coefficients
+        return cp + cpw * speed
+
     @classmethod
     def identify(cls, pressure: Sequence[float], speed: Sequence[float], alpha: Sequence[float],
                  flow: Sequence[float], displacement: float) -> FlowLossMap:
@@ -116,11 +121,6 @@ class ModelBasedPressureController:
         self._alpha_model = None
         self._conductance = None
 
-    @property
-    def model_pressure(self) -> float | None:
-        """The reference model's pressure [Pa] (the trajectory the PI holds the plant to)."""
-        return self._p_model
-
     def _demand(self, pressure: float, speed: float) -> float:
         """Flow the bench takes at ``pressure`` [m^3/s]: load throttle and pump flow loss."""
         return self._conductance * math.sqrt(max(pressure, 0.0)) + self.flow_loss(pressure, speed)
@@ -145,8 +145,7 @@ class ModelBasedPressureController:
         self._alpha_model += min(dt * self.plate_bandwidth, 1.0) * (alpha_ff - self._alpha_model)
         k = self.bulk_modulus / self.line_volume  # [Pa/m^3]
         p_m = self._p_model
-        slope = (self._conductance / (2.0 * math.sqrt(max(p_m, 1.0e4)))
-                 + self.flow_loss(p_m + 1.0, speed) - self.flow_loss(p_m, speed))  # d demand/dp [m^3/(s Pa)]
+        slope = self._conductance / (2.0 * math.sqrt(max(p_m, 1.0e4))) + self.flow_loss.slope(speed)  # d demand/dp
         flow = self._alpha_model * full_flow - self._demand(p_m, speed)
         self._p_model = max(p_m + dt * k * flow / (1.0 + dt * k * max(slope, 0.0)), 0.0)
         correction = self._pid.update(self._p_model - p_meas, dt)

@@ -4,10 +4,11 @@ Each output step (e.g. 1 ms) is covered by substeps of Verwer's two-stage
 L-stable Rosenbrock-W method "ROS2" (gamma = 1 + 1/sqrt(2); Verwer, Spee,
 Blom, Hundsdorfer, SIAM J. Sci. Comput. 20 (1999) 1456-1480). As a W-method it
 keeps order 2 with an approximate Jacobian, so the finite-difference Jacobian
-is formed at most once per output step (see needs_refresh) and reused by substeps. Two more liberties the
-W-method allows: the Jacobian's columns are grouped by the model's declared structure
-(fewer right-hand-side calls), and the reduced model keeps only its stiff states (the
-oil pressures) in the implicit stage equations (ACTIVE_REDUCED). The embedded
+is formed at most once per output step (see needs_refresh) and reused by the
+substeps. Two more liberties the W-method allows: the Jacobian's columns are
+grouped by the model's declared structure (fewer right-hand-side calls), and
+the reduced model keeps only its stiff states (the oil pressures) in the
+implicit stage equations (ACTIVE_REDUCED). The embedded
 first-order solution gives an error estimate; a substep whose scaled error
 exceeds 1 is halved (down to ``dt / 2**MAX_HALVINGS``), and the next substep
 may grow again. Inputs are held constant over an output step (zero-order
@@ -157,7 +158,6 @@ def _restrict(colours: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, int]
     return out, len(used)
 
 
-STAGE_COLOURS_DETAILED, N_STAGE_COLOURS_DETAILED = _restrict(COLOURS_DETAILED, ACTIVE_DETAILED)
 STAGE_COLOURS_REDUCED, N_STAGE_COLOURS_REDUCED = _restrict(COLOURS_REDUCED, ACTIVE_REDUCED)
 WORK_ROWS = 7  # rows of the ``work`` scratch array of :func:`step`
 
@@ -217,14 +217,13 @@ def jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
 
 @nb.njit(**JIT)
 def stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
-    """The columns of the Jacobian the stage equations use (ACTIVE_*): all 13 of the
-    detailed model (9 rhs calls), the 3 pressures of the reduced one (3 calls)."""
+    """The columns of the Jacobian the stage equations use (ACTIVE_*): all of the detailed
+    model's (:func:`jacobian`, 9 rhs calls), the 3 pressures of the reduced one (3 calls)."""
     if p[ep_bench.P_MODEL_REDUCED] >= 0.5:
         _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, STAGE_COLOURS_REDUCED, N_STAGE_COLOURS_REDUCED,
                              PATTERN_REDUCED)
     else:
-        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, STAGE_COLOURS_DETAILED, N_STAGE_COLOURS_DETAILED,
-                             PATTERN_DETAILED)
+        jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
 
 
 @nb.njit(**JIT)
