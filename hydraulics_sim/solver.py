@@ -48,6 +48,7 @@ def atol_for(rtol: float) -> np.ndarray:
     return DEFAULT_ATOL * (rtol / 1.0e-3)
 
 JIT = ep_bench.JIT
+INLINE = dict(JIT, inline="always")  # small helpers of step(): compiled into it
 rhs = ep_bench.rhs
 project = ep_bench.project
 beyond_stop = ep_bench.beyond_stop
@@ -82,25 +83,6 @@ def _lu_factor(a, piv):
                     a[r, c] -= f * a[k, c]
         a[k, k] = inv
     return True
-
-
-@nb.njit(**JIT)
-def _lu_solve(a, piv, b):
-    n = a.shape[0]
-    for k in range(n):
-        m = piv[k]
-        if m != k:
-            b[k], b[m] = b[m], b[k]
-    for r in range(1, n):
-        s = b[r]
-        for c in range(r):
-            s -= a[r, c] * b[c]
-        b[r] = s
-    for r in range(n - 1, -1, -1):
-        s = b[r]
-        for c in range(r + 1, n):
-            s -= a[r, c] * b[c]
-        b[r] = s * a[r, r]  # reciprocal diagonal (_lu_factor)
 
 
 def _colour_columns(pattern: np.ndarray) -> np.ndarray:
@@ -226,13 +208,29 @@ def stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
         jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
 
 
-@nb.njit(**JIT)
+@nb.njit(**INLINE)
 def _solve_active(w, piv, active, b, scratch):
-    """``b <- W^-1 b`` on the active states (the others' rows of W are the identity)."""
+    """``b <- W^-1 b`` on the active states (the others' rows of W are the identity), with
+    the LU factors in ``w`` (:func:`_lu_factor`: reciprocal diagonal). Inlined into step()
+    and indexed in place: as a called function on array views it cost more than its
+    arithmetic (reduced model: 166 ns of 714 per output step for its two 3x3 solves)."""
     na = active.shape[0]
     for a in range(na):
         scratch[a] = b[active[a]]
-    _lu_solve(w, piv, scratch[:na])
+    for k in range(na):
+        m = piv[k]
+        if m != k:
+            scratch[k], scratch[m] = scratch[m], scratch[k]
+    for r in range(1, na):
+        acc = scratch[r]
+        for c in range(r):
+            acc -= w[r, c] * scratch[c]
+        scratch[r] = acc
+    for r in range(na - 1, -1, -1):
+        acc = scratch[r]
+        for c in range(r + 1, na):
+            acc -= w[r, c] * scratch[c]
+        scratch[r] = acc * w[r, r]
     for a in range(na):
         b[active[a]] = scratch[a]
 
@@ -258,7 +256,6 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     scratch = work[6]
     active = ACTIVE_REDUCED if p[ep_bench.P_MODEL_REDUCED] >= 0.5 else ACTIVE_DETAILED
     na = active.shape[0]
-    wa = w[:na, :na]
     rhs(t, y, u, p, f0)
     h_factored = factored[0]
     if refresh:
@@ -276,21 +273,21 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
             gh = GAMMA * h
             for r in range(na):
                 for c in range(na):
-                    wa[r, c] = -gh * jac[active[r], active[c]]
-                wa[r, r] += 1.0
-            _lu_factor(wa, piv)
+                    w[r, c] = -gh * jac[active[r], active[c]]
+                w[r, r] += 1.0
+            _lu_factor(w[:na, :na], piv)
             h_factored = h
         if substeps > 0 or rejected > 0:
             rhs(tt, y, u, p, f0)
         for k in range(n):
             k1[k] = f0[k]
-        _solve_active(wa, piv, active, k1, scratch)
+        _solve_active(w, piv, active, k1, scratch)
         for k in range(n):
             ytmp[k] = y[k] + h * k1[k]
         rhs(tt + h, ytmp, u, p, ftmp)
         for k in range(n):
             k2[k] = ftmp[k] - 2.0 * k1[k]
-        _solve_active(wa, piv, active, k2, scratch)
+        _solve_active(w, piv, active, k2, scratch)
         # error of the embedded first-order solution y + h k1: 0.5 h (k1 + k2)
         e_max = 0.0
         for k in range(n):

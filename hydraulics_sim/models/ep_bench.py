@@ -11,7 +11,7 @@ sec. 3.4).
 Layout of ``y``, ``u`` and ``p``: :mod:`hydraulics_sim.models.layout`. All SI.
 ``p[model_reduced] = 1`` selects the reduced-order model of seed 002 sec. 3;
 its fast states (swash rate, control pressure, spool velocity) then have zero
-derivative here and are given algebraically by :func:`algebraic_states`.
+derivative here and are given algebraically by :func:`outputs`.
 
 Where the extracted seed text is garbled, the equation was rebuilt from the
 physics; each such place says so. The two-edge valve (``valve_flows``) is a
@@ -63,7 +63,10 @@ def ramp(x, width):
 def shaft_speed(y, p):
     """Pump shaft speed [rad/s]: the drive's mean speed state times the speed ripple
     ``1 + a sin(k theta_c)`` of order k per revolution (drive_speed_ripple; a = 0: off)."""
-    return y[Y_DRIVE_SPEED] * (1.0 + p[P_SPEED_RIPPLE_AMPLITUDE] * math.sin(p[P_SPEED_RIPPLE_ORDER] * y[Y_SHAFT_ANGLE]))
+    a = p[P_SPEED_RIPPLE_AMPLITUDE]
+    if a == 0.0:
+        return y[Y_DRIVE_SPEED]
+    return y[Y_DRIVE_SPEED] * (1.0 + a * math.sin(p[P_SPEED_RIPPLE_ORDER] * y[Y_SHAFT_ANGLE]))
 
 
 @nb.njit(**JIT)
@@ -109,34 +112,36 @@ def valve_flows(s_v, p_h, p_a, p):
 
 
 @nb.njit(**JIT)
-def displaced_volume(phi, p):
-    """Geometric displacement ``V_p = 2 n_p r_p A_p tan(phi_s)`` [m^3/rev], seed 002 after (4b)."""
-    return 2.0 * p[P_N_PISTONS] * p[P_PISTON_PITCH_RADIUS] * p[P_PISTON_AREA] * math.tan(phi)
+def displaced_volume(tan_phi, p):
+    """Geometric displacement ``V_p = 2 n_p r_p A_p tan(phi_s)`` [m^3/rev], seed 002 after (4b).
+    (The helpers take tan, sin, cos of the swash angle from the caller: rhs() evaluates each
+    once, which was a third of its cost.)"""
+    return 2.0 * p[P_N_PISTONS] * p[P_PISTON_PITCH_RADIUS] * p[P_PISTON_AREA] * tan_phi
 
 
 @nb.njit(**JIT)
-def restoring_force(phi, p):
+def restoring_force(phi, tan_phi, p):
     """Restoring spring with pre-tension, seed 002 (5) [N]."""
     phi_hat = p[P_RESTORING_SPRING_NEUTRAL_ANGLE]
-    return (p[P_RESTORING_SPRING_RATE] * p[P_ACTUATOR_RADIUS] * (math.tan(phi) - math.tan(phi_hat))
+    return (p[P_RESTORING_SPRING_RATE] * p[P_ACTUATOR_RADIUS] * (tan_phi - math.tan(phi_hat))
             + p[P_RESTORING_SPRING_PRETENSION] * math.tanh(p[P_RESTORING_SPRING_SHARPNESS] * (phi - phi_hat)))
 
 
 @nb.njit(**JIT)
-def stationary_control_pressure(phi, p_h, p):
+def stationary_control_pressure(phi, tan_phi, p_h, p):
     """Explicit stationary pushing-cylinder pressure, seed 002 (25) [Pa]:
     ``p_a = (A_2 p_h + F_fs - T_s / r_a) / A_1``, swivel torque ``T_s = c_s p_h``."""
     t_s = p[P_SWIVEL_TORQUE_COEFFICIENT] * p_h
-    return (p[P_PULLING_AREA] * p_h + restoring_force(phi, p) - t_s / p[P_ACTUATOR_RADIUS]) / p[P_PUSHING_AREA]
+    return (p[P_PULLING_AREA] * p_h + restoring_force(phi, tan_phi, p) - t_s / p[P_ACTUATOR_RADIUS]) / p[P_PUSHING_AREA]
 
 
 @nb.njit(**JIT)
-def spool_forces(s_v, w_v, i, phi, f_jet, p, with_friction):
+def spool_forces(s_v, w_v, i, sin_phi, f_jet, p, with_friction):
     """Net spool force without inertia [N], seed 002 (12b): ``-c0 s_v - F_d - F_fb - F_jet + F_m(i)``,
     with F_d the Stribeck-type friction (12b), F_fb the feedback spring (14) and
     F_m = k_m i (linear magnet; seed 002 fits F_m from the EP map (15))."""
     c0 = p[P_CENTERING_SPRING_RATE] + p[P_FEEDBACK_SPRING_RATE]
-    f_fb = p[P_FEEDBACK_SPRING_RATE] * p[P_FEEDBACK_RADIUS] * math.sin(phi) + p[P_FEEDBACK_OFFSET_FORCE]
+    f_fb = p[P_FEEDBACK_SPRING_RATE] * p[P_FEEDBACK_RADIUS] * sin_phi + p[P_FEEDBACK_OFFSET_FORCE]
     f_d = p[P_SPOOL_VISCOUS_DAMPING] * w_v
     if with_friction:
         k_h = p[P_SPOOL_STATIC_FRICTION]
@@ -202,10 +207,10 @@ def torque_loss(p_h, omega_c, p):
 
 
 @nb.njit(**JIT)
-def pump_flow(phi, omega_s, p_h, omega_c, q_d, cos2, p):
+def pump_flow(tan_phi, omega_s, p_h, omega_c, q_d, cos2, p):
     """Delivered pump flow, seed 002 (9) [m^3/s]: ideal - loss + pulling-cylinder
     displacement flow - displacement-system flow q_d (10)."""
-    return (displaced_volume(phi, p) / (2.0 * math.pi) * omega_c - pump_leakage(p_h, omega_c, p)
+    return (displaced_volume(tan_phi, p) / (2.0 * math.pi) * omega_c - pump_leakage(p_h, omega_c, p)
             + p[P_PULLING_AREA] * p[P_ACTUATOR_RADIUS] * omega_s / cos2 - q_d)
 
 
@@ -218,7 +223,7 @@ def load_flow(p_h, u, p):
 
 
 @nb.njit(**JIT)
-def swash_dynamics(phi, omega_s, p_a, p_h, omega_c, p):
+def swash_dynamics(phi, c, sin_phi, tan_phi, omega_s, p_a, p_h, omega_c, p):
     """Swash plate acceleration, seed 002 (3b) with (2a), (4a) [rad/s^2].
 
     Inertia (2a), rebuilt from the kinematics (the pistons at r_p and the actuator
@@ -227,39 +232,19 @@ def swash_dynamics(phi, omega_s, p_a, p_h, omega_c, p):
     centrifugal term ``Phi_s = dD_c/dphi omega_c^2 / 2 - dD_s/dphi omega_s^2 / 2``.
     """
     r_a = p[P_ACTUATOR_RADIUS]
-    c = math.cos(phi)
     cos2 = c * c
     k_p = p[P_PISTON_PITCH_RADIUS] ** 2 * p[P_PISTON_MASS] * p[P_N_PISTONS]
     k_s = 0.5 * k_p + (p[P_PUSHING_MASS] + p[P_PULLING_MASS]) * r_a * r_a
     d_s = p[P_SWASH_INERTIA] + k_s / (cos2 * cos2)
-    dds = 4.0 * k_s * math.sin(phi) / (cos2 * cos2 * c)
-    ddc = k_p * math.tan(phi) / cos2
+    dds = 4.0 * k_s * sin_phi / (cos2 * cos2 * c)
+    ddc = k_p * tan_phi / cos2
     phi_s = 0.5 * ddc * omega_c * omega_c - 0.5 * dds * omega_s * omega_s
     t_s = p[P_SWIVEL_TORQUE_COEFFICIENT] * p_h
-    q_s = ((r_a * (p[P_PUSHING_AREA] * p_a - p[P_PULLING_AREA] * p_h - restoring_force(phi, p)) + t_s) / cos2
-           - p[P_SWASH_VISCOUS_FRICTION] * omega_s
-           - p[P_SWASH_COULOMB_FRICTION] * math.tanh(omega_s / 1.0e-3))
+    q_s = ((r_a * (p[P_PUSHING_AREA] * p_a - p[P_PULLING_AREA] * p_h - restoring_force(phi, tan_phi, p)) + t_s) / cos2
+           - p[P_SWASH_VISCOUS_FRICTION] * omega_s)
+    if p[P_SWASH_COULOMB_FRICTION] != 0.0:
+        q_s -= p[P_SWASH_COULOMB_FRICTION] * math.tanh(omega_s / 1.0e-3)
     return (phi_s + q_s) / d_s
-
-
-@nb.njit(**JIT)
-def algebraic_states(y, u, p, out):
-    """Copy ``y`` to ``out`` and, for the reduced model, fill in its quasi-stationary
-    states: control pressure (25), swash rate (23) and spool velocity (20)."""
-    for k in range(y.shape[0]):
-        out[k] = y[k]
-    if p[P_MODEL_REDUCED] < 0.5:
-        return
-    phi = y[Y_SWASH_ANGLE]
-    p_h = y[Y_PUMP_PRESSURE]
-    p_a = stationary_control_pressure(phi, p_h, p)
-    p_a = min(max(p_a, p[P_TANK_PRESSURE]), max(p_h, p[P_TANK_PRESSURE]))
-    q_a, _q_d, f_jet = valve_flows(y[Y_SPOOL_POSITION], p_h, p_a, p)
-    out[Y_CONTROL_PRESSURE] = p_a
-    c = math.cos(phi)
-    out[Y_SWASH_RATE] = c * c * q_a / (p[P_PUSHING_AREA] * p[P_ACTUATOR_RADIUS])
-    out[Y_SPOOL_VELOCITY] = spool_forces(y[Y_SPOOL_POSITION], 0.0, y[Y_COIL_CURRENT], phi, f_jet, p,
-                                         False) / p[P_SPOOL_VISCOUS_DAMPING]
 
 
 @nb.njit(**JIT)
@@ -282,7 +267,10 @@ def rhs(t, y, u, p, dy):
     phi_max = p[P_SWASH_MAX_ANGLE]
     r_a = p[P_ACTUATOR_RADIUS]
     a_1 = p[P_PUSHING_AREA]
-    cos2 = math.cos(phi) ** 2
+    cos_phi = math.cos(phi)
+    sin_phi = math.sin(phi)
+    tan_phi = sin_phi / cos_phi
+    cos2 = cos_phi * cos_phi
 
     # coil current (11): L di/dt = -R i + u; a disabled rig drives no current
     voltage = u[U_VALVE_VOLTAGE] if enabled else 0.0
@@ -290,11 +278,11 @@ def rhs(t, y, u, p, dy):
 
     if reduced:
         # quasi-stationary control pressure (25), limited to the pressures the valve can connect
-        p_a = stationary_control_pressure(phi, p_h, p)
+        p_a = stationary_control_pressure(phi, tan_phi, p_h, p)
         p_a = min(max(p_a, p[P_TANK_PRESSURE]), max(p_h, p[P_TANK_PRESSURE]))
         q_a, q_d, f_jet = valve_flows(s_v, p_h, p_a, p)
         # spool (20): k_v ds_v/dt = -c0 s_v - F_fb - F_jet + F_m(i), friction neglected (dither)
-        ds_v = spool_forces(s_v, 0.0, i, phi, f_jet, p, False) / p[P_SPOOL_VISCOUS_DAMPING]
+        ds_v = spool_forces(s_v, 0.0, i, sin_phi, f_jet, p, False) / p[P_SPOOL_VISCOUS_DAMPING]
         s_max = p[P_SPOOL_MAX_STROKE]
         if (s_v >= s_max and ds_v > 0.0) or (s_v <= -s_max and ds_v < 0.0):
             ds_v = 0.0
@@ -311,14 +299,14 @@ def rhs(t, y, u, p, dy):
     else:
         q_a, q_d, f_jet = valve_flows(s_v, p_h, p_a, p)
         # spool (12) with limit stops (Remark 1 applied to the spool)
-        a_v = spool_forces(s_v, w_v, i, phi, f_jet, p, True) / p[P_SPOOL_MASS]
+        a_v = spool_forces(s_v, w_v, i, sin_phi, f_jet, p, True) / p[P_SPOOL_MASS]
         s_max = p[P_SPOOL_MAX_STROKE]
         dy[Y_SPOOL_POSITION], dy[Y_SPOOL_VELOCITY] = stop(s_v, w_v, a_v, -s_max, s_max)
         # swash plate (3a), (3b) with limit stops (Remark 1)
-        a_s = swash_dynamics(phi, omega_s, p_a, p_h, omega_c, p)
+        a_s = swash_dynamics(phi, cos_phi, sin_phi, tan_phi, omega_s, p_a, p_h, omega_c, p)
         dy[Y_SWASH_ANGLE], dy[Y_SWASH_RATE] = stop(phi, omega_s, a_s, p[P_SWASH_MIN_ANGLE], phi_max)
         # pushing-cylinder pressure (7)
-        volume_a = p[P_PUSHING_DEAD_VOLUME] + a_1 * r_a * math.tan(phi)
+        volume_a = p[P_PUSHING_DEAD_VOLUME] + a_1 * r_a * tan_phi
         dy[Y_CONTROL_PRESSURE] = effective_bulk_modulus(p_a, p) / volume_a * (
             -a_1 * r_a * dy[Y_SWASH_ANGLE] / cos2 + q_a)
         omega_s = dy[Y_SWASH_ANGLE]
@@ -330,7 +318,7 @@ def rhs(t, y, u, p, dy):
     dy[Y_DRIVE_SPEED] = (omega_ref - y[Y_DRIVE_SPEED]) / p[P_DRIVE_TIME_CONSTANT]
     dy[Y_SHAFT_ANGLE] = omega_c
 
-    q_p = pump_flow(phi, omega_s, p_h, omega_c, q_d, cos2, p)
+    q_p = pump_flow(tan_phi, omega_s, p_h, omega_c, q_d, cos2, p)
     # load throttle, seed 000 (2), and relief valve (linear above cracking)
     q_load = load_flow(p_h, u, p)
     q_relief = p[P_RELIEF_GRADIENT] * max(p_h - p[P_RELIEF_CRACK_PRESSURE], 0.0)
@@ -424,18 +412,33 @@ def project(y, p):
 @nb.njit(**JIT)
 def outputs(y, u, p, out):
     """Bench quantities a sensor sees, in the order of :data:`OUTPUTS` (SI units).
-    ``out`` needs N_OUTPUTS + N_STATES slots: the tail is scratch."""
+    ``out`` needs N_OUTPUTS + N_STATES slots: the tail is scratch (the full state, with
+    the reduced model's quasi-stationary states filled in: control pressure (25), swash
+    rate (23), spool velocity (20))."""
     full = out[N_OUTPUTS:]
-    algebraic_states(y, u, p, full)
-    phi = full[Y_SWASH_ANGLE]
-    p_h = full[Y_PUMP_PRESSURE]
+    for k in range(y.shape[0]):
+        full[k] = y[k]
+    phi = y[Y_SWASH_ANGLE]
+    p_h = y[Y_PUMP_PRESSURE]
+    cos_phi = math.cos(phi)
+    sin_phi = math.sin(phi)
+    tan_phi = sin_phi / cos_phi
+    cos2 = cos_phi * cos_phi
+    if p[P_MODEL_REDUCED] >= 0.5:
+        p_a = stationary_control_pressure(phi, tan_phi, p_h, p)
+        p_a = min(max(p_a, p[P_TANK_PRESSURE]), max(p_h, p[P_TANK_PRESSURE]))
+        q_a, q_d, f_jet = valve_flows(y[Y_SPOOL_POSITION], p_h, p_a, p)
+        full[Y_CONTROL_PRESSURE] = p_a
+        full[Y_SWASH_RATE] = cos2 * q_a / (p[P_PUSHING_AREA] * p[P_ACTUATOR_RADIUS])
+        full[Y_SPOOL_VELOCITY] = spool_forces(y[Y_SPOOL_POSITION], 0.0, y[Y_COIL_CURRENT], sin_phi, f_jet, p,
+                                              False) / p[P_SPOOL_VISCOUS_DAMPING]
+    else:
+        _q_a, q_d, _f = valve_flows(y[Y_SPOOL_POSITION], p_h, y[Y_CONTROL_PRESSURE], p)
     omega_c = shaft_speed(full, p)
-    cos2 = math.cos(phi) ** 2
-    _q_a, q_d, _f = valve_flows(full[Y_SPOOL_POSITION], p_h, full[Y_CONTROL_PRESSURE], p)
-    q_p = pump_flow(phi, full[Y_SWASH_RATE], p_h, omega_c, q_d, cos2, p)
+    q_p = pump_flow(tan_phi, full[Y_SWASH_RATE], p_h, omega_c, q_d, cos2, p)
     q_load = load_flow(p_h, u, p)
     # shaft torque: ideal (seed 002 (4b), V_p p_h / 2 pi) plus the torque loss (6)
-    torque = displaced_volume(phi, p) / (2.0 * math.pi) * p_h + torque_loss(p_h, omega_c, p)
+    torque = displaced_volume(tan_phi, p) / (2.0 * math.pi) * p_h + torque_loss(p_h, omega_c, p)
     out[0] = p_h
     out[1] = full[Y_CONTROL_PRESSURE]
     out[2] = phi
@@ -448,7 +451,7 @@ def outputs(y, u, p, out):
     out[9] = full[Y_CYLINDER_POSITION]
     out[10] = full[Y_CYLINDER_PRESSURE_A]
     out[11] = full[Y_CYLINDER_PRESSURE_B]
-    out[12] = math.tan(phi) / math.tan(p[P_SWASH_MAX_ANGLE])  # normalised displacement alpha
+    out[12] = tan_phi / math.tan(p[P_SWASH_MAX_ANGLE])  # normalised displacement alpha
     out[13] = q_p * p_h  # hydraulic output power [W]
     out[14] = torque * omega_c  # shaft input power [W]
 
