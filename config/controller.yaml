@@ -26,8 +26,10 @@
     # outer (pressure) loop
     # model-based: flow feed-forward at the target + PI on the departure from a reference
     # model of the line (hydraulics_ctrl/pressure.py); gains tuned on the test fixture of
-    # test/test_controllers.py over 10 sensor-noise draws (issue 4 notes)
-    pressure_kp: 4.0e-8
+    # test/test_controllers.py over 10 sensor-noise draws (issue 4 notes). kp 4e-8 -> 1e-7
+    # once the solver resolved the spool's stick-slip (issue 3): the plate then hunted by
+    # +-0.3 bar at 100 bar under the slower correction (band max 0.30 -> 0.16 bar)
+    pressure_kp: 1.0e-7
     pressure_ki: 2.0e-7
     pressure_plate_bandwidth_rad_s: 12.0   # the inner loop's effective bandwidth (design 20 rad/s)
     pressure_setpoint_rate_pa_s: 1.0e9     # no limit in effect: the reference model shapes the approach

@@ -49,7 +49,7 @@ PARAMETERS = {
     "angle_setpoint_rate": (20.0, "displacement set-point rate limit [1/s]"),
     "angle_kp": (1.0, "PID angle loop proportional gain [V]"),
     "angle_ki": (100.0, "PID angle loop integral gain [V/s]"),
-    "pressure_kp": (4.0e-8, "model-based pressure PI proportional gain [1/Pa]"),
+    "pressure_kp": (1.0e-7, "model-based pressure PI proportional gain [1/Pa]"),
     "pressure_ki": (2.0e-7, "model-based pressure PI integral gain [1/(Pa s)]"),
     "pressure_plate_bandwidth_rad_s": (12.0, "inner loop bandwidth in the pressure reference model [rad/s]"),
     "pressure_pid_kp": (2.0e-8, "PID pressure loop proportional gain [1/Pa]"),

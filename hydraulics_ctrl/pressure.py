@@ -97,7 +97,7 @@ class ModelBasedPressureController:
     line_volume: float
     bulk_modulus: float
     flow_loss: FlowLossMap = field(default_factory=FlowLossMap)
-    kp: float = 4.0e-8
+    kp: float = 1.0e-7
     ki: float = 2.0e-7
     setpoint_rate: float = math.inf
     plate_bandwidth: float = 12.0

@@ -44,8 +44,22 @@ DEFAULT_ATOL[12] = 1.0  # shaft angle: only the ripple phase depends on it
 
 
 def atol_for(rtol: float) -> np.ndarray:
-    """Absolute tolerances that go with ``rtol`` (scaled with it)."""
+    """Absolute tolerances that go with ``rtol`` (scaled with it); :func:`model_atol` then
+    adapts them to a parameter set."""
     return DEFAULT_ATOL * (rtol / 1.0e-3)
+
+
+# Friction forces change sign over a small regularisation velocity (spool: 1 mm/s, swash
+# bearing: 1 mrad/s, cylinder: 0.5 mm/s on the reference bench); the default velocity
+# tolerances (0.01 m/s, 0.1 rad/s, 1 mm/s at rtol 1e-2) do not resolve that, and the
+# stick-slip phases drift from the reference. So a velocity whose friction is on is
+# resolved to FRICTION_VELOCITY_RESOLUTION of its regularisation velocity (model_atol).
+# Measured (detailed model, mixed 0.5 s, worst NRMSE of alpha / p / x vs Radau rtol 1e-8,
+# substeps per 1 ms step): spool_friction alone 2.8 % -> 0.23 % (3.7 -> 5.7 substeps);
+# all model effects 0.37 % -> 0.07 % (3.7 -> 8.5), and no longer chaotic: before, a 10x
+# tighter spool tolerance alone gave 0.16 % and 100x 0.82 %; now 0.03 and 0.01 give
+# 0.06 %. (The issue's prototype: stick-slip needed a 30x tighter tolerance.)
+FRICTION_VELOCITY_RESOLUTION = 0.1
 
 JIT = ep_bench.JIT
 INLINE = dict(JIT, inline="always")  # small helpers of step(): compiled into it
@@ -54,6 +68,26 @@ project = ep_bench.project
 beyond_stop = ep_bench.beyond_stop
 outputs = ep_bench.outputs
 N_OUTPUTS = ep_bench.N_OUTPUTS
+
+
+@nb.njit(**JIT)
+def model_atol(atol, p):
+    """``atol`` for parameter set ``p``: each velocity whose friction is on (detailed model:
+    spool, swash bearing; both models: cylinder) is resolved to FRICTION_VELOCITY_RESOLUTION
+    of the velocity over which that friction changes sign."""
+    out = atol.copy()
+    r = FRICTION_VELOCITY_RESOLUTION
+    if p[ep_bench.P_MODEL_REDUCED] < 0.5:
+        if p[ep_bench.P_SPOOL_STATIC_FRICTION] != 0.0 or p[ep_bench.P_SPOOL_COULOMB_FRICTION] != 0.0:
+            j = ep_bench.Y_SPOOL_VELOCITY
+            out[j] = min(out[j], r * p[ep_bench.P_SPOOL_FRICTION_VELOCITY])
+        if p[ep_bench.P_SWASH_COULOMB_FRICTION] != 0.0:
+            j = ep_bench.Y_SWASH_RATE
+            out[j] = min(out[j], r * ep_bench.SWASH_FRICTION_VELOCITY)
+    if p[ep_bench.P_CYLINDER_COULOMB_FRICTION] != 0.0 or p[ep_bench.P_CYLINDER_STATIC_FRICTION] != 0.0:
+        j = ep_bench.Y_CYLINDER_VELOCITY
+        out[j] = min(out[j], r * ep_bench.CYLINDER_FRICTION_SIGN_SCALE * p[ep_bench.P_CYLINDER_STRIBECK_VELOCITY])
+    return out
 
 
 @nb.njit(**JIT)
@@ -353,6 +387,7 @@ def _run(y0, inputs, p, dt, atol, rtol, out, out_y, keep_states):
     """The output-step loop shared by :func:`simulate` and :func:`simulate_batch`."""
     n = y0.shape[0]
     y = y0.copy()
+    atol = model_atol(atol, p)
     work = np.empty((WORK_ROWS, n))
     jac = np.empty((n, n))
     w = np.empty((n, n))

@@ -165,13 +165,20 @@ def test_hydraulic_power_never_exceeds_shaft_power():
     assert shaft.max() > 1e4  # the run does real work (tens of kW)
 
 
-@pytest.mark.parametrize("model,effects", [("detailed", None), ("reduced", None), ("reduced", "all")])
+@pytest.mark.parametrize("model,effects", [("detailed", None), ("detailed", "spool_friction"), ("detailed", "all"),
+                                           ("reduced", None), ("reduced", "all")])
 def test_fixed_step_solver_matches_solve_ivp_radau(model, effects):
     """Against Radau at rtol 1e-8: NRMSE <= 0.5 % on alpha, pump pressure and cylinder position
-    (the reduced model's W-method keeps only its pressures implicit: solver.ACTIVE_REDUCED)."""
+    (the reduced model's W-method keeps only its pressures implicit: solver.ACTIVE_REDUCED).
+    Spool friction alone makes the plate stick and slip between 0.18 and 0.28 s of the
+    scenario; with the default velocity tolerances the fixed-step run's stick-slip phases
+    drifted from Radau's (2.8 % NRMSE alone, 0.37 % with all effects, which then changed
+    chaotically with the tolerance; solver.FRICTION_VELOCITY_RESOLUTION)."""
     bench = Bench.from_config().with_model(model)
     if effects == "all":
         bench = bench.with_effects([name for name, cls in EFFECTS.items() if cls.kind == "model"])
+    elif effects is not None:
+        bench = bench.with_effects([effects])
     u = scenarios.mixed(0.5)
     fixed = bench.simulate(u)
     reference = reference_simulate(bench, u, rtol=1e-8)

@@ -178,6 +178,10 @@ def directional_valve_flows(u_dir, p_h, p_1, p_2, p):
     return q_in, k * u_dir * signed_sqrt(p_1 - p_tank, p_t), q_in
 
 
+CYLINDER_FRICTION_SIGN_SCALE = 0.05  # sign(v) of the cylinder friction regularised over this * v_s
+SWASH_FRICTION_VELOCITY = 1.0e-3  # rad/s: sign(omega_s) of the swash bearing friction regularised over it
+
+
 @nb.njit(**JIT)
 def cylinder_friction(v, p):
     """Stribeck friction of the cylinder [N]: ``(F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v/v_eps)``
@@ -188,7 +192,7 @@ def cylinder_friction(v, p):
     f_s = p[P_CYLINDER_STATIC_FRICTION]
     if f_c != 0.0 or f_s != 0.0:
         v_s = p[P_CYLINDER_STRIBECK_VELOCITY]
-        f += (f_c + (f_s - f_c) * math.exp(-(v / v_s) ** 2)) * math.tanh(v / (0.05 * v_s))
+        f += (f_c + (f_s - f_c) * math.exp(-(v / v_s) ** 2)) * math.tanh(v / (CYLINDER_FRICTION_SIGN_SCALE * v_s))
     return f
 
 
@@ -243,7 +247,7 @@ def swash_dynamics(phi, c, sin_phi, tan_phi, omega_s, p_a, p_h, omega_c, p):
     q_s = ((r_a * (p[P_PUSHING_AREA] * p_a - p[P_PULLING_AREA] * p_h - restoring_force(phi, tan_phi, p)) + t_s) / cos2
            - p[P_SWASH_VISCOUS_FRICTION] * omega_s)
     if p[P_SWASH_COULOMB_FRICTION] != 0.0:
-        q_s -= p[P_SWASH_COULOMB_FRICTION] * math.tanh(omega_s / 1.0e-3)
+        q_s -= p[P_SWASH_COULOMB_FRICTION] * math.tanh(omega_s / SWASH_FRICTION_VELOCITY)
     return (phi_s + q_s) / d_s
 
 

@@ -31,7 +31,7 @@ class EPBenchPlant:
         self.sensors_model = SensorModel(self.settings, self.dt, self.seed)
         self.sensor_names = self.sensors_model.names
         self.rtol = solver.DEFAULT_RTOL
-        self.atol = solver.atol_for(self.rtol)
+        self.atol = solver.model_atol(solver.atol_for(self.rtol), self.p)  # as solver.simulate does
         self.reset()
         self.step(np.zeros(len(INPUTS)), self.dt)  # compile / load the numba cache now, not in the first tick
         self.reset()
