@@ -7,9 +7,10 @@ Measures, in one run on this machine:
   and ``sweep`` (10 s slow triangular sweep of seed 002 Fig. 6);
 - batch throughput: 256 parameter sets (random effect magnitudes) on the mixed
   scenario in parallel (numba, all cores), simulated s per wall s summed;
-- the speed ratio to ``scipy.integrate.solve_ivp`` (Radau) at equal accuracy:
-  both are scored against Radau at rtol 1e-8; the cheapest Radau tolerance that
-  is at least as accurate as the fixed-step solver is timed against it.
+- the speed ratio to ``scipy.integrate.solve_ivp`` (Radau) at equal accuracy, on
+  the configured bench and with every model effect on: both are scored against
+  Radau at rtol 1e-8; the cheapest Radau tolerance that is at least as accurate
+  as the fixed-step solver is timed against it.
 """
 from __future__ import annotations
 
@@ -102,32 +103,34 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{label:<44}{args.batch:>6}{wall:>9.2f}{throughput:>15.0f}")
     figures["batch_size"] = args.batch
 
-    # solve_ivp at equal accuracy (scored against Radau rtol 1e-8)
+    # solve_ivp at equal accuracy (scored against Radau rtol 1e-8): the configured bench,
+    # and every model effect on (stick-slip of three frictions: the solver's hardest case)
     short = scenarios.mixed(0.5)
-    bench = Bench.from_config()
-    t_ref, reference = _best_time(lambda: reference_simulate(bench, short, rtol=1e-8), 1)
-    t_fixed, fixed = _best_time(lambda: bench.simulate(short), 5)
-    e_fixed = worst_nrmse(fixed, reference)
-    print(f"\naccuracy on mixed 0.5 s vs Radau rtol 1e-8 ({t_ref:.1f} s): fixed-step worst NRMSE "
-          f"{100 * e_fixed:.3f} % in {t_fixed * 1e3:.1f} ms")
-    print(f"{'solve_ivp Radau rtol':>22}{'worst NRMSE %':>15}{'wall s':>9}")
-    matched = None
-    for rtol in (1e-3, 1e-4, 1e-5, 1e-6):
-        t_ivp, result = _best_time(lambda rtol=rtol: reference_simulate(bench, short, rtol=rtol), 1)
-        error = worst_nrmse(result, reference)
-        print(f"{rtol:>22.0e}{100 * error:>15.3f}{t_ivp:>9.2f}")
-        if error <= e_fixed:
+    for label, suffix, bench in (("configured bench", "", Bench.from_config()),
+                                 ("all model effects on", "_all_effects", Bench.from_config().with_effects(MODEL_EFFECTS))):
+        t_ref, reference = _best_time(lambda bench=bench: reference_simulate(bench, short, rtol=1e-8), 1)
+        t_fixed, fixed = _best_time(lambda bench=bench: bench.simulate(short), 5)
+        e_fixed = worst_nrmse(fixed, reference)
+        print(f"\n{label}, detailed model: accuracy on mixed 0.5 s vs Radau rtol 1e-8 ({t_ref:.1f} s): "
+              f"fixed-step worst NRMSE {100 * e_fixed:.3f} % in {t_fixed * 1e3:.1f} ms")
+        print(f"{'solve_ivp Radau rtol':>22}{'worst NRMSE %':>15}{'wall s':>9}")
+        matched = None
+        for rtol in (1e-3, 1e-4, 1e-5, 1e-6):
+            t_ivp, result = _best_time(lambda rtol=rtol, bench=bench: reference_simulate(bench, short, rtol=rtol), 1)
+            error = worst_nrmse(result, reference)
+            print(f"{rtol:>22.0e}{100 * error:>15.3f}{t_ivp:>9.2f}")
+            if error <= e_fixed:
+                matched = (rtol, t_ivp)
+                break
+        if matched is None:
             matched = (rtol, t_ivp)
-            break
-    if matched is None:
-        matched = (rtol, t_ivp)
-        print("  (no tested Radau tolerance reached the fixed-step accuracy; ratio to the tightest tried)")
-    ratio = matched[1] / t_fixed
-    figures["fixed_step_worst_nrmse_pct"] = round(100 * e_fixed, 4)
-    figures["solve_ivp_matching_rtol"] = matched[0]
-    figures["speedup_vs_solve_ivp_equal_accuracy"] = round(ratio, 1)
-    print(f"fixed-step solver is {ratio:.0f}x faster than solve_ivp (Radau, rtol {matched[0]:.0e}) "
-          f"at equal or better accuracy")
+            print("  (no tested Radau tolerance reached the fixed-step accuracy; ratio to the tightest tried)")
+        ratio = matched[1] / t_fixed
+        figures[f"fixed_step_worst_nrmse_pct{suffix}"] = round(100 * e_fixed, 4)
+        figures[f"solve_ivp_matching_rtol{suffix}"] = matched[0]
+        figures[f"speedup_vs_solve_ivp_equal_accuracy{suffix}"] = round(ratio, 1)
+        print(f"fixed-step solver is {ratio:.0f}x faster than solve_ivp (Radau, rtol {matched[0]:.0e}) "
+              f"at equal or better accuracy")
     print(json.dumps(figures))
     return 0
 
