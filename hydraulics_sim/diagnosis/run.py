@@ -168,6 +168,12 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     nominal_eval = cand.Evaluation("nominal", {}, scorer.window_sse(nominal))
     before_held = scorer.gaps(nominal_eval.sse, sp.held_out)
     before_total = float(scorer.total(before_held))
+    before_train = float(scorer.total(scorer.gaps(nominal_eval.sse, sp.train)))
+    if before_train < 0.25 * before_total:
+        notes.append(f"the training blocks show little of the gap the held-out blocks show ({100 * before_train:.2f} % "
+                     f"vs {100 * before_total:.2f} % of range): their excitation may miss what differs, so the fitted "
+                     f"magnitudes are poorly determined (see their 5-95 % ranges); record training blocks that work "
+                     f"the same parts of the bench (e.g. the cylinder) in another way")
     # WHICH
     n_runs = cand.expected_runs([len(cand._grid(c)) for c in effect_list])
     bar = Progress(n_runs + 40, enabled=progress)
