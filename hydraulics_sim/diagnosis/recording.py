@@ -18,6 +18,12 @@ from hydraulics_sim.models.layout import INPUTS, S
 from hydraulics_sim.sensors import SensorModel
 
 SLOW_STATES = ("cylinder_position", "cylinder_pressure_a", "cylinder_pressure_b")
+# pressures that can change within milliseconds: the median of their first 10 ms. One
+# sample carries the transducer's noise (up to ~1 bar on the reference rig, clipped at
+# its -1 bar end): a bench at rest then started the replay on the cavitation floor, and
+# with entrained air the pressure build-up took 0.3 s longer than the rig's (the demo's
+# first scored window then dominated the fit).
+FAST_PRESSURES = ("pump_pressure", "control_pressure")
 REQUIRED_SENSORS = ("pump_pressure", "swash_angle")  # without these the EP bench cannot be judged
 # states set from the first samples of the recording (the rig need not start at rest)
 INITIAL_FROM_SIGNALS = ("swash_angle", "control_pressure", "coil_current", "spool_position", "pump_pressure",
@@ -132,9 +138,14 @@ def prepare(columns: dict[str, np.ndarray], bench: Bench, source: str = "<record
     for name in INITIAL_FROM_SIGNALS:
         if name in signals:
             # trapped cylinder chambers and the rod change slowly: average their first 100 ms
-            # against sensor noise; the fast states take the first sample
-            n = max(1, int(round(0.1 / dt))) if name in SLOW_STATES else 1
-            y0[S[name]] = measured[:n, signals.index(name)].mean()
+            # against sensor noise; the fast pressures: median of 10 ms; the rest: the first sample
+            column = measured[:, signals.index(name)]
+            if name in SLOW_STATES:
+                y0[S[name]] = column[:max(1, int(round(0.1 / dt)))].mean()
+            elif name in FAST_PRESSURES:
+                y0[S[name]] = float(np.median(column[:max(1, int(round(0.01 / dt)))]))
+            else:
+                y0[S[name]] = column[0]
     y0[S["swash_angle"]] = np.clip(y0[S["swash_angle"]], bench.physics["swash_min_angle"],
                                    bench.physics["swash_max_angle"])
     stroke = bench.physics["cylinder_stroke"]
