@@ -120,6 +120,14 @@ def displaced_volume(tan_phi, p):
 
 
 @nb.njit(**JIT)
+def swash_trig(phi):
+    """``(cos, sin, tan, cos^2)`` of the swash angle, evaluated once per call of rhs/outputs."""
+    c = math.cos(phi)
+    s = math.sin(phi)
+    return c, s, s / c, c * c
+
+
+@nb.njit(**JIT)
 def restoring_force(phi, tan_phi, p):
     """Restoring spring with pre-tension, seed 002 (5) [N]."""
     phi_hat = p[P_RESTORING_SPRING_NEUTRAL_ANGLE]
@@ -132,7 +140,9 @@ def stationary_control_pressure(phi, tan_phi, p_h, p):
     """Explicit stationary pushing-cylinder pressure, seed 002 (25) [Pa]:
     ``p_a = (A_2 p_h + F_fs - T_s / r_a) / A_1``, swivel torque ``T_s = c_s p_h``."""
     t_s = p[P_SWIVEL_TORQUE_COEFFICIENT] * p_h
-    return (p[P_PULLING_AREA] * p_h + restoring_force(phi, tan_phi, p) - t_s / p[P_ACTUATOR_RADIUS]) / p[P_PUSHING_AREA]
+    p_a = (p[P_PULLING_AREA] * p_h + restoring_force(phi, tan_phi, p) - t_s / p[P_ACTUATOR_RADIUS]) / p[P_PUSHING_AREA]
+    # limited to the pressures the valve can connect (tank .. supply)
+    return min(max(p_a, p[P_TANK_PRESSURE]), max(p_h, p[P_TANK_PRESSURE]))
 
 
 @nb.njit(**JIT)
@@ -271,19 +281,15 @@ def rhs(t, y, u, p, dy):
     phi_max = p[P_SWASH_MAX_ANGLE]
     r_a = p[P_ACTUATOR_RADIUS]
     a_1 = p[P_PUSHING_AREA]
-    cos_phi = math.cos(phi)
-    sin_phi = math.sin(phi)
-    tan_phi = sin_phi / cos_phi
-    cos2 = cos_phi * cos_phi
+    cos_phi, sin_phi, tan_phi, cos2 = swash_trig(phi)
 
     # coil current (11): L di/dt = -R i + u; a disabled rig drives no current
     voltage = u[U_VALVE_VOLTAGE] if enabled else 0.0
     dy[Y_COIL_CURRENT] = (voltage - p[P_COIL_RESISTANCE] * i) / p[P_COIL_INDUCTANCE]
 
     if reduced:
-        # quasi-stationary control pressure (25), limited to the pressures the valve can connect
+        # quasi-stationary control pressure (25)
         p_a = stationary_control_pressure(phi, tan_phi, p_h, p)
-        p_a = min(max(p_a, p[P_TANK_PRESSURE]), max(p_h, p[P_TANK_PRESSURE]))
         q_a, q_d, f_jet = valve_flows(s_v, p_h, p_a, p)
         # spool (20): k_v ds_v/dt = -c0 s_v - F_fb - F_jet + F_m(i), friction neglected (dither)
         ds_v = spool_forces(s_v, 0.0, i, sin_phi, f_jet, p, False) / p[P_SPOOL_VISCOUS_DAMPING]
@@ -424,13 +430,9 @@ def outputs(y, u, p, out):
         full[k] = y[k]
     phi = y[Y_SWASH_ANGLE]
     p_h = y[Y_PUMP_PRESSURE]
-    cos_phi = math.cos(phi)
-    sin_phi = math.sin(phi)
-    tan_phi = sin_phi / cos_phi
-    cos2 = cos_phi * cos_phi
+    _cos_phi, sin_phi, tan_phi, cos2 = swash_trig(phi)
     if p[P_MODEL_REDUCED] >= 0.5:
         p_a = stationary_control_pressure(phi, tan_phi, p_h, p)
-        p_a = min(max(p_a, p[P_TANK_PRESSURE]), max(p_h, p[P_TANK_PRESSURE]))
         q_a, q_d, f_jet = valve_flows(y[Y_SPOOL_POSITION], p_h, p_a, p)
         full[Y_CONTROL_PRESSURE] = p_a
         full[Y_SWASH_RATE] = cos2 * q_a / (p[P_PUSHING_AREA] * p[P_ACTUATOR_RADIUS])
