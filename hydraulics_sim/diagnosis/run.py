@@ -221,7 +221,11 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
                 grids[c.name] = (np.abs(s) if abs(s) > 1e-3 else 0.3) * np.sign(s or 1) * np.array([0.1, 0.3, 0.6, 1.0, 1.6, 3.0])
                 if c.signed:
                     grids[c.name] = np.concatenate([grids[c.name], -grids[c.name]])
-            bar.total += cand.expected_runs([len(g) for g in grids.values()]) + 12
+            # a bar of its own: growing the first one's total made it step back (90 % -> 61 %)
+            bar.close()
+            bar = Progress(cand.expected_runs([len(g) for g in grids.values()]) + 12,
+                           label=f"second effect with {first.name}", enabled=progress)
+            evaluator.progress = bar
             pair_fits = cand.fit_effects(evaluator, others, fixed={first: s1}, label_prefix=first.name + " + ",
                                          grids=grids)
             for name, pf in pair_fits.items():
