@@ -78,15 +78,15 @@ def model_atol(atol, p):
     out = atol.copy()
     r = FRICTION_VELOCITY_RESOLUTION
     if p[ep_bench.P_MODEL_REDUCED] < 0.5:
-        if p[ep_bench.P_SPOOL_STATIC_FRICTION] != 0.0 or p[ep_bench.P_SPOOL_COULOMB_FRICTION] != 0.0:
+        if ep_bench.spool_friction_on(p):
             j = ep_bench.Y_SPOOL_VELOCITY
             out[j] = min(out[j], r * p[ep_bench.P_SPOOL_FRICTION_VELOCITY])
         if p[ep_bench.P_SWASH_COULOMB_FRICTION] != 0.0:
             j = ep_bench.Y_SWASH_RATE
             out[j] = min(out[j], r * ep_bench.SWASH_FRICTION_VELOCITY)
-    if p[ep_bench.P_CYLINDER_COULOMB_FRICTION] != 0.0 or p[ep_bench.P_CYLINDER_STATIC_FRICTION] != 0.0:
+    if ep_bench.cylinder_friction_on(p):
         j = ep_bench.Y_CYLINDER_VELOCITY
-        out[j] = min(out[j], r * ep_bench.CYLINDER_FRICTION_SIGN_SCALE * p[ep_bench.P_CYLINDER_STRIBECK_VELOCITY])
+        out[j] = min(out[j], r * ep_bench.cylinder_friction_sign_velocity(p))
     return out
 
 

@@ -114,8 +114,8 @@ def valve_flows(s_v, p_h, p_a, p):
 @nb.njit(**JIT)
 def displaced_volume(tan_phi, p):
     """Geometric displacement ``V_p = 2 n_p r_p A_p tan(phi_s)`` [m^3/rev], seed 002 after (4b).
-    (The helpers take tan, sin, cos of the swash angle from the caller: rhs() evaluates each
-    once, which was a third of its cost.)"""
+    (The helpers take tan, sin, cos of the swash angle from the caller: swash_trig() once
+    per rhs/outputs call.)"""
     return 2.0 * p[P_N_PISTONS] * p[P_PISTON_PITCH_RADIUS] * p[P_PISTON_AREA] * tan_phi
 
 
@@ -153,13 +153,12 @@ def spool_forces(s_v, w_v, i, sin_phi, f_jet, p, with_friction):
     c0 = p[P_CENTERING_SPRING_RATE] + p[P_FEEDBACK_SPRING_RATE]
     f_fb = p[P_FEEDBACK_SPRING_RATE] * p[P_FEEDBACK_RADIUS] * sin_phi + p[P_FEEDBACK_OFFSET_FORCE]
     f_d = p[P_SPOOL_VISCOUS_DAMPING] * w_v
-    if with_friction:
+    if with_friction and spool_friction_on(p):
         k_h = p[P_SPOOL_STATIC_FRICTION]
         k_c = p[P_SPOOL_COULOMB_FRICTION]
-        if k_h != 0.0 or k_c != 0.0:
-            # sign(w_v) regularised over spool_friction_velocity (Karnopp-free smooth form)
-            f_d += (k_c + (k_h - k_c) * math.exp(-p[P_SPOOL_STRIBECK_COEFFICIENT] * w_v * w_v)) * math.tanh(
-                w_v / p[P_SPOOL_FRICTION_VELOCITY])
+        # sign(w_v) regularised over spool_friction_velocity (Karnopp-free smooth form)
+        f_d += (k_c + (k_h - k_c) * math.exp(-p[P_SPOOL_STRIBECK_COEFFICIENT] * w_v * w_v)) * math.tanh(
+            w_v / p[P_SPOOL_FRICTION_VELOCITY])
     return -c0 * s_v - f_d - f_fb - f_jet + p[P_MAGNET_FORCE_GAIN] * i
 
 
@@ -192,17 +191,35 @@ CYLINDER_FRICTION_SIGN_SCALE = 0.05  # sign(v) of the cylinder friction regulari
 SWASH_FRICTION_VELOCITY = 1.0e-3  # rad/s: sign(omega_s) of the swash bearing friction regularised over it
 
 
+# Which friction terms are on, and the velocity over which each changes sign: the model
+# below and the solver's tolerances (solver.model_atol) read the same definitions.
+@nb.njit(**JIT)
+def spool_friction_on(p):
+    return p[P_SPOOL_STATIC_FRICTION] != 0.0 or p[P_SPOOL_COULOMB_FRICTION] != 0.0
+
+
+@nb.njit(**JIT)
+def cylinder_friction_on(p):
+    return p[P_CYLINDER_COULOMB_FRICTION] != 0.0 or p[P_CYLINDER_STATIC_FRICTION] != 0.0
+
+
+@nb.njit(**JIT)
+def cylinder_friction_sign_velocity(p):
+    """[m/s]"""
+    return CYLINDER_FRICTION_SIGN_SCALE * p[P_CYLINDER_STRIBECK_VELOCITY]
+
+
 @nb.njit(**JIT)
 def cylinder_friction(v, p):
     """Stribeck friction of the cylinder [N]: ``(F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v/v_eps)``
     plus viscous ``b v`` (the seed 001 sec. 4.2.4 measurement fitted a Fourier map; this is
     the physical form it approximates)."""
     f = p[P_CYLINDER_VISCOUS_FRICTION] * v
-    f_c = p[P_CYLINDER_COULOMB_FRICTION]
-    f_s = p[P_CYLINDER_STATIC_FRICTION]
-    if f_c != 0.0 or f_s != 0.0:
+    if cylinder_friction_on(p):
+        f_c = p[P_CYLINDER_COULOMB_FRICTION]
+        f_s = p[P_CYLINDER_STATIC_FRICTION]
         v_s = p[P_CYLINDER_STRIBECK_VELOCITY]
-        f += (f_c + (f_s - f_c) * math.exp(-(v / v_s) ** 2)) * math.tanh(v / (CYLINDER_FRICTION_SIGN_SCALE * v_s))
+        f += (f_c + (f_s - f_c) * math.exp(-(v / v_s) ** 2)) * math.tanh(v / cylinder_friction_sign_velocity(p))
     return f
 
 
