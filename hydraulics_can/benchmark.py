@@ -90,27 +90,46 @@ def command_index(voltage: float) -> int:
     return round((voltage + 20.0) / 0.001)
 
 
+def _percentiles(values_ms: list[float]) -> tuple[float, float]:
+    """(median, p99) [ms]; NaN when empty."""
+    if not values_ms:
+        return float("nan"), float("nan")
+    return float(np.median(values_ms)), float(np.percentile(values_ms, 99))
+
+
 def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3.0) -> dict:
+    """One operating point. The monitor spins an executor of its own (a 1 kHz timer publishes
+    the commands), so that it does not busy-wait for a core that the bridge needs; a sensor
+    message's way is timed in stages, all on the host's wall clock:
+
+    - rig stand-in ``send`` -> kernel receive of the cycle's last frame at the bridge (the
+      message's stamp): the rig stand-in's python-can send path and the transport;
+    - kernel receive -> the bridge's ``publish`` (DDS source timestamp): **CAN to topic**;
+    - kernel receive -> the monitor's DDS reader has it (DDS reception timestamp);
+    - rig stand-in ``send`` -> the monitor's callback runs (end to end).
+    """
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
-    from hydraulics_hil.ros import SIGNAL_QOS
+    from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS, signal_message
+    from hydraulics_hil.signals import load_signal_table
     bridge = subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "can_bridge", "--ros-args", "-p",
                                f"interface:={BUS['interface']}", "-p", f"channel:={BUS['channel']}"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                               env=dict(os.environ, HIL_RT_PRIORITY=str(realtime)))
     rclpy.init()
     node = rclpy.create_node("can_benchmark_monitor")
-    received: dict[int, float] = {}
+    received: dict[int, tuple[float, float, float, float]] = {}   # k -> (stamp, published, delivered, callback)
 
-    def on_sensors(msg: JointState) -> None:
+    def on_sensors(msg: JointState, info: dict) -> None:
         k = round(msg.position[list(msg.name).index("pump_pressure")] / 1000.0) - 1
-        received.setdefault(k, time.time())
+        if k not in received:
+            received[k] = (msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
+                           1e-9 * info["source_timestamp"], 1e-9 * info["received_timestamp"], time.time())
 
     node.create_subscription(JointState, "/hydraulics/sensors", on_sensors, SIGNAL_QOS)
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    from hydraulics_hil.ros import DIAGNOSTIC_QOS
     bridge_counts: dict[str, int] = {}
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
@@ -123,12 +142,22 @@ def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, DIAGNOSTIC_QOS)
     # topic -> CAN: a 1 kHz command stream, its index in the valve voltage
-    from hydraulics_hil.ros import signal_message
-    from hydraulics_hil.signals import load_signal_table
     table = load_signal_table()
     command_pub = node.create_publisher(JointState, table.topics["command"], SIGNAL_QOS)
     command = dict(table.safe_command(), enable=1.0, drive_speed_setpoint=157.0)
     published: dict[int, float] = {}
+    window = [0.0, 0.0]   # wall-clock window of the command stream
+
+    def on_command_timer() -> None:
+        if window[0] <= time.time() < window[1]:
+            k = len(published)
+            command["valve_voltage"] = command_voltage(k)
+            published[k] = time.time()
+            command_pub.publish(signal_message(command.keys(), command.values(), node.get_clock().now().to_msg()))
+
+    node.create_timer(0.001, on_command_timer)
+    executor = SingleThreadedExecutor()   # (EventsExecutor gives no message info: SystemError)
+    executor.add_node(node)
     time.sleep(startup_s)   # bridge and discovery up
     spawn = mp.get_context("spawn")   # a fresh interpreter: no rclpy state in the rig stand-in
     queue = spawn.Queue()
@@ -139,36 +168,34 @@ def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3
     end = time.monotonic() + (start_at - time.time()) + seconds + 3.0
     # while the rig runs; only at the 1 kHz operating point: above it the monitor and the rig
     # stand-in (which also hears its own sensor frames) fall behind an extra stream on 2 cores
-    commands_from, commands_until = (start_at + 0.5, start_at + seconds) if rate <= 1000.0 else (0.0, 0.0)
-    next_command = 0.0
+    if rate <= 1000.0:
+        window[:] = [start_at + 0.5, start_at + seconds]
     while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.0005)
-        now = time.time()
-        if commands_from <= now < commands_until and time.monotonic() >= next_command:
-            next_command = time.monotonic() + 0.001
-            k = len(published)
-            command["valve_voltage"] = command_voltage(k)
-            published[k] = time.time()
-            command_pub.publish(signal_message(command.keys(), command.values(), node.get_clock().now().to_msg()))
+        executor.spin_once(timeout_sec=0.1)
     cpu = (cpu_seconds(bridge.pid) - cpu0) / (time.monotonic() - wall0)
     sent, achieved, arrived = queue.get(timeout=30 + startup_s)
     rig.join(timeout=10)
     bridge.send_signal(2)
     bridge.wait(timeout=15)
+    executor.shutdown()
     node.destroy_node()
     rclpy.shutdown()
-    latency = np.array([received[k] - sent[k] for k in received if 0 <= k < len(sent)]) * 1e3
-    down = np.array([arrived[k] - published[k] for k in arrived if k in published]) * 1e3
-    return {"cycle_rate_hz": rate, "frames_per_s": achieved * 3.1, "cycles_sent": len(sent),
-            "cycles_lost": len(sent) - len([k for k in received if 0 <= k < len(sent)]),
-            "latency_median_ms": float(np.median(latency)) if latency.size else float("nan"),
-            "latency_p99_ms": float(np.percentile(latency, 99)) if latency.size else float("nan"),
-            "bridge_cpu_pct": 100 * cpu,
-            "commands_published": len(published), "commands_arrived": len([k for k in arrived if k in published]),
-            "command_latency_median_ms": float(np.median(down)) if down.size else float("nan"),
-            "command_latency_p99_ms": float(np.percentile(down, 99)) if down.size else float("nan"),
-            # cycles the bridge decoded (its /diagnostics, once a second): loss before or after it
-            "bridge_samples": bridge_counts.get("samples", -1), "bridge_rejected": bridge_counts.get("rejected", -1)}
+    ks = [k for k in received if 0 <= k < len(sent)]
+    stages = np.array([(sent[k], *received[k]) for k in ks]).reshape(-1, 5) * 1e3   # [ms]
+    down = [1e3 * (arrived[k] - published[k]) for k in arrived if k in published]
+    figures = {"cycle_rate_hz": rate, "frames_per_s": achieved * 3.1, "cycles_sent": len(sent),
+               "cycles_lost": len(sent) - len(ks), "bridge_cpu_pct": 100 * cpu,
+               "commands_published": len(published), "commands_arrived": len([k for k in arrived if k in published]),
+               # cycles the bridge decoded (its /diagnostics, once a second): loss before or after it
+               "bridge_samples": bridge_counts.get("samples", -1), "bridge_rejected": bridge_counts.get("rejected", -1)}
+    for name, (a, b) in STAGES.items():
+        figures[f"{name}_median_ms"], figures[f"{name}_p99_ms"] = _percentiles(list(stages[:, b] - stages[:, a]))
+    figures["command_latency_median_ms"], figures["command_latency_p99_ms"] = _percentiles(down)
+    return figures
+
+
+# stage name -> (from, to) columns of (rig send, kernel receive at the bridge, publish, DDS delivery, callback)
+STAGES = {"rig_to_kernel": (0, 1), "latency": (1, 2), "delivery": (1, 3), "end_to_end": (0, 4)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -185,32 +212,41 @@ def main(argv: list[str] | None = None) -> int:
     rows = [measure(float(r), args.seconds, args.realtime, args.startup) for r in args.rates.split(",")]
     print(f"CAN bridge benchmark, {args.interface} {args.channel}, {args.seconds:g} s per rate"
           + (f", bridge SCHED_FIFO {args.realtime}" if args.realtime else "") + "\n")
-    print(f"{'cycles/s':>9} {'frames/s':>9} {'sent':>7} {'at bridge':>10} {'rejected':>9} {'lost':>6} "
-          f"{'CAN->topic median ms':>21} {'p99 ms':>8} {'bridge CPU %':>13} {'commands':>9} {'arrived':>8} "
-          f"{'topic->CAN median ms':>21} {'p99 ms':>8}")
+    columns = [("cycles/s", "cycle_rate_hz", 9, ".0f"), ("frames/s", "frames_per_s", 9, ".0f"),
+               ("sent", "cycles_sent", 6, "d"), ("at bridge", "bridge_samples", 9, "d"),
+               ("rejected", "bridge_rejected", 8, "d"), ("lost", "cycles_lost", 5, "d"),
+               ("CAN->topic ms", "latency_median_ms", 13, ".3f"), ("p99", "latency_p99_ms", 7, ".3f"),
+               ("delivered ms", "delivery_median_ms", 12, ".3f"), ("p99", "delivery_p99_ms", 7, ".3f"),
+               ("end-to-end ms", "end_to_end_median_ms", 13, ".3f"), ("p99", "end_to_end_p99_ms", 7, ".3f"),
+               ("bridge CPU %", "bridge_cpu_pct", 12, ".1f"), ("commands", "commands_published", 8, "d"),
+               ("arrived", "commands_arrived", 7, "d"), ("topic->CAN ms", "command_latency_median_ms", 13, ".3f"),
+               ("p99", "command_latency_p99_ms", 7, ".3f")]
+    print(" ".join(f"{title:>{width}}" for title, _key, width, _fmt in columns))
     for r in rows:
-        print(f"{r['cycle_rate_hz']:>9.0f} {r['frames_per_s']:>9.0f} {r['cycles_sent']:>7} {r['bridge_samples']:>10} "
-              f"{r['bridge_rejected']:>9} {r['cycles_lost']:>6} "
-              f"{r['latency_median_ms']:>21.3f} {r['latency_p99_ms']:>8.3f} {r['bridge_cpu_pct']:>13.1f} "
-              f"{r['commands_published']:>9} {r['commands_arrived']:>8} {r['command_latency_median_ms']:>21.3f} "
-              f"{r['command_latency_p99_ms']:>8.3f}")
+        print(" ".join(f"{r[key]:>{width}{fmt}}" for _title, key, width, fmt in columns))
+    print("latencies on the host's wall clock, median and p99 [ms]:\n"
+          "  CAN->topic: kernel receive of a cycle's last frame at the bridge (the message's stamp) -> the bridge"
+          " publishes it (DDS source timestamp)\n"
+          "  delivered: the same kernel receive -> the monitor's DDS reader has the message (DDS reception"
+          " timestamp)\n"
+          "  end-to-end: the rig stand-in calls send -> the monitor's callback runs (adds python-can's send path"
+          " and the monitor's executor)\n"
+          "  topic->CAN: 1 kHz commands published by the monitor (index in the valve voltage) -> their frame at"
+          " the rig stand-in, at the 1 kHz operating point only; the bridge reads the newest command (depth 1),"
+          " so a command that a newer one replaced before the bridge got to it is not sent ('commands - arrived')")
     print("'at bridge': complete cycles the bridge decoded (its /diagnostics, counted since it started); "
           "'lost': cycles that never reached the monitor")
-    print("topic->CAN: 1 kHz commands published here (index in the valve voltage) to their frame at the rig stand-in,"
-          " at the 1 kHz operating point only; the bridge reads the newest command (depth 1), so a command that a"
-          " newer one replaced before the bridge's executor got to it is not sent ('commands - arrived')")
     print("targets: >= 8,000 frames/s with zero loss, p99 CAN-to-topic <= 0.5 ms")
     figures = {"bridge_rt_priority": args.realtime}
     for r in rows:
         tag = f"{r['cycle_rate_hz']:.0f}hz"
         figures.update({f"frames_per_s_{tag}": round(r["frames_per_s"]), f"cycles_lost_{tag}": r["cycles_lost"],
-                        f"latency_median_ms_{tag}": round(r["latency_median_ms"], 3),
-                        f"latency_p99_ms_{tag}": round(r["latency_p99_ms"], 3),
-                        f"bridge_cpu_pct_{tag}": round(r["bridge_cpu_pct"], 1),
                         f"cycles_decoded_at_bridge_{tag}": r["bridge_samples"],
-                        f"commands_superseded_{tag}": r["commands_published"] - r["commands_arrived"],
-                        f"command_latency_median_ms_{tag}": round(r["command_latency_median_ms"], 3),
-                        f"command_latency_p99_ms_{tag}": round(r["command_latency_p99_ms"], 3)})
+                        f"bridge_cpu_pct_{tag}": round(r["bridge_cpu_pct"], 1),
+                        f"commands_superseded_{tag}": r["commands_published"] - r["commands_arrived"]})
+        for key in ("latency", "delivery", "end_to_end", "rig_to_kernel", "command_latency"):
+            for q in ("median", "p99"):
+                figures[f"{key}_{q}_ms_{tag}"] = round(r[f"{key}_{q}_ms"], 3)
     print(json.dumps(figures))
     return 0
 

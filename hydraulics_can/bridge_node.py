@@ -16,6 +16,7 @@ reconnects with backoff; all of it is counted on ``/diagnostics``.
 """
 from __future__ import annotations
 
+import os
 import socket
 import threading
 import time
@@ -101,6 +102,7 @@ class BridgeNode(Node):
     def read_frames(self, bus: can.BusABC, stop: threading.Event) -> None:
         """Reader thread: frames -> link -> sensor topic, until ``stop`` or a bus error
         (left in ``reader_error`` for the executor to reconnect)."""
+        raise_reader_priority()
         try:
             while not stop.is_set():
                 message = bus.recv(0.05)
@@ -194,6 +196,18 @@ class BridgeNode(Node):
         if self.bus is not None:
             self.bus.shutdown()
         super().destroy_node()
+
+
+def raise_reader_priority() -> None:
+    """On SCHED_FIFO (``HIL_RT_PRIORITY``), one priority level above the node's other
+    threads (executor, DDS) for the calling reader thread: a frame is taken off the
+    socket as soon as it arrives instead of waiting for the executor's turn on the core.
+    (``./hil bench can --realtime 50``: CAN-to-topic median 0.17-0.18 ms without it,
+    0.13-0.14 ms with it, 2-3 runs each.) Normal scheduling: nothing changes."""
+    if os.sched_getscheduler(0) != os.SCHED_FIFO:
+        return
+    level = min(os.sched_getparam(0).sched_priority + 1, os.sched_get_priority_max(os.SCHED_FIFO))
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(level))   # pid 0: this thread only (Linux)
 
 
 RECEIVE_BUFFER_BYTES = 4 << 20  # ~1 s of frames at 8,000 frames/s (the kernel doubles and caps it)

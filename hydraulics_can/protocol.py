@@ -33,13 +33,26 @@ class ProtocolError(Exception):
         self.kind = kind
 
 
+def _crc8_table(poly: int = 0x1D) -> tuple[int, ...]:
+    """The byte-wise lookup table of the MSB-first CRC-8 with polynomial ``poly``."""
+    table = []
+    for byte in range(256):
+        crc = byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ poly) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+        table.append(crc)
+    return tuple(table)
+
+
+_CRC8_TABLE = _crc8_table()
+
+
 def crc8_sae_j1850(data: bytes) -> int:
-    """CRC-8 SAE J1850 (poly 0x1D, init 0xFF, final XOR 0xFF); check value of b"123456789" is 0x4B."""
+    """CRC-8 SAE J1850 (poly 0x1D, init 0xFF, final XOR 0xFF); check value of b"123456789" is 0x4B.
+    Table-driven (one lookup per byte: the bridge computes it for every command frame)."""
     crc = 0xFF
     for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+        crc = _CRC8_TABLE[crc ^ byte]
     return crc ^ 0xFF
 
 
@@ -90,6 +103,16 @@ class RigProtocol:
         self.command = self.db.get_message_by_name(COMMAND_MESSAGE)
         self.ids = sorted(self.by_id)
         self.sensor_signal_names = tuple(n for n, (m, _s) in self.signal_of.items() if m in self.sensor_messages)
+        # per frame, what decoding checks for each of its table signals (looked up once here,
+        # not per frame): (table name, DBC signal, accepted range with half an LSB of rounding,
+        # the table's range to clip to)
+        self._checks: dict[str, list[tuple[str, str, float, float, float, float]]] = {}
+        for name, (message_name, signal_name) in self.signal_of.items():
+            signal = self.table.by_name(name)
+            lsb = float(self.db.get_message_by_name(message_name).get_signal_by_name(signal_name).scale)
+            self._checks.setdefault(message_name, []).append(
+                (name, signal_name, signal.minimum - 0.5 * lsb, signal.maximum + 0.5 * lsb,
+                 signal.minimum, signal.maximum))
 
     # --- host side ------------------------------------------------------------------
     def encode_command(self, values: dict[str, float], counter: int) -> Frame:
@@ -123,19 +146,19 @@ class RigProtocol:
         message = self._message(arbitration_id, data)
         if message.name not in self.sensor_messages:
             raise ProtocolError("not_sensor_frame", f"frame 0x{arbitration_id:X} ({message.name}) carries no sensors")
-        raw = message.decode(bytes(data), decode_choices=False)
-        return {name: self._checked(name, message, raw[signal_name])
-                for name, (message_name, signal_name) in self.signal_of.items() if message_name == message.name}
+        return self._checked(message.name, message.decode(bytes(data), decode_choices=False))
 
-    def _checked(self, name: str, message, raw_value) -> float:
-        """A decoded value within the table's range (half an LSB of rounding allowed, then clipped)."""
-        signal = self.table.by_name(name)
-        lsb = float(message.get_signal_by_name(self.signal_of[name][1]).scale)
-        value = float(raw_value)
-        if not (signal.minimum - 0.5 * lsb <= value <= signal.maximum + 0.5 * lsb):
-            raise ProtocolError("out_of_range", f"{name}={value} {signal.unit} outside "
-                                                f"[{signal.minimum}, {signal.maximum}]")
-        return min(max(value, signal.minimum), signal.maximum)
+    def _checked(self, message_name: str, raw: dict) -> dict[str, float]:
+        """Table-named values of a decoded frame, each within the table's range (half an
+        LSB of rounding allowed, then clipped)."""
+        values = {}
+        for name, signal_name, low, high, minimum, maximum in self._checks[message_name]:
+            value = float(raw[signal_name])
+            if not low <= value <= high:
+                raise ProtocolError("out_of_range", f"{name}={value} {self.table.by_name(name).unit} outside "
+                                                    f"[{minimum}, {maximum}]")
+            values[name] = min(max(value, minimum), maximum)
+        return values
 
     # --- rig side (virtual rig) --------------------------------------------------------
     def encode_sensors(self, values: dict[str, float]) -> list[Frame]:
@@ -167,9 +190,7 @@ class RigProtocol:
         counter = int(raw[COUNTER])
         if last_counter is not None and counter != (last_counter + 1) % 16:
             raise ProtocolError("bad_counter", f"command counter {counter} after {last_counter}")
-        values = {s.name: self._checked(s.name, message, raw[self.signal_of[s.name][1]])
-                  for s in self.table.of("command")}
-        return values, counter
+        return self._checked(message.name, raw), counter
 
     # --- both --------------------------------------------------------------------------
     def _message(self, arbitration_id: int, data: bytes):
