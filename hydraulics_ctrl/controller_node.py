@@ -95,7 +95,7 @@ class ControllerNode(Node):
         if str(cfg["trigger"]) not in ("sensor", "timer"):
             raise ValueError(f"trigger must be 'sensor' or 'timer', not {cfg['trigger']!r}")
         self.sensor_triggered = str(cfg["trigger"]) == "sensor"
-        self._last_cycle = 0.0
+        self._last_sample_cycle = 0.0   # when a sample last triggered a cycle [s, monotonic]
         self.get_logger().info(f"{cfg['controller']} {cfg['mode']} control at {cfg['rate_hz']} Hz"
                                + (f", scenario {cfg['scenario']}" if self.phases else ""))
 
@@ -112,6 +112,7 @@ class ControllerNode(Node):
         if reason is None:
             self._sample_stamp_ns = stamp_ns
             if self.sensor_triggered:
+                self._last_sample_cycle = time.monotonic()
                 self.run_cycle()
         if reason:
             self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
@@ -149,13 +150,16 @@ class ControllerNode(Node):
             self.get_logger().info(f"scenario phase {self.phase_index + 1}/{len(self.phases)}")
 
     def on_tick(self) -> None:
-        if self.sensor_triggered and time.monotonic() - self._last_cycle < 1.5 * self.period:
-            return  # the samples drive the cycles; the timer stands in only when they stop
+        """The samples drive the cycles; the timer stands in, at its full rate, once they
+        stopped for 1.5 periods. (Measured from the last sample-triggered cycle, not from
+        the last cycle: from the last cycle, every other tick was skipped and the stand-in
+        ran at half the rate, 2 ms periods through every start-up and every sensor outage.)"""
+        if self.sensor_triggered and time.monotonic() - self._last_sample_cycle < 1.5 * self.period:
+            return
         self.run_cycle()
 
     def run_cycle(self) -> None:
         start = time.monotonic()
-        self._last_cycle = start
         self.stats.tick(start)
         self.advance_scenario(start)
         command = self.loop.cycle(start, self.period)

@@ -2,6 +2,7 @@
 and the ``main()`` runner. The only module of hydraulics_hil that imports rclpy."""
 from __future__ import annotations
 
+import gc
 import sys
 from collections.abc import Callable, Sequence
 
@@ -137,6 +138,12 @@ def run_node(make_node: Callable[[], Node], description: str,
             return 2
         executor = EventsExecutor()
         executor.add_node(node)
+        # everything built so far (rclpy, numpy, scipy, numba, the node) lives as long as
+        # the process: out of the collector's sight, a full collection scans only what the
+        # loop allocates. Measured without it (`./hil bench loop --realtime 50`, gc
+        # callbacks): full collections of 60 ms in the sim node and 9 ms in the controller,
+        # i.e. 60 missed 1 ms periods at once.
+        gc.freeze()
         while rclpy.ok() and not stop_requested:  # EventsExecutor.spin() does not wake on signals
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
