@@ -1,22 +1,30 @@
 """CAN bridge node: rig sensor frames -> sensor topic, command topic -> rig command frames.
 
-A reader thread takes the rig's frames off the bus as they arrive (python-can
-``recv`` with a timeout, which waits in the kernel without the GIL) and
-publishes each complete sensor sample at once, stamped with the kernel receive
-time of its last frame. A command from the topic goes out as a command frame
-at once; the 1 ms timer sends one only when none went out for 1.5 periods
-(the safe state when commands stopped). The command topic is read for its
-newest message only (depth 1), and a command older by its stamp than
-``command_timeout_s`` is rejected as stale: a node that fell behind must not
-pass old decisions to the rig as if they were new. The frame carries the safe state of
-the signal table whenever the rig's heartbeat (status frame) is missing, the
-command topic is stale, or the command is invalid. Kernel filters pass only the
-DBC's rig frames. On bus errors (interface down, bus-off) it closes the bus and
-reconnects with backoff; all of it is counted on ``/diagnostics``.
+A bus thread takes the rig's frames off the bus as they arrive and publishes
+each complete sensor sample at once, stamped with the kernel receive time of
+its last frame. A command from the topic goes out as a command frame at once;
+the 1 ms timer sends one only when none went out for 1.5 periods (the safe
+state when commands stopped). Where the interface has a file descriptor
+(socketcan, udp_multicast), the bus thread also sends the command frames: it
+waits in ``select`` on the bus and on a wake-up socket that the executor's
+callbacks write to, so all bus I/O and encoding runs in one thread and the
+executor's callbacks only validate. (With the executor sending, a frame that
+arrived during a command callback waited for the whole callback: CPython hands
+the GIL back to the thread that releases it briefly, e.g. for ``sendto``.)
+Other interfaces: ``recv`` with a timeout in the bus thread, sends from the
+executor. The command topic is read for its newest message only (depth 1), and
+a command older by its stamp than ``command_timeout_s`` is rejected as stale:
+a node that fell behind must not pass old decisions to the rig as if they were
+new. The frame carries the safe state of the signal table whenever the rig's
+heartbeat (status frame) is missing, the command topic is stale, or the command
+is invalid. Kernel filters pass only the DBC's rig frames. On bus errors
+(interface down, bus-off) it closes the bus and reconnects with backoff; all of
+it is counted on ``/diagnostics``.
 """
 from __future__ import annotations
 
 import os
+import select
 import socket
 import threading
 import time
@@ -65,7 +73,13 @@ class BridgeNode(Node):
         self.safe_frames = 0
         self.sent = 0
         self.last_sent = 0.0
-        self.lock = threading.Lock()  # the link's state: reader thread vs executor
+        self.lock = threading.Lock()  # the link's and the gate's state: bus thread vs executor
+        # the executor wakes the bus thread to send a command frame (where
+        # bus_thread_sends: interfaces with a file descriptor)
+        self.wake_rx, self.wake_tx = socket.socketpair()
+        self.wake_rx.setblocking(False)
+        self.wake_tx.setblocking(False)
+        self.bus_thread_sends = False
         self.reader: threading.Thread | None = None
         self.reader_stop = threading.Event()
         self.reader_error: Exception | None = None
@@ -87,8 +101,10 @@ class BridgeNode(Node):
             enlarge_receive_buffer(self.bus)
             self.reader_error = None
             self.reader_stop = threading.Event()
-            self.reader = threading.Thread(target=self.read_frames, args=(self.bus, self.reader_stop),
-                                           name="can_reader", daemon=True)
+            self.bus_thread_sends = bus_fileno(self.bus) is not None
+            target = self.serve_bus if self.bus_thread_sends else self.read_frames
+            self.reader = threading.Thread(target=target, args=(self.bus, self.reader_stop),
+                                           name="can_bus", daemon=True)
             self.reader.start()
             self.get_logger().info(f"CAN {self.cfg['interface']}:{self.cfg['channel']} open, "
                                    f"filters {[hex(i) for i in rig_ids]}")
@@ -106,18 +122,43 @@ class BridgeNode(Node):
         try:
             while not stop.is_set():
                 message = bus.recv(0.05)
-                if message is None:
-                    continue
-                self.backoff = 0.1  # frames flow: the next failure starts the backoff afresh
-                with self.lock:
-                    sample = self.link.on_message(message)
-                if sample is not None:
-                    stamp, values = sample
-                    self.publisher.publish(signal_message(values.keys(), values.values(),
-                                                          Time(nanoseconds=int(stamp * 1e9)).to_msg()))
+                if message is not None:
+                    self.on_frame(message)
         except Exception as error:  # noqa: BLE001 - any failure: the executor reconnects, never a silent stall
             if not stop.is_set():
                 self.reader_error = error
+
+    def serve_bus(self, bus: can.BusABC, stop: threading.Event) -> None:
+        """Bus thread of an interface with a file descriptor: frames in (first, when both
+        are due) and command frames out, until ``stop`` or a bus error (left in
+        ``reader_error`` for the executor to reconnect)."""
+        raise_reader_priority()
+        fd = bus_fileno(bus)
+        try:
+            while not stop.is_set():
+                ready, _, _ = select.select([fd, self.wake_rx], [], [], 0.05)
+                if fd in ready:
+                    message = bus.recv(0)   # (None: a frame the software filter dropped)
+                    if message is not None:
+                        self.on_frame(message)
+                if self.wake_rx in ready:
+                    try:
+                        self.wake_rx.recv(4096)   # any number of wake-ups: one frame, the newest command
+                    except BlockingIOError:
+                        pass
+                    self.send_command(bus)
+        except Exception as error:  # noqa: BLE001 - any failure: the executor reconnects, never a silent stall
+            if not stop.is_set():
+                self.reader_error = error
+
+    def on_frame(self, message: can.Message) -> None:
+        self.backoff = 0.1  # frames flow: the next failure starts the backoff afresh
+        with self.lock:
+            sample = self.link.on_message(message)
+        if sample is not None:
+            stamp, values = sample
+            self.publisher.publish(signal_message(values.keys(), values.values(),
+                                                  Time(nanoseconds=int(stamp * 1e9)).to_msg()))
 
     def stop_reader(self) -> None:
         self.reader_stop.set()
@@ -142,11 +183,12 @@ class BridgeNode(Node):
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         # the controller stamps a command with its clock when it publishes it (0: unknown)
         age = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9 if stamp_ns > 0 else None
-        reason = self.gate.update(msg.name, msg.position, self.ticks * self.period, age)
+        with self.lock:
+            reason = self.gate.update(msg.name, msg.position, self.ticks * self.period, age)
         if reason:
             self.get_logger().warning(f"command rejected ({reason})", throttle_duration_sec=1.0)
         elif self.bus is not None:
-            self.send_command()  # at once: topic-to-CAN latency is the executor's only
+            self.request_command()  # at once
 
     def on_tick(self) -> None:
         self.ticks += 1
@@ -157,22 +199,31 @@ class BridgeNode(Node):
                 self.connect()
             return
         if time.monotonic() - self.last_sent >= 1.5 * self.period:
-            self.send_command()  # no command came: keep the frames (and the safe state) going
+            self.request_command()  # no command came: keep the frames (and the safe state) going
 
-    def send_command(self) -> None:
+    def request_command(self) -> None:
+        """A command frame now: by the bus thread where it sends, else from here."""
+        if not self.bus_thread_sends:
+            try:
+                self.send_command(self.bus)
+            except (can.CanError, OSError) as error:
+                self.drop_bus(error)
+            return
+        try:
+            self.wake_tx.send(b"\0")
+        except BlockingIOError:
+            pass   # wake-ups pending already: the bus thread sends the newest command anyway
+
+    def send_command(self, bus: can.BusABC) -> None:
         """One command frame: the topic's command, or the safe state when it is stale,
-        invalid, or the rig's heartbeat is missing."""
+        invalid, or the rig's heartbeat is missing. Raises the bus's error."""
         now_bus = time.time()  # the bus timestamps are wall-clock (kernel receive time)
         clock = self.ticks * self.period
-        command = None if self.gate.is_stale(clock) else dict(zip(self.gate.names, self.gate.current(clock)))
         with self.lock:
+            command = None if self.gate.is_stale(clock) else dict(zip(self.gate.names, self.gate.current(clock)))
             frame, safe = self.link.command_frame(command, now_bus)
-        try:
-            self.bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False),
-                          timeout=0.005)
-        except (can.CanError, OSError) as error:
-            self.drop_bus(error)
-            return
+        bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False),
+                 timeout=0.005)
         self.last_sent = time.monotonic()
         self.sent += 1
         self.safe_frames += safe
@@ -195,7 +246,18 @@ class BridgeNode(Node):
         self.stop_reader()
         if self.bus is not None:
             self.bus.shutdown()
+        self.wake_rx.close()
+        self.wake_tx.close()
         super().destroy_node()
+
+
+def bus_fileno(bus: can.BusABC) -> int | None:
+    """The bus's file descriptor to wait on, or None where the interface has none."""
+    try:
+        fd = bus.fileno()
+    except (NotImplementedError, AttributeError, OSError):
+        return None
+    return fd if isinstance(fd, int) and fd >= 0 else None
 
 
 def raise_reader_priority() -> None:

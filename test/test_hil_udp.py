@@ -21,7 +21,14 @@ BUS = {"interface": "udp_multicast", "channel": GROUP}
 
 
 
-def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node):
+def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
+    # one phase held throughout: the shipped scenario steps the load valve 4 s after the
+    # controller starts, and whether that disturbance fell before or inside the window
+    # checked below depended on start-up timing (this process's discovery vs the
+    # controller's first sample: 1.3-1.8 s, measured)
+    scenario = tmp_path / "scenario_80bar.yaml"
+    scenario.write_text("phases:\n  - {duration_s: 60.0, pressure_setpoint: 8.0e6, load_valve_opening: 0.4, "
+                        "drive_speed_setpoint: 157.08}\n")
     samples: list[dict[str, float]] = []
     diagnostics: list[tuple[str, dict[str, str]]] = []
     ros_node.create_subscription(JointState, "/hydraulics/sensors",
@@ -32,7 +39,7 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node):
             NodeProcess("can_bridge", params={**BUS, "diagnostics_period_s": 0.25}) as bridge, \
             NodeProcess("controller_node", params_file="config/controller.yaml",
                         # the rig's valve amplifier dithers (virtual_rig --dither 5): none over the bus
-                        params={"scenario": "scenario_pressure.yaml", "sensor_timeout_s": 0.05,
+                        params={"scenario": str(scenario), "sensor_timeout_s": 0.05,
                                 "dither_amplitude_v": 0.0}) as ctrl:
         assert spin_until(ros_node, lambda: len(samples) > 3500, timeout=90.0), (rig.output, bridge.output)
         pressure = np.array([s["pump_pressure"] for s in samples[-2000:]])
