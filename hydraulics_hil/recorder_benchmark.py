@@ -25,6 +25,8 @@ import numpy as np
 from hydraulics_hil.loopstats import sample_indices
 from hydraulics_hil.paths import config_file
 
+STARTUP_STEPS = 1000  # the first second of a bag at 1 kHz: subscription matching, not counted as loss
+
 
 def _start(exe: str, *args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", exe, *args],
@@ -87,11 +89,17 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
     steps = sample_indices(stamps["/hydraulics/sensors"])
     commands = len(stamps["/hydraulics/command"])
     recorded, published = commands_against_controller(stamps["/hydraulics/command"], fences)
-    missing = int(steps[-1] - steps[0] + 1 - np.unique(steps).size)
+    # the first second of the bag is the recorder's subscription matching the running
+    # stream: once (CI, 1 of ~6 runs) its first sample came 0.41 s old, then the stream
+    # 130 samples later; counted apart, as a start-up gap, not as a loss of the recording
+    settled = steps >= steps[0] + STARTUP_STEPS
+    startup_gap = int(STARTUP_STEPS - np.unique(steps[~settled]).size) if settled.any() else 0
+    tail = steps[settled]
+    missing = int(tail[-1] - (steps[0] + STARTUP_STEPS) + 1 - np.unique(tail).size) if tail.size else 0
     size = sum(f.stat().st_size for f in bag.rglob("*") if f.is_file())
     span = (steps[-1] - steps[0]) * 1e-3
     return {"seconds": seconds, "span_s": round(span, 1), "sensor_samples": int(steps.size),
-            "lost_sensor_samples": missing, "command_msgs": commands,
+            "lost_sensor_samples": missing, "startup_gap_samples": startup_gap, "command_msgs": commands,
             "commands_published_in_span": published, "commands_recorded_in_span": recorded,
             "lost_command_msgs": published - recorded, "parts": len(bag_parts(bag)),
             "bag_mb": round(size / 1e6, 1), "write_rate_msg_s": round((steps.size + commands) / max(span, 1e-9)),
@@ -104,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     f = run(args.seconds)
     rows = [("recorded span [s]", f["span_s"]), ("sensor samples in the bag", f["sensor_samples"]),
-            ("sensor samples missing (stamp holes)", f["lost_sensor_samples"]),
+            ("sensor samples missing (stamp holes after the first second)", f["lost_sensor_samples"]),
+            ("  missing in the first second (the subscription matching)", f["startup_gap_samples"]),
             ("command messages", f["command_msgs"]),
             ("commands the controller published (between its first and last diagnostics)",
              f["commands_published_in_span"]),

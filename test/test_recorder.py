@@ -201,7 +201,9 @@ def test_split_by_size_gives_complete_parts_in_order(tmp_path):
 
 def test_ten_minutes_at_the_default_rates_lose_nothing(tmp_path):
     """Issue 6: sim + controller at 1 kHz recorded for 10 minutes with the default 5 s
-    parts. Every sensor sample is in the bag (the sim's 1 ms stamps have no hole) and
+    parts. Every sensor sample after the bag's first second is in the bag (the sim's 1 ms
+    stamps have no hole; the first second, the subscription matching the running
+    stream, is reported apart) and
     every command the controller reports on /diagnostics as published between its first
     and last report in the bag is in the bag (counted against the publisher)."""
     from hydraulics_hil.recorder_benchmark import run
