@@ -81,8 +81,11 @@ def test_controller_goes_safe_within_three_cycles_when_the_sim_dies(ros_node):
     with NodeProcess("sim_node") as sim, NodeProcess(
             "controller_node", params_file="config/controller.yaml",
             params={"scenario": "scenario_pressure.yaml", "sensor_timeout_s": TIMEOUT_S}) as ctrl:
-        assert spin_until(ros_node, lambda: len(seen.sensors) > 2000, timeout=60.0), sim.output
-        assert any(not is_safe(c) for _, _, c in seen.commands[-100:]), "the controller never took control"
+        # until the controller has taken control (its start-up can outlast the sim's 2000
+        # samples in a loaded run: seen once, "never took control" at that point)
+        assert spin_until(ros_node, lambda: len(seen.sensors) > 2000 and any(
+            not is_safe(c) for _, _, c in seen.commands[-100:]), timeout=60.0), \
+            ("the controller never took control", sim.output, ctrl.output)
         sim.process.send_signal(signal.SIGKILL)
         sim.process.wait(timeout=10)
         spin_until(ros_node, lambda: False, timeout=1.5)

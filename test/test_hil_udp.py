@@ -33,6 +33,13 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     diagnostics: list[tuple[str, dict[str, str]]] = []
     ros_node.create_subscription(JointState, "/hydraulics/sensors",
                                  lambda m: samples.append(dict(zip(m.name, m.position))), SIGNAL_QOS)
+    took_control = []   # how many samples had come when the controller's first enabled command did
+
+    def on_command(msg: JointState) -> None:
+        if not took_control and dict(zip(msg.name, msg.position)).get("enable", 0.0) > 0.5:
+            took_control.append(len(samples))
+
+    ros_node.create_subscription(JointState, "/hydraulics/command", on_command, SIGNAL_QOS)
     ros_node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.extend(
         (s.message, {kv.key: kv.value for kv in s.values}) for s in m.status if "bridge" in s.name), DIAGNOSTIC_QOS)
     with NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", GROUP) as rig, \
@@ -41,7 +48,11 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
                         # the rig's valve amplifier dithers (virtual_rig --dither 5): none over the bus
                         params={"scenario": str(scenario), "sensor_timeout_s": 0.05,
                                 "dither_amplitude_v": 0.0}) as ctrl:
-        assert spin_until(ros_node, lambda: len(samples) > 3500, timeout=90.0), (rig.output, bridge.output)
+        # 4 s of samples after the controller took control (its start-up varies: seconds in a
+        # loaded CI run, where counting from the rig's first sample checked the rig in its
+        # safe state), the last 2 s of them checked
+        assert spin_until(ros_node, lambda: took_control and len(samples) > took_control[0] + 4000,
+                          timeout=90.0), (took_control, len(samples), rig.output, bridge.output, ctrl.output)
         pressure = np.array([s["pump_pressure"] for s in samples[-2000:]])
         rig.process.send_signal(signal.SIGKILL)
         rig.process.wait(timeout=10)

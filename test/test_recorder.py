@@ -25,10 +25,15 @@ def test_recorded_loop_reads_back_complete(tmp_path):
                              lambda m: last.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), SIGNAL_QOS)
     try:
         with NodeProcess("recorder", params={"output": str(bag)}) as recorder:
-            with NodeProcess("sim_node", params={"lockstep": True}), NodeProcess(
-                    "controller_node", params_file="config/controller.yaml",
-                    params={"scenario": "scenario_pressure.yaml", "lockstep": True}):
-                assert spin_until(node, lambda: last and last[-1] > 2.0, timeout=90.0), recorder.output
+            with NodeProcess("sim_node", params={"lockstep": True}):
+                # the recorder subscribes to a topic once it sees it: let it do so before the
+                # controller starts the lockstep (until then the sim repeats sample 0); a CI
+                # run started the controller first and the bag began at step 41
+                assert spin_until(node, lambda: node.count_subscribers("/hydraulics/sensors") >= 2,
+                                  timeout=60.0), recorder.output
+                with NodeProcess("controller_node", params_file="config/controller.yaml",
+                                 params={"scenario": "scenario_pressure.yaml", "lockstep": True}):
+                    assert spin_until(node, lambda: last and last[-1] > 2.0, timeout=90.0), recorder.output
             spin_until(node, lambda: False, timeout=1.0)
         assert recorder.process.returncode == 0, recorder.output
     finally:
