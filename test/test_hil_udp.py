@@ -31,15 +31,18 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
                         "drive_speed_setpoint: 157.08}\n")
     samples: list[dict[str, float]] = []
     diagnostics: list[tuple[str, dict[str, str]]] = []
-    ros_node.create_subscription(JointState, "/hydraulics/sensors",
-                                 lambda m: samples.append(dict(zip(m.name, m.position))), SIGNAL_QOS)
-    took_control = []   # how many samples had come when the controller's first enabled command did
+    # the index of the first sample at 90 % of the set point: the loop has taken the rig from
+    # its safe state (counting from the controller's first enabled command was not enough: in
+    # one CI run the rig still sat at 0 bar 2 s later, the bridge not yet matched to the
+    # controller's command topic)
+    reached: list[int] = []
 
-    def on_command(msg: JointState) -> None:
-        if not took_control and dict(zip(msg.name, msg.position)).get("enable", 0.0) > 0.5:
-            took_control.append(len(samples))
+    def on_sample(msg: JointState) -> None:
+        samples.append(dict(zip(msg.name, msg.position)))
+        if not reached and samples[-1].get("pump_pressure", 0.0) > 0.9 * 8.0e6:
+            reached.append(len(samples))
 
-    ros_node.create_subscription(JointState, "/hydraulics/command", on_command, SIGNAL_QOS)
+    ros_node.create_subscription(JointState, "/hydraulics/sensors", on_sample, SIGNAL_QOS)
     ros_node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.extend(
         (s.message, {kv.key: kv.value for kv in s.values}) for s in m.status if "bridge" in s.name), DIAGNOSTIC_QOS)
     with NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", GROUP) as rig, \
@@ -48,11 +51,10 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
                         # the rig's valve amplifier dithers (virtual_rig --dither 5): none over the bus
                         params={"scenario": str(scenario), "sensor_timeout_s": 0.05,
                                 "dither_amplitude_v": 0.0}) as ctrl:
-        # 4 s of samples after the controller took control (its start-up varies: seconds in a
-        # loaded CI run, where counting from the rig's first sample checked the rig in its
-        # safe state), the last 2 s of them checked
-        assert spin_until(ros_node, lambda: took_control and len(samples) > took_control[0] + 4000,
-                          timeout=90.0), (took_control, len(samples), rig.output, bridge.output, ctrl.output)
+        # 4 s of samples after the pump first reached 90 % of the set point (start-up and
+        # discovery take seconds in a loaded CI run), the last 2 s of them checked
+        assert spin_until(ros_node, lambda: reached and len(samples) > reached[0] + 4000,
+                          timeout=90.0), (reached, len(samples), rig.output, bridge.output, ctrl.output)
         pressure = np.array([s["pump_pressure"] for s in samples[-2000:]])
         rig.process.send_signal(signal.SIGKILL)
         rig.process.wait(timeout=10)
@@ -65,8 +67,12 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     # ~170 ms late on udp_multicast and this loop hunted by +-20 bar and more.) Short
     # stalls of this 2-core VM still kick it at times (one run: 15 % of a 2 s window beyond
     # 3 bar after a stall): the band is on 75 % of the samples.
-    assert abs(np.median(pressure) - 8.0e6) < 1.5e5, np.percentile(pressure, [5, 50, 95])
-    assert np.percentile(np.abs(pressure - 8.0e6), 75) < 3.0e5, np.percentile(pressure, [5, 25, 50, 75, 95])
+    # on failure: the bridge's view in order (rig state changes, safe frames, heartbeat losses)
+    story = [(m, v.get("rig_state"), v.get("safe_frames_sent"), v.get("heartbeat_losses"), v.get("samples"))
+             for i, (m, v) in enumerate(diagnostics)
+             if i == 0 or (m, v.get("rig_state")) != (diagnostics[i - 1][0], diagnostics[i - 1][1].get("rig_state"))]
+    assert abs(np.median(pressure) - 8.0e6) < 1.5e5, (np.percentile(pressure, [5, 50, 95]), reached, story)
+    assert np.percentile(np.abs(pressure - 8.0e6), 75) < 3.0e5, (np.percentile(pressure, [5, 25, 50, 75, 95]), story)
     up = [v for m, v in diagnostics if m == "rig link up"]
     assert up and int(up[-1]["samples"]) > 3000
     lost = [v for m, v in diagnostics[killed_at:] if "heartbeat lost" in m][-1]
