@@ -269,16 +269,42 @@ def _solve_active(w, piv, active, b, scratch):
         b[active[a]] = scratch[a]
 
 
+W_SLOTS = MAX_HALVINGS + 2  # factored W kept per substep level dt/2**L (L = 0..MAX_HALVINGS), + 1 other
+
+
+@nb.njit(**JIT)
+def workspace(n):
+    """Scratch arrays of :func:`step` for ``n`` states: ``(work, jac, w, piv, factored)``."""
+    return (np.empty((WORK_ROWS, n)), np.empty((n, n)), np.empty((W_SLOTS, n, n)),
+            np.empty((W_SLOTS, n), dtype=np.int64), np.full(W_SLOTS, -1.0))
+
+
+@nb.njit(**INLINE)
+def _w_slot(h, dt):
+    """Slot of the factored W for substep ``h``: its halving level L where ``h == dt / 2**L``
+    (the error guard only halves and doubles), else the last slot (a shortened last substep)."""
+    level = 0
+    hh = dt
+    while hh > h and level < MAX_HALVINGS:
+        hh *= 0.5
+        level += 1
+    return level if hh == h else W_SLOTS - 1
+
+
 @nb.njit(**JIT)
 def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored):
     """Advance ``y`` in place from ``t`` to ``t + dt``. Returns ``(h_next, substeps, rejected)``.
 
-    ``work`` is a (WORK_ROWS, n) scratch array; ``jac`` and ``w`` (n, n); ``piv`` int (n,).
+    Scratch from :func:`workspace`: ``work`` (WORK_ROWS, n), ``jac`` (n, n), and per substep
+    level ``w`` (W_SLOTS, n, n), ``piv`` (W_SLOTS, n), ``factored`` (W_SLOTS,): the LU
+    factors of ``W = I - gamma h J`` and the ``h`` each slot holds (negative: none).
     ``refresh``: form the Jacobian anew (else reuse ``jac`` from an earlier step,
-    which a W-method allows; see :func:`needs_refresh`). ``factored[0]`` holds the
-    substep ``w`` was factored for (negative: none), so an unchanged ``W`` is reused.
-    ``W`` is formed and factored on the model's ACTIVE_* states only (its top-left block);
-    the other states take the explicit part of the scheme.
+    which a W-method allows; see :func:`needs_refresh`); that empties every slot.
+    Keeping a factored ``W`` per level spares the refactorisation when the error guard
+    halves a substep and doubles it back (detailed model, every effect on, mixed 2 s: 4217
+    factorisations of the 13 x 13 ``W`` with one slot). ``W`` is formed and factored on the
+    model's ACTIVE_* states only (its top-left block); the other states take the explicit
+    part of the scheme.
     """
     n = y.shape[0]
     f0 = work[0]
@@ -291,37 +317,41 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     active = ACTIVE_REDUCED if p[ep_bench.P_MODEL_REDUCED] >= 0.5 else ACTIVE_DETAILED
     na = active.shape[0]
     rhs(t, y, u, p, f0)
-    h_factored = factored[0]
     if refresh:
         stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
-        h_factored = -1.0
+        factored[:] = -1.0
     remaining = dt
     h = min(h_try, dt)
     h_min = dt / 2.0 ** MAX_HALVINGS
     substeps = 0
     rejected = 0
+    f0_stale = False  # f0 is f(tt, y) unless a substep has moved y since
     tt = t
     while remaining > 1e-15 * dt:
         h = min(h, remaining)
-        if h != h_factored:
+        slot = _w_slot(h, dt)
+        ws = w[slot]
+        ps = piv[slot]
+        if factored[slot] != h:
             gh = GAMMA * h
             for r in range(na):
                 for c in range(na):
-                    w[r, c] = -gh * jac[active[r], active[c]]
-                w[r, r] += 1.0
-            _lu_factor(w[:na, :na], piv)
-            h_factored = h
-        if substeps > 0 or rejected > 0:
+                    ws[r, c] = -gh * jac[active[r], active[c]]
+                ws[r, r] += 1.0
+            _lu_factor(ws[:na, :na], ps)
+            factored[slot] = h
+        if f0_stale:
             rhs(tt, y, u, p, f0)
+            f0_stale = False
         for k in range(n):
             k1[k] = f0[k]
-        _solve_active(w, piv, active, k1, scratch)
+        _solve_active(ws, ps, active, k1, scratch)
         for k in range(n):
             ytmp[k] = y[k] + h * k1[k]
         rhs(tt + h, ytmp, u, p, ftmp)
         for k in range(n):
             k2[k] = ftmp[k] - 2.0 * k1[k]
-        _solve_active(w, piv, active, k2, scratch)
+        _solve_active(ws, ps, active, k2, scratch)
         # error of the embedded first-order solution y + h k1: 0.5 h (k1 + k2)
         e_max = 0.0
         for k in range(n):
@@ -340,18 +370,19 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
             continue
         for k in range(n):
             y[k] = err[k]
+        f0_stale = True
         if project(y, p):
             # a stop was reached: the frozen Jacobian still describes free motion, which
             # would move the held state off its stop in the next stage; form it anew
             rhs(tt + h, y, u, p, f0)
+            f0_stale = False
             stage_jacobian(tt + h, y, u, p, f0, jac, ytmp, ftmp)
-            h_factored = -1.0
+            factored[:] = -1.0
         tt += h
         remaining -= h
         substeps += 1
         if e_max < 0.25:
             h = min(2.0 * h, dt)
-    factored[0] = h_factored
     return h, substeps, rejected
 
 
@@ -388,15 +419,11 @@ def _run(y0, inputs, p, dt, atol, rtol, out, out_y, keep_states):
     n = y0.shape[0]
     y = y0.copy()
     atol = model_atol(atol, p)
-    work = np.empty((WORK_ROWS, n))
-    jac = np.empty((n, n))
-    w = np.empty((n, n))
-    piv = np.empty(n, dtype=np.int64)
+    work, jac, w, piv, factored = workspace(n)
     h = dt
     total = 0
     rejected = 0
     u_ref = inputs[0].copy()
-    factored = np.full(1, -1.0)
     for k in range(inputs.shape[0]):
         u = inputs[k]
         h, substeps, rejected = step(k * dt, y, u, p, dt, h, atol, rtol, work, jac, w, piv,

@@ -56,6 +56,8 @@ def ramp(x, width):
     z = x / width
     if z > 30.0:
         return x
+    if z < -40.0:  # width * log1p(exp(z)) < 5e-18 width: below a double's resolution of the sums it enters
+        return 0.0
     return width * math.log1p(math.exp(z))
 
 
@@ -180,7 +182,9 @@ def directional_valve_flows(u_dir, p_h, p_1, p_2, p):
     k = p[P_LOAD_VALVE_DISCHARGE_COEFFICIENT] * p[P_DIRECTIONAL_VALVE_AREA] * math.sqrt(2.0 / p[P_DENSITY])
     p_t = p[P_ORIFICE_TRANSITION_PRESSURE]
     p_tank = p[P_TANK_PRESSURE]
-    if u_dir >= 0.0:
+    if u_dir == 0.0:  # centre position: closed (the orifice laws below give 0 as well)
+        return 0.0, 0.0, 0.0
+    if u_dir > 0.0:
         q_in = k * u_dir * signed_sqrt(p_h - p_1, p_t)
         return q_in, q_in, -k * u_dir * signed_sqrt(p_2 - p_tank, p_t)
     q_in = -k * u_dir * signed_sqrt(p_h - p_2, p_t)

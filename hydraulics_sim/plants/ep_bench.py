@@ -43,11 +43,7 @@ class EPBenchPlant:
         self.h = self.dt
         self.rejected = 0
         self.u_ref = np.zeros(len(INPUTS))
-        self.factored = np.full(1, -1.0)
-        self.work = np.empty((solver.WORK_ROWS, N_STATES))
-        self.jac = np.empty((N_STATES, N_STATES))
-        self.w = np.empty((N_STATES, N_STATES))
-        self.piv = np.empty(N_STATES, dtype=np.int64)
+        self.work, self.jac, self.w, self.piv, self.factored = solver.workspace(N_STATES)
         self.out = np.empty(ep_bench.OUT_WIDTH)
         self.sensors_model = SensorModel(self.settings, self.dt, self.seed)
         ep_bench.outputs(self.y, np.zeros(len(INPUTS)), self.p, self.out)
