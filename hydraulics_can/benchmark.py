@@ -90,9 +90,9 @@ def command_index(voltage: float) -> int:
     return round((voltage + 20.0) / 0.001)
 
 
-def _percentiles(values_ms: list[float]) -> tuple[float, float]:
-    """(median, p99) [ms]; NaN when empty."""
-    if not values_ms:
+def _percentiles(values_ms) -> tuple[float, float]:
+    """(median, p99) [ms] of a sequence or array; NaN when empty."""
+    if len(values_ms) == 0:
         return float("nan"), float("nan")
     return float(np.median(values_ms)), float(np.percentile(values_ms, 99))
 
@@ -189,7 +189,7 @@ def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3
                # cycles the bridge decoded (its /diagnostics, once a second): loss before or after it
                "bridge_samples": bridge_counts.get("samples", -1), "bridge_rejected": bridge_counts.get("rejected", -1)}
     for name, (a, b) in STAGES.items():
-        figures[f"{name}_median_ms"], figures[f"{name}_p99_ms"] = _percentiles(list(stages[:, b] - stages[:, a]))
+        figures[f"{name}_median_ms"], figures[f"{name}_p99_ms"] = _percentiles(stages[:, b] - stages[:, a])
     figures["command_latency_median_ms"], figures["command_latency_p99_ms"] = _percentiles(down)
     return figures
 

@@ -38,8 +38,8 @@ from sensor_msgs.msg import JointState
 from hydraulics_can.link import RigLink
 from hydraulics_can.protocol import RigProtocol
 from hydraulics_hil.commands import CommandGate
-from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, SIGNAL_QOS, declare_parameters, diagnostic_array, run_node,
-                                signal_message)
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, SIGNAL_QOS, SignalPublisher, declare_parameters,
+                                diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 
 PARAMETERS = {
@@ -83,7 +83,8 @@ class BridgeNode(Node):
         self.reader: threading.Thread | None = None
         self.reader_stop = threading.Event()
         self.reader_error: Exception | None = None
-        self.publisher = self.create_publisher(JointState, self.table.topics["sensors"], SIGNAL_QOS)
+        self.publisher = SignalPublisher(self, self.table.topics["sensors"], self.link.protocol.sensor_signal_names,
+                                         SIGNAL_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         # newest command only: when this node falls behind, a backlog of commands would
         # reach the rig late (measured before: ~170 ms behind on the real-time HIL loop)
@@ -102,8 +103,8 @@ class BridgeNode(Node):
             self.reader_error = None
             self.reader_stop = threading.Event()
             self.bus_thread_sends = bus_fileno(self.bus) is not None
-            target = self.serve_bus if self.bus_thread_sends else self.read_frames
-            self.reader = threading.Thread(target=target, args=(self.bus, self.reader_stop),
+            loop = self.serve_bus if self.bus_thread_sends else self.read_frames
+            self.reader = threading.Thread(target=self.bus_thread, args=(loop, self.bus, self.reader_stop),
                                            name="can_bus", daemon=True)
             self.reader.start()
             self.get_logger().info(f"CAN {self.cfg['interface']}:{self.cfg['channel']} open, "
@@ -115,41 +116,41 @@ class BridgeNode(Node):
                                     throttle_duration_sec=5.0)
             self.backoff = min(2 * self.backoff, MAX_BACKOFF_S)
 
-    def read_frames(self, bus: can.BusABC, stop: threading.Event) -> None:
-        """Reader thread: frames -> link -> sensor topic, until ``stop`` or a bus error
-        (left in ``reader_error`` for the executor to reconnect)."""
+    def bus_thread(self, loop, bus: can.BusABC, stop: threading.Event) -> None:
+        """The bus thread: ``loop(bus, stop)`` (:meth:`serve_bus` or :meth:`read_frames`) at
+        the thread's priority, until ``stop`` or a bus error (left in ``reader_error`` for
+        the executor to reconnect)."""
         raise_reader_priority()
         try:
-            while not stop.is_set():
-                message = bus.recv(0.05)
-                if message is not None:
-                    self.on_frame(message)
+            loop(bus, stop)
         except Exception as error:  # noqa: BLE001 - any failure: the executor reconnects, never a silent stall
             if not stop.is_set():
                 self.reader_error = error
 
+    def read_frames(self, bus: can.BusABC, stop: threading.Event) -> None:
+        """Bus loop of an interface without a file descriptor: frames -> link -> sensor
+        topic (the executor sends the command frames)."""
+        while not stop.is_set():
+            message = bus.recv(0.05)
+            if message is not None:
+                self.on_frame(message)
+
     def serve_bus(self, bus: can.BusABC, stop: threading.Event) -> None:
-        """Bus thread of an interface with a file descriptor: frames in (first, when both
-        are due) and command frames out, until ``stop`` or a bus error (left in
-        ``reader_error`` for the executor to reconnect)."""
-        raise_reader_priority()
+        """Bus loop of an interface with a file descriptor: frames in (first, when both
+        are due) and command frames out."""
         fd = bus_fileno(bus)
-        try:
-            while not stop.is_set():
-                ready, _, _ = select.select([fd, self.wake_rx], [], [], 0.05)
-                if fd in ready:
-                    message = bus.recv(0)   # (None: a frame the software filter dropped)
-                    if message is not None:
-                        self.on_frame(message)
-                if self.wake_rx in ready:
-                    try:
-                        self.wake_rx.recv(4096)   # any number of wake-ups: one frame, the newest command
-                    except BlockingIOError:
-                        pass
-                    self.send_command(bus)
-        except Exception as error:  # noqa: BLE001 - any failure: the executor reconnects, never a silent stall
-            if not stop.is_set():
-                self.reader_error = error
+        while not stop.is_set():
+            ready, _, _ = select.select([fd, self.wake_rx], [], [], 0.05)
+            if fd in ready:
+                message = bus.recv(0)   # (None: a frame the software filter dropped)
+                if message is not None:
+                    self.on_frame(message)
+            if self.wake_rx in ready:
+                try:
+                    self.wake_rx.recv(4096)   # any number of wake-ups: one frame, the newest command
+                except BlockingIOError:
+                    pass
+                self.send_command(bus)
 
     def on_frame(self, message: can.Message) -> None:
         self.backoff = 0.1  # frames flow: the next failure starts the backoff afresh
@@ -157,8 +158,7 @@ class BridgeNode(Node):
             sample = self.link.on_message(message)
         if sample is not None:
             stamp, values = sample
-            self.publisher.publish(signal_message(values.keys(), values.values(),
-                                                  Time(nanoseconds=int(stamp * 1e9)).to_msg()))
+            self.publisher.publish([values[n] for n in self.publisher.names], Time(nanoseconds=int(stamp * 1e9)).to_msg())
 
     def stop_reader(self) -> None:
         self.reader_stop.set()

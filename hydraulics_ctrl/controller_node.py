@@ -23,8 +23,8 @@ from sensor_msgs.msg import JointState
 from hydraulics_ctrl.loop import ControlLoop, load_phases
 from hydraulics_hil.loopstats import LoopStats, SequenceCounter
 from hydraulics_hil.paths import load_yaml
-from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, declare_parameters, diagnostic_array, run_node,
-                                signal_message)
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, SignalPublisher, declare_parameters,
+                                diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 
 PARAMETERS = {
@@ -77,7 +77,7 @@ class ControllerNode(Node):
         self.phase_start: float | None = None
         self.period = 1.0 / float(cfg["rate_hz"])
         self.names = self.table.names("command")
-        self.publisher = self.create_publisher(JointState, self.table.topics["command"], SIGNAL_QOS)
+        self.publisher = SignalPublisher(self, self.table.topics["command"], self.names, SIGNAL_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.lockstep = bool(cfg["lockstep"])
         self.create_subscription(JointState, self.table.topics["sensors"],
@@ -130,7 +130,7 @@ class ControllerNode(Node):
             self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
         self.advance_scenario(sim_time)
         command = self.loop.cycle(sim_time, self.period)
-        self.publisher.publish(signal_message(self.names, [command[n] for n in self.names], msg.header.stamp))
+        self.publisher.publish([command[n] for n in self.names], msg.header.stamp)
         self.cycles += 1
         self.stats.compute.append(time.monotonic() - start)
 
@@ -164,7 +164,7 @@ class ControllerNode(Node):
         self.advance_scenario(start)
         command = self.loop.cycle(start, self.period)
         now = self.get_clock().now()
-        self.publisher.publish(signal_message(self.names, [command[n] for n in self.names], now.to_msg()))
+        self.publisher.publish([command[n] for n in self.names], now.to_msg())
         self.cycles += 1
         self.stats.compute.append(time.monotonic() - start)
         if not self.loop.safe and self._sample_stamp_ns is not None:

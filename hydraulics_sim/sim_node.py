@@ -24,8 +24,8 @@ from sensor_msgs.msg import JointState
 from hydraulics_hil.commands import CommandGate
 from hydraulics_hil.loopstats import LoopStats
 from hydraulics_hil.paths import load_yaml
-from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, declare_parameters, diagnostic_array,
-                                run_node, signal_message)
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, SignalPublisher, declare_parameters,
+                                diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.plants import make_plant
 
@@ -76,7 +76,7 @@ class SimNode(Node):
         self._t0: float | None = None
         self._t0_ns = 0
         self._phase = 0.0  # the grid's shift by the phase lock [s]
-        self.publisher = self.create_publisher(JointState, table.topics["sensors"], SIGNAL_QOS)
+        self.publisher = SignalPublisher(self, table.topics["sensors"], self.plant.sensor_names, SIGNAL_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.lockstep = bool(cfg["lockstep"])
         self.create_subscription(JointState, table.topics["command"],
@@ -140,7 +140,7 @@ class SimNode(Node):
             self.steps += 1
             # the state after this step is the plant at the tick that made it due
             stamp = Time(nanoseconds=self._t0_ns + round((self.steps - 1) * self.period * 1e9)).to_msg()
-            self.publisher.publish(signal_message(self.plant.sensor_names, self.plant.sensors(), stamp))
+            self.publisher.publish(self.plant.sensors(), stamp)
 
     def dithered(self, command, stale: bool):
         """The plant command of the next step with the amplifier dither (none in the safe state)."""
@@ -158,7 +158,7 @@ class SimNode(Node):
         """Lockstep: (re)publish the current sample and /clock at sim time k*dt."""
         stamp = Time(nanoseconds=self.sample_stamp_ns()).to_msg()
         self.clock.publish(Clock(clock=stamp))
-        self.publisher.publish(signal_message(self.plant.sensor_names, self.plant.sensors(), stamp))
+        self.publisher.publish(self.plant.sensors(), stamp)
 
     def on_lockstep_command(self, msg: JointState) -> None:
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
