@@ -32,9 +32,16 @@ SENSOR_EFFECTS = tuple(name for name, cls in EFFECTS.items() if cls.kind == "sen
 ACCURACY_SIGNALS = ("displacement_ratio", "pump_pressure", "cylinder_position")
 
 
-def _best_time(function, repeats: int) -> tuple[float, object]:
-    best, result = float("inf"), None
-    for _ in range(repeats):
+def _best_time(function, repeats: int | None = None) -> tuple[float, object]:
+    """Shortest wall time of ``repeats`` runs [s] and the last result. ``None``: as many
+    runs as fill ~0.5 s (5 to 50): this VM runs at half speed for stretches, and a
+    best of 3 of a 2 ms run often caught none of its normal-speed stretches."""
+    start = time.perf_counter()
+    result = function()
+    best = time.perf_counter() - start
+    if repeats is None:
+        repeats = int(min(max(0.5 / max(best, 1e-9), 5), 50))
+    for _ in range(repeats - 1):
         start = time.perf_counter()
         result = function()
         best = min(best, time.perf_counter() - start)
@@ -70,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
                     result = bench.simulate(inputs)
                     sensors.measure(result.outputs)
                     return result
-                wall, result = _best_time(run, 3)
+                wall, result = _best_time(run)
                 simulated = inputs.shape[0] * 1e-3
                 rtf = simulated / wall
                 key = f"rtf_{model}_{name}_effects_{'on' if effects else 'off'}"
@@ -109,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     for label, suffix, bench in (("configured bench", "", Bench.from_config()),
                                  ("all model effects on", "_all_effects", Bench.from_config().with_effects(MODEL_EFFECTS))):
         t_ref, reference = _best_time(lambda bench=bench: reference_simulate(bench, short, rtol=1e-8), 1)
-        t_fixed, fixed = _best_time(lambda bench=bench: bench.simulate(short), 5)
+        t_fixed, fixed = _best_time(lambda bench=bench: bench.simulate(short))
         e_fixed = worst_nrmse(fixed, reference)
         print(f"\n{label}, detailed model: accuracy on mixed 0.5 s vs Radau rtol 1e-8 ({t_ref:.1f} s): "
               f"fixed-step worst NRMSE {100 * e_fixed:.3f} % in {t_fixed * 1e3:.1f} ms")

@@ -36,15 +36,16 @@ class SensorModel:
 
     def measure(self, outputs: np.ndarray) -> np.ndarray:
         """Whole run: plant outputs (T, n_outputs) -> measured signals (T, len(names))."""
-        values = np.asarray(outputs)[:, self.columns]
+        values = np.asarray(outputs)[:, self.columns]   # (a copy: the chain may work in place)
         for name in SENSOR_EFFECTS:
             values = EFFECTS[name].apply(values, self.settings[name], self.dt, self.ranges, self.rng)
-        return self.saturate(values)
+        return self.saturate(values, in_place=True)
 
-    def saturate(self, values: np.ndarray) -> np.ndarray:
+    def saturate(self, values: np.ndarray, in_place: bool = False) -> np.ndarray:
         """A transducer reads no further than its range (the signal table's min/max),
-        as the rig's sensors and the DBC do."""
-        return np.clip(values, self.ranges[:, 0], self.ranges[:, 1])
+        as the rig's sensors and the DBC do. ``in_place``: clip ``values`` itself (a
+        fresh 1 MB result costs ~0.5 ms of page faults on this VM for a 10 s run)."""
+        return np.clip(values, self.ranges[:, 0], self.ranges[:, 1], out=values if in_place else None)
 
     def sample(self, outputs: np.ndarray) -> np.ndarray:
         """One sample at a time (the sim node): the same chain, delay by a ring buffer."""

@@ -28,7 +28,12 @@ from hydraulics_sim.models import ep_bench
 from hydraulics_sim.models.layout import N_STATES
 
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
-JACOBIAN_EVERY = 8  # output steps between Jacobian updates when nothing else calls for one
+# Output steps between Jacobian updates when nothing else calls for one (needs_refresh).
+# 8 -> 16 measured (min of 200 runs, ns per step; worst NRMSE vs Radau rtol 1e-8 on mixed
+# 0.5 s): reduced sweep 691 -> 635, mixed 897 -> 856, detailed all effects 8725 -> 8370,
+# detailed off unchanged (1.53 -> 1.65 substeps); worst NRMSE 0.329 -> 0.358 % (reduced),
+# 0.234 -> 0.227 % (detailed), criterion 0.5 %.
+JACOBIAN_EVERY = 16
 INPUT_SCALE = np.array([24.0, 300.0, 1.0, 1.0, 1.0])  # V, rad/s, 1, 1, 1 (layout.INPUTS)
 INPUT_CHANGE = 0.01
 MAX_HALVINGS = 10
@@ -64,6 +69,7 @@ FRICTION_VELOCITY_RESOLUTION = 0.1
 JIT = ep_bench.JIT
 INLINE = dict(JIT, inline="always")  # small helpers of step(): compiled into it
 rhs = ep_bench.rhs
+rhs_outputs = ep_bench.rhs_outputs
 project = ep_bench.project
 beyond_stop = ep_bench.beyond_stop
 outputs = ep_bench.outputs
@@ -292,8 +298,12 @@ def _w_slot(h, dt):
 
 
 @nb.njit(**JIT)
-def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored):
+def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored, u_out, out, with_outputs):
     """Advance ``y`` in place from ``t`` to ``t + dt``. Returns ``(h_next, substeps, rejected)``.
+
+    With ``with_outputs``, first ``outputs(y, u_out, p, out)`` of the state it starts
+    from (the previous output step's result under that step's inputs ``u_out``), from
+    the same evaluation as the step's first right-hand side (``ep_bench.rhs_outputs``).
 
     Scratch from :func:`workspace`: ``work`` (WORK_ROWS, n), ``jac`` (n, n), and per substep
     level ``w`` (W_SLOTS, n, n), ``piv`` (W_SLOTS, n), ``factored`` (W_SLOTS,): the LU
@@ -316,7 +326,10 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     scratch = work[6]
     active = ACTIVE_REDUCED if p[ep_bench.P_MODEL_REDUCED] >= 0.5 else ACTIVE_DETAILED
     na = active.shape[0]
-    rhs(t, y, u, p, f0)
+    if with_outputs:
+        rhs_outputs(t, y, u, p, f0, u_out, out)
+    else:
+        rhs(t, y, u, p, f0)
     if refresh:
         stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
         factored[:] = -1.0
@@ -424,15 +437,19 @@ def _run(y0, inputs, p, dt, atol, rtol, out, out_y, keep_states):
     total = 0
     rejected = 0
     u_ref = inputs[0].copy()
-    for k in range(inputs.shape[0]):
+    steps = inputs.shape[0]
+    for k in range(steps):
         u = inputs[k]
+        # the outputs of step k - 1 come with step k's first right-hand side (same state)
         h, substeps, rejected = step(k * dt, y, u, p, dt, h, atol, rtol, work, jac, w, piv,
-                                     needs_refresh(k, u, u_ref, rejected), factored)
+                                     needs_refresh(k, u, u_ref, rejected), factored,
+                                     inputs[max(k - 1, 0)], out[max(k - 1, 0)], k > 0)
         total += substeps
         if keep_states:
             for j in range(n):
                 out_y[k, j] = y[j]
-        outputs(y, u, p, out[k])
+    if steps > 0:
+        outputs(y, inputs[steps - 1], p, out[steps - 1])
     return total
 
 

@@ -198,6 +198,26 @@ def test_runs_are_deterministic_and_the_batch_equals_single_runs():
     assert np.array_equal(batch[1], other.simulate(u).outputs)
 
 
+@pytest.mark.parametrize("model", ["detailed", "reduced"])
+def test_the_solvers_outputs_are_the_outputs_of_its_states(model):
+    """The solver takes each step's outputs from the next step's first right-hand side
+    (ep_bench.rhs_outputs); they must be what ep_bench.outputs gives for the state and
+    inputs of that step, to the bit, with every effect on (the stops, cavitation floor
+    and the reduced model's algebraic states included)."""
+    from hydraulics_sim.models import ep_bench
+    bench = Bench.from_config(effects=[]).with_model(model).with_effects(
+        [n for n, cls in EFFECTS.items() if cls.kind == "model"])
+    u = scenarios.mixed(1.0)
+    result = bench.simulate(u)
+    p = bench.parameter_vector()
+    expected = np.empty((u.shape[0], ep_bench.OUT_WIDTH))
+    for k in range(u.shape[0]):
+        ep_bench.outputs(result.states[k], u[k], p, expected[k])
+    assert np.array_equal(result.outputs, expected[:, :ep_bench.N_OUTPUTS])
+    # and the batch path (no states kept) gives the same outputs
+    assert np.array_equal(simulate_batch(p[None, :], u, bench.initial_state())[0], result.outputs)
+
+
 def test_every_model_effect_is_off_at_its_neutral_value(nominal):
     u = scenarios.mixed(0.4)
     reference = nominal.simulate(u).outputs

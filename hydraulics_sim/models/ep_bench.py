@@ -36,6 +36,7 @@ for _i, (_name, _unit) in enumerate(PARAMETERS):
     globals()[f"P_{_name.upper()}"] = _i
 
 JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+INLINE = dict(JIT, inline="always")  # compiled into each caller (a constant flag folds away)
 
 
 @nb.njit(**JIT)
@@ -285,6 +286,23 @@ def swash_dynamics(phi, c, sin_phi, tan_phi, omega_s, p_a, p_h, omega_c, p):
 @nb.njit(**JIT)
 def rhs(t, y, u, p, dy):
     """dy/dt of the bench, in place. ``t`` [s], ``y``/``u``/``p`` per layout.py."""
+    _bench(t, y, u, p, dy, u, dy, False)
+
+
+@nb.njit(**JIT)
+def rhs_outputs(t, y, u, p, dy, u_out, out):
+    """:func:`rhs` at ``(t, y, u)`` and, from the same evaluation of the valves and the
+    swash plate's trigonometry, ``outputs(y, u_out, p, out)``, equal to it bit for bit.
+    The solver computes the outputs of an output step here, with the next step's first
+    right-hand side (same state, the inputs differ): reduced model, one call
+    ~40 % cheaper than the two."""
+    _bench(t, y, u, p, dy, u_out, out, True)
+
+
+@nb.njit(**INLINE)
+def _bench(t, y, u, p, dy, u_out, out, with_outputs):
+    """The right-hand side (:func:`rhs`); with ``with_outputs`` also the outputs of ``y``
+    under inputs ``u_out`` (:func:`outputs`), from the same intermediate values."""
     reduced = p[P_MODEL_REDUCED] >= 0.5
     phi = y[Y_SWASH_ANGLE]
     omega_s = y[Y_SWASH_RATE]
@@ -313,14 +331,16 @@ def rhs(t, y, u, p, dy):
         p_a = stationary_control_pressure(phi, tan_phi, p_h, p)
         q_a, q_d, f_jet = valve_flows(s_v, p_h, p_a, p)
         # spool (20): k_v ds_v/dt = -c0 s_v - F_fb - F_jet + F_m(i), friction neglected (dither)
-        ds_v = spool_forces(s_v, 0.0, i, sin_phi, f_jet, p, False) / p[P_SPOOL_VISCOUS_DAMPING]
+        ds_v_free = spool_forces(s_v, 0.0, i, sin_phi, f_jet, p, False) / p[P_SPOOL_VISCOUS_DAMPING]
+        ds_v = ds_v_free
         s_max = p[P_SPOOL_MAX_STROKE]
         if (s_v >= s_max and ds_v > 0.0) or (s_v <= -s_max and ds_v < 0.0):
             ds_v = 0.0
         dy[Y_SPOOL_POSITION] = ds_v
         dy[Y_SPOOL_VELOCITY] = 0.0
         # slow swash dynamics (23): dphi/dt = cos^2(phi) q_a / (A_1 r_a)
-        dphi = cos2 * q_a / (a_1 * r_a)
+        dphi_free = cos2 * q_a / (a_1 * r_a)
+        dphi = dphi_free
         if (phi >= phi_max and dphi > 0.0) or (phi <= p[P_SWASH_MIN_ANGLE] and dphi < 0.0):
             dphi = 0.0
         dy[Y_SWASH_ANGLE] = dphi
@@ -328,6 +348,8 @@ def rhs(t, y, u, p, dy):
         dy[Y_CONTROL_PRESSURE] = 0.0
         omega_s = dphi
     else:
+        ds_v_free = 0.0
+        dphi_free = 0.0
         q_a, q_d, f_jet = valve_flows(s_v, p_h, p_a, p)
         # spool (12) with limit stops (Remark 1 applied to the spool)
         a_v = spool_forces(s_v, w_v, i, sin_phi, f_jet, p, True) / p[P_SPOOL_MASS]
@@ -373,6 +395,17 @@ def rhs(t, y, u, p, dy):
     # line volume pressure, seed 002 (18) with the bench's outflows
     dy[Y_PUMP_PRESSURE] = effective_bulk_modulus(p_h, p) / p[P_LINE_VOLUME] * (q_p - q_load - q_relief - q_line)
     cavitation_floor(y, p, dy)
+
+    if with_outputs:  # as outputs(y, u_out, p, out) computes them
+        full = out[N_OUTPUTS:]
+        for k in range(y.shape[0]):
+            full[k] = y[k]
+        if reduced:
+            full[Y_CONTROL_PRESSURE] = p_a
+            full[Y_SWASH_RATE] = dphi_free
+            full[Y_SPOOL_VELOCITY] = ds_v_free
+        q_p_out = pump_flow(tan_phi, full[Y_SWASH_RATE], p_h, omega_c, q_d, cos2, p)
+        _fill_outputs(full, tan_phi, omega_c, q_p_out, load_flow(p_h, u_out, p), p, out)
 
 
 PRESSURE_STATES = (Y_CONTROL_PRESSURE, Y_PUMP_PRESSURE, Y_CYLINDER_PRESSURE_A, Y_CYLINDER_PRESSURE_B)
@@ -463,12 +496,18 @@ def outputs(y, u, p, out):
         _q_a, q_d, _f = valve_flows(y[Y_SPOOL_POSITION], p_h, y[Y_CONTROL_PRESSURE], p)
     omega_c = shaft_speed(full, p)
     q_p = pump_flow(tan_phi, full[Y_SWASH_RATE], p_h, omega_c, q_d, cos2, p)
-    q_load = load_flow(p_h, u, p)
+    _fill_outputs(full, tan_phi, omega_c, q_p, load_flow(p_h, u, p), p, out)
+
+
+@nb.njit(**INLINE)
+def _fill_outputs(full, tan_phi, omega_c, q_p, q_load, p, out):
+    """``out[:N_OUTPUTS]`` from the full state ``full`` and the flows (see :func:`outputs`)."""
+    p_h = full[Y_PUMP_PRESSURE]
     # shaft torque: ideal (seed 002 (4b), V_p p_h / 2 pi) plus the torque loss (6)
     torque = displaced_volume(tan_phi, p) / (2.0 * math.pi) * p_h + torque_loss(p_h, omega_c, p)
     out[0] = p_h
     out[1] = full[Y_CONTROL_PRESSURE]
-    out[2] = phi
+    out[2] = full[Y_SWASH_ANGLE]
     out[3] = full[Y_COIL_CURRENT]
     out[4] = full[Y_SPOOL_POSITION]
     out[5] = omega_c

@@ -56,7 +56,7 @@ class EPBenchPlant:
         refresh = solver.needs_refresh(self.k, u, self.u_ref, self.rejected)
         self.h, _substeps, self.rejected = solver.step(
             self.t, self.y, u, self.p, dt, self.h, self.atol, self.rtol, self.work, self.jac, self.w,
-            self.piv, refresh, self.factored)
+            self.piv, refresh, self.factored, u, self.out, False)
         self.t += dt
         self.k += 1
         ep_bench.outputs(self.y, u, self.p, self.out)
