@@ -28,12 +28,14 @@ from hydraulics_sim.models import ep_bench
 from hydraulics_sim.models.layout import N_STATES
 
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
-# Output steps between Jacobian updates when nothing else calls for one (needs_refresh).
-# 8 -> 16 measured (min of 200 runs, ns per step; worst NRMSE vs Radau rtol 1e-8 on mixed
-# 0.5 s): reduced sweep 691 -> 635, mixed 897 -> 856, detailed all effects 8725 -> 8370,
-# detailed off unchanged (1.53 -> 1.65 substeps); worst NRMSE 0.329 -> 0.358 % (reduced),
-# 0.234 -> 0.227 % (detailed), criterion 0.5 %.
-JACOBIAN_EVERY = 16
+# Output steps between Jacobian updates when nothing else calls for one (needs_refresh),
+# per model. Reduced 8 -> 16 measured (min of 200 runs; worst NRMSE vs Radau rtol 1e-8 on
+# mixed 0.5 s): sweep 691 -> 635 ns per step, mixed 897 -> 856; worst NRMSE 0.329 ->
+# 0.358 % (criterion 0.5 %). The detailed model stays at 8: 16 gained it ~4 % with every
+# effect on and nothing otherwise, and left its stick-slip case on a knife's edge (alpha
+# NRMSE 0.06 % or 0.36 % depending on rounding in the stage solves).
+JACOBIAN_EVERY_DETAILED = 8
+JACOBIAN_EVERY_REDUCED = 16
 INPUT_SCALE = np.array([24.0, 300.0, 1.0, 1.0, 1.0])  # V, rad/s, 1, 1, 1 (layout.INPUTS)
 INPUT_CHANGE = 0.01
 MAX_HALVINGS = 10
@@ -181,6 +183,33 @@ def _restrict(colours: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, int]
 
 
 STAGE_COLOURS_REDUCED, N_STAGE_COLOURS_REDUCED = _restrict(COLOURS_REDUCED, ACTIVE_REDUCED)
+
+
+def _split_leading(pattern: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Split the active states into a leading part solved first, one state at a time, and
+    the rest (LU-factored). A state leads if its derivative reads no active state but
+    itself and the leading states before it: W is then block lower triangular, its
+    leading rows are solved by substitution and only the rest needs a dense LU.
+    Detailed model: coil current (11), drive speed, shaft angle lead (13 -> 10 states in
+    the LU: ~55 % fewer operations per factorisation, ~40 % per solve)."""
+    lead: list[int] = []
+    candidates = [int(j) for j in active]
+    found = True
+    while found:
+        found = False
+        for j in candidates:
+            if j in lead:
+                continue
+            reads = {int(c) for c in np.flatnonzero(pattern[j])} & set(candidates) - {j}
+            if reads <= set(lead):
+                lead.append(j)
+                found = True
+    rest = [j for j in candidates if j not in lead]
+    return np.array(lead, dtype=np.int64), np.array(rest, dtype=np.int64)
+
+
+LEAD_DETAILED, REST_DETAILED = _split_leading(PATTERN_DETAILED, ACTIVE_DETAILED)
+LEAD_REDUCED, REST_REDUCED = _split_leading(PATTERN_REDUCED, ACTIVE_REDUCED)
 WORK_ROWS = 7  # rows of the ``work`` scratch array of :func:`step`
 
 
@@ -249,30 +278,43 @@ def stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
 
 
 @nb.njit(**INLINE)
-def _solve_active(w, piv, active, b, scratch):
-    """``b <- W^-1 b`` on the active states (the others' rows of W are the identity), with
-    the LU factors in ``w`` (:func:`_lu_factor`: reciprocal diagonal). Inlined into step()
-    and indexed in place: as a called function on array views it cost more than its
-    arithmetic (reduced model: 166 ns of 714 per output step for its two 3x3 solves)."""
-    na = active.shape[0]
-    for a in range(na):
-        scratch[a] = b[active[a]]
-    for k in range(na):
+def _solve_active(w, piv, lead, rest, jac, gh, b, scratch):
+    """``b <- W^-1 b`` with ``W = I - gh J`` on the active states (the others' rows of W
+    are the identity): first the leading states by substitution (:func:`_split_leading`),
+    then the rest with the LU factors in ``w`` (:func:`_lu_factor`: reciprocal
+    diagonal), its right-hand side less the coupling to the leading states. Inlined
+    into step() and indexed in place: as a called function on array views it cost more
+    than its arithmetic (reduced model: 166 ns of 714 per output step for its two 3x3
+    solves)."""
+    nl = lead.shape[0]
+    for a in range(nl):
+        i = lead[a]
+        acc = b[i]
+        for c in range(a):
+            acc += gh * jac[i, lead[c]] * b[lead[c]]
+        b[i] = acc / (1.0 - gh * jac[i, i])
+    nr = rest.shape[0]
+    for a in range(nr):
+        acc = b[rest[a]]
+        for c in range(nl):
+            acc += gh * jac[rest[a], lead[c]] * b[lead[c]]
+        scratch[a] = acc
+    for k in range(nr):
         m = piv[k]
         if m != k:
             scratch[k], scratch[m] = scratch[m], scratch[k]
-    for r in range(1, na):
+    for r in range(1, nr):
         acc = scratch[r]
         for c in range(r):
             acc -= w[r, c] * scratch[c]
         scratch[r] = acc
-    for r in range(na - 1, -1, -1):
+    for r in range(nr - 1, -1, -1):
         acc = scratch[r]
-        for c in range(r + 1, na):
+        for c in range(r + 1, nr):
             acc -= w[r, c] * scratch[c]
         scratch[r] = acc * w[r, r]
-    for a in range(na):
-        b[active[a]] = scratch[a]
+    for a in range(nr):
+        b[rest[a]] = scratch[a]
 
 
 W_SLOTS = MAX_HALVINGS + 2  # factored W kept per substep level dt/2**L (L = 0..MAX_HALVINGS), + 1 other
@@ -324,8 +366,10 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     ftmp = work[4]
     err = work[5]
     scratch = work[6]
-    active = ACTIVE_REDUCED if p[ep_bench.P_MODEL_REDUCED] >= 0.5 else ACTIVE_DETAILED
-    na = active.shape[0]
+    reduced = p[ep_bench.P_MODEL_REDUCED] >= 0.5
+    lead = LEAD_REDUCED if reduced else LEAD_DETAILED
+    rest = REST_REDUCED if reduced else REST_DETAILED
+    nr = rest.shape[0]
     if with_outputs:
         rhs_outputs(t, y, u, p, f0, u_out, out)
     else:
@@ -345,26 +389,26 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         slot = _w_slot(h, dt)
         ws = w[slot]
         ps = piv[slot]
+        gh = GAMMA * h
         if factored[slot] != h:
-            gh = GAMMA * h
-            for r in range(na):
-                for c in range(na):
-                    ws[r, c] = -gh * jac[active[r], active[c]]
+            for r in range(nr):
+                for c in range(nr):
+                    ws[r, c] = -gh * jac[rest[r], rest[c]]
                 ws[r, r] += 1.0
-            _lu_factor(ws[:na, :na], ps)
+            _lu_factor(ws[:nr, :nr], ps)
             factored[slot] = h
         if f0_stale:
             rhs(tt, y, u, p, f0)
             f0_stale = False
         for k in range(n):
             k1[k] = f0[k]
-        _solve_active(ws, ps, active, k1, scratch)
+        _solve_active(ws, ps, lead, rest, jac, gh, k1, scratch)
         for k in range(n):
             ytmp[k] = y[k] + h * k1[k]
         rhs(tt + h, ytmp, u, p, ftmp)
         for k in range(n):
             k2[k] = ftmp[k] - 2.0 * k1[k]
-        _solve_active(ws, ps, active, k2, scratch)
+        _solve_active(ws, ps, lead, rest, jac, gh, k2, scratch)
         # error of the embedded first-order solution y + h k1: 0.5 h (k1 + k2)
         e_max = 0.0
         for k in range(n):
@@ -400,11 +444,12 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
 
 
 @nb.njit(**JIT)
-def needs_refresh(k, u, u_ref, last_rejected):
-    """Jacobian policy: anew every JACOBIAN_EVERY steps, after a step that had to
-    shrink its substeps, and when an input has moved by more than INPUT_CHANGE of
-    its scale since the last update (then ``u_ref`` takes the new inputs)."""
-    refresh = k % JACOBIAN_EVERY == 0 or last_rejected > 0
+def needs_refresh(k, u, u_ref, last_rejected, p):
+    """Jacobian policy: anew every JACOBIAN_EVERY_* steps (model of ``p``), after a step
+    that had to shrink its substeps, and when an input has moved by more than
+    INPUT_CHANGE of its scale since the last update (then ``u_ref`` takes the new inputs)."""
+    every = JACOBIAN_EVERY_REDUCED if p[ep_bench.P_MODEL_REDUCED] >= 0.5 else JACOBIAN_EVERY_DETAILED
+    refresh = k % every == 0 or last_rejected > 0
     if not refresh:
         for j in range(u.shape[0]):
             if abs(u[j] - u_ref[j]) > INPUT_CHANGE * INPUT_SCALE[j]:
@@ -442,7 +487,7 @@ def _run(y0, inputs, p, dt, atol, rtol, out, out_y, keep_states):
         u = inputs[k]
         # the outputs of step k - 1 come with step k's first right-hand side (same state)
         h, substeps, rejected = step(k * dt, y, u, p, dt, h, atol, rtol, work, jac, w, piv,
-                                     needs_refresh(k, u, u_ref, rejected), factored,
+                                     needs_refresh(k, u, u_ref, rejected, p), factored,
                                      inputs[max(k - 1, 0)], out[max(k - 1, 0)], k > 0)
         total += substeps
         if keep_states:

@@ -53,7 +53,7 @@ class EPBenchPlant:
         u = np.ascontiguousarray(command, dtype=float)
         if self.k == 0:
             self.u_ref[:] = u
-        refresh = solver.needs_refresh(self.k, u, self.u_ref, self.rejected)
+        refresh = solver.needs_refresh(self.k, u, self.u_ref, self.rejected, self.p)
         self.h, _substeps, self.rejected = solver.step(
             self.t, self.y, u, self.p, dt, self.h, self.atol, self.rtol, self.work, self.jac, self.w,
             self.piv, refresh, self.factored, u, self.out, False)
