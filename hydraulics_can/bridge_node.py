@@ -158,7 +158,8 @@ class BridgeNode(Node):
             sample = self.link.on_message(message)
         if sample is not None:
             stamp, values = sample
-            self.publisher.publish([values[n] for n in self.publisher.names], Time(nanoseconds=int(stamp * 1e9)).to_msg())
+            self.publisher.publish([values[n] for n in self.publisher.names],
+                                   Time(nanoseconds=int(stamp * 1e9)).to_msg())
 
     def stop_reader(self) -> None:
         self.reader_stop.set()

@@ -354,9 +354,10 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     which a W-method allows; see :func:`needs_refresh`); that empties every slot.
     Keeping a factored ``W`` per level spares the refactorisation when the error guard
     halves a substep and doubles it back (detailed model, every effect on, mixed 2 s: 4217
-    factorisations of the 13 x 13 ``W`` with one slot). ``W`` is formed and factored on the
-    model's ACTIVE_* states only (its top-left block); the other states take the explicit
-    part of the scheme.
+    factorisations of the 13 x 13 ``W`` with one slot). ``W`` covers the model's ACTIVE_*
+    states only (the other states take the explicit part of the scheme); of those, the
+    LEAD_* ones are solved by substitution and the REST_* ones are LU-factored (the
+    top-left block of each slot).
     """
     n = y.shape[0]
     f0 = work[0]

@@ -294,8 +294,8 @@ def rhs_outputs(t, y, u, p, dy, u_out, out):
     """:func:`rhs` at ``(t, y, u)`` and, from the same evaluation of the valves and the
     swash plate's trigonometry, ``outputs(y, u_out, p, out)``, equal to it bit for bit.
     The solver computes the outputs of an output step here, with the next step's first
-    right-hand side (same state, the inputs differ): reduced model, one call
-    ~40 % cheaper than the two."""
+    right-hand side (same state, the inputs differ); measured, reduced model on the
+    mixed scenario: 967 -> 897 ns per output step."""
     _bench(t, y, u, p, dy, u_out, out, True)
 
 
