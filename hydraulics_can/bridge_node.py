@@ -171,6 +171,8 @@ class BridgeNode(Node):
         self.bus_errors += 1
         self.get_logger().error(f"CAN error: {error}; reconnecting", throttle_duration_sec=1.0)
         self.stop_reader()
+        with self.lock:
+            self.link.discard_partial_cycle()
         try:
             self.bus.shutdown()
         except Exception:  # noqa: BLE001 - the bus is already broken; nothing more to do

@@ -64,6 +64,15 @@ class RigLink:
             return message.timestamp, sample
         return None
 
+    def discard_partial_cycle(self) -> None:
+        """Forget the frames of a cycle that did not complete (the bus was lost): frames
+        after a reconnect belong to a later cycle, and completing the old one with them
+        would publish one sample from two cycles (seen in the SocketCAN VM test: a
+        sample stamped 1.76 s after its cycle's first frame, vcan0 down and up between)."""
+        if self.pending:
+            self.rejected["incomplete_cycle"] += 1
+            self.pending = {}
+
     def _on_status(self, message: can.Message) -> None:
         raw = self.protocol.db.get_message_by_name(RIG_STATUS).decode(bytes(message.data))
         counter = int(raw["rig_counter"])

@@ -118,3 +118,28 @@ def test_bus_load_at_the_default_rates_is_below_70_percent(protocol):
     # 4 eight-byte frames per 1 ms cycle plus two 100 Hz heartbeats
     assert load == pytest.approx((4 * 1000 + 2 * 100) * 135 / 1e6, rel=1e-9)
     assert load < 0.70
+
+
+def test_a_cycle_cut_by_a_lost_bus_is_not_completed_by_a_later_one(protocol):
+    """Frame 1 of cycle A, then the bus is lost (the bridge reconnects), then frames 2
+    and 3 of cycle B: no sample mixes A's pressures with B's flows; the cut cycle is
+    counted as incomplete and B's next full cycle comes through."""
+    import can
+
+    from hydraulics_can.link import RigLink
+    table = protocol.table
+    mid = {n: 0.5 * (table.by_name(n).minimum + table.by_name(n).maximum) for n in protocol.sensor_signal_names}
+    a = protocol.encode_sensors({**mid, "pump_pressure": 1.0e7})
+    b = protocol.encode_sensors({**mid, "pump_pressure": 2.0e7})
+    link = RigLink(protocol)
+
+    def feed(frame, t):
+        return link.on_message(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, timestamp=t,
+                                           is_extended_id=False))
+
+    assert feed(a[0], 1.0) is None
+    link.discard_partial_cycle()
+    assert [feed(f, 2.0) for f in b[1:]] == [None] * (len(b) - 1)
+    assert link.rejected["incomplete_cycle"] == 2     # A cut by the bus, B's own first frame missing
+    done = [s for s in (feed(f, 3.0) for f in b) if s is not None]
+    assert len(done) == 1 and done[0][1]["pump_pressure"] == pytest.approx(2.0e7, abs=1e3)
