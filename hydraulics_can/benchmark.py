@@ -31,7 +31,10 @@ GROUP = "239.74.163.77"
 BUS = {"interface": "udp_multicast", "channel": GROUP}  # --interface/--channel change it (vcan0 in the VM)
 
 
-def _rig(rate: float, seconds: float, start_at: float, out, bus_config: dict) -> None:
+def _rig(rate: float, seconds: float, go, out, bus_config: dict) -> None:
+    """The rig stand-in: builds its frames, says so on ``out``, takes the start time [s,
+    wall clock] from ``go``, sends, and puts (send times, cycles/s achieved, command
+    arrivals) on ``out``."""
     import can
 
     from hydraulics_can.protocol import COMMAND_MESSAGE, RIG_STATUS, RigProtocol
@@ -54,30 +57,44 @@ def _rig(rate: float, seconds: float, start_at: float, out, bus_config: dict) ->
                     if values["enable"] == 1.0:   # (the safe state carries no index)
                         commands.setdefault(command_index(values["valve_voltage"]), arrived)
 
+    # every frame built before the clock starts (cantools' encoding costs about what the
+    # send does): the stand-in then only sends, so that it measures the bridge and does not
+    # starve first (before: 4,903 frames/s offered of 8,267 at 2,667 cycles/s)
+    n = int(rate * seconds)
+    cycles = []
+    for k in range(n):
+        frames = []
+        if k % 10 == 0:
+            frames.append(can.Message(arbitration_id=status.frame_id, is_extended_id=False,
+                                      data=status.encode({"rig_counter": (k // 10) % 16, "rig_state": 2, "estop": 0,
+                                                          "fault_bits": 0, "commands_rejected": 0})))
+        values["pump_pressure"] = 1000.0 * (k + 1)
+        frames += [can.Message(arbitration_id=f.arbitration_id, data=f.data, is_extended_id=False)
+                   for f in protocol.encode_sensors(values)]
+        cycles.append(frames)
+    # the command stream runs at the 1 kHz point only (see measure()); above it a listener
+    # would only take every sensor frame of this process off the group, competing with the sends
     listener = threading.Thread(target=listen, daemon=True)
-    listener.start()
+    if rate <= 1000.0:
+        listener.start()
     with can.Bus(**bus_config) as bus:
+        out.put("ready")
+        start_at = go.get()
         while time.time() < start_at:
             time.sleep(0.001)
-        n = int(rate * seconds)
         t0 = time.monotonic()
-        for k in range(n):
-            if k % 10 == 0:
-                bus.send(can.Message(arbitration_id=status.frame_id, is_extended_id=False,
-                                     data=status.encode({"rig_counter": (k // 10) % 16, "rig_state": 2, "estop": 0,
-                                                         "fault_bits": 0, "commands_rejected": 0})))
-            values["pump_pressure"] = 1000.0 * (k + 1)
-            frames = protocol.encode_sensors(values)
+        for k, frames in enumerate(cycles):
             sent.append(time.time())
-            for frame in frames:
-                bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
+            for message in frames:
+                bus.send(message)
             delay = t0 + (k + 1) / rate - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
         achieved = n / (time.monotonic() - t0)
     time.sleep(1.0)
     stop.set()
-    listener.join(timeout=2.0)
+    if listener.is_alive():
+        listener.join(timeout=2.0)
     out.put((sent, achieved, commands))
 
 
@@ -160,10 +177,19 @@ def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3
     executor.add_node(node)
     time.sleep(startup_s)   # bridge and discovery up
     spawn = mp.get_context("spawn")   # a fresh interpreter: no rclpy state in the rig stand-in
-    queue = spawn.Queue()
-    start_at = time.time() + max(1.0, startup_s / 2)   # the rig stand-in's interpreter starts first (VM: ~20 s)
-    rig = spawn.Process(target=_rig, args=(rate, seconds, start_at, queue, dict(BUS)))
+    queue, go = spawn.Queue(), spawn.Queue()
+    rig = spawn.Process(target=_rig, args=(rate, seconds, go, queue, dict(BUS)))
     rig.start()
+    ready_by = time.monotonic() + 60.0 + 10 * startup_s   # its interpreter and frames (VM: ~20 s and more)
+    while queue.empty():
+        if time.monotonic() > ready_by or not rig.is_alive():
+            rig.kill()
+            bridge.kill()
+            raise RuntimeError(f"the rig stand-in did not come up (exit code {rig.exitcode})")
+        executor.spin_once(timeout_sec=0.05)
+    assert queue.get() == "ready"
+    start_at = time.time() + 0.2
+    go.put(start_at)
     cpu0, wall0 = cpu_seconds(bridge.pid), time.monotonic()
     end = time.monotonic() + (start_at - time.time()) + seconds + 3.0
     # while the rig runs; only at the 1 kHz operating point: above it the monitor and the rig

@@ -114,6 +114,12 @@ class RigProtocol:
                 (name, signal_name, signal.minimum - 0.5 * lsb, signal.maximum + 0.5 * lsb,
                  signal.minimum, signal.maximum))
 
+        # per sensor frame, its DBC signals in order: (DBC name, table name, DBC range)
+        table_name = {ms: n for n, ms in self.signal_of.items()}
+        self._sensor_layout = [(message, [(sig.name, table_name[(message.name, sig.name)], sig.minimum, sig.maximum)
+                                          for sig in message.signals])
+                               for message in map(self.db.get_message_by_name, self.sensor_messages)]
+
     # --- host side ------------------------------------------------------------------
     def encode_command(self, values: dict[str, float], counter: int) -> Frame:
         """The command frame for table-named ``values`` (every command signal needed).
@@ -165,13 +171,9 @@ class RigProtocol:
         """Sensor frames for table-named ``values`` (clipped to the DBC's range, as a
         transducer saturates)."""
         frames = []
-        for message_name in self.sensor_messages:
-            message = self.db.get_message_by_name(message_name)
-            fields = {}
-            for signal in message.signals:
-                table_name = next(n for n, (m, s) in self.signal_of.items() if m == message_name and s == signal.name)
-                fields[signal.name] = min(max(float(values[table_name]), signal.minimum), signal.maximum)
-            frames.append(Frame(message.frame_id, bytes(message.encode(fields))))
+        for message, fields in self._sensor_layout:
+            frames.append(Frame(message.frame_id, bytes(message.encode(
+                {dbc: min(max(float(values[name]), low), high) for dbc, name, low, high in fields}))))
         return frames
 
     def decode_command(self, arbitration_id: int, data: bytes, last_counter: int | None) -> tuple[dict[str, float], int]:
