@@ -13,7 +13,9 @@ setups:
     description: virtual rig + CAN bridge + controller + recorder (the whole HIL loop without hardware)
     nodes:
       - [virtual_rig, --interface, "{interface}", --channel, "{channel}", --effects, "{rig_effects}"]
-      - [can_bridge, --ros-args, -p, "interface:={interface}", -p, "channel:={channel}"]
+      # the virtual rig is a Python process: the three sends of a cycle can be preempted for ms
+      # (a rig controller sends them within ~0.4 ms: the bridge's default window is 1 ms)
+      - [can_bridge, --ros-args, -p, "interface:={interface}", -p, "channel:={channel}", -p, "cycle_window_s:=0.02"]
       - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   hil:

@@ -114,7 +114,8 @@ def _percentiles(values_ms) -> tuple[float, float]:
     return float(np.median(values_ms)), float(np.percentile(values_ms, 99))
 
 
-def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3.0) -> dict:
+def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3.0,
+            cycle_window_s: float = 0.02) -> dict:
     """One operating point. The monitor spins an executor of its own (a 1 kHz timer publishes
     the commands), so that it does not busy-wait for a core that the bridge needs; a sensor
     message's way is timed in stages, all on the host's wall clock:
@@ -133,7 +134,8 @@ def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3
     from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS, signal_message
     from hydraulics_hil.signals import load_signal_table
     bridge = subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "can_bridge", "--ros-args", "-p",
-                               f"interface:={BUS['interface']}", "-p", f"channel:={BUS['channel']}"],
+                               f"interface:={BUS['interface']}", "-p", f"channel:={BUS['channel']}",
+                               "-p", f"cycle_window_s:={cycle_window_s}"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                               env=dict(os.environ, HIL_RT_PRIORITY=str(realtime)))
     rclpy.init()
@@ -231,12 +233,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--realtime", type=int, default=0, metavar="PRIORITY",
                         help="run the bridge SCHED_FIFO at this priority (HIL_RT_PRIORITY)")
     parser.add_argument("--startup", type=float, default=3.0, help="wait for the bridge to come up [s] (VM: ~40)")
+    parser.add_argument("--cycle-window", type=float, default=0.02, metavar="S",
+                        help="the bridge's cycle_window_s: the rig stand-in is a Python process whose three sends "
+                             "of a cycle are at times preempted for ms (1 ms, the bridge's default, rejects those "
+                             "cycles as incomplete: ~0.3 %% at 1 kHz here)")
     parser.add_argument("--interface", default="udp_multicast", help="python-can interface (socketcan in the VM)")
     parser.add_argument("--channel", default=GROUP, help="channel (vcan0 in the VM)")
     args = parser.parse_args(argv)
     BUS.update(interface=args.interface, channel=args.channel)
-    rows = [measure(float(r), args.seconds, args.realtime, args.startup) for r in args.rates.split(",")]
-    print(f"CAN bridge benchmark, {args.interface} {args.channel}, {args.seconds:g} s per rate"
+    rows = [measure(float(r), args.seconds, args.realtime, args.startup, args.cycle_window)
+            for r in args.rates.split(",")]
+    print(f"CAN bridge benchmark, {args.interface} {args.channel}, {args.seconds:g} s per rate, "
+          f"bridge cycle window {1e3 * args.cycle_window:g} ms"
           + (f", bridge SCHED_FIFO {args.realtime}" if args.realtime else "") + "\n")
     columns = [("cycles/s", "cycle_rate_hz", 9, ".0f"), ("frames/s", "frames_per_s", 9, ".0f"),
                ("sent", "cycles_sent", 6, "d"), ("at bridge", "bridge_samples", 9, "d"),
@@ -263,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     print("'at bridge': complete cycles the bridge decoded (its /diagnostics, counted since it started); "
           "'lost': cycles that never reached the monitor")
     print("targets: >= 8,000 frames/s with zero loss, p99 CAN-to-topic <= 0.5 ms")
-    figures = {"bridge_rt_priority": args.realtime}
+    figures = {"bridge_rt_priority": args.realtime, "cycle_window_ms": 1e3 * args.cycle_window}
     for r in rows:
         tag = f"{r['cycle_rate_hz']:.0f}hz"
         figures.update({f"frames_per_s_{tag}": round(r["frames_per_s"]), f"cycles_lost_{tag}": r["cycles_lost"],

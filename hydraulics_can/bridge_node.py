@@ -48,6 +48,8 @@ PARAMETERS = {
     "bitrate": (1000000, "bit rate [bit/s] (where the interface sets it)"),
     "rate_hz": (1000.0, "bridge cycle and command frame rate [Hz]"),
     "heartbeat_timeout_s": (0.05, "rig status older than this: rig lost, only the safe state is sent [s]"),
+    "cycle_window_s": (0.001, "a sensor cycle's frames arrive within this time of its first (kernel stamps), "
+                               "else it is rejected as incomplete: lost frames must not join two cycles [s]; 0: off"),
     "command_timeout_s": (0.02, "no valid command for this long: the safe state is sent [s]"),
     "diagnostics_period_s": (1.0, "period of /diagnostics [s]"),
     "dbc": ("rig.dbc", "DBC file of the rig protocol"),
@@ -61,7 +63,8 @@ class BridgeNode(Node):
         self.cfg = declare_parameters(self, PARAMETERS)
         self.table = load_signal_table()
         self.protocol = RigProtocol(str(self.cfg["dbc"]), self.table)
-        self.link = RigLink(self.protocol, float(self.cfg["heartbeat_timeout_s"]))
+        self.link = RigLink(self.protocol, float(self.cfg["heartbeat_timeout_s"]),
+                            float(self.cfg["cycle_window_s"]) or None)
         self.period = 1.0 / float(self.cfg["rate_hz"])
         self.gate = CommandGate(self.table, float(self.cfg["command_timeout_s"]))
         self.ticks = 0

@@ -2,7 +2,10 @@
 
 Collects the sensor frames of a cycle into one sample (stamped with the kernel
 receive time of its last frame), watches the rig's status frame as heartbeat,
-counts every rejected frame by kind, and builds command frames that never carry
+counts every rejected frame by kind (a cycle whose frames come out of order or,
+where a window is set, spread wider than one cycle is rejected as incomplete: the
+sensor frames carry no cycle counter, and a gap of lost frames must not join two
+cycles into one sample), and builds command frames that never carry
 a command derived from stale or invalid data: when the rig's heartbeat is lost,
 or the command given is stale or invalid, the frame carries the safe state.
 """
@@ -20,14 +23,22 @@ class RigLink:
     """Args:
         protocol: the rig protocol.
         heartbeat_timeout_s: rig status older than this -> rig lost [s].
+        cycle_window_s: the frames of one cycle arrive within this time of its first frame
+            (receive timestamps) [s]; None: no window (lockstep runs, whose timestamps are
+            wall-clock times of a simulated bus). The bridge sets it to its cycle period:
+            a rig sends a cycle's frames back to back (3 frames: ~0.4 ms at 1 Mbit/s).
     """
 
-    def __init__(self, protocol: RigProtocol, heartbeat_timeout_s: float = 0.05) -> None:
+    def __init__(self, protocol: RigProtocol, heartbeat_timeout_s: float = 0.05,
+                 cycle_window_s: float | None = None) -> None:
         self.protocol = protocol
         self.heartbeat_timeout = heartbeat_timeout_s
         self.status_id = protocol.db.get_message_by_name(RIG_STATUS).frame_id
         self.last_frame_of_cycle = max(protocol.db.get_message_by_name(m).frame_id for m in protocol.sensor_messages)
+        self.cycle_window = cycle_window_s
         self.pending: dict[str, float] = {}
+        self.pending_since = 0.0     # receive time of the pending cycle's first frame [s]
+        self.pending_last_id = -1    # the pending cycle's latest frame id (a cycle's ids ascend)
         self.rejected: Counter[str] = Counter()
         self.error_frames = 0
         self.samples = 0
@@ -53,8 +64,17 @@ class RigLink:
         except ProtocolError as error:
             self.rejected[error.kind] += 1
             return None
+        frame_id = message.arbitration_id
+        if self.pending and (frame_id <= self.pending_last_id or (
+                self.cycle_window is not None and message.timestamp - self.pending_since > self.cycle_window)):
+            # frames were lost between two cycles: the pending one cannot complete
+            self.rejected["incomplete_cycle"] += 1
+            self.pending = {}
+        if not self.pending:
+            self.pending_since = message.timestamp
         self.pending.update(values)
-        if message.arbitration_id == self.last_frame_of_cycle:
+        self.pending_last_id = frame_id
+        if frame_id == self.last_frame_of_cycle:
             complete = len(self.pending) == len(self.protocol.sensor_signal_names)
             sample, self.pending = self.pending, {}
             if not complete:

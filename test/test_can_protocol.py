@@ -143,3 +143,49 @@ def test_a_cycle_cut_by_a_lost_bus_is_not_completed_by_a_later_one(protocol):
     assert link.rejected["incomplete_cycle"] == 2     # A cut by the bus, B's own first frame missing
     done = [s for s in (feed(f, 3.0) for f in b) if s is not None]
     assert len(done) == 1 and done[0][1]["pump_pressure"] == pytest.approx(2.0e7, abs=1e3)
+
+
+def test_lost_frames_between_cycles_never_join_two_cycles_into_one_sample(protocol):
+    """The sensor frames carry no cycle counter. Frames lost between cycle A and cycle B
+    must not let A's first frame and B's later frames make one sample: (1) B's first
+    frame after A's first two (A's last lost): its id does not ascend, A is dropped;
+    (2) A's first frame, then a receive-buffer overflow, then B's last two frames (ids
+    ascend): the window on the receive stamps drops A. Cycles A and B carry different
+    pump pressures, so a mixed sample would show A's pressure with B's stamp."""
+    import can
+
+    from hydraulics_can.link import RigLink
+    table = protocol.table
+    mid = {n: 0.5 * (table.by_name(n).minimum + table.by_name(n).maximum) for n in protocol.sensor_signal_names}
+    a = protocol.encode_sensors({**mid, "pump_pressure": 1.0e7, "load_flow": 0.0})
+    b = protocol.encode_sensors({**mid, "pump_pressure": 2.0e7, "load_flow": 1.0e-4})
+    assert len(a) == 3
+
+    def run(link, frames):
+        out = []
+        for frame, t in frames:
+            sample = link.on_message(can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
+                                                 timestamp=t, is_extended_id=False))
+            if sample is not None:
+                out.append(sample)
+        return out
+
+    # (1) A1 A2 [A3 lost] B1 B2 B3: B alone comes out, A counted incomplete (with or without a window)
+    for window in (None, 1e-3):
+        link = RigLink(protocol, cycle_window_s=window)
+        out = run(link, [(a[0], 0.0), (a[1], 1e-4), (b[0], 1e-3), (b[1], 1.1e-3), (b[2], 1.2e-3)])
+        assert len(out) == 1 and out[0][1]["pump_pressure"] == pytest.approx(2.0e7, abs=1e3)
+        assert out[0][1]["load_flow"] == pytest.approx(1.0e-4, rel=1e-2)
+        assert link.rejected["incomplete_cycle"] == 1
+    # (2) A1 [A2 A3 B1 lost: a 40 ms overflow] B2 B3: with the window nothing comes out
+    gap = [(a[0], 0.0), (b[1], 0.040), (b[2], 0.0401)]
+    link = RigLink(protocol, cycle_window_s=1e-3)
+    assert run(link, gap) == [] and link.rejected["incomplete_cycle"] == 2   # A, and B without its first frame
+    # without a window (lockstep runs) this is the case the window exists for: a mixed sample
+    mixed = run(RigLink(protocol), gap)
+    assert len(mixed) == 1 and mixed[0][1]["pump_pressure"] == pytest.approx(1.0e7, abs=1e3)
+    assert mixed[0][1]["load_flow"] == pytest.approx(1.0e-4, rel=1e-2)
+    # a whole cycle within the window passes
+    link = RigLink(protocol, cycle_window_s=1e-3)
+    out = run(link, [(f, 2e-4 * i) for i, f in enumerate(b)])
+    assert len(out) == 1 and out[0][0] == pytest.approx(4e-4) and not link.rejected

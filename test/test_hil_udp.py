@@ -46,7 +46,8 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     ros_node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.extend(
         (s.message, {kv.key: kv.value for kv in s.values}) for s in m.status if "bridge" in s.name), DIAGNOSTIC_QOS)
     with NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", GROUP) as rig, \
-            NodeProcess("can_bridge", params={**BUS, "diagnostics_period_s": 0.25}) as bridge, \
+            NodeProcess("can_bridge", params={**BUS, "diagnostics_period_s": 0.25,
+                                               "cycle_window_s": 0.02}) as bridge, \
             NodeProcess("controller_node", params_file="config/controller.yaml",
                         # the rig's valve amplifier dithers (virtual_rig --dither 5): none over the bus
                         params={"scenario": str(scenario), "sensor_timeout_s": 0.05,

@@ -224,6 +224,8 @@ def test_bridge_node_over_vcan_kernel_stamps_commands_and_recovery(protocol):
     try:
         with NodeProcess("can_bridge", params={"interface": "socketcan", "channel": CHANNEL,
                                                "heartbeat_timeout_s": 0.5, "command_timeout_s": 0.5,
+                                               # the rig thread's sends under emulation: ms apart
+                                               "cycle_window_s": 0.05,
                                                "diagnostics_period_s": 0.5}) as bridge:
             for thread in threads:
                 thread.start()
