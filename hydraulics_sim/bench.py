@@ -110,6 +110,7 @@ class Bench:
                     p[P[key]] = value
         for name, _unit in EFFECT_PARAMETERS:  # every effect slot must be owned or shaped
             assert name in SHAPE_DEFAULTS or any(name in c.parameters for c in EFFECTS.values()), name
+        ep_bench.derive(p)
         return p
 
     def initial_state(self) -> np.ndarray:

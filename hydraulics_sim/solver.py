@@ -477,6 +477,8 @@ def _run(y0, inputs, p, dt, atol, rtol, out, out_y, keep_states):
     """The output-step loop shared by :func:`simulate` and :func:`simulate_batch`."""
     n = y0.shape[0]
     y = y0.copy()
+    p = p.copy()   # its derived slots from its physics (a batch row may have been changed)
+    ep_bench.derive(p)
     atol = model_atol(atol, p)
     work, jac, w, piv, factored = workspace(n)
     h = dt

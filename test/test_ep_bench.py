@@ -186,6 +186,34 @@ def test_fixed_step_solver_matches_solve_ivp_radau(model, effects):
         assert nrmse(fixed[name], reference[name]) <= 0.005, name
 
 
+def test_derived_constants_follow_the_physics_of_each_run():
+    """The right-hand side reads tan(phi_hat), 2 alpha_v cos(phi_jet) and sqrt(2/rho) from
+    derived slots of p (ep_bench.derive). The orifice law (seed 002 (8), seed 000 (2)):
+    at equal pressure drop a 21 % denser oil passes 1/1.1 of the flow. And a batch row
+    whose density was changed after parameter_vector() (its derived slots stale) must
+    run as a bench built with that density."""
+    from hydraulics_sim.models import ep_bench
+    from hydraulics_sim.models.layout import P
+    bench = Bench.from_config()
+    p = bench.parameter_vector()
+    rho = bench.physics["density"]
+    assert p[P["orifice_coefficient"]] == pytest.approx(math.sqrt(2.0 / rho), rel=1e-15)
+    assert p[P["tan_restoring_spring_neutral_angle"]] == pytest.approx(
+        math.tan(bench.physics["restoring_spring_neutral_angle"]), rel=1e-15)
+    denser = Bench(dict(bench.physics, density=1.21 * rho), bench.effect_settings, bench.enabled, bench.model,
+                   dict(bench.shape))
+    u = np.array([10.0, 157.0, 0.5, 0.0, 1.0])
+    q_light = ep_bench.load_flow(2.0e7, u, p)
+    q_dense = ep_bench.load_flow(2.0e7, u, denser.parameter_vector())
+    assert q_light > 0 and q_dense / q_light == pytest.approx(1.0 / 1.1, rel=1e-12)
+    stale = p.copy()
+    stale[P["density"]] = 1.21 * rho
+    inputs = scenarios.mixed(0.3)
+    batch = simulate_batch(np.stack([p, stale]), inputs, bench.initial_state())
+    assert np.array_equal(batch[1], denser.simulate(inputs).outputs)
+    assert not np.array_equal(batch[0], batch[1])
+
+
 def test_runs_are_deterministic_and_the_batch_equals_single_runs():
     bench = Bench.from_config(effects=["spool_friction", "entrained_air"])
     u = scenarios.mixed(0.4)

@@ -40,6 +40,19 @@ INLINE = dict(JIT, inline="always")  # compiled into each caller (a constant fla
 
 
 @nb.njit(**JIT)
+def derive(p):
+    """Fill the DERIVED slots of ``p`` (layout.DERIVED) in place from its physics: the
+    right-hand side reads them instead of evaluating ``tan(phi_hat)`` (seed 002 (5)),
+    ``2 alpha_v cos(phi_jet)`` (13) and ``sqrt(2 / rho)`` (8) at every call, with the
+    same operations in the same order (bit-identical results). Measured: rhs of the
+    configured detailed model 189 -> 153 ns, reduced 154 -> 135 ns. Bench.parameter_vector
+    and every solver run (solver._run, on its own copy) call it."""
+    p[P_TAN_RESTORING_SPRING_NEUTRAL_ANGLE] = math.tan(p[P_RESTORING_SPRING_NEUTRAL_ANGLE])
+    p[P_JET_FORCE_COEFFICIENT] = 2.0 * p[P_VALVE_DISCHARGE_COEFFICIENT] * math.cos(p[P_JET_ANGLE])
+    p[P_ORIFICE_COEFFICIENT] = math.sqrt(2.0 / p[P_DENSITY])
+
+
+@nb.njit(**JIT)
 def signed_sqrt(dp, p_t):
     """Turbulent orifice law ``sign(dp) sqrt(|dp|)`` [Pa^0.5], made smooth below the
     transition pressure ``p_t`` (laminar near zero: slope ``1/sqrt(p_t)``), so that
@@ -104,12 +117,12 @@ def valve_flows(s_v, p_h, p_a, p):
     w = p[P_VALVE_AREA_GRADIENT]
     area_p = p[P_VALVE_LEAK_AREA] + w * ramp(s_v - gamma, width)
     area_t = p[P_VALVE_LEAK_AREA] + w * ramp(-s_v - gamma, width)
-    k = p[P_VALVE_DISCHARGE_COEFFICIENT] * math.sqrt(2.0 / p[P_DENSITY])
+    k = p[P_VALVE_DISCHARGE_COEFFICIENT] * p[P_ORIFICE_COEFFICIENT]
     p_t = p[P_ORIFICE_TRANSITION_PRESSURE]
     q_d = k * area_p * signed_sqrt(p_h - p_a, p_t)
     q_t = k * area_t * signed_sqrt(p_a - p[P_TANK_PRESSURE], p_t)
     # (13): F = 2 alpha_v cos(phi_jet) A dp, on both edges, scaled by the flow_forces effect
-    c = 2.0 * p[P_VALVE_DISCHARGE_COEFFICIENT] * math.cos(p[P_JET_ANGLE]) * p[P_FLOW_FORCE_FACTOR]
+    c = p[P_JET_FORCE_COEFFICIENT] * p[P_FLOW_FORCE_FACTOR]
     f_jet = c * (area_p * (p_h - p_a) - area_t * (p_a - p[P_TANK_PRESSURE]))
     return q_d - q_t, q_d, f_jet
 
@@ -134,7 +147,7 @@ def swash_trig(phi):
 def restoring_force(phi, tan_phi, p):
     """Restoring spring with pre-tension, seed 002 (5) [N]."""
     phi_hat = p[P_RESTORING_SPRING_NEUTRAL_ANGLE]
-    return (p[P_RESTORING_SPRING_RATE] * p[P_ACTUATOR_RADIUS] * (tan_phi - math.tan(phi_hat))
+    return (p[P_RESTORING_SPRING_RATE] * p[P_ACTUATOR_RADIUS] * (tan_phi - p[P_TAN_RESTORING_SPRING_NEUTRAL_ANGLE])
             + p[P_RESTORING_SPRING_PRETENSION] * math.tanh(p[P_RESTORING_SPRING_SHARPNESS] * (phi - phi_hat)))
 
 
@@ -180,7 +193,7 @@ def stop(x, v, a, lo, hi):
 def directional_valve_flows(u_dir, p_h, p_1, p_2, p):
     """4/3 proportional directional valve, closed centre: P->A and B->T for u > 0,
     P->B and A->T for u < 0, orifice law seed 000 (2). Returns (q_from_line, q_1, q_2) [m^3/s]."""
-    k = p[P_LOAD_VALVE_DISCHARGE_COEFFICIENT] * p[P_DIRECTIONAL_VALVE_AREA] * math.sqrt(2.0 / p[P_DENSITY])
+    k = p[P_LOAD_VALVE_DISCHARGE_COEFFICIENT] * p[P_DIRECTIONAL_VALVE_AREA] * p[P_ORIFICE_COEFFICIENT]
     p_t = p[P_ORIFICE_TRANSITION_PRESSURE]
     p_tank = p[P_TANK_PRESSURE]
     if u_dir == 0.0:  # centre position: closed (the orifice laws below give 0 as well)
@@ -253,7 +266,7 @@ def pump_flow(tan_phi, omega_s, p_h, omega_c, q_d, cos2, p):
 @nb.njit(**JIT)
 def load_flow(p_h, u, p):
     """Flow through the load throttle, seed 000 (2) [m^3/s], opening limited to [0, 1]."""
-    k_l = p[P_LOAD_VALVE_DISCHARGE_COEFFICIENT] * p[P_LOAD_VALVE_AREA] * math.sqrt(2.0 / p[P_DENSITY])
+    k_l = p[P_LOAD_VALVE_DISCHARGE_COEFFICIENT] * p[P_LOAD_VALVE_AREA] * p[P_ORIFICE_COEFFICIENT]
     opening = min(max(u[U_LOAD_VALVE_OPENING], 0.0), 1.0)
     return k_l * opening * signed_sqrt(p_h - p[P_TANK_PRESSURE], p[P_ORIFICE_TRANSITION_PRESSURE])
 

@@ -86,6 +86,13 @@ EFFECT_PARAMETERS = (
     # drive_speed_ripple
     ("speed_ripple_amplitude", "1"), ("speed_ripple_order", "1/rev"),
 )
-PARAMETERS = PHYSICS + EFFECT_PARAMETERS
+# Derived from the physics by ep_bench.derive(), never set by hand: what every right-hand
+# side evaluation would otherwise compute again (a tangent, a cosine, a root).
+DERIVED = (
+    ("tan_restoring_spring_neutral_angle", "1"),   # tan(phi_hat), seed 002 (5)
+    ("jet_force_coefficient", "1"),                # 2 alpha_v cos(phi_jet), seed 002 (13)
+    ("orifice_coefficient", "m^1.5/kg^0.5"),       # sqrt(2 / rho), seed 002 (8), seed 000 (2)
+)
+PARAMETERS = PHYSICS + EFFECT_PARAMETERS + DERIVED
 N_PARAMS = len(PARAMETERS)
 P = {name: i for i, (name, _unit) in enumerate(PARAMETERS)}
