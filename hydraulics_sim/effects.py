@@ -143,7 +143,8 @@ class SensorEffect(Effect):
     @classmethod
     def apply(cls, values: np.ndarray, settings: dict[str, float], dt: float, ranges: np.ndarray,
               rng: np.random.Generator) -> np.ndarray:
-        """Transform measured signals ``values`` (T, n_signals); ``ranges`` (n_signals, 2)."""
+        """Transform measured signals ``values`` (T, n_signals); ``ranges`` (n_signals, 2).
+        May work in place (``values`` is the chain's own array) and returns the result."""
         raise NotImplementedError
 
 
@@ -159,10 +160,9 @@ class SensorDelay(SensorEffect):
         n = int(round(settings["delay_s"] / dt))
         if n <= 0:
             return values
-        delayed = np.empty_like(values)
-        delayed[n:] = values[:-n]
-        delayed[:n] = values[0]
-        return delayed
+        values[n:] = values[:-n]   # (numpy copies overlapping slices as if through a buffer)
+        values[:n] = values[0]     # rows before n are untouched by the shift
+        return values
 
 
 @register_effect
@@ -177,7 +177,10 @@ class SensorNoise(SensorEffect):
         std = settings["relative_std"] * (ranges[:, 1] - ranges[:, 0])
         if not np.any(std > 0):
             return values
-        return values + rng.standard_normal(values.shape) * std
+        noise = rng.standard_normal(values.shape)
+        noise *= std
+        values += noise
+        return values
 
 
 @register_effect
@@ -193,4 +196,8 @@ class SensorQuantisation(SensorEffect):
         if bits <= 0:
             return values
         lsb = (ranges[:, 1] - ranges[:, 0]) / (2 ** bits - 1)
-        return ranges[:, 0] + np.round((values - ranges[:, 0]) / lsb) * lsb
+        values -= ranges[:, 0]      # lo + round((v - lo) / lsb) lsb, in place (fewer fresh arrays)
+        values /= lsb
+        np.round(values, out=values)
+        values *= lsb
+        return np.add(ranges[:, 0], values, out=values)

@@ -36,7 +36,7 @@ class SensorModel:
 
     def measure(self, outputs: np.ndarray) -> np.ndarray:
         """Whole run: plant outputs (T, n_outputs) -> measured signals (T, len(names))."""
-        values = np.asarray(outputs)[:, self.columns]   # (a copy: the chain may work in place)
+        values = np.asarray(outputs)[:, self.columns]   # (a copy: the chain works in place)
         for name in SENSOR_EFFECTS:
             values = EFFECTS[name].apply(values, self.settings[name], self.dt, self.ranges, self.rng)
         return self.saturate(values, in_place=True)
@@ -51,7 +51,8 @@ class SensorModel:
         """One sample at a time (the sim node): the same chain, delay by a ring buffer."""
         raw = np.asarray(outputs)[self.columns]
         self._buffer.append(raw)
-        values = self._buffer[0][None, :]  # the oldest: delay_samples ago (the first sample until then)
+        values = self._buffer[0][None, :].copy()  # the oldest: delay_samples ago (the first sample until then);
+        # a copy: the effects work in place, and the buffer keeps the raw values
         for name in SENSOR_EFFECTS[1:]:
             values = EFFECTS[name].apply(values, self.settings[name], self.dt, self.ranges, self.rng)
-        return self.saturate(values)[0]
+        return self.saturate(values, in_place=True)[0]
