@@ -84,13 +84,22 @@ def test_entrained_air_softens_the_line(nominal):
 
 
 def test_flow_forces_slow_the_full_stroke(nominal):
+    """The jet force (seed 002 (13)) acts against the spool's opening: the full stroke
+    reaches 90 % later, the more so the stronger the force. The effect is small at the
+    configured factor (Radau rtol 1e-8: 61.88 -> 62.06 ms, this solver 62.00 -> 62.13 ms),
+    so the crossing time is interpolated between samples rather than counted in them."""
     u = scenarios.full_stroke(1.0)
 
     def t90(result):
         a = result["displacement_ratio"]
-        return np.argmax(a[300:] >= a[300] + 0.9 * (a[640] - a[300]))
+        target = a[300] + 0.9 * (a[640] - a[300])
+        k = 300 + int(np.argmax(a[300:] >= target))
+        return k - 1 + (target - a[k - 1]) / (a[k] - a[k - 1])   # [ms]
 
-    assert t90(nominal.with_effects(["flow_forces"]).simulate(u)) > t90(nominal.simulate(u))
+    off = t90(nominal.simulate(u))
+    on = t90(nominal.with_effects(["flow_forces"]).simulate(u))
+    double = t90(nominal.with_effects(["flow_forces"], flow_force_factor=2.0).simulate(u))
+    assert off < on < double and double - off > 0.5, (off, on, double)
 
 
 def test_cylinder_friction_and_leakage_slow_the_rod(nominal):
