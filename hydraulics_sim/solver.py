@@ -11,7 +11,7 @@ the reduced model keeps only its stiff states (the oil pressures) in the
 implicit stage equations (ACTIVE_REDUCED). The embedded
 first-order solution gives an error estimate; a substep whose scaled error
 exceeds 1 is retried with a Jacobian formed at its own state if the one in use
-came from elsewhere, else halved (down to ``dt / 2**MAX_HALVINGS``), and the
+came from elsewhere and the substep is down to dt/4, else halved (down to ``dt / 2**MAX_HALVINGS``), and the
 next substep may grow again. Inputs are held constant over an output step (zero-order
 hold, as a 1 kHz controller applies them). After each substep the limit stops
 are enforced (seed 002 Remark 1).
@@ -426,13 +426,16 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         contact = h <= 0.125 * dt and beyond_stop(err, p)
         if (e_max > 1.0 or not math.isfinite(e_max)) and h > h_min and not contact:
             rejected += 1
-            if not jac_fresh:
-                # a frozen Jacobian from another state first: a stiff mode it no longer
-                # describes (friction entering stick, a pressure near its floor) is then
-                # integrated explicitly, and halving only finds its stability limit (seen:
-                # one output step at dt/512 for 461 substeps). Form it here and retry h.
-                # Mixed 2 s, detailed: substeps 1.53 -> 1.42 per step configured, 4.69 ->
-                # 3.66 all effects; worst NRMSE vs Radau 0.225 -> 0.173 % / 0.067 -> 0.073 %.
+            if not jac_fresh and h <= 0.25 * dt:
+                # a frozen Jacobian from another state, once the substep is down to dt/4:
+                # a stiff mode it no longer describes (friction entering stick, a pressure
+                # near its floor) is then integrated explicitly, and halving only finds its
+                # stability limit (seen: one output step at dt/512 for 461 substeps). Form
+                # it here and retry h. Mixed 2 s, detailed, min of 60: configured 1916 ->
+                # 1798 ns/step (substeps 1.53 -> 1.45), all effects 7356 -> 6970 (4.69 ->
+                # 3.76); worst NRMSE vs Radau 0.225 -> 0.163 %, all effects 0.067 -> 0.062 %.
+                # From the first rejection on (h = dt/2): the mixed runs alike, but the
+                # all-effects sweep 10 % slower (more Jacobians than halvings spared).
                 stage_jacobian(tt, y, u, p, f0, jac, ytmp, ftmp)
                 factored[:] = -1.0
                 jac_fresh = True
