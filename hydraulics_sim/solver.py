@@ -10,9 +10,8 @@ grouped by the model's declared structure (fewer right-hand-side calls), and
 the reduced model keeps only its stiff states (the oil pressures) in the
 implicit stage equations (ACTIVE_REDUCED). The embedded
 first-order solution gives an error estimate; a substep whose scaled error
-exceeds 1 is retried with a Jacobian formed at its own state if the one in use
-came from elsewhere and the substep is down to dt/4, else halved (down to ``dt / 2**MAX_HALVINGS``), and the
-next substep may grow again. Inputs are held constant over an output step (zero-order
+exceeds 1 is halved (down to ``dt / 2**MAX_HALVINGS``), and the next substep
+may grow again. Inputs are held constant over an output step (zero-order
 hold, as a 1 kHz controller applies them). After each substep the limit stops
 are enforced (seed 002 Remark 1).
 
@@ -376,7 +375,6 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         rhs_outputs(t, y, u, p, f0, u_out, out)
     else:
         rhs(t, y, u, p, f0)
-    jac_fresh = refresh
     if refresh:
         stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
         factored[:] = -1.0
@@ -425,24 +423,9 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         # with h and the step size would collapse towards the contact (Zeno).
         contact = h <= 0.125 * dt and beyond_stop(err, p)
         if (e_max > 1.0 or not math.isfinite(e_max)) and h > h_min and not contact:
-            rejected += 1
-            if not jac_fresh and h <= 0.25 * dt:
-                # a frozen Jacobian from another state, once the substep is down to dt/4:
-                # a stiff mode it no longer describes (friction entering stick, a pressure
-                # near its floor) is then integrated explicitly, and halving only finds its
-                # stability limit (seen: one output step at dt/512 for 461 substeps). Form
-                # it here and retry h. Mixed 2 s, detailed, min of 60: configured 1916 ->
-                # 1798 ns/step (substeps 1.53 -> 1.45), all effects 7356 -> 6970 (4.69 ->
-                # 3.76); worst NRMSE vs Radau 0.225 -> 0.163 %, all effects 0.067 -> 0.062 %.
-                # From the first rejection on (h = dt/2): the mixed runs alike, but the
-                # all-effects sweep 10 % slower (more Jacobians than halvings spared).
-                stage_jacobian(tt, y, u, p, f0, jac, ytmp, ftmp)
-                factored[:] = -1.0
-                jac_fresh = True
-                continue
             h *= 0.5
+            rejected += 1
             continue
-        jac_fresh = False
         for k in range(n):
             y[k] = err[k]
         f0_stale = True
@@ -453,7 +436,6 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
             f0_stale = False
             stage_jacobian(tt + h, y, u, p, f0, jac, ytmp, ftmp)
             factored[:] = -1.0
-            jac_fresh = True
         tt += h
         remaining -= h
         substeps += 1
