@@ -104,7 +104,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{'batch (mixed 2 s)':<44}{'sets':>6}{'wall s':>9}{'simulated s/s':>15}")
     for label, key, params in (("configured bench, physics +-10 %", "batch_recalibration", recalibration),
                                ("all effects on, random magnitudes", "batch_all_effects", search)):
-        wall, _ = _best_time(lambda params=params: simulate_batch(params, inputs, configured.initial_state()), 3)
+        # best of 5 (~0.5 s each): this VM runs at half speed for stretches (12 runs of the
+        # configured batch here: 918-1055 simulated s/s)
+        wall, _ = _best_time(lambda params=params: simulate_batch(params, inputs, configured.initial_state()), 5)
         throughput = args.batch * inputs.shape[0] * 1e-3 / wall
         figures[f"{key}_simulated_s_per_wall_s"] = round(throughput, 1)
         print(f"{label:<44}{args.batch:>6}{wall:>9.2f}{throughput:>15.0f}")
