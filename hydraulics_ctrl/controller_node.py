@@ -34,6 +34,8 @@ PARAMETERS = {
     "trigger": ("sensor", "sensor: a cycle as soon as a valid sample arrives (lowest latency; the timer only "
                           "stands in when samples stop), timer: cycles on the node's own timer"),
     "lockstep": (False, "answer each sensor sample with a command stamped with its time (sim node lockstep)"),
+    "lockstep_subscribers": (1, "lockstep: answer the first sample only once this many subscriptions match the "
+                                "command topic (the sim's; 2 with a recorder), so that none misses a command"),
     "bench_config": ("bench_ep.yaml", "bench file with the unit's nominal parameters"),
     "scenario": ("", "scenario file with set-point phases; empty: set points from the topic"),
     "sensor_timeout_s": (0.02, "no valid sensor data for this long -> safe state [s]"),
@@ -80,6 +82,7 @@ class ControllerNode(Node):
         self.publisher = SignalPublisher(self, self.table.topics["command"], self.names, SIGNAL_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.lockstep = bool(cfg["lockstep"])
+        self.lockstep_subscribers = int(cfg["lockstep_subscribers"])
         self.create_subscription(JointState, self.table.topics["sensors"],
                                  self.on_lockstep_sensors if self.lockstep else self.on_sensors, SIGNAL_QOS)
         self.create_subscription(JointState, self.table.topics["setpoint"], self.on_setpoint, SIGNAL_QOS)
@@ -119,6 +122,11 @@ class ControllerNode(Node):
 
     def on_lockstep_sensors(self, msg: JointState) -> None:
         """Lockstep: one control cycle per new sample, the command carries the sample's stamp."""
+        if self.cycles == 0 and self.publisher.publisher.get_subscription_count() < self.lockstep_subscribers:
+            # the sim repeats its first sample until a command comes: wait for the command
+            # topic's readers to match (a CI run: a recorder matched only after the whole
+            # 2 s loop had run, and its bag held no command)
+            return
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if stamp_ns == self._last_stamp_ns:
             return  # a repeat of the sample already answered

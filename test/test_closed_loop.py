@@ -62,7 +62,8 @@ def test_pressure_loop_in_lockstep_across_processes(ros_node, tmp_path):
     with NodeProcess("recorder", params={"output": str(bag)}) as recorder:
         with NodeProcess("sim_node", params={"lockstep": True}) as sim, NodeProcess(
                 "controller_node", params_file="config/controller.yaml",
-                params={"scenario": "scenario_pressure.yaml", "lockstep": True}) as ctrl:
+                params={"scenario": "scenario_pressure.yaml", "lockstep": True,
+                        "lockstep_subscribers": 2}) as ctrl:   # the sim and the recorder
             assert spin_until(ros_node, lambda: seen.sensors and seen.sensors[-1][1]["stamp_s"] > 10.0,
                               timeout=180.0), (sim.output, ctrl.output)
         spin_until(ros_node, lambda: False, timeout=0.5)

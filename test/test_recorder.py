@@ -32,7 +32,8 @@ def test_recorded_loop_reads_back_complete(tmp_path):
                 assert spin_until(node, lambda: node.count_subscribers("/hydraulics/sensors") >= 2,
                                   timeout=60.0), recorder.output
                 with NodeProcess("controller_node", params_file="config/controller.yaml",
-                                 params={"scenario": "scenario_pressure.yaml", "lockstep": True}):
+                                 params={"scenario": "scenario_pressure.yaml", "lockstep": True,
+                                         "lockstep_subscribers": 2}):   # the sim and the recorder
                     assert spin_until(node, lambda: last and last[-1] > 2.0, timeout=90.0), recorder.output
             spin_until(node, lambda: False, timeout=1.0)
         assert recorder.process.returncode == 0, recorder.output
