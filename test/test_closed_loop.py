@@ -60,12 +60,16 @@ def test_pressure_loop_in_lockstep_across_processes(ros_node, tmp_path):
     seen = Recorder(ros_node)
     bag = tmp_path / "lockstep"
     with NodeProcess("recorder", params={"output": str(bag)}) as recorder:
-        with NodeProcess("sim_node", params={"lockstep": True}) as sim, NodeProcess(
-                "controller_node", params_file="config/controller.yaml",
-                params={"scenario": "scenario_pressure.yaml", "lockstep": True,
-                        "lockstep_subscribers": 2}) as ctrl:   # the sim and the recorder
-            assert spin_until(ros_node, lambda: seen.sensors and seen.sensors[-1][1]["stamp_s"] > 10.0,
-                              timeout=180.0), (sim.output, ctrl.output)
+        with NodeProcess("sim_node", params={"lockstep": True}) as sim:
+            # the recorder's sensor reader first (a CI run started the controller at once and
+            # the bag began at step 10), as in test_recorder.py
+            assert spin_until(ros_node, lambda: ros_node.count_subscribers("/hydraulics/sensors") >= 2,
+                              timeout=60.0), recorder.output
+            with NodeProcess("controller_node", params_file="config/controller.yaml",
+                             params={"scenario": "scenario_pressure.yaml", "lockstep": True,
+                                     "lockstep_subscribers": 2}) as ctrl:   # the sim and the recorder
+                assert spin_until(ros_node, lambda: seen.sensors and seen.sensors[-1][1]["stamp_s"] > 10.0,
+                                  timeout=180.0), (sim.output, ctrl.output)
         spin_until(ros_node, lambda: False, timeout=0.5)
     assert recorder.process.returncode == 0, recorder.output
     columns = bag_to_table(bag)
