@@ -35,7 +35,7 @@ PARAMETERS = {
                           "stands in when samples stop), timer: cycles on the node's own timer"),
     "lockstep": (False, "answer each sensor sample with a command stamped with its time (sim node lockstep)"),
     "lockstep_subscribers": (1, "lockstep: answer the first sample only once this many subscriptions match the "
-                                "command topic (the sim's; 2 with a recorder), so that none misses a command"),
+                                "command topic (the sim's; one more per recorder or monitor), so that none misses a command"),
     "bench_config": ("bench_ep.yaml", "bench file with the unit's nominal parameters"),
     "scenario": ("", "scenario file with set-point phases; empty: set points from the topic"),
     "sensor_timeout_s": (0.02, "no valid sensor data for this long -> safe state [s]"),
@@ -94,6 +94,8 @@ class ControllerNode(Node):
         self.stats = LoopStats(self.period)
         self.sensor_sequence = SequenceCounter()
         self._sample_stamp_ns: int | None = None
+        self._new_sample = False
+        self._last_answer_stamp_ns = 0   # publish stamp of the command that answered the last sample [ns]
         self._first_stamp_ns: int | None = None
         if str(cfg["trigger"]) not in ("sensor", "timer"):
             raise ValueError(f"trigger must be 'sensor' or 'timer', not {cfg['trigger']!r}")
@@ -114,9 +116,10 @@ class ControllerNode(Node):
         reason = self.loop.on_sensors(msg.name, msg.position)
         if reason is None:
             self._sample_stamp_ns = stamp_ns
+            self._new_sample = True
             if self.sensor_triggered:
                 self._last_sample_cycle = time.monotonic()
-                self.run_cycle()
+                self.run_cycle(from_sample=True)
         if reason:
             self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
 
@@ -164,9 +167,14 @@ class ControllerNode(Node):
         ran at half the rate, 2 ms periods through every start-up and every sensor outage.)"""
         if self.sensor_triggered and time.monotonic() - self._last_sample_cycle < 1.5 * self.period:
             return
-        self.run_cycle()
+        self.run_cycle(from_sample=not self.sensor_triggered and self._new_sample)
 
-    def run_cycle(self) -> None:
+    def run_cycle(self, from_sample: bool) -> None:
+        """One control cycle; ``from_sample``: the first computed from a sample that arrived
+        since the last cycle. Only those count in the sensor-to-command latency (the
+        stand-in cycles after the samples stopped put the outage, 1..20 ms per cycle, into
+        the latency figures)."""
+        self._new_sample = False
         start = time.monotonic()
         self.stats.tick(start)
         self.advance_scenario(start)
@@ -175,12 +183,15 @@ class ControllerNode(Node):
         self.publisher.publish([command[n] for n in self.names], now.to_msg())
         self.cycles += 1
         self.stats.compute.append(time.monotonic() - start)
-        if not self.loop.safe and self._sample_stamp_ns is not None:
+        if from_sample:
+            self._last_answer_stamp_ns = now.nanoseconds
+        if not self.loop.safe and self._sample_stamp_ns is not None and from_sample:
             # sensor-to-command latency: the sample's time at the sim to this command's publication
             self.stats.latency.append((now.nanoseconds - self._sample_stamp_ns) * 1e-9)
 
     def on_diagnostics(self) -> None:
         values = {"cycles": self.cycles, "safe_state": self.loop.safe, "safe_entries": self.loop.safe_entries,
+                  "last_sample_command_stamp_ns": self._last_answer_stamp_ns,
                   **self.stats.summary(), "sensor_messages": self.sensor_sequence.received,
                   "lost_sensor_messages": self.sensor_sequence.lost, "limited_setpoints": self.loop.limited_setpoints,
                   **{f"rejected_{k}": v for k, v in sorted(self.loop.rejected.items())},

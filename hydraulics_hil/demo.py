@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  scenario {config_file(args.scenario)} ({duration:.0f} s), controller: {args.controller}")
     print(f"  bench {config_file('bench_ep.yaml')}, effects on: {', '.join(bench.get('enabled_effects', []))}")
     print(f"  isolation: {os.environ.get('HIL_ISOLATION', 'none')}, ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}")
-    sim = start("sim_node", "-p", "lockstep:=true")
+    sim = start("sim_node", "-p", "lockstep:=true", "-p", "lockstep_subscribers:=2")  # controller + this monitor
     ctrl = start("controller_node", "--params-file", str(config_file("controller.yaml")),
                  "-p", f"scenario:={args.scenario}", "-p", "lockstep:=true", "-p", f"controller:={args.controller}")
     rclpy.init()

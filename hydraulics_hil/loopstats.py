@@ -83,7 +83,7 @@ class LoopStats:
             out.update(compute_median_ms=self.compute.percentile(50) * 1e3, compute_max_ms=self.compute.max * 1e3)
         if self.latency:
             out.update(latency_median_ms=self.latency.percentile(50) * 1e3,
-                       latency_p99_ms=self.latency.percentile(99) * 1e3)
+                       latency_p99_ms=self.latency.percentile(99) * 1e3, latency_max_ms=self.latency.max * 1e3)
         return {k: round(v, 4) if isinstance(v, float) else v for k, v in out.items()}
 
 

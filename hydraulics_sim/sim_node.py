@@ -35,6 +35,9 @@ PARAMETERS = {
     "plant": ("ep_bench", "plant model, a name from hydraulics_sim.plants.PLANTS"),
     "plant_config": ("bench_ep.yaml", "plant parameter file (path, or a file in config/)"),
     "lockstep": (False, "advance one step per command stamped with the last sample's time; publish /clock"),
+    "lockstep_subscribers": (1, "lockstep: publish the first sample only once this many subscriptions match the "
+                                "sensor topic (the controller's; one more per recorder or monitor), so that none "
+                                "misses the start of the run"),
     "rate_hz": (1000.0, "plant step and sensor publishing rate [Hz]"),
     "command_timeout_s": (0.1, "no valid command for this long -> safe state [s]; 0 = never"),
     "diagnostics_period_s": (1.0, "period of the /diagnostics message [s]"),
@@ -79,6 +82,7 @@ class SimNode(Node):
         self.publisher = SignalPublisher(self, table.topics["sensors"], self.plant.sensor_names, SIGNAL_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.lockstep = bool(cfg["lockstep"])
+        self.lockstep_subscribers = int(cfg["lockstep_subscribers"])
         self.create_subscription(JointState, table.topics["command"],
                                  self.on_lockstep_command if self.lockstep else self.on_command, SIGNAL_QOS)
         if self.lockstep:
@@ -155,7 +159,13 @@ class SimNode(Node):
         return round(self.steps * self.period * 1e9)
 
     def publish_sample(self) -> None:
-        """Lockstep: (re)publish the current sample and /clock at sim time k*dt."""
+        """Lockstep: (re)publish the current sample and /clock at sim time k*dt. Sample 0
+        goes out only once ``lockstep_subscribers`` readers match the sensor topic: the
+        controller answers the first sample it gets, and a reader that matches this writer
+        later misses the start (a loaded CI run: a recorder's bag began at step 773,
+        although the graph already listed its subscription)."""
+        if self.steps == 0 and self.publisher.publisher.get_subscription_count() < self.lockstep_subscribers:
+            return
         stamp = Time(nanoseconds=self.sample_stamp_ns()).to_msg()
         self.clock.publish(Clock(clock=stamp))
         self.publisher.publish(self.plant.sensors(), stamp)

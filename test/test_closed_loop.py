@@ -27,6 +27,7 @@ class Recorder:
         self.sensors: list[tuple[int, dict[str, float]]] = []
         self.commands: list[tuple[int, int, dict[str, float]]] = []  # (received, stamp, values)
         self.diagnostics: list[tuple[str, dict[str, str]]] = []
+        self.controller_diagnostics: list[dict[str, str]] = []
         node.create_subscription(JointState, "/hydraulics/sensors", self.on_sensors, SIGNAL_QOS)
         node.create_subscription(JointState, "/hydraulics/command", self.on_command, SIGNAL_QOS)
         node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, DIAGNOSTIC_QOS)
@@ -43,6 +44,8 @@ class Recorder:
     def on_diagnostics(self, msg):
         for status in msg.status:
             self.diagnostics.append((status.message, {kv.key: kv.value for kv in status.values}))
+            if "controller" in status.name:
+                self.controller_diagnostics.append({kv.key: kv.value for kv in status.values})
 
 
 def is_safe(command: dict[str, float]) -> bool:
@@ -60,14 +63,14 @@ def test_pressure_loop_in_lockstep_across_processes(ros_node, tmp_path):
     seen = Recorder(ros_node)
     bag = tmp_path / "lockstep"
     with NodeProcess("recorder", params={"output": str(bag)}) as recorder:
-        with NodeProcess("sim_node", params={"lockstep": True}) as sim:
-            # the recorder's sensor reader first (a CI run started the controller at once and
-            # the bag began at step 10), as in test_recorder.py
-            assert spin_until(ros_node, lambda: ros_node.count_subscribers("/hydraulics/sensors") >= 2,
-                              timeout=60.0), recorder.output
+        # the sim's first sample waits for 3 matched sensor readers (controller, recorder,
+        # this test), the controller's first command for 3 command readers (sim, recorder,
+        # this test): the bag holds the run from step 0 (CI runs without the gates: the
+        # bag began at step 10, and at step 773 under load)
+        with NodeProcess("sim_node", params={"lockstep": True, "lockstep_subscribers": 3}) as sim:
             with NodeProcess("controller_node", params_file="config/controller.yaml",
                              params={"scenario": "scenario_pressure.yaml", "lockstep": True,
-                                     "lockstep_subscribers": 2}) as ctrl:   # the sim and the recorder
+                                     "lockstep_subscribers": 3}) as ctrl:
                 assert spin_until(ros_node, lambda: seen.sensors and seen.sensors[-1][1]["stamp_s"] > 10.0,
                                   timeout=180.0), (sim.output, ctrl.output)
         spin_until(ros_node, lambda: False, timeout=0.5)
@@ -95,27 +98,30 @@ def test_controller_goes_safe_within_three_cycles_when_the_sim_dies(ros_node):
         sim.process.wait(timeout=10)
         spin_until(ros_node, lambda: False, timeout=1.5)
         assert ctrl.alive(), ctrl.output
-    # The timeout is counted in the controller's cycles (one command each): after the last
-    # sample, at most timeout + 3 cycles may still carry control commands, then only the safe state.
-    # "after" by the stamps (sim step time and controller publish time, one wall clock), not by
-    # when this process received them: a monitor that lags by a second (seen once in a full
-    # CI run: 2000 samples took it > 4 s) would receive the last sample after nearly all
-    # the commands that followed it were published
-    last_sensor = round(max(v["stamp_s"] for _, v in seen.sensors) * 1e9)
-    after = [c for _, stamp, c in seen.commands if stamp > last_sensor]
+    # The timeout is counted in the controller's cycles (one command each): after the command
+    # that answered the last sample the controller got (its stamp from the controller's
+    # diagnostics), at most timeout + 3 cycles may still carry control commands, then only
+    # the safe state. By the stamps (sim step time and controller publish time, one wall
+    # clock), not by when this process received them: a monitor that lags by a second (seen
+    # once in a full CI run: 2000 samples took it > 4 s) would receive the last sample after
+    # nearly all the commands that followed it were published. (Counted from the last
+    # sample's own stamp instead, a loaded CI run gave 29: the samples still on their way to
+    # the controller at the kill were answered after that stamp.)
+    last_answer = int(seen.controller_diagnostics[-1]["last_sample_command_stamp_ns"])
+    after = [c for _, stamp, c in seen.commands if stamp > last_answer]
     assert len(after) > 100, "the controller stopped publishing after the sim died"
     # without samples its timer stands in at the full 1 kHz (by the commands' stamps; the
     # stand-in used to skip every other tick: 500 Hz). 0.8: room for a stall of this VM
-    after_stamps = sorted(stamp for _, stamp, _c in seen.commands if stamp > last_sensor)
+    after_stamps = sorted(stamp for _, stamp, _c in seen.commands if stamp > last_answer)
     rate = (len(after_stamps) - 1) / ((after_stamps[-1] - after_stamps[0]) * 1e-9)
     assert rate >= 0.8 / PERIOD_S, f"stand-in commands at {rate:.0f} Hz"
     first_safe = next(i for i, c in enumerate(after) if is_safe(c))
     assert first_safe <= round(TIMEOUT_S / PERIOD_S) + 3, f"safe state only after {first_safe} cycles"
     assert all(is_safe(c) for c in after[first_safe:])
-    safe_stamp = [stamp for _, stamp, c in seen.commands if stamp > last_sensor and is_safe(c)][0]
+    safe_stamp = [stamp for _, stamp, c in seen.commands if stamp > last_answer and is_safe(c)][0]
     # and in wall time: normally ~20 ms here; once, in a full-suite run, 1.04 s (a stall of the
     # whole controller process on this VM), so the bound only catches a controller that hangs
-    assert (safe_stamp - last_sensor) * 1e-9 < TIMEOUT_S + 2.0
+    assert (safe_stamp - last_answer) * 1e-9 < TIMEOUT_S + 2.0
     assert any("safe state" in message for message, _ in seen.diagnostics[-3:]), seen.diagnostics[-3:]
     commands = np.array([[c[k] for k in sorted(c)] for _, _, c in seen.commands])
     assert np.all(np.isfinite(commands))

@@ -25,15 +25,13 @@ def test_recorded_loop_reads_back_complete(tmp_path):
                              lambda m: last.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), SIGNAL_QOS)
     try:
         with NodeProcess("recorder", params={"output": str(bag)}) as recorder:
-            with NodeProcess("sim_node", params={"lockstep": True}):
-                # the recorder subscribes to a topic once it sees it: let it do so before the
-                # controller starts the lockstep (until then the sim repeats sample 0); a CI
-                # run started the controller first and the bag began at step 41
-                assert spin_until(node, lambda: node.count_subscribers("/hydraulics/sensors") >= 2,
-                                  timeout=60.0), recorder.output
+            # the recorder subscribes to a topic once it sees it; the sim's first sample waits
+            # for 3 matched sensor readers (controller, recorder, this test), the controller's
+            # first command for 2 (sim, recorder): CI runs without them began the bag at step 41
+            with NodeProcess("sim_node", params={"lockstep": True, "lockstep_subscribers": 3}):
                 with NodeProcess("controller_node", params_file="config/controller.yaml",
                                  params={"scenario": "scenario_pressure.yaml", "lockstep": True,
-                                         "lockstep_subscribers": 2}):   # the sim and the recorder
+                                         "lockstep_subscribers": 2}):
                     assert spin_until(node, lambda: last and last[-1] > 2.0, timeout=90.0), recorder.output
             spin_until(node, lambda: False, timeout=1.0)
         assert recorder.process.returncode == 0, recorder.output
