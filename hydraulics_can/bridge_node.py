@@ -54,6 +54,7 @@ PARAMETERS = {
     "diagnostics_period_s": (1.0, "period of /diagnostics [s]"),
     "dbc": ("rig.dbc", "DBC file of the rig protocol"),
 }
+DRAIN_MAX = 64      # frames read in one pass of the bus thread before a due command frame (~20 rig cycles)
 MAX_BACKOFF_S = 2.0  # longest wait between reconnect attempts (0.1 s, doubling)
 
 
@@ -83,6 +84,8 @@ class BridgeNode(Node):
         self.wake_rx.setblocking(False)
         self.wake_tx.setblocking(False)
         self.bus_thread_sends = False
+        self.behind = False   # the bus thread's last drain left frames queued (a backlog)
+        self.read_up_to = 0.0  # every frame received before this wall-clock time has been read [s]
         self.reader: threading.Thread | None = None
         self.reader_stop = threading.Event()
         self.reader_error: Exception | None = None
@@ -104,6 +107,7 @@ class BridgeNode(Node):
                                bitrate=int(self.cfg["bitrate"]), can_filters=filters, receive_own_messages=False)
             enlarge_receive_buffer(self.bus)
             self.reader_error = None
+            self.behind = False
             self.reader_stop = threading.Event()
             self.bus_thread_sends = bus_fileno(self.bus) is not None
             loop = self.serve_bus if self.bus_thread_sends else self.read_frames
@@ -144,16 +148,32 @@ class BridgeNode(Node):
         fd = bus_fileno(bus)
         while not stop.is_set():
             ready, _, _ = select.select([fd, self.wake_rx], [], [], 0.05)
-            if fd in ready:
-                message = bus.recv(0)   # (None: a frame the software filter dropped)
-                if message is not None:
-                    self.on_frame(message)
+            self.drain(bus, fd)
             if self.wake_rx in ready:
                 try:
                     self.wake_rx.recv(4096)   # any number of wake-ups: one frame, the newest command
                 except BlockingIOError:
                     pass
                 self.send_command(bus)
+
+    def drain(self, bus: can.BusABC, fd: int) -> None:
+        """The frames queued on ``fd`` (at most DRAIN_MAX, so that a due command frame is not
+        held up), before the next command frame goes out, whose heartbeat check then sees
+        the rig's newest status; ``read_up_to`` is the wall-clock time up to which every
+        frame received has been read. The heartbeat is judged at that time, not at the
+        send's: a preemption between the two is this host's delay, not the rig's silence
+        (judged at the send, a loaded run saw a running rig lost, its status frames never
+        more than 25 ms apart). (One frame per pass, with a command frame between every
+        two, a backlog after a stall of this process drained at half the speed.)"""
+        for _ in range(DRAIN_MAX):
+            checked = time.time()
+            if not select.select([fd], [], [], 0)[0]:
+                self.read_up_to, self.behind = checked, False
+                return
+            message = bus.recv(0)   # (None: a frame the software filter dropped; more may be queued)
+            if message is not None:
+                self.on_frame(message)
+        self.behind = True   # frames still queued: the heartbeat is judged by the stamps read so far
 
     def on_frame(self, message: can.Message) -> None:
         self.backoff = 0.1  # frames flow: the next failure starts the backoff afresh
@@ -223,11 +243,13 @@ class BridgeNode(Node):
     def send_command(self, bus: can.BusABC) -> None:
         """One command frame: the topic's command, or the safe state when it is stale,
         invalid, or the rig's heartbeat is missing. Raises the bus's error."""
-        now_bus = time.time()  # the bus timestamps are wall-clock (kernel receive time)
+        # the bus timestamps are wall-clock (kernel receive time); the bus thread has read
+        # every frame received up to read_up_to
+        now_bus = self.read_up_to if self.bus_thread_sends else time.time()
         clock = self.ticks * self.period
         with self.lock:
             command = None if self.gate.is_stale(clock) else dict(zip(self.gate.names, self.gate.current(clock)))
-            frame, safe = self.link.command_frame(command, now_bus)
+            frame, safe = self.link.command_frame(command, now_bus, self.behind)
         bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False),
                  timeout=0.005)
         self.last_sent = time.monotonic()
@@ -236,10 +258,11 @@ class BridgeNode(Node):
 
     def on_diagnostics(self) -> None:
         with self.lock:
-            alive = self.link.rig_alive(time.time())
+            alive = self.link.alive   # as the last command frame's check judged it
         values = {"bus_open": self.bus is not None, "rig_alive": alive, "rig_state": self.link.rig_state,
                   "rig_faults": self.link.rig_faults, "samples": self.link.samples, "frames_sent": self.sent,
                   "safe_frames_sent": self.safe_frames, "heartbeat_losses": self.link.heartbeat_losses,
+                  "status_gap_max_ms": round(self.link.status_gap_max * 1e3, 3),
                   "error_frames": self.link.error_frames, "bus_errors": self.bus_errors, "reconnects": self.reconnects,
                   **{f"rejected_{k}": v for k, v in sorted(self.link.rejected.items())},
                   **{f"rejected_command_{k}": v for k, v in sorted(self.gate.rejected.items())}}

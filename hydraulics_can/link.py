@@ -43,6 +43,8 @@ class RigLink:
         self.error_frames = 0
         self.samples = 0
         self.last_status_time: float | None = None
+        self.last_frame_time = 0.0  # receive stamp of the newest frame read (any id) [s]
+        self.status_gap_max = 0.0   # longest time between two status frames (receive stamps) [s]
         self.last_status_counter: int | None = None
         self.rig_state: int | None = None
         self.rig_faults = 0
@@ -56,6 +58,7 @@ class RigLink:
         if message.is_error_frame:
             self.error_frames += 1
             return None
+        self.last_frame_time = max(self.last_frame_time, message.timestamp)
         try:
             if message.arbitration_id == self.status_id:
                 self._on_status(message)
@@ -99,21 +102,40 @@ class RigLink:
         if self.last_status_counter is not None and counter != (self.last_status_counter + 1) % 16:
             self.rejected["status_counter_jump"] += 1
         self.last_status_counter = counter
+        if self.last_status_time is not None:
+            # the rig's own silence, by receive stamps (a heartbeat loss without such a gap
+            # was this host's lateness in reading the frames, not the rig's)
+            self.status_gap_max = max(self.status_gap_max, message.timestamp - self.last_status_time)
         self.last_status_time = message.timestamp
         self.rig_state = int(raw["rig_state"])
         self.rig_faults = int(raw["fault_bits"])
 
-    def rig_alive(self, now: float) -> bool:
-        alive = self.last_status_time is not None and now - self.last_status_time <= self.heartbeat_timeout
+    @property
+    def alive(self) -> bool:
+        """The rig's state by the latest check of :meth:`rig_alive` (counts no loss)."""
+        return self._alive
+
+    def rig_alive(self, now: float, backlog: bool = False) -> bool:
+        """Whether the rig's heartbeat is current at ``now`` (wall-clock time, as the
+        receive stamps). ``backlog``: frames are still queued unread on the bus: this host
+        is behind, and the rig is judged by the receive stamps of the frames read so far (a status
+        older than the timeout against the newest frame read: lost; a rig that sends
+        sensor frames but no status is still caught). (By the wall clock alone, a stall of
+        the reader made a running rig look lost: 28 times in 5 s of a loaded CI run, the
+        rig's status frames never more than 29 ms apart.)"""
+        last = self.last_status_time
+        alive = last is not None and (now - last <= self.heartbeat_timeout
+                                      or (backlog and self.last_frame_time - last <= self.heartbeat_timeout))
         if self._alive and not alive:
             self.heartbeat_losses += 1
         self._alive = alive
         return alive
 
-    def command_frame(self, command: dict[str, float] | None, now: float) -> tuple[Frame, bool]:
+    def command_frame(self, command: dict[str, float] | None, now: float,
+                      backlog: bool = False) -> tuple[Frame, bool]:
         """The next command frame and whether it carries the safe state. ``command`` is
-        None when the host's command is stale."""
-        safe = (command is None or not self.rig_alive(now)
+        None when the host's command is stale; ``backlog`` as for :meth:`rig_alive`."""
+        safe = (command is None or not self.rig_alive(now, backlog)
                 or any(not math.isfinite(v) for v in command.values()))
         values = self.protocol.table.safe_command() if safe else command
         try:

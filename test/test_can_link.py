@@ -114,3 +114,37 @@ def test_host_sends_only_the_safe_state_without_a_rig_heartbeat(buses):
     assert link.on_message(can.Message(arbitration_id=0x7AB, data=bytes(8), is_extended_id=False)) is None
     assert link.on_message(can.Message(is_error_frame=True)) is None
     assert link.rejected["unknown_id"] == 1 and link.error_frames == 1
+
+
+def status_frame(protocol: RigProtocol, counter: int, stamp: float) -> can.Message:
+    message = protocol.db.get_message_by_name("RIG_STATUS")
+    data = message.encode({"rig_counter": counter % 16, "rig_state": STATE_RUNNING, "estop": 0,
+                           "fault_bits": 0, "commands_rejected": 0})
+    return can.Message(arbitration_id=message.frame_id, data=data, is_extended_id=False, timestamp=stamp)
+
+
+def test_a_host_that_reads_late_does_not_call_a_running_rig_lost():
+    """Status every 10 ms up to t = 1.0 s, sensor frames up to 1.03 s, all read late: at
+    wall time 1.2 s with frames still queued (the host behind), the rig is judged by the
+    stamps read so far: alive while its status is current against the newest frame read,
+    lost when sensor frames keep coming without status; with nothing queued, by the wall
+    clock (a rig that went silent)."""
+    protocol = RigProtocol()
+    link = RigLink(protocol, heartbeat_timeout_s=0.05)
+    for k in range(101):
+        link.on_message(status_frame(protocol, k, 0.01 * k))
+    cycle = protocol.encode_sensors({n: 0.0 for n in protocol.sensor_signal_names})
+    for t in (1.0, 1.03):
+        for frame in cycle:
+            link.on_message(can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
+                                        is_extended_id=False, timestamp=t))
+    assert link.rig_alive(1.2, backlog=True)             # behind: 30 ms without status, bus time
+    assert not link.rig_alive(1.2, backlog=False)        # caught up: 200 ms of silence
+    assert link.heartbeat_losses == 1
+    for frame in cycle:                                  # sensor frames, no status, for 60 ms
+        link.on_message(can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
+                                    is_extended_id=False, timestamp=1.06))
+    assert not link.rig_alive(1.2, backlog=True)
+    link.on_message(status_frame(protocol, 101, 1.07))
+    assert link.rig_alive(1.2, backlog=True) and link.alive
+    assert link.status_gap_max == pytest.approx(0.07)

@@ -69,7 +69,8 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     # stalls of this 2-core VM still kick it at times (one run: 15 % of a 2 s window beyond
     # 3 bar after a stall): the band is on 75 % of the samples.
     # on failure: the bridge's view in order (rig state changes, safe frames, heartbeat losses)
-    story = [(m, v.get("rig_state"), v.get("safe_frames_sent"), v.get("heartbeat_losses"), v.get("samples"))
+    story = [(m, v.get("rig_state"), v.get("safe_frames_sent"), v.get("heartbeat_losses"), v.get("samples"),
+              v.get("status_gap_max_ms"))
              for i, (m, v) in enumerate(diagnostics)
              if i == 0 or (m, v.get("rig_state")) != (diagnostics[i - 1][0], diagnostics[i - 1][1].get("rig_state"))]
     assert abs(np.median(pressure) - 8.0e6) < 1.5e5, (np.percentile(pressure, [5, 50, 95]), reached, story)
