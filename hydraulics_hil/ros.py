@@ -172,11 +172,44 @@ def run_node(make_node: Callable[[], Node], description: str,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # a hang in rclpy's or the DDS layer's teardown must not keep a stopped node alive
+        # (a loaded CI run: the controller still there 15 s after SIGINT, killed by the
+        # launcher): after SHUTDOWN_TIMEOUT_S the threads' stacks go to stderr and the
+        # process leaves, with status 0 once the node itself was destroyed (its own
+        # cleanup, e.g. the recorder's bag, done), else 1
+        phase = ["stopping the executor"]
+        watchdog = _shutdown_watchdog(prog, phase)
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
+        phase[0] = "destroying the node"
         if node is not None:
             node.destroy_node()
+        phase[0] = "rclpy shutdown"
         rclpy.try_shutdown()
+        watchdog.cancel()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return 0
+
+
+SHUTDOWN_TIMEOUT_S = 8.0  # a node's teardown after a stop request (normally < 0.1 s)
+
+
+def _shutdown_watchdog(prog: str, phase: list[str]):
+    """A started timer that ends the process if its teardown hangs (see :func:`run_node`)."""
+    import faulthandler
+    import os
+    import threading
+
+    def give_up() -> None:
+        print(f"{prog}: teardown hung for {SHUTDOWN_TIMEOUT_S:g} s in {phase[0]}; thread stacks follow, "
+              f"then exit", file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stderr.flush()
+        sys.stdout.flush()
+        os._exit(0 if phase[0] == "rclpy shutdown" else 1)
+
+    timer = threading.Timer(SHUTDOWN_TIMEOUT_S, give_up)
+    timer.daemon = True
+    timer.start()
+    return timer

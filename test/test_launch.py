@@ -48,3 +48,19 @@ def test_realtime_scheduling_from_the_environment():
     env["HIL_RT_PRIORITY"] = "high"
     bad = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
     assert bad.returncode != 0 and "HIL_RT_PRIORITY='high'" in bad.stderr
+
+
+def test_a_hung_teardown_ends_the_process_with_its_stacks():
+    """A node whose teardown hangs (rclpy/DDS; seen once in a loaded CI run) leaves by
+    itself after SHUTDOWN_TIMEOUT_S with its threads' stacks on stderr: status 1 when its
+    own node was not destroyed yet, 0 when only rclpy's shutdown hung."""
+    import time
+
+    for phase, code in (("destroying the node", 1), ("rclpy shutdown", 0)):
+        probe = ("import time, hydraulics_hil.ros as r; r.SHUTDOWN_TIMEOUT_S = 0.5; "
+                 f"r._shutdown_watchdog('probe', [{phase!r}]); time.sleep(30)")
+        start = time.monotonic()
+        out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=20)
+        assert out.returncode == code and time.monotonic() - start < 15
+        assert f"teardown hung for 0.5 s in {phase}" in out.stderr and "time.sleep" not in out.stdout
+        assert "<module>" in out.stderr   # the main thread's stack
