@@ -23,6 +23,7 @@ import numpy as np
 
 from hydraulics_can.protocol import RIG_STATUS, ProtocolError, RigProtocol
 from hydraulics_hil.paths import load_yaml
+from hydraulics_hil.realtime import realtime_from_environment
 from hydraulics_sim.models.layout import INPUTS
 from hydraulics_sim.plants import make_plant
 
@@ -126,6 +127,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dither", type=float, default=5.0, help="valve amplifier dither amplitude [V] (0: off)")
     parser.add_argument("--dither-frequency", type=float, default=100.0, help="dither frequency [Hz]")
     args = parser.parse_args(argv)
+    try:
+        applied = realtime_from_environment()   # HIL_RT_PRIORITY / HIL_CPUS, as the nodes
+    except ValueError as error:
+        print(f"virtual_rig: cannot start: {error}", file=sys.stderr)
+        return 2
+    if applied:
+        print(f"virtual_rig: real-time scheduling: {applied}", file=sys.stderr)
     config = load_yaml(args.plant_config)
     if args.effects is not None:
         config["enabled_effects"] = [e for e in args.effects.split(",") if e]

@@ -17,7 +17,7 @@ import time
 from hydraulics_hil.executables import EXECUTABLES
 from hydraulics_hil.paths import ConfigError, config_dir, load_yaml
 
-REALTIME_NODES = ("sim_node", "controller_node", "can_bridge")  # their main() is run_node: HIL_RT_PRIORITY
+REALTIME_NODES = ("sim_node", "controller_node", "can_bridge", "virtual_rig")  # they apply HIL_RT_PRIORITY
 
 
 def build(setup: dict, values: dict[str, str]) -> list[list[str]]:

@@ -14,6 +14,8 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from hydraulics_hil.realtime import realtime_from_environment  # noqa: F401 - part of this module's API
+
 # One stamped message per direction per cycle; reliable so that losses are real losses.
 # Deep enough for 0.5 s at 1 kHz: this VM stalls a process for up to ~65 ms now and
 # then, and the sim node publishes the steps it catches up on in one burst.
@@ -83,37 +85,6 @@ def _print_help(prog: str, description: str, parameters: dict[str, tuple[object,
     width = max(len(n) for n in parameters)
     for name, (default, text) in parameters.items():
         print(f"  {name:<{width}}  {text} (default: {default!r})")
-
-
-def realtime_from_environment() -> str:
-    """Real-time scheduling for a 1 kHz node on a test bench, from the environment:
-    ``HIL_RT_PRIORITY`` (1-99: SCHED_FIFO at that priority; unset or 0: normal) and
-    ``HIL_CPUS`` (comma-separated CPU numbers to pin the process to). Applied to the
-    calling thread before rclpy starts its threads, so they inherit it. Returns what was
-    applied (for the log). Raises ValueError for a bad value or a refusal by the kernel
-    (no CAP_SYS_NICE / RLIMIT_RTPRIO)."""
-    import os
-
-    applied = []
-    cpus = os.environ.get("HIL_CPUS", "").strip()
-    if cpus:
-        try:
-            wanted = {int(c) for c in cpus.split(",")}
-            os.sched_setaffinity(0, wanted)
-        except (ValueError, OSError) as error:
-            raise ValueError(f"HIL_CPUS={cpus!r}: {error}") from None
-        applied.append(f"CPUs {sorted(wanted)}")
-    priority = os.environ.get("HIL_RT_PRIORITY", "").strip()
-    if priority and priority != "0":
-        try:
-            level = int(priority)
-            if not 1 <= level <= 99:
-                raise ValueError("must be 1-99")
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(level))
-        except (ValueError, OSError) as error:
-            raise ValueError(f"HIL_RT_PRIORITY={priority!r}: {error}") from None
-        applied.append(f"SCHED_FIFO {level}")
-    return ", ".join(applied)
 
 
 def run_node(make_node: Callable[[], Node], description: str,

@@ -16,7 +16,7 @@ class NodeProcess:
     """A project executable started as its own process (``python -m hydraulics_hil.run``)."""
 
     def __init__(self, exe: str, *args: str, params: dict[str, object] | None = None,
-                 params_file: str | None = None) -> None:
+                 params_file: str | None = None, env: dict[str, str] | None = None) -> None:
         ros_args: list[str] = []
         if params_file or params:
             ros_args.append("--ros-args")
@@ -26,7 +26,7 @@ class NodeProcess:
             ros_args += ["-p", f"{name}:={value}"]
         self.command = [sys.executable, "-m", "hydraulics_hil.run", exe, *args, *ros_args]
         self.process = subprocess.Popen(self.command, cwd=ROOT, stdout=subprocess.PIPE,
-                                        stderr=subprocess.STDOUT, text=True, env=os.environ.copy())
+                                        stderr=subprocess.STDOUT, text=True, env={**os.environ, **(env or {})})
         self.output = ""
 
     def alive(self) -> bool:

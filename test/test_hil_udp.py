@@ -45,10 +45,15 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     ros_node.create_subscription(JointState, "/hydraulics/sensors", on_sample, SIGNAL_QOS)
     ros_node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.extend(
         (s.message, {kv.key: kv.value for kv in s.values}) for s in m.status if "bridge" in s.name), DIAGNOSTIC_QOS)
-    with NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", GROUP) as rig, \
-            NodeProcess("can_bridge", params={**BUS, "diagnostics_period_s": 0.25,
+    # the three loop processes on SCHED_FIFO, as on a test bench (`./hil launch hil-virtual
+    # --realtime 50`; CI runs as root): on normal scheduling a loaded CI run made this
+    # 1 kHz loop of Python processes hunt by 7-11 MPa for seconds, this test's own
+    # subscriber and the rest of the machine competing with it
+    rt = {"HIL_RT_PRIORITY": "50"}
+    with NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", GROUP, env=rt) as rig, \
+            NodeProcess("can_bridge", env=rt, params={**BUS, "diagnostics_period_s": 0.25,
                                                "cycle_window_s": 0.02}) as bridge, \
-            NodeProcess("controller_node", params_file="config/controller.yaml",
+            NodeProcess("controller_node", params_file="config/controller.yaml", env=rt,
                         # the rig's valve amplifier dithers (virtual_rig --dither 5): none over the bus
                         params={"scenario": str(scenario), "sensor_timeout_s": 0.05,
                                 "dither_amplitude_v": 0.0}) as ctrl:

@@ -1,0 +1,33 @@
+"""Real-time scheduling of a process from the environment (no ROS: the virtual rig uses it too)."""
+from __future__ import annotations
+
+
+def realtime_from_environment() -> str:
+    """Real-time scheduling for a 1 kHz node on a test bench, from the environment:
+    ``HIL_RT_PRIORITY`` (1-99: SCHED_FIFO at that priority; unset or 0: normal) and
+    ``HIL_CPUS`` (comma-separated CPU numbers to pin the process to). Applied to the
+    calling thread before rclpy starts its threads, so they inherit it. Returns what was
+    applied (for the log). Raises ValueError for a bad value or a refusal by the kernel
+    (no CAP_SYS_NICE / RLIMIT_RTPRIO)."""
+    import os
+
+    applied = []
+    cpus = os.environ.get("HIL_CPUS", "").strip()
+    if cpus:
+        try:
+            wanted = {int(c) for c in cpus.split(",")}
+            os.sched_setaffinity(0, wanted)
+        except (ValueError, OSError) as error:
+            raise ValueError(f"HIL_CPUS={cpus!r}: {error}") from None
+        applied.append(f"CPUs {sorted(wanted)}")
+    priority = os.environ.get("HIL_RT_PRIORITY", "").strip()
+    if priority and priority != "0":
+        try:
+            level = int(priority)
+            if not 1 <= level <= 99:
+                raise ValueError("must be 1-99")
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(level))
+        except (ValueError, OSError) as error:
+            raise ValueError(f"HIL_RT_PRIORITY={priority!r}: {error}") from None
+        applied.append(f"SCHED_FIFO {level}")
+    return ", ".join(applied)
