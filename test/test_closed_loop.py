@@ -111,10 +111,11 @@ def test_controller_goes_safe_within_three_cycles_when_the_sim_dies(ros_node):
     after = [c for _, stamp, c in seen.commands if stamp > last_answer]
     assert len(after) > 100, "the controller stopped publishing after the sim died"
     # without samples its timer stands in at the full 1 kHz (by the commands' stamps; the
-    # stand-in used to skip every other tick: 500 Hz). 0.8: room for a stall of this VM
+    # stand-in used to skip every other tick: 2 ms). The median interval, not the mean rate:
+    # stalls of this VM lengthen a few intervals (a slow CI run: 664 Hz on average)
     after_stamps = sorted(stamp for _, stamp, _c in seen.commands if stamp > last_answer)
-    rate = (len(after_stamps) - 1) / ((after_stamps[-1] - after_stamps[0]) * 1e-9)
-    assert rate >= 0.8 / PERIOD_S, f"stand-in commands at {rate:.0f} Hz"
+    interval = float(np.median(np.diff(after_stamps))) * 1e-9
+    assert interval <= 1.5 * PERIOD_S, f"stand-in commands every {interval * 1e3:.2f} ms (median)"
     first_safe = next(i for i, c in enumerate(after) if is_safe(c))
     assert first_safe <= round(TIMEOUT_S / PERIOD_S) + 3, f"safe state only after {first_safe} cycles"
     assert all(is_safe(c) for c in after[first_safe:])
