@@ -119,7 +119,7 @@ class ControllerNode(Node):
             self._new_sample = True
             if self.sensor_triggered:
                 self._last_sample_cycle = time.monotonic()
-                self.run_cycle(from_sample=True)
+                self.run_cycle()
         if reason:
             self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
 
@@ -167,14 +167,13 @@ class ControllerNode(Node):
         ran at half the rate, 2 ms periods through every start-up and every sensor outage.)"""
         if self.sensor_triggered and time.monotonic() - self._last_sample_cycle < 1.5 * self.period:
             return
-        self.run_cycle(from_sample=not self.sensor_triggered and self._new_sample)
+        self.run_cycle()
 
-    def run_cycle(self, from_sample: bool) -> None:
-        """One control cycle; ``from_sample``: the first computed from a sample that arrived
-        since the last cycle. Only those count in the sensor-to-command latency (the
-        stand-in cycles after the samples stopped put the outage, 1..20 ms per cycle, into
-        the latency figures)."""
-        self._new_sample = False
+    def run_cycle(self) -> None:
+        """One control cycle. Only the first cycle computed from a sample that arrived since
+        the last one counts in the sensor-to-command latency (the stand-in cycles after the
+        samples stopped put the outage, 1..20 ms per cycle, into the latency figures)."""
+        from_sample, self._new_sample = self._new_sample, False
         start = time.monotonic()
         self.stats.tick(start)
         self.advance_scenario(start)
