@@ -105,9 +105,11 @@ class Evaluator:
         self.columns = sensors.columns[self.prepared.columns]
         self.limits = sensors.ranges[self.prepared.columns]   # transducer range (SensorModel.saturate)
 
-    def simulate(self, params: np.ndarray) -> np.ndarray:
-        """Measured-signal outputs (B, T-1, n_signals) of parameter sets ``params``."""
-        out = simulate_batch(params, self.prepared.inputs, self.prepared.y0, dt=self.prepared.dt)
+    def simulate(self, params: np.ndarray, y0: np.ndarray | None = None) -> np.ndarray:
+        """Measured-signal outputs (B, T-1, n_signals) of parameter sets ``params``, from
+        the recording's initial state or from ``y0`` ((n,) or (B, n))."""
+        y0 = self.prepared.y0 if y0 is None else y0
+        out = simulate_batch(params, self.prepared.inputs, y0, dt=self.prepared.dt)
         # what the rig's transducers would read: saturated at their range
         return np.clip(out[:, :, self.columns], self.limits[:, 0], self.limits[:, 1])
 

@@ -2,11 +2,14 @@
 floor, the noise-corrected gap, the time alignment, and the split into
 training and held-out windows.
 
-The **gap** of a signal is its normalised RMS residual *beyond sensor noise*:
-``g = sqrt(max(MSE - sigma_noise^2, 0)) / range`` with ``range`` the signal's
-recorded span (0.5 to 99.5 percentile) and ``sigma_noise`` estimated from the
-residual's white floor. The total gap is the RMS of the signals' gaps. A sim
-that matches the rig up to sensor noise has a gap of zero.
+The **gap** of a signal is its normalised RMS residual *beyond what a perfect
+model would leave*: ``g = sqrt(max(MSE - floor - z se, 0))`` (normalised by the
+signal's recorded span, 0.5 to 99.5 percentile), where ``floor`` is the mean
+residual of fake rigs that *are* the nominal sim (:meth:`Scorer.set_floor`: the
+replay from initial states drawn within the estimate's uncertainty, plus white
+noise of the level read from the residual's spectrum, scored as the rig is) and
+``se`` the spread of a perfect model's MSE around it. The total gap is the RMS of the signals'
+gaps. A sim that matches the rig up to sensor noise has a gap near zero.
 """
 from __future__ import annotations
 
@@ -19,6 +22,8 @@ from scipy import signal as sps
 from hydraulics_sim.diagnosis.recording import DiagnosisError, Prepared
 
 NOISE_BAND = (0.4, 1.0)  # fraction of Nyquist over which the residual's white floor is read
+FLOOR_DRAWS = 8          # fake rigs averaged for the floor (Scorer.set_floor)
+FLOOR_Z = 2.0            # a gap counts once the excess MSE exceeds this many standard errors of the floor
 
 
 def noise_std(residual: np.ndarray, dt: float) -> np.ndarray:
@@ -171,23 +176,74 @@ class Scorer:
         draining) that the sim places within one sample of the rig is within the
         sampling resolution, not a gap (a 12 MPa drop over 3 samples shifted by a
         fraction of a sample otherwise counts as MPa of residual)."""
-        d2 = tolerant_square(self.rig, sim[self.sim_slice], self.scale)
-        keep = self.split.window >= 0
-        w = self.split.window[keep]
-        return np.column_stack([np.bincount(w, weights=d2[keep, j], minlength=self.split.n_windows)
-                                for j in range(d2.shape[1])])
+        return self._window_sse_against(self.rig, sim[self.sim_slice])
 
     @property
     def counts(self) -> np.ndarray:
         w = self.split.window
         return np.bincount(w[w >= 0], minlength=self.split.n_windows).astype(float)
 
+    floor: np.ndarray | None = None   # (draws, n_windows, n_signals) sse of perfect-model fakes (set_floor)
+
+    def set_floor(self, replays: np.ndarray, limits: np.ndarray, sim: np.ndarray, rng: np.random.Generator) -> None:
+        """The residual a perfect model would leave, window by window: fake rigs made
+        of ``replays`` (K, T-1, n_signals: the nominal sim from initial states drawn
+        within the estimate's uncertainty) plus white noise, saturated at the
+        transducer ``limits`` (n_signals, 2), scored against the nominal ``sim``
+        exactly as the rig is (:meth:`window_sse`).
+
+        Why not ``MSE - sigma^2``: (1) the one-sample tolerance of :meth:`window_sse`
+        takes the smallest of three squared residuals, so pure noise scores 0.6 to
+        0.98 sigma^2 depending on the signal's slope (measured on the reference bench):
+        subtracting sigma^2 hid real gaps up to that much; (2) a trapped oil volume
+        (directional valve closed, rod on its stop, no leakage) keeps whatever
+        pressure it was closed at: a replay from an initial state 0.01 bar off froze
+        a chamber 0.8-3.7 bar away from the rig for a second (identification
+        scenario 12, effect-free), which is not a model gap. The noise level of the
+        fakes is calibrated once so that the spectral estimate (:func:`noise_std`)
+        reads the same from a fake as from the rig."""
+        rig_slice = self.sim_slice
+        base = sim[rig_slice]
+        draws = [rng.standard_normal(self.rig.shape) for _ in range(replays.shape[0])]
+        first = np.clip(replays[0][rig_slice] + draws[0] * self.noise, limits[:, 0], limits[:, 1])
+        read = noise_std(first - base, 1.0)   # the same estimator (sigma does not depend on its dt)
+        sigma = self.noise * np.clip(self.noise / np.maximum(read, 1e-300), 0.5, 2.0)
+        self.floor = np.array([self._window_sse_against(np.clip(replay[rig_slice] + draw * sigma, limits[:, 0],
+                                                                 limits[:, 1]), base)
+                               for replay, draw in zip(replays, draws)])
+
+    def _window_sse_against(self, rig: np.ndarray, sim_aligned: np.ndarray) -> np.ndarray:
+        d2 = tolerant_square(rig, sim_aligned, self.scale)
+        keep = self.split.window >= 0
+        w = self.split.window[keep]
+        return np.column_stack([np.bincount(w, weights=d2[keep, j], minlength=self.split.n_windows)
+                                for j in range(d2.shape[1])])
+
+    def floor_mse(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(floor, spread) of the normalised MSE over ``windows``, per signal: the mean of
+        the perfect-model fakes' MSE and the standard deviation a single rig's MSE has
+        around it (their spread, at least the white-noise ``floor sqrt(2/n)``; times
+        ``sqrt(1 + 1/K)`` for the floor's own sampling error). Without
+        :meth:`set_floor`: the white-noise floor ``(sigma / range)^2``."""
+        n = self.counts[windows].sum()
+        if self.floor is None:
+            fl = (self.noise / self.scale) ** 2
+            return fl, fl * np.sqrt(2.0 / n)
+        draws = self.floor[:, windows, :].sum(axis=1) / n     # (K, n_signals)
+        k = draws.shape[0]
+        fl = draws.mean(axis=0)
+        # the spread of what a perfect model scores: white noise alone gives fl sqrt(2/n);
+        # a replay that is sensitive to its initial state (a trapped volume) spreads more
+        spread = np.maximum(draws.std(axis=0, ddof=1) if k > 1 else 0.0, fl * np.sqrt(2.0 / n))
+        return fl, spread * np.sqrt(1.0 + 1.0 / k)
+
     def gaps(self, sse: np.ndarray, windows: np.ndarray) -> np.ndarray:
-        """Per-signal gap (fraction of range, noise removed) over ``windows``.
+        """Per-signal gap (fraction of range, beyond the floor) over ``windows``.
         ``sse``: (n_windows, n_signals) or (B, n_windows, n_signals)."""
         counts = self.counts[windows]
         mse = sse[..., windows, :].sum(axis=-2) / counts.sum()
-        return np.sqrt(np.maximum(mse - (self.noise / self.scale) ** 2, 0.0))
+        fl, se = self.floor_mse(windows)
+        return np.sqrt(np.maximum(mse - fl - FLOOR_Z * se, 0.0))
 
     @staticmethod
     def total(gaps: np.ndarray) -> np.ndarray:

@@ -140,10 +140,11 @@ def prepare(columns: dict[str, np.ndarray], bench: Bench, source: str = "<record
             # trapped cylinder chambers and the rod change slowly: average their first 100 ms
             # against sensor noise; the fast pressures: median of 10 ms; the rest: the first sample
             column = measured[:, signals.index(name)]
+            n = initial_samples(name, dt)
             if name in SLOW_STATES:
-                y0[S[name]] = column[:max(1, int(round(0.1 / dt)))].mean()
+                y0[S[name]] = column[:n].mean()
             elif name in FAST_PRESSURES:
-                y0[S[name]] = float(np.median(column[:max(1, int(round(0.01 / dt)))]))
+                y0[S[name]] = float(np.median(column[:n]))
             else:
                 y0[S[name]] = column[0]
     y0[S["swash_angle"]] = np.clip(y0[S["swash_angle"]], bench.physics["swash_min_angle"],
@@ -158,6 +159,30 @@ def prepare(columns: dict[str, np.ndarray], bench: Bench, source: str = "<record
     return Prepared(source=source, dt=dt, time=time - time[0], inputs=np.ascontiguousarray(inputs),
                     signals=signals, columns=np.array([sensor_model.names.index(n) for n in signals]),
                     measured=measured, y0=y0, unused=tuple(n for n in sensor_model.names if n not in signals))
+
+
+def initial_samples(name: str, dt: float) -> int:
+    """Samples the initial value of state ``name`` is read from (:func:`prepare`)."""
+    if name in SLOW_STATES:
+        return max(1, int(round(0.1 / dt)))
+    if name in FAST_PRESSURES:
+        return max(1, int(round(0.01 / dt)))
+    return 1
+
+
+def initial_state_std(prepared: Prepared, noise: np.ndarray) -> np.ndarray:
+    """Standard deviation [SI] of each state of ``prepared.y0`` from the sensor noise
+    ``noise`` (std of each of ``prepared.signals``): sigma / sqrt(n) for a mean of n
+    samples, 1.2533 sigma / sqrt(n) for a median (its asymptotic efficiency for normal
+    noise), sigma for one sample; 0 for a state not read from a signal."""
+    std = np.zeros(prepared.y0.size)
+    for j, name in enumerate(prepared.signals):
+        if name not in INITIAL_FROM_SIGNALS:
+            continue
+        n = initial_samples(name, prepared.dt)
+        factor = 1.0 if n == 1 else (1.0 if name in SLOW_STATES else 1.2533) / np.sqrt(n)
+        std[S[name]] = factor * noise[j]
+    return std
 
 
 def _fill_gaps(values: np.ndarray) -> np.ndarray:

@@ -154,6 +154,12 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     scale = metrics.signal_range(rig, noise)
     scorer = metrics.Scorer(rig=rig, scale=scale, noise=noise, split=sp, sim_slice=sim_slice)
     evaluator.scorer = scorer
+    # the floor: what the nominal sim would score against a rig that is the nominal sim
+    floor_rng = np.random.default_rng([seed, 1])
+    y0_draws = prepared.y0 + floor_rng.standard_normal((metrics.FLOOR_DRAWS, prepared.y0.size)) * \
+        recording.initial_state_std(prepared, noise)
+    replays = evaluator.simulate(np.repeat(base[None, :], metrics.FLOOR_DRAWS, axis=0), y0=y0_draws)
+    scorer.set_floor(replays, evaluator.limits, nominal, floor_rng)
     if alignment.lag != 0:
         notes.append(f"the sensors lag the commands by {1e3 * alignment.offset_s:.1f} ms more than the sim "
                      f"(from {alignment.signal}): removed before the analysis (a transport/sensor delay or an "
@@ -302,14 +308,11 @@ def _bootstrap_reduction(scorer: metrics.Scorer, nominal_sse: np.ndarray, sse_be
                          rng: np.random.Generator) -> np.ndarray:
     """(BOOTSTRAP, n_candidates) held-out reductions over resampled held-out windows."""
     held = scorer.split.held_out
-    counts = scorer.counts
-    noise = (scorer.noise / scorer.scale) ** 2
     out = np.empty((BOOTSTRAP, sse_best.shape[0]))
     for b in range(BOOTSTRAP):
         idx = held[rng.integers(0, held.size, held.size)]
-        n = counts[idx].sum()
-        g0 = np.sqrt(np.mean(np.maximum(nominal_sse[idx].sum(axis=0) / n - noise, 0.0)))
-        g = np.sqrt(np.mean(np.maximum(sse_best[:, idx].sum(axis=1) / n - noise, 0.0), axis=1))
+        g0 = scorer.total(scorer.gaps(nominal_sse, idx))
+        g = scorer.total(scorer.gaps(sse_best, idx))
         out[b] = 1.0 - g / max(g0, 1e-300)
     return out
 
