@@ -66,6 +66,12 @@ def atol_for(rtol: float) -> np.ndarray:
 # all model effects 0.37 % -> 0.07 % (3.7 -> 8.5), and no longer chaotic: before, a 10x
 # tighter spool tolerance alone gave 0.16 % and 100x 0.82 %; now 0.03 and 0.01 give
 # 0.06 %. (The issue's prototype: stick-slip needed a 30x tighter tolerance.)
+# The swash bearing's velocity is not tightened (it was, to 0.1 mrad/s, until the Jacobian
+# followed the friction zones, friction_moved): measured on mixed 1.4 s vs Radau rtol 1e-8,
+# with the zone trigger, worst NRMSE / substeps per step: swash_friction alone 0.445 % / 2.55
+# tightened, 0.446 % / 1.55 not; every model effect 0.095 % / 4.04 tightened, 0.064 % / 2.22
+# not. (Without the trigger and not tightened: all 0.321 % / 2.80, spool_friction alone
+# 0.676 % / 2.31, over the issue's 0.5 %; with it 0.076 % / 2.07.)
 FRICTION_VELOCITY_RESOLUTION = 0.1
 
 JIT = ep_bench.JIT
@@ -81,17 +87,14 @@ N_OUTPUTS = ep_bench.N_OUTPUTS
 @nb.njit(**JIT)
 def model_atol(atol, p):
     """``atol`` for parameter set ``p``: each velocity whose friction is on (detailed model:
-    spool, swash bearing; both models: cylinder) is resolved to FRICTION_VELOCITY_RESOLUTION
-    of the velocity over which that friction changes sign."""
+    spool; both models: cylinder) is resolved to FRICTION_VELOCITY_RESOLUTION of the
+    velocity over which that friction changes sign."""
     out = atol.copy()
     r = FRICTION_VELOCITY_RESOLUTION
     if p[ep_bench.P_MODEL_REDUCED] < 0.5:
         if ep_bench.spool_friction_on(p):
             j = ep_bench.Y_SPOOL_VELOCITY
             out[j] = min(out[j], r * p[ep_bench.P_SPOOL_FRICTION_VELOCITY])
-        if p[ep_bench.P_SWASH_COULOMB_FRICTION] != 0.0:
-            j = ep_bench.Y_SWASH_RATE
-            out[j] = min(out[j], r * ep_bench.SWASH_FRICTION_VELOCITY)
     if ep_bench.cylinder_friction_on(p):
         j = ep_bench.Y_CYLINDER_VELOCITY
         out[j] = min(out[j], r * ep_bench.cylinder_friction_sign_velocity(p))
@@ -210,7 +213,17 @@ def _split_leading(pattern: np.ndarray, active: np.ndarray) -> tuple[np.ndarray,
 
 LEAD_DETAILED, REST_DETAILED = _split_leading(PATTERN_DETAILED, ACTIVE_DETAILED)
 LEAD_REDUCED, REST_REDUCED = _split_leading(PATTERN_REDUCED, ACTIVE_REDUCED)
-WORK_ROWS = 7  # rows of the ``work`` scratch array of :func:`step`
+WORK_ROWS = 8  # rows of the ``work`` scratch array of :func:`step` (the last: friction slopes, friction_moved)
+
+# A regularised friction sign is a stiff damper inside its zone (|v| < a few v_eps) and
+# nothing outside: the swash bearing's slope goes from ~0 to ~5e5 1/s there. A Jacobian
+# formed outside the zone does not know it, and the substeps collapse to the explicit
+# stability limit (h |lambda| < 2: ~4 us, the 100-461-substep output steps of "detailed,
+# all on"). So the Jacobian is formed anew when a friction slope (ep_bench.friction_slopes)
+# has moved by FRICTION_SLOPE_CHANGE since the Jacobian's formation, where it matters on
+# the substep taken (h * slope > FRICTION_SLOPE_STIFF).
+FRICTION_SLOPE_CHANGE = 4.0
+FRICTION_SLOPE_STIFF = 0.5
 
 
 @nb.njit(**JIT)
@@ -317,13 +330,37 @@ def _solve_active(w, piv, lead, rest, jac, gh, b, scratch):
         b[rest[a]] = scratch[a]
 
 
+@nb.njit(**INLINE)
+def friction_moved(y, p, h, slopes):
+    """True if a friction slope at ``y`` has moved by FRICTION_SLOPE_CHANGE from the one
+    in ``slopes[:N_FRICTION]`` (the Jacobian's) where ``h * slope > FRICTION_SLOPE_STIFF``;
+    ``slopes[N_FRICTION:2 N_FRICTION]`` takes the slopes at ``y``."""
+    now = slopes[ep_bench.N_FRICTION:2 * ep_bench.N_FRICTION]
+    ep_bench.friction_slopes(y, p, now)
+    for k in range(ep_bench.N_FRICTION):
+        a = now[k] * h
+        b = slopes[k] * h
+        if max(a, b) > FRICTION_SLOPE_STIFF and (a > FRICTION_SLOPE_CHANGE * b or b > FRICTION_SLOPE_CHANGE * a):
+            return True
+    return False
+
+
+@nb.njit(**INLINE)
+def _form_jacobian(t, y, u, p, f0, jac, ytmp, ftmp, factored, slopes):
+    """The stage Jacobian at ``(t, y)`` (f0 = f(t, y)); empties the factored W slots and
+    records the friction slopes it was formed at."""
+    stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
+    factored[:] = -1.0
+    ep_bench.friction_slopes(y, p, slopes)
+
+
 W_SLOTS = MAX_HALVINGS + 2  # factored W kept per substep level dt/2**L (L = 0..MAX_HALVINGS), + 1 other
 
 
 @nb.njit(**JIT)
 def workspace(n):
     """Scratch arrays of :func:`step` for ``n`` states: ``(work, jac, w, piv, factored)``."""
-    return (np.empty((WORK_ROWS, n)), np.empty((n, n)), np.empty((W_SLOTS, n, n)),
+    return (np.zeros((WORK_ROWS, n)), np.empty((n, n)), np.empty((W_SLOTS, n, n)),
             np.empty((W_SLOTS, n), dtype=np.int64), np.full(W_SLOTS, -1.0))
 
 
@@ -367,6 +404,7 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     ftmp = work[4]
     err = work[5]
     scratch = work[6]
+    slopes = work[7]
     reduced = p[ep_bench.P_MODEL_REDUCED] >= 0.5
     lead = LEAD_REDUCED if reduced else LEAD_DETAILED
     rest = REST_REDUCED if reduced else REST_DETAILED
@@ -376,8 +414,7 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     else:
         rhs(t, y, u, p, f0)
     if refresh:
-        stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
-        factored[:] = -1.0
+        _form_jacobian(t, y, u, p, f0, jac, ytmp, ftmp, factored, slopes)
     remaining = dt
     h = min(h_try, dt)
     h_min = dt / 2.0 ** MAX_HALVINGS
@@ -429,13 +466,13 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         for k in range(n):
             y[k] = err[k]
         f0_stale = True
-        if project(y, p):
-            # a stop was reached: the frozen Jacobian still describes free motion, which
-            # would move the held state off its stop in the next stage; form it anew
+        # a stop was reached: the frozen Jacobian still describes free motion, which would
+        # move the held state off its stop in the next stage; or a friction term entered or
+        # left its stiff zone (friction_moved): form it anew
+        if project(y, p) or (not reduced and friction_moved(y, p, h, slopes)):
             rhs(tt + h, y, u, p, f0)
             f0_stale = False
-            stage_jacobian(tt + h, y, u, p, f0, jac, ytmp, ftmp)
-            factored[:] = -1.0
+            _form_jacobian(tt + h, y, u, p, f0, jac, ytmp, ftmp, factored, slopes)
         tt += h
         remaining -= h
         substeps += 1

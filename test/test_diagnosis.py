@@ -132,9 +132,60 @@ def test_known_effect_named_fitted_and_gap_shrinks(nominal):
     assert result.ranking[0]["p_top"] > 0.9
 
 
-def test_no_effect_gives_no_false_positive(nominal):
-    inputs = scenarios.identification(12.0, seed=12)
-    result = diagnose(synthetic(nominal, inputs, noise=0.002), "bench_ep.yaml", effects=[], progress=False)
+def test_gap_is_read_above_a_perfect_model_floor():
+    """Rig = sim + white noise (+ a known offset on the held-out blocks of the first
+    signal): the gap is 0 for noise alone and the offset / range with it; an offset no
+    larger than what replays from slightly different initial states show (a trapped
+    volume's frozen pressure) is no gap, five times that is."""
+    rng = np.random.default_rng(4)
+    t = np.arange(24000) * DT
+    sigma = 0.01
+    sim = np.column_stack([np.sin(2 * np.pi * 0.5 * t), np.sin(2 * np.pi * 1.6 * t)])  # slope ~ sigma per sample
+    sp = metrics.split(t, 4.0, 1.0, 0.5)
+    held = np.isin(sp.window, sp.held_out)
+    noise = sigma * rng.standard_normal(sim.shape)
+    limits = np.array([[-10.0, 10.0], [-10.0, 10.0]])
+    scale = np.array([2.0, 2.0])
+
+    def gap(offset, replays):
+        rig = sim + noise
+        rig[:, 0] += np.where(held, offset, 0.0)
+        scorer = metrics.Scorer(rig=rig, scale=scale, noise=metrics.noise_std(rig - sim, DT), split=sp,
+                                sim_slice=slice(0, t.size))
+        scorer.set_floor(replays, limits, sim, np.random.default_rng(0))
+        return scorer.gaps(scorer.window_sse(sim), sp.held_out)
+
+    exact = np.repeat(sim[None], metrics.FLOOR_DRAWS, axis=0)
+    assert np.all(gap(0.0, exact) < 0.1 * sigma / 2.0)
+    g = gap(0.04, exact)
+    assert g[0] == pytest.approx(0.04 / 2.0, rel=0.1)
+    assert g[1] < 0.1 * sigma / 2.0
+    # replays that disagree among themselves in one held-out window by ~0.05 (rms)
+    w = sp.held_out[3]
+    spread = exact.copy()
+    spread[:, sp.window == w, 0] += np.random.default_rng(1).normal(0.0, 0.05, metrics.FLOOR_DRAWS)[:, None]
+    only_there = np.where(sp.window == w, 1.0, 0.0)
+
+    def gap_in_window(offset):
+        rig = sim + noise
+        rig[:, 0] += offset * only_there
+        scorer = metrics.Scorer(rig=rig, scale=scale, noise=metrics.noise_std(rig - sim, DT), split=sp,
+                                sim_slice=slice(0, t.size))
+        scorer.set_floor(spread, limits, sim, np.random.default_rng(0))
+        return scorer.gaps(scorer.window_sse(sim), sp.held_out)[0]
+
+    assert gap_in_window(0.05) == 0.0
+    assert gap_in_window(0.25) > 0.5 * 0.25 / 2.0 * np.sqrt(1.0 / sp.held_out.size)
+
+
+@pytest.mark.parametrize("scenario_seed, noise_seed", [(12, 3), (12, 6), (12, 7)])
+def test_no_effect_gives_no_false_positive(nominal, scenario_seed, noise_seed):
+    """Noise seeds 6 and 7 gave false 'unexplained' gaps (0.218 and 0.311 %) when the gap
+    was MSE - sigma^2: a chamber trapped on the rod's stop froze the replay's small
+    initial-state error for a second (see metrics.Scorer.set_floor)."""
+    inputs = scenarios.identification(12.0, seed=scenario_seed)
+    result = diagnose(synthetic(nominal, inputs, noise=0.002, seed=noise_seed), "bench_ep.yaml", effects=[],
+                      progress=False)
     assert result.outcome["verdict"] == "no_gap"
     assert result.outcome["named"] == []
     assert result.how_far["before_pct"] < 0.2

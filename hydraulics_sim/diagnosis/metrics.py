@@ -184,6 +184,7 @@ class Scorer:
         return np.bincount(w[w >= 0], minlength=self.split.n_windows).astype(float)
 
     floor: np.ndarray | None = None   # (draws, n_windows, n_signals) sse of perfect-model fakes (set_floor)
+    noise_rel_error: np.ndarray | None = None   # (n_signals,) relative std of the noise variance estimate
 
     def set_floor(self, replays: np.ndarray, limits: np.ndarray, sim: np.ndarray, rng: np.random.Generator) -> None:
         """The residual a perfect model would leave, window by window: fake rigs made
@@ -208,9 +209,14 @@ class Scorer:
         first = np.clip(replays[0][rig_slice] + draws[0] * self.noise, limits[:, 0], limits[:, 1])
         read = noise_std(first - base, 1.0)   # the same estimator (sigma does not depend on its dt)
         sigma = self.noise * np.clip(self.noise / np.maximum(read, 1e-300), 0.5, 2.0)
-        self.floor = np.array([self._window_sse_against(np.clip(replay[rig_slice] + draw * sigma, limits[:, 0],
-                                                                 limits[:, 1]), base)
-                               for replay, draw in zip(replays, draws)])
+        fakes = [np.clip(replay[rig_slice] + draw * sigma, limits[:, 0], limits[:, 1])
+                 for replay, draw in zip(replays, draws)]
+        self.floor = np.array([self._window_sse_against(fake, base) for fake in fakes])
+        # the noise level itself is an estimate: its relative error (read from the fakes,
+        # whose noise is known) moves the floor with it
+        reads = np.array([noise_std(fake - replay[rig_slice], 1.0) for fake, replay in zip(fakes, replays)])
+        self.noise_rel_error = np.std((reads / np.maximum(sigma, 1e-300)) ** 2, axis=0, ddof=1) \
+            if len(fakes) > 1 else np.zeros(self.rig.shape[1])
 
     def _window_sse_against(self, rig: np.ndarray, sim_aligned: np.ndarray) -> np.ndarray:
         d2 = tolerant_square(rig, sim_aligned, self.scale)
@@ -223,7 +229,8 @@ class Scorer:
         """(floor, spread) of the normalised MSE over ``windows``, per signal: the mean of
         the perfect-model fakes' MSE and the standard deviation a single rig's MSE has
         around it (their spread, at least the white-noise ``floor sqrt(2/n)``; times
-        ``sqrt(1 + 1/K)`` for the floor's own sampling error). Without
+        ``sqrt(1 + 1/K)`` for the floor's own sampling error), combined with the floor's
+        error from that of the noise level it is built on (``noise_rel_error``). Without
         :meth:`set_floor`: the white-noise floor ``(sigma / range)^2``."""
         n = self.counts[windows].sum()
         if self.floor is None:
@@ -235,7 +242,8 @@ class Scorer:
         # the spread of what a perfect model scores: white noise alone gives fl sqrt(2/n);
         # a replay that is sensitive to its initial state (a trapped volume) spreads more
         spread = np.maximum(draws.std(axis=0, ddof=1) if k > 1 else 0.0, fl * np.sqrt(2.0 / n))
-        return fl, spread * np.sqrt(1.0 + 1.0 / k)
+        # and the noise level the floor was built on is known only to noise_rel_error
+        return fl, np.hypot(spread * np.sqrt(1.0 + 1.0 / k), fl * self.noise_rel_error)
 
     def gaps(self, sse: np.ndarray, windows: np.ndarray) -> np.ndarray:
         """Per-signal gap (fraction of range, beyond the floor) over ``windows``.

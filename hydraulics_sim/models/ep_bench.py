@@ -227,6 +227,44 @@ def cylinder_friction_sign_velocity(p):
     return CYLINDER_FRICTION_SIGN_SCALE * p[P_CYLINDER_STRIBECK_VELOCITY]
 
 
+N_FRICTION = 3  # friction terms with a regularised sign: spool, swash bearing, cylinder (friction_slopes)
+
+
+@nb.njit(**JIT)
+def friction_slopes(y, p, out):
+    """Slope [1/s] of each regularised Coulomb/Stribeck sign term's acceleration with its
+    own velocity, ``F / (m v_eps) sech^2(v / v_eps)`` (F: the largest friction force of
+    the term, m: the mass or inertia it acts on), into ``out[0:3]`` (spool (12b), swash
+    bearing (3b), cylinder (seed 001 sec. 3.4)); 0 where the term is off. On the
+    reference bench the bearing's reaches ~5e5 1/s inside its 1 mrad/s zone and ~0
+    outside: the solver re-forms its Jacobian when a slope has moved far from the one it
+    was formed at (solver.friction_moved). The reduced model keeps no spool or plate
+    inertia: only the cylinder's."""
+    for k in range(N_FRICTION):
+        out[k] = 0.0
+    if p[P_MODEL_REDUCED] < 0.5:
+        if spool_friction_on(p):
+            v_eps = p[P_SPOOL_FRICTION_VELOCITY]
+            force = max(abs(p[P_SPOOL_STATIC_FRICTION]), abs(p[P_SPOOL_COULOMB_FRICTION]))
+            out[0] = force / (p[P_SPOOL_MASS] * v_eps) * _sech2(y[Y_SPOOL_VELOCITY] / v_eps)
+        if p[P_SWASH_COULOMB_FRICTION] != 0.0:
+            c = math.cos(y[Y_SWASH_ANGLE])
+            out[1] = abs(p[P_SWASH_COULOMB_FRICTION]) / (swash_inertia(c, p) * SWASH_FRICTION_VELOCITY) * _sech2(
+                y[Y_SWASH_RATE] / SWASH_FRICTION_VELOCITY)
+    if cylinder_friction_on(p):
+        v_eps = cylinder_friction_sign_velocity(p)
+        force = max(abs(p[P_CYLINDER_STATIC_FRICTION]), abs(p[P_CYLINDER_COULOMB_FRICTION]))
+        out[2] = force / (p[P_LOAD_MASS] * v_eps) * _sech2(y[Y_CYLINDER_VELOCITY] / v_eps)
+
+
+@nb.njit(**JIT)
+def _sech2(x):
+    if abs(x) > 20.0:
+        return 0.0
+    c = math.cosh(x)
+    return 1.0 / (c * c)
+
+
 @nb.njit(**JIT)
 def cylinder_friction(v, p):
     """Stribeck friction of the cylinder [N]: ``(F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v/v_eps)``
@@ -272,6 +310,21 @@ def load_flow(p_h, u, p):
 
 
 @nb.njit(**JIT)
+def _swash_inertia_coefficient(p):
+    """``r_p^2 m_p n_p / 2 + (m_1 + m_2) r_a^2`` of the inertia (2a) [kg m^2]."""
+    r_a = p[P_ACTUATOR_RADIUS]
+    return 0.5 * p[P_PISTON_PITCH_RADIUS] ** 2 * p[P_PISTON_MASS] * p[P_N_PISTONS] + (
+        p[P_PUSHING_MASS] + p[P_PULLING_MASS]) * r_a * r_a
+
+
+@nb.njit(**JIT)
+def swash_inertia(c, p):
+    """Swash plate inertia D_s of seed 002 (2a) [kg m^2] at ``c = cos(phi)``."""
+    c2 = c * c
+    return p[P_SWASH_INERTIA] + _swash_inertia_coefficient(p) / (c2 * c2)
+
+
+@nb.njit(**JIT)
 def swash_dynamics(phi, c, sin_phi, tan_phi, omega_s, p_a, p_h, omega_c, p):
     """Swash plate acceleration, seed 002 (3b) with (2a), (4a) [rad/s^2].
 
@@ -283,7 +336,7 @@ def swash_dynamics(phi, c, sin_phi, tan_phi, omega_s, p_a, p_h, omega_c, p):
     r_a = p[P_ACTUATOR_RADIUS]
     cos2 = c * c
     k_p = p[P_PISTON_PITCH_RADIUS] ** 2 * p[P_PISTON_MASS] * p[P_N_PISTONS]
-    k_s = 0.5 * k_p + (p[P_PUSHING_MASS] + p[P_PULLING_MASS]) * r_a * r_a
+    k_s = _swash_inertia_coefficient(p)
     d_s = p[P_SWASH_INERTIA] + k_s / (cos2 * cos2)
     dds = 4.0 * k_s * sin_phi / (cos2 * cos2 * c)
     ddc = k_p * tan_phi / cos2
