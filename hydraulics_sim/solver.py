@@ -416,14 +416,19 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     if refresh:
         _form_jacobian(t, y, u, p, f0, jac, ytmp, ftmp, factored, slopes)
     remaining = dt
-    h = min(h_try, dt)
+    # h_prop: the substep size the error control proposes, a power-of-two fraction of dt
+    # (so the factored W of its level is reused); the last substep of a step is cut to
+    # what remains, and that cut is not carried into the next step. (It was: a step whose
+    # substeps left 10 ns for the last one started the next at 20 ns and took ~47
+    # substeps to double back, the "h_in 0 us" steps of the mixed scenario.)
+    h_prop = min(h_try, dt)
     h_min = dt / 2.0 ** MAX_HALVINGS
     substeps = 0
     rejected = 0
     f0_stale = False  # f0 is f(tt, y) unless a substep has moved y since
     tt = t
     while remaining > 1e-15 * dt:
-        h = min(h, remaining)
+        h = min(h_prop, remaining)
         slot = _w_slot(h, dt)
         ws = w[slot]
         ps = piv[slot]
@@ -460,7 +465,9 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         # with h and the step size would collapse towards the contact (Zeno).
         contact = h <= 0.125 * dt and beyond_stop(err, p)
         if (e_max > 1.0 or not math.isfinite(e_max)) and h > h_min and not contact:
-            h *= 0.5
+            h_prop *= 0.5
+            while h_prop >= h:   # a cut last substep: the next power-of-two fraction below it
+                h_prop *= 0.5
             rejected += 1
             continue
         for k in range(n):
@@ -476,9 +483,9 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         tt += h
         remaining -= h
         substeps += 1
-        if e_max < 0.25:
-            h = min(2.0 * h, dt)
-    return h, substeps, rejected
+        if e_max < 0.25 and h == h_prop:
+            h_prop = min(2.0 * h_prop, dt)
+    return h_prop, substeps, rejected
 
 
 @nb.njit(**JIT)

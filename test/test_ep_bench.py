@@ -317,3 +317,76 @@ def test_jacobian_structure_holds_and_grouped_columns_equal_dense_differences(mo
         found |= jac_d != 0
     # the pattern is not padded much: most declared dependencies show up somewhere
     assert found.sum() >= 0.8 * pattern.sum(), (found.sum(), pattern.sum())
+
+
+@pytest.mark.parametrize("name,state,effect", [("spool", "spool_velocity", "spool_friction"),
+                                               ("swash", "swash_rate", "swash_friction"),
+                                               ("cylinder", "cylinder_velocity", "cylinder_friction")])
+def test_friction_slopes_are_the_friction_terms_share_of_the_jacobian(name, state, effect):
+    """ep_bench.friction_slopes (the solver's trigger to form its Jacobian anew) against
+    the right-hand side itself: the central difference d(acceleration)/d(velocity) with
+    the friction on, less the same with it off, is minus the slope at v = 0 (5e3 to 5e5 1/s
+    on the reference bench) and for the bearing's pure Coulomb friction everywhere; with Stribeck friction
+    (spool, cylinder) the slope, taken with the largest force of the term, bounds it; far
+    outside the zone both vanish."""
+    from hydraulics_sim.models import ep_bench
+
+    j = [s for s, _unit in STATES].index(state)   # dy[velocity] is the acceleration
+    on = Bench.from_config(effects=[effect])
+    off = Bench.from_config(effects=[])
+    u = scenarios.mixed(0.5)
+    y = off.simulate(u).states[300].copy()   # plate, spool and rod between their stops
+    p_on = on.parameter_vector()
+    zone = {"spool": p_on[ep_bench.P_SPOOL_FRICTION_VELOCITY], "swash": ep_bench.SWASH_FRICTION_VELOCITY,
+            "cylinder": ep_bench.cylinder_friction_sign_velocity(p_on)}[name]
+    slopes = np.empty(ep_bench.N_FRICTION)
+    found = {}
+    for v in (0.0, 0.5 * zone, 2.0 * zone, 30.0 * zone):
+        y[j] = v
+        deriv = []
+        for bench in (on, off):
+            f_plus, f_minus = np.empty_like(y), np.empty_like(y)
+            y_plus, y_minus = y.copy(), y.copy()
+            y_plus[j] += 1e-4 * zone
+            y_minus[j] -= 1e-4 * zone
+            ep_bench.rhs(0.0, y_plus, u[300], bench.parameter_vector(), f_plus)
+            ep_bench.rhs(0.0, y_minus, u[300], bench.parameter_vector(), f_minus)
+            deriv.append((f_plus[j] - f_minus[j]) / (2e-4 * zone))
+        ep_bench.friction_slopes(y, p_on, slopes)
+        found[v] = (slopes[["spool", "swash", "cylinder"].index(name)], deriv[1] - deriv[0])
+    slope0, share0 = found[0.0]
+    assert slope0 > 1e3 and share0 == pytest.approx(slope0, rel=1e-3)
+    for v, (slope, share) in found.items():
+        if name == "swash":
+            assert share == pytest.approx(slope, rel=1e-3, abs=1e-6 * slope0), v
+        else:
+            assert share <= slope * (1 + 1e-3) + 1e-6 * slope0, v
+    assert found[30.0 * zone][0] < 1e-9 * slope0
+
+
+def test_the_substep_size_carried_between_steps_is_a_power_of_two_fraction_of_dt():
+    """The last substep of an output step is cut to what remains of it; that cut must not
+    become the next step's first substep (it did: a 10 ns remainder started the next step
+    at 20 ns, and the substeps took ~47 doublings back; mixed scenario, 13 % of all
+    substeps). So each step hands on dt / 2^L, the level whose factored W is kept."""
+    from hydraulics_sim import solver
+    from hydraulics_sim.models import ep_bench
+
+    u = scenarios.mixed(2.0)
+    for model in ("detailed", "reduced"):
+        bench = Bench.from_config().with_model(model)
+        p = bench.parameter_vector()
+        ep_bench.derive(p)
+        atol = solver.model_atol(solver.atol_for(solver.DEFAULT_RTOL), p)
+        work, jac, w, piv, factored = solver.workspace(len(STATES))
+        y, h, rejected, u_ref = bench.initial_state(), DT, 0, u[0].copy()
+        out = np.empty(ep_bench.OUT_WIDTH)
+        levels = {DT / 2.0 ** level for level in range(solver.MAX_HALVINGS + 1)}
+        cut = 0
+        for k in range(u.shape[0]):
+            refresh = solver.needs_refresh(k, u[k], u_ref, rejected, p)
+            h, substeps, rejected = solver.step(k * DT, y, u[k], p, DT, h, atol, solver.DEFAULT_RTOL, work, jac,
+                                                w, piv, refresh, factored, u[k], out, False)
+            assert h in levels, (model, k, h)
+            cut += substeps > 1
+        assert cut > 50   # the scenario does make the solver cut steps
