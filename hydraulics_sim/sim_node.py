@@ -164,8 +164,15 @@ class SimNode(Node):
         controller answers the first sample it gets, and a reader that matches this writer
         later misses the start (a loaded CI run: a recorder's bag began at step 773,
         although the graph already listed its subscription)."""
-        if self.steps == 0 and self.publisher.publisher.get_subscription_count() < self.lockstep_subscribers:
-            return
+        if self.steps == 0:
+            matched = self.publisher.publisher.get_subscription_count()
+            if matched < self.lockstep_subscribers:
+                # a wrong count stalls the run here: say so (every 2 s while it waits)
+                self.get_logger().info(
+                    f"lockstep: sample 0 waits for {self.lockstep_subscribers} readers of "
+                    f"{self.publisher.publisher.topic_name} ({matched} matched so far; parameter "
+                    f"lockstep_subscribers)", throttle_duration_sec=2.0)
+                return
         stamp = Time(nanoseconds=self.sample_stamp_ns()).to_msg()
         self.clock.publish(Clock(clock=stamp))
         self.publisher.publish(self.plant.sensors(), stamp)

@@ -3,6 +3,7 @@ its handling of bad commands, seen from another process over DDS."""
 from __future__ import annotations
 
 import math
+import re
 import signal
 
 import numpy as np
@@ -128,6 +129,19 @@ def run_lockstep(ros_node, inputs: np.ndarray) -> np.ndarray:
     ros_node.destroy_subscription(subscription)
     ros_node.destroy_publisher(command)
     return np.array([samples[k] for k in range(1, len(inputs) + 1)])
+
+
+def test_lockstep_says_what_sample_zero_waits_for(ros_node):
+    """A lockstep sim asked for more sensor readers than there are does not start, and says
+    why in its log instead of sitting silent at step 0."""
+    samples = []
+    subscription = ros_node.create_subscription(JointState, "/hydraulics/sensors", samples.append, SIGNAL_QOS)
+    with NodeProcess("sim_node", params={"lockstep": True, "lockstep_subscribers": 3}) as sim:
+        spin_until(ros_node, lambda: False, timeout=8.0)
+    ros_node.destroy_subscription(subscription)
+    assert samples == []
+    assert re.search(r"sample 0 waits for 3 readers of /hydraulics/sensors \([01] matched so far", sim.output), \
+        sim.output
 
 
 def test_lockstep_runs_are_identical_and_equal_the_offline_simulation(ros_node):
