@@ -198,23 +198,24 @@ class Scorer:
         0.98 sigma^2 depending on the signal's slope (measured on the reference bench):
         subtracting sigma^2 hid real gaps up to that much; (2) a trapped oil volume
         (directional valve closed, rod on its stop, no leakage) keeps whatever
-        pressure it was closed at: a replay from an initial state 0.01 bar off froze
-        a chamber 0.8-3.7 bar away from the rig for a second (identification
-        scenario 12, effect-free), which is not a model gap. The noise level of the
+        pressure it was closed at: identification scenario 12, effect-free, froze
+        chamber A up to 0.6 bar away for a 0.01 bar change of the initial pump
+        pressure, and 3.7 bar away from the y0 estimate of one noise draw, for a
+        second: not a model gap. The noise level of the
         fakes is calibrated once so that the spectral estimate (:func:`noise_std`)
         reads the same from a fake as from the rig."""
-        rig_slice = self.sim_slice
-        base = sim[rig_slice]
+        sim_slice = self.sim_slice
+        base = sim[sim_slice]
         draws = [rng.standard_normal(self.rig.shape) for _ in range(replays.shape[0])]
-        first = np.clip(replays[0][rig_slice] + draws[0] * self.noise, limits[:, 0], limits[:, 1])
+        first = np.clip(replays[0][sim_slice] + draws[0] * self.noise, limits[:, 0], limits[:, 1])
         read = noise_std(first - base, 1.0)   # the same estimator (sigma does not depend on its dt)
         sigma = self.noise * np.clip(self.noise / np.maximum(read, 1e-300), 0.5, 2.0)
-        fakes = [np.clip(replay[rig_slice] + draw * sigma, limits[:, 0], limits[:, 1])
+        fakes = [np.clip(replay[sim_slice] + draw * sigma, limits[:, 0], limits[:, 1])
                  for replay, draw in zip(replays, draws)]
         self.floor = np.array([self._window_sse_against(fake, base) for fake in fakes])
         # the noise level itself is an estimate: its relative error (read from the fakes,
         # whose noise is known) moves the floor with it
-        reads = np.array([noise_std(fake - replay[rig_slice], 1.0) for fake, replay in zip(fakes, replays)])
+        reads = np.array([noise_std(fake - replay[sim_slice], 1.0) for fake, replay in zip(fakes, replays)])
         self.noise_rel_error = np.std((reads / np.maximum(sigma, 1e-300)) ** 2, axis=0, ddof=1) \
             if len(fakes) > 1 else np.zeros(self.rig.shape[1])
 
