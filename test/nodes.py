@@ -50,17 +50,26 @@ class NodeProcess:
         self.stop()
 
 
-def spin_until(node, predicate: Callable[[], bool], timeout: float) -> bool:
-    """Spin ``node`` (single-threaded) until ``predicate()`` or ``timeout`` [s]."""
+def spin_until(node, predicate: Callable[[], bool], timeout: float, events: bool = False) -> bool:
+    """Spin ``node`` (single-threaded) until ``predicate()`` or ``timeout`` [s]. ``events``:
+    on rclpy's EventsExecutor, which takes a 1 kHz stream at a fraction of the CPU (its
+    callbacks get no message info)."""
     import rclpy
+    from rclpy.experimental import EventsExecutor
 
-    executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+    executor = (EventsExecutor(context=node.context) if events
+                else rclpy.executors.SingleThreadedExecutor(context=node.context))
     executor.add_node(node)
     deadline = time.monotonic() + timeout
+    next_check = 0.0
     try:
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
+        while (now := time.monotonic()) < deadline:
+            # the predicate every 10 ms, not after every message: one that scans what a
+            # 1 kHz stream recorded, checked per message, made this process fall seconds behind
+            if now >= next_check:
+                if predicate():
+                    return True
+                next_check = now + 0.01
             executor.spin_once(timeout_sec=0.01)
         return predicate()
     finally:
