@@ -31,10 +31,13 @@ GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 # Output steps between Jacobian updates when nothing else calls for one (needs_refresh),
 # per model. Reduced 8 -> 16 measured (min of 200 runs; worst NRMSE vs Radau rtol 1e-8 on
 # mixed 0.5 s): sweep 691 -> 635 ns per step, mixed 897 -> 856; worst NRMSE 0.329 ->
-# 0.358 % (criterion 0.5 %). The detailed model stays at 8: 16 gained it ~4 % with every
-# effect on and nothing otherwise, and left its stick-slip case on a knife's edge (alpha
-# NRMSE 0.06 % or 0.36 % depending on rounding in the stage solves).
-JACOBIAN_EVERY_DETAILED = 8
+# 0.358 % (criterion 0.5 %). Detailed 8 -> 16 once the Jacobian followed the stops
+# (_follow_holds; before, 16 gave 2.7 % NRMSE with swash friction alone): mixed 2 s, rhs
+# calls per output step 4.11 -> 3.65 (effects off) and 5.75 -> 5.36 (every model effect),
+# slow sweep 3.17 -> 2.60; worst NRMSE vs Radau (mixed, first 1.4 s) off 0.075 -> 0.046 %,
+# every model effect 0.154 -> 0.272 %, spool friction 0.065 -> 0.080 %, swash friction
+# 0.061 -> 0.070 %.
+JACOBIAN_EVERY_DETAILED = 16
 JACOBIAN_EVERY_REDUCED = 16
 INPUT_SCALE = np.array([24.0, 300.0, 1.0, 1.0, 1.0])  # V, rad/s, 1, 1, 1 (layout.INPUTS)
 INPUT_CHANGE = 0.01
@@ -213,15 +216,16 @@ def _split_leading(pattern: np.ndarray, active: np.ndarray) -> tuple[np.ndarray,
 
 LEAD_DETAILED, REST_DETAILED = _split_leading(PATTERN_DETAILED, ACTIVE_DETAILED)
 LEAD_REDUCED, REST_REDUCED = _split_leading(PATTERN_REDUCED, ACTIVE_REDUCED)
-WORK_ROWS = 8  # rows of the ``work`` scratch array of :func:`step` (the last: friction slopes, friction_moved)
+WORK_ROWS = 15  # rows of the ``work`` scratch array of :func:`step` (7: friction slopes; 8-14: stop holds)
 
 # A regularised friction sign is a stiff damper inside its zone (|v| < a few v_eps) and
 # nothing outside: the swash bearing's slope goes from ~0 to ~5e5 1/s there. A Jacobian
 # formed outside the zone does not know it, and the substeps collapse to the explicit
 # stability limit (h |lambda| < 2: ~4 us, the 100-461-substep output steps of "detailed,
-# all on"). So the Jacobian is formed anew when a friction slope (ep_bench.friction_slopes)
-# has moved by FRICTION_SLOPE_CHANGE since the Jacobian's formation, where it matters on
-# the substep taken (h * slope > FRICTION_SLOPE_STIFF).
+# all on"). So when a friction slope (ep_bench.friction_slopes) has moved by
+# FRICTION_SLOPE_CHANGE from the one the Jacobian holds, where it matters on the substep
+# taken (h * slope > FRICTION_SLOPE_STIFF), the new slope replaces it (_follow_friction;
+# formerly the Jacobian was formed anew there: 9 rhs calls).
 FRICTION_SLOPE_CHANGE = 4.0
 FRICTION_SLOPE_STIFF = 0.5
 
@@ -345,13 +349,82 @@ def friction_moved(y, p, h, slopes):
     return False
 
 
+N_PAIRS = ep_bench.STOP_PAIRS.shape[0]
+# work rows of step(): HOLDS: [k] 1 if stop pair k is held in ``jac`` (its two rows zeroed),
+# [N_PAIRS + k] 1 if its free-motion rows are saved in work[SAVED + 2k : SAVED + 2k + 2]
+HOLDS = 8
+SAVED = 9
+
+
 @nb.njit(**INLINE)
-def _form_jacobian(t, y, u, p, f0, jac, ytmp, ftmp, factored, slopes):
+def _form_jacobian(t, y, u, p, f0, jac, ytmp, ftmp, factored, work):
     """The stage Jacobian at ``(t, y)`` (f0 = f(t, y)); empties the factored W slots and
-    records the friction slopes it was formed at."""
+    records the friction slopes and the stop holds it was formed at."""
     stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
     factored[:] = -1.0
-    ep_bench.friction_slopes(y, p, slopes)
+    ep_bench.friction_slopes(y, p, work[7])
+    holds = work[HOLDS]
+    for k in range(N_PAIRS):
+        holds[k] = 1.0 if ep_bench.held_on_stop(y, f0, p, k) else 0.0
+        holds[N_PAIRS + k] = 0.0
+
+
+@nb.njit(**INLINE)
+def _follow_holds(t, y, u, p, f0, jac, ytmp, ftmp, factored, work):
+    """Detailed model: the Jacobian follows the limit stops without being formed anew
+    (9 rhs calls; stop contacts came 0.14 times per output step with every effect on,
+    mixed scenario). A stop that holds its state (ep_bench.held_on_stop, from
+    ``f0 = f(t, y)``) has those two rows zeroed in ``jac``, as a difference
+    quotient formed there gives them, so the stages keep the state on its stop (the
+    frozen free-motion rows would move it off); its free-motion rows are kept aside and
+    put back when it leaves the stop (formed anew if there are none: the Jacobian was
+    formed while it was held). A W-method keeps its order with any approximate Jacobian
+    (Verwer et al. 1999); it needs the stiffness that changed."""
+    holds = work[HOLDS]
+    for k in range(N_PAIRS):
+        held = ep_bench.held_on_stop(y, f0, p, k)
+        if held == (holds[k] > 0.5):
+            continue
+        factored[:] = -1.0
+        r = SAVED + 2 * k
+        if held:
+            for c in range(jac.shape[1]):
+                for i in range(2):
+                    row = ep_bench.STOP_PAIRS[k, i]
+                    work[r + i, c] = jac[row, c]
+                    jac[row, c] = 0.0
+            holds[k] = 1.0
+            holds[N_PAIRS + k] = 1.0
+        elif holds[N_PAIRS + k] > 0.5:
+            for c in range(jac.shape[1]):
+                for i in range(2):
+                    jac[ep_bench.STOP_PAIRS[k, i], c] = work[r + i, c]
+            holds[k] = 0.0
+        else:
+            _form_jacobian(t, y, u, p, f0, jac, ytmp, ftmp, factored, work)
+            return
+
+
+@nb.njit(**INLINE)
+def _follow_friction(jac, factored, work):
+    """Detailed model, after friction_moved: each regularised sign's slope at the new state
+    (``work[7, N_FRICTION:]``) replaces the one the Jacobian was formed with on its
+    velocity's diagonal (the acceleration falls with the slope: -slope), in the kept
+    free-motion row if that velocity's stop holds it (none kept: left as formed).
+    Empties the factored W slots."""
+    slopes = work[7]
+    holds = work[HOLDS]
+    nf = ep_bench.N_FRICTION
+    for k in range(nf):
+        j = ep_bench.FRICTION_VELOCITIES[k]
+        change = slopes[nf + k] - slopes[k]
+        slopes[k] = slopes[nf + k]
+        pair = ep_bench.FRICTION_PAIRS[k]
+        if holds[pair] < 0.5:
+            jac[j, j] -= change
+        elif holds[N_PAIRS + pair] > 0.5:
+            work[SAVED + 2 * pair + 1, j] -= change
+    factored[:] = -1.0
 
 
 W_SLOTS = MAX_HALVINGS + 2  # factored W kept per substep level dt/2**L (L = 0..MAX_HALVINGS), + 1 other
@@ -376,7 +449,10 @@ def _w_slot(h, dt):
     return level if hh == h else W_SLOTS - 1
 
 
-@nb.njit(**JIT)
+# inlined into _run (and still callable from Python: the sim node's plant): measured, the
+# reduced model's output step 702-744 -> 589-654 ns on the slow sweep, 850-896 -> 725-819 on
+# mixed (best of 40, 5 alternating runs each); the detailed model's within the noise
+@nb.njit(**INLINE)
 def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored, u_out, out, with_outputs):
     """Advance ``y`` in place from ``t`` to ``t + dt``. Returns ``(h_next, substeps, rejected)``.
 
@@ -414,7 +490,7 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     else:
         rhs(t, y, u, p, f0)
     if refresh:
-        _form_jacobian(t, y, u, p, f0, jac, ytmp, ftmp, factored, slopes)
+        _form_jacobian(t, y, u, p, f0, jac, ytmp, ftmp, factored, work)
     remaining = dt
     # h_prop: the substep size the error control proposes, a power-of-two fraction of dt
     # (so the factored W of its level is reused); the last substep of a step is cut to
@@ -428,6 +504,11 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     f0_stale = False  # f0 is f(tt, y) unless a substep has moved y since
     tt = t
     while remaining > 1e-15 * dt:
+        if f0_stale:
+            rhs(tt, y, u, p, f0)
+            f0_stale = False
+        if not reduced:
+            _follow_holds(tt, y, u, p, f0, jac, ytmp, ftmp, factored, work)
         h = min(h_prop, remaining)
         slot = _w_slot(h, dt)
         ws = w[slot]
@@ -440,9 +521,6 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
                 ws[r, r] += 1.0
             _lu_factor(ws[:nr, :nr], ps)
             factored[slot] = h
-        if f0_stale:
-            rhs(tt, y, u, p, f0)
-            f0_stale = False
         for k in range(n):
             k1[k] = f0[k]
         _solve_active(ws, ps, lead, rest, jac, gh, k1, scratch)
@@ -473,13 +551,16 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         for k in range(n):
             y[k] = err[k]
         f0_stale = True
-        # a stop was reached: the frozen Jacobian still describes free motion, which would
-        # move the held state off its stop in the next stage; or a friction term entered or
-        # left its stiff zone (friction_moved): form it anew
-        if project(y, p) or (not reduced and friction_moved(y, p, h, slopes)):
+        # the Jacobian follows a stop reached (_follow_holds, at the next substep's start;
+        # the reduced model: formed anew), the cavitation floor (formed anew) and a friction
+        # term entering or leaving its stiff zone (friction_moved, _follow_friction)
+        hit = project(y, p)
+        if hit & ep_bench.FLOOR_HIT or (reduced and hit):
             rhs(tt + h, y, u, p, f0)
             f0_stale = False
-            _form_jacobian(tt + h, y, u, p, f0, jac, ytmp, ftmp, factored, slopes)
+            _form_jacobian(tt + h, y, u, p, f0, jac, ytmp, ftmp, factored, work)
+        elif not reduced and friction_moved(y, p, h, slopes):
+            _follow_friction(jac, factored, work)
         tt += h
         remaining -= h
         substeps += 1

@@ -118,6 +118,22 @@ def test_limit_stops_hold_and_release():
     assert x.min() >= 0.0 and x.max() <= bench.physics["cylinder_stroke"]
 
 
+def test_the_plate_leaves_its_stop_with_the_reference():
+    """The mixed scenario holds the plate on its full-stroke stop (16 V) until 0.6 s and
+    then drops the command to 6 V: the plate must leave the stop with the reference
+    (Radau, rtol 1e-8). With the held rows of the Jacobian kept zeroed after the
+    release, the stiff plate was integrated explicitly: 5.8 % of full stroke behind Radau
+    20 ms later (solver._follow_holds puts the free-motion rows back)."""
+    bench = Bench.from_config(effects=[])
+    u = scenarios.mixed(2.0)[:700]
+    alpha = bench.simulate(u)["displacement_ratio"]
+    reference = reference_simulate(bench, u, rtol=1e-8)["displacement_ratio"]
+    assert np.all(alpha[400:600] == 1.0) and np.all(reference[400:600] == 1.0)  # held on its stop
+    assert u[599, 0] > u[600, 0]  # the command drops
+    error = np.abs(alpha[600:700] - reference[600:700])
+    assert reference[699] < 0.9 and error.max() <= 0.01, error.max()
+
+
 def test_chamber_pressures_stop_at_the_cavitation_floor_and_leave_it():
     """A rod at speed stopped by closing the directional valve: the mass rebounds and
     draws a chamber empty. Oil cannot hold tension: the pressure stops at the cavitation

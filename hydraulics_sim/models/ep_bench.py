@@ -50,6 +50,7 @@ def derive(p):
     p[P_TAN_RESTORING_SPRING_NEUTRAL_ANGLE] = math.tan(p[P_RESTORING_SPRING_NEUTRAL_ANGLE])
     p[P_JET_FORCE_COEFFICIENT] = 2.0 * p[P_VALVE_DISCHARGE_COEFFICIENT] * math.cos(p[P_JET_ANGLE])
     p[P_ORIFICE_COEFFICIENT] = math.sqrt(2.0 / p[P_DENSITY])
+    p[P_AIR_INVERSE_POLYTROPIC_INDEX] = 1.0 / p[P_AIR_POLYTROPIC_INDEX]
 
 
 @nb.njit(**JIT)
@@ -96,10 +97,12 @@ def effective_bulk_modulus(pressure, p):
     x = p[P_AIR_FRACTION]
     if x <= 0.0:
         return beta
-    n = p[P_AIR_POLYTROPIC_INDEX]
-    pa = max(pressure + 1.0e5, 1.0e4)  # absolute pressure [Pa]
-    r = x * (1.0e5 / pa) ** (1.0 / n)
-    return beta * (1.0 + r) / (1.0 + r * beta / (n * pa))
+    inv_n = p[P_AIR_INVERSE_POLYTROPIC_INDEX]  # 1 / n (derive)
+    inv_pa = 1.0 / max(pressure + 1.0e5, 1.0e4)  # 1 / absolute pressure [1/Pa]
+    # (p0/p)^(1/n) as exp(log(.)/n): ~10 ns less than pow per call, 4 calls per rhs
+    # (1e-15 relative difference)
+    r = x * math.exp(inv_n * math.log(1.0e5 * inv_pa))
+    return beta * (1.0 + r) / (1.0 + r * beta * inv_n * inv_pa)
 
 
 @nb.njit(**JIT)
@@ -228,6 +231,8 @@ def cylinder_friction_sign_velocity(p):
 
 
 N_FRICTION = 3  # friction terms with a regularised sign: spool, swash bearing, cylinder (friction_slopes)
+FRICTION_VELOCITIES = np.array([Y_SPOOL_VELOCITY, Y_SWASH_RATE, Y_CYLINDER_VELOCITY], dtype=np.int64)  # their velocities
+FRICTION_PAIRS = np.array([1, 0, 2], dtype=np.int64)  # and the STOP_PAIRS row each velocity belongs to
 
 
 @nb.njit(**JIT)
@@ -237,8 +242,8 @@ def friction_slopes(y, p, out):
     the term, m: the mass or inertia it acts on), into ``out[0:3]`` (spool (12b), swash
     bearing (3b), cylinder (seed 001 sec. 3.4)); 0 where the term is off. On the
     reference bench the bearing's reaches ~5e5 1/s inside its 1 mrad/s zone and ~0
-    outside: the solver re-forms its Jacobian when a slope has moved far from the one it
-    was formed at (solver.friction_moved). The reduced model keeps no spool or plate
+    outside: the solver puts the new slope into its Jacobian when a slope has moved far
+    from the one it holds (solver.friction_moved, solver._follow_friction). The reduced model keeps no spool or plate
     inertia: only the cylinder's."""
     for k in range(N_FRICTION):
         out[k] = 0.0
@@ -522,18 +527,44 @@ def _clamp(y, i_x, i_v, lo, hi):
     return False
 
 
+STOP_HIT = 1   # project(): a limited state was set onto its stop
+FLOOR_HIT = 2  # project(): an oil pressure was set onto the cavitation floor
+# the limited states as (position, velocity) pairs, each held at its stops by stop()
+STOP_PAIRS = np.array([[Y_SWASH_ANGLE, Y_SWASH_RATE], [Y_SPOOL_POSITION, Y_SPOOL_VELOCITY],
+                       [Y_CYLINDER_POSITION, Y_CYLINDER_VELOCITY]], dtype=np.int64)
+
+
+@nb.njit(**JIT)
+def held_on_stop(y, dy, p, k):
+    """True if stop pair ``STOP_PAIRS[k]`` sits on one of its stops and stop() holds it
+    there (its position and velocity rates ``dy`` exactly 0)."""
+    i_x = STOP_PAIRS[k, 0]
+    if dy[i_x] != 0.0 or dy[STOP_PAIRS[k, 1]] != 0.0:
+        return False
+    if k == 0:
+        lo, hi = p[P_SWASH_MIN_ANGLE], p[P_SWASH_MAX_ANGLE]
+    elif k == 1:
+        lo, hi = -p[P_SPOOL_MAX_STROKE], p[P_SPOOL_MAX_STROKE]
+    else:
+        lo, hi = 0.0, p[P_CYLINDER_STROKE]
+    return y[i_x] >= hi or y[i_x] <= lo
+
+
 @nb.njit(**JIT)
 def project(y, p):
     """Enforce the limit stops after a step (seed 002 Remark 1): a state past its stop is
     set onto it and its velocity into the stop removed (inelastic contact). Wraps the
-    shaft angle to [0, 2 pi). Returns True if a stop was reached."""
-    hit = _clamp(y, Y_SWASH_ANGLE, Y_SWASH_RATE, p[P_SWASH_MIN_ANGLE], p[P_SWASH_MAX_ANGLE])
-    hit |= _clamp(y, Y_SPOOL_POSITION, Y_SPOOL_VELOCITY, -p[P_SPOOL_MAX_STROKE], p[P_SPOOL_MAX_STROKE])
-    hit |= _clamp(y, Y_CYLINDER_POSITION, Y_CYLINDER_VELOCITY, 0.0, p[P_CYLINDER_STROKE])
+    shaft angle to [0, 2 pi). Returns 0, or the flags STOP_HIT | FLOOR_HIT of what was
+    reached."""
+    hit = STOP_HIT if _clamp(y, Y_SWASH_ANGLE, Y_SWASH_RATE, p[P_SWASH_MIN_ANGLE], p[P_SWASH_MAX_ANGLE]) else 0
+    if _clamp(y, Y_SPOOL_POSITION, Y_SPOOL_VELOCITY, -p[P_SPOOL_MAX_STROKE], p[P_SPOOL_MAX_STROKE]):
+        hit |= STOP_HIT
+    if _clamp(y, Y_CYLINDER_POSITION, Y_CYLINDER_VELOCITY, 0.0, p[P_CYLINDER_STROKE]):
+        hit |= STOP_HIT
     for j in PRESSURE_STATES:  # cavitation floor (see cavitation_floor)
         if y[j] < p[P_CAVITATION_PRESSURE]:
             y[j] = p[P_CAVITATION_PRESSURE]
-            hit = True
+            hit |= FLOOR_HIT
     if y[Y_SHAFT_ANGLE] >= 2.0 * math.pi or y[Y_SHAFT_ANGLE] < 0.0:
         y[Y_SHAFT_ANGLE] = y[Y_SHAFT_ANGLE] % (2.0 * math.pi)
     return hit

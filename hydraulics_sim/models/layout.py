@@ -92,6 +92,7 @@ DERIVED = (
     ("tan_restoring_spring_neutral_angle", "1"),   # tan(phi_hat), seed 002 (5)
     ("jet_force_coefficient", "1"),                # 2 alpha_v cos(phi_jet), seed 002 (13)
     ("orifice_coefficient", "m^1.5/kg^0.5"),       # sqrt(2 / rho), seed 002 (8), seed 000 (2)
+    ("air_inverse_polytropic_index", "1"),         # 1 / n of the entrained-air law (effective_bulk_modulus)
 )
 PARAMETERS = PHYSICS + EFFECT_PARAMETERS + DERIVED
 N_PARAMS = len(PARAMETERS)
