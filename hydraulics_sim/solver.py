@@ -31,13 +31,12 @@ GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 # Output steps between Jacobian updates when nothing else calls for one (needs_refresh),
 # per model. Reduced 8 -> 16 measured (min of 200 runs; worst NRMSE vs Radau rtol 1e-8 on
 # mixed 0.5 s): sweep 691 -> 635 ns per step, mixed 897 -> 856; worst NRMSE 0.329 ->
-# 0.358 % (criterion 0.5 %). Detailed 8 -> 16 once the Jacobian followed the stops
-# (_follow_holds; before, 16 gave 2.7 % NRMSE with swash friction alone): mixed 2 s, rhs
-# calls per output step 4.11 -> 3.65 (effects off) and 5.75 -> 5.36 (every model effect),
-# slow sweep 3.17 -> 2.60; worst NRMSE vs Radau (mixed, first 1.4 s) off 0.075 -> 0.046 %,
-# every model effect 0.154 -> 0.272 %, spool friction 0.065 -> 0.080 %, swash friction
-# 0.061 -> 0.070 %.
-JACOBIAN_EVERY_DETAILED = 16
+# 0.358 % (criterion 0.5 %). The detailed model stays at 8. 16 was tried again once the
+# Jacobian followed the stops (_follow_holds): rhs calls per output step on mixed 2 s
+# 4.11 -> 3.65 (effects off), 5.75 -> 5.36 (every model effect), NRMSE vs Radau within
+# 0.3 %, but the full stroke with twice the configured flow forces reached 90 % at
+# 361.99 ms instead of Radau's 363.01 (at 8: 363.13; test_effects' flow-forces test).
+JACOBIAN_EVERY_DETAILED = 8
 JACOBIAN_EVERY_REDUCED = 16
 INPUT_SCALE = np.array([24.0, 300.0, 1.0, 1.0, 1.0])  # V, rad/s, 1, 1, 1 (layout.INPUTS)
 INPUT_CHANGE = 0.01
@@ -163,8 +162,15 @@ N_COLOURS_REDUCED = int(COLOURS_REDUCED.max()) + 1
 # a W-method keeps its order with any approximate Jacobian (Verwer et al. 1999); the states
 # left out are integrated by the explicit part of the scheme (with J = 0, ROS2 is Heun's
 # method, stable for |h lambda| < 2), and the error guard halves a substep where that fails.
-# - detailed model: every state that moves (all 13; the swash plate and spool oscillate at
-#   ~1 kHz with the flow forces, eigenvalues -500 +- 6300j at 1 ms steps: they must be in S);
+# - detailed model: every state that moves but the cylinder's position and velocity (the
+#   swash plate and spool oscillate at ~1 kHz with the flow forces, eigenvalues -500 +- 6300j
+#   at 1 ms steps: they must be in S; the rod and its load move explicitly, as in the reduced
+#   model, their chambers' pressures implicitly). Measured with the rod out of S (mixed, first
+#   1.4 s, worst NRMSE vs Radau rtol 1e-8 / substeps per step): effects off 0.075 -> 0.076 % /
+#   1.29 -> 1.31, every model effect 0.154 -> 0.154 % / 2.03 -> 1.90, cylinder friction alone
+#   0.075 -> 0.076 %; the LU covers 8 states instead of 10; ns per output step (best of 40,
+#   4 alternating runs) every model effect 3362-3483 -> 3009-3224, effects off 1677-1759 ->
+#   1520-1665;
 # - reduced model (seed 002 sec. 3): what the reduction leaves stiff on a 1 ms grid are the
 #   oil volumes' pressures (bulk modulus over a volume times an orifice conductance): pump
 #   line and cylinder chambers. Its other modes are slower than ~900 1/s on the reference
@@ -173,7 +179,12 @@ N_COLOURS_REDUCED = int(COLOURS_REDUCED.max()) + 1
 #   states, 0.36 / 0.30 % with all 10 moving states, at 1.3-1.7x the speed; also fewer
 #   substeps, because the finite differences of the stop states across their switching
 #   points (e.g. d(dv)/dv ~ -1.7e9 1/s at a cylinder stop) no longer enter W.
-ACTIVE_DETAILED = np.flatnonzero(PATTERN_DETAILED.any(axis=0) | PATTERN_DETAILED.any(axis=1)).astype(np.int64)
+_MOVING_DETAILED = PATTERN_DETAILED.any(axis=0) | PATTERN_DETAILED.any(axis=1)
+_MOVING_DETAILED[[ep_bench.Y_CYLINDER_POSITION, ep_bench.Y_CYLINDER_VELOCITY]] = False
+ACTIVE_DETAILED = np.flatnonzero(_MOVING_DETAILED).astype(np.int64)
+STAGE_PATTERN_DETAILED = PATTERN_DETAILED & np.outer(_MOVING_DETAILED, _MOVING_DETAILED)
+STAGE_COLOURS_DETAILED = _colour_columns(STAGE_PATTERN_DETAILED)
+N_STAGE_COLOURS_DETAILED = int(STAGE_COLOURS_DETAILED.max()) + 1
 ACTIVE_REDUCED = np.array([ep_bench.Y_PUMP_PRESSURE, ep_bench.Y_CYLINDER_PRESSURE_A, ep_bench.Y_CYLINDER_PRESSURE_B],
                           dtype=np.int64)
 
@@ -291,7 +302,8 @@ def stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
         _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, STAGE_COLOURS_REDUCED, N_STAGE_COLOURS_REDUCED,
                              PATTERN_REDUCED)
     else:
-        jacobian(t, y, u, p, f0, jac, ytmp, ftmp)
+        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, STAGE_COLOURS_DETAILED, N_STAGE_COLOURS_DETAILED,
+                             STAGE_PATTERN_DETAILED)
 
 
 @nb.njit(**INLINE)
@@ -530,19 +542,25 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         for k in range(n):
             k2[k] = ftmp[k] - 2.0 * k1[k]
         _solve_active(ws, ps, lead, rest, jac, gh, k2, scratch)
-        # error of the embedded first-order solution y + h k1: 0.5 h (k1 + k2)
-        e_max = 0.0
+        # error of the embedded first-order solution y + h k1: 0.5 h (k1 + k2), against
+        # its scale atol + rtol |y|: too large (or not finite) anywhere, or below a
+        # quarter of it everywhere (the substep may double). Compared, not divided
+        # (13 divisions per substep)
+        too_large = False
+        small = True
         for k in range(n):
             err[k] = y[k] + 1.5 * h * k1[k] + 0.5 * h * k2[k]
             scale = atol[k] + rtol * max(abs(y[k]), abs(err[k]))
-            e = abs(0.5 * h * (k1[k] + k2[k])) / scale
-            if e > e_max:
-                e_max = e
+            e = abs(0.5 * h * (k1[k] + k2[k]))
+            if not e <= scale:
+                too_large = True
+            if not e < 0.25 * scale:
+                small = False
         # A substep that runs into a limit stop is not refined further than dt/8: the
         # stop makes the right-hand side jump, so the error estimate would not shrink
         # with h and the step size would collapse towards the contact (Zeno).
         contact = h <= 0.125 * dt and beyond_stop(err, p)
-        if (e_max > 1.0 or not math.isfinite(e_max)) and h > h_min and not contact:
+        if too_large and h > h_min and not contact:
             h_prop *= 0.5
             while h_prop >= h:   # a cut last substep: the next power-of-two fraction below it
                 h_prop *= 0.5
@@ -564,7 +582,7 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         tt += h
         remaining -= h
         substeps += 1
-        if e_max < 0.25 and h == h_prop:
+        if small and h == h_prop:
             h_prop = min(2.0 * h_prop, dt)
     return h_prop, substeps, rejected
 
