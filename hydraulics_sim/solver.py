@@ -76,7 +76,8 @@ def atol_for(rtol: float) -> np.ndarray:
 # 0.676 % / 2.31, over the issue's 0.5 %; with it 0.076 % / 2.07.)
 FRICTION_VELOCITY_RESOLUTION = 0.1
 
-JIT = ep_bench.JIT
+JIT = ep_bench.JIT  # kernels that allocate nothing (no reference counting, see ep_bench.JIT)
+ALLOCATING = ep_bench.ALLOCATING
 INLINE = dict(JIT, inline="always")  # small helpers of step(): compiled into it
 rhs = ep_bench.rhs
 rhs_outputs = ep_bench.rhs_outputs
@@ -86,7 +87,7 @@ outputs = ep_bench.outputs
 N_OUTPUTS = ep_bench.N_OUTPUTS
 
 
-@nb.njit(**JIT)
+@nb.njit(**ALLOCATING)
 def model_atol(atol, p):
     """``atol`` for parameter set ``p``: each velocity whose friction is on (detailed model:
     spool; both models: cylinder) is resolved to FRICTION_VELOCITY_RESOLUTION of the
@@ -442,7 +443,7 @@ def _follow_friction(jac, factored, work):
 W_SLOTS = MAX_HALVINGS + 2  # factored W kept per substep level dt/2**L (L = 0..MAX_HALVINGS), + 1 other
 
 
-@nb.njit(**JIT)
+@nb.njit(**ALLOCATING)
 def workspace(n):
     """Scratch arrays of :func:`step` for ``n`` states: ``(work, jac, w, piv, factored)``."""
     return (np.zeros((WORK_ROWS, n)), np.empty((n, n)), np.empty((W_SLOTS, n, n)),
@@ -605,7 +606,7 @@ def needs_refresh(k, u, u_ref, last_rejected, p):
     return refresh
 
 
-@nb.njit(**JIT)
+@nb.njit(**ALLOCATING)
 def simulate(y0, inputs, p, dt, atol, rtol, out_y, out):
     """Run ``inputs`` (T, n_inputs), one row per output step of ``dt`` [s], from ``y0``.
 
@@ -615,19 +616,32 @@ def simulate(y0, inputs, p, dt, atol, rtol, out_y, out):
     return _run(y0, inputs, p, dt, atol, rtol, out, out_y, True)
 
 
-@nb.njit(**JIT)
+@nb.njit(**ALLOCATING)
 def _run(y0, inputs, p, dt, atol, rtol, out, out_y, keep_states):
-    """The output-step loop shared by :func:`simulate` and :func:`simulate_batch`."""
-    n = y0.shape[0]
+    """The output-step loop shared by :func:`simulate` and :func:`simulate_batch`: its
+    buffers, then :func:`_loop`."""
     y = y0.copy()
     p = p.copy()   # its derived slots from its physics (a batch row may have been changed)
     ep_bench.derive(p)
     atol = model_atol(atol, p)
-    work, jac, w, piv, factored = workspace(n)
+    work, jac, w, piv, factored = workspace(y0.shape[0])
+    u_ref = inputs[0].copy()
+    return _loop(y, inputs, p, dt, atol, rtol, out, out_y, keep_states, work, jac, w, piv, factored, u_ref)
+
+
+# The loop allocates nothing (JIT: no reference counting): under NRT, each output step's
+# row views (inputs[k], out[k - 1]) and step()'s views of its scratch (work[0..7], w[slot],
+# piv[slot]) cost an atomic increment and decrement each. Measured (mixed 2 s / slow sweep
+# 10 s, ns per output step, best of 40, 3 alternating runs, with the model and solver
+# kernels also without it): detailed off 1496-1502 -> 1068-1125 (sweep 1114-1141 -> 775-793),
+# every model effect 2932-3007 -> 2429-2581, reduced off 659-734 -> 525-550 (sweep 561-580
+# -> 431-452)
+@nb.njit(**JIT)
+def _loop(y, inputs, p, dt, atol, rtol, out, out_y, keep_states, work, jac, w, piv, factored, u_ref):
+    n = y.shape[0]
     h = dt
     total = 0
     rejected = 0
-    u_ref = inputs[0].copy()
     steps = inputs.shape[0]
     for k in range(steps):
         u = inputs[k]
@@ -644,7 +658,7 @@ def _run(y0, inputs, p, dt, atol, rtol, out, out_y, keep_states):
     return total
 
 
-@nb.njit(parallel=True, **JIT)
+@nb.njit(parallel=True, **ALLOCATING)
 def simulate_batch(y0, inputs, params, dt, atol, rtol, out):
     """Simulate a batch of parameter sets ``params`` (B, n_params) on the same ``inputs``
     (T, n_inputs) from ``y0`` (B, n), in parallel over the batch. Outputs to ``out``
