@@ -171,7 +171,14 @@ N_COLOURS_REDUCED = int(COLOURS_REDUCED.max()) + 1
 #   1.29 -> 1.31, every model effect 0.154 -> 0.154 % / 2.03 -> 1.90, cylinder friction alone
 #   0.075 -> 0.076 %; the LU covers 8 states instead of 10; ns per output step (best of 40,
 #   4 alternating runs) every model effect 3362-3483 -> 3009-3224, effects off 1677-1759 ->
-#   1520-1665;
+#   1520-1665. The drive's speed (50 ms time constant) and the shaft angle are explicit too:
+#   9 -> 7 colours per Jacobian (the pump pressure's row reads every other column); mixed
+#   first 1.4 s, worst NRMSE / substeps: off 0.076 % / 1.31 -> 0.075 % / 1.35, every model
+#   effect 0.154 % / 1.90 -> 0.154 % / 1.78, configured 0.048 -> 0.058 %; ns per output step
+#   (mixed 2 s, best of 40, 3 alternating runs) every model effect 2405-2581 -> 2219-2278,
+#   off 1066-1185 -> 1065-1068, slow sweep 770-864 -> 726-736. The coil current stays in S:
+#   taken out as well, every model effect went to 0.894 % / 2.73 (the magnet force drives
+#   the spool);
 # - reduced model (seed 002 sec. 3): what the reduction leaves stiff on a 1 ms grid are the
 #   oil volumes' pressures (bulk modulus over a volume times an orifice conductance): pump
 #   line and cylinder chambers. Its other modes are slower than ~900 1/s on the reference
@@ -181,7 +188,8 @@ N_COLOURS_REDUCED = int(COLOURS_REDUCED.max()) + 1
 #   substeps, because the finite differences of the stop states across their switching
 #   points (e.g. d(dv)/dv ~ -1.7e9 1/s at a cylinder stop) no longer enter W.
 _MOVING_DETAILED = PATTERN_DETAILED.any(axis=0) | PATTERN_DETAILED.any(axis=1)
-_MOVING_DETAILED[[ep_bench.Y_CYLINDER_POSITION, ep_bench.Y_CYLINDER_VELOCITY]] = False
+_MOVING_DETAILED[[ep_bench.Y_CYLINDER_POSITION, ep_bench.Y_CYLINDER_VELOCITY,
+                  ep_bench.Y_DRIVE_SPEED, ep_bench.Y_SHAFT_ANGLE]] = False
 ACTIVE_DETAILED = np.flatnonzero(_MOVING_DETAILED).astype(np.int64)
 STAGE_PATTERN_DETAILED = PATTERN_DETAILED & np.outer(_MOVING_DETAILED, _MOVING_DETAILED)
 STAGE_COLOURS_DETAILED = _colour_columns(STAGE_PATTERN_DETAILED)
@@ -261,27 +269,50 @@ def jacobian_dense(t, y, u, p, f0, jac, ytmp, ftmp):
             jac[k, j] = (ftmp[k] - f0[k]) / h
 
 
-@nb.njit(**JIT)
-def _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, colours, n_colours, pattern):
+def _groups(colours: np.ndarray, pattern: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The colouring as index lists for :func:`_grouped_differences`: the columns of colour
+    c are ``columns[column_start[c]:column_start[c + 1]]``, the rows that read column j
+    ``rows[row_start[j]:row_start[j + 1]]``."""
+    n_colours = int(colours.max()) + 1
+    columns = [j for c in range(n_colours) for j in np.flatnonzero(colours == c)]
+    column_start = np.cumsum([0] + [int((colours == c).sum()) for c in range(n_colours)])
+    rows = [r for j in range(pattern.shape[1]) for r in np.flatnonzero(pattern[:, j])]
+    row_start = np.cumsum([0] + [int(pattern[:, j].sum()) for j in range(pattern.shape[1])])
+    return (np.array(column_start, dtype=np.int64), np.array(columns, dtype=np.int64),
+            np.array(row_start, dtype=np.int64), np.array(rows, dtype=np.int64))
+
+
+# (index lists, not scans of colours and pattern per colour: 13 x 13 tests per colour cost
+# ~300-500 ns per Jacobian of the detailed model)
+# (numba takes them as separate globals: it cannot star-unpack into an inlined call)
+G_CS_DETAILED, G_C_DETAILED, G_RS_DETAILED, G_R_DETAILED = _groups(COLOURS_DETAILED, PATTERN_DETAILED)
+G_CS_REDUCED, G_C_REDUCED, G_RS_REDUCED, G_R_REDUCED = _groups(COLOURS_REDUCED, PATTERN_REDUCED)
+S_CS_DETAILED, S_C_DETAILED, S_RS_DETAILED, S_R_DETAILED = _groups(STAGE_COLOURS_DETAILED, STAGE_PATTERN_DETAILED)
+S_CS_REDUCED, S_C_REDUCED, S_RS_REDUCED, S_R_REDUCED = _groups(STAGE_COLOURS_REDUCED, PATTERN_REDUCED)
+
+
+@nb.njit(**INLINE)
+def _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, column_start, columns, row_start, rows):
     """Forward differences of the columns with a colour, one rhs call per colour (columns
-    of one colour share no row of ``pattern``); the other columns are zero."""
+    of one colour share no row of the pattern; index lists from :func:`_groups`); the other
+    entries are zero."""
     n = y.shape[0]
     for r in range(n):
+        ytmp[r] = y[r]
         for c in range(n):
             jac[r, c] = 0.0
-    for colour in range(n_colours):
-        for k in range(n):
-            ytmp[k] = y[k]
-        for j in range(n):
-            if colours[j] == colour:
-                ytmp[j] += _fd_step(y, j)
+    for colour in range(column_start.shape[0] - 1):
+        for a in range(column_start[colour], column_start[colour + 1]):
+            j = columns[a]
+            ytmp[j] = y[j] + _fd_step(y, j)
         rhs(t, ytmp, u, p, ftmp)
-        for j in range(n):
-            if colours[j] == colour:
-                h = _fd_step(y, j)
-                for r in range(n):
-                    if pattern[r, j]:
-                        jac[r, j] = (ftmp[r] - f0[r]) / h
+        for a in range(column_start[colour], column_start[colour + 1]):
+            j = columns[a]
+            h = _fd_step(y, j)
+            for b in range(row_start[j], row_start[j + 1]):
+                r = rows[b]
+                jac[r, j] = (ftmp[r] - f0[r]) / h
+            ytmp[j] = y[j]
 
 
 @nb.njit(**JIT)
@@ -290,21 +321,23 @@ def jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
     one rhs call per colour, 9 instead of 13 (detailed) and 7 (reduced). Equal to
     :func:`jacobian_dense` entry for entry where the pattern holds."""
     if p[ep_bench.P_MODEL_REDUCED] >= 0.5:
-        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, COLOURS_REDUCED, N_COLOURS_REDUCED, PATTERN_REDUCED)
+        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, G_CS_REDUCED, G_C_REDUCED, G_RS_REDUCED,
+                             G_R_REDUCED)
     else:
-        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, COLOURS_DETAILED, N_COLOURS_DETAILED, PATTERN_DETAILED)
+        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, G_CS_DETAILED, G_C_DETAILED, G_RS_DETAILED,
+                             G_R_DETAILED)
 
 
 @nb.njit(**JIT)
 def stage_jacobian(t, y, u, p, f0, jac, ytmp, ftmp):
-    """The columns of the Jacobian the stage equations use (ACTIVE_*): all of the detailed
-    model's (:func:`jacobian`, 9 rhs calls), the 3 pressures of the reduced one (3 calls)."""
+    """The columns of the Jacobian the stage equations use (ACTIVE_*): the detailed model's
+    9 (7 rhs calls), the 3 pressures of the reduced one (3 calls)."""
     if p[ep_bench.P_MODEL_REDUCED] >= 0.5:
-        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, STAGE_COLOURS_REDUCED, N_STAGE_COLOURS_REDUCED,
-                             PATTERN_REDUCED)
+        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, S_CS_REDUCED, S_C_REDUCED, S_RS_REDUCED,
+                             S_R_REDUCED)
     else:
-        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, STAGE_COLOURS_DETAILED, N_STAGE_COLOURS_DETAILED,
-                             STAGE_PATTERN_DETAILED)
+        _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, S_CS_DETAILED, S_C_DETAILED, S_RS_DETAILED,
+                             S_R_DETAILED)
 
 
 @nb.njit(**INLINE)
