@@ -67,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     base = Bench.from_config(effects=[])
     runs = {"mixed": scenarios.mixed(2.0), "sweep": scenarios.slow_sweep(4.0 if args.quick else 10.0)}
     Bench.from_config().simulate(runs["mixed"][:5])  # compile (or load the numba cache) outside the timing
-    print(f"{'model':<9}{'effects':<9}{'scenario':<10}{'simulated s':>12}{'wall ms':>10}{'RTF':>9}{'substeps/step':>15}")
+    print(f"{'model':<9}{'effects':<9}{'scenario':<10}{'simulated s':>12}{'wall ms':>10}{'RTF':>9}{'substeps/step':>15}"
+          f"{'of it sensors ms':>18}")
     for model in ("detailed", "reduced"):
         for label, effects in (("off", ()), ("all on", MODEL_EFFECTS + SENSOR_EFFECTS)):
             bench = base.with_model(model).with_effects(effects)
@@ -78,12 +79,17 @@ def main(argv: list[str] | None = None) -> int:
                     sensors.measure(result.outputs)
                     return result
                 wall, result = _best_time(run)
+                # the sensor chain's share (numpy; with every sensor effect on, mostly the
+                # Gaussian draws of sensor_noise: one per signal and sample)
+                wall_sensors, _ = _best_time(lambda result=result, sensors=sensors: sensors.measure(result.outputs))
                 simulated = inputs.shape[0] * 1e-3
                 rtf = simulated / wall
                 key = f"rtf_{model}_{name}_effects_{'on' if effects else 'off'}"
                 figures[key] = round(rtf, 1)
+                figures[f"sensor_chain_{model}_{name}_effects_{'on' if effects else 'off'}_ns_per_step"] = round(
+                    wall_sensors / inputs.shape[0] * 1e9, 1)
                 print(f"{model:<9}{label:<9}{name:<10}{simulated:>12.1f}{wall * 1e3:>10.1f}{rtf:>9.0f}"
-                      f"{result.substeps / inputs.shape[0]:>15.2f}")
+                      f"{result.substeps / inputs.shape[0]:>15.2f}{wall_sensors * 1e3:>18.2f}")
 
     # batch: (a) the reference bench as configured, its physics parameters perturbed by
     # up to +-10 % (what a recalibration fit simulates); (b) every model effect on at a
