@@ -105,11 +105,11 @@ def effective_bulk_modulus(pressure, p):
     if x <= 0.0:
         return beta
     inv_n = p[P_AIR_INVERSE_POLYTROPIC_INDEX]  # 1 / n (derive)
-    inv_pa = 1.0 / max(pressure + 1.0e5, 1.0e4)  # 1 / absolute pressure [1/Pa]
-    # (p0/p)^(1/n) as exp(log(.)/n): ~10 ns less than pow per call, 4 calls per rhs
-    # (1e-15 relative difference)
-    r = x * math.exp(inv_n * math.log(1.0e5 * inv_pa))
-    return beta * (1.0 + r) / (1.0 + r * beta * inv_n * inv_pa)
+    p_abs = max(pressure + 1.0e5, 1.0e4)  # absolute pressure [Pa]
+    # (p0/p)^(1/n) as exp(-log(p/p0)/n): ~10 ns less than pow per call, 4 calls per rhs
+    # (1e-15 relative difference); the law multiplied through by p: one division
+    r = x * math.exp(-inv_n * math.log(1.0e-5 * p_abs))
+    return beta * (1.0 + r) * p_abs / (p_abs + r * beta * inv_n)
 
 
 @nb.njit(**JIT)
