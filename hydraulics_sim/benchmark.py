@@ -7,6 +7,8 @@ Measures, in one run on this machine:
   and ``sweep`` (10 s slow triangular sweep of seed 002 Fig. 6);
 - batch throughput: 256 parameter sets (random effect magnitudes) on the mixed
   scenario in parallel (numba, all cores), simulated s per wall s summed;
+- what each model effect adds to one call of the right-hand side (ns, at the states of
+  the mixed run with every model effect on);
 - the speed ratio to ``scipy.integrate.solve_ivp`` (Radau) at equal accuracy, on
   the configured bench and with every model effect on: both are scored against
   Radau at rtol 1e-8; the cheapest Radau tolerance that is at least as accurate
@@ -19,11 +21,13 @@ import json
 import os
 import time
 
+import numba as nb
 import numpy as np
 
 from hydraulics_sim import scenarios
 from hydraulics_sim.bench import Bench, reference_simulate, simulate_batch
 from hydraulics_sim.effects import EFFECTS
+from hydraulics_sim.models import ep_bench
 from hydraulics_sim.models.layout import P
 from hydraulics_sim.sensors import SensorModel
 
@@ -46,6 +50,27 @@ def _best_time(function, repeats: int | None = None) -> tuple[float, object]:
         result = function()
         best = min(best, time.perf_counter() - start)
     return best, result
+
+
+@nb.njit(cache=True)
+def _rhs_loop(states, inputs, p, repeats):
+    """``ep_bench.rhs`` at each of ``states`` (under ``inputs``), ``repeats`` times."""
+    dy = np.empty(states.shape[1])
+    total = 0.0
+    for _ in range(repeats):
+        for k in range(states.shape[0]):
+            ep_bench.rhs(0.0, states[k], inputs[k], p, dy)
+            total += dy[0]
+    return total
+
+
+def rhs_cost(bench: Bench, states: np.ndarray, inputs: np.ndarray) -> float:
+    """ns per call of the right-hand side of ``bench`` at the given states (best of 20)."""
+    p = bench.parameter_vector()
+    _rhs_loop(states, inputs, p, 1)
+    repeats = 10
+    wall, _ = _best_time(lambda: _rhs_loop(states, inputs, p, repeats), 20)
+    return wall / (repeats * states.shape[0]) * 1e9
 
 
 def nrmse(a: np.ndarray, b: np.ndarray) -> float:
@@ -90,6 +115,24 @@ def main(argv: list[str] | None = None) -> int:
                     wall_sensors / inputs.shape[0] * 1e9, 1)
                 print(f"{model:<9}{label:<9}{name:<10}{simulated:>12.1f}{wall * 1e3:>10.1f}{rtf:>9.0f}"
                       f"{result.substeps / inputs.shape[0]:>15.2f}{wall_sensors * 1e3:>18.2f}")
+
+    # what each model effect adds to one call of the right-hand side, at the states of the
+    # mixed run with every model effect on (where a real-time budget goes)
+    print(f"\n{'right-hand side, ns per call':<30}{'detailed':>10}{'reduced':>10}")
+    costs = {}
+    for model in ("detailed", "reduced"):
+        everything = base.with_model(model).with_effects(MODEL_EFFECTS)
+        states = everything.simulate(runs["mixed"]).states[::10].copy()
+        inputs_at = runs["mixed"][::10].copy()
+        costs[model] = {"off": rhs_cost(base.with_model(model), states, inputs_at)}
+        for name in MODEL_EFFECTS:
+            costs[model][name] = rhs_cost(base.with_model(model).with_effects([name]), states, inputs_at)
+        costs[model]["all model effects"] = rhs_cost(everything, states, inputs_at)
+        figures[f"rhs_ns_{model}_effects_off"] = round(costs[model]["off"], 1)
+        figures[f"rhs_ns_{model}_model_effects_on"] = round(costs[model]["all model effects"], 1)
+    for name in ("off",) + MODEL_EFFECTS + ("all model effects",):
+        cells = [costs[m][name] if name == "off" else costs[m][name] - costs[m]["off"] for m in ("detailed", "reduced")]
+        print(f"{name:<30}" + "".join((f"{c:.0f}" if name == "off" else f"{c:+.0f}").rjust(10) for c in cells))
 
     # batch: (a) the reference bench as configured, its physics parameters perturbed by
     # up to +-10 % (what a recalibration fit simulates); (b) every model effect on at a
