@@ -65,9 +65,9 @@ def _rhs_loop(states, inputs, p, repeats):
 
 
 def rhs_cost(bench: Bench, states: np.ndarray, inputs: np.ndarray) -> float:
-    """ns per call of the right-hand side of ``bench`` at the given states (best of 20)."""
+    """ns per call of the right-hand side of ``bench`` at the given states (best of 20; the
+    first, which may compile, is one of them)."""
     p = bench.parameter_vector()
-    _rhs_loop(states, inputs, p, 1)
     repeats = 10
     wall, _ = _best_time(lambda: _rhs_loop(states, inputs, p, repeats), 20)
     return wall / (repeats * states.shape[0]) * 1e9
@@ -120,10 +120,10 @@ def main(argv: list[str] | None = None) -> int:
     # mixed run with every model effect on (where a real-time budget goes)
     print(f"\n{'right-hand side, ns per call':<30}{'detailed':>10}{'reduced':>10}")
     costs = {}
+    inputs_at = runs["mixed"][::10].copy()
     for model in ("detailed", "reduced"):
         everything = base.with_model(model).with_effects(MODEL_EFFECTS)
         states = everything.simulate(runs["mixed"]).states[::10].copy()
-        inputs_at = runs["mixed"][::10].copy()
         costs[model] = {"off": rhs_cost(base.with_model(model), states, inputs_at)}
         for name in MODEL_EFFECTS:
             costs[model][name] = rhs_cost(base.with_model(model).with_effects([name]), states, inputs_at)

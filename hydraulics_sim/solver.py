@@ -157,8 +157,6 @@ PATTERN_DETAILED = ep_bench.jacobian_pattern(False)
 PATTERN_REDUCED = ep_bench.jacobian_pattern(True)
 COLOURS_DETAILED = _colour_columns(PATTERN_DETAILED)
 COLOURS_REDUCED = _colour_columns(PATTERN_REDUCED)
-N_COLOURS_DETAILED = int(COLOURS_DETAILED.max()) + 1
-N_COLOURS_REDUCED = int(COLOURS_REDUCED.max()) + 1
 # States in the implicit stage equations, ``W = I - gamma h J[S, S]`` (identity elsewhere):
 # a W-method keeps its order with any approximate Jacobian (Verwer et al. 1999); the states
 # left out are integrated by the explicit part of the scheme (with J = 0, ROS2 is Heun's
@@ -193,22 +191,21 @@ _MOVING_DETAILED[[ep_bench.Y_CYLINDER_POSITION, ep_bench.Y_CYLINDER_VELOCITY,
 ACTIVE_DETAILED = np.flatnonzero(_MOVING_DETAILED).astype(np.int64)
 STAGE_PATTERN_DETAILED = PATTERN_DETAILED & np.outer(_MOVING_DETAILED, _MOVING_DETAILED)
 STAGE_COLOURS_DETAILED = _colour_columns(STAGE_PATTERN_DETAILED)
-N_STAGE_COLOURS_DETAILED = int(STAGE_COLOURS_DETAILED.max()) + 1
 ACTIVE_REDUCED = np.array([ep_bench.Y_PUMP_PRESSURE, ep_bench.Y_CYLINDER_PRESSURE_A, ep_bench.Y_CYLINDER_PRESSURE_B],
                           dtype=np.int64)
 
 
-def _restrict(colours: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, int]:
+def _restrict(colours: np.ndarray, active: np.ndarray) -> np.ndarray:
     """Colours of the active columns only (renumbered), -1 for the others."""
     out = np.full_like(colours, -1)
     used = sorted({int(colours[j]) for j in active if colours[j] >= 0})
     for j in active:
         if colours[j] >= 0:
             out[j] = used.index(int(colours[j]))
-    return out, len(used)
+    return out
 
 
-STAGE_COLOURS_REDUCED, N_STAGE_COLOURS_REDUCED = _restrict(COLOURS_REDUCED, ACTIVE_REDUCED)
+STAGE_COLOURS_REDUCED = _restrict(COLOURS_REDUCED, ACTIVE_REDUCED)
 
 
 def _split_leading(pattern: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -273,13 +270,13 @@ def _groups(colours: np.ndarray, pattern: np.ndarray) -> tuple[np.ndarray, ...]:
     """The colouring as index lists for :func:`_grouped_differences`: the columns of colour
     c are ``columns[column_start[c]:column_start[c + 1]]``, the rows that read column j
     ``rows[row_start[j]:row_start[j + 1]]``."""
-    n_colours = int(colours.max()) + 1
-    columns = [j for c in range(n_colours) for j in np.flatnonzero(colours == c)]
-    column_start = np.cumsum([0] + [int((colours == c).sum()) for c in range(n_colours)])
-    rows = [r for j in range(pattern.shape[1]) for r in np.flatnonzero(pattern[:, j])]
-    row_start = np.cumsum([0] + [int(pattern[:, j].sum()) for j in range(pattern.shape[1])])
-    return (np.array(column_start, dtype=np.int64), np.array(columns, dtype=np.int64),
-            np.array(row_start, dtype=np.int64), np.array(rows, dtype=np.int64))
+    coloured = np.flatnonzero(colours >= 0)
+    columns = coloured[np.argsort(colours[coloured], kind="stable")]
+    column_start = np.concatenate(([0], np.cumsum(np.bincount(colours[coloured]))))
+    _, rows = np.nonzero(pattern.T)   # the pattern's entries column by column, rows ascending
+    row_start = np.concatenate(([0], np.cumsum(pattern.sum(axis=0))))
+    return (column_start.astype(np.int64), columns.astype(np.int64), row_start.astype(np.int64),
+            rows.astype(np.int64))
 
 
 # (index lists, not scans of colours and pattern per colour: 13 x 13 tests per colour cost
