@@ -22,6 +22,11 @@ from hydraulics_sim.models.layout import EFFECT_PARAMETERS, INPUTS, N_INPUTS, N_
 SHAPE_DEFAULTS = {"spool_friction_velocity": 1.0e-3, "cylinder_stribeck_velocity": 0.01,
                   "air_polytropic_index": 1.4, "speed_ripple_order": 9.0}
 OUTPUTS = ep_bench.OUTPUTS
+# every effect slot of the parameter vector is owned by a registered effect or is a shape
+# parameter (else parameter_vector would leave it 0); checked once: registering adds owners
+_UNOWNED = [name for name, _unit in EFFECT_PARAMETERS
+            if name not in SHAPE_DEFAULTS and not any(name in c.parameters for c in EFFECTS.values())]
+assert not _UNOWNED, f"effect parameters without an effect: {_UNOWNED}"
 
 
 @dataclass
@@ -98,18 +103,21 @@ class Bench:
 
     def parameter_vector(self) -> np.ndarray:
         """The compiled model's ``p`` (layout.PARAMETERS order)."""
-        p = np.zeros(len(P))
+        values = [0.0] * len(P)   # (filled as a list: item assignment into an array costs ~10 us more)
         for name, value in self.physics.items():
-            p[P[name]] = value
-        p[P["model_reduced"]] = 1.0 if self.model == "reduced" else 0.0
+            values[P[name]] = value
+        values[P["model_reduced"]] = 1.0 if self.model == "reduced" else 0.0
         for name, value in self.shape.items():
-            p[P[name]] = value
-        for name, cls in EFFECTS.items():
+            values[P[name]] = value
+        for name, cls in EFFECTS.items():   # as effect_values(name), inlined (~12 us less per run)
             if cls.kind == "model":
-                for key, value in self.effect_values(name).items():
-                    p[P[key]] = value
-        for name, _unit in EFFECT_PARAMETERS:  # every effect slot must be owned or shaped
-            assert name in SHAPE_DEFAULTS or any(name in c.parameters for c in EFFECTS.values()), name
+                for key, value in cls.parameters.items():
+                    values[P[key]] = value
+                if name in self.enabled:
+                    for key, value in self.effect_settings.get(name, {}).items():
+                        if key in cls.parameters:
+                            values[P[key]] = value
+        p = np.array(values, dtype=float)
         ep_bench.derive(p)
         return p
 

@@ -13,10 +13,13 @@ The gap diagnosis enumerates :data:`EFFECTS` as its candidates.
 """
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
+import numba as nb
 import numpy as np
 
+from hydraulics_sim.models.ep_bench import JIT
 from hydraulics_sim.models.layout import P
 
 
@@ -177,10 +180,49 @@ class SensorNoise(SensorEffect):
         std = settings["relative_std"] * (ranges[:, 1] - ranges[:, 0])
         if not np.any(std > 0):
             return values
-        noise = rng.standard_normal(values.shape)
-        noise *= std
-        values += noise
+        _add_scaled(values, standard_normal(rng, values.size), std)
         return values
+
+
+# Below this many draws, numpy's ziggurat (one call) is quicker than the transform's passes
+# (the sim node draws one sample's 12 at a time).
+BOX_MULLER_MIN_DRAWS = 1024
+
+
+def standard_normal(rng: np.random.Generator, size: int) -> np.ndarray:
+    """``size`` independent standard normal draws (float32 for large ``size``).
+
+    Large sizes by the Box-Muller transform (Box, Muller, Ann. Math. Statist. 29 (1958)
+    610-611: ``sqrt(-2 ln u) (cos 2 pi v, sin 2 pi v)`` of two uniforms on (0, 1] x [0, 1),
+    exact) on numpy's float32 uniforms, where numpy's log/sqrt/sin/cos run vectorised:
+    measured on this VM 5.5 ns per draw against 10.9 for ``rng.standard_normal`` (float64
+    ziggurat; float32 ziggurat 9.8), which was half of a reduced-model run's wall time
+    with every effect on. The float32 uniforms (24 bits) bound a draw to 5.77 sigma (a
+    sensor's noise beyond it: 8e-9 of the samples)."""
+    if size < BOX_MULLER_MIN_DRAWS:
+        return rng.standard_normal(size)
+    half = (size + 1) // 2
+    radius = rng.random(half, dtype=np.float32)
+    angle = rng.random(half, dtype=np.float32)
+    np.subtract(np.float32(1.0), radius, out=radius)   # (0, 1]: the log stays finite
+    np.log(radius, out=radius)
+    radius *= np.float32(-2.0)
+    np.sqrt(radius, out=radius)
+    angle *= np.float32(2.0 * math.pi)
+    draws = np.empty(2 * half, dtype=np.float32)
+    np.multiply(radius, np.cos(angle), out=draws[:half])
+    np.multiply(radius, np.sin(angle), out=draws[half:])
+    return draws[:size]
+
+
+@nb.njit(**JIT)
+def _add_scaled(values, noise, std):
+    """``values[t, j] += std[j] * noise[t n + j]`` in place, one pass (numpy: a product
+    array and an add)."""
+    n = values.shape[1]
+    for t in range(values.shape[0]):
+        for j in range(n):
+            values[t, j] += std[j] * noise[t * n + j]
 
 
 @register_effect
@@ -196,8 +238,15 @@ class SensorQuantisation(SensorEffect):
         if bits <= 0:
             return values
         lsb = (ranges[:, 1] - ranges[:, 0]) / (2 ** bits - 1)
-        values -= ranges[:, 0]      # lo + round((v - lo) / lsb) lsb, in place (fewer fresh arrays)
-        values /= lsb
-        np.round(values, out=values)
-        values *= lsb
-        return np.add(ranges[:, 0], values, out=values)
+        _quantise(values, ranges[:, 0], lsb, 1.0 / lsb)
+        return values
+
+
+@nb.njit(**JIT)
+def _quantise(values, lo, lsb, per_lsb):
+    """``lo + round((v - lo) / lsb) lsb`` (round half to even) in place, one pass, the
+    division as a product with ``per_lsb = 1 / lsb`` (in numpy five passes: 30 of 250 ns
+    per sample of the sensor chain; one pass dividing 19, multiplying 7)."""
+    for t in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            values[t, j] = lo[j] + np.rint((values[t, j] - lo[j]) * per_lsb[j]) * lsb[j]

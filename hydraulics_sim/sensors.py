@@ -5,11 +5,12 @@ from __future__ import annotations
 
 from collections import deque
 
+import numba as nb
 import numpy as np
 
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.effects import EFFECTS
-from hydraulics_sim.models.ep_bench import OUTPUTS
+from hydraulics_sim.models.ep_bench import JIT, OUTPUTS
 
 SENSOR_EFFECTS = ("sensor_delay", "sensor_noise", "sensor_quantisation")  # order of the signal chain
 
@@ -36,7 +37,9 @@ class SensorModel:
 
     def measure(self, outputs: np.ndarray) -> np.ndarray:
         """Whole run: plant outputs (T, n_outputs) -> measured signals (T, len(names))."""
-        values = np.asarray(outputs)[:, self.columns]   # (a copy: the chain works in place)
+        outputs = np.asarray(outputs, dtype=float)
+        values = np.empty((outputs.shape[0], self.columns.size))   # the chain works in place
+        _take_columns(outputs, self.columns, values)
         for name in SENSOR_EFFECTS:
             values = EFFECTS[name].apply(values, self.settings[name], self.dt, self.ranges, self.rng)
         return self.saturate(values, in_place=True)
@@ -45,7 +48,10 @@ class SensorModel:
         """A transducer reads no further than its range (the signal table's min/max),
         as the rig's sensors and the DBC do. ``in_place``: clip ``values`` itself (a
         fresh 1 MB result costs ~0.5 ms of page faults on this VM for a 10 s run)."""
-        return np.clip(values, self.ranges[:, 0], self.ranges[:, 1], out=values if in_place else None)
+        if not in_place:
+            values = values.copy()
+        _clip(values, self.ranges[:, 0], self.ranges[:, 1])
+        return values
 
     def sample(self, outputs: np.ndarray) -> np.ndarray:
         """One sample at a time (the sim node): the same chain, delay by a ring buffer."""
@@ -56,3 +62,24 @@ class SensorModel:
         for name in SENSOR_EFFECTS[1:]:
             values = EFFECTS[name].apply(values, self.settings[name], self.dt, self.ranges, self.rng)
         return self.saturate(values, in_place=True)[0]
+
+
+@nb.njit(**JIT)
+def _take_columns(outputs, columns, values):
+    """``values[:] = outputs[:, columns]`` in one pass (numpy's fancy index: ~10 ns per sample)."""
+    for t in range(outputs.shape[0]):
+        for j in range(columns.shape[0]):
+            values[t, j] = outputs[t, columns[j]]
+
+
+@nb.njit(**JIT)
+def _clip(values, lo, hi):
+    """Each column of ``values`` into ``[lo, hi]`` in place, a NaN left NaN (as np.clip:
+    a missing reading must not turn into a plausible one), one pass (np.clip ~20 ns per sample)."""
+    for t in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            v = values[t, j]
+            if v < lo[j]:
+                values[t, j] = lo[j]
+            elif v > hi[j]:
+                values[t, j] = hi[j]

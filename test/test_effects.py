@@ -8,7 +8,7 @@ import pytest
 
 from hydraulics_sim import scenarios
 from hydraulics_sim.bench import Bench, inputs_from
-from hydraulics_sim.effects import EFFECTS, Effect, register_effect
+from hydraulics_sim.effects import BOX_MULLER_MIN_DRAWS, EFFECTS, Effect, register_effect, standard_normal
 from hydraulics_sim.sensors import SensorModel
 
 SPEED = scenarios.NOMINAL_SPEED
@@ -141,6 +141,39 @@ def test_sensor_effects(nominal):
     # streaming gives the same as the whole-run chain
     stream = SensorModel({"sensor_delay": {"delay_s": 0.005}}, dt)
     assert np.array_equal(np.array([stream.sample(row) for row in r.outputs]), delayed)
+
+
+@pytest.mark.parametrize("size", [200_001, 400])   # the Box-Muller path (odd size) and numpy's ziggurat
+def test_sensor_noise_draws_are_standard_normal(size):
+    """Moments and tails of N(0, 1) within a few standard errors, and no correlation between
+    neighbours or between the cos and sin halves of the Box-Muller pairs."""
+    assert (size >= BOX_MULLER_MIN_DRAWS) == (size > 1000)
+    z = np.asarray(standard_normal(np.random.default_rng(7), size), dtype=float)
+    assert z.shape == (size,) and np.all(np.isfinite(z))
+    n = z.size
+    assert abs(z.mean()) < 5 / math.sqrt(n)
+    assert abs(z.std() - 1.0) < 5 * math.sqrt(0.5 / n)
+    kurtosis = np.mean((z - z.mean()) ** 4) / z.var() ** 2
+    assert abs(kurtosis - 3.0) < 5 * math.sqrt(24 / n)
+    tail = np.mean(np.abs(z) > 1.959964)   # 5 % two-sided
+    assert abs(tail - 0.05) < 5 * math.sqrt(0.05 * 0.95 / n)
+    half = n // 2
+    for a, b in ((z[:-1], z[1:]), (z[:half], z[half:2 * half])):
+        assert abs(np.corrcoef(a, b)[0, 1]) < 5 / math.sqrt(a.size)
+
+
+def test_saturation_keeps_a_missing_reading_missing(nominal):
+    """A NaN from the plant stays NaN through the sensor chain (it must not read as a plausible
+    value at a range limit); out-of-range values go to the range."""
+    outputs = nominal.simulate(hold(seconds=0.01)).outputs.copy()
+    sensors = SensorModel({"sensor_quantisation": {"bits": 12}, "sensor_noise": {"relative_std": 0.001}}, 1e-3)
+    i_p = sensors.names.index("pump_pressure")
+    column = int(sensors.columns[i_p])
+    outputs[3, column] = np.nan
+    outputs[4, column] = 1e12
+    measured = sensors.measure(outputs)
+    assert np.isnan(measured[3, i_p]) and np.isfinite(np.delete(measured[:, i_p], 3)).all()
+    assert measured[4, i_p] == sensors.ranges[i_p, 1]
 
 
 def test_a_user_effect_is_one_registered_class(nominal):
