@@ -58,6 +58,7 @@ def derive(p):
     p[P_JET_FORCE_COEFFICIENT] = 2.0 * p[P_VALVE_DISCHARGE_COEFFICIENT] * math.cos(p[P_JET_ANGLE])
     p[P_ORIFICE_COEFFICIENT] = math.sqrt(2.0 / p[P_DENSITY])
     p[P_AIR_INVERSE_POLYTROPIC_INDEX] = 1.0 / p[P_AIR_POLYTROPIC_INDEX]
+    p[P_TAN_SWASH_MAX_ANGLE] = math.tan(p[P_SWASH_MAX_ANGLE])
 
 
 @nb.njit(**JIT)
@@ -112,7 +113,7 @@ def effective_bulk_modulus(pressure, p):
     return beta * (1.0 + r) * p_abs / (p_abs + r * beta * inv_n)
 
 
-@nb.njit(**JIT)
+@nb.njit(**INLINE)
 def valve_flows(s_v, p_h, p_a, p):
     """Control valve flow into the pushing cylinder and its jet force.
 
@@ -621,7 +622,7 @@ def _fill_outputs(full, tan_phi, omega_c, q_p, q_load, p, out):
     out[9] = full[Y_CYLINDER_POSITION]
     out[10] = full[Y_CYLINDER_PRESSURE_A]
     out[11] = full[Y_CYLINDER_PRESSURE_B]
-    out[12] = tan_phi / math.tan(p[P_SWASH_MAX_ANGLE])  # normalised displacement alpha
+    out[12] = tan_phi / p[P_TAN_SWASH_MAX_ANGLE]  # normalised displacement alpha (derive: tan(phi_max))
     out[13] = q_p * p_h  # hydraulic output power [W]
     out[14] = torque * omega_c  # shaft input power [W]
 

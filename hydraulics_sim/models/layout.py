@@ -93,6 +93,7 @@ DERIVED = (
     ("jet_force_coefficient", "1"),                # 2 alpha_v cos(phi_jet), seed 002 (13)
     ("orifice_coefficient", "m^1.5/kg^0.5"),       # sqrt(2 / rho), seed 002 (8), seed 000 (2)
     ("air_inverse_polytropic_index", "1"),         # 1 / n of the entrained-air law (effective_bulk_modulus)
+    ("tan_swash_max_angle", "1"),                  # tan(phi_max): alpha = tan(phi) / tan(phi_max) (outputs)
 )
 PARAMETERS = PHYSICS + EFFECT_PARAMETERS + DERIVED
 N_PARAMS = len(PARAMETERS)
