@@ -36,8 +36,13 @@ GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 # 4.11 -> 3.65 (effects off), 5.75 -> 5.36 (every model effect), NRMSE vs Radau within
 # 0.3 %, but the full stroke with twice the configured flow forces reached 90 % at
 # 361.99 ms instead of Radau's 363.01 (at 8: 363.13; test_effects' flow-forces test).
+# Reduced 16 -> 32 once the stops were followed (mixed first 1.4 s vs Radau rtol 1e-8, worst
+# NRMSE / substeps per step): effects off 0.063 -> 0.069 % / 1.137 -> 1.140, every model
+# effect 0.018 -> 0.018 % / 1.156; ns per output step (best of 40) every model effect mixed
+# 756 -> 729, sweep 588 -> 565; 128 random effect magnitudes 1.174 -> 1.171 substeps per
+# step, max 1.233 -> 1.232. (64: off 0.080 %, every effect sweep 556 ns: kept at 32.)
 JACOBIAN_EVERY_DETAILED = 8
-JACOBIAN_EVERY_REDUCED = 16
+JACOBIAN_EVERY_REDUCED = 32
 INPUT_SCALE = np.array([24.0, 300.0, 1.0, 1.0, 1.0])  # V, rad/s, 1, 1, 1 (layout.INPUTS)
 INPUT_CHANGE = 0.01
 MAX_HALVINGS = 10
