@@ -238,7 +238,8 @@ class SensorQuantisation(SensorEffect):
         if bits <= 0:
             return values
         lsb = (ranges[:, 1] - ranges[:, 0]) / (2 ** bits - 1)
-        _quantise(values, ranges[:, 0], lsb, 1.0 / lsb)
+        _quantise(values, np.ascontiguousarray(ranges[:, 0]), lsb, 1.0 / lsb)   # (contiguous: a strided lo
+        # keeps the loop from vectorising, 3x slower)
         return values
 
 

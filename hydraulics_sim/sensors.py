@@ -29,6 +29,8 @@ class SensorModel:
         self.names = tuple(s.name for s in table.of("sensor") if s.name in OUTPUTS)
         self.columns = np.array([OUTPUTS.index(n) for n in self.names])
         self.ranges = np.array([[table.by_name(n).minimum, table.by_name(n).maximum] for n in self.names])
+        # the range's columns as contiguous arrays (strided, the clip loop ran 3x slower)
+        self._lo, self._hi = self.ranges[:, 0].copy(), self.ranges[:, 1].copy()
         self.settings = {name: {**EFFECTS[name].neutral(), **settings.get(name, {})} for name in SENSOR_EFFECTS}
         self.dt = dt
         self.rng = np.random.default_rng(seed)
@@ -50,7 +52,7 @@ class SensorModel:
         fresh 1 MB result costs ~0.5 ms of page faults on this VM for a 10 s run)."""
         if not in_place:
             values = values.copy()
-        _clip(values, self.ranges[:, 0], self.ranges[:, 1])
+        _clip(values, self._lo, self._hi)
         return values
 
     def sample(self, outputs: np.ndarray) -> np.ndarray:
@@ -79,7 +81,5 @@ def _clip(values, lo, hi):
     for t in range(values.shape[0]):
         for j in range(values.shape[1]):
             v = values[t, j]
-            if v < lo[j]:
-                values[t, j] = lo[j]
-            elif v > hi[j]:
-                values[t, j] = hi[j]
+            v = lo[j] if v < lo[j] else v   # (NaN compares false both times; selects, no branches)
+            values[t, j] = hi[j] if v > hi[j] else v
