@@ -382,6 +382,37 @@ def _solve_active(w, piv, lead, rest, jac, gh, b, scratch):
         b[rest[a]] = scratch[a]
 
 
+assert LEAD_REDUCED.size == 0 and REST_REDUCED.size == 3   # _solve_reduced
+R0, R1, R2 = (int(j) for j in REST_REDUCED)
+
+
+@nb.njit(**INLINE)
+def _solve_reduced(w, piv, b):
+    """:func:`_solve_active` for the reduced model (no leading states, its three pressures
+    REST_REDUCED in the LU), written out: the same operations in the same order (results bit
+    for bit), without the loop set-up and index arithmetic of the general n (two solves per
+    substep)."""
+    s0 = b[R0]
+    s1 = b[R1]
+    s2 = b[R2]
+    if piv[0] == 1:
+        s0, s1 = s1, s0
+    elif piv[0] == 2:
+        s0, s2 = s2, s0
+    if piv[1] == 2:
+        s1, s2 = s2, s1
+    s1 -= w[1, 0] * s0
+    s2 -= w[2, 0] * s0
+    s2 -= w[2, 1] * s1
+    s2 = s2 * w[2, 2]
+    s1 = (s1 - w[1, 2] * s2) * w[1, 1]
+    acc = s0 - w[0, 1] * s1
+    acc -= w[0, 2] * s2
+    b[R0] = acc * w[0, 0]
+    b[R1] = s1
+    b[R2] = s2
+
+
 @nb.njit(**INLINE)
 def friction_moved(y, p, h, slopes):
     """True if a friction slope at ``y`` has moved by FRICTION_SLOPE_CHANGE from the one
@@ -571,13 +602,19 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
             factored[slot] = h
         for k in range(n):
             k1[k] = f0[k]
-        _solve_active(ws, ps, lead, rest, jac, gh, k1, scratch)
+        if reduced:
+            _solve_reduced(ws, ps, k1)
+        else:
+            _solve_active(ws, ps, lead, rest, jac, gh, k1, scratch)
         for k in range(n):
             ytmp[k] = y[k] + h * k1[k]
         rhs(tt + h, ytmp, u, p, ftmp)
         for k in range(n):
             k2[k] = ftmp[k] - 2.0 * k1[k]
-        _solve_active(ws, ps, lead, rest, jac, gh, k2, scratch)
+        if reduced:
+            _solve_reduced(ws, ps, k2)
+        else:
+            _solve_active(ws, ps, lead, rest, jac, gh, k2, scratch)
         # error of the embedded first-order solution y + h k1: 0.5 h (k1 + k2), against
         # its scale atol + rtol |y|: too large (or not finite) anywhere, or below a
         # quarter of it everywhere (the substep may double). Compared, not divided
