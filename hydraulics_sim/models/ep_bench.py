@@ -113,6 +113,18 @@ def effective_bulk_modulus(pressure, p):
     return beta * (1.0 + r) * p_abs / (p_abs + r * beta * inv_n)
 
 
+@nb.njit(**JIT)
+def volume_stiffness(pressure, net_inflow, p):
+    """:func:`effective_bulk_modulus` of an oil volume whose pressure rate is
+    ``beta_e / V * net_inflow`` [Pa]; where the net inflow is exactly 0 (an idle
+    cylinder's chambers: valve closed, rod at rest) the rate is 0 whatever the modulus,
+    and the entrained-air law (an exp and a log) is not evaluated (``beta`` instead: the
+    same rate, bit for bit)."""
+    if net_inflow == 0.0:
+        return p[P_BULK_MODULUS]
+    return effective_bulk_modulus(pressure, p)
+
+
 @nb.njit(**INLINE)
 def valve_flows(s_v, p_h, p_a, p):
     """Control valve flow into the pushing cylinder and its jet force.
@@ -284,7 +296,8 @@ def cylinder_friction(v, p):
     plus viscous ``b v`` (the seed 001 sec. 4.2.4 measurement fitted a Fourier map; this is
     the physical form it approximates)."""
     f = p[P_CYLINDER_VISCOUS_FRICTION] * v
-    if cylinder_friction_on(p):
+    if cylinder_friction_on(p) and v != 0.0:   # (at rest the Stribeck term is F_s tanh(0) = 0: its exp
+        # and tanh are not evaluated; the same result to the sign of zero, F_s >= 0)
         f_c = p[P_CYLINDER_COULOMB_FRICTION]
         f_s = p[P_CYLINDER_STATIC_FRICTION]
         v_s = p[P_CYLINDER_STRIBECK_VELOCITY]
@@ -439,8 +452,8 @@ def _bench(t, y, u, p, dy, u_out, out, with_outputs):
         dy[Y_SWASH_ANGLE], dy[Y_SWASH_RATE] = stop(phi, omega_s, a_s, p[P_SWASH_MIN_ANGLE], phi_max)
         # pushing-cylinder pressure (7)
         volume_a = p[P_PUSHING_DEAD_VOLUME] + a_1 * r_a * tan_phi
-        dy[Y_CONTROL_PRESSURE] = effective_bulk_modulus(p_a, p) / volume_a * (
-            -a_1 * r_a * dy[Y_SWASH_ANGLE] / cos2 + q_a)
+        q_net_a = -a_1 * r_a * dy[Y_SWASH_ANGLE] / cos2 + q_a
+        dy[Y_CONTROL_PRESSURE] = volume_stiffness(p_a, q_net_a, p) / volume_a * q_net_a
         omega_s = dy[Y_SWASH_ANGLE]
 
     # drive: speed-controlled (seed 002 sec. 4: the dynamics of the shaft are not
@@ -466,13 +479,15 @@ def _bench(t, y, u, p, dy, u_out, out, with_outputs):
     dy[Y_CYLINDER_POSITION], dy[Y_CYLINDER_VELOCITY] = stop(x, v, force / p[P_LOAD_MASS], 0.0,
                                                             p[P_CYLINDER_STROKE])
     v_eff = dy[Y_CYLINDER_POSITION]
-    dy[Y_CYLINDER_PRESSURE_A] = effective_bulk_modulus(p_1, p) / (p[P_CYLINDER_DEAD_VOLUME_A] + a_c1 * x) * (
-        q_1 - a_c1 * v_eff - q_int - c_ext * p_1)
-    dy[Y_CYLINDER_PRESSURE_B] = effective_bulk_modulus(p_2, p) / (
-        p[P_CYLINDER_DEAD_VOLUME_B] + a_c2 * (p[P_CYLINDER_STROKE] - x)) * (q_2 + a_c2 * v_eff + q_int - c_ext * p_2)
+    q_net_1 = q_1 - a_c1 * v_eff - q_int - c_ext * p_1
+    q_net_2 = q_2 + a_c2 * v_eff + q_int - c_ext * p_2
+    dy[Y_CYLINDER_PRESSURE_A] = volume_stiffness(p_1, q_net_1, p) / (p[P_CYLINDER_DEAD_VOLUME_A] + a_c1 * x) * q_net_1
+    dy[Y_CYLINDER_PRESSURE_B] = volume_stiffness(p_2, q_net_2, p) / (
+        p[P_CYLINDER_DEAD_VOLUME_B] + a_c2 * (p[P_CYLINDER_STROKE] - x)) * q_net_2
 
     # line volume pressure, seed 002 (18) with the bench's outflows
-    dy[Y_PUMP_PRESSURE] = effective_bulk_modulus(p_h, p) / p[P_LINE_VOLUME] * (q_p - q_load - q_relief - q_line)
+    q_net_h = q_p - q_load - q_relief - q_line
+    dy[Y_PUMP_PRESSURE] = volume_stiffness(p_h, q_net_h, p) / p[P_LINE_VOLUME] * q_net_h
     cavitation_floor(y, p, dy)
 
     if with_outputs:  # as outputs(y, u_out, p, out) computes them
