@@ -2,7 +2,8 @@
 
 Measures, in one run on this machine:
 - real-time factor (simulated s per wall s, one core, 1 kHz output) of the
-  detailed and the reduced model, all effects off and all on, on two scenarios:
+  detailed and the reduced model, all effects off and all on (each row the best of
+  three passes over the table), on two scenarios:
   ``mixed`` (2 s: steps, sweep, load steps, both swash stops, cylinder motion)
   and ``sweep`` (10 s slow triangular sweep of seed 002 Fig. 6);
 - batch throughput: 256 parameter sets (random effect magnitudes) on the mixed
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import time
 
@@ -34,6 +36,7 @@ from hydraulics_sim.sensors import SensorModel
 MODEL_EFFECTS = tuple(name for name, cls in EFFECTS.items() if cls.kind == "model")
 SENSOR_EFFECTS = tuple(name for name, cls in EFFECTS.items() if cls.kind == "sensor")
 ACCURACY_SIGNALS = ("displacement_ratio", "pump_pressure", "cylinder_position")
+ROUNDS = 3  # passes over the real-time-factor table (best of each row)
 
 
 def _best_time(function, repeats: int | None = None) -> tuple[float, object]:
@@ -94,27 +97,39 @@ def main(argv: list[str] | None = None) -> int:
     Bench.from_config().simulate(runs["mixed"][:5])  # compile (or load the numba cache) outside the timing
     print(f"{'model':<9}{'effects':<9}{'scenario':<10}{'simulated s':>12}{'wall ms':>10}{'RTF':>9}{'substeps/step':>15}"
           f"{'of it sensors ms':>18}")
+    rows = []
     for model in ("detailed", "reduced"):
         for label, effects in (("off", ()), ("all on", MODEL_EFFECTS + SENSOR_EFFECTS)):
             bench = base.with_model(model).with_effects(effects)
             sensors = SensorModel({n: bench.effect_values(n) for n in SENSOR_EFFECTS if n in effects}, 1e-3)
             for name, inputs in runs.items():
-                def run(bench=bench, inputs=inputs, sensors=sensors):
-                    result = bench.simulate(inputs)
-                    sensors.measure(result.outputs)
-                    return result
-                wall, result = _best_time(run)
-                # the sensor chain's share (numpy; with every sensor effect on, mostly the
-                # Gaussian draws of sensor_noise: one per signal and sample)
-                wall_sensors, _ = _best_time(lambda result=result, sensors=sensors: sensors.measure(result.outputs))
-                simulated = inputs.shape[0] * 1e-3
-                rtf = simulated / wall
-                key = f"rtf_{model}_{name}_effects_{'on' if effects else 'off'}"
-                figures[key] = round(rtf, 1)
-                figures[f"sensor_chain_{model}_{name}_effects_{'on' if effects else 'off'}_ns_per_step"] = round(
-                    wall_sensors / inputs.shape[0] * 1e9, 1)
-                print(f"{model:<9}{label:<9}{name:<10}{simulated:>12.1f}{wall * 1e3:>10.1f}{rtf:>9.0f}"
-                      f"{result.substeps / inputs.shape[0]:>15.2f}{wall_sensors * 1e3:>18.2f}")
+                rows.append({"model": model, "label": label, "effects": effects, "bench": bench, "sensors": sensors,
+                             "name": name, "inputs": inputs, "wall": math.inf, "wall_sensors": math.inf})
+    # ROUNDS passes over the table, each row's best kept: this VM runs at half speed for
+    # stretches of seconds, and one pass let such a stretch take whole rows (a pass in one:
+    # reduced all on mixed 816x, the passes before and after it ~1350x)
+    for _ in range(1 if args.quick else ROUNDS):
+        for row in rows:
+            def run(bench=row["bench"], inputs=row["inputs"], sensors=row["sensors"]):
+                result = bench.simulate(inputs)
+                sensors.measure(result.outputs)
+                return result
+            wall, result = _best_time(run)
+            # the sensor chain's share (numba passes; with every sensor effect on, mostly the
+            # Gaussian draws of sensor_noise: one per signal and sample)
+            wall_sensors, _ = _best_time(lambda result=result, sensors=row["sensors"]: sensors.measure(result.outputs))
+            row["wall"] = min(row["wall"], wall)
+            row["wall_sensors"] = min(row["wall_sensors"], wall_sensors)
+            row["substeps"] = result.substeps
+    for row in rows:
+        model, name, inputs, wall, wall_sensors = row["model"], row["name"], row["inputs"], row["wall"], row["wall_sensors"]
+        simulated = inputs.shape[0] * 1e-3
+        rtf = simulated / wall
+        state = "on" if row["effects"] else "off"
+        figures[f"rtf_{model}_{name}_effects_{state}"] = round(rtf, 1)
+        figures[f"sensor_chain_{model}_{name}_effects_{state}_ns_per_step"] = round(wall_sensors / inputs.shape[0] * 1e9, 1)
+        print(f"{model:<9}{row['label']:<9}{name:<10}{simulated:>12.1f}{wall * 1e3:>10.1f}{rtf:>9.0f}"
+              f"{row['substeps'] / inputs.shape[0]:>15.2f}{wall_sensors * 1e3:>18.2f}")
 
     # what each model effect adds to one call of the right-hand side, at the states of the
     # mixed run with every model effect on (where a real-time budget goes)
