@@ -660,7 +660,7 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
     return h_prop, substeps, rejected
 
 
-@nb.njit(**JIT)
+@nb.njit(**INLINE)
 def needs_refresh(k, u, u_ref, last_rejected, p):
     """Jacobian policy: anew every JACOBIAN_EVERY_* steps (model of ``p``), after a step
     that had to shrink its substeps, and when an input has moved by more than

@@ -508,7 +508,7 @@ PRESSURE_STATES = (Y_CONTROL_PRESSURE, Y_PUMP_PRESSURE, Y_CYLINDER_PRESSURE_A, Y
 CAVITATION_BAND = 0.5e5  # Pa: width above the floor over which a falling pressure slows down
 
 
-@nb.njit(**JIT)
+@nb.njit(**INLINE)
 def cavitation_floor(y, p, dy):
     """No oil volume's pressure falls below the cavitation pressure [Pa gauge]: a volume
     drawn empty there releases gas/vapour instead (the usual lumped treatment, e.g.
@@ -573,7 +573,7 @@ def held_on_stop(y, dy, p, k):
     return y[i_x] >= hi or y[i_x] <= lo
 
 
-@nb.njit(**JIT)
+@nb.njit(**INLINE)
 def project(y, p):
     """Enforce the limit stops after a step (seed 002 Remark 1): a state past its stop is
     set onto it and its velocity into the stop removed (inelastic contact). Wraps the
