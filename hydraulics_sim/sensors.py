@@ -40,6 +40,9 @@ class SensorModel:
     def measure(self, outputs: np.ndarray) -> np.ndarray:
         """Whole run: plant outputs (T, n_outputs) -> measured signals (T, len(names))."""
         outputs = np.asarray(outputs, dtype=float)
+        if outputs.ndim != 2 or outputs.shape[1] < len(OUTPUTS):   # (the compiled gather does not check)
+            raise ValueError(f"plant outputs must be (T, {len(OUTPUTS)}) in the order of ep_bench.OUTPUTS, "
+                             f"got {outputs.shape}")
         values = np.empty((outputs.shape[0], self.columns.size))   # the chain works in place
         _take_columns(outputs, self.columns, values)
         for name in SENSOR_EFFECTS:
@@ -50,8 +53,10 @@ class SensorModel:
         """A transducer reads no further than its range (the signal table's min/max),
         as the rig's sensors and the DBC do. ``in_place``: clip ``values`` itself (a
         fresh 1 MB result costs ~0.5 ms of page faults on this VM for a 10 s run)."""
+        if values.ndim != 2 or values.shape[1] != self._lo.size:   # (the compiled clip does not check)
+            raise ValueError(f"measured signals must be (T, {self._lo.size}), got {values.shape}")
         if not in_place:
-            values = values.copy()
+            values = np.array(values, dtype=float)
         _clip(values, self._lo, self._hi)
         return values
 

@@ -174,6 +174,8 @@ def test_saturation_keeps_a_missing_reading_missing(nominal):
     measured = sensors.measure(outputs)
     assert np.isnan(measured[3, i_p]) and np.isfinite(np.delete(measured[:, i_p], 3)).all()
     assert measured[4, i_p] == sensors.ranges[i_p, 1]
+    with pytest.raises(ValueError, match="plant outputs must be"):
+        sensors.measure(outputs[:, :5])   # too few columns: an error, not a read past the row
 
 
 def test_a_user_effect_is_one_registered_class(nominal):
