@@ -62,20 +62,6 @@ def derive(p):
 
 
 @nb.njit(**JIT)
-def tanh(x):
-    """tanh(x) [1] as ``1 - 2 / (exp(2x) + 1)``: one exp and a division, where glibc's tanh
-    takes an expm1 and a division at twice the cost on this VM (13.5-17 ns against 6.4-7
-    per call, measured over [-1, 1] and [0, 15]); within 3.3e-16 of it (absolute), and
-    exactly +-1 beyond |x| = 20 (tanh(20) = 1 - 8.5e-18 rounds to 1.0). Every regularised
-    sign of the model (friction, the restoring spring's pre-tension) takes it."""
-    if x > 20.0:
-        return 1.0
-    if x < -20.0:
-        return -1.0
-    return 1.0 - 2.0 / (math.exp(2.0 * x) + 1.0)
-
-
-@nb.njit(**JIT)
 def signed_sqrt(dp, p_t):
     """Turbulent orifice law ``sign(dp) sqrt(|dp|)`` [Pa^0.5], made smooth below the
     transition pressure ``p_t`` (laminar near zero: slope ``1/sqrt(p_t)``), so that
@@ -185,7 +171,7 @@ def restoring_force(phi, tan_phi, p):
     """Restoring spring with pre-tension, seed 002 (5) [N]."""
     phi_hat = p[P_RESTORING_SPRING_NEUTRAL_ANGLE]
     return (p[P_RESTORING_SPRING_RATE] * p[P_ACTUATOR_RADIUS] * (tan_phi - p[P_TAN_RESTORING_SPRING_NEUTRAL_ANGLE])
-            + p[P_RESTORING_SPRING_PRETENSION] * tanh(p[P_RESTORING_SPRING_SHARPNESS] * (phi - phi_hat)))
+            + p[P_RESTORING_SPRING_PRETENSION] * math.tanh(p[P_RESTORING_SPRING_SHARPNESS] * (phi - phi_hat)))
 
 
 @nb.njit(**JIT)
@@ -210,7 +196,7 @@ def spool_forces(s_v, w_v, i, sin_phi, f_jet, p, with_friction):
         k_h = p[P_SPOOL_STATIC_FRICTION]
         k_c = p[P_SPOOL_COULOMB_FRICTION]
         # sign(w_v) regularised over spool_friction_velocity (Karnopp-free smooth form)
-        f_d += (k_c + (k_h - k_c) * math.exp(-p[P_SPOOL_STRIBECK_COEFFICIENT] * w_v * w_v)) * tanh(
+        f_d += (k_c + (k_h - k_c) * math.exp(-p[P_SPOOL_STRIBECK_COEFFICIENT] * w_v * w_v)) * math.tanh(
             w_v / p[P_SPOOL_FRICTION_VELOCITY])
     return -c0 * s_v - f_d - f_fb - f_jet + p[P_MAGNET_FORCE_GAIN] * i
 
@@ -315,7 +301,7 @@ def cylinder_friction(v, p):
         f_c = p[P_CYLINDER_COULOMB_FRICTION]
         f_s = p[P_CYLINDER_STATIC_FRICTION]
         v_s = p[P_CYLINDER_STRIBECK_VELOCITY]
-        f += (f_c + (f_s - f_c) * math.exp(-(v / v_s) ** 2)) * tanh(v / cylinder_friction_sign_velocity(p))
+        f += (f_c + (f_s - f_c) * math.exp(-(v / v_s) ** 2)) * math.tanh(v / cylinder_friction_sign_velocity(p))
     return f
 
 
@@ -385,7 +371,7 @@ def swash_dynamics(phi, c, sin_phi, tan_phi, omega_s, p_a, p_h, omega_c, p):
     q_s = ((r_a * (p[P_PUSHING_AREA] * p_a - p[P_PULLING_AREA] * p_h - restoring_force(phi, tan_phi, p)) + t_s) / cos2
            - p[P_SWASH_VISCOUS_FRICTION] * omega_s)
     if p[P_SWASH_COULOMB_FRICTION] != 0.0:
-        q_s -= p[P_SWASH_COULOMB_FRICTION] * tanh(omega_s / SWASH_FRICTION_VELOCITY)
+        q_s -= p[P_SWASH_COULOMB_FRICTION] * math.tanh(omega_s / SWASH_FRICTION_VELOCITY)
     return (phi_s + q_s) / d_s
 
 
