@@ -95,10 +95,12 @@ class Bench:
 
     def effect_values(self, name: str) -> dict[str, float]:
         """The parameters of effect ``name`` in force (neutral if it is off)."""
-        values = EFFECTS[name].neutral()
+        parameters = EFFECTS[name].parameters
+        values = dict(parameters)
         if name in self.enabled:
-            values.update({k: v for k, v in self.effect_settings.get(name, {}).items()
-                           if k in values})
+            for key, value in self.effect_settings.get(name, {}).items():
+                if key in parameters:
+                    values[key] = value
         return values
 
     def parameter_vector(self) -> np.ndarray:
@@ -109,14 +111,10 @@ class Bench:
         values[P["model_reduced"]] = 1.0 if self.model == "reduced" else 0.0
         for name, value in self.shape.items():
             values[P[name]] = value
-        for name, cls in EFFECTS.items():   # as effect_values(name), inlined (~12 us less per run)
+        for name, cls in EFFECTS.items():
             if cls.kind == "model":
-                for key, value in cls.parameters.items():
+                for key, value in self.effect_values(name).items():
                     values[P[key]] = value
-                if name in self.enabled:
-                    for key, value in self.effect_settings.get(name, {}).items():
-                        if key in cls.parameters:
-                            values[P[key]] = value
         p = np.array(values, dtype=float)
         ep_bench.derive(p)
         return p

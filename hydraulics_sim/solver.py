@@ -414,6 +414,15 @@ def _solve_reduced(w, piv, b):
 
 
 @nb.njit(**INLINE)
+def _solve_stage(reduced, w, piv, lead, rest, jac, gh, b, scratch):
+    """``b <- W^-1 b`` for the model of step(): :func:`_solve_reduced` or :func:`_solve_active`."""
+    if reduced:
+        _solve_reduced(w, piv, b)
+    else:
+        _solve_active(w, piv, lead, rest, jac, gh, b, scratch)
+
+
+@nb.njit(**INLINE)
 def friction_moved(y, p, h, slopes):
     """True if a friction slope at ``y`` has moved by FRICTION_SLOPE_CHANGE from the one
     in ``slopes[:N_FRICTION]`` (the Jacobian's) where ``h * slope > FRICTION_SLOPE_STIFF``;
@@ -602,19 +611,13 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
             factored[slot] = h
         for k in range(n):
             k1[k] = f0[k]
-        if reduced:
-            _solve_reduced(ws, ps, k1)
-        else:
-            _solve_active(ws, ps, lead, rest, jac, gh, k1, scratch)
+        _solve_stage(reduced, ws, ps, lead, rest, jac, gh, k1, scratch)
         for k in range(n):
             ytmp[k] = y[k] + h * k1[k]
         rhs(tt + h, ytmp, u, p, ftmp)
         for k in range(n):
             k2[k] = ftmp[k] - 2.0 * k1[k]
-        if reduced:
-            _solve_reduced(ws, ps, k2)
-        else:
-            _solve_active(ws, ps, lead, rest, jac, gh, k2, scratch)
+        _solve_stage(reduced, ws, ps, lead, rest, jac, gh, k2, scratch)
         # error of the embedded first-order solution y + h k1: 0.5 h (k1 + k2), against
         # its scale atol + rtol |y|: too large (or not finite) anywhere, or below a
         # quarter of it everywhere (the substep may double). Compared, not divided
