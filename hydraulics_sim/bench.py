@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
@@ -29,15 +30,27 @@ _UNOWNED = [name for name, _unit in EFFECT_PARAMETERS
 assert not _UNOWNED, f"effect parameters without an effect: {_UNOWNED}"
 
 
-@dataclass
+@dataclass(frozen=True)
 class Bench:
-    """Nominal parameters, the effects switched on, and their magnitudes."""
+    """Nominal parameters, the effects switched on, and their magnitudes.
 
-    physics: dict[str, float]
-    effect_settings: dict[str, dict[str, float]]
+    A value: its mappings are read-only copies (``with_effects`` / ``with_model`` make
+    changed benches), so its parameter vector is built once and kept."""
+
+    physics: Mapping[str, float]
+    effect_settings: Mapping[str, Mapping[str, float]]
     enabled: tuple[str, ...] = ()
     model: str = "detailed"
-    shape: dict[str, float] = field(default_factory=lambda: dict(SHAPE_DEFAULTS))
+    shape: Mapping[str, float] = field(default_factory=lambda: dict(SHAPE_DEFAULTS))
+    _p: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        freeze = object.__setattr__   # (frozen: the dataclass's own way to set fields here)
+        freeze(self, "physics", MappingProxyType(dict(self.physics)))
+        freeze(self, "effect_settings", MappingProxyType(
+            {name: MappingProxyType(dict(values)) for name, values in self.effect_settings.items()}))
+        freeze(self, "shape", MappingProxyType(dict(self.shape)))
+        freeze(self, "enabled", tuple(self.enabled))
 
     @classmethod
     def from_config(cls, path: str = "bench_ep.yaml", model: str | None = None,
@@ -104,15 +117,29 @@ class Bench:
         return values
 
     def parameter_vector(self) -> np.ndarray:
-        """The compiled model's ``p`` (layout.PARAMETERS order)."""
+        """The compiled model's ``p`` (layout.PARAMETERS order): a fresh copy (callers may
+        change it) of the vector built on the first call (~25 us of Python; a copy ~1 us:
+        a 2 s run of the reduced model costs ~1 ms in all)."""
+        if self._p is None:
+            object.__setattr__(self, "_p", self._build_parameter_vector())
+        return self._p.copy()
+
+    def _build_parameter_vector(self) -> np.ndarray:
         values = [0.0] * len(P)   # (filled as a list: item assignment into an array costs ~10 us more)
         for name, value in self.physics.items():
             values[P[name]] = value
         values[P["model_reduced"]] = 1.0 if self.model == "reduced" else 0.0
         for name, value in self.shape.items():
             values[P[name]] = value
-        for name, cls in EFFECTS.items():
+        # every effect's slots neutral, then the enabled ones' values: an effect that shares a
+        # slot with another (a "worn valve" of leak area and overlap) must not, switched off,
+        # write its neutral value over the other's
+        for cls in EFFECTS.values():
             if cls.kind == "model":
+                for key, value in cls.parameters.items():
+                    values[P[key]] = value
+        for name in self.enabled:
+            if EFFECTS[name].kind == "model":
                 for key, value in self.effect_values(name).items():
                     values[P[key]] = value
         p = np.array(values, dtype=float)

@@ -192,6 +192,9 @@ def test_a_user_effect_is_one_registered_class(nominal):
         assert bench.parameter_vector()[P["valve_overlap"]] == 1e-4
         u = hold(seconds=0.3)
         assert not np.array_equal(bench.simulate(u).outputs, nominal.simulate(u).outputs)
+        # switched off, it does not write its neutral values over the effect it shares slots with
+        deadband = nominal.with_effects(["valve_deadband"])
+        assert deadband.parameter_vector()[P["valve_overlap"]] == deadband.effect_values("valve_deadband")["valve_overlap"] > 0
         with pytest.raises(ValueError, match="not model parameters"):
             register_effect(type("Bad", (Effect,), {"name": "bad", "enters": "", "source": "",
                                                     "parameters": {"no_such_slot": 0.0}}))

@@ -228,6 +228,14 @@ def test_derived_constants_follow_the_physics_of_each_run():
     batch = simulate_batch(np.stack([p, stale]), inputs, bench.initial_state())
     assert np.array_equal(batch[1], denser.simulate(inputs).outputs)
     assert not np.array_equal(batch[0], batch[1])
+    # a bench is a value: its parameter vector is built once, handed out as a copy, and its
+    # mappings do not change under it (a kept vector would then be stale)
+    p[P["density"]] = 2.0 * rho
+    assert bench.parameter_vector()[P["density"]] == rho
+    with pytest.raises(TypeError):
+        bench.physics["density"] = 2.0 * rho
+    with pytest.raises(TypeError):
+        bench.effect_settings["valve_deadband"]["valve_overlap"] = 0.0
 
 
 def test_runs_are_deterministic_and_the_batch_equals_single_runs():
