@@ -177,9 +177,10 @@ class SensorNoise(SensorEffect):
 
     @classmethod
     def apply(cls, values, settings, dt, ranges, rng):
-        std = settings["relative_std"] * (ranges[:, 1] - ranges[:, 0])
-        if not np.any(std > 0):
+        relative_std = settings["relative_std"]
+        if not relative_std > 0.0:   # (0, negative or NaN: off; the signal table's ranges are positive)
             return values
+        std = relative_std * (ranges[:, 1] - ranges[:, 0])
         _add_scaled(values, standard_normal(rng, values.size), std)
         return values
 
@@ -194,25 +195,50 @@ def standard_normal(rng: np.random.Generator, size: int) -> np.ndarray:
 
     Large sizes by the Box-Muller transform (Box, Muller, Ann. Math. Statist. 29 (1958)
     610-611: ``sqrt(-2 ln u) (cos 2 pi v, sin 2 pi v)`` of two uniforms on (0, 1] x [0, 1),
-    exact) on numpy's float32 uniforms, where numpy's log/sqrt/sin/cos run vectorised:
-    measured on this VM 5.5 ns per draw against 10.9 for ``rng.standard_normal`` (float64
-    ziggurat; float32 ziggurat 9.8), which was half of a reduced-model run's wall time
-    with every effect on. The float32 uniforms (24 bits) bound a draw to 5.77 sigma (a
-    sensor's noise beyond it: 8e-9 of the samples)."""
+    exact), numpy's float32 log/sin/cos running vectorised: 5.5 ns per draw on the VM of
+    session 13 against 10.9 for ``rng.standard_normal`` (float64 ziggurat; float32 9.8).
+    Both uniforms of a pair come as 24-bit fractions of one raw 64-bit word of ``rng``'s
+    bit generator (``random_raw``: one call instead of two float32 ``random`` calls, which
+    draw a 32-bit word per uniform; 2 x 47 against 53 us for 12,000 pairs here); 24 bits
+    bound a draw to 5.77 sigma (a sensor's noise beyond it: 8e-9 of the samples)."""
     if size < BOX_MULLER_MIN_DRAWS:
         return rng.standard_normal(size)
     half = (size + 1) // 2
-    radius = rng.random(half, dtype=np.float32)
-    angle = rng.random(half, dtype=np.float32)
-    np.subtract(np.float32(1.0), radius, out=radius)   # (0, 1]: the log stays finite
-    np.log(radius, out=radius)
-    radius *= np.float32(-2.0)
-    np.sqrt(radius, out=radius)
-    angle *= np.float32(2.0 * math.pi)
+    radius = np.empty(half, dtype=np.float32)
     draws = np.empty(2 * half, dtype=np.float32)
-    np.multiply(radius, np.cos(angle), out=draws[:half])
-    np.multiply(radius, np.sin(angle), out=draws[half:])
+    _uniform_pairs(rng.bit_generator.random_raw(half), radius, draws[half:])
+    np.log(radius, out=radius)
+    np.cos(draws[half:], out=draws[:half])
+    np.sin(draws[half:], out=draws[half:])
+    _scale_by_radius(radius, draws)
     return draws[:size]
+
+
+_FRACTION_24 = np.float32(2.0 ** -24)
+_ANGLE_24 = np.float32(2.0 * math.pi * 2.0 ** -24)
+_LOW_24 = np.uint64(0xFFFFFF)
+_HIGH_SHIFT = np.uint64(40)
+
+
+@nb.njit(**JIT)
+def _uniform_pairs(raw, radius, angle):
+    """From each 64-bit word: ``radius`` = (top 24 bits + 1) 2^-24 on (0, 1] (the log stays
+    finite), ``angle`` = (low 24 bits) 2 pi 2^-24 on [0, 2 pi), float32 (both exact)."""
+    for k in range(raw.shape[0]):
+        bits = raw[k]
+        radius[k] = np.float32((bits >> _HIGH_SHIFT) + np.uint64(1)) * _FRACTION_24
+        angle[k] = np.float32(bits & _LOW_24) * _ANGLE_24
+
+
+@nb.njit(**JIT)
+def _scale_by_radius(log_u, draws):
+    """``draws[k] *= sqrt(-2 log_u[k])``, ``draws[h + k]`` likewise (h = log_u's length):
+    the Box-Muller radius on its cos and sin halves, one pass."""
+    h = log_u.shape[0]
+    for k in range(h):
+        r = np.sqrt(np.float32(-2.0) * log_u[k])
+        draws[k] *= r
+        draws[h + k] *= r
 
 
 @nb.njit(**JIT)
