@@ -52,6 +52,10 @@ class Bench:
         freeze(self, "shape", MappingProxyType(dict(self.shape)))
         freeze(self, "enabled", tuple(self.enabled))
 
+    def __reduce__(self):   # (pickle, copy: mappingproxy has no pickle of its own)
+        return Bench, (dict(self.physics), {k: dict(v) for k, v in self.effect_settings.items()}, self.enabled,
+                       self.model, dict(self.shape))
+
     @classmethod
     def from_config(cls, path: str = "bench_ep.yaml", model: str | None = None,
                     effects: Iterable[str] | None = None) -> Bench:

@@ -236,6 +236,9 @@ def test_derived_constants_follow_the_physics_of_each_run():
         bench.physics["density"] = 2.0 * rho
     with pytest.raises(TypeError):
         bench.effect_settings["valve_deadband"]["valve_overlap"] = 0.0
+    import copy
+    import pickle
+    assert pickle.loads(pickle.dumps(bench)) == bench == copy.deepcopy(bench)
 
 
 def test_runs_are_deterministic_and_the_batch_equals_single_runs():
