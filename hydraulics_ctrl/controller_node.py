@@ -1,8 +1,9 @@
 """Controller node: sensor message in, command message out at a fixed rate.
 
-By default each valid sensor sample is answered at once (``trigger: sensor``: the
-rate is the sensor rate, the latency only transport and compute); the node's own
-timer keeps the command going (safe state included) when samples stop.
+By default each sensor sample is answered at once (``trigger: sensor``: the rate is
+the sensor rate, the latency only transport and compute; a rejected sample's answer
+comes from the last valid one, or is the safe state after the timeout); the node's
+own timer keeps the command going (safe state included) when samples stop.
 
 Pressure mode runs the cascade pressure -> swash angle -> valve voltage; angle
 mode only the inner loop. Set points come from ``/hydraulics/setpoint``
@@ -117,11 +118,15 @@ class ControllerNode(Node):
         if reason is None:
             self._sample_stamp_ns = stamp_ns
             self._new_sample = True
-            if self.sensor_triggered:
-                self._last_sample_cycle = time.monotonic()
-                self.run_cycle()
-        if reason:
+        else:
             self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
+        if self.sensor_triggered:
+            # a rejected sample drives its cycle too (from the last valid data, safe after the
+            # timeout): left to the timer, the executor served 1 kHz of rejected samples and a
+            # 1 kHz timer, fell behind on this VM (~180 cycles in a second of NaN samples, so
+            # the 20-cycle timeout took ~100 ms) and stalled for up to 259 ms
+            self._last_sample_cycle = time.monotonic()
+            self.run_cycle()
 
     def on_lockstep_sensors(self, msg: JointState) -> None:
         """Lockstep: one control cycle per new sample, the command carries the sample's stamp."""
