@@ -212,10 +212,16 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
                         "parameters": fit.parameters,
                         "parameter_range_5_95": {k: list(v) for k, v in fit.uncertainty.items()}})
     outcome, chosen = _decide(ranking, before_total, effect_list)
-    # forward selection of a second effect
+    # forward selection of a second effect: after a named one, and where the best alone fell
+    # short (unexplained, or ambiguous with the runner-up) but removes a robust part of the
+    # gap: two effects that are each needed (a blinded case of cylinder friction and speed
+    # ripple: 27 % each alone, 5-95 % from 19 and 8 %)
     pair_rows = []
-    if outcome["verdict"] == "effect":
-        first = next(c for c in effect_list if c.name == chosen[0])
+    partial = (outcome["verdict"] in ("unexplained", "ambiguous") and ranking[0]["candidate"] != cand.RECALIBRATE
+               and ranking[0]["held_out_reduction_pct"] >= 100 * MIN_REDUCTION_LOW
+               and ranking[0]["reduction_ci_pct"][0] > 0.0)
+    if outcome["verdict"] == "effect" or partial:
+        first = next(c for c in effect_list if c.name == ranking[0]["candidate"])
         s1 = all_fits[first.name].best.settings[first.name]
         after1 = float(scorer.total(scorer.gaps(all_fits[first.name].best.sse, sp.held_out)))
         if after1 > GAP_SIGNIFICANT:
@@ -242,7 +248,8 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
                                   "parameters": {first.name: first.values(s1), name: pf.parameters}})
             pair_rows.sort(key=lambda r: r["held_out_gap_pct"])
             best_pair = pair_rows[0] if pair_rows else None
-            if best_pair and best_pair["held_out_gap_pct"] / 100 < (1 - SECOND_GAIN) * after1:
+            if (best_pair and best_pair["held_out_gap_pct"] / 100 < (1 - SECOND_GAIN) * after1
+                    and best_pair["held_out_reduction_pct"] >= 100 * MIN_REDUCTION):
                 second = next(c for c in others if c.name == best_pair["effects"][1])
                 # refit the first effect with the second in place (short grid around its value)
                 s2 = best_pair["scales"][second.name]
@@ -258,7 +265,8 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
                 outcome = {"verdict": "effects", "named": chosen,
                            "text": f"{first.name} and {second.name} together (forward selection): held-out gap "
                                    f"-{best_pair['held_out_reduction_pct']:.0f} %, against "
-                                   f"-{ranking[0]['held_out_reduction_pct']:.0f} % for {first.name} alone"}
+                                   f"-{ranking[0]['held_out_reduction_pct']:.0f} % for {first.name} alone"
+                                   + (" (neither alone explains it)" if partial else "")}
     bar.close()
     # HOW FAR, and traces for the report
     settings: dict = {}
