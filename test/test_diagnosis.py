@@ -64,7 +64,7 @@ def test_replay_starts_from_the_rig_state_not_from_one_noisy_sample(nominal):
     """A bench at rest (0 bar gauge) with 0.5 bar of transducer noise: this draw's first
     pressure sample reads -1 bar (the transducer's end). Started there, the replay sat on
     the cavitation floor, and with entrained air it built pressure 0.3 s late."""
-    columns = synthetic(nominal, scenarios.identification(10.0, seed=2), noise=0.0012, seed=26)
+    columns = synthetic(nominal, scenarios.identification(10.0, seed=2), noise=0.0012, seed=53)
     assert columns["pump_pressure"][0] <= -0.9e5  # the draw this test is about
     prepared = recording.prepare(columns, nominal)
     p0 = prepared.y0[[name for name, _unit in ep_bench.STATES].index("pump_pressure")]
