@@ -273,3 +273,23 @@ def test_diagnosis_reads_a_bag_without_ros(nominal, tmp_path):
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert "WHICH: volumetric_loss" in run.stdout
+
+
+def test_two_effects_each_short_alone_are_named_together(tmp_path):
+    """Blinded case_19 (virtual rig over the DBC): cylinder friction at 0.50x and drive speed
+    ripple at 0.72x of their configured magnitudes. Either alone removes ~27 % of the held-out
+    gap, short of the 30 % a named effect needs; the pair removes most of it, and the
+    forward selection from the best partial candidate names both (it used to say
+    'unexplained')."""
+    from hydraulics_can.rig_recordings import generate
+
+    case = {"case": "c19", "effects": {"cylinder_friction": 0.504053645442022, "drive_speed_ripple": 0.719461516559999},
+            "noise_relative_std": 0.0011317832213434329, "scenario_seed": 1309607927, "noise_seed": 227464123}
+    generate(tmp_path, duration_s=24.0, key_path=tmp_path / "key.json", cases=[case], progress=False)
+    result = diagnose(str(tmp_path / "recordings" / "c19.csv"), "bench_ep.yaml", effects=[], progress=False)
+    alone = {r["candidate"]: r["held_out_reduction_pct"] for r in result.ranking}
+    # the case this test is about: neither effect explains the gap alone
+    assert max(alone["cylinder_friction"], alone["drive_speed_ripple"]) < 30.0, alone
+    assert result.outcome["verdict"] == "effects", result.outcome["text"]
+    assert sorted(result.outcome["named"]) == ["cylinder_friction", "drive_speed_ripple"]
+    assert result.how_far["shrink_pct"] >= 60.0
