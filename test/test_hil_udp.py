@@ -42,9 +42,28 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
         if not reached and samples[-1].get("pump_pressure", 0.0) > 0.9 * 8.0e6:
             reached.append(len(samples))
 
+    # samples received when the bridge reported the rig's heartbeat lost (it then sends the
+    # safe state: a stall of the rig process, not the loop's control, took the pressure away)
+    losses: list[int] = []
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for s in msg.status:
+            if "bridge" in s.name:
+                diagnostics.append((s.message, {kv.key: kv.value for kv in s.values}))
+                if "heartbeat lost" in s.message:
+                    losses.append(len(samples))
+
+    def settled() -> bool:
+        """4 s of samples after the pump first reached 90 % of the set point and after the
+        last heartbeat loss since (a ci run on a slow VM: a stall lost the heartbeat inside
+        the checked window, the rig went safe and the window began at 39 bar)."""
+        if not reached:
+            return False
+        start = max([reached[0]] + [i for i in losses if i > reached[0]])
+        return len(samples) > start + 4000
+
     ros_node.create_subscription(JointState, "/hydraulics/sensors", on_sample, SIGNAL_QOS)
-    ros_node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.extend(
-        (s.message, {kv.key: kv.value for kv in s.values}) for s in m.status if "bridge" in s.name), DIAGNOSTIC_QOS)
+    ros_node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, DIAGNOSTIC_QOS)
     # the three loop processes on SCHED_FIFO, as on a test bench (`./hil launch hil-virtual
     # --realtime 50`; CI runs as root): on normal scheduling a loaded CI run made this
     # 1 kHz loop of Python processes hunt by 7-11 MPa for seconds, this test's own
@@ -59,8 +78,8 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
                                 "dither_amplitude_v": 0.0}) as ctrl:
         # 4 s of samples after the pump first reached 90 % of the set point (start-up and
         # discovery take seconds in a loaded CI run), the last 2 s of them checked
-        assert spin_until(ros_node, lambda: reached and len(samples) > reached[0] + 4000,
-                          timeout=90.0), (reached, len(samples), rig.output, bridge.output, ctrl.output)
+        assert spin_until(ros_node, settled, timeout=90.0), (reached, losses, len(samples), rig.output,
+                                                              bridge.output, ctrl.output)
         pressure = np.array([s["pump_pressure"] for s in samples[-2000:]])
         rig.process.send_signal(signal.SIGKILL)
         rig.process.wait(timeout=10)
