@@ -262,6 +262,7 @@ class BridgeNode(Node):
         values = {"bus_open": self.bus is not None, "rig_alive": alive, "rig_state": self.link.rig_state,
                   "rig_faults": self.link.rig_faults, "samples": self.link.samples, "frames_sent": self.sent,
                   "safe_frames_sent": self.safe_frames, "heartbeat_losses": self.link.heartbeat_losses,
+                  "rig_safe_entries": self.link.rig_safe_entries,
                   "status_gap_max_ms": round(self.link.status_gap_max * 1e3, 3),
                   "error_frames": self.link.error_frames, "bus_errors": self.bus_errors, "reconnects": self.reconnects,
                   **{f"rejected_{k}": v for k, v in sorted(self.link.rejected.items())},

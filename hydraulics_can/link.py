@@ -16,7 +16,7 @@ from collections import Counter
 
 import can
 
-from hydraulics_can.protocol import RIG_STATUS, Frame, ProtocolError, RigProtocol
+from hydraulics_can.protocol import RIG_STATUS, STATE_SAFE, Frame, ProtocolError, RigProtocol
 
 
 class RigLink:
@@ -48,6 +48,7 @@ class RigLink:
         self.last_status_counter: int | None = None
         self.rig_state: int | None = None
         self.rig_faults = 0
+        self.rig_safe_entries = 0    # status frames reporting the rig's safe state after another state
         self.counter = 0
         self.heartbeat_losses = 0
         self._alive = False
@@ -107,7 +108,12 @@ class RigLink:
             # was this host's lateness in reading the frames, not the rig's)
             self.status_gap_max = max(self.status_gap_max, message.timestamp - self.last_status_time)
         self.last_status_time = message.timestamp
-        self.rig_state = int(raw["rig_state"])
+        state = int(raw["rig_state"])
+        if state == STATE_SAFE and self.rig_state not in (None, STATE_SAFE):
+            # the rig went safe on its own (e.g. its command timeout): between two /diagnostics
+            # reports only this count shows a short episode
+            self.rig_safe_entries += 1
+        self.rig_state = state
         self.rig_faults = int(raw["fault_bits"])
 
     @property

@@ -18,6 +18,8 @@ from hydraulics_hil.signals import SignalTable, load_signal_table
 COMMAND_MESSAGE = "HOST_COMMAND"
 HOST_HEARTBEAT = "HOST_HEARTBEAT"
 RIG_STATUS = "RIG_STATUS"
+# RIG_STATUS.rig_state (config/rig.dbc: 0 off, 1 ready, 2 running, 3 safe state, 4 fault)
+STATE_READY, STATE_RUNNING, STATE_SAFE = 1, 2, 3
 COUNTER = "command_counter"
 CHECKSUM = "command_checksum"
 # default rates [Hz]: three sensor frames and the command at the 1 kHz loop rate, heartbeats at 100 Hz

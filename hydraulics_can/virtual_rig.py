@@ -21,13 +21,12 @@ from collections import Counter
 import can
 import numpy as np
 
-from hydraulics_can.protocol import RIG_STATUS, ProtocolError, RigProtocol
+from hydraulics_can.protocol import RIG_STATUS, STATE_RUNNING, STATE_SAFE, ProtocolError, RigProtocol
 from hydraulics_hil.paths import load_yaml
 from hydraulics_hil.realtime import realtime_from_environment
 from hydraulics_sim.models.layout import INPUTS
 from hydraulics_sim.plants import make_plant
 
-STATE_READY, STATE_RUNNING, STATE_SAFE = 1, 2, 3
 FAULT_COMMAND_TIMEOUT = 1 << 4
 FAULT_BAD_COMMAND = 1 << 5
 

@@ -95,6 +95,7 @@ def test_rig_goes_safe_when_commands_stop_and_counts_bad_frames(buses):
     assert rig.safe
     drain(host_bus, link)
     assert link.rig_state == STATE_SAFE
+    assert link.rig_safe_entries == 1   # running before: one entry into the safe state
 
 
 def test_host_sends_only_the_safe_state_without_a_rig_heartbeat(buses):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS
@@ -17,6 +18,8 @@ from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS
 from nodes import NodeProcess, spin_until
 
 GROUP = "239.74.163.7"
+RECOVERY_S = 2.0   # from the safe state back to the set point (drive and pressure), with margin [s]
+REPORT_S = 0.5     # the bridge's diagnostics period (0.25 s) with margin [s]
 BUS = {"interface": "udp_multicast", "channel": GROUP}
 
 
@@ -29,40 +32,56 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     scenario = tmp_path / "scenario_80bar.yaml"
     scenario.write_text("phases:\n  - {duration_s: 60.0, pressure_setpoint: 8.0e6, load_valve_opening: 0.4, "
                         "drive_speed_setpoint: 157.08}\n")
-    samples: list[dict[str, float]] = []
     diagnostics: list[tuple[str, dict[str, str]]] = []
-    # the index of the first sample at 90 % of the set point: the loop has taken the rig from
-    # its safe state (counting from the controller's first enabled command was not enough: in
-    # one CI run the rig still sat at 0 bar 2 s later, the bridge not yet matched to the
-    # controller's command topic)
-    reached: list[int] = []
-
-    def on_sample(msg: JointState) -> None:
-        samples.append(dict(zip(msg.name, msg.position)))
-        if not reached and samples[-1].get("pump_pressure", 0.0) > 0.9 * 8.0e6:
-            reached.append(len(samples))
-
-    # samples received when the bridge reported the rig's heartbeat lost (it then sends the
-    # safe state: a stall of the rig process, not the loop's control, took the pressure away)
-    losses: list[int] = []
+    # the sensor stream as received, decoded in batches by the check below: a per-message
+    # decode in this (normally scheduled) process fell behind the 1 kHz stream on this VM
+    # and kept ~1 sample in 7 (the writer's history of 500 overwritten)
+    raw_samples: list[bytes] = []
+    stamps: list[float] = []       # bridge receive stamps of the samples [s]
+    pressure: list[float] = []     # pump pressure [Pa]
+    # bridge reports of a safe-state episode since its previous report: the rig's heartbeat
+    # lost or a stale command (safe frames sent), or the rig's own command timeout (its
+    # safe-state entries) -- a stall of a loop process on this 2-core VM, not the loop's
+    # control, took the pressure away (ci: a rig safe entry while the link was up, 5 heartbeat
+    # losses by then, 33 bar inside the window; the message, every 0.25 s, had missed it)
+    episodes: list[float] = []     # report stamps [s]
+    counters = ("heartbeat_losses", "safe_frames_sent", "rig_safe_entries")
+    previous: dict[str, int] = {}
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for s in msg.status:
             if "bridge" in s.name:
-                diagnostics.append((s.message, {kv.key: kv.value for kv in s.values}))
-                if "heartbeat lost" in s.message:
-                    losses.append(len(samples))
+                values = {kv.key: kv.value for kv in s.values}
+                diagnostics.append((s.message, values))
+                now = {k: int(values[k]) for k in counters}
+                if any(now[k] > previous.get(k, 0) for k in counters) or values["rig_state"] != "2":
+                    episodes.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+                previous.update(now)
+
+    window: list[float] = []       # the checked window's start [s], once found
 
     def settled() -> bool:
-        """4 s of samples after the pump first reached 90 % of the set point and after the
-        last heartbeat loss since (a ci run on a slow VM: a stall lost the heartbeat inside
-        the checked window, the rig went safe and the window began at 39 bar)."""
-        if not reached:
+        """A 2 s window of samples that begins RECOVERY_S after the pump first reached 90 %
+        of the set point (the loop has taken the rig from its safe state; start-up and
+        discovery take seconds in a loaded CI run) and RECOVERY_S after any safe-state
+        episode, and ends REPORT_S before the next one (an episode happened up to a report
+        period before its report)."""
+        for raw in raw_samples[len(stamps):]:
+            msg = deserialize_message(raw, JointState)
+            stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+            pressure.append(msg.position[list(msg.name).index("pump_pressure")])
+        above = np.flatnonzero(np.asarray(pressure) > 0.9 * 8.0e6)
+        if not above.size:
             return False
-        start = max([reached[0]] + [i for i in losses if i > reached[0]])
-        return len(samples) > start + 4000
+        start = stamps[above[0]] + RECOVERY_S
+        while blocking := [r for r in episodes if start - RECOVERY_S < r <= start + 2.0 + REPORT_S]:
+            start = max(blocking) + RECOVERY_S
+        if stamps[-1] < start + 2.0 + REPORT_S:
+            return False
+        window.append(start)
+        return True
 
-    ros_node.create_subscription(JointState, "/hydraulics/sensors", on_sample, SIGNAL_QOS)
+    ros_node.create_subscription(JointState, "/hydraulics/sensors", raw_samples.append, SIGNAL_QOS, raw=True)
     ros_node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, DIAGNOSTIC_QOS)
     # the three loop processes on SCHED_FIFO, as on a test bench (`./hil launch hil-virtual
     # --realtime 50`; CI runs as root): on normal scheduling a loaded CI run made this
@@ -76,16 +95,16 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
                         # the rig's valve amplifier dithers (virtual_rig --dither 5): none over the bus
                         params={"scenario": str(scenario), "sensor_timeout_s": 0.05,
                                 "dither_amplitude_v": 0.0}) as ctrl:
-        # 4 s of samples after the pump first reached 90 % of the set point (start-up and
-        # discovery take seconds in a loaded CI run), the last 2 s of them checked
-        assert spin_until(ros_node, settled, timeout=90.0), (reached, losses, len(samples), rig.output,
-                                                              bridge.output, ctrl.output)
-        pressure = np.array([s["pump_pressure"] for s in samples[-2000:]])
+        assert spin_until(ros_node, settled, timeout=90.0, events=True), (
+            len(stamps), stamps[-1:], [p for p in pressure if p > 0.9 * 8.0e6][:1], episodes, rig.output,
+            bridge.output, ctrl.output)
+        t = np.asarray(stamps)
+        checked = np.asarray(pressure)[(t >= window[0]) & (t < window[0] + 2.0)]
         rig.process.send_signal(signal.SIGKILL)
         rig.process.wait(timeout=10)
         killed_at = len(diagnostics)  # (before the rig came up, the bridge reported it lost too)
         assert spin_until(ros_node, lambda: any("heartbeat lost" in m for m, _ in diagnostics[killed_at:]),
-                          timeout=5.0), diagnostics[-2:]
+                          timeout=5.0, events=True), diagnostics[-2:]
         assert bridge.alive() and ctrl.alive()
     # The controller holds the rig's pump at the 80 bar set point through the CAN link, in
     # real time. (Before the virtual rig drained its socket fully, its commands arrived
@@ -93,12 +112,14 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     # stalls of this 2-core VM still kick it at times (one run: 15 % of a 2 s window beyond
     # 3 bar after a stall): the band is on 75 % of the samples.
     # on failure: the bridge's view in order (rig state changes, safe frames, heartbeat losses)
-    story = [(m, v.get("rig_state"), v.get("safe_frames_sent"), v.get("heartbeat_losses"), v.get("samples"),
-              v.get("status_gap_max_ms"))
+    story = [(m, v.get("rig_state"), v.get("safe_frames_sent"), v.get("heartbeat_losses"), v.get("rig_safe_entries"),
+              v.get("samples"), v.get("status_gap_max_ms"))
              for i, (m, v) in enumerate(diagnostics)
              if i == 0 or (m, v.get("rig_state")) != (diagnostics[i - 1][0], diagnostics[i - 1][1].get("rig_state"))]
-    assert abs(np.median(pressure) - 8.0e6) < 1.5e5, (np.percentile(pressure, [5, 50, 95]), reached, story)
-    assert np.percentile(np.abs(pressure - 8.0e6), 75) < 3.0e5, (np.percentile(pressure, [5, 25, 50, 75, 95]), story)
+    # this process received most of the window's 2000 samples
+    assert checked.size > 1000, (checked.size, story)
+    assert abs(np.median(checked) - 8.0e6) < 1.5e5, (np.percentile(checked, [5, 50, 95]), story)
+    assert np.percentile(np.abs(checked - 8.0e6), 75) < 3.0e5, (np.percentile(checked, [5, 25, 50, 75, 95]), story)
     up = [v for m, v in diagnostics if m == "rig link up"]
     assert up and int(up[-1]["samples"]) > 3000
     lost = [v for m, v in diagnostics[killed_at:] if "heartbeat lost" in m][-1]
