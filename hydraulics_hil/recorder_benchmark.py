@@ -37,16 +37,22 @@ def stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def commands_against_controller(command_stamps_ns, fences) -> tuple[int, int]:
-    """Commands in the bag against the controller's own count: between its first and its
-    last ``/diagnostics`` in the bag, the commands recorded with a stamp in that span, and
-    the rise of the ``cycles`` it reports (one command per cycle). The controller stamps
-    both with its clock from its one executor thread, so the two must be equal.
-    ``fences``: ``(stamp [ns], cycles)`` of its diagnostics. Returns ``(recorded, published)``."""
-    if len(fences) < 2:
-        raise RuntimeError("fewer than two controller diagnostics in the bag: cannot count its commands")
-    (t0, c0), (t1, c1) = fences[0], fences[-1]
+def commands_against_controller(command_stamps_ns, fences, startup_ns: int = 0) -> tuple[int, int]:
+    """Commands in the bag against the controller's own count: between two of its
+    ``/diagnostics`` in the bag, the commands recorded with a stamp in that span, and the
+    rise of the ``cycles`` it reports (one command per cycle). The controller stamps both
+    with its clock from its one executor thread, so the two must be equal.
+    ``fences``: ``(stamp [ns], cycles)`` of its diagnostics. The span runs from the first
+    fence ``startup_ns`` after the first command in the bag (the command subscription may
+    match later than the diagnostics one: the same start-up allowance as the sensor
+    samples') to the last fence not after the last command (two topics' messages taken in
+    the same moment are not ordered by stamp). Returns ``(recorded, published)``."""
     stamps = np.asarray(command_stamps_ns, dtype=np.int64)
+    inside = [f for f in fences if stamps.size and stamps[0] + startup_ns <= f[0] <= stamps[-1]]
+    if len(inside) < 2:
+        raise RuntimeError(f"fewer than two controller diagnostics in the bag within its commands "
+                           f"({len(fences)} diagnostics, {stamps.size} commands): cannot count them")
+    (t0, c0), (t1, c1) = inside[0], inside[-1]
     return int(np.count_nonzero((stamps > t0) & (stamps <= t1))), c1 - c0
 
 
@@ -71,6 +77,7 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
                   flush=True)
     if progress:
         print(file=sys.stderr)
+    stop_ns = time.time_ns()
     recorder.send_signal(signal.SIGINT)
     code = recorder.wait(timeout=60)
     for process in (ctrl, sim):
@@ -88,7 +95,8 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
                        for status in msg.status if status.name == "hydraulics_ctrl: controller"]
     steps = sample_indices(stamps["/hydraulics/sensors"])
     commands = len(stamps["/hydraulics/command"])
-    recorded, published = commands_against_controller(stamps["/hydraulics/command"], fences)
+    command_stamps = np.sort(np.asarray(stamps["/hydraulics/command"], dtype=np.int64))
+    recorded, published = commands_against_controller(command_stamps, fences, STARTUP_STEPS * 1_000_000)
     # the first second of the bag is the recorder's subscription matching the running
     # stream: once (CI, 1 of ~6 runs) its first sample came 0.41 s old, then the stream
     # 130 samples later; counted apart, as a start-up gap, not as a loss of the recording
@@ -103,6 +111,9 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
             "commands_published_in_span": published, "commands_recorded_in_span": recorded,
             "lost_command_msgs": published - recorded, "parts": len(bag_parts(bag)),
             "bag_mb": round(size / 1e6, 1), "write_rate_msg_s": round((steps.size + commands) / max(span, 1e-9)),
+            # what the recorder took after the stop request: the bag reaches it (negative: short of it)
+            "sensors_after_stop_ms": round((max(stamps["/hydraulics/sensors"]) - stop_ns) * 1e-6, 1),
+            "commands_after_stop_ms": round((int(command_stamps[-1]) - stop_ns) * 1e-6, 1),
             "recorder_exit": code, "bag": str(bag)}
 
 
@@ -118,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
             ("commands the controller published (between its first and last diagnostics)",
              f["commands_published_in_span"]),
             ("  of them in the bag", f["commands_recorded_in_span"]),
+            ("sensor stamps reach past the stop request by [ms]", f["sensors_after_stop_ms"]),
+            ("command stamps reach past the stop request by [ms]", f["commands_after_stop_ms"]),
             ("parts", f["parts"]), ("bag size [MB]", f["bag_mb"]), ("write rate [msg/s]", f["write_rate_msg_s"]),
             ("recorder exit status", f["recorder_exit"])]
     print(f"recorder benchmark: sim + controller at 1 kHz, {args.seconds:.0f} s, bag {f['bag']}\n")

@@ -4,9 +4,17 @@ an existing bag. SIGINT/SIGTERM close the bag completely. With ``split_duration_
 (default 5 s) or ``split_size_mb`` the recording is a directory of complete bags
 (``part_0000`` ...), each closed when full: after a SIGKILL everything but the part
 being written is readable, so at most ``split_duration_s`` of data are lost.
-``split_duration_s:=0.0`` (and no size) writes one bag, as ``ros2 bag record``."""
+``split_duration_s:=0.0`` (and no size) writes one bag, as ``ros2 bag record``.
+
+On a stop request the recorder first takes what is still queued for it: until
+every topic that was flowing has delivered a message stamped at or after the
+stop (every message of our topics starts with a stamp), or nothing came for
+``DRAIN_IDLE_S``, at most ``DRAIN_TIMEOUT_S``; then it closes the bag. (Without
+it, messages delivered but not yet taken when SIGINT came were lost: a backlog
+of a slow host's last stall.)"""
 from __future__ import annotations
 
+import struct
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -24,6 +32,9 @@ PARAMETERS = {
     "split_duration_s": (5.0, "start a new part after this much time [s] (0: no split by time)"),
     "split_size_mb": (0.0, "start a new part after this much payload [MB] (0: no split by size)"),
 }
+DRAIN_TIMEOUT_S = 2.0   # the longest a stop request waits for the queued messages [s]
+DRAIN_IDLE_S = 0.2      # ... or until no message came for this long [s]
+ACTIVE_S = 1.0          # a topic with a message in this time before the stop counts as flowing [s]
 TYPES = {JointState: "sensor_msgs/msg/JointState", DiagnosticArray: "diagnostic_msgs/msg/DiagnosticArray",
          Clock: "rosgraph_msgs/msg/Clock"}
 
@@ -35,6 +46,9 @@ class RecorderNode(Node):
         table = load_signal_table()
         output = str(cfg["output"]) or time.strftime("recording_%Y%m%d_%H%M%S")
         duration, size = float(cfg["split_duration_s"]), float(cfg["split_size_mb"])
+        self._last_receive_ns: dict[str, int] = {}
+        self._stop_ns: int | None = None      # wall-clock time of the stop request, while draining
+        self._caught_up: set[str] = set()     # topics with a message stamped at or after it
         if duration > 0 or size > 0:
             self.bag = SplitBagWriter(output, str(cfg["storage"]), duration, int(size * 1e6))
         else:
@@ -52,14 +66,42 @@ class RecorderNode(Node):
 
     def _writer(self, topic: str):
         def write(raw: bytes) -> None:
-            self.bag.write(topic, time.time_ns(), raw)
+            now = time.time_ns()
+            self.bag.write(topic, now, raw)
+            self._last_receive_ns[topic] = now
+            if self._stop_ns is not None and message_stamp_ns(raw) >= self._stop_ns:
+                self._caught_up.add(topic)
         return write
+
+    def drain_after_stop(self, executor, abort) -> None:
+        """Take the messages queued when the stop came (see the module docstring);
+        ``abort()`` true (a second SIGINT) ends the wait at once."""
+        self._stop_ns = stop = time.time_ns()
+        flowing = {t for t, last in self._last_receive_ns.items() if stop - last < ACTIVE_S * 1e9}
+        deadline = time.monotonic() + DRAIN_TIMEOUT_S
+        while flowing - self._caught_up and time.monotonic() < deadline and not abort():
+            executor.spin_once(timeout_sec=0.05)
+            if time.time_ns() - max(self._last_receive_ns.values()) > DRAIN_IDLE_S * 1e9:
+                break   # nothing more came
+        left = sorted(flowing - self._caught_up)
+        if left:
+            self.get_logger().warning(f"stopped before {left} caught up with the stop request "
+                                      f"(a host too slow to drain its queue in {DRAIN_TIMEOUT_S:g} s, "
+                                      f"or stamps not on the wall clock)")
 
     def destroy_node(self) -> None:
         self.bag.close()
         parts = f" in {self.bag.parts} parts" if isinstance(self.bag, SplitBagWriter) else ""
         self.get_logger().info(f"bag {self.bag.path} closed: {self.bag.count} messages{parts}")
         super().destroy_node()
+
+
+def message_stamp_ns(raw: bytes) -> int:
+    """The stamp [ns] every recorded type starts with (``std_msgs/Header`` of JointState and
+    DiagnosticArray, ``builtin_interfaces/Time`` of Clock), read from the CDR bytes: a
+    4-byte encapsulation header (its second byte 1: little endian), int32 sec, uint32 nanosec."""
+    sec, nanosec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 def main(args: list[str] | None = None) -> int:

@@ -140,6 +140,11 @@ def run_node(make_node: Callable[[], Node], description: str,
         gc.freeze()
         while rclpy.ok() and not stop_requested:  # EventsExecutor.spin() does not wake on signals
             executor.spin_once(timeout_sec=0.1)
+        drain = getattr(node, "drain_after_stop", None)
+        if drain is not None and rclpy.ok():
+            # a node that must not lose what is queued for it (the recorder); a second
+            # stop request ends the wait
+            drain(executor, lambda: len(stop_requested) > 1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -203,6 +203,47 @@ def test_split_by_size_gives_complete_parts_in_order(tmp_path):
     assert stamps == [1_000_000 * k for k in range(95)]
 
 
+def test_a_stop_request_takes_what_is_still_queued(tmp_path):
+    """SIGINT right after a burst of 450 commands (less than the depth of 500 the
+    publisher keeps for a reliable reader): every one is in the bag, the recorder first
+    takes its queue (a ci run: 348 commands short at the end of ten minutes). And the
+    stamp the drain compares is read right from the CDR bytes of each recorded type."""
+    import time
+
+    from builtin_interfaces.msg import Time
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+
+    from hydraulics_hil.recorder_node import message_stamp_ns
+
+    for msg in (JointState(), DiagnosticArray(), Clock()):
+        stamp = msg.clock if isinstance(msg, Clock) else msg.header.stamp
+        stamp.sec, stamp.nanosec = 1_797_584_128, 999_999_937
+        assert message_stamp_ns(serialize_message(msg)) == 1_797_584_128_999_999_937
+    bag = tmp_path / "burst"
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("recorder_burst_test", context=context)
+    publisher = node.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+    try:
+        with NodeProcess("recorder", params={"output": str(bag)}) as recorder:
+            assert spin_until(node, lambda: publisher.get_subscription_count() >= 1, timeout=30.0), recorder.output
+            spin_until(node, lambda: False, timeout=0.5)   # the reader's side of the match settles
+            start = time.time_ns() - 1_000_000_000
+            for k in range(450):
+                msg = JointState(name=["valve_voltage"], position=[float(k)])
+                msg.header.stamp = Time(sec=(start + k * 1_000_000) // 1_000_000_000,
+                                        nanosec=(start + k * 1_000_000) % 1_000_000_000)
+                publisher.publish(msg)
+            assert recorder.stop() == 0, recorder.output
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    values = [deserialize_message(raw, JointState).position[0] for _t, _m, _ts, raw in read_raw(bag)]
+    assert values == [float(k) for k in range(450)]
+
+
 def test_ten_minutes_at_the_default_rates_lose_nothing(tmp_path):
     """Issue 6: sim + controller at 1 kHz recorded for 10 minutes with the default 5 s
     parts. Every sensor sample after the bag's first second is in the bag (the sim's 1 ms
@@ -218,4 +259,7 @@ def test_ten_minutes_at_the_default_rates_lose_nothing(tmp_path):
     assert figures["lost_sensor_samples"] == 0, figures
     assert figures["commands_published_in_span"] > 500_000, figures
     assert figures["lost_command_msgs"] == 0, figures
+    # the recorder took what was queued when it was stopped: the bag reaches the stop request
+    # (a host stall right at the stop leaves the drain's 0.2 s without messages: the slack)
+    assert figures["sensors_after_stop_ms"] > -250 and figures["commands_after_stop_ms"] > -250, figures
     assert figures["parts"] >= 118   # 5 s parts
