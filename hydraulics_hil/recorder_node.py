@@ -79,15 +79,16 @@ class RecorderNode(Node):
         self._stop_ns = stop = time.time_ns()
         flowing = {t for t, last in self._last_receive_ns.items() if stop - last < ACTIVE_S * 1e9}
         deadline = time.monotonic() + DRAIN_TIMEOUT_S
-        while flowing - self._caught_up and time.monotonic() < deadline and not abort():
+        while flowing - self._caught_up and not abort():
+            if time.monotonic() >= deadline:
+                # messages kept coming, none stamped after the stop on these topics
+                self.get_logger().warning(
+                    f"stopped after {DRAIN_TIMEOUT_S:g} s before {sorted(flowing - self._caught_up)} caught up "
+                    f"with the stop request (a host too slow to drain its queue, or stamps not on the wall clock)")
+                break
             executor.spin_once(timeout_sec=0.05)
             if time.time_ns() - max(self._last_receive_ns.values()) > DRAIN_IDLE_S * 1e9:
-                break   # nothing more came
-        left = sorted(flowing - self._caught_up)
-        if left:
-            self.get_logger().warning(f"stopped before {left} caught up with the stop request "
-                                      f"(a host too slow to drain its queue in {DRAIN_TIMEOUT_S:g} s, "
-                                      f"or stamps not on the wall clock)")
+                break   # nothing more came: the queue is empty
 
     def destroy_node(self) -> None:
         self.bag.close()
