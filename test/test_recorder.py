@@ -105,25 +105,31 @@ def test_recorded_loop_reads_back_complete(tmp_path):
     assert wall == pytest.approx(span / 0.25, rel=0.25)
     # as fast as possible, with /clock from the bag's time for sim-time consumers
     from rosgraph_msgs.msg import Clock
+
+    from hydraulics_hil.recorder_node import message_stamp_ns
     fast, clock = [], []
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("player_fast_test", context=context)
-    node.create_subscription(JointState, "/hydraulics/sensors", lambda m: fast.append(m), SIGNAL_QOS)
-    node.create_subscription(Clock, "/clock", lambda m: clock.append(m.clock.sec * 1_000_000_000 + m.clock.nanosec),
-                             SIGNAL_QOS)
+    # raw messages on the EventsExecutor, decoded afterwards: decoding each on arrival, this
+    # process kept 721 of 2059 in a ci run on a slow VM (its 500-message history overwritten)
+    node.create_subscription(JointState, "/hydraulics/sensors", fast.append, SIGNAL_QOS, raw=True)
+    node.create_subscription(Clock, "/clock", clock.append, SIGNAL_QOS, raw=True)
     try:
         with NodeProcess("player", params={"bag": str(bag), "fast": True, "wait_for_subscriber_s": 20.0}):
-            spin_until(node, lambda: len(fast) > 0, timeout=30.0)
+            spin_until(node, lambda: len(fast) > 0, timeout=30.0, events=True)
             start = __import__("time").monotonic()
             # done when the player's /clock reaches the bag's end (messages lost to a stall of this
             # process never arrive, so waiting for all of them would time out instead)
-            spin_until(node, lambda: clock and clock[-1] >= stamps_ns[-1], timeout=60.0)
+            spin_until(node, lambda: clock and message_stamp_ns(clock[-1]) >= stamps_ns[-1], timeout=60.0,
+                       events=True)
             fast_wall = __import__("time").monotonic() - start
-            spin_until(node, lambda: len(fast) >= len(recorded), timeout=1.0)
+            spin_until(node, lambda: len(fast) >= len(recorded), timeout=1.0, events=True)
     finally:
         node.destroy_node()
         rclpy.shutdown(context=context)
+    fast = [deserialize_message(raw, JointState) for raw in fast]
+    clock = [message_stamp_ns(raw) for raw in clock]
     # what arrives is the recording, in order (a stamp-ordered subsequence of it). All of it
     # arrives unless this process stalls for longer than its 500-message history: a stall of
     # 100-170 ms at ~8,000 messages/s overflows it (seen: 1642 of 2019), so only most is asserted
