@@ -59,6 +59,7 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
                 previous.update(now)
 
     window: list[float] = []       # the checked window's start [s], once found
+    reached: list[float] = []      # stamp of the first sample at 90 % of the set point [s]
 
     def settled() -> bool:
         """A 2 s window of samples that begins RECOVERY_S after the pump first reached 90 %
@@ -70,10 +71,11 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
             msg = deserialize_message(raw, JointState)
             stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
             pressure.append(msg.position[list(msg.name).index("pump_pressure")])
-        above = np.flatnonzero(np.asarray(pressure) > 0.9 * 8.0e6)
-        if not above.size:
+            if not reached and pressure[-1] > 0.9 * 8.0e6:
+                reached.append(stamps[-1])
+        if not reached:
             return False
-        start = stamps[above[0]] + RECOVERY_S
+        start = reached[0] + RECOVERY_S
         while blocking := [r for r in episodes if start - RECOVERY_S < r <= start + 2.0 + REPORT_S]:
             start = max(blocking) + RECOVERY_S
         if stamps[-1] < start + 2.0 + REPORT_S:
@@ -96,7 +98,7 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
                         params={"scenario": str(scenario), "sensor_timeout_s": 0.05,
                                 "dither_amplitude_v": 0.0}) as ctrl:
         assert spin_until(ros_node, settled, timeout=90.0, events=True), (
-            len(stamps), stamps[-1:], [p for p in pressure if p > 0.9 * 8.0e6][:1], episodes, rig.output,
+            len(stamps), stamps[-1:], reached, episodes, rig.output,
             bridge.output, ctrl.output)
         t = np.asarray(stamps)
         checked = np.asarray(pressure)[(t >= window[0]) & (t < window[0] + 2.0)]
