@@ -17,7 +17,7 @@ from hydraulics_hil.paths import ConfigError, load_yaml
 from hydraulics_sim import solver
 from hydraulics_sim.effects import EFFECTS
 from hydraulics_sim.models import ep_bench
-from hydraulics_sim.models.layout import EFFECT_PARAMETERS, INPUTS, N_INPUTS, N_STATES, P, PHYSICS, S
+from hydraulics_sim.models.layout import EFFECT_PARAMETERS, INPUTS, N_INPUTS, N_PARAMS, N_STATES, P, PHYSICS, S
 
 # shape parameters of effects: not switched, always at these values unless the config sets them
 SHAPE_DEFAULTS = {"spool_friction_velocity": 1.0e-3, "cylinder_stribeck_velocity": 0.01,
@@ -161,7 +161,8 @@ class Bench:
                  rtol: float = solver.DEFAULT_RTOL) -> SimResult:
         """Run ``inputs`` (T, 5) through the fixed-step solver, one row per ``dt`` [s]."""
         inputs = _check_inputs(inputs)
-        y0 = self.initial_state() if y0 is None else np.asarray(y0, dtype=float)
+        _check_step(dt, rtol)
+        y0 = self.initial_state() if y0 is None else _check_state(y0)
         states = np.empty((inputs.shape[0], N_STATES))
         out = np.empty((inputs.shape[0], ep_bench.OUT_WIDTH))
         substeps = solver.simulate(y0, inputs, self.parameter_vector(), dt, solver.atol_for(rtol),
@@ -173,8 +174,18 @@ def simulate_batch(params: np.ndarray, inputs: np.ndarray, y0: np.ndarray, dt: f
                    rtol: float = solver.DEFAULT_RTOL) -> np.ndarray:
     """Outputs (B, T, n_outputs) of parameter sets ``params`` (B, n_params) on shared inputs."""
     inputs = _check_inputs(inputs)
+    _check_step(dt, rtol)
     params = np.ascontiguousarray(params, dtype=float)
-    y0 = np.broadcast_to(np.asarray(y0, dtype=float), (params.shape[0], N_STATES)).copy()
+    if params.ndim != 2 or params.shape[1] != N_PARAMS:
+        raise ValueError(f"params must be (B, {N_PARAMS}) parameter vectors (Bench.parameter_vector), "
+                         f"got {params.shape}")
+    bad = np.flatnonzero(~np.isfinite(params).all(axis=1))
+    if bad.size:
+        raise ValueError(f"parameter sets {bad[:5].tolist()} contain NaN or inf")
+    y0 = np.asarray(y0, dtype=float)
+    if y0.shape not in ((N_STATES,), (params.shape[0], N_STATES)) or not np.all(np.isfinite(y0)):
+        raise ValueError(f"y0 must be finite, ({N_STATES},) or ({params.shape[0]}, {N_STATES}), got {y0.shape}")
+    y0 = np.broadcast_to(y0, (params.shape[0], N_STATES)).copy()
     out = np.empty((params.shape[0], inputs.shape[0], ep_bench.OUT_WIDTH))
     solver.simulate_batch(y0, inputs, params, dt, solver.atol_for(rtol), rtol, out)
     return out[:, :, :ep_bench.N_OUTPUTS]
@@ -242,6 +253,21 @@ def _check_inputs(inputs: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(inputs)):
         raise ValueError("inputs contain NaN or inf")
     return inputs
+
+
+def _check_state(y0) -> np.ndarray:
+    y0 = np.asarray(y0, dtype=float)
+    if y0.shape != (N_STATES,) or not np.all(np.isfinite(y0)):
+        raise ValueError(f"y0 must be {N_STATES} finite values in the order of layout.STATES, got shape {y0.shape}"
+                         + ("" if y0.shape != (N_STATES,) else " with NaN or inf"))
+    return y0
+
+
+def _check_step(dt: float, rtol: float) -> None:
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt must be a positive finite output step [s], got {dt!r}")
+    if not (np.isfinite(rtol) and rtol > 0.0):
+        raise ValueError(f"rtol must be positive and finite, got {rtol!r}")
 
 
 def inputs_from(columns: Mapping[str, np.ndarray | float], length: int) -> np.ndarray:

@@ -299,6 +299,53 @@ def test_bad_configuration_is_refused(tmp_path):
         Bench.from_config().simulate(np.full((10, 5), np.nan))
 
 
+
+BAD_ARGUMENTS = '''
+import numpy as np
+from hydraulics_sim import scenarios, solver
+from hydraulics_sim.bench import Bench, simulate_batch
+from hydraulics_sim.models import ep_bench
+bench = Bench.from_config()
+u = scenarios.mixed(0.05)
+T = u.shape[0]
+p, atol, y = bench.parameter_vector(), solver.atol_for(1e-2), bench.initial_state()
+calls = {
+    "y0 short": lambda: bench.simulate(u, y0=np.zeros(3)),
+    "y0 NaN": lambda: bench.simulate(u, y0=np.full(13, np.nan)),
+    "dt negative": lambda: bench.simulate(u, dt=-1e-3),
+    "batch params short": lambda: simulate_batch(np.zeros((2, 5)), u, y),
+    "batch params NaN": lambda: simulate_batch(np.full((2, p.size), np.nan), u, y),
+    "batch y0": lambda: simulate_batch(np.stack([p, p]), u, np.zeros(4)),
+    "solver out short": lambda: solver.simulate(y, u, p, 1e-3, atol, 1e-2, np.empty((T, 13)),
+                                                np.empty((T - 20, ep_bench.OUT_WIDTH))),
+    "solver y0 short": lambda: solver.simulate(np.zeros(2), u, p, 1e-3, atol, 1e-2, np.empty((T, 13)),
+                                               np.empty((T, ep_bench.OUT_WIDTH))),
+    "solver batch out": lambda: solver.simulate_batch(np.zeros((2, 13)), u, np.stack([p, p]), 1e-3, atol, 1e-2,
+                                                      np.empty((2, T, 4))),
+}
+for name, call in calls.items():
+    try:
+        call()
+        print(name, "| no error")
+    except ValueError as error:
+        print(name, "| ValueError", error)
+print("done")
+'''
+
+
+def test_bad_arguments_get_a_clear_error_not_a_crash():
+    """The compiled loops index without bounds checks: a wrong shape must be refused before
+    them (it was a segmentation fault: y0 of 3 values). In a subprocess, so a regression
+    fails this test and not the whole run."""
+    import subprocess
+    import sys
+    run = subprocess.run([sys.executable, "-c", BAD_ARGUMENTS], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, f"crashed (rc {run.returncode}):\n{run.stdout}\n{run.stderr[-2000:]}"
+    lines = run.stdout.strip().splitlines()
+    assert lines[-1] == "done"
+    refused = [line for line in lines[:-1] if "| ValueError" in line]
+    assert len(refused) == len(lines) - 1 == 9, run.stdout
+
 @pytest.mark.parametrize("model", ["detailed", "reduced"])
 def test_jacobian_structure_holds_and_grouped_columns_equal_dense_differences(model):
     """The solver's Jacobian perturbs columns that share no row together, by the structure
