@@ -295,6 +295,8 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, iterations: int = 4, s
             current = Evaluation(RECALIBRATE, dict(zip(names, np.exp(theta))), scorer.window_sse(sims[0]))
             evals.append(current)
         jac = np.column_stack([(residual(s) - r0) / step for s in sims[1:]])
+        if not (np.all(np.isfinite(jac)) and np.all(np.isfinite(r0))):
+            break   # a run that did not stay finite: the fit so far stands (a NaN step would be refused)
         jtj, jtr = jac.T @ jac, jac.T @ r0
         trials = []
         for factor in (lam, lam * 10, lam * 100):
