@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hydraulics_hil.bag import read_raw
+from hydraulics_hil.bag import BagError, read_raw
 from hydraulics_hil.signals import load_signal_table
 
 
@@ -73,25 +73,73 @@ def write_csv(columns: dict[str, np.ndarray], out: str | Path) -> None:
             writer.writerow([repr(float(columns["time"][i]))] + [repr(float(columns[n][i])) for n in names])
 
 
+class CsvError(ValueError):
+    """A CSV that is not a recording of the signal table; the message names the file,
+    the row or column, and what is wrong with it."""
+
+
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:
     """Columns by signal name from a CSV written by :func:`write_csv` (units checked).
 
+    An empty cell or ``nan`` reads as NaN (a missing sample); every other cell must be a
+    number, and every row as long as the header.
+
     Raises:
-        ValueError: a column is not a known signal or has the wrong unit.
+        CsvError: not UTF-8 text, no header or no rows, a column that is not a known
+            signal, has the wrong unit or is repeated, no time column, a short row, or a
+            cell that is not a number (named by its line and column).
+        OSError: the file cannot be opened.
     """
     table = load_signal_table()
-    with open(path, newline="", encoding="utf-8") as handle:
-        rows = list(csv.reader(handle))
+    try:
+        with open(path, newline="", encoding="utf-8") as handle:
+            rows = [row for row in csv.reader(handle) if row]
+    except UnicodeDecodeError as error:
+        raise CsvError(f"{path}: not a CSV text file ({error.reason} at byte {error.start})") from None
+    except csv.Error as error:
+        raise CsvError(f"{path}: not a readable CSV ({error})") from None
+    if len(rows) < 2:
+        raise CsvError(f"{path}: {'empty' if not rows else 'a header and no rows'}; expected a header "
+                       f"'time [s]', '<signal> [<unit>]', ... and one row per sample (bag_to_csv writes it)")
     names = []
     for column in rows[0]:
-        name, _, unit = column.partition(" [")
+        name, _, unit = column.strip().partition(" [")
         unit = unit.rstrip("]")
+        if name != "time" and name not in table.names():
+            raise CsvError(f"{path}: column {column!r} is not a signal of the signal table "
+                           f"(config/signals.yaml; known: time, {', '.join(table.names())})")
         expected = "s" if name == "time" else table.by_name(name).unit
         if unit != expected:
-            raise ValueError(f"{path}: column {name!r} is in {unit!r}, expected {expected!r} (SI)")
+            raise CsvError(f"{path}: column {name!r} is in {unit!r}, expected {expected!r} (SI)")
+        if name in names:
+            raise CsvError(f"{path}: column {name!r} appears twice")
         names.append(name)
-    data = np.array(rows[1:], dtype=float)
+    if "time" not in names:
+        raise CsvError(f"{path}: no 'time [s]' column")
+    for r, row in enumerate(rows[1:]):
+        if len(row) != len(names):
+            raise CsvError(f"{path}: line {r + 2} has {len(row)} cells, the header {len(names)}")
+    try:
+        data = np.array(rows[1:], dtype=float)   # (numpy converts in C; the loop below only on a failure)
+    except ValueError:
+        data = np.empty((len(rows) - 1, len(names)))
+        for r, row in enumerate(rows[1:]):
+            for c, cell in enumerate(row):
+                try:
+                    data[r, c] = float(cell) if cell.strip() else np.nan
+                except ValueError:
+                    raise CsvError(f"{path}: line {r + 2}, column {names[c]!r}: {cell[:40]!r} "
+                                   f"is not a number") from None
+    if not np.all(np.isfinite(data[:, names.index("time")])):
+        raise CsvError(f"{path}: the time column has empty or non-finite cells")
     return {name: data[:, i] for i, name in enumerate(names)}
+
+
+def fail(prog: str, error: BaseException) -> int:
+    """A command's one-line error on stderr and its exit status 2 (no traceback: the
+    message says what is wrong with which file)."""
+    print(f"{prog}: {error}", file=sys.stderr)
+    return 2
 
 
 def table_to_bag(columns: dict[str, np.ndarray], out: str | Path, storage: str = "mcap") -> int:
@@ -132,8 +180,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("csv")
     parser.add_argument("--partial", action="store_true", help="export what is readable of a damaged recording")
     args = parser.parse_args(argv)
-    columns = bag_to_table(args.bag, partial=args.partial)
-    write_csv(columns, args.csv)
+    try:
+        columns = bag_to_table(args.bag, partial=args.partial)
+        write_csv(columns, args.csv)
+    except (BagError, ValueError, OSError) as error:
+        return fail("bag_to_csv", error)
     print(f"{args.csv}: {columns['time'].size} rows, {len(columns) - 1} signals, "
           f"{columns['time'][-1] - columns['time'][0]:.3f} s")
     return 0
@@ -145,7 +196,10 @@ def main_to_bag(argv: list[str] | None = None) -> int:
     parser.add_argument("bag", help="bag directory to create (refused if it exists)")
     parser.add_argument("--storage", default="mcap", choices=("mcap", "sqlite3"))
     args = parser.parse_args(argv)
-    count = table_to_bag(read_csv(args.csv), args.bag, args.storage)
+    try:
+        count = table_to_bag(read_csv(args.csv), args.bag, args.storage)
+    except (BagError, ValueError, OSError) as error:
+        return fail("csv_to_bag", error)
     print(f"{args.bag}: {count} messages")
     return 0
 

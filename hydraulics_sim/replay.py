@@ -69,12 +69,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plant-config", default="bench_ep.yaml")
     parser.add_argument("--effects", default=None, help="comma-separated effects on (default: the file's)")
     args = parser.parse_args(argv)
-    from hydraulics_hil.csvio import write_csv
+    from hydraulics_hil.bag import BagError
+    from hydraulics_hil.csvio import fail, write_csv
+    from hydraulics_hil.paths import ConfigError
     effects = None if args.effects is None else [e for e in args.effects.split(",") if e]
-    bench = Bench.from_mapping(load_yaml(args.plant_config), args.plant_config, effects=effects)
-    recording = load_recording(args.recording)
-    simulated = replay(recording, bench)
-    write_csv(simulated, args.output)
+    try:
+        bench = Bench.from_mapping(load_yaml(args.plant_config), args.plant_config, effects=effects)
+        recording = load_recording(args.recording)
+        simulated = replay(recording, bench)
+        write_csv(simulated, args.output)
+    except (BagError, ConfigError, ValueError, OSError) as error:
+        return fail("replay", error)
     print(f"{args.output}: {simulated['time'].size} samples replayed through the {bench.model} model "
           f"(effects: {', '.join(bench.enabled) or 'none'})")
     return 0

@@ -55,6 +55,8 @@ def load(path: str | Path) -> dict[str, np.ndarray]:
     Raises:
         DiagnosisError: the file is missing or cannot be read (names the file).
     """
+    from hydraulics_hil.bag import BagError
+
     path = Path(path)
     if not path.exists():
         raise DiagnosisError(f"{path}: no such recording")
@@ -66,8 +68,10 @@ def load(path: str | Path) -> dict[str, np.ndarray]:
         return read_csv(path)
     except DiagnosisError:
         raise
-    except (ValueError, KeyError, OSError, IndexError) as error:
-        raise DiagnosisError(f"{path}: cannot read the recording: {error}") from error
+    except (BagError, ValueError, KeyError, OSError, IndexError) as error:
+        text = str(error)   # (the CSV and bag readers' messages start with the path already)
+        where = "" if text.startswith(str(path)) else f"{path}: "
+        raise DiagnosisError(f"cannot read the recording {where}{text}") from error
 
 
 def prepare(columns: dict[str, np.ndarray], bench: Bench, source: str = "<recording>",

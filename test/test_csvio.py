@@ -1,0 +1,68 @@
+"""The recording CSV: what write_csv writes reads back exactly, and a file that is not
+such a recording gets one line naming the file and what is wrong, with exit status 2,
+from every command that reads it (no traceback, nothing written)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hydraulics_hil.csvio import CsvError, main as bag_to_csv, main_to_bag as csv_to_bag, read_csv, write_csv
+from hydraulics_sim.replay import main as replay
+
+HEADER = "time [s],pump_pressure [Pa],valve_voltage [V]\n"
+BAD = {
+    "empty": ("", "empty"),
+    "header only": (HEADER, "a header and no rows"),
+    "not text": (b"\xde\xad\xbe\xef\x00\xff", "not a CSV text file"),
+    "unknown column": ("time_s,pump_pressure [Pa]\n0,1\n", "column 'time_s' is not a signal"),
+    "not SI": ("time [s],pump_pressure [bar]\n0,1\n", "is in 'bar', expected 'Pa'"),
+    "repeated column": ("time [s],pump_pressure [Pa],pump_pressure [Pa]\n0,1,1\n", "appears twice"),
+    "no time": ("pump_pressure [Pa]\n1\n", "no 'time [s]' column"),
+    "short row": (HEADER + "0,1,2\n0.001,1\n", "line 3 has 2 cells, the header 3"),
+    "text cell": (HEADER + "0,1,2\n0.001,1,2\n0.002,1e5,open\n", "line 4, column 'valve_voltage': 'open' is not a number"),
+    "time missing": (HEADER + "0,1,2\n,1,2\n", "time column has empty or non-finite cells"),
+}
+
+
+def write(path, content):
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content, encoding="utf-8")
+    return path
+
+
+def test_write_then_read_is_exact_and_empty_cells_are_missing_samples(tmp_path):
+    rng = np.random.default_rng(3)
+    columns = {"time": np.arange(50) * 1e-3, "pump_pressure": rng.uniform(0, 3e7, 50),
+               "valve_voltage": rng.normal(0, 5, 50)}
+    columns["pump_pressure"][7] = np.nan
+    write_csv(columns, tmp_path / "a.csv")
+    again = read_csv(tmp_path / "a.csv")
+    assert again.keys() == columns.keys()
+    for name in columns:
+        np.testing.assert_array_equal(again[name], columns[name])   # repr() of a double reads back to itself
+    gap = read_csv(write(tmp_path / "gap.csv", HEADER + "0,1,2\n0.001,,2\n"))
+    assert np.isnan(gap["pump_pressure"][1]) and gap["valve_voltage"][1] == 2.0
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_a_file_that_is_not_a_recording_is_named_with_its_fault(tmp_path, case):
+    content, message = BAD[case]
+    path = write(tmp_path / "rec.csv", content)
+    with pytest.raises(CsvError, match="rec.csv") as error:
+        read_csv(path)
+    assert message in str(error.value)
+
+
+@pytest.mark.parametrize("case", ["empty", "not text", "text cell", "short row"])
+def test_the_commands_answer_a_bad_file_with_one_line_and_status_2(tmp_path, capsys, case):
+    path = write(tmp_path / "rec.csv", BAD[case][0])
+    for name, command in (("replay", lambda: replay([str(path), str(tmp_path / "out.csv")])),
+                          ("csv_to_bag", lambda: csv_to_bag([str(path), str(tmp_path / "bag")])),
+                          ("bag_to_csv", lambda: bag_to_csv([str(path), str(tmp_path / "out.csv")]))):
+        assert command() == 2, name
+        err = capsys.readouterr().err.strip()
+        assert err.startswith(f"{name}: ") and "\n" not in err and "rec.csv" in err, (name, err)
+        assert "Traceback" not in err
+        assert not (tmp_path / "out.csv").exists() and not (tmp_path / "bag").exists(), name
