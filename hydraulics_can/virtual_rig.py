@@ -22,7 +22,7 @@ import can
 import numpy as np
 
 from hydraulics_can.protocol import RIG_STATUS, STATE_RUNNING, STATE_SAFE, ProtocolError, RigProtocol
-from hydraulics_hil.paths import load_yaml
+from hydraulics_hil.paths import check_parameter, load_yaml
 from hydraulics_hil.realtime import realtime_from_environment
 from hydraulics_sim.models.layout import INPUTS
 from hydraulics_sim.plants import make_plant
@@ -127,6 +127,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dither-frequency", type=float, default=100.0, help="dither frequency [Hz]")
     args = parser.parse_args(argv)
     try:
+        for name, value in (("rate_hz", args.rate), ("command_timeout_s", args.command_timeout),
+                            ("dither_amplitude_v", args.dither), ("dither_frequency_hz", args.dither_frequency)):
+            check_parameter(name, value)
         applied = realtime_from_environment()   # HIL_RT_PRIORITY / HIL_CPUS, as the nodes
     except ValueError as error:
         print(f"virtual_rig: cannot start: {error}", file=sys.stderr)

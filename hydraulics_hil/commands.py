@@ -36,6 +36,8 @@ class CommandGate:
         for name, value in (initial or {}).items():
             self.values[self._index[name]] = value
         self.timeout_s = float(timeout_s)
+        if not math.isfinite(self.timeout_s):   # (NaN compares false: it would never be stale)
+            raise ValueError(f"command timeout {timeout_s!r} s: must be a finite number (0: never stale)")
         self.last_good_time: float | None = None
         self.rejected: Counter[str] = Counter()
         self.accepted = 0

@@ -1,6 +1,7 @@
 """Where the project's configuration files are, however it was installed."""
 from __future__ import annotations
 
+import math
 import os
 import re
 import sys
@@ -84,3 +85,22 @@ def load_yaml(path: str | os.PathLike[str]) -> dict:
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a mapping of names to values")
     return data
+
+
+POSITIVE_SUFFIXES = ("_hz", "_period_s")           # a rate or a period: > 0
+NON_NEGATIVE_SUFFIXES = ("_s", "_mb", "_amplitude_v", "_subscribers")   # a time, a size, an amplitude, a count: >= 0
+
+
+def check_parameter(name: str, value: object) -> None:
+    """A number must be finite (a NaN timeout compares false and would switch the safety
+    timeout off silently); rates and periods (``*_hz``, ``*_period_s``, ``rate``) must be
+    positive; times, sizes, amplitudes and counts (``*_s``, ``*_mb``, ``*_amplitude_v``,
+    ``*_subscribers``) not negative."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return
+    if not math.isfinite(value):
+        raise ValueError(f"parameter {name} = {value}: must be a finite number")
+    if (name == "rate" or name.endswith(POSITIVE_SUFFIXES)) and not value > 0:
+        raise ValueError(f"parameter {name} = {value}: must be positive")
+    if name.endswith(NON_NEGATIVE_SUFFIXES) and value < 0:
+        raise ValueError(f"parameter {name} = {value}: must not be negative")

@@ -3,6 +3,7 @@ and the ``main()`` runner. The only module of hydraulics_hil that imports rclpy.
 from __future__ import annotations
 
 import gc
+import math
 import sys
 from array import array
 from collections.abc import Callable, Sequence
@@ -14,6 +15,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from hydraulics_hil.paths import check_parameter
 from hydraulics_hil.realtime import realtime_from_environment  # noqa: F401 - part of this module's API
 
 # One stamped message per direction per cycle; reliable so that losses are real losses.
@@ -63,10 +65,15 @@ class SignalPublisher:
 
 
 def declare_parameters(node: Node, parameters: dict[str, tuple[object, str]]) -> dict[str, object]:
-    """Declare ``{name: (default, help)}`` and return the values in force."""
+    """Declare ``{name: (default, help)}`` and return the values in force, checked by
+    :func:`check_parameter` (ValueError naming the parameter)."""
     for name, (default, _help) in parameters.items():
         node.declare_parameter(name, default)
-    return {name: node.get_parameter(name).value for name in parameters}
+    values = {name: node.get_parameter(name).value for name in parameters}
+    for name, value in values.items():
+        check_parameter(name, value)
+    return values
+
 
 
 def diagnostic_array(node: Node, name: str, level: str, message: str,

@@ -63,3 +63,9 @@ def test_gate_rejects_a_command_older_than_its_timeout_by_its_stamp():
     assert gate.value(gate.current(1.002), "valve_voltage") == 12.0  # the old decision did not land
     assert gate.update(["valve_voltage", "enable"], [3.0, 1.0], now=1.003, age_s=None) is None  # age unknown
     assert gate.value(gate.current(1.004), "valve_voltage") == 3.0
+
+
+def test_gate_refuses_a_timeout_that_is_not_a_number():
+    """NaN compares false with every age: such a gate would never go stale."""
+    with pytest.raises(ValueError, match="finite"):
+        CommandGate(load_signal_table(), timeout_s=math.nan)

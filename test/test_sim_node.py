@@ -105,6 +105,22 @@ def test_sim_node_refuses_a_wrong_config():
     assert "available: ep_bench, fixed_pump_line" in sim.output
 
 
+@pytest.mark.parametrize("exe, name, value, says", [
+    ("sim_node", "command_timeout_s", "nan", "must be a finite number"),   # NaN would never time out
+    ("sim_node", "rate_hz", "-5.0", "must be positive"),
+    ("controller_node", "sensor_timeout_s", "inf", "must be a finite number"),
+    ("can_bridge", "heartbeat_timeout_s", "-0.05", "must not be negative"),
+])
+def test_a_node_refuses_a_parameter_that_cannot_be_meant(exe, name, value, says):
+    """Exit 2 with one line naming the parameter, before anything runs: a NaN safety timeout
+    compared false with every age and switched the timeout off without a word."""
+    node = NodeProcess(exe, params={name: value})
+    assert node.process.wait(timeout=60) == 2
+    node.stop()
+    assert f"parameter {name} = {value}: {says}" in node.output, node.output
+    assert "Traceback" not in node.output
+
+
 def run_lockstep(ros_node, inputs: np.ndarray) -> np.ndarray:
     """Drive a lockstep sim node: answer sample k (stamp k ms) with command row k."""
     from builtin_interfaces.msg import Time as StampMsg
