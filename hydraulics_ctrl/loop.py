@@ -74,6 +74,9 @@ class ControlLoop:
                                                integration_zone=math.inf)
         self.limits = {"pressure_setpoint": (float(cfg["pressure_min_pa"]), float(cfg["pressure_max_pa"])),
                        "alpha_setpoint": (float(cfg["alpha_min"]), float(cfg["alpha_max"]))}
+        for name, (low, high) in self.limits.items():
+            if not low <= high:   # (a clip into an empty range would hold every set point at one end)
+                raise ValueError(f"{name} limits: the lowest {low:g} is above the highest {high:g}")
         # Staleness is counted in control cycles without a new valid sample, not in wall
         # time: after a stall of the whole machine (this VM pauses processes for up to
         # ~65 ms) the pending samples are still good, and rclpy skips the missed ticks.

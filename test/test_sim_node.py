@@ -121,6 +121,14 @@ def test_a_node_refuses_a_parameter_that_cannot_be_meant(exe, name, value, says)
     assert "Traceback" not in node.output
 
 
+def test_the_controller_refuses_set_point_limits_that_hold_no_value():
+    """lowest above highest: a clip into the empty range held every set point at one end."""
+    node = NodeProcess("controller_node", params={"pressure_min_pa": 2.0e7, "pressure_max_pa": 1.0e7})
+    assert node.process.wait(timeout=60) == 2
+    node.stop()
+    assert "pressure_setpoint limits: the lowest 2e+07 is above the highest 1e+07" in node.output, node.output
+
+
 def run_lockstep(ros_node, inputs: np.ndarray) -> np.ndarray:
     """Drive a lockstep sim node: answer sample k (stamp k ms) with command row k."""
     from builtin_interfaces.msg import Time as StampMsg
