@@ -20,15 +20,41 @@ class Phase:
     values: dict[str, float]
 
 
+SETPOINTS = ("pressure_setpoint", "alpha_setpoint")
+PHASE_VALUES = SETPOINTS + ("drive_speed_setpoint", "load_valve_opening", "directional_valve")  # ControlLoop.extra
+
+
 def load_phases(raw: dict) -> list[Phase]:
-    """Scenario phases from a scenario file's mapping (see config/scenario_pressure.yaml)."""
+    """Scenario phases from a scenario file's mapping (see config/scenario_pressure.yaml),
+    checked before anything runs: each phase a mapping with a finite ``duration_s >= 0``
+    [s] and finite values of :data:`PHASE_VALUES` only (a misspelt name would otherwise
+    stop the controller when its phase came, or, ignored, leave its set point unset).
+
+    Raises:
+        ValueError: names the phase (from 1, as the node logs them) and what is wrong.
+    """
     phases = []
-    for i, entry in enumerate(raw.get("phases") or []):
-        try:
-            duration = float(entry["duration_s"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"scenario phase #{i} needs a numeric duration_s: {entry!r}") from exc
-        phases.append(Phase(duration, {k: float(v) for k, v in entry.items() if k != "duration_s"}))
+    entries = raw.get("phases") if isinstance(raw, dict) else None
+    if entries is not None and not isinstance(entries, list):
+        raise ValueError(f"scenario phases must be a list of mappings, not {type(entries).__name__}")
+    for i, entry in enumerate(entries or [], start=1):
+        if not isinstance(entry, dict):
+            raise ValueError(f"scenario phase {i} is not a mapping: {entry!r}")
+        values = {}
+        for key, value in entry.items():
+            if key != "duration_s" and key not in PHASE_VALUES:
+                raise ValueError(f"scenario phase {i} sets unknown value {key!r}; known: {', '.join(PHASE_VALUES)}")
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"scenario phase {i}: {key} = {value!r} is not a number") from None
+            if not math.isfinite(number):
+                raise ValueError(f"scenario phase {i}: {key} = {value!r} is not finite")
+            values[key] = number
+        duration = values.pop("duration_s", None)
+        if duration is None or duration < 0:
+            raise ValueError(f"scenario phase {i} needs a duration_s >= 0 [s]: {entry!r}")
+        phases.append(Phase(duration, values))
     if not phases:
         raise ValueError("scenario has no phases")
     return phases
@@ -129,7 +155,7 @@ class ControlLoop:
 
     def apply_phase(self, phase: Phase) -> None:
         for name, value in phase.values.items():
-            if name in ("pressure_setpoint", "alpha_setpoint"):
+            if name in SETPOINTS:
                 self.set_setpoint(name, value)
             elif name in self.extra:
                 self.extra[name] = value

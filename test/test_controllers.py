@@ -3,6 +3,7 @@ configured effects and sensor noise (offline closed loop, 1 kHz)."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ from scipy.ndimage import uniform_filter1d
 
 from hydraulics_ctrl.angle import Dither, EPModel, ModelBasedAngleController, PIDAngleController
 from hydraulics_ctrl.closed_loop import run, step_figures
+from hydraulics_ctrl.loop import load_phases
 from hydraulics_ctrl.pid import PID
 from hydraulics_ctrl.pressure import FlowLossMap, ModelBasedPressureController, PIDPressureController
 from hydraulics_hil.paths import load_yaml
@@ -140,3 +142,20 @@ def test_pressure_control_under_load_steps(bench):
     assert max(bands["model"]) * 3 <= max(bands["pid"]), bands
     assert max(overshoot["model"]) <= 0.03e6, overshoot  # the PID: 6.2 bar
     assert min(overshoot["pid"]) > 3 * max(overshoot["model"]), overshoot
+
+
+@pytest.mark.parametrize("phases, says", [
+    ([{"duration_s": -4.0, "pressure_setpoint": 8e6}], "phase 1 needs a duration_s >= 0"),
+    ([{"pressure_setpoint": 8e6}], "phase 1 needs a duration_s >= 0"),
+    ([{"duration_s": 1.0}, {"duration_s": 1.0, "pressure_setpont": 1e7}], "phase 2 sets unknown value 'pressure_setpont'"),
+    ([{"duration_s": 1.0, "pressure_setpoint": float("nan")}], "pressure_setpoint = nan is not finite"),
+    ([{"duration_s": "long"}], "duration_s = 'long' is not a number"),
+    (["4 s at 80 bar"], "phase 1 is not a mapping"),
+    ([], "has no phases"),
+])
+def test_a_scenario_is_checked_whole_before_the_run(phases, says):
+    """A misspelt value used to pass the load and stop the controller when its phase came."""
+    with pytest.raises(ValueError, match=re.escape(says)):
+        load_phases({"phases": phases})
+    good = load_phases({"phases": [{"duration_s": 2.0, "pressure_setpoint": 8e6, "load_valve_opening": 0.4}]})
+    assert good[0].duration_s == 2.0 and good[0].values == {"pressure_setpoint": 8e6, "load_valve_opening": 0.4}
