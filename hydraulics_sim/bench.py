@@ -7,6 +7,7 @@ simulation (single, batched, and the ``solve_ivp`` reference), sensor effects.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -28,6 +29,37 @@ OUTPUTS = ep_bench.OUTPUTS
 _UNOWNED = [name for name, _unit in EFFECT_PARAMETERS
             if name not in SHAPE_DEFAULTS and not any(name in c.parameters for c in EFFECTS.values())]
 assert not _UNOWNED, f"effect parameters without an effect: {_UNOWNED}"
+
+
+# physics parameters that must be > 0 (a volume, mass, area, modulus, ... of zero divides by
+# zero in the model; a negative one runs and gives nonsense: a negative bulk modulus made
+# the line pressure fall as the pump filled it) and those that may also be 0 (a friction,
+# an inertia the model adds to a positive one, a spring, an orifice that may be shut)
+POSITIVE_PHYSICS = (
+    "bulk_modulus", "density", "orifice_transition_pressure", "n_pistons", "piston_pitch_radius", "piston_area",
+    "swash_max_angle", "actuator_radius", "pushing_area", "pushing_dead_volume", "valve_discharge_coefficient",
+    "spool_max_stroke", "spool_mass", "spool_viscous_damping", "feedback_radius", "magnet_force_gain",
+    "coil_resistance", "coil_inductance", "drive_time_constant", "line_volume", "load_valve_discharge_coefficient",
+    "relief_crack_pressure", "cylinder_area_a", "cylinder_area_b", "cylinder_stroke", "cylinder_dead_volume_a",
+    "cylinder_dead_volume_b", "load_mass")
+NON_NEGATIVE_PHYSICS = (
+    "piston_mass", "swash_inertia", "barrel_inertia", "swash_viscous_friction", "pulling_area", "pushing_mass",
+    "pulling_mass", "restoring_spring_rate", "restoring_spring_sharpness", "valve_area_gradient",
+    "centering_spring_rate", "feedback_spring_rate", "load_valve_area", "relief_gradient", "directional_valve_area",
+    "cylinder_viscous_friction")
+
+
+def _check_physics(physics: Mapping[str, float], path: str) -> None:
+    """Every physics parameter finite, the signs above, and ``swash_min_angle <
+    swash_max_angle < pi/2`` (tan(phi) gives the displacement, seed 002 after (4b))."""
+    bad = [f"{k} = {v}" for k, v in physics.items() if not math.isfinite(v)]
+    bad += [f"{k} = {physics[k]:g} (must be > 0)" for k in POSITIVE_PHYSICS if k in physics and not physics[k] > 0]
+    bad += [f"{k} = {physics[k]:g} (must be >= 0)" for k in NON_NEGATIVE_PHYSICS if k in physics and physics[k] < 0]
+    lo, hi = physics.get("swash_min_angle", 0.0), physics.get("swash_max_angle", 0.3)
+    if not lo < hi < math.pi / 2:
+        bad.append(f"swash angles {lo:g} .. {hi:g} rad (need min < max < pi/2)")
+    if bad:
+        raise ConfigError(f"{path}: physically impossible parameters: {'; '.join(bad)}")
 
 
 @dataclass(frozen=True)
@@ -76,8 +108,13 @@ class Bench:
         unknown = [k for k in physics if k not in P]
         if missing or unknown:
             raise ConfigError(f"{path}: missing parameters {missing}, unknown parameters {unknown}")
+        _check_physics(physics, path)
         settings = {name: {k: float(v) for k, v in (values or {}).items()}
                     for name, values in (raw.get("effects") or {}).items()}
+        for name, values in settings.items():
+            bad = {k: v for k, v in values.items() if not math.isfinite(v)}
+            if bad:
+                raise ConfigError(f"{path}: effect {name!r}: {bad} not finite")
         bench = cls(physics=physics, effect_settings=settings,
                     model=model or str(raw.get("model", "detailed")))
         for name, values in settings.items():

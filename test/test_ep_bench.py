@@ -4,6 +4,7 @@ and the solver against solve_ivp."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -297,6 +298,25 @@ def test_bad_configuration_is_refused(tmp_path):
         Bench.from_config(str(bad))
     with pytest.raises(ValueError, match="NaN"):
         Bench.from_config().simulate(np.full((10, 5), np.nan))
+
+
+@pytest.mark.parametrize("key, value, says", [
+    ("bulk_modulus", -1.6e9, "bulk_modulus = -1.6e+09 (must be > 0)"),   # ran: the line pressure fell as it filled
+    ("line_volume", 0.0, "line_volume = 0 (must be > 0)"),                # ran: NaN outputs
+    ("density", float("nan"), "density = nan"),
+    ("cylinder_viscous_friction", -10.0, "cylinder_viscous_friction = -10 (must be >= 0)"),
+    ("swash_max_angle", 1.6, "need min < max < pi/2"),
+])
+def test_physically_impossible_parameters_are_refused(key, value, says):
+    from hydraulics_hil.paths import ConfigError, load_yaml
+    raw = load_yaml("bench_ep.yaml")
+    raw["parameters"][key] = value
+    with pytest.raises(ConfigError, match=re.escape(says)):
+        Bench.from_mapping(raw, "bench.yaml")
+    raw = load_yaml("bench_ep.yaml")
+    raw["effects"]["entrained_air"] = {"air_fraction": float("nan")}
+    with pytest.raises(ConfigError, match="entrained_air.*not finite"):
+        Bench.from_mapping(raw, "bench.yaml")
 
 
 
