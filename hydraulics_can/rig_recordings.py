@@ -32,8 +32,8 @@ import numpy as np
 
 from hydraulics_can.protocol import RigProtocol
 from hydraulics_can.virtual_rig import VirtualRig
-from hydraulics_hil.csvio import write_csv
-from hydraulics_hil.paths import load_yaml
+from hydraulics_hil.csvio import fail, write_csv
+from hydraulics_hil.paths import ConfigError, load_yaml
 from hydraulics_sim import scenarios
 from hydraulics_sim.models.layout import INPUTS
 from hydraulics_sim.plants import make_plant
@@ -151,7 +151,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--plant-config", default="bench_ep.yaml")
     args = parser.parse_args(argv)
-    key = generate(args.out_dir, args.cases, args.duration, args.seed, args.plant_config)
+    if args.cases < 1 or not args.duration > 0:
+        parser.error(f"--cases must be at least 1 and --duration positive (got {args.cases}, {args.duration})")
+    try:
+        key = generate(args.out_dir, args.cases, args.duration, args.seed, args.plant_config)
+    except (ConfigError, ValueError, OSError) as error:
+        return fail("rig_recordings", error)
     print(f"{args.cases} recordings in {Path(args.out_dir) / 'recordings'}; answer key (for the scorer only): {key}")
     return 0
 

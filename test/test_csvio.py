@@ -66,3 +66,18 @@ def test_the_commands_answer_a_bad_file_with_one_line_and_status_2(tmp_path, cap
         assert err.startswith(f"{name}: ") and "\n" not in err and "rec.csv" in err, (name, err)
         assert "Traceback" not in err
         assert not (tmp_path / "out.csv").exists() and not (tmp_path / "bag").exists(), name
+
+
+def test_the_recording_commands_refuse_before_they_run(tmp_path, capsys):
+    """A missing output directory was found only after the whole lockstep run (then lost)."""
+    from hydraulics_can.lockstep_hil import main as lockstep_hil
+    from hydraulics_can.rig_recordings import main as rig_recordings
+    assert lockstep_hil([str(tmp_path / "no" / "such" / "dir" / "rig.csv")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("lockstep_hil: ") and "does not exist" in err, err
+    bad = write(tmp_path / "scenario.yaml", "phases:\n  - {duration_s: 1.0, pressure_setpont: 1.0e7}\n")
+    assert lockstep_hil([str(tmp_path / "rig.csv"), "--scenario", str(bad)]) == 2
+    assert "unknown value 'pressure_setpont'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        rig_recordings([str(tmp_path / "out"), "--cases", "0"])
+    assert stop.value.code == 2 and not (tmp_path / "out").exists()
