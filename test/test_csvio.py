@@ -81,3 +81,7 @@ def test_the_recording_commands_refuse_before_they_run(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         rig_recordings([str(tmp_path / "out"), "--cases", "0"])
     assert stop.value.code == 2 and not (tmp_path / "out").exists()
+    from hydraulics_sim.diagnosis.cli import main as diagnose
+    blocker = write(tmp_path / "a_file", "")
+    assert diagnose([str(tmp_path / "rig.csv"), "--out", str(blocker / "report")]) == 2
+    assert "is not a directory" in capsys.readouterr().err
