@@ -14,10 +14,8 @@ the command the rig applies in cycle k+1, decoded from its frame).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import uuid
-from pathlib import Path
 
 import can
 import numpy as np
@@ -26,7 +24,7 @@ from hydraulics_can.link import RigLink
 from hydraulics_can.protocol import RigProtocol
 from hydraulics_can.virtual_rig import VirtualRig
 from hydraulics_ctrl.loop import ControlLoop, load_phases
-from hydraulics_hil.csvio import fail, write_csv
+from hydraulics_hil.csvio import fail, unwritable, write_csv
 from hydraulics_hil.paths import ConfigError, load_yaml
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.models.layout import INPUTS
@@ -91,15 +89,6 @@ def run(rig_config: dict, scenario: str = "scenario_gap_demo.yaml", controller: 
     return columns
 
 
-def writable_output(path: str) -> None:
-    """OSError now if ``path`` cannot be written (its directory missing or read-only)."""
-    parent = Path(path).resolve().parent
-    if not parent.is_dir():
-        raise OSError(f"{path}: directory {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise OSError(f"{path}: directory {parent} is not writable")
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="lockstep_hil", description=__doc__.splitlines()[0])
     parser.add_argument("output", help="CSV to write")
@@ -107,8 +96,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--effects", default=None, help="comma-separated effects of the rig (default: the file's)")
     parser.add_argument("--scenario", default="scenario_gap_demo.yaml")
     args = parser.parse_args(argv)
+    problem = unwritable(args.output)
+    if problem:
+        return fail("lockstep_hil", f"cannot write {args.output}: {problem}")
     try:
-        writable_output(args.output)   # before the run, not after it
         config = load_yaml(args.plant_config)
         if args.effects is not None:
             config["enabled_effects"] = [e for e in args.effects.split(",") if e]

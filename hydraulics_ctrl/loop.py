@@ -34,7 +34,7 @@ def load_phases(raw: dict) -> list[Phase]:
         ValueError: names the phase (from 1, as the node logs them) and what is wrong.
     """
     phases = []
-    entries = raw.get("phases") if isinstance(raw, dict) else None
+    entries = raw.get("phases")
     if entries is not None and not isinstance(entries, list):
         raise ValueError(f"scenario phases must be a list of mappings, not {type(entries).__name__}")
     for i, entry in enumerate(entries or [], start=1):

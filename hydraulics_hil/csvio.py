@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 from pathlib import Path
 
@@ -135,11 +136,31 @@ def read_csv(path: str | Path) -> dict[str, np.ndarray]:
     return {name: data[:, i] for i, name in enumerate(names)}
 
 
-def fail(prog: str, error: BaseException) -> int:
+def fail(prog: str, error: object) -> int:
     """A command's one-line error on stderr and its exit status 2 (no traceback: the
     message says what is wrong with which file)."""
     print(f"{prog}: {error}", file=sys.stderr)
     return 2
+
+
+def unwritable(path: str | Path, directory: bool = False) -> str | None:
+    """Why output ``path`` could not be written, or None; nothing is created. Checked
+    before a long run, so that its result is not lost at the end. A file needs an existing
+    writable directory; a ``directory`` (created with its parents) needs its nearest
+    existing ancestor to be one."""
+    where = Path(path).resolve()
+    if directory:
+        while not where.exists():
+            where = where.parent
+    else:
+        where = where.parent
+    if not where.exists():
+        return f"{where} does not exist"
+    if not where.is_dir():
+        return f"{where} is not a directory"
+    if not os.access(where, os.W_OK):
+        return f"{where} is not writable"
+    return None
 
 
 def table_to_bag(columns: dict[str, np.ndarray], out: str | Path, storage: str = "mcap") -> int:

@@ -3,7 +3,6 @@ and the ``main()`` runner. The only module of hydraulics_hil that imports rclpy.
 from __future__ import annotations
 
 import gc
-import math
 import sys
 from array import array
 from collections.abc import Callable, Sequence
@@ -73,7 +72,6 @@ def declare_parameters(node: Node, parameters: dict[str, tuple[object, str]]) ->
     for name, value in values.items():
         check_parameter(name, value)
     return values
-
 
 
 def diagnostic_array(node: Node, name: str, level: str, message: str,

@@ -55,7 +55,7 @@ def _check_physics(physics: Mapping[str, float], path: str) -> None:
     bad = [f"{k} = {v}" for k, v in physics.items() if not math.isfinite(v)]
     bad += [f"{k} = {physics[k]:g} (must be > 0)" for k in POSITIVE_PHYSICS if k in physics and not physics[k] > 0]
     bad += [f"{k} = {physics[k]:g} (must be >= 0)" for k in NON_NEGATIVE_PHYSICS if k in physics and physics[k] < 0]
-    lo, hi = physics.get("swash_min_angle", 0.0), physics.get("swash_max_angle", 0.3)
+    lo, hi = physics["swash_min_angle"], physics["swash_max_angle"]   # (present: checked before)
     if not lo < hi < math.pi / 2:
         bad.append(f"swash angles {lo:g} .. {hi:g} rad (need min < max < pi/2)")
     if bad:
@@ -295,8 +295,8 @@ def _check_inputs(inputs: np.ndarray) -> np.ndarray:
 def _check_state(y0) -> np.ndarray:
     y0 = np.asarray(y0, dtype=float)
     if y0.shape != (N_STATES,) or not np.all(np.isfinite(y0)):
-        raise ValueError(f"y0 must be {N_STATES} finite values in the order of layout.STATES, got shape {y0.shape}"
-                         + ("" if y0.shape != (N_STATES,) else " with NaN or inf"))
+        raise ValueError(f"y0 must be {N_STATES} finite values in the order of layout.STATES, got shape {y0.shape}, "
+                         f"{int(np.sum(~np.isfinite(y0)))} of them NaN or inf")
     return y0
 
 

@@ -687,10 +687,11 @@ def simulate(y0, inputs, p, dt, atol, rtol, out_y, out):
 
     Writes the state after each step to ``out_y`` (T, n) and the outputs to ``out``
     (T, OUT_WIDTH: the tail is scratch). Returns the total number of substeps. ``y0`` is
-    not modified. Shapes and step settings are checked (ValueError): the compiled loops
-    index without bounds checks, and a short buffer would be written past its end.
+    not modified. Shapes are checked (ValueError): the compiled loops index without
+    bounds checks, and a short buffer would be written past its end (values: the
+    callers in bench.py).
     """
-    _check_run(y0, inputs, p, dt, atol, rtol)
+    _check_shapes(y0, inputs, p, atol)
     if out.shape[0] != inputs.shape[0] or out.shape[1] < ep_bench.OUT_WIDTH:
         raise ValueError("solver.simulate: out must be (T, ep_bench.OUT_WIDTH) for T input rows")
     if out_y.shape[0] != inputs.shape[0] or out_y.shape[1] != N_STATES:
@@ -699,8 +700,8 @@ def simulate(y0, inputs, p, dt, atol, rtol, out_y, out):
 
 
 @nb.njit(**ALLOCATING)
-def _check_run(y0, inputs, p, dt, atol, rtol):
-    """What :func:`simulate` and :func:`simulate_batch` need of their arguments (one run's)."""
+def _check_shapes(y0, inputs, p, atol):
+    """The shapes :func:`simulate` and :func:`simulate_batch` need of one run's arguments."""
     if y0.shape[0] != N_STATES:
         raise ValueError("solver: y0 must hold N_STATES values (layout.STATES)")
     if inputs.shape[1] != N_INPUTS:
@@ -709,10 +710,6 @@ def _check_run(y0, inputs, p, dt, atol, rtol):
         raise ValueError("solver: a parameter set must hold N_PARAMS values (layout.PARAMETERS)")
     if atol.shape[0] != N_STATES:
         raise ValueError("solver: atol must hold N_STATES values")
-    if not (dt > 0.0 and dt < math.inf):
-        raise ValueError("solver: dt must be a positive finite step [s]")
-    if not (rtol > 0.0 and rtol < math.inf):
-        raise ValueError("solver: rtol must be positive and finite")
 
 
 @nb.njit(**ALLOCATING)
@@ -763,10 +760,10 @@ def simulate_batch(y0, inputs, params, dt, atol, rtol, out):
     (T, n_inputs) from ``y0`` (B, n), in parallel over the batch. Outputs to ``out``
     (B, T, N_OUTPUTS). Returns substeps per member (B,)."""
     batch = params.shape[0]
-    if batch > 0:
-        _check_run(y0[0], inputs, params[0], dt, atol, rtol)
-    if y0.shape[0] != batch or y0.shape[1] != N_STATES:
+    if y0.shape[0] != batch:
         raise ValueError("solver.simulate_batch: y0 must be (B, N_STATES) for B parameter sets")
+    if batch > 0:
+        _check_shapes(y0[0], inputs, params[0], atol)
     if out.shape[0] != batch or out.shape[1] != inputs.shape[0] or out.shape[2] < ep_bench.OUT_WIDTH:
         raise ValueError("solver.simulate_batch: out must be (B, T, ep_bench.OUT_WIDTH)")
     counts = np.zeros(batch, dtype=np.int64)

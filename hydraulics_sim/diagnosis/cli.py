@@ -10,24 +10,10 @@ Prints the headline (where, which effect, how far the gap shrank) and writes
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-from pathlib import Path
 
 from hydraulics_hil.paths import ConfigError
 from hydraulics_sim.diagnosis.recording import DiagnosisError
-
-
-def unwritable(directory: Path) -> str | None:
-    """Why ``directory`` could not be created or written, or None (nothing is created)."""
-    path = directory.resolve()
-    while not path.exists():
-        path = path.parent
-    if not path.is_dir():
-        return f"{path} is not a directory"
-    if not os.access(path, os.W_OK):
-        return f"{path} is not writable"
-    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,7 +33,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def split(text):
         return None if text is None else [e for e in text.split(",") if e]
-    problem = unwritable(Path(args.out))   # before the run: a report it cannot write loses the run
+    from hydraulics_hil.csvio import unwritable
+    problem = unwritable(args.out, directory=True)   # before the run: a report it cannot write loses the run
     if problem:
         print(f"diagnose: cannot write the report to {args.out}: {problem}", file=sys.stderr)
         return 2
