@@ -63,6 +63,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--controller", default="model", choices=("model", "pid"))
     parser.add_argument("--hidden-effect", default="entrained_air",
                         help="effect switched on in the virtual rig only ('random': drawn, printed at the end)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the rig's sensor noise (and of --hidden-effect random): the same seed, the "
+                             "same rig recording and diagnosis; another seed, another noise realisation (the "
+                             "lockstep loop; a --realtime recording also depends on the host's timing)")
     parser.add_argument("--out", default="runs/demo", help="where bags, CSVs and the report go")
     parser.add_argument("--realtime", action="store_true",
                         help="the HIL loop as separate real-time processes over udp_multicast (see above)")
@@ -127,22 +131,35 @@ def main(argv: list[str] | None = None) -> int:
     flow = np.array([samples[k]["pump_flow"] for k in steps])
     print(f"\n{'phase':<7}{'time s':>12}{'set bar':>9}{'load':>6}{'p mean bar':>12}{'band MPa':>10}"
           f"{'alpha':>7}{'Q l/min':>9}")
-    begin, worst = 0.0, 0.0
+    begin, worst = 0.0, None
+    # a phase changes the values it names, the others hold (ControlLoop.apply_phase)
+    held = {"load_valve_opening": float(_controller_defaults()["load_valve_opening"])}
     for i, phase in enumerate(phases, 1):
+        held.update(phase.values)
         end = begin + phase.duration_s
-        window = (t >= end - 0.5) & (t < end)
-        target = phase.values["pressure_setpoint"]
-        band = float(np.max(np.abs(pressure[window] - target)))
-        worst = max(worst, band)
-        print(f"{i:<7}{begin:>5.1f}-{end:<6.1f}{target / BAR:>9.1f}{phase.values.get('load_valve_opening', 0):>6.2f}"
-              f"{np.mean(pressure[window]) / BAR:>12.2f}{band / 1e6:>10.4f}{np.mean(alpha[window]):>7.3f}"
-              f"{np.mean(flow[window]) * 6e4:>9.1f}")
+        window = (t >= max(begin, end - 0.5)) & (t < end)   # the settled window, inside the phase
+        target = held.get("pressure_setpoint")   # none yet (an angle scenario): no pressure band
+        set_text, band_text = f"{'-':>9}", f"{'-':>10}"
+        if target is not None and window.any():
+            band = float(np.max(np.abs(pressure[window] - target)))
+            worst = band if worst is None else max(worst, band)
+            set_text, band_text = f"{target / BAR:>9.1f}", f"{band / 1e6:>10.4f}"
+        print(f"{i:<7}{begin:>5.1f}-{end:<6.1f}{set_text}{held['load_valve_opening']:>6.2f}"
+              + (f"{np.mean(pressure[window]) / BAR:>12.2f}{band_text}{np.mean(alpha[window]):>7.3f}"
+                 f"{np.mean(flow[window]) * 6e4:>9.1f}" if window.any() else "   (no samples)"))
         begin = end
     print(f"\n{steps.size} of {steps[-1] + 1} samples seen, {duration:.0f} s of sim time in {wall:.1f} s wall "
           f"(lockstep, {steps[-1] / wall:.0f} steps/s across the two processes).")
-    print(f"pressure band over the settled windows (last 0.5 s of each phase): +-{worst / 1e6:.4f} MPa "
-          f"(seed 001 reports +-0.12 MPa with PID and +-0.037 MPa with its compensation)")
+    if worst is not None:
+        print(f"pressure band over the settled windows (last 0.5 s of each phase): +-{worst / 1e6:.4f} MPa "
+              f"(seed 001 reports +-0.12 MPa with PID and +-0.037 MPa with its compensation)")
     return 0 if codes == (0, 0) else 1
+
+
+def _controller_defaults() -> dict:
+    """The controller node's parameters of config/controller.yaml (ROS params-file layout)."""
+    raw = load_yaml("controller.yaml")
+    return next(iter(raw.values()))["ros__parameters"]
 
 
 def gap_demo(args) -> int:
@@ -157,7 +174,10 @@ def gap_demo(args) -> int:
     duration = sum(p.duration_s for p in load_phases(load_yaml(scenario)))
     bench = load_yaml("bench_ep.yaml")
     sim_effects = list(bench.get("enabled_effects") or [])
-    rng = np.random.default_rng()
+    if args.seed < 0:
+        print(f"--seed must be >= 0, got {args.seed}", file=sys.stderr)
+        return 2
+    rng = np.random.default_rng(args.seed)
     choices = [n for n, c in EFFECTS.items() if c.kind == "model" and n not in sim_effects and n != "drive_speed_ripple"]
     hidden = str(rng.choice(choices)) if args.hidden_effect == "random" else args.hidden_effect
     if hidden not in choices:
@@ -165,11 +185,12 @@ def gap_demo(args) -> int:
         return 2
     out = Path(args.out) / time.strftime("%Y%m%d_%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
-    channel = f"239.74.{rng.integers(1, 250)}.{rng.integers(1, 250)}"
+    group = np.random.default_rng()   # not the seed's: concurrent runs must not share a CAN bus
+    channel = f"239.74.{group.integers(1, 250)}.{group.integers(1, 250)}"
     print("hydraulics_hil demo: why do the sim and the rig disagree?")
     print(f"  scenario {config_file(scenario)} ({duration:.0f} s); sim effects: {', '.join(sim_effects)}")
     print(f"  the virtual rig has one more effect switched on, hidden from the diagnosis"
-          f"{'' if args.hidden_effect == 'random' else ': ' + hidden}")
+          f"{'' if args.hidden_effect == 'random' else ': ' + hidden}; sensor noise seed {args.seed} (--seed)")
     print(f"  isolation: {os.environ.get('HIL_ISOLATION', 'none')}, ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}\n")
     started = time.monotonic()
     rig_effects = sim_effects + [hidden, "sensor_noise"]
@@ -186,7 +207,7 @@ def gap_demo(args) -> int:
         from hydraulics_can.lockstep_hil import run as run_hil
         print("[1/4] HIL loop: virtual rig <-CAN (DBC, virtual bus)-> link -> controller, lockstep, recording",
               flush=True)
-        rig_config = dict(bench, enabled_effects=rig_effects, sensor_seed=int(rng.integers(0, 2 ** 31)))
+        rig_config = dict(bench, enabled_effects=rig_effects, sensor_seed=args.seed)
         tables["rig"] = run_hil(rig_config, scenario)
     print("[2/4] sim loop: sim node <-DDS-> controller on the same scenario, recording", flush=True)
     code = launch.main(["sim", "--bag", str(out / "sim"), "--scenario", scenario, "--duration", f"{duration + 3:.1f}"])

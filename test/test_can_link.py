@@ -149,3 +149,27 @@ def test_a_host_that_reads_late_does_not_call_a_running_rig_lost():
     link.on_message(status_frame(protocol, 101, 1.07))
     assert link.rig_alive(1.2, backlog=True) and link.alive
     assert link.status_gap_max == pytest.approx(0.07)
+
+
+def test_the_lockstep_hil_recording_is_fixed_by_the_sensor_seed():
+    """The demo's rig recording (lockstep_hil.run) depends on the sensor seed alone: the
+    same seed gives the same samples to the bit, another seed other noise of the configured
+    size (relative_std x the signal table's range), on the same plant underneath."""
+    from hydraulics_can.lockstep_hil import run
+    from hydraulics_hil.signals import load_signal_table
+
+    bench = load_yaml("bench_ep.yaml")
+    std = 0.004
+    bench = dict(bench, effects={**bench["effects"], "sensor_noise": {"relative_std": std}},
+                 enabled_effects=["sensor_noise"])
+    first, again, other = (run(dict(bench, sensor_seed=s), duration_s=0.6) for s in (7, 7, 8))
+    signal = load_signal_table().by_name("pump_pressure")
+    assert np.array_equal(first["pump_pressure"], again["pump_pressure"])
+    assert np.array_equal(first["valve_voltage"], again["valve_voltage"])
+    assert not np.array_equal(first["pump_pressure"], other["pump_pressure"])
+    # white noise of std sigma makes sample-to-sample steps of std sqrt(2) sigma, far above
+    # what the plant's pressure does in 1 ms once settled (and above the 12-bit CAN
+    # quantisation, 0.024 % of range); both seeds, the last 0.3 s
+    for run_ in (first, other):
+        steps = np.diff(run_["pump_pressure"][-300:]) / (signal.maximum - signal.minimum)
+        assert 0.85 < np.std(steps) / (math.sqrt(2) * std) < 1.15, np.std(steps) / (math.sqrt(2) * std)
