@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from hydraulics_hil.paths import load_yaml
 from hydraulics_sim import scenarios
 from hydraulics_sim.bench import Bench
 from hydraulics_sim.diagnosis import DiagnosisError, diagnose, metrics, recording, where
@@ -293,3 +294,32 @@ def test_two_effects_each_short_alone_are_named_together(tmp_path):
     assert result.outcome["verdict"] == "effects", result.outcome["text"]
     assert sorted(result.outcome["named"]) == ["cylinder_friction", "drive_speed_ripple"]
     assert result.how_far["shrink_pct"] >= 60.0
+
+
+def test_the_second_effect_is_sought_where_the_first_leaves_the_gap(tmp_path):
+    """Blinded case_11 (virtual rig over the DBC): entrained air at 1.59x and torque loss at
+    0.74x of their configured magnitudes. Entrained air explains every signal but the drive
+    torque; torque loss, which only the torque shows, removes under 1 % of the total gap
+    alone and ranks behind PAIR_CANDIDATES others by it. The pair candidates are chosen by
+    what they explain of the gap the first effect leaves, so the pair is tried and named,
+    and the torque loss fitted to its hidden size (it used to name entrained air alone)."""
+    from hydraulics_can.rig_recordings import generate
+    from hydraulics_sim.diagnosis import run as diagnosis_run
+
+    hidden = {"entrained_air": 1.5923289812694095, "torque_loss": 0.7390560331590118}
+    case = {"case": "c11", "effects": hidden, "noise_relative_std": 0.0008228272507444604,
+            "scenario_seed": 1487220833, "noise_seed": 1372953684}
+    generate(tmp_path, duration_s=24.0, key_path=tmp_path / "key.json", cases=[case], progress=False)
+    result = diagnose(str(tmp_path / "recordings" / "c11.csv"), "bench_ep.yaml", effects=[], progress=False)
+    order = [r["candidate"] for r in result.ranking if r["candidate"] != "recalibrate_nominal"]
+    # the case this test is about: by the total alone, torque loss would not have been tried
+    assert order[0] == "entrained_air" and order.index("torque_loss") > diagnosis_run.PAIR_CANDIDATES, order
+    assert result.outcome["verdict"] == "effects", result.outcome["text"]
+    assert sorted(result.outcome["named"]) == ["entrained_air", "torque_loss"]
+    assert result.how_far["shrink_pct"] >= 95.0
+    fitted = result.how_far["parameters"]
+    configured = load_yaml("bench_ep.yaml")["effects"]
+    assert fitted["entrained_air"]["air_fraction"] == pytest.approx(
+        hidden["entrained_air"] * configured["entrained_air"]["air_fraction"], rel=0.1)
+    assert fitted["torque_loss"]["torque_loss_0"] == pytest.approx(
+        hidden["torque_loss"] * configured["torque_loss"]["torque_loss_0"], rel=0.25)

@@ -225,8 +225,9 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
         s1 = all_fits[first.name].best.settings[first.name]
         after1 = float(scorer.total(scorer.gaps(all_fits[first.name].best.sse, sp.held_out)))
         if after1 > GAP_SIGNIFICANT:
-            others = [next(c for c in effect_list if c.name == r["candidate"]) for r in ranking
-                      if r["candidate"] not in (first.name, cand.RECALIBRATE)][:PAIR_CANDIDATES]
+            others = _pair_candidates(scorer, nominal_eval.sse, all_fits, first.name,
+                                      [next(c for c in effect_list if c.name == r["candidate"]) for r in ranking
+                                       if r["candidate"] not in (first.name, cand.RECALIBRATE)])
             grids = {}
             for c in others:
                 s = all_fits[c.name].best.settings[c.name]
@@ -310,6 +311,24 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
                             "rule": "alternating blocks: even blocks train, odd blocks held out",
                             "excitation_difference": _excitation_difference(inputs_aligned, sp)},
                      traces=traces)
+
+
+def _pair_candidates(scorer: metrics.Scorer, nominal_sse: np.ndarray, fits: dict, first: str,
+                     others: list) -> list:
+    """The PAIR_CANDIDATES effects to try beside ``first``: those whose fit alone best
+    explains the gap ``first`` leaves, signal by signal, on the training windows (the
+    held-out ones decide). A signal's gain (nominal gap^2 - the candidate's gap^2) counts
+    with the share of its gap that ``first`` leaves: (left / nominal)^2. Ranking by the
+    total gap alone picked effects that shave the signals ``first`` already explains; a
+    blinded case of entrained air and torque loss left its whole residual in the drive
+    torque, and torque loss, 7th by the total, was never tried."""
+    train = scorer.split.train
+    before = scorer.gaps(nominal_sse, train) ** 2
+    left = scorer.gaps(fits[first].best.sse, train) ** 2
+    weight = np.divide(left, before, out=np.zeros_like(left), where=before > 0.0)
+    score = {c.name: float(np.sum(weight * (before - scorer.gaps(fits[c.name].best.sse, train) ** 2)))
+             for c in others}
+    return sorted(others, key=lambda c: -score[c.name])[:PAIR_CANDIDATES]   # (stable: ties keep the ranking's order)
 
 
 def _bootstrap_reduction(scorer: metrics.Scorer, nominal_sse: np.ndarray, sse_best: np.ndarray,
