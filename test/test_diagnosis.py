@@ -323,3 +323,26 @@ def test_the_second_effect_is_sought_where_the_first_leaves_the_gap(tmp_path):
         hidden["entrained_air"] * configured["entrained_air"]["air_fraction"], rel=0.1)
     assert fitted["torque_loss"]["torque_loss_0"] == pytest.approx(
         hidden["torque_loss"] * configured["torque_loss"]["torque_loss_0"], rel=0.25)
+
+
+def test_a_second_effect_far_below_its_typical_size_is_not_named(tmp_path):
+    """Blinded case_07 of seed 2 (virtual rig over the DBC): valve dead band alone, at 0.85x.
+    Its fit leaves ~6 % of the gap, which a feedback offset of ~6 mN (0.2 % of the bench
+    file's 3 N) takes up; a second effect that small is the first fit's slack, not a finding,
+    so the dead band is named alone (it used to be named with a feedback offset)."""
+    from hydraulics_can.rig_recordings import generate
+    from hydraulics_sim.diagnosis import run as diagnosis_run
+
+    case = {"case": "s2c07", "effects": {"valve_deadband": 0.8527473484196958},
+            "noise_relative_std": 0.0019605181545578345, "scenario_seed": 1793542275, "noise_seed": 1686989950}
+    generate(tmp_path, duration_s=24.0, key_path=tmp_path / "key.json", cases=[case], progress=False)
+    result = diagnose(str(tmp_path / "recordings" / "s2c07.csv"), "bench_ep.yaml", effects=[], progress=False)
+    assert result.outcome["named"] == ["valve_deadband"], result.outcome["text"]
+    # the case this test is about: the forward selection ran, and its best pair was one of
+    # negligible size
+    pairs = result.outcome["pairs"]
+    assert pairs and abs(pairs[0]["scales"][pairs[0]["effects"][1]]) < diagnosis_run.SECOND_MIN_SCALE, pairs[:1]
+    assert result.how_far["shrink_pct"] >= 80.0
+    fitted = result.how_far["parameters"]["valve_deadband"]["valve_overlap"]
+    assert fitted == pytest.approx(0.8527473484196958 * load_yaml("bench_ep.yaml")["effects"]["valve_deadband"]["valve_overlap"],
+                                   rel=0.1)

@@ -17,7 +17,8 @@ from hydraulics_sim.diagnosis.recording import DiagnosisError
 GAP_SIGNIFICANT = 0.002     # total held-out gap (fraction of range) below which the sim agrees within noise
 MIN_REDUCTION = 0.3         # a named explanation removes at least 30 % of the held-out gap ...
 MIN_REDUCTION_LOW = 0.15    # ... and at least 15 % in 95 % of the bootstrap resamples (or is top in 90 % of them)
-SECOND_GAIN = 0.6           # a second effect must remove 60 % of the gap the first one leaves
+SECOND_GAIN = 0.6           # a second effect must remove 60 % of the gap the first one leaves ...
+SECOND_MIN_SCALE = 0.05     # ... at 5 % or more of the bench file's magnitude of that effect
 AMBIGUOUS_MARGIN = 0.05     # two candidates closer than this in reduction, neither clearly on top
 PAIR_CANDIDATES = 4
 BOOTSTRAP = 300
@@ -248,7 +249,11 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
                                   "scales": {first.name: s1, name: pf.best.settings[name]},
                                   "parameters": {first.name: first.values(s1), name: pf.parameters}})
             pair_rows.sort(key=lambda r: r["held_out_gap_pct"])
-            best_pair = pair_rows[0] if pair_rows else None
+            # a second effect fitted far below any size the bench file calls typical takes up
+            # what the first one's fit left; it is not a finding (blinded single-effect cases
+            # of valve dead band and spool friction named a feedback offset of 6 mN beside
+            # them, 0.2 % of the file's 3 N; the right second effects came at 0.5-1.9x)
+            best_pair = next((r for r in pair_rows if abs(r["scales"][r["effects"][1]]) >= SECOND_MIN_SCALE), None)
             if (best_pair and best_pair["held_out_gap_pct"] / 100 < (1 - SECOND_GAIN) * after1
                     and best_pair["held_out_reduction_pct"] >= 100 * MIN_REDUCTION):
                 second = next(c for c in others if c.name == best_pair["effects"][1])
