@@ -25,7 +25,7 @@ from hydraulics_can.protocol import RigProtocol
 from hydraulics_can.virtual_rig import VirtualRig
 from hydraulics_ctrl.loop import ControlLoop, load_phases
 from hydraulics_hil.csvio import fail, unwritable, write_csv
-from hydraulics_hil.paths import ConfigError, load_yaml
+from hydraulics_hil.paths import ConfigError, load_node_parameters, load_yaml
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.models.layout import INPUTS
 from hydraulics_sim.plants import make_plant
@@ -40,8 +40,7 @@ def run(rig_config: dict, scenario: str = "scenario_gap_demo.yaml", controller: 
     the recorded columns."""
     table = load_signal_table()
     protocol = RigProtocol()
-    raw = load_yaml(controller)
-    cfg = dict(next(iter(raw.values()))["ros__parameters"]) if "ros__parameters" not in raw else dict(raw["ros__parameters"])
+    cfg = load_node_parameters(controller)
     cfg.update({"dither_amplitude_v": 0.0, **(overrides or {})})
     loop = ControlLoop(table, cfg, load_yaml(str(cfg["bench_config"])))
     phases = load_phases(load_yaml(scenario))

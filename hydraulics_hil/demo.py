@@ -36,7 +36,7 @@ import time
 import numpy as np
 
 from hydraulics_ctrl.loop import load_phases
-from hydraulics_hil.paths import config_file, load_yaml
+from hydraulics_hil.paths import config_file, load_node_parameters, load_yaml
 
 BAR = 1e5
 PERIOD_S = 1e-3
@@ -133,20 +133,23 @@ def main(argv: list[str] | None = None) -> int:
           f"{'alpha':>7}{'Q l/min':>9}")
     begin, worst = 0.0, None
     # a phase changes the values it names, the others hold (ControlLoop.apply_phase)
-    held = {"load_valve_opening": float(_controller_defaults()["load_valve_opening"])}
+    held = {"load_valve_opening": float(load_node_parameters("controller.yaml")["load_valve_opening"])}
     for i, phase in enumerate(phases, 1):
         held.update(phase.values)
         end = begin + phase.duration_s
         window = (t >= max(begin, end - 0.5)) & (t < end)   # the settled window, inside the phase
         target = held.get("pressure_setpoint")   # none yet (an angle scenario): no pressure band
-        set_text, band_text = f"{'-':>9}", f"{'-':>10}"
-        if target is not None and window.any():
-            band = float(np.max(np.abs(pressure[window] - target)))
-            worst = band if worst is None else max(worst, band)
-            set_text, band_text = f"{target / BAR:>9.1f}", f"{band / 1e6:>10.4f}"
-        print(f"{i:<7}{begin:>5.1f}-{end:<6.1f}{set_text}{held['load_valve_opening']:>6.2f}"
-              + (f"{np.mean(pressure[window]) / BAR:>12.2f}{band_text}{np.mean(alpha[window]):>7.3f}"
-                 f"{np.mean(flow[window]) * 6e4:>9.1f}" if window.any() else "   (no samples)"))
+        row = f"{i:<7}{begin:>5.1f}-{end:<6.1f}"
+        if not window.any():
+            print(f"{row}{'-':>9}{held['load_valve_opening']:>6.2f}   (no samples)")
+        else:
+            set_text, band_text = f"{'-':>9}", f"{'-':>10}"
+            if target is not None:
+                band = float(np.max(np.abs(pressure[window] - target)))
+                worst = band if worst is None else max(worst, band)
+                set_text, band_text = f"{target / BAR:>9.1f}", f"{band / 1e6:>10.4f}"
+            print(f"{row}{set_text}{held['load_valve_opening']:>6.2f}{np.mean(pressure[window]) / BAR:>12.2f}"
+                  f"{band_text}{np.mean(alpha[window]):>7.3f}{np.mean(flow[window]) * 6e4:>9.1f}")
         begin = end
     print(f"\n{steps.size} of {steps[-1] + 1} samples seen, {duration:.0f} s of sim time in {wall:.1f} s wall "
           f"(lockstep, {steps[-1] / wall:.0f} steps/s across the two processes).")
@@ -154,12 +157,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pressure band over the settled windows (last 0.5 s of each phase): +-{worst / 1e6:.4f} MPa "
               f"(seed 001 reports +-0.12 MPa with PID and +-0.037 MPa with its compensation)")
     return 0 if codes == (0, 0) else 1
-
-
-def _controller_defaults() -> dict:
-    """The controller node's parameters of config/controller.yaml (ROS params-file layout)."""
-    raw = load_yaml("controller.yaml")
-    return next(iter(raw.values()))["ros__parameters"]
 
 
 def gap_demo(args) -> int:

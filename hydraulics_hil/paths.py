@@ -87,6 +87,20 @@ def load_yaml(path: str | os.PathLike[str]) -> dict:
     return data
 
 
+def load_node_parameters(path: str | os.PathLike[str]) -> dict:
+    """The ``ros__parameters`` mapping of a ROS params file (``node: {ros__parameters: ...}``,
+    the first node's, or ``ros__parameters`` at the top), as a new dict.
+
+    Raises:
+        ConfigError: as :func:`load_yaml`, or the file holds no ``ros__parameters``.
+    """
+    raw = load_yaml(path)
+    section = raw if "ros__parameters" in raw else next(iter(raw.values()), None)
+    if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
+        raise ConfigError(f"{config_file(path)}: expected a ROS params file (node: ros__parameters: ...)")
+    return dict(section["ros__parameters"])
+
+
 POSITIVE_SUFFIXES = ("_hz", "_period_s")           # a rate or a period: > 0
 NON_NEGATIVE_SUFFIXES = ("_s", "_mb", "_amplitude_v", "_subscribers")   # a time, a size, an amplitude, a count: >= 0
 
