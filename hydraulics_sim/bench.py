@@ -208,8 +208,13 @@ class Bench:
 
 
 def simulate_batch(params: np.ndarray, inputs: np.ndarray, y0: np.ndarray, dt: float = 1e-3,
-                   rtol: float = solver.DEFAULT_RTOL) -> np.ndarray:
-    """Outputs (B, T, n_outputs) of parameter sets ``params`` (B, n_params) on shared inputs."""
+                   rtol: float = solver.DEFAULT_RTOL, out: np.ndarray | None = None) -> np.ndarray:
+    """Outputs (B, T, n_outputs) of parameter sets ``params`` (B, n_params) on shared inputs.
+
+    ``out``: a C-contiguous float (B, T, ep_bench.OUT_WIDTH) array to write into, for a
+    caller that runs batch after batch (as the effect search does, candidates.window_sse):
+    the result is a view of it. A fresh 115 MB array (256 sets of 2 s) is paged in by
+    the kernel at each call, ~5 % of the batch's wall time on this VM."""
     inputs = _check_inputs(inputs)
     _check_step(dt, rtol)
     params = np.ascontiguousarray(params, dtype=float)
@@ -223,7 +228,13 @@ def simulate_batch(params: np.ndarray, inputs: np.ndarray, y0: np.ndarray, dt: f
     if y0.shape not in ((N_STATES,), (params.shape[0], N_STATES)) or not np.all(np.isfinite(y0)):
         raise ValueError(f"y0 must be finite, ({N_STATES},) or ({params.shape[0]}, {N_STATES}), got {y0.shape}")
     y0 = np.broadcast_to(y0, (params.shape[0], N_STATES)).copy()
-    out = np.empty((params.shape[0], inputs.shape[0], ep_bench.OUT_WIDTH))
+    shape = (params.shape[0], inputs.shape[0], ep_bench.OUT_WIDTH)
+    if out is None:
+        out = np.empty(shape)
+    elif not (isinstance(out, np.ndarray) and out.shape == shape and out.dtype == np.float64
+              and out.flags.c_contiguous and out.flags.writeable):
+        raise ValueError(f"out must be a writeable C-contiguous float64 array of shape {shape} "
+                         "(B, T, ep_bench.OUT_WIDTH)")
     solver.simulate_batch(y0, inputs, params, dt, solver.atol_for(rtol), rtol, out)
     return out[:, :, :ep_bench.N_OUTPUTS]
 

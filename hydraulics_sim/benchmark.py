@@ -7,7 +7,9 @@ Measures, in one run on this machine:
   ``mixed`` (2 s: steps, sweep, load steps, both swash stops, cylinder motion)
   and ``sweep`` (10 s slow triangular sweep of seed 002 Fig. 6);
 - batch throughput: 256 parameter sets (random effect magnitudes) on the mixed
-  scenario in parallel (numba, all cores), simulated s per wall s summed;
+  scenario in parallel (numba, all cores), simulated s per wall s summed, into one
+  reused output buffer as the effect search runs its batches (and once with a fresh
+  array per call);
 - what each model effect adds to one call of the right-hand side (ns, at the states of
   the mixed run with every model effect on);
 - the speed ratio to ``scipy.integrate.solve_ivp`` (Radau) at equal accuracy, on
@@ -165,12 +167,19 @@ def main(argv: list[str] | None = None) -> int:
         for key in EFFECTS[name].parameters:
             search[:, P[key]] *= rng.uniform(0.0, 2.0, args.batch)
     simulate_batch(search[:2], inputs[:5], configured.initial_state())
+    # each batch writes into one output buffer, as the effect search does (candidates.window_sse:
+    # batch after batch into the same array); the last row, a fresh array per call, shows
+    # what paging in 115 MB costs each time
+    buffer = np.empty((args.batch, inputs.shape[0], ep_bench.OUT_WIDTH))
     print(f"\n{'batch (mixed 2 s)':<44}{'sets':>6}{'wall s':>9}{'simulated s/s':>15}")
-    for label, key, params in (("configured bench, physics +-10 %", "batch_recalibration", recalibration),
-                               ("all effects on, random magnitudes", "batch_all_effects", search)):
+    for label, key, params, out in (
+            ("configured bench, physics +-10 %", "batch_recalibration", recalibration, buffer),
+            ("all effects on, random magnitudes", "batch_all_effects", search, buffer),
+            ("configured, a fresh output array per call", "batch_recalibration_fresh_out", recalibration, None)):
         # best of 5 (~0.5 s each): this VM runs at half speed for stretches (12 runs of the
         # configured batch here: 918-1055 simulated s/s)
-        wall, _ = _best_time(lambda params=params: simulate_batch(params, inputs, configured.initial_state()), 5)
+        wall, _ = _best_time(lambda params=params, out=out: simulate_batch(
+            params, inputs, configured.initial_state(), out=out), 5)
         throughput = args.batch * inputs.shape[0] * 1e-3 / wall
         figures[f"{key}_simulated_s_per_wall_s"] = round(throughput, 1)
         print(f"{label:<44}{args.batch:>6}{wall:>9.2f}{throughput:>15.0f}")

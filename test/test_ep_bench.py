@@ -252,6 +252,15 @@ def test_runs_are_deterministic_and_the_batch_equals_single_runs():
                            bench.initial_state())
     assert np.array_equal(batch[0], first.outputs)
     assert np.array_equal(batch[1], other.simulate(u).outputs)
+    # into a reused buffer (as the effect search runs batch after batch): the same, whatever
+    # the buffer held before
+    from hydraulics_sim.models import ep_bench
+    buffer = np.full((2, u.shape[0], ep_bench.OUT_WIDTH), np.nan)
+    for _ in range(2):
+        again = simulate_batch(np.stack([other.parameter_vector(), bench.parameter_vector()]), u,
+                               bench.initial_state(), out=buffer)
+        assert np.shares_memory(again, buffer)
+        assert np.array_equal(again[0], batch[1]) and np.array_equal(again[1], batch[0])
 
 
 @pytest.mark.parametrize("model", ["detailed", "reduced"])
@@ -336,6 +345,9 @@ calls = {
     "batch params short": lambda: simulate_batch(np.zeros((2, 5)), u, y),
     "batch params NaN": lambda: simulate_batch(np.full((2, p.size), np.nan), u, y),
     "batch y0": lambda: simulate_batch(np.stack([p, p]), u, np.zeros(4)),
+    "batch out shape": lambda: simulate_batch(np.stack([p, p]), u, y, out=np.empty((2, T, 4))),
+    "batch out strided": lambda: simulate_batch(np.stack([p, p]), u, y,
+                                                out=np.empty((2, T, 2 * ep_bench.OUT_WIDTH))[:, :, ::2]),
     "solver out short": lambda: solver.simulate(y, u, p, 1e-3, atol, 1e-2, np.empty((T, 13)),
                                                 np.empty((T - 20, ep_bench.OUT_WIDTH))),
     "solver y0 short": lambda: solver.simulate(np.zeros(2), u, p, 1e-3, atol, 1e-2, np.empty((T, 13)),
@@ -364,7 +376,7 @@ def test_bad_arguments_get_a_clear_error_not_a_crash():
     lines = run.stdout.strip().splitlines()
     assert lines[-1] == "done"
     refused = [line for line in lines[:-1] if "| ValueError" in line]
-    assert len(refused) == len(lines) - 1 == 9, run.stdout
+    assert len(refused) == len(lines) - 1 == 11, run.stdout
 
 @pytest.mark.parametrize("model", ["detailed", "reduced"])
 def test_jacobian_structure_holds_and_grouped_columns_equal_dense_differences(model):
