@@ -252,7 +252,8 @@ def _stop_bounds(p: np.ndarray, k: int) -> tuple[float, float]:
     return 0.0, p[P["cylinder_stroke"]]
 
 
-def reference_simulate(bench: Bench, inputs: np.ndarray, dt: float = 1e-3, rtol: float = 1e-8) -> SimResult:
+def reference_simulate(bench: Bench, inputs: np.ndarray, dt: float = 1e-3, rtol: float = 1e-8,
+                       y0: np.ndarray | None = None) -> SimResult:
     """The accuracy reference: ``scipy.integrate.solve_ivp`` (Radau) on the same
     right-hand side over each output step (inputs held, as in :meth:`Bench.simulate`),
     with the limit stops enforced at the end of each step as the fixed-step solver
@@ -266,12 +267,12 @@ def reference_simulate(bench: Bench, inputs: np.ndarray, dt: float = 1e-3, rtol:
     where it is set onto it and its velocity into it removed (inelastic contact).
     Integrated through instead, a body resting on its stop while its net force
     crosses zero was a sliding mode that Radau resolved with ~1e-11 s steps
-    (959,489 rhs calls in one output step, ARCHITECTURE.md)."""
+    (959,489 rhs calls in one output step, ARCHITECTURE.md). ``y0``: as in :meth:`Bench.simulate`."""
     from scipy.integrate import solve_ivp
 
     inputs = _check_inputs(inputs)
     p = bench.parameter_vector()
-    y = bench.initial_state()
+    y = bench.initial_state() if y0 is None else _check_state(y0).copy()
     atol = solver.atol_for(rtol)
     dy = np.empty(N_STATES)
     free = np.empty(N_STATES)

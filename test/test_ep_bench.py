@@ -203,6 +203,48 @@ def test_fixed_step_solver_matches_solve_ivp_radau(model, effects):
         assert nrmse(fixed[name], reference[name]) <= 0.005, name
 
 
+def test_the_reference_holds_a_plate_resting_on_its_stop_without_chattering(monkeypatch):
+    """Every model effect on, mixed scenario 1.40-1.46 s: the plate comes to rest on its
+    zero-displacement stop while its net torque crosses zero (a sliding contact). Radau
+    integrated through the stop's hold/free switch with ~1e-11 s steps there (957,513 rhs
+    calls in the output step at 1.417 s, then it stalled at 1.446 s); the reference resolves
+    the contact and the release as events (bench.reference_simulate). Here: every output step
+    within 5,000 rhs calls, the plate at or above its stop and at rest while on it (to 1e-12
+    rad/s, never into it), and the
+    fixed-step solver within 0.5 % NRMSE of it."""
+    from hydraulics_sim import bench as bench_module
+    from hydraulics_sim.models import ep_bench
+    bench = Bench.from_config().with_effects([n for n, cls in EFFECTS.items() if cls.kind == "model"])
+    u = scenarios.mixed(2.0)
+    start = bench.simulate(u[:1400]).states[-1]
+    window = u[1400:1460]
+    calls = [0]   # rhs calls per output step (the reference computes a step's outputs at its end)
+    real_rhs, real_outputs = ep_bench.rhs, ep_bench.outputs
+
+    def counted(*args):
+        calls[-1] += 1
+        return real_rhs(*args)
+
+    def step_done(*args):
+        calls.append(0)
+        return real_outputs(*args)
+
+    monkeypatch.setattr(ep_bench, "rhs", counted)
+    monkeypatch.setattr(ep_bench, "outputs", step_done)
+    reference = reference_simulate(bench, window, rtol=1e-8, y0=start)
+    monkeypatch.undo()
+    calls = calls[:-1]
+    assert len(calls) == window.shape[0]
+    assert max(calls) <= 5000, (int(np.argmax(calls)), max(calls))
+    alpha = reference["displacement_ratio"]
+    on_stop = reference.states[:, 0] <= bench.physics["swash_min_angle"]
+    assert on_stop.sum() >= 5 and np.all(alpha >= 0.0)   # it comes to rest there, more than once
+    rate = reference.states[on_stop, 1]   # at rest or just leaving, never into the stop
+    assert np.all(rate >= 0.0) and np.all(rate <= 1e-12)
+    fixed = bench.simulate(window, y0=start)
+    assert nrmse(fixed["displacement_ratio"], alpha) <= 0.005
+
+
 def test_derived_constants_follow_the_physics_of_each_run():
     """The right-hand side reads tan(phi_hat), 2 alpha_v cos(phi_jet) and sqrt(2/rho) from
     derived slots of p (ep_bench.derive). The orifice law (seed 002 (8), seed 000 (2)):
