@@ -284,31 +284,6 @@ def test_derived_constants_follow_the_physics_of_each_run():
     assert pickle.loads(pickle.dumps(bench)) == bench == copy.deepcopy(bench)
 
 
-def test_the_models_own_tanh_sin_and_cos_agree_with_libm():
-    """ep_bench evaluates tanh from one exp and the swash plate's sin/cos by their Taylor
-    series (cheaper than glibc's; see their docstrings). Against libm: tanh within 4e-16
-    absolute, sin and cos within 2 ulp on the series' range, libm itself beyond it; tanh
-    odd, exactly 0 at 0, +-1 far out, NaN for NaN; sech^2 = 1 - tanh^2."""
-    from hydraulics_sim.models import ep_bench
-    rng = np.random.default_rng(7)
-    x = np.concatenate([rng.normal(0.0, 3.0, 20000), [0.0, -0.0, 1e-300, -1e-12, 19.0, 25.0, -40.0, 800.0]])
-    t = np.array([ep_bench.tanh(v) for v in x])
-    assert np.max(np.abs(t - np.tanh(x))) <= 4e-16
-    assert np.array_equal(np.array([ep_bench.tanh(-v) for v in x]), -t)
-    assert ep_bench.tanh(0.0) == 0.0 and ep_bench.tanh(800.0) == 1.0 and ep_bench.tanh(-800.0) == -1.0
-    assert math.isnan(ep_bench.tanh(float("nan")))
-    s2 = np.array([ep_bench._sech2(v) for v in x[:2000]])
-    assert np.max(np.abs(s2 - 1.0 / np.cosh(x[:2000]) ** 2)) <= 1e-15
-    limit = ep_bench.TRIG_SERIES_LIMIT
-    phi = np.concatenate([rng.uniform(-limit, limit, 20000), [0.0, limit, -limit, 0.3051, 0.7, -2.0, 3.0]])
-    trig = np.array([ep_bench.swash_trig(v) for v in phi])
-    for column, reference in ((0, np.cos(phi)), (1, np.sin(phi)), (2, np.tan(phi)), (3, np.cos(phi) ** 2)):
-        ulps = np.abs(trig[:, column] - reference) / np.spacing(np.maximum(np.abs(reference), 1e-300))
-        assert np.max(ulps[reference != 0.0]) <= 2.0, column
-    assert trig[np.flatnonzero(phi == 0.0)[0], 1] == 0.0
-    assert all(math.isnan(v) for v in ep_bench.swash_trig(float("nan")))
-
-
 def test_runs_are_deterministic_and_the_batch_equals_single_runs():
     bench = Bench.from_config(effects=["spool_friction", "entrained_air"])
     u = scenarios.mixed(0.4)

@@ -158,42 +158,12 @@ def displaced_volume(tan_phi, p):
     return 2.0 * p[P_N_PISTONS] * p[P_PISTON_PITCH_RADIUS] * p[P_PISTON_AREA] * tan_phi
 
 
-# Taylor coefficients of sin and cos about 0 (x^3 .. x^15 and x^2 .. x^16): on |x| <= TRIG_SERIES_LIMIT
-# the first term left out is below 5e-19 of the result, so the sums agree with libm within the
-# rounding of the last operations (1 ulp measured, test_ep_bench)
-_SIN = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(1, 8))
-_COS = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(1, 9))
-S1, S2, S3, S4, S5, S6, S7 = _SIN
-C1, C2, C3, C4, C5, C6, C7, C8 = _COS
-TRIG_SERIES_LIMIT = 0.6  # rad (34 deg); a swash plate swivels over +-0.3 rad (bench_ep.yaml: 0 .. 0.305)
-
-
 @nb.njit(**JIT)
 def swash_trig(phi):
-    """``(cos, sin, tan, cos^2)`` of the swash angle, evaluated once per call of rhs/outputs.
-    Within TRIG_SERIES_LIMIT by the Taylor series in Horner form (libm beyond it): glibc's
-    cos and sin cost 28.4 ns per angle on this VM, the series 14.7 (session 18's
-    measurement, 1e6 angles on +-0.35 rad)."""
-    if not abs(phi) <= TRIG_SERIES_LIMIT:   # (NaN too: libm's NaN)
-        c = math.cos(phi)
-        s = math.sin(phi)
-        return c, s, s / c, c * c
-    z = phi * phi
-    s = phi + phi * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * (S6 + z * S7))))))
-    c = 1.0 + z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * (C6 + z * (C7 + z * C8)))))))
+    """``(cos, sin, tan, cos^2)`` of the swash angle, evaluated once per call of rhs/outputs."""
+    c = math.cos(phi)
+    s = math.sin(phi)
     return c, s, s / c, c * c
-
-
-@nb.njit(**JIT)
-def tanh(x):
-    """``tanh(x)`` from one exponential, ``sign(x) (1 - e) / (1 + e)`` with ``e = exp(-2|x|)``:
-    glibc's tanh (via expm1, exact to the ulp) cost 33.5 ns per call on this VM, this 11.3
-    (session 18, 1e6 draws of N(0, 2)). Absolute error within 3e-16 of libm's (relative
-    error grows towards 0 as 1e-16 / |x|: the friction forces and the spring pretension that
-    use it need the absolute value); exact 0 at 0, +-1 beyond |x| ~ 19, NaN for NaN."""
-    e = math.exp(-2.0 * abs(x))
-    t = (1.0 - e) / (1.0 + e)
-    return t if x >= 0.0 else -t
 
 
 @nb.njit(**JIT)
@@ -201,7 +171,7 @@ def restoring_force(phi, tan_phi, p):
     """Restoring spring with pre-tension, seed 002 (5) [N]."""
     phi_hat = p[P_RESTORING_SPRING_NEUTRAL_ANGLE]
     return (p[P_RESTORING_SPRING_RATE] * p[P_ACTUATOR_RADIUS] * (tan_phi - p[P_TAN_RESTORING_SPRING_NEUTRAL_ANGLE])
-            + p[P_RESTORING_SPRING_PRETENSION] * tanh(p[P_RESTORING_SPRING_SHARPNESS] * (phi - phi_hat)))
+            + p[P_RESTORING_SPRING_PRETENSION] * math.tanh(p[P_RESTORING_SPRING_SHARPNESS] * (phi - phi_hat)))
 
 
 @nb.njit(**JIT)
@@ -226,7 +196,7 @@ def spool_forces(s_v, w_v, i, sin_phi, f_jet, p, with_friction):
         k_h = p[P_SPOOL_STATIC_FRICTION]
         k_c = p[P_SPOOL_COULOMB_FRICTION]
         # sign(w_v) regularised over spool_friction_velocity (Karnopp-free smooth form)
-        f_d += (k_c + (k_h - k_c) * math.exp(-p[P_SPOOL_STRIBECK_COEFFICIENT] * w_v * w_v)) * tanh(
+        f_d += (k_c + (k_h - k_c) * math.exp(-p[P_SPOOL_STRIBECK_COEFFICIENT] * w_v * w_v)) * math.tanh(
             w_v / p[P_SPOOL_FRICTION_VELOCITY])
     return -c0 * s_v - f_d - f_fb - f_jet + p[P_MAGNET_FORCE_GAIN] * i
 
@@ -314,12 +284,10 @@ def friction_slopes(y, p, out):
 
 @nb.njit(**JIT)
 def _sech2(x):
-    """``sech^2(x) = 4 e / (1 + e)^2`` with ``e = exp(-2|x|)`` (one exp: 10.4 ns against 15.4 for
-    1 / cosh^2 on this VM)."""
     if abs(x) > 20.0:
         return 0.0
-    e = math.exp(-2.0 * abs(x))
-    return 4.0 * e / ((1.0 + e) * (1.0 + e))
+    c = math.cosh(x)
+    return 1.0 / (c * c)
 
 
 @nb.njit(**JIT)
@@ -333,7 +301,7 @@ def cylinder_friction(v, p):
         f_c = p[P_CYLINDER_COULOMB_FRICTION]
         f_s = p[P_CYLINDER_STATIC_FRICTION]
         v_s = p[P_CYLINDER_STRIBECK_VELOCITY]
-        f += (f_c + (f_s - f_c) * math.exp(-(v / v_s) ** 2)) * tanh(v / cylinder_friction_sign_velocity(p))
+        f += (f_c + (f_s - f_c) * math.exp(-(v / v_s) ** 2)) * math.tanh(v / cylinder_friction_sign_velocity(p))
     return f
 
 
@@ -403,7 +371,7 @@ def swash_dynamics(phi, c, sin_phi, tan_phi, omega_s, p_a, p_h, omega_c, p):
     q_s = ((r_a * (p[P_PUSHING_AREA] * p_a - p[P_PULLING_AREA] * p_h - restoring_force(phi, tan_phi, p)) + t_s) / cos2
            - p[P_SWASH_VISCOUS_FRICTION] * omega_s)
     if p[P_SWASH_COULOMB_FRICTION] != 0.0:
-        q_s -= p[P_SWASH_COULOMB_FRICTION] * tanh(omega_s / SWASH_FRICTION_VELOCITY)
+        q_s -= p[P_SWASH_COULOMB_FRICTION] * math.tanh(omega_s / SWASH_FRICTION_VELOCITY)
     return (phi_s + q_s) / d_s
 
 
