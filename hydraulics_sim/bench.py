@@ -346,8 +346,8 @@ def reference_simulate(bench: Bench, inputs: np.ndarray, dt: float = 1e-3, rtol:
                     events.append(lambda t, x, u, i_x=i_x, bound=bound, sign=sign: sign * (x[i_x] - bound))
                     events[-1].direction = -1.0
                     meaning.append(("contact", k, -1 if sign > 0 else 1))
-            for event in events:
-                event.terminal = True
+        for event in events:
+            event.terminal = True
         sol = solve_ivp(fun, (t0, t1), state, method="Radau", rtol=rtol, atol=atol, args=(u,), jac=jacobian,
                         first_step=min(dt / 4, t1 - t0), events=events)
         if sol.status < 0:
