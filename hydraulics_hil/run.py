@@ -2,9 +2,18 @@
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 
 from hydraulics_hil.executables import EXECUTABLES
+
+
+def _stop_before_start(signum, frame):  # noqa: ARG001 - signal handler signature
+    """SIGTERM while the executable is still being imported (rclpy, numba's cache: seconds
+    on a fresh clone): nothing has started, so leave with status 0 as a stopped node does
+    (run_node installs its own handler once it runs; the default one ended the process
+    with -15: test_sim_node_stops_cleanly_on_sigterm, a fresh clone in session 18)."""
+    raise SystemExit(0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -15,6 +24,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     module, function = EXECUTABLES[argv[0]].split(":")
     sys.argv = [argv[0], *argv[1:]]
+    signal.signal(signal.SIGTERM, _stop_before_start)
     return getattr(importlib.import_module(module), function)() or 0
 
 
