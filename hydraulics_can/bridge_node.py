@@ -38,7 +38,7 @@ from sensor_msgs.msg import JointState
 from hydraulics_can.link import RigLink
 from hydraulics_can.protocol import RigProtocol
 from hydraulics_hil.commands import CommandGate
-from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, SIGNAL_QOS, SignalPublisher, declare_parameters,
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, SignalPublisher, declare_parameters,
                                 diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 
@@ -90,7 +90,7 @@ class BridgeNode(Node):
         self.reader_stop = threading.Event()
         self.reader_error: Exception | None = None
         self.publisher = SignalPublisher(self, self.table.topics["sensors"], self.link.protocol.sensor_signal_names,
-                                         SIGNAL_QOS)
+                                         PUBLISH_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         # newest command only: when this node falls behind, a backlog of commands would
         # reach the rig late (measured before: ~170 ms behind on the real-time HIL loop)

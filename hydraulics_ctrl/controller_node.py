@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 from hydraulics_ctrl.loop import ControlLoop, load_phases
 from hydraulics_hil.loopstats import LoopStats, SequenceCounter
 from hydraulics_hil.paths import load_yaml
-from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, SignalPublisher, declare_parameters,
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, PUBLISH_QOS, SIGNAL_QOS, SignalPublisher, declare_parameters,
                                 diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 
@@ -80,7 +80,7 @@ class ControllerNode(Node):
         self.phase_start: float | None = None
         self.period = 1.0 / float(cfg["rate_hz"])
         self.names = self.table.names("command")
-        self.publisher = SignalPublisher(self, self.table.topics["command"], self.names, SIGNAL_QOS)
+        self.publisher = SignalPublisher(self, self.table.topics["command"], self.names, PUBLISH_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.lockstep = bool(cfg["lockstep"])
         self.lockstep_subscribers = int(cfg["lockstep_subscribers"])

@@ -15,7 +15,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
 from hydraulics_hil.bag import BagError, read_raw
-from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS, declare_parameters, run_node
+from hydraulics_hil.ros import DIAGNOSTIC_QOS, PUBLISH_QOS, declare_parameters, run_node
 
 PARAMETERS = {
     "bag": ("", "bag directory to play"),
@@ -66,9 +66,9 @@ class PlayerNode(Node):
         self.fast = bool(cfg["fast"])
         self.publishers_ = {}
         for topic, msgtype in types.items():
-            qos = DIAGNOSTIC_QOS if msgtype.startswith("diagnostic_msgs") else SIGNAL_QOS
+            qos = DIAGNOSTIC_QOS if msgtype.startswith("diagnostic_msgs") else PUBLISH_QOS
             self.publishers_[topic] = self.create_publisher(get_message(msgtype), topic, qos)
-        self.clock = self.create_publisher(Clock, "/clock", SIGNAL_QOS) if self.fast else None
+        self.clock = self.create_publisher(Clock, "/clock", PUBLISH_QOS) if self.fast else None
         self.index = 0
         self.published = 0
         self.wait_until = time.monotonic() + float(cfg["wait_for_subscriber_s"])

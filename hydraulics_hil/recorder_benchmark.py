@@ -87,12 +87,15 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
              "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
     stamps: dict[str, list[int]] = {topic: [] for topic in types}
     fences = []   # the controller's (stamp, cycles) from /diagnostics
+    sim_dropped = 0   # steps the sim gave up after stalls (its last /diagnostics in the bag)
     for topic, _type, _t, raw in read_raw(bag, list(types)):
         msg = typestore.deserialize_cdr(raw, types[topic])
         stamps[topic].append(stamp_ns(msg))
         if topic == "/diagnostics":
             fences += [(stamp_ns(msg), int({kv.key: kv.value for kv in status.values}["cycles"]))
                        for status in msg.status if status.name == "hydraulics_ctrl: controller"]
+            sim_dropped = next((int({kv.key: kv.value for kv in status.values}["dropped_steps"])
+                                for status in msg.status if status.name == "hydraulics_sim: plant"), sim_dropped)
     steps = sample_indices(stamps["/hydraulics/sensors"])
     commands = len(stamps["/hydraulics/command"])
     command_stamps = np.sort(np.asarray(stamps["/hydraulics/command"], dtype=np.int64))
@@ -104,15 +107,25 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
     startup_gap = int(STARTUP_STEPS - np.unique(steps[~settled]).size) if settled.any() else 0
     tail = steps[settled]
     missing = int(tail[-1] - (steps[0] + STARTUP_STEPS) + 1 - np.unique(tail).size) if tail.size else 0
+    # where they are missing: one long hole is a stall of the recorder, many short ones a
+    # reader that cannot keep up
+    jumps = np.diff(np.unique(tail)) - 1 if tail.size else np.zeros(0, dtype=np.int64)
+    holes = jumps[jumps > 0]
     size = sum(f.stat().st_size for f in bag.rglob("*") if f.is_file())
     span = (steps[-1] - steps[0]) * 1e-3
     return {"seconds": seconds, "span_s": round(span, 1), "sensor_samples": int(steps.size),
-            "lost_sensor_samples": missing, "startup_gap_samples": startup_gap, "command_msgs": commands,
+            "lost_sensor_samples": missing, "sensor_holes": int(holes.size),
+            "largest_sensor_hole_samples": int(holes.max()) if holes.size else 0, "startup_gap_samples": startup_gap, "command_msgs": commands,
             "commands_published_in_span": published, "commands_recorded_in_span": recorded,
             "lost_command_msgs": published - recorded, "parts": len(bag_parts(bag)),
             "bag_mb": round(size / 1e6, 1), "write_rate_msg_s": round((steps.size + commands) / max(span, 1e-9)),
-            # what the recorder took after the stop request: the bag reaches it (negative: short of it)
-            "sensors_after_stop_ms": round((max(stamps["/hydraulics/sensors"]) - stop_ns) * 1e-6, 1),
+            # what the recorder took after the stop request: the bag reaches it (negative: short of
+            # it). The sim's stamps are its simulated time: after stalls longer than its catch-up
+            # they lag the wall clock by the steps it dropped (a run beside a full test suite:
+            # stalls of 3.4 s, 9274 dropped, -7274 ms uncorrected), so they are compared on its time
+            "sim_dropped_steps": sim_dropped,
+            "sensors_after_stop_ms": round((max(stamps["/hydraulics/sensors"]) + sim_dropped * 1_000_000
+                                            - stop_ns) * 1e-6, 1),
             "commands_after_stop_ms": round((int(command_stamps[-1]) - stop_ns) * 1e-6, 1),
             "recorder_exit": code, "bag": str(bag)}
 
@@ -124,12 +137,14 @@ def main(argv: list[str] | None = None) -> int:
     f = run(args.seconds)
     rows = [("recorded span [s]", f["span_s"]), ("sensor samples in the bag", f["sensor_samples"]),
             ("sensor samples missing (stamp holes after the first second)", f["lost_sensor_samples"]),
+            ("  in holes", f["sensor_holes"]), ("  largest hole [samples]", f["largest_sensor_hole_samples"]),
             ("  missing in the first second (the subscription matching)", f["startup_gap_samples"]),
             ("command messages", f["command_msgs"]),
             ("commands the controller published (between its first and last diagnostics)",
              f["commands_published_in_span"]),
             ("  of them in the bag", f["commands_recorded_in_span"]),
-            ("sensor stamps reach past the stop request by [ms]", f["sensors_after_stop_ms"]),
+            ("steps the sim dropped (stalls longer than its catch-up)", f["sim_dropped_steps"]),
+            ("sensor stamps reach past the stop request (on the sim's time) by [ms]", f["sensors_after_stop_ms"]),
             ("command stamps reach past the stop request by [ms]", f["commands_after_stop_ms"]),
             ("parts", f["parts"]), ("bag size [MB]", f["bag_mb"]), ("write rate [msg/s]", f["write_rate_msg_s"]),
             ("recorder exit status", f["recorder_exit"])]

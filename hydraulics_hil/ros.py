@@ -22,6 +22,16 @@ from hydraulics_hil.realtime import realtime_from_environment  # noqa: F401 - pa
 # then, and the sim node publishes the steps it catches up on in one burst.
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500,
                         reliability=ReliabilityPolicy.RELIABLE)
+# the writers of the 1 kHz streams: a reader that misses messages (a recorder process
+# frozen by the host, its DDS threads too) gets them again on the writer's next heartbeat
+# (Fast DDS: every 3 s) from this history, so it holds 5 s. Measured (recorder SIGSTOPped
+# for 1.5 s in a 1 kHz stream): depth 500 lost 502 of 4000 messages, 5000 none.
+PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                         reliability=ReliabilityPolicy.RELIABLE)
+# the recorder's readers: 5 s at 1 kHz, so that a stall of the recorder process (its
+# writes go to a thread, see recorder_node) does not overwrite what it has not taken yet
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                        reliability=ReliabilityPolicy.RELIABLE)
 # a command stream read for its newest value: a node that falls behind takes the latest
 # command, not a backlog of old ones (which would apply each decision late)
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
@@ -159,7 +169,8 @@ def run_node(make_node: Callable[[], Node], description: str,
         # process leaves, with status 0 once the node itself was destroyed (its own
         # cleanup, e.g. the recorder's bag, done), else 1
         phase = ["stopping the executor"]
-        watchdog = _shutdown_watchdog(prog, phase)
+        # a node may need longer for its own cleanup (the recorder: the disk's backlog)
+        watchdog = _shutdown_watchdog(prog, phase, getattr(node, "teardown_timeout_s", None))
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         phase[0] = "destroying the node"
@@ -170,27 +181,34 @@ def run_node(make_node: Callable[[], Node], description: str,
         watchdog.cancel()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+    failure = getattr(node, "failure", None)   # a node that could not do its job (the recorder's disk)
+    if failure:
+        print(f"{prog}: {failure}", file=sys.stderr)
+        return 1
     return 0
 
 
 SHUTDOWN_TIMEOUT_S = 8.0  # a node's teardown after a stop request (normally < 0.1 s)
 
 
-def _shutdown_watchdog(prog: str, phase: list[str]):
-    """A started timer that ends the process if its teardown hangs (see :func:`run_node`)."""
+def _shutdown_watchdog(prog: str, phase: list[str], timeout_s: float | None = None):
+    """A started timer that ends the process if its teardown hangs (see :func:`run_node`)
+    after ``timeout_s`` (default SHUTDOWN_TIMEOUT_S)."""
     import faulthandler
     import os
     import threading
 
+    timeout_s = SHUTDOWN_TIMEOUT_S if timeout_s is None else timeout_s
+
     def give_up() -> None:
-        print(f"{prog}: teardown hung for {SHUTDOWN_TIMEOUT_S:g} s in {phase[0]}; thread stacks follow, "
+        print(f"{prog}: teardown hung for {timeout_s:g} s in {phase[0]}; thread stacks follow, "
               f"then exit", file=sys.stderr, flush=True)
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         sys.stderr.flush()
         sys.stdout.flush()
         os._exit(0 if phase[0] == "rclpy shutdown" else 1)
 
-    timer = threading.Timer(SHUTDOWN_TIMEOUT_S, give_up)
+    timer = threading.Timer(timeout_s, give_up)
     timer.daemon = True
     timer.start()
     return timer

@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 from hydraulics_hil.commands import CommandGate
 from hydraulics_hil.loopstats import LoopStats
 from hydraulics_hil.paths import load_yaml
-from hydraulics_hil.ros import (DIAGNOSTIC_QOS, SIGNAL_QOS, SignalPublisher, declare_parameters,
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, PUBLISH_QOS, SIGNAL_QOS, SignalPublisher, declare_parameters,
                                 diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.plants import make_plant
@@ -79,14 +79,14 @@ class SimNode(Node):
         self._t0: float | None = None
         self._t0_ns = 0
         self._phase = 0.0  # the grid's shift by the phase lock [s]
-        self.publisher = SignalPublisher(self, table.topics["sensors"], self.plant.sensor_names, SIGNAL_QOS)
+        self.publisher = SignalPublisher(self, table.topics["sensors"], self.plant.sensor_names, PUBLISH_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.lockstep = bool(cfg["lockstep"])
         self.lockstep_subscribers = int(cfg["lockstep_subscribers"])
         self.create_subscription(JointState, table.topics["command"],
                                  self.on_lockstep_command if self.lockstep else self.on_command, SIGNAL_QOS)
         if self.lockstep:
-            self.clock = self.create_publisher(Clock, "/clock", SIGNAL_QOS)
+            self.clock = self.create_publisher(Clock, "/clock", PUBLISH_QOS)
             self.create_timer(0.1, self.publish_sample)  # repeat sample k until its command arrives
         else:
             self.create_timer(self.period, self.on_tick)

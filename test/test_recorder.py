@@ -269,3 +269,149 @@ def test_ten_minutes_at_the_default_rates_lose_nothing(tmp_path):
     # (a host stall right at the stop leaves the drain's 0.2 s without messages: the slack)
     assert figures["sensors_after_stop_ms"] > -250 and figures["commands_after_stop_ms"] > -250, figures
     assert figures["parts"] >= 118   # 5 s parts
+
+
+def test_a_disk_stall_loses_no_message(tmp_path, monkeypatch):
+    """The bag's disk stalls for 1.5 s (writeback throttling on a loaded host; a ci run
+    lost 50 sensor samples in ten minutes) while 1 kHz messages keep coming: every one is
+    in the bag. The recorder takes messages off DDS on its executor and writes them from
+    a writer thread, so a stall of the disk does not hold the DDS reader's queue, which
+    keeps only a bounded history (0.5 s here before)."""
+    import threading
+    import time
+
+    from builtin_interfaces.msg import Time
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    import hydraulics_hil.bag as bagmodule
+    from hydraulics_hil.recorder_node import RecorderNode
+
+    write = bagmodule.BagWriter.write
+    stalled = []
+
+    def slow_write(self, topic, timestamp_ns, raw):
+        if self.count == 300 and not stalled:
+            stalled.append(time.monotonic())
+            time.sleep(1.5)
+        write(self, topic, timestamp_ns, raw)
+
+    monkeypatch.setattr(bagmodule.BagWriter, "write", slow_write)
+    bag = tmp_path / "stall"
+    contexts = [rclpy.Context(), rclpy.Context()]
+    for context in contexts:
+        rclpy.init(context=context)
+    recorder = RecorderNode(context=contexts[0], parameter_overrides=[Parameter("output", value=str(bag))])
+    executor = SingleThreadedExecutor(context=contexts[0])
+    executor.add_node(recorder)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinning = threading.Thread(target=spin, daemon=True)
+    spinning.start()
+    node = rclpy.create_node("recorder_stall_test", context=contexts[1])
+    publisher = node.create_publisher(JointState, "/hydraulics/sensors", SIGNAL_QOS)
+    n = 3000
+    try:
+        assert spin_until(node, lambda: publisher.get_subscription_count() >= 1, timeout=30.0)
+        spin_until(node, lambda: False, timeout=0.5)
+        start, t0 = time.monotonic(), time.time_ns()
+        for k in range(n):
+            msg = JointState(name=["pump_pressure"], position=[float(k)])
+            msg.header.stamp = Time(sec=(t0 + k * 1_000_000) // 1_000_000_000,
+                                    nanosec=(t0 + k * 1_000_000) % 1_000_000_000)
+            publisher.publish(msg)
+            time.sleep(max(0.0, start + (k + 1) * 1e-3 - time.monotonic()))
+        time.sleep(0.5)
+        stop.set()
+        spinning.join(timeout=5.0)
+        recorder.drain_after_stop(executor, lambda: False)
+    finally:
+        recorder.destroy_node()
+        node.destroy_node()
+        for context in contexts:
+            rclpy.shutdown(context=context)
+    assert stalled, "the disk stall was not injected"
+    values = [deserialize_message(raw, JointState).position[0]
+              for _t, _m, _ts, raw in read_raw(bag, ["/hydraulics/sensors"])]
+    assert values == [float(k) for k in range(n)], f"{n - len(values)} of {n} lost"
+
+
+def test_a_frozen_recorder_process_loses_no_sample(tmp_path):
+    """The host freezes the recorder process for 1.5 s (SIGSTOP: its DDS threads too) while
+    the real-time sim node publishes at 1 kHz: after it goes on, the sim's writer sends it
+    what it missed from its history on the next heartbeat (Fast DDS: within 3 s), so the
+    sim's 1 ms sample stamps run on without a hole. With a writer history of 500 (0.5 s at
+    1 kHz) a freeze of 1.5 s lost ~500 samples."""
+    import signal
+    import time
+
+    bag = tmp_path / "frozen"
+    with NodeProcess("sim_node", params={"command_timeout_s": 30.0}):
+        with NodeProcess("recorder", params={"output": str(bag)}) as recorder:
+            time.sleep(4.0)
+            recorder.process.send_signal(signal.SIGSTOP)
+            time.sleep(1.5)
+            recorder.process.send_signal(signal.SIGCONT)
+            time.sleep(5.0)
+        assert recorder.process.returncode == 0, recorder.output
+    stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+              for m in (deserialize_message(raw, JointState) for _t, _m, _ts, raw in read_raw(bag, ["/hydraulics/sensors"]))]
+    steps = sample_indices(stamps)
+    settled = steps[steps >= steps[0] + 1000]   # after the subscription's first second, as the benchmark
+    assert settled.size > 5000 and settled[-1] - settled[0] > 5000, settled.size
+    assert np.array_equal(np.unique(settled), np.arange(settled[0], settled[-1] + 1)), \
+        f"{settled[-1] - settled[0] + 1 - np.unique(settled).size} samples missing"
+
+
+def test_a_failing_disk_stops_the_recorder_and_says_why(tmp_path, monkeypatch):
+    """The disk fills up after 200 messages: the recorder stops itself (its context shut
+    down, so run_node leaves its loop and exits 1) and names the bag and the error; the
+    messages written before are in the bag."""
+    import errno
+    import time
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    import hydraulics_hil.bag as bagmodule
+    from hydraulics_hil.recorder_node import RecorderNode
+
+    write = bagmodule.BagWriter.write
+
+    def full_disk(self, topic, timestamp_ns, raw):
+        if self.count >= 200:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        write(self, topic, timestamp_ns, raw)
+
+    monkeypatch.setattr(bagmodule.BagWriter, "write", full_disk)
+    bag = tmp_path / "full"
+    contexts = [rclpy.Context(), rclpy.Context()]
+    for context in contexts:
+        rclpy.init(context=context)
+    recorder = RecorderNode(context=contexts[0], parameter_overrides=[Parameter("output", value=str(bag))])
+    executor = SingleThreadedExecutor(context=contexts[0])
+    executor.add_node(recorder)
+    node = rclpy.create_node("recorder_full_disk_test", context=contexts[1])
+    publisher = node.create_publisher(JointState, "/hydraulics/sensors", SIGNAL_QOS)
+    try:
+        deadline = time.monotonic() + 30.0
+        k = 0
+        while contexts[0].ok() and time.monotonic() < deadline:
+            publisher.publish(JointState(name=["pump_pressure"], position=[float(k)]))
+            k += 1
+            executor.spin_once(timeout_sec=0.001)
+        assert not contexts[0].ok(), "the recorder kept running on a full disk"
+    finally:
+        recorder.destroy_node()
+        node.destroy_node()
+        for context in contexts:
+            context.try_shutdown()
+    assert recorder.failure is not None and "No space left on device" in recorder.failure
+    assert str(bag) in recorder.failure and "after 200 messages" in recorder.failure
+    assert k > 200
+    kept = [deserialize_message(raw, JointState).position[0] for _t, _m, _ts, raw in read_raw(bag)]
+    assert len(kept) == 200 and kept == [kept[0] + i for i in range(200)]   # (sent before the match: not seen)
