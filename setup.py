@@ -27,5 +27,6 @@ setup(
     description="Hardware-in-the-loop stack for hydraulic pumps and actuators",
     license="Apache-2.0",
     python_requires=">=3.10",
-    entry_points={"console_scripts": [f"{name} = {target}" for name, target in NODES.items()]},
+    # each through hydraulics_hil.run, which handles SIGTERM before the node's module is imported
+    entry_points={"console_scripts": [f"{name} = hydraulics_hil.run:{name}" for name in NODES]},
 )

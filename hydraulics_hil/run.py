@@ -16,16 +16,30 @@ def _stop_before_start(signum, frame):  # noqa: ARG001 - signal handler signatur
     raise SystemExit(0)
 
 
+def start(name: str, args: list[str]) -> int:
+    """Run executable ``name`` with ``args`` (its argv after the program name)."""
+    signal.signal(signal.SIGTERM, _stop_before_start)   # before the import: see above
+    module, function = EXECUTABLES[name].split(":")
+    sys.argv = [sys.argv[0] if sys.argv and sys.argv[0].endswith(name) else name, *args]
+    return getattr(importlib.import_module(module), function)() or 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] not in EXECUTABLES:
         print("usage: ./hil run EXE [args]\nexecutables: " + ", ".join(sorted(EXECUTABLES)),
               file=sys.stderr)
         return 2
-    module, function = EXECUTABLES[argv[0]].split(":")
-    sys.argv = [argv[0], *argv[1:]]
-    signal.signal(signal.SIGTERM, _stop_before_start)
-    return getattr(importlib.import_module(module), function)() or 0
+    return start(argv[0], argv[1:])
+
+
+def __getattr__(name: str):
+    """``hydraulics_hil.run:<executable>``: the console scripts' entry points (setup.py), so
+    that ``ros2 run hydraulics_hil <exe>`` gets the early SIGTERM handler too: the
+    node's module (rclpy, numba) is imported only after it is installed."""
+    if name in EXECUTABLES:
+        return lambda: start(name, sys.argv[1:])
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 if __name__ == "__main__":

@@ -88,3 +88,24 @@ def test_installed_sim_node_runs_from_the_install_space(install_space):
     output = "".join(lines)
     assert process.returncode == 0, output
     assert "plant ep_bench at 200.0 Hz" in output
+
+
+def test_an_installed_node_stopped_while_it_starts_exits_cleanly(install_space):
+    """SIGTERM 0.3 s after ``ros2 run``'s executable starts, while it still imports rclpy and
+    the model: exit status 0, as a node stopped later (a launcher that gives up on a slow
+    start must not see a crash). The console scripts go through hydraulics_hil.run, which
+    installs the handler before the import; the node module's own ``main`` as the entry
+    point ended with -15."""
+    exe = install_space / "hydraulics_hil" / "lib" / "hydraulics_hil" / "sim_node"
+    process = subprocess.Popen(["bash", "-c", f"source {install_space}/setup.bash && exec {exe}"],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=install_space)
+    deadline = time.monotonic() + 30
+    # bash has sourced setup.bash and exec'd the script (bash itself would end at -15)
+    while b"python" not in Path(f"/proc/{process.pid}/cmdline").read_bytes():
+        assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(0.01)
+    time.sleep(0.3)
+    process.send_signal(15)
+    output, _ = process.communicate(timeout=30)
+    assert process.returncode == 0, output
+    assert "Traceback" not in output, output
