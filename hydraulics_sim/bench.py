@@ -243,15 +243,6 @@ MAX_STOP_EVENTS = 1000  # contacts and releases in one output step before refere
 SLIDING_RELEASES = 3   # releases of one pair in one output step after which it is held there (sliding contact)
 
 
-def _stop_bounds(p: np.ndarray, k: int) -> tuple[float, float]:
-    """(lower, upper) stop of ep_bench.STOP_PAIRS[k] [rad or m] (as ep_bench.held_on_stop)."""
-    if k == 0:
-        return p[P["swash_min_angle"]], p[P["swash_max_angle"]]
-    if k == 1:
-        return -p[P["spool_max_stroke"]], p[P["spool_max_stroke"]]
-    return 0.0, p[P["cylinder_stroke"]]
-
-
 def reference_simulate(bench: Bench, inputs: np.ndarray, dt: float = 1e-3, rtol: float = 1e-8,
                        y0: np.ndarray | None = None) -> SimResult:
     """The accuracy reference: ``scipy.integrate.solve_ivp`` (Radau) on the same
@@ -282,7 +273,7 @@ def reference_simulate(bench: Bench, inputs: np.ndarray, dt: float = 1e-3, rtol:
     states = np.empty((inputs.shape[0], N_STATES))
     out = np.empty((inputs.shape[0], ep_bench.OUT_WIDTH))
     reduced = p[P["model_reduced"]] >= 0.5
-    pairs = [(int(i_x), int(i_v), *_stop_bounds(p, k)) for k, (i_x, i_v) in enumerate(ep_bench.STOP_PAIRS)]
+    pairs = [(int(i_x), int(i_v), *ep_bench.stop_bounds(p, k)) for k, (i_x, i_v) in enumerate(ep_bench.STOP_PAIRS)]
     # a first-order stop (the reduced model's plate and spool: no velocity state) is released by its rate
     first_order = [reduced and k < 2 for k in range(len(pairs))]
 

@@ -558,18 +558,24 @@ STOP_PAIRS = np.array([[Y_SWASH_ANGLE, Y_SWASH_RATE], [Y_SPOOL_POSITION, Y_SPOOL
 
 
 @nb.njit(**JIT)
+def stop_bounds(p, k):
+    """(lower, upper) stop of pair ``STOP_PAIRS[k]`` [rad or m] (seed 002 Remark 1; the
+    cylinder's end stops at 0 and its stroke), as :func:`project` enforces them."""
+    if k == 0:
+        return p[P_SWASH_MIN_ANGLE], p[P_SWASH_MAX_ANGLE]
+    if k == 1:
+        return -p[P_SPOOL_MAX_STROKE], p[P_SPOOL_MAX_STROKE]
+    return 0.0, p[P_CYLINDER_STROKE]
+
+
+@nb.njit(**JIT)
 def held_on_stop(y, dy, p, k):
     """True if stop pair ``STOP_PAIRS[k]`` sits on one of its stops and stop() holds it
     there (its position and velocity rates ``dy`` exactly 0)."""
     i_x = STOP_PAIRS[k, 0]
     if dy[i_x] != 0.0 or dy[STOP_PAIRS[k, 1]] != 0.0:
         return False
-    if k == 0:
-        lo, hi = p[P_SWASH_MIN_ANGLE], p[P_SWASH_MAX_ANGLE]
-    elif k == 1:
-        lo, hi = -p[P_SPOOL_MAX_STROKE], p[P_SPOOL_MAX_STROKE]
-    else:
-        lo, hi = 0.0, p[P_CYLINDER_STROKE]
+    lo, hi = stop_bounds(p, k)
     return y[i_x] >= hi or y[i_x] <= lo
 
 
