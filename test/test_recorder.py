@@ -271,6 +271,24 @@ def test_ten_minutes_at_the_default_rates_lose_nothing(tmp_path):
     assert figures["parts"] >= 118   # 5 s parts
 
 
+def in_process_recorder(bag):
+    """A RecorderNode writing ``bag`` in this process on its own context (so a test can patch
+    its bag writer), and a second context for the test's publisher: ``(contexts, recorder,
+    executor)``, the executor not spun yet."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from hydraulics_hil.recorder_node import RecorderNode
+
+    contexts = [rclpy.Context(), rclpy.Context()]
+    for context in contexts:
+        rclpy.init(context=context)
+    recorder = RecorderNode(context=contexts[0], parameter_overrides=[Parameter("output", value=str(bag))])
+    executor = SingleThreadedExecutor(context=contexts[0])
+    executor.add_node(recorder)
+    return contexts, recorder, executor
+
+
 def test_a_disk_stall_loses_no_message(tmp_path, monkeypatch):
     """The bag's disk stalls for 1.5 s (writeback throttling on a loaded host; a ci run
     lost 50 sensor samples in ten minutes) while 1 kHz messages keep coming: every one is
@@ -281,11 +299,7 @@ def test_a_disk_stall_loses_no_message(tmp_path, monkeypatch):
     import time
 
     from builtin_interfaces.msg import Time
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-
     import hydraulics_hil.bag as bagmodule
-    from hydraulics_hil.recorder_node import RecorderNode
 
     write = bagmodule.BagWriter.write
     stalled = []
@@ -298,12 +312,7 @@ def test_a_disk_stall_loses_no_message(tmp_path, monkeypatch):
 
     monkeypatch.setattr(bagmodule.BagWriter, "write", slow_write)
     bag = tmp_path / "stall"
-    contexts = [rclpy.Context(), rclpy.Context()]
-    for context in contexts:
-        rclpy.init(context=context)
-    recorder = RecorderNode(context=contexts[0], parameter_overrides=[Parameter("output", value=str(bag))])
-    executor = SingleThreadedExecutor(context=contexts[0])
-    executor.add_node(recorder)
+    contexts, recorder, executor = in_process_recorder(bag)
     stop = threading.Event()
 
     def spin() -> None:
@@ -374,11 +383,7 @@ def test_a_failing_disk_stops_the_recorder_and_says_why(tmp_path, monkeypatch):
     import errno
     import time
 
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-
     import hydraulics_hil.bag as bagmodule
-    from hydraulics_hil.recorder_node import RecorderNode
 
     write = bagmodule.BagWriter.write
 
@@ -389,12 +394,7 @@ def test_a_failing_disk_stops_the_recorder_and_says_why(tmp_path, monkeypatch):
 
     monkeypatch.setattr(bagmodule.BagWriter, "write", full_disk)
     bag = tmp_path / "full"
-    contexts = [rclpy.Context(), rclpy.Context()]
-    for context in contexts:
-        rclpy.init(context=context)
-    recorder = RecorderNode(context=contexts[0], parameter_overrides=[Parameter("output", value=str(bag))])
-    executor = SingleThreadedExecutor(context=contexts[0])
-    executor.add_node(recorder)
+    contexts, recorder, executor = in_process_recorder(bag)
     node = rclpy.create_node("recorder_full_disk_test", context=contexts[1])
     publisher = node.create_publisher(JointState, "/hydraulics/sensors", SIGNAL_QOS)
     try:
