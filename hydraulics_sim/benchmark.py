@@ -213,8 +213,37 @@ def main(argv: list[str] | None = None) -> int:
         figures[f"speedup_vs_solve_ivp_equal_accuracy{suffix}"] = round(ratio, 1)
         print(f"fixed-step solver is {ratio:.0f}x faster than solve_ivp (Radau, rtol {matched[0]:.0e}) "
               f"at equal or better accuracy")
+    met = targets(figures)
+    figures["targets_met"] = sum(ok for *_rest, ok in met)
+    figures["targets_total"] = len(met)
     print(json.dumps(figures))
     return 0
+
+
+# the plant simulation's speed targets (issue 3): (what, figure keys (the worst counts), target)
+TARGETS = (
+    ("detailed model RTF, every row", ("rtf_detailed_mixed_effects_off", "rtf_detailed_sweep_effects_off",
+                                       "rtf_detailed_mixed_effects_on", "rtf_detailed_sweep_effects_on"), 300.0),
+    ("reduced model RTF, every row", ("rtf_reduced_mixed_effects_off", "rtf_reduced_sweep_effects_off",
+                                      "rtf_reduced_mixed_effects_on", "rtf_reduced_sweep_effects_on"), 1500.0),
+    ("batch of 256, configured +-10 % [sim s/s]", ("batch_recalibration_simulated_s_per_wall_s",), 1000.0),
+    ("speed ratio to solve_ivp at equal accuracy", ("speedup_vs_solve_ivp_equal_accuracy",
+                                                    "speedup_vs_solve_ivp_equal_accuracy_all_effects"), 40.0),
+)
+
+
+def targets(figures: dict[str, float]) -> list[tuple[str, float, float, bool]]:
+    """Print the targets against this run's figures; ``(what, worst measured, target, met)``."""
+    print(f"\n{'target (issue 3)':<46}{'worst here':>12}{'target':>9}  met")
+    rows = []
+    for what, keys, target in TARGETS:
+        worst = min(figures[k] for k in keys)
+        rows.append((what, worst, target, worst >= target))
+        print(f"{what:<46}{worst:>12.0f}{target:>9.0f}  {'yes' if worst >= target else 'NO'}")
+    print(f"(a right-hand-side call takes {figures['rhs_ns_reduced_effects_off']:.0f} ns here, reduced model, "
+          f"effects off: the figures scale with it; the all-effects batch, "
+          f"{figures['batch_all_effects_simulated_s_per_wall_s']:.0f} sim s/s, has no target)")
+    return rows
 
 
 if __name__ == "__main__":
