@@ -76,6 +76,7 @@ class SimNode(Node):
         self.stale_lockstep_commands = 0
         self.late_ticks = 0      # ticks that had to catch up missed steps
         self.dropped_steps = 0   # steps given up after a stall longer than MAX_CATCH_UP periods
+        self._dropped_reported = 0
         self._t0: float | None = None
         self._t0_ns = 0
         self._phase = 0.0  # the grid's shift by the phase lock [s]
@@ -123,6 +124,10 @@ class SimNode(Node):
         if due > MAX_CATCH_UP:
             self.dropped_steps += due - MAX_CATCH_UP
             self._t0 += (due - MAX_CATCH_UP) * self.period
+            self.get_logger().warning(
+                f"stalled for {due * self.period * 1e3:.0f} ms: {due - MAX_CATCH_UP} steps given up "
+                f"({self.dropped_steps} in all), the plant's time (its sample stamps) now "
+                f"{self.dropped_steps * self.period:.3f} s behind the wall clock", throttle_duration_sec=5.0)
             due = MAX_CATCH_UP
         if due > 1:
             self.late_ticks += 1
@@ -194,6 +199,7 @@ class SimNode(Node):
         stale = False if self.lockstep else self.gate.is_stale(self.tick_clock())
         values = {"steps": self.steps, "late_ticks": self.late_ticks,
                   "dropped_steps": self.dropped_steps, "sim_time_s": round(self.steps * self.period, 6),
+                  "behind_wall_clock_s": round(self.dropped_steps * self.period, 6),
                   "ignored_lockstep_commands": self.stale_lockstep_commands,
                   **self.stats.summary(),
                   "commands_accepted": self.gate.accepted, "command_stale": stale,
@@ -201,6 +207,12 @@ class SimNode(Node):
                   **{f"rejected_{k}": v for k, v in sorted(self.gate.rejected.items())}}
         level = "warn" if stale or self.gate.rejected else "ok"
         message = "no valid command: safe state" if stale else "running"
+        if self.dropped_steps > self._dropped_reported:
+            # a real-time plant that fell behind: its time no longer tracks the rig's wall clock
+            level = "warn"
+            message += (f"; fell behind the wall clock: {self.dropped_steps - self._dropped_reported} steps "
+                        f"given up since the last report")
+            self._dropped_reported = self.dropped_steps
         self.diagnostics.publish(diagnostic_array(self, "hydraulics_sim: plant", level, message, values))
 
 

@@ -9,11 +9,11 @@ import signal
 import numpy as np
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
 
 from hydraulics_hil.paths import load_yaml
-from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS, signal_message
+from hydraulics_hil.ros import DIAGNOSTIC_QOS, RECORD_QOS, SIGNAL_QOS, signal_message
 
 from nodes import NodeProcess, spin_until
 
@@ -232,3 +232,41 @@ def test_sim_node_valve_amplifier_dither_drives_the_coil_as_its_rl_circuit(ros_n
     r, inductance = p["coil_resistance"], p["coil_inductance"]
     assert mean == pytest.approx(6.0 / r, rel=0.02)
     assert math.hypot(a, b) == pytest.approx(5.0 / abs(complex(r, 2 * np.pi * 100 * inductance)), rel=0.05)
+
+
+def test_a_real_time_sim_that_falls_behind_says_so(ros_node):
+    """The host freezes the real-time sim for 0.6 s (SIGSTOP), longer than the 0.2 s it
+    catches up on: it gives the rest up, says how far its time (its sample stamps) is now
+    behind the wall clock on /diagnostics (level WARN) and in its log, and runs on; the
+    stamps stay the plant's 1 ms grid, without a hole."""
+    import time
+
+    from hydraulics_sim.sim_node import MAX_CATCH_UP
+
+    stamps: list[int] = []
+    reports: list[tuple[int, str, dict[str, str]]] = []
+    # a reader as deep as the recorder's: a stall of this process must not overwrite samples
+    ros_node.create_subscription(JointState, "/hydraulics/sensors", lambda m: stamps.append(
+        m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), RECORD_QOS)
+    ros_node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: reports.extend(
+        (s.level, s.message, {kv.key: kv.value for kv in s.values})
+        for s in m.status if s.name == "hydraulics_sim: plant"), DIAGNOSTIC_QOS)
+    with NodeProcess("sim_node", params={"diagnostics_period_s": 0.2, "command_timeout_s": 30.0}) as sim:
+        assert spin_until(ros_node, lambda: len(stamps) > 1000, timeout=30.0), sim.output
+        dropped_before = int(reports[-1][2]["dropped_steps"]) if reports else 0
+        sim.process.send_signal(signal.SIGSTOP)
+        time.sleep(0.6)
+        sim.process.send_signal(signal.SIGCONT)
+        assert spin_until(ros_node, lambda: reports and int(reports[-1][2]["dropped_steps"]) > dropped_before,
+                          timeout=10.0), sim.output
+        n = len(stamps)
+        spin_until(ros_node, lambda: len(stamps) > n + 500, timeout=10.0)
+        assert sim.alive()
+    level, message, values = next(r for r in reports if int(r[2]["dropped_steps"]) > dropped_before)
+    given_up = int(values["dropped_steps"]) - dropped_before
+    assert 600 - MAX_CATCH_UP - 100 <= given_up, values   # a frozen 0.6 s less the 0.2 s caught up on
+    assert level == DiagnosticStatus.WARN and "fell behind the wall clock" in message, (level, message)
+    assert float(values["behind_wall_clock_s"]) == pytest.approx(int(values["dropped_steps"]) * 1e-3)
+    assert "steps given up" in sim.output and "behind the wall clock" in sim.output, sim.output
+    steps = np.rint((np.array(stamps) - stamps[0]) / 1e6).astype(np.int64)
+    assert np.array_equal(np.diff(steps), np.ones(steps.size - 1)), "a hole in the sample stamps"
