@@ -87,15 +87,18 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
              "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
     stamps: dict[str, list[int]] = {topic: [] for topic in types}
     fences = []   # the controller's (stamp, cycles) from /diagnostics
-    sim_dropped = 0   # steps the sim gave up after stalls (its last /diagnostics in the bag)
+    sim_dropped, sim_lag_ns = 0, 0   # steps the sim gave up after stalls, and its lag (its last report)
     for topic, _type, _t, raw in read_raw(bag, list(types)):
         msg = typestore.deserialize_cdr(raw, types[topic])
         stamps[topic].append(stamp_ns(msg))
         if topic == "/diagnostics":
             fences += [(stamp_ns(msg), int({kv.key: kv.value for kv in status.values}["cycles"]))
                        for status in msg.status if status.name == "hydraulics_ctrl: controller"]
-            sim_dropped = next((int({kv.key: kv.value for kv in status.values}["dropped_steps"])
-                                for status in msg.status if status.name == "hydraulics_sim: plant"), sim_dropped)
+            for status in msg.status:
+                if status.name == "hydraulics_sim: plant":
+                    values = {kv.key: kv.value for kv in status.values}
+                    sim_dropped = int(values["dropped_steps"])
+                    sim_lag_ns = round(float(values["behind_wall_clock_s"]) * 1e9)
     steps = sample_indices(stamps["/hydraulics/sensors"])
     commands = len(stamps["/hydraulics/command"])
     command_stamps = np.sort(np.asarray(stamps["/hydraulics/command"], dtype=np.int64))
@@ -115,7 +118,8 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
     span = (steps[-1] - steps[0]) * 1e-3
     return {"seconds": seconds, "span_s": round(span, 1), "sensor_samples": int(steps.size),
             "lost_sensor_samples": missing, "sensor_holes": int(holes.size),
-            "largest_sensor_hole_samples": int(holes.max()) if holes.size else 0, "startup_gap_samples": startup_gap, "command_msgs": commands,
+            "largest_sensor_hole_samples": int(holes.max()) if holes.size else 0,
+            "startup_gap_samples": startup_gap, "command_msgs": commands,
             "commands_published_in_span": published, "commands_recorded_in_span": recorded,
             "lost_command_msgs": published - recorded, "parts": len(bag_parts(bag)),
             "bag_mb": round(size / 1e6, 1), "write_rate_msg_s": round((steps.size + commands) / max(span, 1e-9)),
@@ -124,8 +128,7 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
             # they lag the wall clock by the steps it dropped (a run beside a full test suite:
             # stalls of 3.4 s, 9274 dropped, -7274 ms uncorrected), so they are compared on its time
             "sim_dropped_steps": sim_dropped,
-            "sensors_after_stop_ms": round((max(stamps["/hydraulics/sensors"]) + sim_dropped * 1_000_000
-                                            - stop_ns) * 1e-6, 1),
+            "sensors_after_stop_ms": round((max(stamps["/hydraulics/sensors"]) + sim_lag_ns - stop_ns) * 1e-6, 1),
             "commands_after_stop_ms": round((int(command_stamps[-1]) - stop_ns) * 1e-6, 1),
             "recorder_exit": code, "bag": str(bag)}
 

@@ -28,10 +28,9 @@ SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500,
 # for 1.5 s in a 1 kHz stream): depth 500 lost 502 of 4000 messages, 5000 none.
 PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                          reliability=ReliabilityPolicy.RELIABLE)
-# the recorder's readers: 5 s at 1 kHz, so that a stall of the recorder process (its
+# the recorder's readers: the same 5 s, so that a stall of the recorder process (its
 # writes go to a thread, see recorder_node) does not overwrite what it has not taken yet
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                        reliability=ReliabilityPolicy.RELIABLE)
+RECORD_QOS = PUBLISH_QOS
 # a command stream read for its newest value: a node that falls behind takes the latest
 # command, not a backlog of old ones (which would apply each decision late)
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)

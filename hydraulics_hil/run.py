@@ -16,11 +16,11 @@ def _stop_before_start(signum, frame):  # noqa: ARG001 - signal handler signatur
     raise SystemExit(0)
 
 
-def start(name: str, args: list[str]) -> int:
-    """Run executable ``name`` with ``args`` (its argv after the program name)."""
+def start(name: str, prog: str, args: list[str]) -> int:
+    """Run executable ``name`` as program ``prog`` (its argv[0]) with ``args``."""
     signal.signal(signal.SIGTERM, _stop_before_start)   # before the import: see above
     module, function = EXECUTABLES[name].split(":")
-    sys.argv = [sys.argv[0] if sys.argv and sys.argv[0].endswith(name) else name, *args]
+    sys.argv = [prog, *args]
     return getattr(importlib.import_module(module), function)() or 0
 
 
@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
         print("usage: ./hil run EXE [args]\nexecutables: " + ", ".join(sorted(EXECUTABLES)),
               file=sys.stderr)
         return 2
-    return start(argv[0], argv[1:])
+    return start(argv[0], argv[0], argv[1:])
 
 
 def __getattr__(name: str):
@@ -38,7 +38,7 @@ def __getattr__(name: str):
     that ``ros2 run hydraulics_hil <exe>`` gets the early SIGTERM handler too: the
     node's module (rclpy, numba) is imported only after it is installed."""
     if name in EXECUTABLES:
-        return lambda: start(name, sys.argv[1:])
+        return lambda: start(name, sys.argv[0], sys.argv[1:])
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
