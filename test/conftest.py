@@ -26,7 +26,16 @@ def pytest_configure(config):
     os.chdir(config.invocation_params.dir)
     # the SocketCAN VM's kernel and QEMU need the network: fetch them before leaving it
     import subprocess
-    subprocess.run([str(ROOT / "tools" / "vm" / "ensure-kernel.sh")], stdout=subprocess.DEVNULL, check=False)
+    ensure = str(ROOT / "tools" / "vm" / "ensure-kernel.sh")
+    if subprocess.run([ensure, "--check"], capture_output=True).returncode != 0:
+        logfile = ROOT / ".cache" / "logs" / "setup-vm.log"
+        logfile.parent.mkdir(parents=True, exist_ok=True)
+        print(f"[hil] installing QEMU and a Debian kernel with vcan for the SocketCAN tests (apt; log: {logfile})",
+              file=sys.stderr)
+        with open(logfile, "w") as log:
+            if subprocess.run([ensure], stdout=log, stderr=subprocess.STDOUT).returncode != 0:
+                print(f"[hil] could not prepare the SocketCAN VM: the vm tests will fail (log: {logfile})",
+                      file=sys.stderr)
     wrapper = str(ROOT / "tools" / "netns-exec")
     os.execv(wrapper, [wrapper, sys.executable, "-m", "pytest", *config.invocation_params.args])
 

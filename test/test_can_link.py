@@ -39,6 +39,7 @@ def drain(bus, link):
     return samples
 
 
+@pytest.mark.slow
 def test_loop_closes_through_the_protocol_and_matches_the_direct_plant(buses):
     rig_bus, host_bus, _ = buses
     protocol = RigProtocol()

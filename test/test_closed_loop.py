@@ -62,6 +62,7 @@ def is_safe(command: dict[str, float]) -> bool:
     return all(command[k] == v for k, v in SAFE.items())
 
 
+@pytest.mark.slow
 def test_pressure_loop_in_lockstep_across_processes(ros_node, tmp_path):
     """Sim and controller in lockstep (deterministic, independent of this VM's stalls):
     the scenario's 80 bar, a load step at 4 s, 100 bar from 7 s; band +-0.03 MPa once settled.

@@ -63,6 +63,7 @@ def test_every_executable_resolves_and_starts(install_space):
         assert "usage:" in started.stdout
 
 
+@pytest.mark.slow
 def test_installed_sim_node_runs_from_the_install_space(install_space):
     """A real run of the resolved sim_node: its code and config come from install/."""
     where = sourced(install_space, "python -c 'import hydraulics_sim, hydraulics_hil.paths as p; "

@@ -5,6 +5,8 @@ one boot: kernel filters and receive timestamps, malformed frames from a third
 socket, the interface going down and up, and the HIL loop closed over vcan0."""
 from __future__ import annotations
 
+import pytest
+
 import os
 import subprocess
 import sys
@@ -28,6 +30,7 @@ def portable_numba_cache() -> Path:
     return cache
 
 
+@pytest.mark.vm
 def test_socketcan_checks_in_a_debian_kernel_vm():
     cache = portable_numba_cache()
     inner = (f"modprobe vcan && ip link add dev vcan0 type vcan && ip link set vcan0 up && cd {ROOT} && "

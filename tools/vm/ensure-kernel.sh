@@ -3,9 +3,15 @@
 # Installs qemu-system-x86, busybox-static, kmod and cpio if missing, and unpacks the current
 # linux-image-amd64 kernel package into $VM_KROOT (default .cache/vm-kernel of the project)
 # without running its install scripts (no initramfs build, no systemd/udev upgrade on the host).
+# --check: install nothing; exit 0 if all is there, 1 if not.
 set -eu
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 KROOT=${VM_KROOT:-$ROOT/.cache/vm-kernel}
+if [ "${1:-}" = "--check" ]; then
+  command -v qemu-system-x86_64 >/dev/null 2>&1 && [ -x /bin/busybox ] && command -v modinfo >/dev/null 2>&1 \
+    && command -v cpio >/dev/null 2>&1 && ls "$KROOT"/boot/vmlinuz-* >/dev/null 2>&1 && exit 0
+  exit 1
+fi
 need=""
 command -v qemu-system-x86_64 >/dev/null 2>&1 || need="$need qemu-system-x86"
 [ -x /bin/busybox ] && /bin/busybox --list 2>/dev/null | grep -qx switch_root || need="$need busybox-static"
