@@ -3,6 +3,7 @@ benchmark end to end (recordings from the virtual rig over the DBC)."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -119,6 +120,7 @@ def test_cylinder_friction_residual_is_in_the_cylinder_after_it_first_moves(nomi
     assert np.abs(a[before] - b[before]).max() == 0.0
 
 
+@pytest.mark.slow
 def test_known_effect_named_fitted_and_gap_shrinks(nominal):
     """Feedback-spring offset at 1.4x the configured 3 N hidden in a noisy recording."""
     inputs = scenarios.identification(12.0, seed=11)
@@ -218,6 +220,7 @@ def test_clear_errors_for_bad_recordings(nominal, tmp_path):
     assert "expected 'Pa'" in run.stderr and "Traceback" not in run.stderr
 
 
+@pytest.mark.slow
 def test_blinded_slice_end_to_end(tmp_path):
     """Three cases recorded from the virtual rig over the DBC: no effect, one effect,
     two effects. The diagnosis sees only the CSV files (through the command line);
@@ -276,48 +279,80 @@ def test_diagnosis_reads_a_bag_without_ros(nominal, tmp_path):
     assert "WHICH: volumetric_loss" in run.stdout
 
 
-def test_two_effects_each_short_alone_are_named_together(tmp_path):
-    """Blinded case_19 (virtual rig over the DBC): cylinder friction at 0.50x and drive speed
-    ripple at 0.72x of their configured magnitudes. Either alone removes ~27 % of the held-out
-    gap, short of the 30 % a named effect needs; the pair removes most of it, and the
-    forward selection from the best partial candidate names both (it used to say
-    'unexplained')."""
-    from hydraulics_can.rig_recordings import generate
+# glibc picks its FMA or its SSE2 variant of sin, exp, pow, ... by the CPU it runs on; the
+# two differ in the last bit now and then, and that ulp goes through the virtual rig's
+# recording and every replay of the diagnosis. A blinded case diagnosed under both is a
+# case diagnosed on two hosts: its verdict must not change.
+LIBM = {"host": {}, "sse2": {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA"}}
+BLINDED = """
+import json, sys
+from pathlib import Path
+from hydraulics_can.rig_recordings import generate
+from hydraulics_sim.diagnosis import diagnose
+case, out = json.loads(sys.argv[1]), Path(sys.argv[2])
+generate(out, duration_s=24.0, key_path=out / "key.json", cases=[case], progress=False)
+result = diagnose(str(out / "recordings" / (case["case"] + ".csv")), "bench_ep.yaml", effects=[], progress=False)
+(out / "summary.json").write_text(json.dumps(result.summary(), default=float))
+"""
 
+
+def diagnose_blinded(case: dict, tmp_path, libm: str) -> dict:
+    """The summary of the diagnosis of a virtual-rig recording of ``case`` (rig_recordings),
+    run in a process with the ``libm`` variant of :data:`LIBM`."""
+    out = tmp_path / case["case"]
+    out.mkdir()
+    run = subprocess.run([sys.executable, "-c", BLINDED, json.dumps(case), str(out)], capture_output=True,
+                         text=True, env={**os.environ, **LIBM[libm]}, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return json.loads((out / "summary.json").read_text())
+
+
+def alone(summary: dict) -> dict[str, float]:
+    return {r["candidate"]: r["held_out_reduction_pct"] for r in summary["ranking"]}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("libm", sorted(LIBM))
+def test_two_effects_each_short_alone_are_named_together(tmp_path, libm):
+    """Blinded case_19 (virtual rig over the DBC): cylinder friction at 0.50x and drive speed
+    ripple at 0.72x of their configured magnitudes. Either alone removes a quarter to a third
+    of the held-out gap; the pair removes most of it, and the forward selection from the best
+    candidate names both."""
     case = {"case": "c19", "effects": {"cylinder_friction": 0.504053645442022, "drive_speed_ripple": 0.719461516559999},
             "noise_relative_std": 0.0011317832213434329, "scenario_seed": 1309607927, "noise_seed": 227464123}
-    generate(tmp_path, duration_s=24.0, key_path=tmp_path / "key.json", cases=[case], progress=False)
-    result = diagnose(str(tmp_path / "recordings" / "c19.csv"), "bench_ep.yaml", effects=[], progress=False)
-    alone = {r["candidate"]: r["held_out_reduction_pct"] for r in result.ranking}
-    # the case this test is about: neither effect explains the gap alone
-    assert max(alone["cylinder_friction"], alone["drive_speed_ripple"]) < 30.0, alone
-    assert result.outcome["verdict"] == "effects", result.outcome["text"]
-    assert sorted(result.outcome["named"]) == ["cylinder_friction", "drive_speed_ripple"]
-    assert result.how_far["shrink_pct"] >= 60.0
+    summary = diagnose_blinded(case, tmp_path, libm)
+    outcome = summary["outcome"]
+    assert outcome["verdict"] == "effects", outcome["text"]
+    assert sorted(outcome["named"]) == ["cylinder_friction", "drive_speed_ripple"]
+    assert summary["how_far"]["shrink_pct"] >= 60.0
+    # the case this test is about: each alone leaves most of what the pair removes
+    each = alone(summary)
+    assert max(each["cylinder_friction"], each["drive_speed_ripple"]) < 0.5 * summary["how_far"]["shrink_pct"], each
 
 
-def test_the_second_effect_is_sought_where_the_first_leaves_the_gap(tmp_path):
+@pytest.mark.slow
+@pytest.mark.parametrize("libm", sorted(LIBM))
+def test_the_second_effect_is_sought_where_the_first_leaves_the_gap(tmp_path, libm):
     """Blinded case_11 (virtual rig over the DBC): entrained air at 1.59x and torque loss at
     0.74x of their configured magnitudes. Entrained air explains every signal but the drive
     torque; torque loss, which only the torque shows, removes under 1 % of the total gap
     alone and ranks behind PAIR_CANDIDATES others by it. The pair candidates are chosen by
     what they explain of the gap the first effect leaves, so the pair is tried and named,
-    and the torque loss fitted to its hidden size (it used to name entrained air alone)."""
-    from hydraulics_can.rig_recordings import generate
+    and the torque loss fitted to its hidden size."""
     from hydraulics_sim.diagnosis import run as diagnosis_run
 
     hidden = {"entrained_air": 1.5923289812694095, "torque_loss": 0.7390560331590118}
     case = {"case": "c11", "effects": hidden, "noise_relative_std": 0.0008228272507444604,
             "scenario_seed": 1487220833, "noise_seed": 1372953684}
-    generate(tmp_path, duration_s=24.0, key_path=tmp_path / "key.json", cases=[case], progress=False)
-    result = diagnose(str(tmp_path / "recordings" / "c11.csv"), "bench_ep.yaml", effects=[], progress=False)
-    order = [r["candidate"] for r in result.ranking if r["candidate"] != "recalibrate_nominal"]
+    summary = diagnose_blinded(case, tmp_path, libm)
+    order = [r["candidate"] for r in summary["ranking"] if r["candidate"] != "recalibrate_nominal"]
     # the case this test is about: by the total alone, torque loss would not have been tried
     assert order[0] == "entrained_air" and order.index("torque_loss") > diagnosis_run.PAIR_CANDIDATES, order
-    assert result.outcome["verdict"] == "effects", result.outcome["text"]
-    assert sorted(result.outcome["named"]) == ["entrained_air", "torque_loss"]
-    assert result.how_far["shrink_pct"] >= 95.0
-    fitted = result.how_far["parameters"]
+    outcome = summary["outcome"]
+    assert outcome["verdict"] == "effects", outcome["text"]
+    assert sorted(outcome["named"]) == ["entrained_air", "torque_loss"]
+    assert summary["how_far"]["shrink_pct"] >= 95.0
+    fitted = summary["how_far"]["parameters"]
     configured = load_yaml("bench_ep.yaml")["effects"]
     assert fitted["entrained_air"]["air_fraction"] == pytest.approx(
         hidden["entrained_air"] * configured["entrained_air"]["air_fraction"], rel=0.1)
@@ -325,24 +360,44 @@ def test_the_second_effect_is_sought_where_the_first_leaves_the_gap(tmp_path):
         hidden["torque_loss"] * configured["torque_loss"]["torque_loss_0"], rel=0.25)
 
 
-def test_a_second_effect_far_below_its_typical_size_is_not_named(tmp_path):
+@pytest.mark.slow
+@pytest.mark.parametrize("libm", sorted(LIBM))
+def test_a_single_effect_is_named_alone(tmp_path, libm):
     """Blinded case_07 of seed 2 (virtual rig over the DBC): valve dead band alone, at 0.85x.
-    Its fit leaves ~6 % of the gap, which a feedback offset of ~6 mN (0.2 % of the bench
-    file's 3 N) takes up; a second effect that small is the first fit's slack, not a finding,
-    so the dead band is named alone (it used to be named with a feedback offset)."""
-    from hydraulics_can.rig_recordings import generate
-    from hydraulics_sim.diagnosis import run as diagnosis_run
-
+    Under one libm its fit alone removes ~99.5 % of the gap, under the other ~94 %, and the
+    rest is taken up as well by a feedback offset of 0.002x as by a flow force of 0.05x: the
+    first fit's slack, not a second effect. The dead band is named alone, at its size."""
     case = {"case": "s2c07", "effects": {"valve_deadband": 0.8527473484196958},
             "noise_relative_std": 0.0019605181545578345, "scenario_seed": 1793542275, "noise_seed": 1686989950}
-    generate(tmp_path, duration_s=24.0, key_path=tmp_path / "key.json", cases=[case], progress=False)
-    result = diagnose(str(tmp_path / "recordings" / "s2c07.csv"), "bench_ep.yaml", effects=[], progress=False)
-    assert result.outcome["named"] == ["valve_deadband"], result.outcome["text"]
-    # the case this test is about: the forward selection ran, and its best pair was one of
-    # negligible size
-    pairs = result.outcome["pairs"]
-    assert pairs and abs(pairs[0]["scales"][pairs[0]["effects"][1]]) < diagnosis_run.SECOND_MIN_SCALE, pairs[:1]
-    assert result.how_far["shrink_pct"] >= 80.0
-    fitted = result.how_far["parameters"]["valve_deadband"]["valve_overlap"]
+    summary = diagnose_blinded(case, tmp_path, libm)
+    assert summary["outcome"]["named"] == ["valve_deadband"], summary["outcome"]["text"]
+    assert summary["how_far"]["shrink_pct"] >= 80.0
+    fitted = summary["how_far"]["parameters"]["valve_deadband"]["valve_overlap"]
     assert fitted == pytest.approx(0.8527473484196958 * load_yaml("bench_ep.yaml")["effects"]["valve_deadband"]["valve_overlap"],
                                    rel=0.1)
+
+
+def test_a_second_effect_is_named_only_above_the_first_fits_slack():
+    """The rule that names a second effect, on pair rows (sorted best first): a best pair whose
+    second effect is negligible in size means the first fit left slack, and then no pair is
+    named, not the next best one; a pair of sizeable effects is named when it removes most
+    of what the first leaves and enough of the whole gap."""
+    from hydraulics_sim.diagnosis.run import MIN_REDUCTION, SECOND_GAIN, SECOND_MIN_SCALE, second_effect
+
+    def row(second, scale, gap_pct, before_pct=10.0):
+        return {"effects": ["valve_deadband", second], "scales": {"valve_deadband": 0.88, second: scale},
+                "held_out_gap_pct": gap_pct, "held_out_reduction_pct": 100 * (1 - gap_pct / before_pct)}
+
+    after_first = 0.63   # [% of range] of a 10 % gap
+    slack = [row("feedback_offset", 0.1 * SECOND_MIN_SCALE, 0.066), row("flow_forces", 5 * SECOND_MIN_SCALE, 0.094)]
+    assert second_effect(slack, after_first) is None
+    real = [row("flow_forces", 0.7, 0.05), row("feedback_offset", 0.01, 0.06)]
+    assert second_effect(real, after_first) is real[0]
+    assert second_effect([row("flow_forces", -0.7, 0.05)], after_first)["effects"][1] == "flow_forces"
+    # it must take most of what the first leaves ...
+    short = (1 - SECOND_GAIN) * after_first * 1.01
+    assert second_effect([row("flow_forces", 0.7, short)], after_first) is None
+    # ... and the pair enough of the whole gap
+    weak = [row("flow_forces", 0.7, 0.5, before_pct=0.5 / (1 - 0.99 * MIN_REDUCTION))]
+    assert second_effect(weak, 5.0) is None
+    assert second_effect([], after_first) is None

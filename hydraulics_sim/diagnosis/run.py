@@ -18,7 +18,7 @@ GAP_SIGNIFICANT = 0.002     # total held-out gap (fraction of range) below which
 MIN_REDUCTION = 0.3         # a named explanation removes at least 30 % of the held-out gap ...
 MIN_REDUCTION_LOW = 0.15    # ... and at least 15 % in 95 % of the bootstrap resamples (or is top in 90 % of them)
 SECOND_GAIN = 0.6           # a second effect must remove 60 % of the gap the first one leaves ...
-SECOND_MIN_SCALE = 0.05     # ... at 5 % or more of the bench file's magnitude of that effect
+SECOND_MIN_SCALE = 0.2      # ... at 20 % or more of the bench file's (typical) magnitude of that effect
 AMBIGUOUS_MARGIN = 0.05     # two candidates closer than this in reduction, neither clearly on top
 PAIR_CANDIDATES = 4
 BOOTSTRAP = 300
@@ -193,7 +193,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     sse_best = np.array([all_fits[n].best.sse for n in names])
     boot = _bootstrap_reduction(scorer, nominal_eval.sse, sse_best, rng)
     reductions = 1.0 - scorer.total(scorer.gaps(sse_best, sp.held_out)) / max(before_total, 1e-300)
-    order = np.argsort(-reductions)
+    order = np.argsort(-reductions, kind="stable")   # ties: the registry's order
     ranking = []
     for rank, i in enumerate(order):
         n = names[i]
@@ -249,13 +249,8 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
                                   "scales": {first.name: s1, name: pf.best.settings[name]},
                                   "parameters": {first.name: first.values(s1), name: pf.parameters}})
             pair_rows.sort(key=lambda r: r["held_out_gap_pct"])
-            # a second effect fitted far below any size the bench file calls typical takes up
-            # what the first one's fit left; it is not a finding (blinded single-effect cases
-            # of valve dead band and spool friction named a feedback offset of 6 mN beside
-            # them, 0.2 % of the file's 3 N; the right second effects came at 0.5-1.9x)
-            best_pair = next((r for r in pair_rows if abs(r["scales"][r["effects"][1]]) >= SECOND_MIN_SCALE), None)
-            if (best_pair and best_pair["held_out_gap_pct"] / 100 < (1 - SECOND_GAIN) * after1
-                    and best_pair["held_out_reduction_pct"] >= 100 * MIN_REDUCTION):
+            best_pair = second_effect(pair_rows, 100 * after1)
+            if best_pair is not None:
                 second = next(c for c in others if c.name == best_pair["effects"][1])
                 # refit the first effect with the second in place (short grid around its value)
                 s2 = best_pair["scales"][second.name]
@@ -316,6 +311,28 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
                             "rule": "alternating blocks: even blocks train, odd blocks held out",
                             "excitation_difference": _excitation_difference(inputs_aligned, sp)},
                      traces=traces)
+
+
+def second_effect(pair_rows: list[dict], after_first_pct: float) -> dict | None:
+    """The pair to name, from ``pair_rows`` sorted best first (held-out gap [% of range]),
+    or None. ``after_first_pct``: the held-out gap the first effect leaves alone.
+
+    The best pair must bring its second effect at SECOND_MIN_SCALE or more of the bench
+    file's magnitude, remove SECOND_GAIN of what the first leaves, and MIN_REDUCTION of the
+    whole gap. A best pair whose second effect is negligible says that the first fit's
+    slack, not an effect, is what is left: then no pair is named, not the next best one
+    (a blinded single dead-band case: a feedback offset at 0.002x did best, a flow force at
+    0.053x next; which of the two came first, and whether the first fit left that slack at
+    all, changed with the host's libm)."""
+    if not pair_rows:
+        return None
+    best = pair_rows[0]
+    if abs(best["scales"][best["effects"][1]]) < SECOND_MIN_SCALE:
+        return None
+    if best["held_out_gap_pct"] < (1 - SECOND_GAIN) * after_first_pct and \
+            best["held_out_reduction_pct"] >= 100 * MIN_REDUCTION:
+        return best
+    return None
 
 
 def _pair_candidates(scorer: metrics.Scorer, nominal_sse: np.ndarray, fits: dict, first: str,
