@@ -12,11 +12,13 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 from hydraulics_hil.executables import EXECUTABLES
 from hydraulics_hil.paths import ConfigError, config_dir, load_yaml
 
+UP_TIMEOUT_S = 60.0  # --duration runs from here on even if a node has not said a word yet
 REALTIME_NODES = ("sim_node", "controller_node", "can_bridge", "virtual_rig")  # they apply HIL_RT_PRIORITY
 
 
@@ -28,6 +30,16 @@ def build(setup: dict, values: dict[str, str]) -> list[list[str]]:
             raise ConfigError(f"setups.yaml: unknown executable {exe!r}; known: {', '.join(EXECUTABLES)}")
         commands.append([sys.executable, "-m", "hydraulics_hil.run", exe, *args])
     return commands
+
+
+def _forward(name: str, process: subprocess.Popen, spoke: threading.Event) -> None:
+    """A node's output lines to this process's stdout, each after the node's name (as
+    ``ros2 launch`` does); ``spoke`` is set at its first line."""
+    for line in process.stdout:
+        spoke.set()
+        sys.stdout.write(f"[{name}] {line}")
+        sys.stdout.flush()
+    spoke.set()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,20 +68,35 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
     print(f"setup {args.setup}: {setup.get('description', '')}\nrecording to {args.bag}", flush=True)
-    processes = []
+    # the recorder first, and the rest only once its readers exist (it says "recording"),
+    # so that the bag begins with the loop's start
+    commands.sort(key=lambda command: command[3] != "recorder")
+    processes: list[tuple[str, subprocess.Popen]] = []
+    spoke: dict[str, threading.Event] = {}
+    died = None
     for command in commands:
         env = dict(os.environ)
         if args.realtime and command[3] in REALTIME_NODES:
             env["HIL_RT_PRIORITY"] = str(args.realtime)
-        processes.append((command[3], subprocess.Popen(command, env=env)))
-        time.sleep(0.2)
-    died = None
-    end = time.monotonic() + args.duration if args.duration > 0 else None
+        name = command[3]
+        process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        processes.append((name, process))
+        spoke[name] = threading.Event()
+        threading.Thread(target=_forward, args=(name, process, spoke[name]), daemon=True).start()
+        if name == "recorder":
+            while not spoke[name].wait(0.1) and process.poll() is None and not stop:
+                pass
+    # --duration counts from when every node is up (has said its first line: importing
+    # rclpy and numba's cache takes seconds on a loaded host)
+    end, launched = None, time.monotonic()
     while not stop and died is None and (end is None or time.monotonic() < end):
         for name, process in processes:
             if process.poll() is not None:
                 died = (name, process.returncode)
                 break
+        if end is None and args.duration > 0 and (all(e.is_set() for e in spoke.values())
+                                                   or time.monotonic() - launched > UP_TIMEOUT_S):
+            end = time.monotonic() + args.duration
         time.sleep(0.1)
     for _name, process in reversed(processes):
         if process.poll() is None:

@@ -1,7 +1,7 @@
 """``./hil bench recorder``: the recorder over a long real-time run at the default rates.
 
-Starts the sim node and the controller node (1 kHz sensors and commands, as
-``./hil launch sim``) and the recorder with its default 5 s parts, lets them run
+Starts the recorder with its default 5 s parts, then the sim node and the
+controller node (1 kHz sensors and commands, as ``./hil launch sim``), lets them run
 for ``--seconds`` (default 600), stops the recorder with SIGINT, and checks the
 bag: every sensor sample the sim published is in it (the sim's 1 ms sample
 stamps run on without a hole), every command the controller says it published
@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -28,9 +29,32 @@ from hydraulics_hil.paths import config_file
 STARTUP_STEPS = 1000  # the first second of a bag at 1 kHz: subscription matching, not counted as loss
 
 
-def _start(exe: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", exe, *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+class _Node:
+    """A node process whose output lines are collected (so that a run can wait for one)."""
+
+    def __init__(self, exe: str, *args: str) -> None:
+        self.exe = exe
+        self.process = subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", exe, *args],
+                                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.process.stdout:
+            self.lines.append(line)
+
+    def wait_for(self, text: str, timeout_s: float = 120.0) -> None:
+        """Until a line of the node's output contains ``text`` (it started), or raise."""
+        deadline = time.monotonic() + timeout_s
+        while not any(text in line for line in self.lines):
+            if self.process.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"{self.exe} did not say {text!r} (exit {self.process.poll()}):\n"
+                                   + "".join(self.lines[-20:]))
+            time.sleep(0.05)
+
+    def stop(self, timeout_s: float) -> int:
+        self.process.send_signal(signal.SIGINT)
+        return self.process.wait(timeout=timeout_s)
 
 
 def stamp_ns(msg) -> int:
@@ -64,11 +88,15 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
     bag = bag or Path(tempfile.mkdtemp(prefix="bench_recorder_")) / "run"
-    sim = _start("sim_node", "--ros-args", "--params-file", str(config_file("sim_node.yaml")))
-    ctrl = _start("controller_node", "--ros-args", "--params-file", str(config_file("controller.yaml")),
-                  "-p", "scenario:=scenario_pressure.yaml")
-    time.sleep(3.0)
-    recorder = _start("recorder", "--ros-args", "-p", f"output:={bag}")
+    # the recorder first (its readers exist before the streams start), then the loop; the
+    # time runs from the sim's first tick on
+    recorder = _Node("recorder", "--ros-args", "-p", f"output:={bag}")
+    recorder.wait_for("recording ")
+    sim = _Node("sim_node", "--ros-args", "--params-file", str(config_file("sim_node.yaml")))
+    ctrl = _Node("controller_node", "--ros-args", "--params-file", str(config_file("controller.yaml")),
+                 "-p", "scenario:=scenario_pressure.yaml")
+    sim.wait_for("plant ")
+    ctrl.wait_for(" control at ")
     started = time.monotonic()
     while time.monotonic() - started < seconds:
         time.sleep(min(10.0, seconds - (time.monotonic() - started)))
@@ -78,11 +106,9 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
     if progress:
         print(file=sys.stderr)
     stop_ns = time.time_ns()
-    recorder.send_signal(signal.SIGINT)
-    code = recorder.wait(timeout=60)
-    for process in (ctrl, sim):
-        process.send_signal(signal.SIGINT)
-        process.wait(timeout=30)
+    code = recorder.stop(timeout_s=60)
+    for node in (ctrl, sim):
+        node.stop(timeout_s=30)
     types = {"/hydraulics/sensors": "sensor_msgs/msg/JointState", "/hydraulics/command": "sensor_msgs/msg/JointState",
              "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
     stamps: dict[str, list[int]] = {topic: [] for topic in types}

@@ -13,6 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
+from hydraulics_hil.bag import read_raw
 from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS
 
 from nodes import NodeProcess, spin_until
@@ -24,6 +25,7 @@ BUS = {"interface": "udp_multicast", "channel": GROUP}
 
 
 
+@pytest.mark.slow
 def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     # one phase held throughout: the shipped scenario steps the load valve 4 s after the
     # controller starts, and whether that disturbance fell before or inside the window
@@ -85,29 +87,41 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
 
     ros_node.create_subscription(JointState, "/hydraulics/sensors", raw_samples.append, SIGNAL_QOS, raw=True)
     ros_node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, DIAGNOSTIC_QOS)
+    # what this process receives tells when the loop has settled (a loaded host starves it of
+    # samples: it may see a fraction of them); the window is judged on what the bridge
+    # published, recorded by the recorder, which loses none
+    bag = tmp_path / "hil"
+    recorder = NodeProcess("recorder", params={"output": str(bag)})
+    recorder.wait_for("recording ")
     # the three loop processes on SCHED_FIFO, as on a test bench (`./hil launch hil-virtual
     # --realtime 50`; CI runs as root): on normal scheduling a loaded CI run made this
     # 1 kHz loop of Python processes hunt by 7-11 MPa for seconds, this test's own
     # subscriber and the rest of the machine competing with it
-    rt = {"HIL_RT_PRIORITY": "50"}
-    with NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", GROUP, env=rt) as rig, \
-            NodeProcess("can_bridge", env=rt, params={**BUS, "diagnostics_period_s": 0.25,
-                                               "cycle_window_s": 0.02}) as bridge, \
-            NodeProcess("controller_node", params_file="config/controller.yaml", env=rt,
-                        # the rig's valve amplifier dithers (virtual_rig --dither 5): none over the bus
-                        params={"scenario": str(scenario), "sensor_timeout_s": 0.05,
-                                "dither_amplitude_v": 0.0}) as ctrl:
-        assert spin_until(ros_node, settled, timeout=90.0, events=True), (
-            len(stamps), stamps[-1:], reached, episodes, rig.output,
-            bridge.output, ctrl.output)
-        t = np.asarray(stamps)
-        checked = np.asarray(pressure)[(t >= window[0]) & (t < window[0] + 2.0)]
-        rig.process.send_signal(signal.SIGKILL)
-        rig.process.wait(timeout=10)
-        killed_at = len(diagnostics)  # (before the rig came up, the bridge reported it lost too)
-        assert spin_until(ros_node, lambda: any("heartbeat lost" in m for m, _ in diagnostics[killed_at:]),
-                          timeout=5.0, events=True), diagnostics[-2:]
-        assert bridge.alive() and ctrl.alive()
+    try:
+        rt = {"HIL_RT_PRIORITY": "50"}
+        with NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", GROUP, env=rt) as rig, \
+                NodeProcess("can_bridge", env=rt, params={**BUS, "diagnostics_period_s": 0.25,
+                                                   "cycle_window_s": 0.02}) as bridge, \
+                NodeProcess("controller_node", params_file="config/controller.yaml", env=rt,
+                            # the rig's valve amplifier dithers (virtual_rig --dither 5): none over the bus
+                            params={"scenario": str(scenario), "sensor_timeout_s": 0.05,
+                                    "dither_amplitude_v": 0.0}) as ctrl:
+            assert spin_until(ros_node, settled, timeout=180.0, events=True), (
+                len(stamps), stamps[-1:], reached, episodes, rig.output,
+                bridge.output, ctrl.output)
+            rig.process.send_signal(signal.SIGKILL)
+            rig.process.wait(timeout=10)
+            killed_at = len(diagnostics)  # (before the rig came up, the bridge reported it lost too)
+            assert spin_until(ros_node, lambda: any("heartbeat lost" in m for m, _ in diagnostics[killed_at:]),
+                              timeout=5.0, events=True), diagnostics[-2:]
+            assert bridge.alive() and ctrl.alive()
+    finally:
+        code = recorder.stop()
+    assert code == 0, recorder.output
+    recorded = [deserialize_message(raw, JointState) for _topic, _type, _t, raw in read_raw(bag, ["/hydraulics/sensors"])]
+    t = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in recorded])
+    column = list(recorded[0].name).index("pump_pressure")
+    checked = np.array([m.position[column] for m in recorded])[(t >= window[0]) & (t < window[0] + 2.0)]
     # The controller holds the rig's pump at the 80 bar set point through the CAN link, in
     # real time. (Before the virtual rig drained its socket fully, its commands arrived
     # ~170 ms late on udp_multicast and this loop hunted by +-20 bar and more.) Short
@@ -118,7 +132,7 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
               v.get("samples"), v.get("status_gap_max_ms"))
              for i, (m, v) in enumerate(diagnostics)
              if i == 0 or (m, v.get("rig_state")) != (diagnostics[i - 1][0], diagnostics[i - 1][1].get("rig_state"))]
-    # this process received most of the window's 2000 samples
+    # the bridge published most of the window's 2000 rig cycles as samples
     assert checked.size > 1000, (checked.size, story)
     assert abs(np.median(checked) - 8.0e6) < 1.5e5, (np.percentile(checked, [5, 50, 95]), story)
     assert np.percentile(np.abs(checked - 8.0e6), 75) < 3.0e5, (np.percentile(checked, [5, 25, 50, 75, 95]), story)

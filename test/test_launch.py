@@ -15,14 +15,29 @@ def launch(*args: str, timeout: float = 90.0) -> subprocess.CompletedProcess:
 
 
 def test_sim_setup_runs_records_and_stops_cleanly(tmp_path):
+    """``./hil launch sim``: the recorder first, then the loop; 6 s from when every node is up.
+    The bag holds the sim's samples without a hole (its 1 ms stamps) and the controller's
+    commands, and every node's output comes prefixed with its name."""
+    import numpy as np
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    from hydraulics_hil.loopstats import sample_indices
+
     bag = tmp_path / "sim_run"
     result = launch("sim", "--bag", str(bag), "--duration", "6")
     assert result.returncode == 0, result.stdout + result.stderr
     assert f"recording to {bag}" in result.stdout and f"bag: {bag}" in result.stdout
-    topics = {}
-    for topic, _type, _t, _raw in read_raw(bag):
-        topics[topic] = topics.get(topic, 0) + 1
-    assert topics.get("/hydraulics/sensors", 0) > 1000 and topics.get("/hydraulics/command", 0) > 1000, topics
+    assert "[recorder] " in result.stdout and "[sim_node] " in result.stdout, result.stdout
+    topics: dict[str, list[bytes]] = {}
+    for topic, _type, _t, raw in read_raw(bag):
+        topics.setdefault(topic, []).append(raw)
+    stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+              for m in (deserialize_message(raw, JointState) for raw in topics.get("/hydraulics/sensors", []))]
+    steps = sample_indices(stamps)
+    assert steps.size > 1000 and len(topics.get("/hydraulics/command", [])) > 1000, {k: len(v) for k, v in topics.items()}
+    assert np.array_equal(np.unique(steps), np.arange(steps[0], steps[-1] + 1)), \
+        f"{steps[-1] - steps[0] + 1 - np.unique(steps).size} samples missing"
 
 
 def test_a_dying_node_is_named_and_the_launcher_fails(tmp_path):

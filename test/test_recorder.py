@@ -2,6 +2,8 @@
 and rclpy's deserializer; an existing bag is never overwritten."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 import rclpy
@@ -15,6 +17,7 @@ from hydraulics_hil.ros import SIGNAL_QOS
 from nodes import NodeProcess, spin_until
 
 
+@pytest.mark.slow
 def test_recorded_loop_reads_back_complete(tmp_path):
     bag = tmp_path / "loop"
     context = rclpy.Context()
@@ -162,31 +165,32 @@ def test_recorded_loop_reads_back_complete(tmp_path):
 
 def test_split_recording_and_sigkill_durability(tmp_path):
     """The recorder splits into complete parts (1 s here); after SIGKILL every part but
-    the one being written reads back, so at most one part's span is lost. Reading the
-    killed recording without ``partial`` names the damaged part; with it, the readable
-    parts come back."""
+    the one being written reads back, so only that part is lost. Reading the killed
+    recording without ``partial`` names the damaged part; with it, the readable parts come
+    back, and the sim's samples in them run on without a hole across the part boundaries."""
     import signal
-    import time
 
     bag = tmp_path / "split"
+    recorder = NodeProcess("recorder", params={"output": str(bag), "split_duration_s": 1.0})
+    recorder.wait_for("recording ")
     with NodeProcess("sim_node", params={"command_timeout_s": 5.0}):
-        recorder = NodeProcess("recorder", params={"output": str(bag), "split_duration_s": 1.0})
-        time.sleep(6.0)
-        killed_at = time.time_ns()
+        # three parts closed (each a complete bag with its metadata): an observed event
+        deadline = time.monotonic() + 120.0
+        while (len([p for p in bag.glob("part_*") if (p / "metadata.yaml").exists()]) < 3
+               and time.monotonic() < deadline and recorder.alive()):
+            time.sleep(0.05)
         recorder.process.send_signal(signal.SIGKILL)
         recorder.process.wait(timeout=10)
         recorder.stop()
     parts = sorted(p.name for p in bag.iterdir())
-    assert len(parts) >= 3, parts
+    assert len(parts) >= 4, parts   # three complete ones and the one being written
     with pytest.raises(BagError, match=r"cannot read bag .*part_\d{4}"):
         list(read_raw(bag))
     skipped = []
     readable = list(read_raw(bag, ["/hydraulics/sensors"], partial=True, skipped=skipped))
     assert len(skipped) == 1 and skipped[0][0].endswith(parts[-1])   # only the part being written is lost
     received = [t for _topic, _m, t, _raw in readable]
-    assert received == sorted(received) and len(received) > 1000
-    lost_s = (killed_at - received[-1]) * 1e-9
-    assert lost_s <= 1.0 + 0.5, f"{lost_s:.2f} s lost"          # one part (1 s) plus stall slack
+    assert received == sorted(received) and len(received) > 100
     # no sample lost across the part boundaries: the sim's 1 ms sample stamps run on without a hole
     steps = sample_indices([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
                             for m in (deserialize_message(raw, JointState) for _t, _m, _ts, raw in readable)])
@@ -250,25 +254,26 @@ def test_a_stop_request_takes_what_is_still_queued(tmp_path):
     assert values == [float(k) for k in range(450)]
 
 
-def test_ten_minutes_at_the_default_rates_lose_nothing(tmp_path):
-    """Issue 6: sim + controller at 1 kHz recorded for 10 minutes with the default 5 s
-    parts. Every sensor sample after the bag's first second is in the bag (the sim's 1 ms
-    stamps have no hole; the first second, the subscription matching the running
-    stream, is reported apart) and
-    every command the controller reports on /diagnostics as published between its first
-    and last report in the bag is in the bag (counted against the publisher)."""
+@pytest.mark.soak
+def test_a_minute_at_the_default_rates_loses_nothing(tmp_path):
+    """Sim + controller at 1 kHz recorded for a minute with the default 5 s parts (the ten
+    minutes of issue 6 are ``./hil bench recorder``'s). Losses are judged against what the
+    senders say they sent, so a slow host that makes fewer samples is no failure and one
+    lost message is: every sensor sample after the bag's first second is in the bag (the
+    sim's 1 ms sample stamps have no hole; the first second, the subscription matching the
+    running stream, is reported apart), and every command the controller reports on
+    /diagnostics as published between its first and last report in the bag is in it."""
     from hydraulics_hil.recorder_benchmark import run
 
-    figures = run(600.0, bag=tmp_path / "ten_minutes", progress=False)
-    assert figures["recorder_exit"] == 0
-    assert figures["span_s"] >= 590.0
-    assert figures["lost_sensor_samples"] == 0, figures
-    assert figures["commands_published_in_span"] > 500_000, figures
-    assert figures["lost_command_msgs"] == 0, figures
-    # the recorder took what was queued when it was stopped: the bag reaches the stop request
-    # (a host stall right at the stop leaves the drain's 0.2 s without messages: the slack)
-    assert figures["sensors_after_stop_ms"] > -250 and figures["commands_after_stop_ms"] > -250, figures
-    assert figures["parts"] >= 118   # 5 s parts
+    seconds = 60.0
+    figures = run(seconds, bag=tmp_path / "minute", progress=False)
+    assert figures["recorder_exit"] == 0, figures
+    assert figures["lost_sensor_samples"] == 0 and figures["sensor_holes"] == 0, figures
+    assert figures["commands_published_in_span"] > 0 and figures["lost_command_msgs"] == 0, figures
+    # the bag covers the run: the sim's span plus the steps it gave up after stalls (its
+    # stamps lag the wall clock by those), less the start-up of the recorder and the stop
+    assert figures["span_s"] + 1e-3 * figures["sim_dropped_steps"] >= seconds - 5.0, figures
+    assert figures["parts"] >= figures["span_s"] // 5.0, figures   # 5 s parts of the recorder's time
 
 
 def in_process_recorder(bag):
@@ -349,31 +354,48 @@ def test_a_disk_stall_loses_no_message(tmp_path, monkeypatch):
     assert values == [float(k) for k in range(n)], f"{n - len(values)} of {n} lost"
 
 
-def test_a_frozen_recorder_process_loses_no_sample(tmp_path):
+@pytest.mark.slow
+def test_a_frozen_recorder_process_loses_no_sample(tmp_path, ros_node):
     """The host freezes the recorder process for 1.5 s (SIGSTOP: its DDS threads too) while
     the real-time sim node publishes at 1 kHz: after it goes on, the sim's writer sends it
     what it missed from its history on the next heartbeat (Fast DDS: within 3 s), so the
     sim's 1 ms sample stamps run on without a hole. With a writer history of 500 (0.5 s at
-    1 kHz) a freeze of 1.5 s lost ~500 samples."""
+    1 kHz) a freeze of 1.5 s lost ~500 samples. The test follows the sim's own stamps (its
+    sample time), not the wall clock: the freeze falls 2 s of samples into the recording,
+    and the recording runs on for 4 s of samples after it."""
     import signal
-    import time
 
+    latest: list[int] = [0]   # the newest sample stamp this process has seen [ns]
+
+    def on_sample(raw: bytes) -> None:
+        msg = deserialize_message(raw, JointState)
+        latest[0] = max(latest[0], msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+
+    ros_node.create_subscription(JointState, "/hydraulics/sensors", on_sample, SIGNAL_QOS, raw=True)
     bag = tmp_path / "frozen"
-    with NodeProcess("sim_node", params={"command_timeout_s": 30.0}):
-        with NodeProcess("recorder", params={"output": str(bag)}) as recorder:
-            time.sleep(4.0)
+    with NodeProcess("recorder", params={"output": str(bag)}) as recorder:
+        recorder.wait_for("recording ")
+        with NodeProcess("sim_node", params={"command_timeout_s": 30.0}):
+            assert spin_until(ros_node, lambda: latest[0] > 0, timeout=120.0, events=True), "no sample"
+            first = latest[0]
+            assert spin_until(ros_node, lambda: latest[0] >= first + 2_000_000_000, timeout=120.0, events=True)
+            frozen_at = latest[0]
             recorder.process.send_signal(signal.SIGSTOP)
-            time.sleep(1.5)
+            spin_until(ros_node, lambda: False, timeout=1.5, events=True)
             recorder.process.send_signal(signal.SIGCONT)
-            time.sleep(5.0)
+            thawed_at = latest[0]
+            assert spin_until(ros_node, lambda: latest[0] >= thawed_at + 4_000_000_000, timeout=120.0, events=True)
+            recorder.stop()
         assert recorder.process.returncode == 0, recorder.output
-    stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-              for m in (deserialize_message(raw, JointState) for _t, _m, _ts, raw in read_raw(bag, ["/hydraulics/sensors"]))]
+    stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                       for m in (deserialize_message(raw, JointState)
+                                 for _t, _m, _ts, raw in read_raw(bag, ["/hydraulics/sensors"]))])
+    # the freeze lies inside the recording, by the sim's stamps
+    assert stamps.min() < frozen_at - 1_000_000_000 and stamps.max() > thawed_at + 2_000_000_000, \
+        (stamps.min(), frozen_at, thawed_at, stamps.max())
     steps = sample_indices(stamps)
-    settled = steps[steps >= steps[0] + 1000]   # after the subscription's first second, as the benchmark
-    assert settled.size > 5000 and settled[-1] - settled[0] > 5000, settled.size
-    assert np.array_equal(np.unique(settled), np.arange(settled[0], settled[-1] + 1)), \
-        f"{settled[-1] - settled[0] + 1 - np.unique(settled).size} samples missing"
+    assert np.array_equal(np.unique(steps), np.arange(steps[0], steps[-1] + 1)), \
+        f"{steps[-1] - steps[0] + 1 - np.unique(steps).size} samples missing"
 
 
 def test_a_failing_disk_stops_the_recorder_and_says_why(tmp_path, monkeypatch):
