@@ -8,6 +8,8 @@ topics:
   sensors: /hydraulics/sensors
   command: /hydraulics/command
   setpoint: /hydraulics/setpoint
+  arm: /hydraulics/arm          # std_msgs/String "arm" | "disarm", from the controller only
+  reset: /hydraulics/reset      # std_msgs/Empty: clears a latched fault (then a new arm request is needed)
 signals:
   # --- sensors --------------------------------------------------------------
   - {name: pump_pressure,      direction: sensor,  unit: Pa,      min: -1.0e5, max: 4.5e7,  description: pump outlet / line pressure, can: RIG_SENSORS_1.pump_pressure}

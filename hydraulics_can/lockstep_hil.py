@@ -70,7 +70,7 @@ def run(rig_config: dict, scenario: str = "scenario_gap_demo.yaml", controller: 
                     values = sample[1]
             rows[k] = [values.get(n, np.nan) for n in names]
             if values:
-                loop.on_sensors(list(values), list(values.values()))
+                loop.on_sensors(list(values), list(values.values()), now)
             while phase < len(phases) - 1 and now >= phase_end - 1e-12:
                 phase += 1
                 phase_end += phases[phase].duration_s

@@ -11,7 +11,12 @@ mode only the inner loop. Set points come from ``/hydraulics/setpoint``
 an optional scenario file. Missing or stale sensor data for longer than
 ``sensor_timeout_s`` puts the command into the safe state of the signal table
 (valve neutral, minimum displacement, rig disabled) and says so on
-``/diagnostics``; NaN or out-of-range sensor values are rejected and counted.
+``/diagnostics``; NaN or out-of-range sensor values are rejected and counted. The
+sensor topic is read for its newest sample only (a backlog of old samples must not
+keep the loop alive after the plant died), and staleness is the monotonic wall-clock
+time since the last valid sample. While it controls, the node asks the plant side to
+arm (``/hydraulics/arm``, every 0.1 s and at once on recovery) and disarms it when it
+goes to its safe state or stops.
 """
 from __future__ import annotations
 
@@ -20,12 +25,14 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from hydraulics_ctrl.loop import ControlLoop, load_phases
+from hydraulics_hil.commands import ARM, ARM_PERIOD_S, DISARM
 from hydraulics_hil.loopstats import LoopStats, SequenceCounter
 from hydraulics_hil.paths import load_yaml
-from hydraulics_hil.ros import (DIAGNOSTIC_QOS, PUBLISH_QOS, SIGNAL_QOS, SignalPublisher, declare_parameters,
-                                diagnostic_array, run_node)
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, REQUEST_QOS, SIGNAL_QOS,
+                                SignalPublisher, declare_parameters, diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 
 PARAMETERS = {
@@ -39,7 +46,8 @@ PARAMETERS = {
                                 "command topic (the sim's; one more per recorder or monitor), so that none misses a command"),
     "bench_config": ("bench_ep.yaml", "bench file with the unit's nominal parameters"),
     "scenario": ("", "scenario file with set-point phases; empty: set points from the topic"),
-    "sensor_timeout_s": (0.02, "no valid sensor data for this long -> safe state [s]"),
+    "sensor_timeout_s": (0.02, "no valid sensor data for this long -> safe state [s, wall clock]"),
+    "auto_arm": (True, "ask the plant side (sim node, bridge) to arm while controlling; false: never"),
     "diagnostics_period_s": (1.0, "period of /diagnostics [s]"),
     "pressure_min_pa": (0.0, "lowest accepted pressure set point [Pa]"),
     "pressure_max_pa": (3.0e7, "highest accepted pressure set point [Pa]"),
@@ -85,7 +93,13 @@ class ControllerNode(Node):
         self.lockstep = bool(cfg["lockstep"])
         self.lockstep_subscribers = int(cfg["lockstep_subscribers"])
         self.create_subscription(JointState, self.table.topics["sensors"],
-                                 self.on_lockstep_sensors if self.lockstep else self.on_sensors, SIGNAL_QOS)
+                                 self.on_lockstep_sensors if self.lockstep else self.on_sensors,
+                                 SIGNAL_QOS if self.lockstep else LATEST_QOS)
+        self.arm_publisher = self.create_publisher(String, self.table.topics["arm"], REQUEST_QOS)
+        self.auto_arm = bool(cfg["auto_arm"])
+        self._was_safe = True
+        if self.auto_arm:
+            self.create_timer(ARM_PERIOD_S, self.on_arm_timer)
         self.create_subscription(JointState, self.table.topics["setpoint"], self.on_setpoint, SIGNAL_QOS)
         if not self.lockstep:
             self.create_timer(self.period, self.on_tick)
@@ -114,7 +128,7 @@ class ControllerNode(Node):
             self._first_stamp_ns = stamp_ns
         # the sim's stamps: a 1 ms grid shifted by its phase lock by < 1/4 period
         self.sensor_sequence.update(round((stamp_ns - self._first_stamp_ns) / (self.period * 1e9)))
-        reason = self.loop.on_sensors(msg.name, msg.position)
+        reason = self.loop.on_sensors(msg.name, msg.position, time.monotonic())
         if reason is None:
             self._sample_stamp_ns = stamp_ns
             self._new_sample = True
@@ -141,7 +155,7 @@ class ControllerNode(Node):
         self._last_stamp_ns = stamp_ns
         start = time.monotonic()
         sim_time = stamp_ns * 1e-9
-        reason = self.loop.on_sensors(msg.name, msg.position)
+        reason = self.loop.on_sensors(msg.name, msg.position, sim_time)
         if reason:
             self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
         self.advance_scenario(sim_time)
@@ -186,12 +200,30 @@ class ControllerNode(Node):
         now = self.get_clock().now()
         self.publisher.publish([command[n] for n in self.names], now.to_msg())
         self.cycles += 1
+        if self.loop.safe != self._was_safe:
+            self._was_safe = self.loop.safe
+            if self.auto_arm:   # no longer in control: disarm; back in control: arm at once
+                self.request(DISARM if self.loop.safe else ARM)
         self.stats.compute.append(time.monotonic() - start)
         if from_sample:
             self._last_answer_stamp_ns = now.nanoseconds
         if not self.loop.safe and self._sample_stamp_ns is not None and from_sample:
             # sensor-to-command latency: the sample's time at the sim to this command's publication
             self.stats.latency.append((now.nanoseconds - self._sample_stamp_ns) * 1e-9)
+
+    def request(self, what: str) -> None:
+        self.arm_publisher.publish(String(data=what))
+
+    def on_arm_timer(self) -> None:
+        """While in control (lockstep: from the start, the sim's sample 0 waits for it),
+        repeat the arm request: a plant side that was reset or restarted arms again."""
+        if self.lockstep or (self.cycles > 0 and not self.loop.safe):
+            self.request(ARM)
+
+    def destroy_node(self) -> None:
+        if self.auto_arm:
+            self.request(DISARM)
+        super().destroy_node()
 
     def on_diagnostics(self) -> None:
         values = {"cycles": self.cycles, "safe_state": self.loop.safe, "safe_entries": self.loop.safe_entries,

@@ -103,11 +103,10 @@ class ControlLoop:
         for name, (low, high) in self.limits.items():
             if not low <= high:   # (a clip into an empty range would hold every set point at one end)
                 raise ValueError(f"{name} limits: the lowest {low:g} is above the highest {high:g}")
-        # Staleness is counted in control cycles without a new valid sample, not in wall
-        # time: after a stall of the whole machine (this VM pauses processes for up to
-        # ~65 ms) the pending samples are still good, and rclpy skips the missed ticks.
-        self.timeout_cycles = max(1, round(float(cfg["sensor_timeout_s"]) * float(cfg["rate_hz"])))
-        self.cycles_without_sensor = 0
+        # staleness on the caller's clock (the node's monotonic wall clock; lockstep: sim
+        # time): the time since the last valid sample arrived, whatever the queues did
+        self.timeout_s = float(cfg["sensor_timeout_s"])
+        self.last_sensor_time = -math.inf
         self.extra = {"drive_speed_setpoint": float(cfg["drive_speed_setpoint"]),
                       "load_valve_opening": float(cfg["load_valve_opening"]), "directional_valve": 0.0}
         self.setpoint = {"pressure_setpoint": 0.0, "alpha_setpoint": 0.0}
@@ -118,8 +117,8 @@ class ControlLoop:
         self.safe_entries = 0
 
     # --- inputs -------------------------------------------------------------
-    def on_sensors(self, names, values) -> str | None:
-        """A sensor message; returns why it was rejected, or None."""
+    def on_sensors(self, names, values, now: float) -> str | None:
+        """A sensor message arrived at ``now`` [s]; returns why it was rejected, or None."""
         sample = {}
         for name, value in zip(names, values):
             try:
@@ -135,7 +134,7 @@ class ControlLoop:
         if missing:
             return self._reject("missing_signal")
         self.sensors = sample
-        self.cycles_without_sensor = 0
+        self.last_sensor_time = now
         return None
 
     def _reject(self, reason: str) -> str:
@@ -163,14 +162,13 @@ class ControlLoop:
                 raise ValueError(f"scenario sets unknown value {name!r}")
 
     # --- one cycle ------------------------------------------------------------
-    def stale(self) -> bool:
-        """No valid sample yet, or none for more than the timeout (in control cycles)."""
-        return self.sensors is None or self.cycles_without_sensor > self.timeout_cycles
+    def stale(self, now: float) -> bool:
+        """No valid sample yet, or none for more than the timeout at ``now`` [s]."""
+        return self.sensors is None or now - self.last_sensor_time > self.timeout_s
 
     def cycle(self, now: float, dt: float) -> dict[str, float]:
-        """The command for this cycle (by signal name)."""
-        self.cycles_without_sensor += 1
-        if self.stale():
+        """The command for this cycle at ``now`` [s] (by signal name)."""
+        if self.stale(now):
             if not self.safe:
                 self.safe_entries += 1
                 self.inner.reset()

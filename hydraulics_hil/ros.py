@@ -36,6 +36,9 @@ RECORD_QOS = PUBLISH_QOS
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
 DIAGNOSTIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                             reliability=ReliabilityPolicy.RELIABLE)
+# arm / disarm / reset requests: a few, each taken (a late one is judged when it comes)
+REQUEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+GRAPH_PERIOD_S = 0.05   # how often a commanded node checks who publishes on its command and arm topics
 
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
           "error": DiagnosticStatus.ERROR, "stale": DiagnosticStatus.STALE}
@@ -211,3 +214,114 @@ def _shutdown_watchdog(prog: str, phase: list[str], timeout_s: float | None = No
     timer.daemon = True
     timer.start()
     return timer
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+class CommandGuard:
+    """The ROS side of the command path's safety in a node that moves the rig (the sim
+    node, the CAN bridge): commands taken whole by their stamp's age
+    (:class:`hydraulics_hil.commands.CommandGate`), the arm and reset topics, the check of
+    who publishes on the command and arm topics (only ``controller``, a fully qualified
+    node name, may), and a /diagnostics report at once on every change of the arm state
+    (``report()``).
+
+    Args:
+        node: the node; table: the signal table (its ``command``, ``arm``, ``reset`` topics).
+        gate, arming: the node's :class:`CommandGate` and :class:`Arming`.
+        controller: the only node allowed to command and arm (``/hydraulics_controller``).
+        report: called after every arm-state change (the node publishes its diagnostics).
+        clock: the gate's clock [s] (monotonic wall clock; a lockstep sim's: its time).
+        fresh_to_arm: arming needs a current valid command (not in lockstep, where the
+            first command answers the first sample, which waits for the arming).
+    """
+
+    def __init__(self, node: Node, table, gate, arming, controller: str, report: Callable[[], None],
+                 clock: Callable[[], float], fresh_to_arm: bool = True) -> None:
+        from std_msgs.msg import Empty, String
+
+        self.node, self.gate, self.arming = node, gate, arming
+        self.controller = controller
+        self.report = report
+        self.clock = clock
+        self.fresh_to_arm = fresh_to_arm   # (lockstep: the first command answers the first sample)
+        self.topics = (table.topics["command"], table.topics["arm"])
+        self.intruders: list[str] = []     # other publishers on the command or arm topic, now
+        self.intruders_seen: set[str] = set()
+        self.requests: dict[str, int] = {}
+        node.create_subscription(String, table.topics["arm"], self.on_arm, REQUEST_QOS)
+        node.create_subscription(Empty, table.topics["reset"], self.on_reset, REQUEST_QOS)
+        node.create_timer(GRAPH_PERIOD_S, self.check_graph)
+
+    def on_command(self, msg: JointState, lockstep: bool = False) -> str | None:
+        """Validate a command message into the gate; returns why it was refused, or None."""
+        stamp = stamp_ns(msg)
+        if lockstep:
+            return self.gate.update(msg.name, msg.position, self.clock())
+        if stamp == 0:
+            return self.gate.refuse("unstamped")
+        age = (self.node.get_clock().now().nanoseconds - stamp) * 1e-9
+        return self.gate.update(msg.name, msg.position, self.clock(), age)
+
+    def refusal(self) -> str | None:
+        """Why the node may not arm now (None: it may)."""
+        if self.intruders:
+            return "unauthorised_publisher"
+        if self.fresh_to_arm and self.gate.is_stale(self.clock()):
+            return "no_valid_command"
+        return None
+
+    def on_arm(self, msg) -> None:
+        from hydraulics_hil.commands import ARM, DISARM
+
+        request = str(msg.data)
+        self.requests[request] = self.requests.get(request, 0) + 1
+        before = self.arming.transitions
+        if request == ARM:
+            self.check_graph()   # who publishes, now: not as of the last check
+            self.arming.request_arm(self.refusal())
+        elif request == DISARM:
+            self.arming.disarm()
+        else:
+            self.arming.refused["unknown_request"] += 1
+        if self.arming.transitions != before:
+            self.report()
+
+    def on_reset(self, _msg) -> None:
+        if self.arming.reset():
+            self.node.get_logger().info("latched fault reset: disarmed, waiting for an arm request")
+            self.report()
+
+    def check_graph(self) -> None:
+        from hydraulics_hil.commands import unauthorised_publishers
+
+        found: list[str] = []
+        for topic in self.topics:
+            found += unauthorised_publishers(
+                [(i.node_namespace, i.node_name) for i in self.node.get_publishers_info_by_topic(topic)],
+                self.controller)
+        self.intruders = sorted(set(found))
+        if self.intruders:
+            new = set(self.intruders) - self.intruders_seen
+            self.intruders_seen |= new
+            if new:
+                self.node.get_logger().error(f"not the configured controller {self.controller}, but also "
+                                             f"publishing on {' / '.join(self.topics)}: {', '.join(sorted(new))}")
+            if self.arming.armed:   # whose commands are these? (disarmed: arming is refused meanwhile)
+                self.fault("unauthorised_publisher")
+
+    def fault(self, reason: str) -> bool:
+        """Latch a fault (and report it at once); True if it was not latched already."""
+        if self.arming.fault(reason):
+            self.node.get_logger().error(f"safety fault: {reason}; safe state latched until a reset "
+                                         f"(publish std_msgs/Empty on the reset topic)")
+            self.report()
+            return True
+        return False
+
+    def summary(self) -> dict[str, object]:
+        return {**self.arming.summary(), "authorised_controller": self.controller,
+                "other_publishers": ",".join(self.intruders) or "-",
+                **{f"requests_{k}": v for k, v in sorted(self.requests.items())}}

@@ -1,9 +1,14 @@
 """Sim node: steps a plant at a fixed rate and publishes its sensor message.
 
-Subscribes the command message, validates it (NaN, range, staleness) through
-:class:`hydraulics_hil.commands.CommandGate`, steps the plant, publishes
-``/hydraulics/sensors`` and, every ``diagnostics_period_s``, its health on
-``/diagnostics``.
+Subscribes the command message, takes it whole or refuses it (every command
+signal, finite, in range, not older by its stamp than ``command_timeout_s``:
+:class:`hydraulics_hil.commands.CommandGate`), and applies it only while armed:
+after an arm request of the authorised controller (``/hydraulics/arm``), while
+no other node publishes commands; a command timeout (monotonic wall clock) or an
+unauthorised publisher latches the safe state until a reset
+(``/hydraulics/reset``). Steps the plant, publishes ``/hydraulics/sensors`` and,
+every ``diagnostics_period_s`` and at once on every arm-state change, its health
+on ``/diagnostics``.
 
 Real-time mode: a wall-clock timer steps the plant once per period.
 Lockstep mode (``lockstep:=true``): the node publishes sample k (stamp k*dt)
@@ -21,11 +26,11 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from hydraulics_hil.commands import CommandGate
+from hydraulics_hil.commands import Arming, CommandGate
 from hydraulics_hil.loopstats import LoopStats
 from hydraulics_hil.paths import load_yaml
-from hydraulics_hil.ros import (DIAGNOSTIC_QOS, PUBLISH_QOS, SIGNAL_QOS, SignalPublisher, declare_parameters,
-                                diagnostic_array, run_node)
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, SIGNAL_QOS, CommandGuard, SignalPublisher,
+                                declare_parameters, diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.plants import make_plant
 
@@ -39,7 +44,11 @@ PARAMETERS = {
                                 "sensor topic (the controller's; one more per recorder or monitor), so that none "
                                 "misses the start of the run"),
     "rate_hz": (1000.0, "plant step and sensor publishing rate [Hz]"),
-    "command_timeout_s": (0.1, "no valid command for this long -> safe state [s]; 0 = never"),
+    "command_timeout_s": (0.1, "no valid command for this long while armed: safe state, latched until a reset "
+                               "[s, wall clock]; a command older than this by its stamp is refused; 0 = never"),
+    "authorised_controller": ("/hydraulics_controller", "the only node (fully qualified name) that may command "
+                                                         "and arm; any other publisher on the command or arm topic "
+                                                         "is refused and reported"),
     "diagnostics_period_s": (1.0, "period of the /diagnostics message [s]"),
     "signals": ("signals.yaml", "signal table file"),
     "dither_amplitude_v": (0.0, "valve amplifier dither added to the commanded valve voltage [V] (0: off)"),
@@ -56,6 +65,7 @@ class SimNode(Node):
         table = load_signal_table(str(cfg["signals"]))
         self.plant = make_plant(str(cfg["plant"]), load_yaml(str(cfg["plant_config"])))
         self.gate = CommandGate(table, float(cfg["command_timeout_s"]))
+        self.arming = Arming()
         self.plant_command_index = [self.gate.names.index(n) for n in self.plant.command_names]
         self.period = 1.0 / float(cfg["rate_hz"])
         # the valve amplifier's dither, as the rig electronics (and the virtual rig) add it to
@@ -84,8 +94,14 @@ class SimNode(Node):
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.lockstep = bool(cfg["lockstep"])
         self.lockstep_subscribers = int(cfg["lockstep_subscribers"])
+        self.guard = CommandGuard(self, table, self.gate, self.arming, str(cfg["authorised_controller"]),
+                                  self.on_diagnostics,
+                                  (lambda: self.steps * self.period) if self.lockstep else time.monotonic,
+                                  fresh_to_arm=not self.lockstep)
+        # real time: the newest command only (a backlog would apply old decisions late)
         self.create_subscription(JointState, table.topics["command"],
-                                 self.on_lockstep_command if self.lockstep else self.on_command, SIGNAL_QOS)
+                                 self.on_lockstep_command if self.lockstep else self.on_command,
+                                 SIGNAL_QOS if self.lockstep else LATEST_QOS)
         if self.lockstep:
             self.clock = self.create_publisher(Clock, "/clock", PUBLISH_QOS)
             self.create_timer(0.1, self.publish_sample)  # repeat sample k until its command arrives
@@ -96,17 +112,19 @@ class SimNode(Node):
         self.get_logger().info(f"plant {cfg['plant']} at {cfg['rate_hz']} Hz ({mode}), "
                                f"sensors on {table.topics['sensors']}")
 
-    def tick_clock(self) -> float:
-        """The command gate's time base: timer ticks x period. It stands still while the
-        machine stalls (this VM pauses processes for up to ~0.17 s), so a stall that froze
-        the controller too does not count as a missing command."""
-        return self.ticks * self.period
-
     def on_command(self, msg: JointState) -> None:
-        reason = self.gate.update(msg.name, msg.position, self.tick_clock())
+        reason = self.guard.on_command(msg)
         if reason is not None:
-            self.get_logger().warning(f"command rejected ({reason}): {dict(zip(msg.name, msg.position))}",
+            self.get_logger().warning(f"command refused ({reason}): {dict(zip(msg.name, msg.position))}",
                                       throttle_duration_sec=1.0)
+
+    def command_now(self, now: float) -> tuple[object, bool]:
+        """The plant command to apply at ``now`` (the gate's clock) and whether it is live
+        (armed and fresh); a command timeout while armed latches the fault first."""
+        if self.arming.armed and self.gate.is_stale(now):
+            self.guard.fault("command_timeout")
+        live = self.arming.armed and not self.gate.is_stale(now)
+        return self.gate.current(now, self.arming.armed)[self.plant_command_index], live
 
     def on_tick(self) -> None:
         """Advance the plant to the wall clock: normally one step; after a scheduling
@@ -142,18 +160,17 @@ class SimNode(Node):
             self._phase += shift
             self._t0 += shift
             self._t0_ns += round(shift * 1e9)
-        stale = self.gate.is_stale(self.tick_clock())
-        command = self.gate.current(self.tick_clock())[self.plant_command_index]
+        command, live = self.command_now(now)
         for _ in range(due):
-            self.plant.step(self.dithered(command, stale), self.period)
+            self.plant.step(self.dithered(command, live), self.period)
             self.steps += 1
             # the state after this step is the plant at the tick that made it due
             stamp = Time(nanoseconds=self._t0_ns + round((self.steps - 1) * self.period * 1e9)).to_msg()
             self.publisher.publish(self.plant.sensors(), stamp)
 
-    def dithered(self, command, stale: bool):
+    def dithered(self, command, live: bool):
         """The plant command of the next step with the amplifier dither (none in the safe state)."""
-        if not self.dither_amplitude or stale:
+        if not self.dither_amplitude or not live:
             return command
         u = command.copy()
         dither = self.dither_amplitude * math.sin(2.0 * math.pi * self.dither_frequency * self.steps * self.period)
@@ -178,6 +195,10 @@ class SimNode(Node):
                     f"{self.publisher.publisher.topic_name} ({matched} matched so far; parameter "
                     f"lockstep_subscribers)", throttle_duration_sec=2.0)
                 return
+            if not self.arming.armed:
+                self.get_logger().info(f"lockstep: sample 0 waits for an arm request of "
+                                       f"{self.guard.controller} ({self.arming.state})", throttle_duration_sec=2.0)
+                return
         stamp = Time(nanoseconds=self.sample_stamp_ns()).to_msg()
         self.clock.publish(Clock(clock=stamp))
         self.publisher.publish(self.plant.sensors(), stamp)
@@ -187,29 +208,40 @@ class SimNode(Node):
         if stamp_ns != self.sample_stamp_ns():
             self.stale_lockstep_commands += 1  # an answer to an older sample (or a repeat)
             return
-        sim_now = self.steps * self.period
-        if self.gate.update(msg.name, msg.position, sim_now) is not None:
-            self.get_logger().warning("lockstep command rejected", throttle_duration_sec=1.0)
-        command = self.gate.current(sim_now)[self.plant_command_index]
-        self.plant.step(self.dithered(command, self.gate.is_stale(sim_now)), self.period)
+        reason = self.guard.on_command(msg, lockstep=True)
+        if reason is not None:
+            self.get_logger().warning(f"lockstep command refused ({reason})", throttle_duration_sec=1.0)
+        command, live = self.command_now(self.steps * self.period)
+        self.plant.step(self.dithered(command, live), self.period)
         self.steps += 1
         self.publish_sample()
 
     def on_diagnostics(self) -> None:
-        stale = False if self.lockstep else self.gate.is_stale(self.tick_clock())
+        now = self.guard.clock()
+        stale = self.gate.is_stale(now)
         values = {"steps": self.steps, "late_ticks": self.late_ticks,
                   "dropped_steps": self.dropped_steps, "sim_time_s": round(self.steps * self.period, 6),
                   "behind_wall_clock_s": round(self.dropped_steps * self.period, 6),
                   "ignored_lockstep_commands": self.stale_lockstep_commands,
                   **self.stats.summary(),
                   "commands_accepted": self.gate.accepted, "command_stale": stale,
-                  "stale_events": self.gate.stale_events,
+                  **self.guard.summary(),
                   **{f"rejected_{k}": v for k, v in sorted(self.gate.rejected.items())}}
-        level = "warn" if stale or self.gate.rejected else "ok"
-        message = "no valid command: safe state" if stale else "running"
+        if self.arming.state == "fault":
+            level, message = "error", f"FAULT latched ({self.arming.fault_reason}): safe state until a reset"
+        elif not self.arming.armed:
+            level, message = "warn", "disarmed: safe state, waiting for the controller's arm request"
+        elif stale:
+            level, message = "error", "no valid command: safe state"
+        else:
+            level = "warn" if self.gate.rejected else "ok"
+            message = "armed: running"
+        if self.guard.intruders:
+            level = "error"
+            message += f"; unauthorised publishers: {', '.join(self.guard.intruders)}"
         if self.dropped_steps > self._dropped_reported:
             # a real-time plant that fell behind: its time no longer tracks the rig's wall clock
-            level = "warn"
+            level = "warn" if level == "ok" else level
             message += (f"; fell behind the wall clock: {self.dropped_steps - self._dropped_reported} steps "
                         f"given up since the last report")
             self._dropped_reported = self.dropped_steps

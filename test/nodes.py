@@ -97,3 +97,45 @@ def spin_until(node, predicate: Callable[[], bool], timeout: float, events: bool
     finally:
         executor.remove_node(node)
         executor.shutdown()
+
+
+class Commander:
+    """The test process as the authorised controller of a sim node or bridge: whole
+    commands (the signal table's safe command with the given values in place) stamped
+    with the node's clock, and arm / disarm / reset requests. Start the commanded node
+    with ``params=commander.params()``."""
+
+    def __init__(self, node, qos=None) -> None:
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Empty, String
+
+        from hydraulics_hil.ros import REQUEST_QOS, SIGNAL_QOS
+        from hydraulics_hil.signals import load_signal_table
+
+        self.node = node
+        self.safe = load_signal_table().safe_command()
+        self.command = node.create_publisher(JointState, "/hydraulics/command", qos or SIGNAL_QOS)
+        self.arm_publisher = node.create_publisher(String, "/hydraulics/arm", REQUEST_QOS)
+        self.reset_publisher = node.create_publisher(Empty, "/hydraulics/reset", REQUEST_QOS)
+        self._String, self._Empty = String, Empty
+
+    def params(self, **more: object) -> dict[str, object]:
+        return {"authorised_controller": self.node.get_fully_qualified_name(), **more}
+
+    def message(self, values: dict[str, float], stamp=None):
+        from hydraulics_hil.ros import signal_message
+
+        command = {**self.safe, **values}
+        return signal_message(command.keys(), command.values(), stamp or self.node.get_clock().now().to_msg())
+
+    def send(self, values: dict[str, float], stamp=None) -> None:
+        self.command.publish(self.message(values, stamp))
+
+    def arm(self) -> None:
+        self.arm_publisher.publish(self._String(data="arm"))
+
+    def disarm(self) -> None:
+        self.arm_publisher.publish(self._String(data="disarm"))
+
+    def reset(self) -> None:
+        self.reset_publisher.publish(self._Empty())

@@ -30,39 +30,94 @@ def test_malformed_table_names_the_file(tmp_path):
         load_signal_table(str(tmp_path / "missing.yaml"))
 
 
-def test_gate_rejects_bad_commands_and_keeps_the_last_good_one():
-    table = load_signal_table()
-    gate = CommandGate(table, timeout_s=0.1)
+def whole(**values: float) -> tuple[list[str], list[float]]:
+    """A whole command message: the safe command with ``values`` in place."""
+    command = {**load_signal_table().safe_command(), **values}
+    return list(command), list(command.values())
+
+
+def test_gate_takes_a_command_whole_or_refuses_it():
+    """Every command signal once, finite, in range, or the message is refused and counted;
+    no signal keeps a value from an earlier message."""
+    gate = CommandGate(load_signal_table(), timeout_s=0.1)
     safe = gate.current(0.0).copy()
     assert gate.value(safe, "enable") == 0.0  # no command yet: safe state
-    assert gate.update(["valve_voltage", "enable"], [12.0, 1.0], now=1.0) is None
+    assert gate.is_stale(0.0)
+    assert gate.update(*whole(valve_voltage=12.0, enable=1.0), now=1.0) is None
     good = gate.current(1.05).copy()
-    assert gate.value(good, "valve_voltage") == 12.0
-    assert gate.update(["valve_voltage"], [math.nan], now=1.06) == "not_finite"
-    assert gate.update(["valve_voltage"], [1e6], now=1.06) == "out_of_range"
-    assert gate.update(["no_such_signal"], [1.0], now=1.06) == "unknown_signal"
-    assert gate.update(["valve_voltage", "enable"], [5.0], now=1.06) == "length_mismatch"
-    # a bad value rejects the whole message: enable must not change either
-    assert gate.update(["enable", "valve_voltage"], [0.0, math.inf], now=1.06) == "not_finite"
-    assert gate.value(gate.current(1.07), "valve_voltage") == 12.0
-    assert gate.value(gate.current(1.07), "enable") == 1.0
-    assert sum(gate.rejected.values()) == 5
-    # stale after the timeout (measured from the last *good* command)
-    assert gate.is_stale(1.11)
+    assert gate.value(good, "valve_voltage") == 12.0 and gate.value(good, "enable") == 1.0
+    names, values = whole(valve_voltage=12.0, enable=1.0)
+    cases = {
+        "missing_signal": (["valve_voltage"], [24.0]),
+        "empty": None,
+        "not_finite": (names, [math.nan if n == "valve_voltage" else v for n, v in zip(names, values)]),
+        "out_of_range": (names, [1e6 if n == "valve_voltage" else v for n, v in zip(names, values)]),
+        "unknown_signal": (names[:-1] + ["no_such_signal"], values),
+        "duplicate_signal": (names[:-1] + [names[0]], values),
+        "length_mismatch": (names, values[:-1]),
+    }
+    for reason, message in cases.items():
+        expected = "missing_signal" if reason == "empty" else reason
+        assert gate.update(*(message or ([], [])), now=1.06) == expected, reason
+    # a bad value rejects the whole message: nothing changed, the refusals counted by reason
+    assert list(gate.current(1.07)) == list(good)
+    assert gate.rejected == {"missing_signal": 2, "not_finite": 1, "out_of_range": 1, "unknown_signal": 1,
+                             "duplicate_signal": 1, "length_mismatch": 1}
+    # refused messages do not refresh the timeout: stale 0.1 s after the last good one
+    assert not gate.is_stale(1.099) and gate.is_stale(1.101)
     assert list(gate.current(1.11)) == list(safe)
-    assert gate.stale_events == 2  # once at start, once now
+    # the order of the names does not matter; every value is the new message's
+    assert gate.update(list(reversed(names)), list(reversed(values)), now=1.2) is None
+    assert list(gate.current(1.2)) == list(good)
+
+
+def test_a_partial_or_empty_command_never_revives_a_dead_controllers_command():
+    """The issue's reproduction: a dead controller's whole command at t = 0, then an empty
+    message at 0.5 s (it used to refresh the timeout) and {valve_voltage: 24} alone at 1 s
+    (it used to re-apply enable = 1): both refused, the gate stale, the safe state applied."""
+    gate = CommandGate(load_signal_table(), timeout_s=0.1)
+    assert gate.update(*whole(valve_voltage=13.5, enable=1.0, load_valve_opening=0.4), now=0.0) is None
+    assert gate.update([], [], now=0.5) == "missing_signal"
+    assert gate.is_stale(0.55)
+    assert gate.update(["valve_voltage"], [24.0], now=1.0) == "missing_signal"
+    assert gate.value(gate.current(1.0), "enable") == 0.0 and gate.value(gate.current(1.0), "valve_voltage") == 0.0
+    # and a disarmed node applies the safe state whatever the gate holds
+    assert gate.update(*whole(valve_voltage=13.5, enable=1.0), now=1.0) is None
+    assert list(gate.current(1.0, armed=False)) == list(gate.safe)
 
 
 def test_gate_rejects_a_command_older_than_its_timeout_by_its_stamp():
-    """A command held back in a queue (older than the timeout by its stamp) is not applied."""
-    table = load_signal_table()
-    gate = CommandGate(table, timeout_s=0.02)
-    assert gate.update(["valve_voltage", "enable"], [12.0, 1.0], now=1.0, age_s=0.001) is None
-    assert gate.update(["valve_voltage", "enable"], [3.0, 1.0], now=1.001, age_s=0.17) == "stale"
-    assert gate.rejected["stale"] == 1
+    """A command held back in a queue (older than the timeout by its stamp) is not applied;
+    one stamped further ahead than the timeout (a sender's clock that is off) neither."""
+    gate = CommandGate(load_signal_table(), timeout_s=0.02)
+    assert gate.update(*whole(valve_voltage=12.0, enable=1.0), now=1.0, age_s=0.001) is None
+    assert gate.update(*whole(valve_voltage=3.0, enable=1.0), now=1.001, age_s=0.17) == "stale"
+    assert gate.update(*whole(valve_voltage=3.0, enable=1.0), now=1.001, age_s=-0.5) == "stamp_in_future"
+    assert gate.update(*whole(valve_voltage=3.0, enable=1.0), now=1.001, age_s=math.nan) == "stale"
+    assert gate.rejected["stale"] == 2
     assert gate.value(gate.current(1.002), "valve_voltage") == 12.0  # the old decision did not land
-    assert gate.update(["valve_voltage", "enable"], [3.0, 1.0], now=1.003, age_s=None) is None  # age unknown
+    assert gate.update(*whole(valve_voltage=3.0, enable=1.0), now=1.003, age_s=None) is None  # lockstep
     assert gate.value(gate.current(1.004), "valve_voltage") == 3.0
+
+
+def test_arming_latches_every_fault_until_a_reset():
+    from hydraulics_hil.commands import Arming, unauthorised_publishers
+
+    arming = Arming()
+    assert not arming.armed
+    assert not arming.request_arm("no_valid_command") and arming.refused["no_valid_command"] == 1
+    assert arming.request_arm(None) and arming.armed
+    arming.disarm()                      # orderly: no latch
+    assert arming.state == "disarmed" and arming.request_arm(None)
+    assert arming.fault("command_timeout") and not arming.fault("command_timeout")   # latched once
+    assert not arming.request_arm(None) and arming.refused["latched_fault"] == 1
+    arming.disarm()
+    assert arming.state == "fault"       # a disarm request does not clear a fault
+    assert arming.reset() and arming.state == "disarmed" and not arming.reset()
+    assert arming.request_arm(None) and arming.arms == 3
+    assert arming.summary()["faults_command_timeout"] == 1
+    assert unauthorised_publishers([("/", "hydraulics_controller"), ("/", "talker"), ("/ns", "hydraulics_controller")],
+                                   "/hydraulics_controller") == ["/ns/hydraulics_controller", "/talker"]
 
 
 def test_gate_refuses_a_timeout_that_is_not_a_number():

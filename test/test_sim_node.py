@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 from hydraulics_hil.paths import load_yaml
 from hydraulics_hil.ros import DIAGNOSTIC_QOS, RECORD_QOS, SIGNAL_QOS, signal_message
 
-from nodes import NodeProcess, spin_until
+from nodes import Commander, NodeProcess, spin_until
 
 OMEGA = 157.08
 
@@ -33,25 +33,23 @@ def test_sim_node_rate_and_physics_across_processes(ros_node):
     ros_node.create_subscription(
         DiagnosticArray, "/diagnostics",
         lambda m: diagnostics.extend({kv.key: kv.value for kv in s.values} for s in m.status), DIAGNOSTIC_QOS)
-    command = ros_node.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+    commander = Commander(ros_node)
     opening = 0.5
-
-    def send(values: dict[str, float]) -> None:
-        command.publish(signal_message(values.keys(), values.values(), ros_node.get_clock().now().to_msg()))
-
-    ros_node.create_timer(0.01, lambda: send({"drive_speed_setpoint": OMEGA, "load_valve_opening": opening,
-                                              "enable": 1.0}))
+    live = {"drive_speed_setpoint": OMEGA, "load_valve_opening": opening, "enable": 1.0}
+    ros_node.create_timer(0.01, lambda: commander.send(live))
+    ros_node.create_timer(0.1, commander.arm)
+    armed = lambda: any(d.get("arm_state") == "armed" for d in diagnostics)  # noqa: E731
     with NodeProcess("sim_node", params_file="config/sim_node.yaml",
                      # a slow test process must not trip the sim's command timeout: this test is about physics
-                     params={"plant": "fixed_pump_line", "plant_config": "bench_fixed_pump.yaml",
-                             "command_timeout_s": 2.0}) as sim:
-        assert spin_until(ros_node, lambda: len(samples) > 0, timeout=20.0), sim.output
+                     params=commander.params(plant="fixed_pump_line", plant_config="bench_fixed_pump.yaml",
+                                             command_timeout_s=2.0, diagnostics_period_s=0.2)) as sim:
+        assert spin_until(ros_node, lambda: len(samples) > 0 and armed(), timeout=20.0), sim.output
         start = len(samples)
         spin_until(ros_node, lambda: False, timeout=3.0)
         window = samples[start:]
-        # bad commands from a third party are rejected and counted, and do not disturb the plant
-        send({"load_valve_opening": math.nan})
-        send({"load_valve_opening": 7.0})
+        # bad commands are refused whole and counted, and do not disturb the plant
+        commander.send({**live, "load_valve_opening": math.nan})
+        commander.send({**live, "load_valve_opening": 7.0})
         spin_until(ros_node, lambda: any(int(d.get("rejected_not_finite", 0)) >= 1
                                          and int(d.get("rejected_out_of_range", 0)) >= 1
                                          for d in diagnostics), timeout=3.0)
@@ -135,7 +133,7 @@ def run_lockstep(ros_node, inputs: np.ndarray) -> np.ndarray:
 
     from hydraulics_sim.models.layout import INPUTS
     samples: dict[int, list[float]] = {}
-    command = ros_node.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+    commander = Commander(ros_node)
 
     def on_sensors(msg: JointState) -> None:
         k = round((msg.header.stamp.sec * 1e9 + msg.header.stamp.nanosec) / 1e6)
@@ -143,15 +141,15 @@ def run_lockstep(ros_node, inputs: np.ndarray) -> np.ndarray:
             return
         samples[k] = list(msg.position)
         if k < len(inputs):
-            reply = signal_message(INPUTS, inputs[k], StampMsg(sec=msg.header.stamp.sec,
-                                                               nanosec=msg.header.stamp.nanosec))
-            command.publish(reply)
+            commander.send(dict(zip(INPUTS, inputs[k])), StampMsg(sec=msg.header.stamp.sec,
+                                                                   nanosec=msg.header.stamp.nanosec))
 
     subscription = ros_node.create_subscription(JointState, "/hydraulics/sensors", on_sensors, SIGNAL_QOS)
-    with NodeProcess("sim_node", params={"lockstep": True, "command_timeout_s": 0.0}) as sim:
+    timer = ros_node.create_timer(0.1, commander.arm)   # sample 0 waits for the arm request
+    with NodeProcess("sim_node", params=commander.params(lockstep=True, command_timeout_s=0.0)) as sim:
         assert spin_until(ros_node, lambda: len(samples) > len(inputs), timeout=60.0), (len(samples), sim.output)
     ros_node.destroy_subscription(subscription)
-    ros_node.destroy_publisher(command)
+    ros_node.destroy_timer(timer)
     return np.array([samples[k] for k in range(1, len(inputs) + 1)])
 
 
@@ -214,13 +212,17 @@ def test_sim_node_valve_amplifier_dither_drives_the_coil_as_its_rl_circuit(ros_n
     ros_node.create_subscription(JointState, "/hydraulics/sensors", lambda m: samples.append(
         (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, dict(zip(m.name, m.position))["coil_current"])),
         SIGNAL_QOS)
-    command = ros_node.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+    commander = Commander(ros_node)
     values = {"valve_voltage": 6.0, "drive_speed_setpoint": OMEGA, "load_valve_opening": 0.4, "enable": 1.0}
-    ros_node.create_timer(0.005, lambda: command.publish(
-        signal_message(values.keys(), values.values(), ros_node.get_clock().now().to_msg())))
+    ros_node.create_timer(0.005, lambda: commander.send(values))
+    ros_node.create_timer(0.1, commander.arm)
+    armed = []
+    ros_node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: armed.extend(
+        s for s in m.status if s.name == "hydraulics_sim: plant" and s.message.startswith("armed")), DIAGNOSTIC_QOS)
     with NodeProcess("sim_node", params_file="config/sim_node.yaml",
-                     params={"dither_amplitude_v": 5.0, "dither_frequency_hz": 100.0, "command_timeout_s": 2.0}) as sim:
-        assert spin_until(ros_node, lambda: len(samples) > 0, timeout=20.0), sim.output
+                     params=commander.params(dither_amplitude_v=5.0, dither_frequency_hz=100.0, command_timeout_s=2.0,
+                                             diagnostics_period_s=0.2)) as sim:
+        assert spin_until(ros_node, lambda: len(samples) > 0 and armed, timeout=20.0), sim.output
         spin_until(ros_node, lambda: False, timeout=1.0)  # the coil's 5 ms transient
         start = len(samples)
         spin_until(ros_node, lambda: len(samples) > start + 1500, timeout=10.0)
