@@ -15,15 +15,15 @@ signals:
   - {name: pump_pressure,      direction: sensor,  unit: Pa,      min: -1.0e5, max: 4.5e7,  description: pump outlet / line pressure, can: RIG_SENSORS_1.pump_pressure}
   - {name: control_pressure,   direction: sensor,  unit: Pa,      min: -1.0e5, max: 4.5e7,  description: pushing (control) cylinder pressure of the displacement system, can: RIG_SENSORS_1.control_pressure}
   - {name: swash_angle,        direction: sensor,  unit: rad,     min: -0.40,  max: 0.40,   description: swash plate angle, can: RIG_SENSORS_1.swash_angle}
-  - {name: coil_current,       direction: sensor,  unit: A,       min: -3.0,   max: 3.0,    description: "effective solenoid current i = i1 - i2 of the two magnets (seed 002 (11)); +-24 V over 10 ohm", can: RIG_SENSORS_1.coil_current}
+  - {name: coil_current,       direction: sensor,  unit: A,       min: -3.0,   max: 3.0,    description: "effective solenoid current i = i1 - i2 of the two magnets (seed 002 (11)); +-24 V over 10 ohm", can: RIG_SENSORS_2.coil_current}
   - {name: spool_position,     direction: sensor,  unit: m,       min: -0.01,  max: 0.01,   description: control valve spool position, can: RIG_SENSORS_2.spool_position}
   - {name: drive_speed,        direction: sensor,  unit: rad/s,   min: -400.0, max: 400.0,  description: pump shaft speed, can: RIG_SENSORS_2.drive_speed}
-  - {name: drive_torque,       direction: sensor,  unit: N*m,     min: -500.0, max: 500.0,  description: pump shaft torque, can: RIG_SENSORS_2.drive_torque}
-  - {name: pump_flow,          direction: sensor,  unit: m^3/s,   min: -2.0e-3, max: 2.0e-3, description: pump delivered flow, can: RIG_SENSORS_2.pump_flow}
+  - {name: drive_torque,       direction: sensor,  unit: N*m,     min: -500.0, max: 500.0,  description: pump shaft torque, can: RIG_SENSORS_3.drive_torque}
+  - {name: pump_flow,          direction: sensor,  unit: m^3/s,   min: -2.0e-3, max: 2.0e-3, description: pump delivered flow, can: RIG_SENSORS_3.pump_flow}
   - {name: load_flow,          direction: sensor,  unit: m^3/s,   min: -2.0e-3, max: 2.0e-3, description: flow through the load valve, can: RIG_SENSORS_3.load_flow}
-  - {name: cylinder_position,  direction: sensor,  unit: m,       min: -0.01,  max: 1.0,    description: cylinder rod position, can: RIG_SENSORS_3.cylinder_position}
-  - {name: cylinder_pressure_a, direction: sensor, unit: Pa,      min: -1.0e5, max: 4.5e7,  description: cylinder cap-side chamber pressure, can: RIG_SENSORS_3.cylinder_pressure_a}
-  - {name: cylinder_pressure_b, direction: sensor, unit: Pa,      min: -1.0e5, max: 4.5e7,  description: cylinder rod-side chamber pressure, can: RIG_SENSORS_3.cylinder_pressure_b}
+  - {name: cylinder_position,  direction: sensor,  unit: m,       min: -0.01,  max: 1.0,    description: cylinder rod position, can: RIG_SENSORS_4.cylinder_position}
+  - {name: cylinder_pressure_a, direction: sensor, unit: Pa,      min: -1.0e5, max: 4.5e7,  description: cylinder cap-side chamber pressure, can: RIG_SENSORS_4.cylinder_pressure_a}
+  - {name: cylinder_pressure_b, direction: sensor, unit: Pa,      min: -1.0e5, max: 4.5e7,  description: cylinder rod-side chamber pressure, can: RIG_SENSORS_4.cylinder_pressure_b}
   # --- commands -------------------------------------------------------------
   - {name: valve_voltage,      direction: command, unit: V,       min: -24.0,  max: 24.0,   safe: 0.0,   description: "EP control valve effective solenoid voltage u = u1 - u2 (seed 002 (11)); 0 = minimum displacement", can: HOST_COMMAND.valve_voltage}
   - {name: drive_speed_setpoint, direction: command, unit: rad/s, min: 0.0,    max: 320.0,  safe: 157.08, description: prime mover speed set point, can: HOST_COMMAND.drive_speed_setpoint}

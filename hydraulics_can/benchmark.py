@@ -1,12 +1,13 @@
 """``./hil bench can``: the bridge node under load on the host transport (python-can
 ``udp_multicast`` inside the private network namespace).
 
-A rig stand-in process sends complete sensor cycles (the three RIG_SENSORS frames,
+A rig stand-in process sends complete sensor cycles (the four RIG_SENSORS frames,
 RIG_STATUS every 10th cycle) at a given cycle rate; the pump pressure of cycle k
 carries k (1 kPa resolution), so that a monitor node on /hydraulics/sensors
 counts lost cycles and measures CAN-to-topic latency (frame sent -> sensor message
 received, same clock). At the 1 kHz operating point the monitor also publishes
-1 kHz commands (index in the valve voltage) and the rig stand-in times their
+1 kHz commands (index in the valve voltage) as the bridge's authorised controller,
+arms it, and the rig stand-in times their
 frames: topic-to-CAN latency and lost commands. Reports frames/s offered,
 cycles lost, latencies median/p99 and the bridge's CPU.
 
@@ -37,11 +38,10 @@ def _rig(rate: float, seconds: float, go, out, bus_config: dict) -> None:
     arrivals) on ``out``."""
     import can
 
-    from hydraulics_can.protocol import COMMAND_MESSAGE, RIG_STATUS, RigProtocol
+    from hydraulics_can.protocol import COMMAND_MESSAGE, STATE_RUNNING, RigProtocol
     protocol = RigProtocol()
     table = protocol.table
     values = {n: 0.5 * (table.by_name(n).minimum + table.by_name(n).maximum) for n in protocol.sensor_signal_names}
-    status = protocol.db.get_message_by_name(RIG_STATUS)
     sent = []
     commands: dict[int, float] = {}   # command index -> when its frame arrived here [s, wall clock]
     command_id = protocol.db.get_message_by_name(COMMAND_MESSAGE).frame_id
@@ -65,12 +65,11 @@ def _rig(rate: float, seconds: float, go, out, bus_config: dict) -> None:
     for k in range(n):
         frames = []
         if k % 10 == 0:
-            frames.append(can.Message(arbitration_id=status.frame_id, is_extended_id=False,
-                                      data=status.encode({"rig_counter": (k // 10) % 16, "rig_state": 2, "estop": 0,
-                                                          "fault_bits": 0, "commands_rejected": 0})))
+            status = protocol.encode_status(k // 10, STATE_RUNNING)
+            frames.append(can.Message(arbitration_id=status.arbitration_id, is_extended_id=False, data=status.data))
         values["pump_pressure"] = 1000.0 * (k + 1)
         frames += [can.Message(arbitration_id=f.arbitration_id, data=f.data, is_extended_id=False)
-                   for f in protocol.encode_sensors(values)]
+                   for f in protocol.encode_sensors(values, k)]
         cycles.append(frames)
     # the command stream runs at the 1 kHz point only (see measure()); above it a listener
     # would only take every sensor frame of this process off the group, competing with the sends
@@ -135,7 +134,8 @@ def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3
     from hydraulics_hil.signals import load_signal_table
     bridge = subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "can_bridge", "--ros-args", "-p",
                                f"interface:={BUS['interface']}", "-p", f"channel:={BUS['channel']}",
-                               "-p", f"cycle_window_s:={cycle_window_s}"],
+                               "-p", f"cycle_window_s:={cycle_window_s}",
+                               "-p", "authorised_controller:=/can_benchmark_monitor"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                               env=dict(os.environ, HIL_RT_PRIORITY=str(realtime)))
     rclpy.init()
@@ -167,14 +167,24 @@ def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3
     published: dict[int, float] = {}
     window = [0.0, 0.0]   # wall-clock window of the command stream
 
+    sequence = [0]
+
     def on_command_timer() -> None:
-        if window[0] <= time.time() < window[1]:
-            k = len(published)
+        # from 0.5 s before the window on (the bridge arms meanwhile); counted inside it
+        if window[0] - 0.5 <= time.time() < window[1]:
+            k = sequence[0]
+            sequence[0] += 1
             command["valve_voltage"] = command_voltage(k)
-            published[k] = time.time()
+            if time.time() >= window[0]:
+                published[k] = time.time()
             command_pub.publish(signal_message(command.keys(), command.values(), node.get_clock().now().to_msg()))
 
     node.create_timer(0.001, on_command_timer)
+    from std_msgs.msg import String
+
+    from hydraulics_hil.ros import REQUEST_QOS
+    arm = node.create_publisher(String, table.topics["arm"], REQUEST_QOS)
+    node.create_timer(0.1, lambda: arm.publish(String(data="arm")))   # the bridge sends live commands once armed
     executor = SingleThreadedExecutor()   # (EventsExecutor gives no message info: SystemError)
     executor.add_node(node)
     time.sleep(startup_s)   # bridge and discovery up
@@ -197,7 +207,7 @@ def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3
     # while the rig runs; only at the 1 kHz operating point: above it the monitor and the rig
     # stand-in (which also hears its own sensor frames) fall behind an extra stream on 2 cores
     if rate <= 1000.0:
-        window[:] = [start_at + 0.5, start_at + seconds]
+        window[:] = [start_at + 1.0, start_at + seconds]
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.1)
     cpu = (cpu_seconds(bridge.pid) - cpu0) / (time.monotonic() - wall0)
@@ -211,7 +221,7 @@ def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3
     ks = [k for k in received if 0 <= k < len(sent)]
     stages = np.array([(sent[k], *received[k]) for k in ks]).reshape(-1, 5) * 1e3   # [ms]
     down = [1e3 * (arrived[k] - published[k]) for k in arrived if k in published]
-    figures = {"cycle_rate_hz": rate, "frames_per_s": achieved * 3.1, "cycles_sent": len(sent),
+    figures = {"cycle_rate_hz": rate, "frames_per_s": achieved * 4.1, "cycles_sent": len(sent),
                "cycles_lost": len(sent) - len(ks), "bridge_cpu_pct": 100 * cpu,
                "commands_published": len(published), "commands_arrived": len([k for k in arrived if k in published]),
                # cycles the bridge decoded (its /diagnostics, once a second): loss before or after it
@@ -229,12 +239,12 @@ STAGES = {"rig_to_kernel": (0, 1), "latency": (1, 2), "delivery": (1, 3), "end_t
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench can", description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--rates", default="1000,2667", help="sensor cycles per second (3.1 frames each)")
+    parser.add_argument("--rates", default="1000,2667", help="sensor cycles per second (4.1 frames each)")
     parser.add_argument("--realtime", type=int, default=0, metavar="PRIORITY",
                         help="run the bridge SCHED_FIFO at this priority (HIL_RT_PRIORITY)")
     parser.add_argument("--startup", type=float, default=3.0, help="wait for the bridge to come up [s] (VM: ~40)")
     parser.add_argument("--cycle-window", type=float, default=0.02, metavar="S",
-                        help="the bridge's cycle_window_s: the rig stand-in is a Python process whose three sends "
+                        help="the bridge's cycle_window_s: the rig stand-in is a Python process whose four sends "
                              "of a cycle are at times preempted for ms (1 ms, the bridge's default, rejects those "
                              "cycles as incomplete: ~0.3 %% at 1 kHz here)")
     parser.add_argument("--interface", default="udp_multicast", help="python-can interface (socketcan in the VM)")

@@ -12,14 +12,22 @@ executor's callbacks only validate. (With the executor sending, a frame that
 arrived during a command callback waited for the whole callback: CPython hands
 the GIL back to the thread that releases it briefly, e.g. for ``sendto``.)
 Other interfaces: ``recv`` with a timeout in the bus thread, sends from the
-executor. The command topic is read for its newest message only (depth 1), and
-a command older by its stamp than ``command_timeout_s`` is rejected as stale:
-a node that fell behind must not pass old decisions to the rig as if they were
-new. The frame carries the safe state of the signal table whenever the rig's
-heartbeat (status frame) is missing, the command topic is stale, or the command
-is invalid. Kernel filters pass only the DBC's rig frames. On bus errors
-(interface down, bus-off) it closes the bus and reconnects with backoff; all of
-it is counted on ``/diagnostics``.
+executor. The command topic is read for its newest message only (depth 1), and a
+command is taken whole or refused (:class:`hydraulics_hil.commands.CommandGate`:
+every command signal, finite, in range, not older by its stamp than
+``command_timeout_s``). The bridge arms on the authorised controller's arm
+request while nobody else publishes commands, its commands are fresh and the
+rig is alive and not in fault; it then sends the rig its heartbeat asking to
+arm (HOST_HEARTBEAT, 100 Hz) and the controller's commands. A command timeout
+(monotonic wall clock), a lost rig heartbeat, a rig fault or E-stop, a jump of
+the rig's status counter or an unauthorised publisher while armed latch the
+safe state until a reset (``/hydraulics/reset``, passed on to the rig). The
+frame carries the safe state of the signal table whenever the bridge is not
+armed, the rig's heartbeat is missing, or the command is stale or invalid.
+Every frame that does not decode is counted by reason, never fatal. Kernel
+filters pass only the DBC's rig frames. On bus errors (interface down, bus-off)
+it closes the bus and reconnects with backoff; all of it is counted on
+``/diagnostics``, which is also published at once on every arm-state change.
 """
 from __future__ import annotations
 
@@ -36,10 +44,10 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from hydraulics_can.link import RigLink
-from hydraulics_can.protocol import RigProtocol
-from hydraulics_hil.commands import CommandGate
-from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, SignalPublisher, declare_parameters,
-                                diagnostic_array, run_node)
+from hydraulics_can.protocol import HOST_ARM, HOST_IDLE, HOST_RESET, STATE_FAULT, RigProtocol
+from hydraulics_hil.commands import Arming, CommandGate
+from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, CommandGuard, SignalPublisher,
+                                declare_parameters, diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 
 PARAMETERS = {
@@ -50,12 +58,18 @@ PARAMETERS = {
     "heartbeat_timeout_s": (0.05, "rig status older than this: rig lost, only the safe state is sent [s]"),
     "cycle_window_s": (0.001, "a sensor cycle's frames arrive within this time of its first (kernel stamps), "
                                "else it is rejected as incomplete: lost frames must not join two cycles [s]; 0: off"),
-    "command_timeout_s": (0.02, "no valid command for this long: the safe state is sent [s]"),
+    "command_timeout_s": (0.02, "no valid command for this long while armed: the safe state, latched until a "
+                                "reset [s, wall clock]; a command older than this by its stamp is refused"),
+    "authorised_controller": ("/hydraulics_controller", "the only node (fully qualified name) that may command "
+                                                         "and arm; any other publisher on the command or arm topic "
+                                                         "is refused and reported"),
+    "heartbeat_period_s": (0.01, "period of the host heartbeat frame to the rig [s]"),
     "diagnostics_period_s": (1.0, "period of /diagnostics [s]"),
     "dbc": ("rig.dbc", "DBC file of the rig protocol"),
 }
 DRAIN_MAX = 64      # frames read in one pass of the bus thread before a due command frame (~20 rig cycles)
 MAX_BACKOFF_S = 2.0  # longest wait between reconnect attempts (0.1 s, doubling)
+RESET_S = 0.1        # a reset request goes to the rig in the heartbeats of this long
 
 
 class BridgeNode(Node):
@@ -68,6 +82,10 @@ class BridgeNode(Node):
                             float(self.cfg["cycle_window_s"]) or None)
         self.period = 1.0 / float(self.cfg["rate_hz"])
         self.gate = CommandGate(self.table, float(self.cfg["command_timeout_s"]))
+        self.arming = Arming()
+        self.heartbeat_period = float(self.cfg["heartbeat_period_s"])
+        self.last_heartbeat = 0.0   # when the last host heartbeat frame went out [s, monotonic]
+        self.reset_until = 0.0      # the heartbeats ask the rig to reset until then [s, monotonic]
         self.ticks = 0
         self.bus: can.BusABC | None = None
         self.reconnects = 0
@@ -92,8 +110,11 @@ class BridgeNode(Node):
         self.publisher = SignalPublisher(self, self.table.topics["sensors"], self.link.protocol.sensor_signal_names,
                                          PUBLISH_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
+        self.guard = CommandGuard(self, self.table, self.gate, self.arming, str(self.cfg["authorised_controller"]),
+                                  self.on_diagnostics, time.monotonic, refusal=self.rig_refusal,
+                                  on_reset=self.on_reset)
         # newest command only: when this node falls behind, a backlog of commands would
-        # reach the rig late (measured before: ~170 ms behind on the real-time HIL loop)
+        # reach the rig late
         self.create_subscription(JointState, self.table.topics["command"], self.on_command, LATEST_QOS)
         self.create_timer(self.period, self.on_tick)
         self.create_timer(float(self.cfg["diagnostics_period_s"]), self.on_diagnostics)
@@ -206,26 +227,60 @@ class BridgeNode(Node):
         self.backoff = min(2 * self.backoff, MAX_BACKOFF_S)  # an interface that opens but fails at once
 
     def on_command(self, msg: JointState) -> None:
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        # the controller stamps a command with its clock when it publishes it (0: unknown)
-        age = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9 if stamp_ns > 0 else None
         with self.lock:
-            reason = self.gate.update(msg.name, msg.position, self.ticks * self.period, age)
+            reason = self.guard.on_command(msg)
         if reason:
-            self.get_logger().warning(f"command rejected ({reason})", throttle_duration_sec=1.0)
+            self.get_logger().warning(f"command refused ({reason})", throttle_duration_sec=1.0)
         elif self.bus is not None:
             self.request_command()  # at once
+
+    def rig_refusal(self) -> str | None:
+        """Why the bridge may not arm now, by the rig's side (None: it may)."""
+        if self.bus is None:
+            return "bus_down"
+        with self.lock:
+            if not self.link.rig_alive(self.bus_time(), self.behind):
+                return "rig_heartbeat_lost"
+            if self.link.rig_state == STATE_FAULT or self.link.rig_estop:
+                return "rig_in_fault"
+        return None
+
+    def on_reset(self) -> None:
+        self.reset_until = time.monotonic() + RESET_S   # the rig's latch too
+
+    def bus_time(self) -> float:
+        """Wall-clock time as the bus's receive stamps: up to when every frame has been read."""
+        return self.read_up_to if self.bus_thread_sends else time.time()
 
     def on_tick(self) -> None:
         self.ticks += 1
         if self.bus is not None and self.reader_error is not None:
             self.drop_bus(self.reader_error)
+        self.check_faults()
         if self.bus is None:
             if time.monotonic() >= self.next_connect:
                 self.connect()
             return
         if time.monotonic() - self.last_sent >= 1.5 * self.period:
             self.request_command()  # no command came: keep the frames (and the safe state) going
+
+    def check_faults(self) -> None:
+        """The latches of the executor side, once per tick: while armed, a command timeout,
+        the rig's heartbeat lost, the bus lost; and what the rig's status frames told (its
+        fault or E-stop, a jump of its counter). (The frames themselves carry the safe state
+        from the moment a condition holds: :meth:`send_command` judges it per frame.)"""
+        now = time.monotonic()
+        with self.lock:
+            events = self.link.take_events()
+            armed = self.arming.armed
+            stale = self.gate.is_stale(now)
+            lost = self.bus is not None and self.link.last_status_time is not None and not self.link.alive
+        if not armed:
+            return
+        reason = ("bus_down" if self.bus is None else "rig_heartbeat_lost" if lost
+                  else "command_timeout" if stale else events[0] if events else None)
+        if reason is not None:
+            self.guard.fault(reason)
 
     def request_command(self) -> None:
         """A command frame now: by the bus thread where it sends, else from here."""
@@ -245,31 +300,61 @@ class BridgeNode(Node):
         invalid, or the rig's heartbeat is missing. Raises the bus's error."""
         # the bus timestamps are wall-clock (kernel receive time); the bus thread has read
         # every frame received up to read_up_to
-        now_bus = self.read_up_to if self.bus_thread_sends else time.time()
-        clock = self.ticks * self.period
+        now_bus = self.bus_time()
+        now = time.monotonic()
+        beat = None
         with self.lock:
-            command = None if self.gate.is_stale(clock) else dict(zip(self.gate.names, self.gate.current(clock)))
+            # the rig's own fault or E-stop as its newest status says: safe at once (the
+            # executor latches it on its next tick)
+            live = (self.arming.armed and not self.gate.is_stale(now) and self.link.rig_state != STATE_FAULT
+                    and not self.link.rig_estop)
+            command = dict(zip(self.gate.names, self.gate.values)) if live else None
             frame, safe = self.link.command_frame(command, now_bus, self.behind)
+            if now - self.last_heartbeat >= self.heartbeat_period:
+                self.last_heartbeat = now
+                state = (HOST_ARM if self.arming.armed and not safe else HOST_RESET if now < self.reset_until
+                         else HOST_IDLE)
+                beat = self.link.heartbeat_frame(state)
         bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False),
                  timeout=0.005)
-        self.last_sent = time.monotonic()
+        if beat is not None:
+            bus.send(can.Message(arbitration_id=beat.arbitration_id, data=beat.data, is_extended_id=False),
+                     timeout=0.005)
+        self.last_sent = now
         self.sent += 1
         self.safe_frames += safe
 
     def on_diagnostics(self) -> None:
         with self.lock:
-            alive = self.link.alive   # as the last command frame's check judged it
+            alive = self.bus is not None and self.link.rig_alive(self.bus_time(), self.behind)   # judged now
+            stale = self.gate.is_stale(time.monotonic())
         values = {"bus_open": self.bus is not None, "rig_alive": alive, "rig_state": self.link.rig_state,
+                  "rig_estop": self.link.rig_estop, "command_stale": stale, **self.guard.summary(),
                   "rig_faults": self.link.rig_faults, "samples": self.link.samples, "frames_sent": self.sent,
+                  "lost_rig_cycles": self.link.lost_cycles,
                   "safe_frames_sent": self.safe_frames, "heartbeat_losses": self.link.heartbeat_losses,
                   "rig_safe_entries": self.link.rig_safe_entries,
                   "status_gap_max_ms": round(self.link.status_gap_max * 1e3, 3),
                   "error_frames": self.link.error_frames, "bus_errors": self.bus_errors, "reconnects": self.reconnects,
                   **{f"rejected_{k}": v for k, v in sorted(self.link.rejected.items())},
                   **{f"rejected_command_{k}": v for k, v in sorted(self.gate.rejected.items())}}
-        level = "ok" if alive and self.bus is not None else "error"
-        message = "rig link up" if level == "ok" else ("rig heartbeat lost: sending only the safe state"
-                                                        if self.bus is not None else "CAN bus down: reconnecting")
+        if self.bus is None:
+            level, message = "error", "CAN bus down: reconnecting"
+        elif not alive:
+            level, message = "error", "rig heartbeat lost: sending only the safe state"
+        elif self.arming.state == "fault":
+            level, message = "error", f"FAULT latched ({self.arming.fault_reason}): safe state until a reset"
+        elif self.link.rig_state == STATE_FAULT or self.link.rig_estop:
+            level, message = "error", "rig in fault or E-stop: safe state until a reset"
+        elif not self.arming.armed:
+            level, message = "warn", "rig link up, disarmed: safe state, waiting for the controller's arm request"
+        elif stale:
+            level, message = "error", "no valid command: safe state"
+        else:
+            level, message = "ok", "rig link up"
+        if self.guard.intruders:
+            level = "error"
+            message += f"; unauthorised publishers: {', '.join(self.guard.intruders)}"
         self.diagnostics.publish(diagnostic_array(self, "hydraulics_can: bridge", level, message, values))
 
     def destroy_node(self) -> None:

@@ -1,13 +1,17 @@
-"""Host side of the rig link, without ROS: sensor frames in, command frames out.
+"""Host side of the rig link, without ROS: sensor frames in, command and heartbeat
+frames out.
 
-Collects the sensor frames of a cycle into one sample (stamped with the kernel
-receive time of its last frame), watches the rig's status frame as heartbeat,
-counts every rejected frame by kind (a cycle whose frames come out of order or,
-where a window is set, spread wider than one cycle is rejected as incomplete: the
-sensor frames carry no cycle counter, and a gap of lost frames must not join two
-cycles into one sample), and builds command frames that never carry
-a command derived from stale or invalid data: when the rig's heartbeat is lost,
-or the command given is stale or invalid, the frame carries the safe state.
+Collects the four sensor frames of a cycle (the same cycle counter, ids ascending,
+each with a good checksum) into one sample stamped with the kernel receive time of
+its last frame; a cycle with a frame missing, repeated or out of order, with mixed
+counters, or (where a window is set) spread wider than one cycle is rejected as
+incomplete, so lost or forged frames never make a sample. Watches the rig's status
+frame as heartbeat (its checksum and rolling counter checked) and reports what the
+host must act on: a rig in fault or E-stop, a jump of the status counter (a lost
+or forged status frame). Every frame that does not decode is counted by reason
+and never raises. Command frames never carry a command derived from stale or
+invalid data: when the rig's heartbeat is lost, or the command given is stale or
+invalid, the frame carries the safe state.
 """
 from __future__ import annotations
 
@@ -16,7 +20,7 @@ from collections import Counter
 
 import can
 
-from hydraulics_can.protocol import RIG_STATUS, STATE_SAFE, Frame, ProtocolError, RigProtocol
+from hydraulics_can.protocol import RIG_STATUS, STATE_FAULT, STATE_RUNNING, Frame, ProtocolError, RigProtocol
 
 
 class RigLink:
@@ -25,8 +29,7 @@ class RigLink:
         heartbeat_timeout_s: rig status older than this -> rig lost [s].
         cycle_window_s: the frames of one cycle arrive within this time of its first frame
             (receive timestamps) [s]; None: no window (lockstep runs, whose timestamps are
-            wall-clock times of a simulated bus). The bridge sets it to its cycle period:
-            a rig sends a cycle's frames back to back (3 frames: ~0.4 ms at 1 Mbit/s).
+            wall-clock times of a simulated bus).
     """
 
     def __init__(self, protocol: RigProtocol, heartbeat_timeout_s: float = 0.05,
@@ -34,87 +37,116 @@ class RigLink:
         self.protocol = protocol
         self.heartbeat_timeout = heartbeat_timeout_s
         self.status_id = protocol.db.get_message_by_name(RIG_STATUS).frame_id
-        self.last_frame_of_cycle = max(protocol.db.get_message_by_name(m).frame_id for m in protocol.sensor_messages)
+        self.sensor_ids = [protocol.db.get_message_by_name(m).frame_id for m in protocol.sensor_messages]
         self.cycle_window = cycle_window_s
         self.pending: dict[str, float] = {}
-        self.pending_since = 0.0     # receive time of the pending cycle's first frame [s]
-        self.pending_last_id = -1    # the pending cycle's latest frame id (a cycle's ids ascend)
+        self.pending_ids: list[int] = []     # the pending cycle's frame ids, in arrival order
+        self.pending_counter = -1            # its cycle counter
+        self.pending_since = 0.0             # receive time of its first frame [s]
+        self.last_cycle_counter: int | None = None
         self.rejected: Counter[str] = Counter()
         self.error_frames = 0
         self.samples = 0
+        self.lost_cycles = 0                 # cycles missing between two samples, by the counter
         self.last_status_time: float | None = None
         self.last_frame_time = 0.0  # receive stamp of the newest frame read (any id) [s]
         self.status_gap_max = 0.0   # longest time between two status frames (receive stamps) [s]
         self.last_status_counter: int | None = None
         self.rig_state: int | None = None
+        self.rig_estop = False
         self.rig_faults = 0
-        self.rig_safe_entries = 0    # status frames reporting the rig's safe state after another state
+        self.rig_safe_entries = 0    # status frames reporting a non-running state after running
         self.counter = 0
+        self.heartbeat_counter = 0
         self.heartbeat_losses = 0
+        self.events: list[str] = []  # what the host must act on, since the owner last took them
         self._alive = False
 
     def on_message(self, message: can.Message) -> tuple[float, dict[str, float]] | None:
         """Feed one received frame; returns ``(receive time [s], sample)`` when a cycle's
-        sample is complete, else None."""
+        sample is complete, else None. Never raises: a frame that cannot be used is
+        counted in :attr:`rejected` by reason."""
         if message.is_error_frame:
             self.error_frames += 1
             return None
-        self.last_frame_time = max(self.last_frame_time, message.timestamp)
         try:
+            data = bytes(message.data)
             if message.arbitration_id == self.status_id:
-                self._on_status(message)
+                self._on_status(message, data)
+                self.last_frame_time = max(self.last_frame_time, message.timestamp)
                 return None
-            values = self.protocol.decode_sensors(message.arbitration_id, bytes(message.data))
+            values, counter = self.protocol.decode_sensors(message.arbitration_id, data)
         except ProtocolError as error:
             self.rejected[error.kind] += 1
             return None
-        frame_id = message.arbitration_id
-        if self.pending and (frame_id <= self.pending_last_id or (
-                self.cycle_window is not None and message.timestamp - self.pending_since > self.cycle_window)):
-            # frames were lost between two cycles: the pending one cannot complete
+        except Exception:  # noqa: BLE001 - a frame python-can or cantools cannot take: counted, never fatal
+            self.rejected["malformed"] += 1
+            return None
+        self.last_frame_time = max(self.last_frame_time, message.timestamp)
+        return self._on_sensor_frame(message.arbitration_id, message.timestamp, values, counter)
+
+    def _on_sensor_frame(self, frame_id: int, stamp: float, values: dict[str, float],
+                         counter: int) -> tuple[float, dict[str, float]] | None:
+        if self.pending_ids and (counter != self.pending_counter or frame_id <= self.pending_ids[-1] or (
+                self.cycle_window is not None and stamp - self.pending_since > self.cycle_window)):
+            # a frame of another cycle (or one repeated or out of order, or too late): the
+            # pending cycle cannot complete
             self.rejected["incomplete_cycle"] += 1
-            self.pending = {}
-        if not self.pending:
-            self.pending_since = message.timestamp
+            self._clear()
+        if not self.pending_ids:
+            self.pending_since = stamp
+            self.pending_counter = counter
         self.pending.update(values)
-        self.pending_last_id = frame_id
-        if frame_id == self.last_frame_of_cycle:
-            complete = len(self.pending) == len(self.protocol.sensor_signal_names)
-            sample, self.pending = self.pending, {}
-            if not complete:
-                self.rejected["incomplete_cycle"] += 1
-                return None
-            self.samples += 1
-            return message.timestamp, sample
-        return None
+        self.pending_ids.append(frame_id)
+        if frame_id != self.sensor_ids[-1]:
+            return None
+        complete = self.pending_ids == self.sensor_ids   # (a cycle whose first frame was lost is not)
+        sample = self.pending
+        self._clear()
+        if not complete:
+            self.rejected["incomplete_cycle"] += 1
+            return None
+        if self.last_cycle_counter is not None:
+            self.lost_cycles += (counter - self.last_cycle_counter - 1) % 16
+        self.last_cycle_counter = counter
+        self.samples += 1
+        return stamp, sample
+
+    def _clear(self) -> None:
+        self.pending, self.pending_ids = {}, []
 
     def discard_partial_cycle(self) -> None:
         """Forget the frames of a cycle that did not complete (the bus was lost): frames
-        after a reconnect belong to a later cycle, and completing the old one with them
-        would publish one sample from two cycles (seen in the SocketCAN VM test: a
-        sample stamped 1.76 s after its cycle's first frame, vcan0 down and up between)."""
-        if self.pending:
+        after a reconnect belong to a later cycle."""
+        if self.pending_ids:
             self.rejected["incomplete_cycle"] += 1
-            self.pending = {}
+            self._clear()
 
-    def _on_status(self, message: can.Message) -> None:
-        raw = self.protocol.db.get_message_by_name(RIG_STATUS).decode(bytes(message.data))
-        counter = int(raw["rig_counter"])
+    def _on_status(self, message: can.Message, data: bytes) -> None:
+        raw = self.protocol.decode_status(message.arbitration_id, data)
+        counter = raw["rig_counter"]
         if self.last_status_counter is not None and counter != (self.last_status_counter + 1) % 16:
             self.rejected["status_counter_jump"] += 1
+            self.events.append("status_counter_jump")   # a status frame lost or forged
         self.last_status_counter = counter
         if self.last_status_time is not None:
-            # the rig's own silence, by receive stamps (a heartbeat loss without such a gap
-            # was this host's lateness in reading the frames, not the rig's)
+            # the rig's own silence, by receive stamps
             self.status_gap_max = max(self.status_gap_max, message.timestamp - self.last_status_time)
         self.last_status_time = message.timestamp
-        state = int(raw["rig_state"])
-        if state == STATE_SAFE and self.rig_state not in (None, STATE_SAFE):
-            # the rig went safe on its own (e.g. its command timeout): between two /diagnostics
-            # reports only this count shows a short episode
+        state = raw["rig_state"]
+        if state != STATE_RUNNING and self.rig_state == STATE_RUNNING:
             self.rig_safe_entries += 1
-        self.rig_state = state
-        self.rig_faults = int(raw["fault_bits"])
+        if state == STATE_FAULT and self.rig_state != STATE_FAULT:
+            self.events.append("rig_fault")
+        estop = bool(raw["estop"])
+        if estop and not self.rig_estop:
+            self.events.append("rig_estop")
+        self.rig_state, self.rig_estop, self.rig_faults = state, estop, raw["fault_bits"]
+
+    def take_events(self) -> list[str]:
+        """What happened on the rig's side since the last call (and forget it)."""
+        events, self.events = self.events, []
+        return events
 
     @property
     def alive(self) -> bool:
@@ -124,11 +156,9 @@ class RigLink:
     def rig_alive(self, now: float, backlog: bool = False) -> bool:
         """Whether the rig's heartbeat is current at ``now`` (wall-clock time, as the
         receive stamps). ``backlog``: frames are still queued unread on the bus: this host
-        is behind, and the rig is judged by the receive stamps of the frames read so far (a status
-        older than the timeout against the newest frame read: lost; a rig that sends
-        sensor frames but no status is still caught). (By the wall clock alone, a stall of
-        the reader made a running rig look lost: 28 times in 5 s of a loaded CI run, the
-        rig's status frames never more than 29 ms apart.)"""
+        is behind, and the rig is judged by the receive stamps of the frames read so far (a
+        status older than the timeout against the newest frame read: lost; a rig that sends
+        sensor frames but no status is still caught)."""
         last = self.last_status_time
         alive = last is not None and (now - last <= self.heartbeat_timeout
                                       or (backlog and self.last_frame_time - last <= self.heartbeat_timeout))
@@ -140,7 +170,8 @@ class RigLink:
     def command_frame(self, command: dict[str, float] | None, now: float,
                       backlog: bool = False) -> tuple[Frame, bool]:
         """The next command frame and whether it carries the safe state. ``command`` is
-        None when the host's command is stale; ``backlog`` as for :meth:`rig_alive`."""
+        None when the host must not move the rig (stale, disarmed); ``backlog`` as for
+        :meth:`rig_alive`."""
         safe = (command is None or not self.rig_alive(now, backlog)
                 or any(not math.isfinite(v) for v in command.values()))
         values = self.protocol.table.safe_command() if safe else command
@@ -151,3 +182,9 @@ class RigLink:
             frame, safe = self.protocol.encode_command(self.protocol.table.safe_command(), self.counter), True
         self.counter = (self.counter + 1) % 16
         return frame, safe
+
+    def heartbeat_frame(self, host_state: int) -> Frame:
+        """The next host heartbeat frame (HOST_IDLE, HOST_ARM or HOST_RESET)."""
+        frame = self.protocol.encode_heartbeat(host_state, self.heartbeat_counter)
+        self.heartbeat_counter = (self.heartbeat_counter + 1) % 16
+        return frame

@@ -21,7 +21,7 @@ import can
 import numpy as np
 
 from hydraulics_can.link import RigLink
-from hydraulics_can.protocol import RigProtocol
+from hydraulics_can.protocol import HOST_ARM, RigProtocol
 from hydraulics_can.virtual_rig import VirtualRig
 from hydraulics_ctrl.loop import ControlLoop, load_phases
 from hydraulics_hil.csvio import fail, unwritable, write_csv
@@ -52,7 +52,8 @@ def run(rig_config: dict, scenario: str = "scenario_gap_demo.yaml", controller: 
     phase, phase_end, counter = -1, 0.0, None
     rig_ids = sorted({protocol.db.get_message_by_name(m).frame_id for m in protocol.sensor_messages}
                      | {protocol.db.get_message_by_name("RIG_STATUS").frame_id})
-    rig_filters = [{"can_id": protocol.command.frame_id, "can_mask": 0x7FF, "extended": False}]
+    rig_filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False}
+                   for i in (protocol.command.frame_id, protocol.heartbeat.frame_id)]
     host_filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in rig_ids]
     with can.Bus(interface=interface, channel=channel, can_filters=rig_filters) as rig_bus, \
             can.Bus(interface=interface, channel=channel, can_filters=host_filters) as host_bus:
@@ -60,8 +61,12 @@ def run(rig_config: dict, scenario: str = "scenario_gap_demo.yaml", controller: 
         link = RigLink(protocol)
         frame, _ = link.command_frame(None, 0.0)
         host_bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
+        heartbeat_every = max(1, round(0.01 / dt))   # the host's heartbeat at 100 Hz, asking the rig to arm
         for k in range(steps):
             now = k * dt
+            if k % heartbeat_every == 0:
+                beat = link.heartbeat_frame(HOST_ARM)
+                host_bus.send(can.Message(arbitration_id=beat.arbitration_id, data=beat.data, is_extended_id=False))
             rig.cycle()
             values = {}
             while (message := host_bus.recv(0.0)) is not None:

@@ -1,10 +1,12 @@
 """The rig's CAN protocol (config/rig.dbc) mapped onto the signal table.
 
 Encoding and decoding are cantools'; this module adds what a rig link needs on
-top: which frames carry which table signals, the command frame's rolling
-counter and CRC-8 checksum, validation of every received frame (unknown id,
-wrong length, bad checksum or counter, values outside the table's range), and
-the bus load of a set of frame rates. No ROS imports.
+top: which frames carry which table signals; the rolling counters and the
+CRC-8 checksums (over the frame id and the data, so that a frame valid under
+one id is not valid under another) of the sensor, status, command and heartbeat
+frames; validation of every received frame (unknown id, wrong length, bad
+checksum or counter, values outside the table's range); and the bus load of a
+set of frame rates. No ROS imports.
 """
 from __future__ import annotations
 
@@ -20,19 +22,26 @@ HOST_HEARTBEAT = "HOST_HEARTBEAT"
 RIG_STATUS = "RIG_STATUS"
 # RIG_STATUS.rig_state (config/rig.dbc: 0 off, 1 ready, 2 running, 3 safe state, 4 fault)
 STATE_READY, STATE_RUNNING, STATE_SAFE = 1, 2, 3
+STATE_FAULT = 4
+# HOST_HEARTBEAT.host_state (config/rig.dbc)
+HOST_IDLE, HOST_ARM, HOST_RESET = 0, 1, 2
+# RIG_STATUS.fault_bits
+FAULT_COMMAND_TIMEOUT, FAULT_BAD_COMMAND, FAULT_HOST_TIMEOUT, FAULT_ESTOP = 1 << 4, 1 << 5, 1 << 6, 1 << 7
 COUNTER = "command_counter"
 CHECKSUM = "command_checksum"
-# default rates [Hz]: three sensor frames and the command at the 1 kHz loop rate, heartbeats at 100 Hz
+SENSOR_COUNTER = "sensor_counter"
+# default rates [Hz]: four sensor frames and the command at the 1 kHz loop rate, heartbeats at 100 Hz
 DEFAULT_RATES = {"RIG_SENSORS_1": 1000.0, "RIG_SENSORS_2": 1000.0, "RIG_SENSORS_3": 1000.0,
-                 COMMAND_MESSAGE: 1000.0, RIG_STATUS: 100.0, HOST_HEARTBEAT: 100.0}
+                 "RIG_SENSORS_4": 1000.0, COMMAND_MESSAGE: 1000.0, RIG_STATUS: 100.0, HOST_HEARTBEAT: 100.0}
 
 
 class ProtocolError(Exception):
     """A frame that must not be used. ``kind`` names the reason (counted on /diagnostics)."""
 
-    def __init__(self, kind: str, message: str) -> None:
+    def __init__(self, kind: str, message: str, counter: int | None = None) -> None:
         super().__init__(message)
         self.kind = kind
+        self.counter = counter   # bad_counter: the frame's own counter (to resynchronise on)
 
 
 def _crc8_table(poly: int = 0x1D) -> tuple[int, ...]:
@@ -47,6 +56,13 @@ def _crc8_table(poly: int = 0x1D) -> tuple[int, ...]:
 
 
 _CRC8_TABLE = _crc8_table()
+
+
+def frame_checksum(frame_id: int, data: bytes) -> int:
+    """The checksum byte of a frame with ``data`` (all bytes before the checksum): CRC-8 SAE
+    J1850 over the frame id (low byte, high byte) and ``data`` (the id as the data id of an
+    end-to-end profile: a frame sealed for one id fails the check under another)."""
+    return crc8_sae_j1850(bytes((frame_id & 0xFF, (frame_id >> 8) & 0xFF)) + bytes(data))
 
 
 def crc8_sae_j1850(data: bytes) -> int:
@@ -116,11 +132,13 @@ class RigProtocol:
                 (name, signal_name, signal.minimum - 0.5 * lsb, signal.maximum + 0.5 * lsb,
                  signal.minimum, signal.maximum))
 
-        # per sensor frame, its DBC signals in order: (DBC name, table name, DBC range)
+        # per sensor frame, its table signals in order: (DBC name, table name, DBC range)
         table_name = {ms: n for n, ms in self.signal_of.items()}
         self._sensor_layout = [(message, [(sig.name, table_name[(message.name, sig.name)], sig.minimum, sig.maximum)
-                                          for sig in message.signals])
+                                          for sig in message.signals if (message.name, sig.name) in table_name])
                                for message in map(self.db.get_message_by_name, self.sensor_messages)]
+        self.status = self.db.get_message_by_name(RIG_STATUS)
+        self.heartbeat = self.db.get_message_by_name(HOST_HEARTBEAT)
 
     # --- host side ------------------------------------------------------------------
     def encode_command(self, values: dict[str, float], counter: int) -> Frame:
@@ -140,21 +158,70 @@ class RigProtocol:
                                                     f"[{signal.minimum}, {signal.maximum}] {signal.unit}")
             fields[self.signal_of[signal.name][1]] = float(value)
         fields[COUNTER] = counter % 16
-        fields[CHECKSUM] = 0
-        data = bytearray(self.command.encode(fields))
-        data[7] = crc8_sae_j1850(bytes(data[:7]))
-        return Frame(self.command.frame_id, bytes(data))
+        return self._sealed(self.command, fields, CHECKSUM)
 
-    def decode_sensors(self, arbitration_id: int, data: bytes) -> dict[str, float]:
-        """Table-named sensor values of one sensor frame.
+    def _sealed(self, message, fields: dict[str, float], checksum: str) -> Frame:
+        """``message`` encoded from ``fields``, its last byte the checksum."""
+        data = bytearray(message.encode({**fields, checksum: 0}))
+        data[-1] = frame_checksum(message.frame_id, data[:-1])
+        return Frame(message.frame_id, bytes(data))
+
+    def _opened(self, arbitration_id: int, data: bytes, kinds, what: str) -> tuple[object, dict]:
+        """The DBC message of a received frame of one of the ``kinds`` of messages (``what``
+        they are) and its fields, after the id, length and checksum checks.
 
         Raises:
-            ProtocolError: unknown_id, wrong_dlc, not_sensor_frame, out_of_range.
+            ProtocolError: unknown_id, wrong_dlc, not_<what>_frame, bad_checksum, malformed.
         """
         message = self._message(arbitration_id, data)
-        if message.name not in self.sensor_messages:
-            raise ProtocolError("not_sensor_frame", f"frame 0x{arbitration_id:X} ({message.name}) carries no sensors")
-        return self._checked(message.name, message.decode(bytes(data), decode_choices=False))
+        if message.name not in kinds:
+            raise ProtocolError(f"not_{what}_frame", f"frame 0x{arbitration_id:X} ({message.name}) is no {what} frame")
+        if frame_checksum(arbitration_id, data[:-1]) != data[-1]:
+            raise ProtocolError("bad_checksum", f"{message.name}: checksum 0x{data[-1]:02X} is wrong")
+        try:
+            return message, message.decode(bytes(data), decode_choices=False, scaling=True)
+        except Exception as error:  # noqa: BLE001 - whatever cantools raises, the frame is unusable
+            raise ProtocolError("malformed", f"{message.name}: {error}") from None
+
+    def decode_sensors(self, arbitration_id: int, data: bytes) -> tuple[dict[str, float], int]:
+        """Table-named sensor values of one sensor frame and its cycle counter.
+
+        Raises:
+            ProtocolError: unknown_id, wrong_dlc, not_sensor_frame, bad_checksum, out_of_range.
+        """
+        message, raw = self._opened(arbitration_id, data, self.sensor_messages, "sensor")
+        return self._checked(message.name, raw), int(raw[SENSOR_COUNTER])
+
+    def decode_status(self, arbitration_id: int, data: bytes) -> dict[str, int]:
+        """The fields of a RIG_STATUS frame (``rig_counter``, ``rig_state``, ``estop``,
+        ``fault_bits``, ``commands_rejected``), as integers.
+
+        Raises:
+            ProtocolError: unknown_id, wrong_dlc, not_status_frame, bad_checksum.
+        """
+        _message, raw = self._opened(arbitration_id, data, (RIG_STATUS,), "status")
+        return {k: int(v) for k, v in raw.items() if k != "status_checksum"}
+
+    def decode_heartbeat(self, arbitration_id: int, data: bytes) -> tuple[int, int]:
+        """``(host_state, host_counter)`` of a HOST_HEARTBEAT frame.
+
+        Raises:
+            ProtocolError: unknown_id, wrong_dlc, not_heartbeat_frame, bad_checksum.
+        """
+        _message, raw = self._opened(arbitration_id, data, (HOST_HEARTBEAT,), "heartbeat")
+        return int(raw["host_state"]), int(raw["host_counter"])
+
+    def encode_heartbeat(self, host_state: int, counter: int) -> Frame:
+        """The host's heartbeat: its state (HOST_IDLE, HOST_ARM, HOST_RESET) and counter."""
+        return self._sealed(self.heartbeat, {"host_counter": counter % 16, "host_state": host_state},
+                            "heartbeat_checksum")
+
+    def encode_status(self, counter: int, state: int, estop: bool = False, faults: int = 0,
+                      rejected: int = 0) -> Frame:
+        """The rig's status frame (the rig side: the virtual rig)."""
+        return self._sealed(self.status, {"rig_counter": counter % 16, "rig_state": state, "estop": int(estop),
+                                          "fault_bits": faults & 0xFFFF, "commands_rejected": min(rejected, 65535)},
+                            "status_checksum")
 
     def _checked(self, message_name: str, raw: dict) -> dict[str, float]:
         """Table-named values of a decoded frame, each within the table's range (half an
@@ -169,13 +236,14 @@ class RigProtocol:
         return values
 
     # --- rig side (virtual rig) --------------------------------------------------------
-    def encode_sensors(self, values: dict[str, float]) -> list[Frame]:
-        """Sensor frames for table-named ``values`` (clipped to the DBC's range, as a
-        transducer saturates)."""
+    def encode_sensors(self, values: dict[str, float], counter: int = 0) -> list[Frame]:
+        """The sensor frames of one cycle for table-named ``values`` (clipped to the DBC's
+        range, as a transducer saturates), each with the cycle ``counter`` and its checksum."""
         frames = []
         for message, fields in self._sensor_layout:
-            frames.append(Frame(message.frame_id, bytes(message.encode(
-                {dbc: min(max(float(values[name]), low), high) for dbc, name, low, high in fields}))))
+            raw = {dbc: min(max(float(values[name]), low), high) for dbc, name, low, high in fields}
+            raw[SENSOR_COUNTER] = counter % 16
+            frames.append(self._sealed(message, raw, "sensor_checksum"))
         return frames
 
     def decode_command(self, arbitration_id: int, data: bytes, last_counter: int | None) -> tuple[dict[str, float], int]:
@@ -185,15 +253,10 @@ class RigProtocol:
             ProtocolError: unknown_id, wrong_dlc, not_command_frame, bad_checksum, bad_counter
                 (the counter must advance by one, modulo 16), out_of_range.
         """
-        message = self._message(arbitration_id, data)
-        if message.name != COMMAND_MESSAGE:
-            raise ProtocolError("not_command_frame", f"frame 0x{arbitration_id:X} ({message.name}) is no command")
-        if crc8_sae_j1850(bytes(data[:7])) != data[7]:
-            raise ProtocolError("bad_checksum", f"command checksum 0x{data[7]:02X} is wrong")
-        raw = message.decode(bytes(data), decode_choices=False)
+        message, raw = self._opened(arbitration_id, data, (COMMAND_MESSAGE,), "command")
         counter = int(raw[COUNTER])
         if last_counter is not None and counter != (last_counter + 1) % 16:
-            raise ProtocolError("bad_counter", f"command counter {counter} after {last_counter}")
+            raise ProtocolError("bad_counter", f"command counter {counter} after {last_counter}", counter)
         return self._checked(message.name, raw), counter
 
     # --- both --------------------------------------------------------------------------
@@ -201,7 +264,7 @@ class RigProtocol:
         message = self.by_id.get(arbitration_id)
         if message is None:
             raise ProtocolError("unknown_id", f"unknown frame id 0x{arbitration_id:X}")
-        if len(data) != message.length:
+        if data is None or len(data) != message.length:
             raise ProtocolError("wrong_dlc", f"{message.name}: {len(data)} bytes, expected {message.length}")
         return message
 

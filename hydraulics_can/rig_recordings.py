@@ -30,7 +30,7 @@ from pathlib import Path
 import can
 import numpy as np
 
-from hydraulics_can.protocol import RigProtocol
+from hydraulics_can.protocol import HOST_ARM, RigProtocol
 from hydraulics_can.virtual_rig import VirtualRig
 from hydraulics_hil.csvio import fail, write_csv
 from hydraulics_hil.paths import ConfigError, load_yaml
@@ -96,7 +96,11 @@ def record_case(config: dict, inputs: np.ndarray, dt: float = 1e-3, channel: str
     with can.Bus(interface="virtual", channel=channel) as rig_bus, \
             can.Bus(interface="virtual", channel=channel) as host_bus:
         rig = VirtualRig(rig_bus, plant, protocol, period_s=dt, command_timeout_s=0.05)
+        heartbeat_every = max(1, round(0.01 / dt))   # the host's heartbeat at 100 Hz, asking the rig to arm
         for k, u in enumerate(inputs):
+            if k % heartbeat_every == 0:
+                beat = protocol.encode_heartbeat(HOST_ARM, k // heartbeat_every)
+                host_bus.send(can.Message(arbitration_id=beat.arbitration_id, data=beat.data, is_extended_id=False))
             frame = protocol.encode_command(dict(zip(INPUTS, u)), k)
             host_bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
             decoded, counter = protocol.decode_command(frame.arbitration_id, frame.data, counter)
@@ -105,7 +109,7 @@ def record_case(config: dict, inputs: np.ndarray, dt: float = 1e-3, channel: str
             values = {}
             while (message := host_bus.recv(0.0)) is not None:
                 if message.arbitration_id in sensor_ids:
-                    values.update(protocol.decode_sensors(message.arbitration_id, bytes(message.data)))
+                    values.update(protocol.decode_sensors(message.arbitration_id, bytes(message.data))[0])
             rows[k] = [values.get(n, np.nan) for n in names]
         if rig.rejected or rig.safe_entries:
             raise RuntimeError(f"virtual rig rejected {dict(rig.rejected)} / went safe {rig.safe_entries} times")

@@ -1,11 +1,16 @@
 """Virtual rig: a stand-in for the rig electronics that speaks config/rig.dbc on a
 CAN bus, backed by the plant model of hydraulics_sim.
 
-Every 1 ms it takes the newest valid command frame, steps the plant, and sends
-the three sensor frames; every 10 ms its status frame (rolling counter, state,
-fault bits). Like a rig controller it goes to its safe state (the signal
-table's safe command: valve neutral, drive stopped) when no valid command has
-arrived for ``command_timeout_s``, and counts rejected frames. No ROS.
+Every 1 ms it takes the frames that came (command and host heartbeat), steps the
+plant, and sends the four sensor frames of the cycle (cycle counter, checksum);
+every 10 ms its status frame (rolling counter, state, E-stop, fault bits,
+checksum). Like a rig controller it applies motion commands only while armed:
+it arms on the host's heartbeat asking to (``host_state`` arm) while that
+heartbeat is current and a valid command has come; a command timeout, a host
+heartbeat timeout, a command with a bad checksum or counter, or the E-stop while
+armed latch a fault (the signal table's safe command) until the host's heartbeat
+asks for a reset. Frames that do not decode are counted by reason, never fatal.
+No ROS.
 
 Run: ``./hil run virtual_rig --interface udp_multicast --channel 239.74.163.2``
 """
@@ -21,34 +26,48 @@ from collections import Counter
 import can
 import numpy as np
 
-from hydraulics_can.protocol import RIG_STATUS, STATE_RUNNING, STATE_SAFE, ProtocolError, RigProtocol
-from hydraulics_hil.paths import check_parameter, load_yaml
+from hydraulics_can.protocol import (FAULT_BAD_COMMAND, FAULT_COMMAND_TIMEOUT, FAULT_ESTOP, FAULT_HOST_TIMEOUT,
+                                     HOST_ARM, HOST_IDLE, HOST_RESET, STATE_FAULT, STATE_READY, STATE_RUNNING,
+                                     ProtocolError, RigProtocol)
+from hydraulics_hil.paths import ConfigError, check_parameter, load_yaml
 from hydraulics_hil.realtime import realtime_from_environment
 from hydraulics_sim.models.layout import INPUTS
 from hydraulics_sim.plants import make_plant
 
-FAULT_COMMAND_TIMEOUT = 1 << 4
-FAULT_BAD_COMMAND = 1 << 5
+FAULT_BITS = {"command_timeout": FAULT_COMMAND_TIMEOUT, "bad_checksum": FAULT_BAD_COMMAND,
+              "bad_counter": FAULT_BAD_COMMAND, "host_timeout": FAULT_HOST_TIMEOUT, "estop": FAULT_ESTOP}
 
 
 class VirtualRig:
-    """Rig logic over a python-can bus; call :meth:`cycle` once per period."""
+    """Rig logic over a python-can bus; call :meth:`cycle` once per period.
+
+    States: ``ready`` (disarmed, safe command), ``running`` (armed, the host's command),
+    ``fault`` (latched, safe command, until a host reset). Timeouts are counted in rig
+    cycles: the rig's own clock, as on a rig controller.
+    """
 
     def __init__(self, bus: can.BusABC, plant, protocol: RigProtocol, period_s: float = 1e-3,
                  command_timeout_s: float = 0.05, dither_amplitude_v: float = 0.0,
-                 dither_frequency_hz: float = 100.0) -> None:
+                 dither_frequency_hz: float = 100.0, host_timeout_s: float = 0.05) -> None:
         self.bus = bus
         self.plant = plant
         self.protocol = protocol
         self.period = period_s
         self.timeout_cycles = max(1, round(command_timeout_s / period_s))
+        self.host_timeout_cycles = max(1, round(host_timeout_s / period_s))
         self.command = protocol.table.safe_command()
         self.last_counter: int | None = None
+        self.last_host_counter: int | None = None
         self.cycles_without_command = self.timeout_cycles + 1
+        self.cycles_without_host = self.host_timeout_cycles + 1
+        self.host_state = HOST_IDLE
+        self.state = "ready"
+        self.fault_reason = ""
+        self.faults: Counter[str] = Counter()
+        self.estop = False          # the rig's E-stop input (a test or a signal sets it)
         self.rejected: Counter[str] = Counter()
         self.cycles = 0
         self.status_counter = 0
-        self.bad_command_seen = False
         self.resyncs = 0
         # the valve amplifier's own dither (as rig electronics generate it), added to the
         # commanded voltage: a host stall then cannot freeze the dither at a peak
@@ -59,28 +78,85 @@ class VirtualRig:
 
     @property
     def safe(self) -> bool:
-        return self.cycles_without_command > self.timeout_cycles
+        """Whether the rig applies the safe command (not armed and running)."""
+        return self.state != "running"
 
-    def read_commands(self) -> None:
-        """Drain the receive queue; keep the newest valid command."""
-        while (message := self.bus.recv(0.0)) is not None:
-            if message.is_error_frame or message.arbitration_id != self.protocol.command.frame_id:
-                continue
+    def _fault(self, reason: str) -> None:
+        if self.state != "fault":
+            self.state, self.fault_reason = "fault", reason
+            self.faults[reason] += 1
+
+    def read_frames(self) -> None:
+        """Drain the receive queue: the newest valid command, the host's heartbeat. A frame
+        the bus itself cannot hand over (e.g. a DLC over 8 on a classic bus) is counted."""
+        while True:
             try:
-                values, self.last_counter = self.protocol.decode_command(
-                    message.arbitration_id, bytes(message.data), self.last_counter)
-            except ProtocolError as error:
-                self.rejected[error.kind] += 1
-                self.bad_command_seen = True
-                if error.kind == "bad_counter":  # resynchronise on the next frame
-                    self.last_counter = None
+                message = self.bus.recv(0.0)
+            except (can.CanError, ValueError, OSError, TypeError):
+                self.rejected["malformed_frame"] += 1
+                return
+            if message is None:
+                return
+            if message.is_error_frame:
+                self.rejected["error_frame"] += 1
                 continue
-            self.command = values
-            self.cycles_without_command = 0
+            if message.arbitration_id == self.protocol.command.frame_id:
+                self._on_command(message)
+            elif message.arbitration_id == self.protocol.heartbeat.frame_id:
+                self._on_heartbeat(message)
+
+    def _on_command(self, message: can.Message) -> None:
+        try:
+            values, self.last_counter = self.protocol.decode_command(
+                message.arbitration_id, bytes(message.data), self.last_counter)
+        except ProtocolError as error:
+            self.rejected[error.kind] += 1
+            if error.kind == "bad_counter":
+                self.last_counter = error.counter   # take up the sequence again: but while
+            if self.state == "running" and error.kind in ("bad_checksum", "bad_counter"):
+                self._fault(error.kind)             # running, only a reset and a new arm go on
+            return
+        except Exception:  # noqa: BLE001 - never let a frame stop the rig's cycle
+            self.rejected["malformed"] += 1
+            return
+        self.command = values
+        self.cycles_without_command = 0
+
+    def _on_heartbeat(self, message: can.Message) -> None:
+        try:
+            state, counter = self.protocol.decode_heartbeat(message.arbitration_id, bytes(message.data))
+        except ProtocolError as error:
+            self.rejected[f"heartbeat_{error.kind}"] += 1
+            return
+        if self.last_host_counter is not None and counter != (self.last_host_counter + 1) % 16:
+            self.rejected["heartbeat_counter_jump"] += 1
+        self.last_host_counter = counter
+        self.host_state = state
+        self.cycles_without_host = 0
+        if state == HOST_RESET and self.state == "fault":
+            self.state, self.fault_reason = "ready", ""
+
+    def update_state(self) -> None:
+        """The arming rules, once per cycle after the frames were read."""
+        host_ok = self.cycles_without_host <= self.host_timeout_cycles
+        command_ok = self.cycles_without_command <= self.timeout_cycles
+        if self.state == "running":
+            if self.estop:
+                self._fault("estop")
+            elif not host_ok:
+                self._fault("host_timeout")
+            elif not command_ok:
+                self._fault("command_timeout")
+            elif self.host_state == HOST_IDLE:
+                self.state = "ready"                 # an orderly disarm
+        elif self.state == "ready" and self.host_state == HOST_ARM and host_ok and command_ok and not self.estop:
+            self.state = "running"
 
     def cycle(self) -> None:
-        self.read_commands()
+        self.read_frames()
         self.cycles_without_command += 1
+        self.cycles_without_host += 1
+        self.update_state()
         if self.safe and not self._was_safe:
             self.safe_entries += 1
         self._was_safe = self.safe
@@ -91,21 +167,19 @@ class VirtualRig:
             command["valve_voltage"] = min(max(command["valve_voltage"] + dither, limits.minimum), limits.maximum)
         self.plant.step(np.array([command[name] for name in INPUTS]), self.period)
         measured = dict(zip(self.plant.sensor_names, self.plant.sensors()))
-        for frame in self.protocol.encode_sensors(measured):
+        for frame in self.protocol.encode_sensors(measured, self.cycles):
             self._send(frame.arbitration_id, frame.data)
         if self.cycles % max(1, round(0.01 / self.period)) == 0:
             self.send_status()
         self.cycles += 1
 
     def send_status(self) -> None:
-        message = self.protocol.db.get_message_by_name(RIG_STATUS)
-        faults = (FAULT_COMMAND_TIMEOUT if self.safe else 0) | (FAULT_BAD_COMMAND if self.bad_command_seen else 0)
-        data = message.encode({"rig_counter": self.status_counter % 16,
-                               "rig_state": STATE_SAFE if self.safe else STATE_RUNNING, "estop": 0,
-                               "fault_bits": faults, "commands_rejected": min(sum(self.rejected.values()), 65535)})
+        state = {"ready": STATE_READY, "running": STATE_RUNNING, "fault": STATE_FAULT}[self.state]
+        faults = FAULT_BITS.get(self.fault_reason, 0) | (FAULT_ESTOP if self.estop else 0)
+        frame = self.protocol.encode_status(self.status_counter, state, self.estop, faults,
+                                            sum(self.rejected.values()))
         self.status_counter += 1
-        self.bad_command_seen = False
-        self._send(message.frame_id, data)
+        self._send(frame.arbitration_id, frame.data)
 
     def _send(self, arbitration_id: int, data: bytes) -> None:
         try:
@@ -136,20 +210,28 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if applied:
         print(f"virtual_rig: real-time scheduling: {applied}", file=sys.stderr)
-    config = load_yaml(args.plant_config)
-    if args.effects is not None:
-        config["enabled_effects"] = [e for e in args.effects.split(",") if e]
-    plant = make_plant("ep_bench", config)
-    protocol = RigProtocol()
+    try:
+        config = load_yaml(args.plant_config)
+        if args.effects is not None:
+            config["enabled_effects"] = [e for e in args.effects.split(",") if e]
+        plant = make_plant("ep_bench", config)
+        protocol = RigProtocol()
+    except (ConfigError, ProtocolError, ValueError, KeyError, TypeError, OSError) as error:
+        print(f"virtual_rig: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
+        return 2
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
+    estop = []   # SIGUSR1 presses the E-stop, SIGUSR2 releases it (a test bench's button)
+    signal.signal(signal.SIGUSR1, lambda *_: estop.append(True))
+    signal.signal(signal.SIGUSR2, lambda *_: estop.append(False))
     # Kernel filters on SocketCAN. Elsewhere python-can filters in software, and then
     # recv(0) returns None at the first frame it filters out although more are queued:
     # on udp_multicast the rig hears its own 3 sensor frames per cycle, so the drain in
     # read_commands stopped early and the commands queued up (measured: applied ~170 ms
     # late, the real-time HIL loop hunting by tens of bar). There, read_commands filters.
-    filters = ([{"can_id": protocol.command.frame_id, "can_mask": 0x7FF, "extended": False}]
+    filters = ([{"can_id": i, "can_mask": 0x7FF, "extended": False}
+                for i in (protocol.command.frame_id, protocol.heartbeat.frame_id)]
                if args.interface == "socketcan" else None)
     with can.Bus(interface=args.interface, channel=args.channel, bitrate=args.bitrate, can_filters=filters) as bus:
         rig = VirtualRig(bus, plant, protocol, 1.0 / args.rate, args.command_timeout, args.dither,
@@ -158,6 +240,9 @@ def main(argv: list[str] | None = None) -> int:
               flush=True)
         next_time = time.monotonic()
         while not stop:
+            if estop:
+                rig.estop = estop[-1]
+                estop.clear()
             rig.cycle()
             next_time += rig.period
             delay = next_time - time.monotonic()
@@ -170,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
                 next_time = time.monotonic()
                 rig.resyncs += 1
     print(f"virtual rig stopped after {rig.cycles} cycles, {rig.resyncs} resyncs after stalls, "
-          f"{rig.safe_entries} safe-state entries; "
+          f"{rig.safe_entries} safe-state entries, faults {dict(rig.faults)}; "
           f"rejected frames: {dict(rig.rejected)}", flush=True)
     return 0
 

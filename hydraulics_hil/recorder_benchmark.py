@@ -13,48 +13,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
-import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
 from hydraulics_hil.loopstats import sample_indices
+from hydraulics_hil.processes import NodeProcess
 from hydraulics_hil.paths import config_file
 
 STARTUP_STEPS = 1000  # the first second of a bag at 1 kHz: subscription matching, not counted as loss
-
-
-class _Node:
-    """A node process whose output lines are collected (so that a run can wait for one)."""
-
-    def __init__(self, exe: str, *args: str) -> None:
-        self.exe = exe
-        self.process = subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", exe, *args],
-                                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.lines: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.process.stdout:
-            self.lines.append(line)
-
-    def wait_for(self, text: str, timeout_s: float = 120.0) -> None:
-        """Until a line of the node's output contains ``text`` (it started), or raise."""
-        deadline = time.monotonic() + timeout_s
-        while not any(text in line for line in self.lines):
-            if self.process.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"{self.exe} did not say {text!r} (exit {self.process.poll()}):\n"
-                                   + "".join(self.lines[-20:]))
-            time.sleep(0.05)
-
-    def stop(self, timeout_s: float) -> int:
-        self.process.send_signal(signal.SIGINT)
-        return self.process.wait(timeout=timeout_s)
 
 
 def stamp_ns(msg) -> int:
@@ -90,11 +60,11 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
     bag = bag or Path(tempfile.mkdtemp(prefix="bench_recorder_")) / "run"
     # the recorder first (its readers exist before the streams start), then the loop; the
     # time runs from the sim's first tick on
-    recorder = _Node("recorder", "--ros-args", "-p", f"output:={bag}")
+    recorder = NodeProcess("recorder", params={"output": bag})
     recorder.wait_for("recording ")
-    sim = _Node("sim_node", "--ros-args", "--params-file", str(config_file("sim_node.yaml")))
-    ctrl = _Node("controller_node", "--ros-args", "--params-file", str(config_file("controller.yaml")),
-                 "-p", "scenario:=scenario_pressure.yaml")
+    sim = NodeProcess("sim_node", params_file=str(config_file("sim_node.yaml")))
+    ctrl = NodeProcess("controller_node", params_file=str(config_file("controller.yaml")),
+                       params={"scenario": "scenario_pressure.yaml"})
     sim.wait_for("plant ")
     ctrl.wait_for(" control at ")
     started = time.monotonic()
@@ -106,9 +76,9 @@ def run(seconds: float, bag: Path | None = None, progress: bool = True) -> dict:
     if progress:
         print(file=sys.stderr)
     stop_ns = time.time_ns()
-    code = recorder.stop(timeout_s=60)
+    code = recorder.stop(timeout=60)
     for node in (ctrl, sim):
-        node.stop(timeout_s=30)
+        node.stop(timeout=30)
     types = {"/hydraulics/sensors": "sensor_msgs/msg/JointState", "/hydraulics/command": "sensor_msgs/msg/JointState",
              "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
     stamps: dict[str, list[int]] = {topic: [] for topic in types}

@@ -234,12 +234,15 @@ class CommandGuard:
         controller: the only node allowed to command and arm (``/hydraulics_controller``).
         report: called after every arm-state change (the node publishes its diagnostics).
         clock: the gate's clock [s] (monotonic wall clock; a lockstep sim's: its time).
+        refusal: the node's own reason not to arm now, or None (the bridge: the rig's state).
+        on_reset: called on every reset request.
         fresh_to_arm: arming needs a current valid command (not in lockstep, where the
             first command answers the first sample, which waits for the arming).
     """
 
     def __init__(self, node: Node, table, gate, arming, controller: str, report: Callable[[], None],
-                 clock: Callable[[], float], fresh_to_arm: bool = True) -> None:
+                 clock: Callable[[], float], fresh_to_arm: bool = True,
+                 refusal: Callable[[], str | None] | None = None, on_reset: Callable[[], None] | None = None) -> None:
         from std_msgs.msg import Empty, String
 
         self.node, self.gate, self.arming = node, gate, arming
@@ -247,6 +250,8 @@ class CommandGuard:
         self.report = report
         self.clock = clock
         self.fresh_to_arm = fresh_to_arm   # (lockstep: the first command answers the first sample)
+        self.node_refusal = refusal        # the node's own reasons not to arm (the bridge: the rig's state)
+        self.on_reset_hook = on_reset      # called on every reset request (the bridge passes it to the rig)
         self.topics = (table.topics["command"], table.topics["arm"])
         self.intruders: list[str] = []     # other publishers on the command or arm topic, now
         self.intruders_seen: set[str] = set()
@@ -271,7 +276,7 @@ class CommandGuard:
             return "unauthorised_publisher"
         if self.fresh_to_arm and self.gate.is_stale(self.clock()):
             return "no_valid_command"
-        return None
+        return self.node_refusal() if self.node_refusal is not None else None
 
     def on_arm(self, msg) -> None:
         from hydraulics_hil.commands import ARM, DISARM
@@ -290,6 +295,8 @@ class CommandGuard:
             self.report()
 
     def on_reset(self, _msg) -> None:
+        if self.on_reset_hook is not None:
+            self.on_reset_hook()
         if self.arming.reset():
             self.node.get_logger().info("latched fault reset: disarmed, waiting for an arm request")
             self.report()

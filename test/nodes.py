@@ -1,75 +1,10 @@
 """Helpers for tests that start nodes as separate processes and talk to them."""
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
-import threading
 import time
 from collections.abc import Callable
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-class NodeProcess:
-    """A project executable started as its own process (``python -m hydraulics_hil.run``)."""
-
-    def __init__(self, exe: str, *args: str, params: dict[str, object] | None = None,
-                 params_file: str | None = None, env: dict[str, str] | None = None) -> None:
-        ros_args: list[str] = []
-        if params_file or params:
-            ros_args.append("--ros-args")
-        if params_file:
-            ros_args += ["--params-file", params_file]
-        for name, value in (params or {}).items():
-            ros_args += ["-p", f"{name}:={value}"]
-        self.command = [sys.executable, "-m", "hydraulics_hil.run", exe, *args, *ros_args]
-        self.process = subprocess.Popen(self.command, cwd=ROOT, stdout=subprocess.PIPE,
-                                        stderr=subprocess.STDOUT, text=True, env={**os.environ, **(env or {})})
-        self.lines: list[str] = []   # its output so far (a thread reads it as it comes)
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.process.stdout:
-            self.lines.append(line)
-
-    @property
-    def output(self) -> str:
-        return "".join(self.lines)
-
-    def alive(self) -> bool:
-        return self.process.poll() is None
-
-    def wait_for(self, text: str, timeout: float = 120.0) -> None:
-        """Until a line of the node's output contains ``text``: an observed event (a node's
-        start-up takes seconds on a loaded host), not a fixed delay."""
-        deadline = time.monotonic() + timeout
-        while not any(text in line for line in self.lines):
-            assert self.alive(), f"{self.command} exited ({self.process.returncode}) before saying {text!r}:\n{self.output}"
-            assert time.monotonic() < deadline, f"{self.command} did not say {text!r} in {timeout} s:\n{self.output}"
-            time.sleep(0.02)
-
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
-        if self.alive():
-            self.process.send_signal(sig)
-        try:
-            self.process.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
-            self._reader.join(timeout=5.0)
-            raise AssertionError(f"{self.command} did not stop within {timeout} s:\n{self.output}")
-        self._reader.join(timeout=5.0)
-        return self.process.returncode
-
-    def __enter__(self) -> NodeProcess:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
+from hydraulics_hil.processes import ROOT, NodeProcess  # noqa: F401 - the tests' way to start a node
 
 
 def spin_until(node, predicate: Callable[[], bool], timeout: float, events: bool = False) -> bool:

@@ -1,6 +1,7 @@
 """Host link and virtual rig over python-can's virtual bus (one process): the loop
-closes through the DBC protocol, the rig goes safe without commands, the host
-never sends commands when the rig's heartbeat is lost, bad frames are counted."""
+closes through the DBC protocol, the rig arms only on the host's request and
+latches every fault until a reset, the host never sends commands when the rig's
+heartbeat is lost, bad frames are counted and never fatal."""
 from __future__ import annotations
 
 import math
@@ -10,8 +11,8 @@ import numpy as np
 import pytest
 
 from hydraulics_can.link import RigLink
-from hydraulics_can.protocol import RigProtocol
-from hydraulics_can.virtual_rig import STATE_RUNNING, STATE_SAFE, VirtualRig
+from hydraulics_can.protocol import HOST_ARM, HOST_IDLE, HOST_RESET, STATE_FAULT, STATE_READY, STATE_RUNNING, RigProtocol
+from hydraulics_can.virtual_rig import VirtualRig
 from hydraulics_ctrl.angle import EPModel, ModelBasedAngleController
 from hydraulics_hil.paths import load_yaml
 from hydraulics_sim.plants import make_plant
@@ -28,6 +29,10 @@ def buses(request):
     yield rig_bus, host_bus, third
     for bus in (rig_bus, host_bus, third):
         bus.shutdown()
+
+
+def send(bus, frame) -> None:
+    bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
 
 
 def drain(bus, link):
@@ -62,41 +67,101 @@ def test_loop_closes_through_the_protocol_and_matches_the_direct_plant(buses):
             command = None
         # the rig's status frame is the heartbeat: use the bus time base
         frame, safe = link.command_frame(command, link.last_status_time or 0.0)
-        host_bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
+        send(host_bus, frame)
+        if k % 10 == 0:
+            send(host_bus, link.heartbeat_frame(HOST_ARM))
     assert link.samples >= 1490 and not link.rejected and not rig.rejected
     assert rig.protocol.table and rig.safe is False and link.rig_state == STATE_RUNNING
     assert np.mean(alphas[-200:]) == pytest.approx(0.6, abs=0.01)  # the set point reached over CAN
 
 
-def test_rig_goes_safe_when_commands_stop_and_counts_bad_frames(buses):
+GOOD = {"valve_voltage": 8.0, "drive_speed_setpoint": 157.08, "load_valve_opening": 0.3,
+        "directional_valve": 0.0, "enable": 1.0}
+
+
+def run_rig(rig, link, host_bus, cycles: int, host_state: int | None = HOST_ARM, command=GOOD) -> None:
+    """``cycles`` rig cycles with a command frame before each (none if ``command`` is None)
+    and the host heartbeat every 10 cycles (none if ``host_state`` is None)."""
+    for k in range(cycles):
+        if command is not None:
+            frame, _ = link.command_frame(command, 0.0 if link.last_status_time is None else link.last_status_time)
+            send(host_bus, frame)
+        if host_state is not None and k % 10 == 0:
+            send(host_bus, link.heartbeat_frame(host_state))
+        rig.cycle()
+        drain(host_bus, link)
+
+
+def test_the_rig_arms_only_on_the_hosts_request_and_latches_faults_until_a_reset(buses):
+    """Valid commands alone do not move the rig: it runs once the host's heartbeat asks it
+    to arm. A command timeout latches a fault that new commands and arm requests do not
+    clear; the host's reset does, and a new arm request runs it again. An orderly disarm
+    (host idle) leaves it ready, without a fault."""
+    rig_bus, host_bus, _ = buses
+    protocol = RigProtocol()
+    rig = VirtualRig(rig_bus, make_plant("ep_bench", load_yaml("bench_ep.yaml")), protocol, PERIOD,
+                     command_timeout_s=0.02)
+    link = RigLink(protocol)
+    run_rig(rig, link, host_bus, 50, host_state=HOST_IDLE)
+    assert rig.state == "ready" and link.rig_state == STATE_READY
+    run_rig(rig, link, host_bus, 50)
+    assert rig.state == "running" and link.rig_state == STATE_RUNNING
+    run_rig(rig, link, host_bus, 30, command=None)              # commands stop: 20 ms
+    assert rig.state == "fault" and rig.fault_reason == "command_timeout" and link.rig_state == STATE_FAULT
+    assert "rig_fault" in link.take_events()
+    run_rig(rig, link, host_bus, 100)                            # commands and arm requests again
+    assert rig.state == "fault" and rig.safe
+    run_rig(rig, link, host_bus, 20, host_state=HOST_RESET)
+    assert rig.state == "ready"
+    run_rig(rig, link, host_bus, 20)
+    assert rig.state == "running"
+    run_rig(rig, link, host_bus, 20, host_state=HOST_IDLE)
+    assert rig.state == "ready" and rig.faults == {"command_timeout": 1}
+    # the host's heartbeat stops while running: a fault of its own
+    run_rig(rig, link, host_bus, 20)
+    run_rig(rig, link, host_bus, 80, host_state=None)
+    assert rig.state == "fault" and rig.fault_reason == "host_timeout"
+    # the E-stop while running: a fault, also on the status frame
+    run_rig(rig, link, host_bus, 20, host_state=HOST_RESET)
+    run_rig(rig, link, host_bus, 20)
+    rig.estop = True
+    run_rig(rig, link, host_bus, 20)
+    assert rig.state == "fault" and rig.fault_reason == "estop" and link.rig_estop
+    assert "rig_estop" in link.take_events()
+
+
+def test_bad_command_frames_are_counted_and_a_bad_counter_needs_a_reset(buses):
+    """A third party injects command frames: wrong length, bad checksum, a replayed counter.
+    Each is counted; a bad checksum or counter while running latches a fault (a silent
+    resync would take the next forged frame)."""
     rig_bus, host_bus, third = buses
     protocol = RigProtocol()
     rig = VirtualRig(rig_bus, make_plant("ep_bench", load_yaml("bench_ep.yaml")), protocol, PERIOD,
                      command_timeout_s=0.02)
     link = RigLink(protocol)
-    good = {"valve_voltage": 8.0, "drive_speed_setpoint": 157.08, "load_valve_opening": 0.3,
-            "directional_valve": 0.0, "enable": 1.0}
-    for k in range(300):
-        frame, _ = link.command_frame(good, 0.0 if link.last_status_time is None else link.last_status_time)
-        host_bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
-        rig.cycle()
-        drain(host_bus, link)
-    assert not rig.safe and rig.command["enable"] == 1.0
-    # a third party injects malformed command frames: wrong length, bad checksum, replayed counter
+    run_rig(rig, link, host_bus, 50)
+    assert rig.state == "running" and rig.command["enable"] == 1.0
+    frame, _ = link.command_frame(GOOD, link.last_status_time)
     third.send(can.Message(arbitration_id=0x201, data=bytes(5), is_extended_id=False))
+    rig.cycle()
+    assert rig.rejected["wrong_dlc"] == 1 and rig.state == "running"   # not a command at all
+    third.send(can.Message(arbitration_id=0x201, data=frame.data, is_extended_id=False))   # counter replayed
+    third.send(can.Message(arbitration_id=0x201, data=frame.data, is_extended_id=False))
+    rig.cycle()
+    assert rig.rejected["bad_counter"] == 1 and rig.state == "fault" and rig.fault_reason == "bad_counter"
     corrupted = bytearray(frame.data)
     corrupted[0] ^= 0xFF
     third.send(can.Message(arbitration_id=0x201, data=bytes(corrupted), is_extended_id=False))
-    third.send(can.Message(arbitration_id=0x201, data=frame.data, is_extended_id=False))
     rig.cycle()
-    assert rig.rejected["wrong_dlc"] == 1 and rig.rejected["bad_checksum"] == 1 and rig.rejected["bad_counter"] == 1
-    # commands stop: safe state within the timeout
-    for _ in range(25):
+    assert rig.rejected["bad_checksum"] == 1
+    # malformed host heartbeats are counted too
+    third.send(can.Message(arbitration_id=protocol.heartbeat.frame_id, data=bytes(2), is_extended_id=False))
+    rig.cycle()
+    assert rig.rejected["heartbeat_bad_checksum"] == 1
+    for _ in range(10):   # a status frame every 10 cycles
         rig.cycle()
-    assert rig.safe
     drain(host_bus, link)
-    assert link.rig_state == STATE_SAFE
-    assert link.rig_safe_entries == 1   # running before: one entry into the safe state
+    assert link.rig_state == STATE_FAULT
 
 
 def test_host_sends_only_the_safe_state_without_a_rig_heartbeat(buses):
@@ -119,10 +184,8 @@ def test_host_sends_only_the_safe_state_without_a_rig_heartbeat(buses):
 
 
 def status_frame(protocol: RigProtocol, counter: int, stamp: float) -> can.Message:
-    message = protocol.db.get_message_by_name("RIG_STATUS")
-    data = message.encode({"rig_counter": counter % 16, "rig_state": STATE_RUNNING, "estop": 0,
-                           "fault_bits": 0, "commands_rejected": 0})
-    return can.Message(arbitration_id=message.frame_id, data=data, is_extended_id=False, timestamp=stamp)
+    frame = protocol.encode_status(counter, STATE_RUNNING)
+    return can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False, timestamp=stamp)
 
 
 def test_a_host_that_reads_late_does_not_call_a_running_rig_lost():

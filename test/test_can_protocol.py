@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from hydraulics_can.protocol import (DEFAULT_RATES, ProtocolError, RigProtocol, crc8_sae_j1850, frame_bits)
+from hydraulics_can.protocol import (DEFAULT_RATES, HOST_ARM, HOST_RESET, ProtocolError, RigProtocol, crc8_sae_j1850,
+                                     frame_bits, frame_checksum)
 from hydraulics_hil.signals import load_signal_table
 
 
@@ -28,12 +29,13 @@ def test_every_table_signal_is_on_the_bus_with_its_unit_and_range(protocol):
         lowest = dbc.offset + dbc.scale * (-(2 ** (dbc.length - 1)) if dbc.is_signed else 0)
         highest = dbc.offset + dbc.scale * ((2 ** (dbc.length - 1) - 1) if dbc.is_signed else 2 ** dbc.length - 1)
         assert lowest <= signal.minimum + 1e-12 and highest >= signal.maximum - 1e-12, signal.name
-    # and every data signal of the DBC belongs to the table (counters, checksum, status excepted)
+    # and every data signal of the DBC belongs to the table (counters, checksums, status excepted)
     mapped = {v for v in protocol.signal_of.values()}
     for message in protocol.db.messages:
         if message.name.startswith(("RIG_SENSORS", "HOST_COMMAND")):
             for s in message.signals:
-                assert (message.name, s.name) in mapped or s.name in ("command_counter", "command_checksum"), s.name
+                assert (message.name, s.name) in mapped or s.name in (
+                    "command_counter", "command_checksum", "sensor_counter", "sensor_checksum"), s.name
 
 
 def test_resolution_suits_each_signal(protocol):
@@ -52,8 +54,10 @@ def test_sensor_frames_round_trip_within_half_an_lsb(protocol):
     for _ in range(200):
         values = {s.name: rng.uniform(s.minimum, s.maximum) for s in table.of("sensor")}
         decoded = {}
-        for frame in protocol.encode_sensors(values):
-            decoded.update(protocol.decode_sensors(frame.arbitration_id, frame.data))
+        for frame in protocol.encode_sensors(values, counter=11):
+            fields, counter = protocol.decode_sensors(frame.arbitration_id, frame.data)
+            decoded.update(fields)
+            assert counter == 11
         for name, value in values.items():
             assert abs(decoded[name] - value) <= 0.5 * lsb[name][0] + 1e-9 * abs(value), name
 
@@ -104,88 +108,125 @@ def test_malformed_frames_are_named(protocol):
     with pytest.raises(ProtocolError) as err:
         protocol.decode_sensors(0x201, bytes(8))
     assert err.value.kind == "not_sensor_frame"
-    # a raw value beyond the table's range (swash angle field at its signed maximum: 0.49 rad)
+    # a raw value beyond the table's range (swash angle field at its signed maximum: 0.49 rad),
+    # in a frame sealed with the right checksum
     frame = bytearray(protocol.encode_sensors({s.name: 0.0 for s in load_signal_table().of("sensor")})[0].data)
     frame[4], frame[5] = 0xFF, 0x7F
+    frame[7] = frame_checksum(0x101, frame[:7])
     with pytest.raises(ProtocolError) as err:
         protocol.decode_sensors(0x101, bytes(frame))
     assert err.value.kind == "out_of_range"
 
 
+def test_forged_zero_filled_and_misaddressed_frames_fail_their_checksum(protocol):
+    """Sensor, status and heartbeat frames carry a CRC-8 over their id and data: a frame of
+    zeros, one with a flipped bit, or a valid frame sent under another sensor id is refused."""
+    values = {s.name: 0.0 for s in load_signal_table().of("sensor")}
+    first, second = protocol.encode_sensors(values, counter=3)[:2]
+    for frame_id, data in ((0x101, bytes(8)), (0x101, bytes([first.data[0] ^ 1]) + first.data[1:]),
+                           (second.arbitration_id, first.data)):
+        with pytest.raises(ProtocolError) as err:
+            protocol.decode_sensors(frame_id, data)
+        assert err.value.kind == "bad_checksum", (frame_id, data)
+    status = protocol.encode_status(5, 2, estop=True, faults=0x80, rejected=7)
+    assert protocol.decode_status(status.arbitration_id, status.data) == {
+        "rig_counter": 5, "rig_state": 2, "estop": 1, "fault_bits": 0x80, "commands_rejected": 7}
+    with pytest.raises(ProtocolError) as err:
+        protocol.decode_status(status.arbitration_id, bytes(len(status.data)))
+    assert err.value.kind == "bad_checksum"
+    with pytest.raises(ProtocolError) as err:
+        protocol.decode_status(status.arbitration_id, status.data[:2])   # DLC 2
+    assert err.value.kind == "wrong_dlc"
+    for state in (HOST_ARM, HOST_RESET):
+        beat = protocol.encode_heartbeat(state, 9)
+        assert protocol.decode_heartbeat(beat.arbitration_id, beat.data) == (state, 9)
+    with pytest.raises(ProtocolError) as err:
+        protocol.decode_heartbeat(beat.arbitration_id, bytes([beat.data[0], beat.data[1] ^ 0x40]))
+    assert err.value.kind == "bad_checksum"
+
+
 def test_bus_load_at_the_default_rates_is_below_70_percent(protocol):
     assert frame_bits(8) == 135  # worst-case stuffed 8-byte standard frame
     load = protocol.bus_load(DEFAULT_RATES, bitrate=1.0e6)
-    # 4 eight-byte frames per 1 ms cycle plus two 100 Hz heartbeats
-    assert load == pytest.approx((4 * 1000 + 2 * 100) * 135 / 1e6, rel=1e-9)
+    # 5 eight-byte frames per 1 ms cycle (4 sensor frames, the command) plus the rig's 6-byte
+    # status and the host's 2-byte heartbeat at 100 Hz
+    assert load == pytest.approx((5 * 1000 * 135 + 100 * frame_bits(6) + 100 * frame_bits(2)) / 1e6, rel=1e-9)
     assert load < 0.70
 
 
-def test_a_cycle_cut_by_a_lost_bus_is_not_completed_by_a_later_one(protocol):
-    """Frame 1 of cycle A, then the bus is lost (the bridge reconnects), then frames 2
-    and 3 of cycle B: no sample mixes A's pressures with B's flows; the cut cycle is
-    counted as incomplete and B's next full cycle comes through."""
+def feed(link, frames):
+    """Feed ``(frame, receive time)`` pairs to ``link``; the samples that come out."""
     import can
 
+    out = []
+    for frame, t in frames:
+        sample = link.on_message(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, timestamp=t,
+                                             is_extended_id=False))
+        if sample is not None:
+            out.append(sample)
+    return out
+
+
+def test_a_cycle_cut_by_a_lost_bus_is_not_completed_by_a_later_one(protocol):
+    """Frame 1 of cycle A, then the bus is lost (the bridge reconnects), then frames 2..4
+    of cycle B: no sample mixes A's pressures with B's flows; the cut cycle is counted as
+    incomplete and B's next full cycle comes through."""
     from hydraulics_can.link import RigLink
     table = protocol.table
     mid = {n: 0.5 * (table.by_name(n).minimum + table.by_name(n).maximum) for n in protocol.sensor_signal_names}
-    a = protocol.encode_sensors({**mid, "pump_pressure": 1.0e7})
-    b = protocol.encode_sensors({**mid, "pump_pressure": 2.0e7})
+    a = protocol.encode_sensors({**mid, "pump_pressure": 1.0e7}, counter=0)
+    b = protocol.encode_sensors({**mid, "pump_pressure": 2.0e7}, counter=5)
     link = RigLink(protocol)
-
-    def feed(frame, t):
-        return link.on_message(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, timestamp=t,
-                                           is_extended_id=False))
-
-    assert feed(a[0], 1.0) is None
+    assert feed(link, [(a[0], 1.0)]) == []
     link.discard_partial_cycle()
-    assert [feed(f, 2.0) for f in b[1:]] == [None] * (len(b) - 1)
+    assert feed(link, [(f, 2.0) for f in b[1:]]) == []
     assert link.rejected["incomplete_cycle"] == 2     # A cut by the bus, B's own first frame missing
-    done = [s for s in (feed(f, 3.0) for f in b) if s is not None]
+    b2 = protocol.encode_sensors({**mid, "pump_pressure": 2.0e7}, counter=6)
+    done = feed(link, [(f, 3.0) for f in b2])
     assert len(done) == 1 and done[0][1]["pump_pressure"] == pytest.approx(2.0e7, abs=1e3)
 
 
-def test_lost_frames_between_cycles_never_join_two_cycles_into_one_sample(protocol):
-    """The sensor frames carry no cycle counter. Frames lost between cycle A and cycle B
-    must not let A's first frame and B's later frames make one sample: (1) B's first
-    frame after A's first two (A's last lost): its id does not ascend, A is dropped;
-    (2) A's first frame, then a receive-buffer overflow, then B's last two frames (ids
-    ascend): the window on the receive stamps drops A. Cycles A and B carry different
-    pump pressures, so a mixed sample would show A's pressure with B's stamp."""
-    import can
-
+def test_lost_or_forged_frames_never_join_two_cycles_into_one_sample(protocol):
+    """Cycles A and B (counters 7 and 8) carry different pump pressures and load flows, so a
+    mixed sample would show A's pressure with B's flow. (1) A's last frame lost: B alone
+    comes out; (2) A's first frame, then B's last three (a receive-buffer overflow): nothing,
+    with or without a receive-time window (the cycle counters differ); (3) a frame repeated
+    inside a cycle (a forged copy): that cycle is refused; (4) a whole cycle passes."""
     from hydraulics_can.link import RigLink
     table = protocol.table
     mid = {n: 0.5 * (table.by_name(n).minimum + table.by_name(n).maximum) for n in protocol.sensor_signal_names}
-    a = protocol.encode_sensors({**mid, "pump_pressure": 1.0e7, "load_flow": 0.0})
-    b = protocol.encode_sensors({**mid, "pump_pressure": 2.0e7, "load_flow": 1.0e-4})
-    assert len(a) == 3
-
-    def run(link, frames):
-        out = []
-        for frame, t in frames:
-            sample = link.on_message(can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
-                                                 timestamp=t, is_extended_id=False))
-            if sample is not None:
-                out.append(sample)
-        return out
-
-    # (1) A1 A2 [A3 lost] B1 B2 B3: B alone comes out, A counted incomplete (with or without a window)
+    a = protocol.encode_sensors({**mid, "pump_pressure": 1.0e7, "load_flow": 0.0}, counter=7)
+    b = protocol.encode_sensors({**mid, "pump_pressure": 2.0e7, "load_flow": 1.0e-4}, counter=8)
+    assert len(a) == 4
     for window in (None, 1e-3):
         link = RigLink(protocol, cycle_window_s=window)
-        out = run(link, [(a[0], 0.0), (a[1], 1e-4), (b[0], 1e-3), (b[1], 1.1e-3), (b[2], 1.2e-3)])
+        out = feed(link, [(f, 1e-4 * i) for i, f in enumerate(a[:3])] + [(f, 1e-3 + 1e-4 * i) for i, f in enumerate(b)])
         assert len(out) == 1 and out[0][1]["pump_pressure"] == pytest.approx(2.0e7, abs=1e3)
         assert out[0][1]["load_flow"] == pytest.approx(1.0e-4, rel=1e-2)
         assert link.rejected["incomplete_cycle"] == 1
-    # (2) A1 [A2 A3 B1 lost: a 40 ms overflow] B2 B3: with the window nothing comes out
-    gap = [(a[0], 0.0), (b[1], 0.040), (b[2], 0.0401)]
-    link = RigLink(protocol, cycle_window_s=1e-3)
-    assert run(link, gap) == [] and link.rejected["incomplete_cycle"] == 2   # A, and B without its first frame
-    # without a window (lockstep runs) this is the case the window exists for: a mixed sample
-    mixed = run(RigLink(protocol), gap)
-    assert len(mixed) == 1 and mixed[0][1]["pump_pressure"] == pytest.approx(1.0e7, abs=1e3)
-    assert mixed[0][1]["load_flow"] == pytest.approx(1.0e-4, rel=1e-2)
-    # a whole cycle within the window passes
-    link = RigLink(protocol, cycle_window_s=1e-3)
-    out = run(link, [(f, 2e-4 * i) for i, f in enumerate(b)])
-    assert len(out) == 1 and out[0][0] == pytest.approx(4e-4) and not link.rejected
+        link = RigLink(protocol, cycle_window_s=window)
+        assert feed(link, [(a[0], 0.0)] + [(f, 0.040 + 1e-4 * i) for i, f in enumerate(b[1:])]) == []
+        assert link.rejected["incomplete_cycle"] == 2   # A, and B without its first frame
+    link = RigLink(protocol)
+    assert feed(link, [(a[0], 0.0), (a[1], 1e-4), (a[1], 2e-4), (a[2], 3e-4), (a[3], 4e-4)]) == []
+    out = feed(link, [(f, 2e-4 * i) for i, f in enumerate(b)])
+    assert len(out) == 1 and out[0][0] == pytest.approx(6e-4) and link.samples == 1
+
+
+def test_no_frame_stops_the_link(protocol):
+    """Any id, any length, any payload: counted by reason, never raised (a RIG_STATUS frame
+    of DLC 2 raised cantools' DecodeError out of the link and dropped the bus)."""
+    import can
+
+    from hydraulics_can.link import RigLink
+    link = RigLink(protocol)
+    rng = np.random.default_rng(5)
+    status = protocol.status.frame_id
+    frames = [(status, bytes(2)), (status, bytes(6)), (0x101, bytes(3)), (0x7AB, bytes(8)), (0x104, bytes(8))]
+    frames += [(int(rng.choice([status, 0x101, 0x102, 0x103, 0x104, 0x201, 0x210])),
+                rng.integers(0, 256, int(rng.integers(0, 9)), dtype=np.uint8).tobytes()) for _ in range(500)]
+    for frame_id, data in frames:
+        assert link.on_message(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)) is None
+    assert link.samples == 0 and link.rig_state is None
+    assert sum(link.rejected.values()) >= len(frames) - 5
+    assert link.rejected["wrong_dlc"] >= 2 and link.rejected["bad_checksum"] >= 2 and link.rejected["unknown_id"] >= 1

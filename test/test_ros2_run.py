@@ -101,12 +101,26 @@ def test_an_installed_node_stopped_while_it_starts_exits_cleanly(install_space):
     process = subprocess.Popen(["bash", "-c", f"source {install_space}/setup.bash && exec {exe}"],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=install_space)
     deadline = time.monotonic() + 30
-    # bash has sourced setup.bash and exec'd the script (bash itself would end at -15)
-    while b"python" not in Path(f"/proc/{process.pid}/cmdline").read_bytes():
+    # the observed event: bash has exec'd the script and the entry point has installed its
+    # SIGTERM handler (the kernel's SigCgt mask has bit 15; a fixed 0.3 s after the exec
+    # fell before it on a loaded host, in the interpreter's own start-up)
+    while not _catches_sigterm(process.pid):
         assert time.monotonic() < deadline and process.poll() is None
-        time.sleep(0.01)
-    time.sleep(0.3)
+        time.sleep(0.002)
     process.send_signal(15)
     output, _ = process.communicate(timeout=30)
     assert process.returncode == 0, output
+    assert "plant ep_bench at" not in output, output   # it was stopped while it still started
     assert "Traceback" not in output, output
+
+
+def _catches_sigterm(pid: int) -> bool:
+    """Whether process ``pid`` (a Python interpreter, not bash) has a handler for SIGTERM."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+        if b"python" not in Path(f"/proc/{pid}/cmdline").read_bytes():
+            return False
+    except OSError:
+        return False
+    caught = int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigCgt:")), 16)
+    return bool(caught & (1 << (15 - 1)))

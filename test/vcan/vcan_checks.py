@@ -64,7 +64,7 @@ def test_kernel_filters_pass_only_the_rig_frames_with_kernel_timestamps(protocol
 
 def test_malformed_frames_from_a_third_socket_are_rejected_and_counted(protocol):
     filters, _ids = rig_filters(protocol)
-    frames = protocol.encode_sensors(mid_values(protocol))
+    frames = protocol.encode_sensors(mid_values(protocol), 1)
     link = RigLink(protocol)
     with can.Bus(interface="socketcan", channel=CHANNEL, can_filters=filters) as host, \
             can.Bus(interface="socketcan", channel=CHANNEL) as rig, \
@@ -141,8 +141,9 @@ def test_bridge_node_over_vcan_kernel_stamps_commands_and_recovery(protocol):
     pressure, status heartbeats) and ROS topics:
     - each sample's stamp is the kernel receive time of its cycle's last frame (the same
       skb time a monitor socket reads for that frame), not the time Python got it;
-    - a command published on the topic goes out as a command frame (valve voltage and
-      enable as sent, counter and checksum valid);
+    - a command published on the topic by the authorised controller, which asks the bridge
+      to arm, goes out as a command frame (valve voltage and enable as sent, counter and
+      checksum valid);
     - vcan0 down for a second and up again: the bridge counts the bus error, reconnects,
       and samples flow again, without a crash."""
     import os
@@ -154,16 +155,17 @@ def test_bridge_node_over_vcan_kernel_stamps_commands_and_recovery(protocol):
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
 
-    from hydraulics_can.protocol import COMMAND_MESSAGE
-    from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS, signal_message
+    from std_msgs.msg import String
+
+    from hydraulics_can.protocol import COMMAND_MESSAGE, STATE_RUNNING
+    from hydraulics_hil.ros import DIAGNOSTIC_QOS, REQUEST_QOS, SIGNAL_QOS, signal_message
 
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))   # test/nodes.py
     from nodes import NodeProcess, spin_until
 
     os.environ.setdefault("ROS_LOG_DIR", "/run/tmp/roslog")
-    status = protocol.db.get_message_by_name(RIG_STATUS)
     command_id = protocol.db.get_message_by_name(COMMAND_MESSAGE).frame_id
-    last_id = RigLink(protocol).last_frame_of_cycle
+    last_id = RigLink(protocol).sensor_ids[-1]
     first_id = protocol.db.get_message_by_name(protocol.signal_of["pump_pressure"][0]).frame_id
     assert first_id != last_id
     values = mid_values(protocol)
@@ -178,11 +180,11 @@ def test_bridge_node_over_vcan_kernel_stamps_commands_and_recovery(protocol):
             while not stop.is_set():
                 k += 1
                 try:
-                    bus.send(can.Message(arbitration_id=status.frame_id, is_extended_id=False,
-                                         data=status.encode({"rig_counter": k % 16, "rig_state": 2, "estop": 0,
-                                                             "fault_bits": 0, "commands_rejected": 0})))
+                    status = protocol.encode_status(k, STATE_RUNNING)
+                    bus.send(can.Message(arbitration_id=status.arbitration_id, is_extended_id=False,
+                                         data=status.data))
                     values["pump_pressure"] = 1.0e3 * (k % 40000)   # the cycle number, 1 kPa per cycle
-                    for frame in protocol.encode_sensors(values):
+                    for frame in protocol.encode_sensors(values, k):
                         bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
                                              is_extended_id=False))
                 except (can.CanError, OSError) as error:
@@ -206,7 +208,7 @@ def test_bridge_node_over_vcan_kernel_stamps_commands_and_recovery(protocol):
             if message.arbitration_id == command_id:
                 command_frames.append(bytes(message.data))
             elif message.arbitration_id == first_id:
-                cycle = round(protocol.decode_sensors(first_id, bytes(message.data))["pump_pressure"] / 1e3)
+                cycle = round(protocol.decode_sensors(first_id, bytes(message.data))[0]["pump_pressure"] / 1e3)
             elif cycle is not None:
                 kernel_time[cycle] = message.timestamp
                 cycle = None
@@ -219,19 +221,22 @@ def test_bridge_node_over_vcan_kernel_stamps_commands_and_recovery(protocol):
     node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: bridge_diagnostics.extend(
         {kv.key: kv.value for kv in s.values} for s in m.status if "bridge" in s.name), DIAGNOSTIC_QOS)
     commands = node.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+    arm = node.create_publisher(String, "/hydraulics/arm", REQUEST_QOS)   # this node: the authorised controller
     command = dict(protocol.table.safe_command(), valve_voltage=7.5, enable=1.0, drive_speed_setpoint=100.0)
     threads = [threading.Thread(target=rig, daemon=True), threading.Thread(target=monitor, daemon=True)]
     try:
         with NodeProcess("can_bridge", params={"interface": "socketcan", "channel": CHANNEL,
                                                "heartbeat_timeout_s": 0.5, "command_timeout_s": 0.5,
                                                # the rig thread's sends under emulation: ms apart
-                                               "cycle_window_s": 0.05,
+                                               "cycle_window_s": 0.05, "authorised_controller": "/vcan_check",
                                                "diagnostics_period_s": 0.5}) as bridge:
             for thread in threads:
                 thread.start()
             assert spin_until(node, lambda: len(samples) >= 100, timeout=120.0), bridge.output
-            for _ in range(100):
+            for k in range(100):
                 commands.publish(signal_message(command.keys(), command.values(), node.get_clock().now().to_msg()))
+                if k % 10 == 0:
+                    arm.publish(String(data="arm"))
                 spin_until(node, lambda: False, timeout=0.01)
             before_down = len(samples)
             subprocess.run(["ip", "link", "set", CHANNEL, "down"], check=True)
