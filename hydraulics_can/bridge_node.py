@@ -44,7 +44,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from hydraulics_can.link import RigLink
-from hydraulics_can.protocol import HOST_ARM, HOST_IDLE, HOST_RESET, STATE_FAULT, RigProtocol
+from hydraulics_can.protocol import HOST_ARM, HOST_IDLE, HOST_RESET, STATE_FAULT, RigProtocol, is_malformed_frame
 from hydraulics_hil.commands import Arming, CommandGate
 from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, CommandGuard, SignalPublisher,
                                 declare_parameters, diagnostic_array, run_node)
@@ -86,6 +86,7 @@ class BridgeNode(Node):
         self.heartbeat_period = float(self.cfg["heartbeat_period_s"])
         self.last_heartbeat = 0.0   # when the last host heartbeat frame went out [s, monotonic]
         self.reset_until = 0.0      # the heartbeats ask the rig to reset until then [s, monotonic]
+        self._last_check: float | None = None
         self.ticks = 0
         self.bus: can.BusABC | None = None
         self.reconnects = 0
@@ -115,7 +116,7 @@ class BridgeNode(Node):
                                   on_reset=self.on_reset)
         # newest command only: when this node falls behind, a backlog of commands would
         # reach the rig late
-        self.create_subscription(JointState, self.table.topics["command"], self.on_command, LATEST_QOS)
+        self.guard.subscribe_commands(self.on_command, LATEST_QOS)
         self.create_timer(self.period, self.on_tick)
         self.create_timer(float(self.cfg["diagnostics_period_s"]), self.on_diagnostics)
         self.connect()
@@ -159,7 +160,7 @@ class BridgeNode(Node):
         """Bus loop of an interface without a file descriptor: frames -> link -> sensor
         topic (the executor sends the command frames)."""
         while not stop.is_set():
-            message = bus.recv(0.05)
+            message = self.receive(bus, 0.05)
             if message is not None:
                 self.on_frame(message)
 
@@ -191,10 +192,23 @@ class BridgeNode(Node):
             if not select.select([fd], [], [], 0)[0]:
                 self.read_up_to, self.behind = checked, False
                 return
-            message = bus.recv(0)   # (None: a frame the software filter dropped; more may be queued)
+            message = self.receive(bus, 0)   # (None: a frame dropped by a software filter, or malformed)
             if message is not None:
                 self.on_frame(message)
         self.behind = True   # frames still queued: the heartbeat is judged by the stamps read so far
+
+    def receive(self, bus: can.BusABC, timeout: float) -> can.Message | None:
+        """The next frame, or None. A frame the interface cannot even hand over (python-can
+        refuses e.g. a classic frame of 12 bytes with ValueError) is counted, not a bus
+        error: a bus error (CanError, OSError) propagates, and the bus is reopened."""
+        try:
+            return bus.recv(timeout)
+        except Exception as error:  # noqa: BLE001 - sorted below: one bad frame, or the bus
+            if not is_malformed_frame(error):
+                raise
+            with self.lock:
+                self.link.rejected["malformed_frame"] += 1
+            return None
 
     def on_frame(self, message: can.Message) -> None:
         self.backoff = 0.1  # frames flow: the next failure starts the backoff afresh
@@ -270,10 +284,14 @@ class BridgeNode(Node):
         fault or E-stop, a jump of its counter). (The frames themselves carry the safe state
         from the moment a condition holds: :meth:`send_command` judges it per frame.)"""
         now = time.monotonic()
+        # after a stall of this node the commands that came meanwhile are still queued behind
+        # this tick: its frames carry the safe state meanwhile, the next tick judges
+        stalled = self._last_check is not None and now - self._last_check > 0.5 * self.gate.timeout_s
+        self._last_check = now
         with self.lock:
             events = self.link.take_events()
             armed = self.arming.armed
-            stale = self.gate.is_stale(now)
+            stale = self.gate.is_stale(now) and not stalled
             lost = self.bus is not None and self.link.last_status_time is not None and not self.link.alive
         if not armed:
             return

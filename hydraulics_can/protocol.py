@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import can
 import cantools
 
 from hydraulics_hil.paths import config_file
@@ -72,6 +73,16 @@ def crc8_sae_j1850(data: bytes) -> int:
     for byte in data:
         crc = _CRC8_TABLE[crc ^ byte]
     return crc ^ 0xFF
+
+
+def is_malformed_frame(error: BaseException) -> bool:
+    """Whether a receive error of python-can is one frame that cannot be taken (a classic
+    frame of 12 bytes, a datagram that does not unpack), not a broken bus: ValueError or
+    TypeError from the Message, or udp_multicast's CanOperationError raised from one."""
+    if isinstance(error, (ValueError, TypeError)):
+        return True
+    cause = error.__cause__ or error.__context__
+    return isinstance(error, can.CanOperationError) and cause is not None and not isinstance(cause, OSError)
 
 
 def frame_bits(payload_bytes: int, extended: bool = False) -> int:

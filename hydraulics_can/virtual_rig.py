@@ -28,7 +28,7 @@ import numpy as np
 
 from hydraulics_can.protocol import (FAULT_BAD_COMMAND, FAULT_COMMAND_TIMEOUT, FAULT_ESTOP, FAULT_HOST_TIMEOUT,
                                      HOST_ARM, HOST_IDLE, HOST_RESET, STATE_FAULT, STATE_READY, STATE_RUNNING,
-                                     ProtocolError, RigProtocol)
+                                     ProtocolError, RigProtocol, is_malformed_frame)
 from hydraulics_hil.paths import ConfigError, check_parameter, load_yaml
 from hydraulics_hil.realtime import realtime_from_environment
 from hydraulics_sim.models.layout import INPUTS
@@ -92,8 +92,8 @@ class VirtualRig:
         while True:
             try:
                 message = self.bus.recv(0.0)
-            except (can.CanError, ValueError, OSError, TypeError):
-                self.rejected["malformed_frame"] += 1
+            except Exception as error:  # noqa: BLE001 - one bad frame is counted; a broken bus too, then retried
+                self.rejected["malformed_frame" if is_malformed_frame(error) else "bus_error"] += 1
                 return
             if message is None:
                 return

@@ -116,6 +116,7 @@ class ControllerNode(Node):
             raise ValueError(f"trigger must be 'sensor' or 'timer', not {cfg['trigger']!r}")
         self.sensor_triggered = str(cfg["trigger"]) == "sensor"
         self._last_sample_cycle = 0.0   # when a sample last triggered a cycle [s, monotonic]
+        self._last_tick: float | None = None
         self.get_logger().info(f"{cfg['controller']} {cfg['mode']} control at {cfg['rate_hz']} Hz"
                                + (f", scenario {cfg['scenario']}" if self.phases else ""))
 
@@ -184,7 +185,15 @@ class ControllerNode(Node):
         stopped for 1.5 periods. (Measured from the last sample-triggered cycle, not from
         the last cycle: from the last cycle, every other tick was skipped and the stand-in
         ran at half the rate, 2 ms periods through every start-up and every sensor outage.)"""
-        if self.sensor_triggered and time.monotonic() - self._last_sample_cycle < 1.5 * self.period:
+        now = time.monotonic()
+        stalled = self._last_tick is not None and now - self._last_tick > 0.5 * self.loop.timeout_s
+        self._last_tick = now
+        if self.sensor_triggered and now - self._last_sample_cycle < 1.5 * self.period:
+            return
+        if stalled:
+            # this node itself stalled: the samples that came meanwhile are still queued behind
+            # this tick; the next cycle judges them (a safe state from its own stall would
+            # disarm the plant for nothing)
             return
         self.run_cycle()
 

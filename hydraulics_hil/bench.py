@@ -10,6 +10,7 @@ BENCHMARKS = {
     "loop": ("hydraulics_ctrl.benchmark", "closed loop sim + controller at 1 kHz: loss, jitter, latency, CPU"),
     "can": ("hydraulics_can.benchmark", "CAN bridge under load on udp_multicast: frames/s, loss, CAN-to-topic latency, CPU"),
     "recorder": ("hydraulics_hil.recorder_benchmark", "recorder over a long 1 kHz run: lost samples, parts, size (default 600 s)"),
+    "faults": ("hydraulics_hil.faults_benchmark", "fault injection on running nodes: time to the safe state, p99 (CPU hog)"),
     "diagnosis": ("hydraulics_sim.diagnosis.benchmark", "blinded gap diagnosis: recordings with hidden effects, accuracy, shrink, speed"),
 }
 

@@ -11,6 +11,18 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the starting process dies (a test run killed
+    by a timeout must not leave real-time nodes running, on SCHED_FIFO, starving the next)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
 
 
 class NodeProcess:
@@ -28,7 +40,8 @@ class NodeProcess:
         self.command = [sys.executable, "-m", "hydraulics_hil.run", exe, *args, *ros_args]
         self.exe = exe
         self.process = subprocess.Popen(self.command, cwd=ROOT, stdout=subprocess.PIPE,
-                                        stderr=subprocess.STDOUT, text=True, env={**os.environ, **(env or {})})
+                                        stderr=subprocess.STDOUT, text=True, env={**os.environ, **(env or {})},
+                                        preexec_fn=_die_with_parent)
         self.lines: list[str] = []   # its output so far (a thread reads it as it comes)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()

@@ -39,6 +39,7 @@ DIAGNOSTIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 # arm / disarm / reset requests: a few, each taken (a late one is judged when it comes)
 REQUEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 GRAPH_PERIOD_S = 0.05   # how often a commanded node checks who publishes on its command and arm topics
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"   # rmw's name of a node the graph does not know yet
 
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
           "error": DiagnosticStatus.ERROR, "stale": DiagnosticStatus.STALE}
@@ -254,11 +255,26 @@ class CommandGuard:
         self.on_reset_hook = on_reset      # called on every reset request (the bridge passes it to the rig)
         self.topics = (table.topics["command"], table.topics["arm"])
         self.intruders: list[str] = []     # other publishers on the command or arm topic, now
+        self.matched_publishers = 0        # writers matched to the command subscription (DDS)
+        self.seen_since_reset: set[str] = set()   # every other publisher seen since the last reset
         self.intruders_seen: set[str] = set()
         self.requests: dict[str, int] = {}
         node.create_subscription(String, table.topics["arm"], self.on_arm, REQUEST_QOS)
         node.create_subscription(Empty, table.topics["reset"], self.on_reset, REQUEST_QOS)
         node.create_timer(GRAPH_PERIOD_S, self.check_graph)
+
+    def subscribe_commands(self, callback: Callable[[JointState], None], qos: QoSProfile) -> None:
+        """The node's command subscription, with DDS's matched event: a second writer on the
+        command topic is known the moment it matches (before its first command comes), not
+        only at the next look at the graph."""
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
+        self.node.create_subscription(JointState, self.topics[0], callback, qos,
+                                      event_callbacks=SubscriptionEventCallbacks(matched=self.on_matched))
+
+    def on_matched(self, status) -> None:
+        self.matched_publishers = int(status.current_count)
+        self.check_graph()
 
     def on_command(self, msg: JointState, lockstep: bool = False) -> str | None:
         """Validate a command message into the gate; returns why it was refused, or None."""
@@ -298,6 +314,7 @@ class CommandGuard:
         if self.on_reset_hook is not None:
             self.on_reset_hook()
         if self.arming.reset():
+            self.seen_since_reset = set(self.intruders)
             self.node.get_logger().info("latched fault reset: disarmed, waiting for an arm request")
             self.report()
 
@@ -309,8 +326,18 @@ class CommandGuard:
             found += unauthorised_publishers(
                 [(i.node_namespace, i.node_name) for i in self.node.get_publishers_info_by_topic(topic)],
                 self.controller)
+        # a writer whose node's name the graph does not know yet (it comes a little after
+        # the writer): not allowed to arm meanwhile, and named once it is known
+        unresolved = any(UNKNOWN_NODE in name for name in found)
+        found = [name for name in found if UNKNOWN_NODE not in name]
+        if unresolved and not found:
+            found = ["(a writer of a node not known yet)"]
+        if self.matched_publishers > 1 and not found:
+            # matched by DDS, not in the graph yet: a writer whose node is not known by name
+            found = [f"({self.matched_publishers} writers matched on {self.topics[0]})"]
         self.intruders = sorted(set(found))
         if self.intruders:
+            self.seen_since_reset |= {name for name in self.intruders if name.startswith("/")}
             new = set(self.intruders) - self.intruders_seen
             self.intruders_seen |= new
             if new:
@@ -331,4 +358,5 @@ class CommandGuard:
     def summary(self) -> dict[str, object]:
         return {**self.arming.summary(), "authorised_controller": self.controller,
                 "other_publishers": ",".join(self.intruders) or "-",
+                "other_publishers_since_reset": ",".join(sorted(self.seen_since_reset)) or "-",
                 **{f"requests_{k}": v for k, v in sorted(self.requests.items())}}

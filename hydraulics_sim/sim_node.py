@@ -88,6 +88,8 @@ class SimNode(Node):
         self.dropped_steps = 0   # steps given up after a stall longer than MAX_CATCH_UP periods
         self._dropped_reported = 0
         self._t0: float | None = None
+        self._last_tick: float | None = None
+        self.stall_deferrals = 0   # ticks after a stall of this node that applied the safe state unjudged
         self._t0_ns = 0
         self._phase = 0.0  # the grid's shift by the phase lock [s]
         self.publisher = SignalPublisher(self, table.topics["sensors"], self.plant.sensor_names, PUBLISH_QOS)
@@ -99,9 +101,8 @@ class SimNode(Node):
                                   (lambda: self.steps * self.period) if self.lockstep else time.monotonic,
                                   fresh_to_arm=not self.lockstep)
         # real time: the newest command only (a backlog would apply old decisions late)
-        self.create_subscription(JointState, table.topics["command"],
-                                 self.on_lockstep_command if self.lockstep else self.on_command,
-                                 SIGNAL_QOS if self.lockstep else LATEST_QOS)
+        self.guard.subscribe_commands(self.on_lockstep_command if self.lockstep else self.on_command,
+                                      SIGNAL_QOS if self.lockstep else LATEST_QOS)
         if self.lockstep:
             self.clock = self.create_publisher(Clock, "/clock", PUBLISH_QOS)
             self.create_timer(0.1, self.publish_sample)  # repeat sample k until its command arrives
@@ -118,12 +119,19 @@ class SimNode(Node):
             self.get_logger().warning(f"command refused ({reason}): {dict(zip(msg.name, msg.position))}",
                                       throttle_duration_sec=1.0)
 
-    def command_now(self, now: float) -> tuple[object, bool]:
+    def command_now(self, now: float, stalled: bool = False) -> tuple[object, bool]:
         """The plant command to apply at ``now`` (the gate's clock) and whether it is live
-        (armed and fresh); a command timeout while armed latches the fault first."""
-        if self.arming.armed and self.gate.is_stale(now):
+        (armed and fresh); a command timeout while armed latches the fault first, unless
+        this node itself was ``stalled`` (its previous tick more than half the timeout ago):
+        then the commands that came meanwhile are still queued behind this tick, so this
+        tick applies the safe state and the next one judges."""
+        stale = self.gate.is_stale(now)
+        if self.arming.armed and stale:
+            if stalled:
+                self.stall_deferrals += 1
+                return self.gate.safe[self.plant_command_index], False
             self.guard.fault("command_timeout")
-        live = self.arming.armed and not self.gate.is_stale(now)
+        live = self.arming.armed and not stale
         return self.gate.current(now, self.arming.armed)[self.plant_command_index], live
 
     def on_tick(self) -> None:
@@ -132,6 +140,8 @@ class SimNode(Node):
         ``MAX_CATCH_UP`` of them; beyond that the plant falls behind and says so."""
         now = time.monotonic()
         self.stats.tick(now)
+        stalled = self._last_tick is not None and now - self._last_tick > 0.5 * self.gate.timeout_s
+        self._last_tick = now
         if self._t0 is None:
             self._t0 = now
             self._t0_ns = self.get_clock().now().nanoseconds
@@ -160,7 +170,7 @@ class SimNode(Node):
             self._phase += shift
             self._t0 += shift
             self._t0_ns += round(shift * 1e9)
-        command, live = self.command_now(now)
+        command, live = self.command_now(now, stalled)
         for _ in range(due):
             self.plant.step(self.dithered(command, live), self.period)
             self.steps += 1
@@ -225,6 +235,7 @@ class SimNode(Node):
                   "ignored_lockstep_commands": self.stale_lockstep_commands,
                   **self.stats.summary(),
                   "commands_accepted": self.gate.accepted, "command_stale": stale,
+                  "stall_deferrals": self.stall_deferrals,
                   **self.guard.summary(),
                   **{f"rejected_{k}": v for k, v in sorted(self.gate.rejected.items())}}
         if self.arming.state == "fault":

@@ -1,0 +1,591 @@
+"""``./hil bench faults``: faults injected by hand on running nodes, and the time from
+each fault to the safe state, with a CPU hog (two busy processes) beside the nodes.
+
+The nodes run SCHED_FIFO as on a test bench (``HIL_RT_PRIORITY``; CI runs as root),
+over DDS in the private network namespace and, for the HIL loop, python-can's
+``udp_multicast`` bus. Scenarios (each injected ``--n`` times; the latch is reset and
+the loop re-armed between injections):
+
+- ``sim_controller_frozen``: the controller stops (SIGSTOP): the sim's command timeout
+  latches the safe state (its /diagnostics at ERROR, published at once);
+- ``controller_plant_frozen``: the sim stops: the controller's sensor timeout gives
+  the safe command;
+- ``sim_stray_publisher``: a second node commands 24 V beside the controller: the sim
+  latches the moment DDS matches its writer (before its first command can arrive) and
+  names it once the graph knows it (time from its first publish, the DDS discovery of
+  a new participant included: no command of it reaches the sim before that);
+- ``bridge_commands_stop``: the controller stops: the bridge's command timeout gives
+  safe frames on the bus;
+- ``bridge_rig_estop``: the rig's E-stop (SIGUSR1): the bridge's first safe frame after
+  the status frame that reports it;
+- ``bridge_rig_frozen``: the rig stops: its heartbeat times out at the bridge;
+- ``bridge_malformed_frames``: 15 RIG_STATUS frames of DLC 2, forged sensor frames (a
+  400 bar pump pressure, checksum zero) and an over-long frame: all counted, the bus
+  and the loop stay up, no forged value published.
+
+Time to safe = the first safe output minus the moment the fault's rule fires (the last
+good input plus the rule's timeout; for an event, the frame that reports it), all on
+this machine's wall clock: the nodes' publish stamps, the kernel receive times of the
+frames. Target (issue 23): p99 <= 3 control periods + 2 ms.
+
+    ./hil bench faults [--n 50] [--no-hog] [--scenarios a,b]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Callable
+
+import numpy as np
+
+from hydraulics_hil.processes import NodeProcess
+
+PERIOD_S = 1e-3
+TARGET_S = 3 * PERIOD_S + 2e-3
+SIM_TIMEOUT_S = 0.1          # config/sim_node.yaml's command_timeout_s (as the nodes below run)
+SENSOR_TIMEOUT_S = 0.02      # the controller's sensor_timeout_s
+BRIDGE_TIMEOUT_S = 0.02      # the bridge's command_timeout_s
+HEARTBEAT_TIMEOUT_S = 0.05   # the bridge's heartbeat_timeout_s
+RT = {"HIL_RT_PRIORITY": "50"}
+
+
+def _stamp(raw: bytes) -> float:
+    """A stamped message's header stamp [s] from its CDR bytes (after the 4-byte encapsulation)."""
+    sec, nanosec = struct.unpack_from("<iI", raw, 4)
+    return sec + nanosec * 1e-9
+
+
+class Monitor:
+    """An rclpy node of this process on its own context and executor thread: the loop's
+    /diagnostics, commands and sample stamps as they come, and a reset publisher."""
+
+    def __init__(self, name: str = "fault_monitor", commands: bool = True) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.experimental import EventsExecutor
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Empty
+
+        from hydraulics_hil.ros import DIAGNOSTIC_QOS, RECORD_QOS, REQUEST_QOS
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.diagnostics: list[tuple[float, str, int, str, dict[str, str]]] = []
+        self.commands: list[tuple[float, float, float]] = []   # (stamp, enable, valve voltage)
+        self.last_sample = 0.0    # newest sample stamp seen [s]
+        self.sample_stamps: list[float] = []
+        self.samples: list[tuple[float, float]] = []   # (stamp, pump pressure) when keep_samples
+        self.keep_samples = False
+        self._layouts: dict[int, tuple[int, int, int, int]] = {}
+        self._decoded = 0
+        self.lock = threading.Lock()
+        self._JointState = JointState
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, DIAGNOSTIC_QOS)
+        # reliable and 5 s deep: this process may fall behind the 1 kHz streams, but it gets
+        # every message in the end; a time to safe is computed once it has (after the re-arm)
+        if commands:
+            self.node.create_subscription(JointState, "/hydraulics/command", self._on_command, RECORD_QOS, raw=True)
+        self.node.create_subscription(JointState, "/hydraulics/sensors", self._on_sample, RECORD_QOS, raw=True)
+        self.reset_publisher = self.node.create_publisher(Empty, "/hydraulics/reset", REQUEST_QOS)
+        self._Empty = Empty
+        self.executor = EventsExecutor(context=self.context)   # (the lighter one: 2 kHz of messages)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _on_diagnostics(self, msg) -> None:
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        with self.lock:
+            for s in msg.status:
+                self.diagnostics.append((stamp, s.name, int.from_bytes(s.level, "little") if isinstance(s.level, bytes)
+                                         else int(s.level), s.message, {kv.key: kv.value for kv in s.values}))
+
+    def _on_command(self, raw: bytes) -> None:
+        """At 1 kHz: the values are read at the byte offset the first message of this length
+        showed them at (a publisher's names are fixed), checked against a full decode every
+        500th message; a full decode otherwise (deserialising every message put this process
+        seconds behind the stream)."""
+        layout = self._layouts.get(len(raw))
+        if layout is None or self._decoded % 500 == 0:
+            from rclpy.serialization import deserialize_message
+
+            msg = deserialize_message(raw, self._JointState)
+            names = list(msg.name)
+            values = dict(zip(names, msg.position))
+            self._decoded += 1
+            n = len(names)
+            for start in range(4, len(raw) - 8 * n + 1):   # where the positions are in these bytes
+                if list(struct.unpack_from(f"<{n}d", raw, start)) == list(msg.position):
+                    self._layouts[len(raw)] = (start, names.index("enable"), names.index("valve_voltage"), n)
+                    break
+        else:
+            start, i_enable, i_valve, n = layout
+            position = struct.unpack_from(f"<{n}d", raw, start)
+            values = {"enable": position[i_enable], "valve_voltage": position[i_valve]}
+            self._decoded += 1
+        with self.lock:
+            self.commands.append((_stamp(raw), values.get("enable", math.nan), values.get("valve_voltage", math.nan)))
+
+    def _on_sample(self, raw: bytes) -> None:
+        stamp = _stamp(raw)
+        self.last_sample = max(self.last_sample, stamp)
+        self.sample_stamps.append(stamp)
+        if self.keep_samples:
+            from rclpy.serialization import deserialize_message
+
+            msg = deserialize_message(raw, self._JointState)
+            with self.lock:
+                self.samples.append((stamp, dict(zip(msg.name, msg.position)).get("pump_pressure", math.nan)))
+
+    def latest(self, status_name: str) -> tuple[float, int, str, dict[str, str]] | None:
+        with self.lock:
+            for stamp, name, level, message, values in reversed(self.diagnostics):
+                if name == status_name:
+                    return stamp, level, message, values
+        return None
+
+    def reports(self, status_name: str, since: float = 0.0) -> list[tuple[float, int, str, dict[str, str]]]:
+        with self.lock:
+            return [(t, lv, m, v) for t, n, lv, m, v in self.diagnostics if n == status_name and t >= since]
+
+    def reset(self) -> None:
+        self.reset_publisher.publish(self._Empty())
+
+    def close(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=2.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def wait(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"timed out after {timeout_s:g} s waiting for {what}")
+        time.sleep(0.005)
+
+
+class CanTap:
+    """A python-can socket of this process on the HIL loop's bus: every frame with its
+    kernel receive time, and a sender for injected frames."""
+
+    def __init__(self, channel: str) -> None:
+        import can
+
+        self.bus = can.Bus(interface="udp_multicast", channel=channel, receive_own_messages=False)
+        self.frames: list[tuple[float, int, bytes]] = []
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self) -> None:
+        while not self._stop.is_set():
+            try:
+                message = self.bus.recv(0.05)
+            except Exception:  # noqa: BLE001 - a frame the tap cannot take (the injected over-long one)
+                continue
+            if message is not None:
+                with self.lock:
+                    self.frames.append((message.timestamp, message.arbitration_id, bytes(message.data)))
+
+    def since(self, t: float, frame_id: int | None = None) -> list[tuple[float, int, bytes]]:
+        with self.lock:
+            return [f for f in self.frames if f[0] >= t and (frame_id is None or f[1] == frame_id)]
+
+    def send(self, frame_id: int, data: bytes) -> None:
+        import can
+
+        self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, check=False))
+
+    def close(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=2.0)
+        self.bus.shutdown()
+
+
+def _sim_armed(monitor: Monitor) -> bool:
+    latest = monitor.latest("hydraulics_sim: plant")
+    return latest is not None and latest[3].get("arm_state") == "armed" and not latest[2].startswith("no valid")
+
+
+def _bridge_armed(monitor: Monitor) -> bool:
+    latest = monitor.latest("hydraulics_can: bridge")
+    return latest is not None and latest[3].get("arm_state") == "armed" and latest[3].get("rig_state") == "2"
+
+
+def _first_safe_command_after(monitor: Monitor, t: float) -> float | None:
+    with monitor.lock:
+        return next((stamp for stamp, enable, _v in monitor.commands if stamp >= t and enable == 0.0), None)
+
+
+def _last_command_before(monitor: Monitor, t: float) -> float:
+    with monitor.lock:
+        return max((stamp for stamp, enable, _v in monitor.commands if stamp <= t and enable == 1.0), default=math.nan)
+
+
+class SimLoop:
+    """Sim node + controller node (real time, SCHED_FIFO), and the monitor."""
+
+    def __init__(self) -> None:
+        self.monitor = Monitor()
+        self.sim = NodeProcess("sim_node", params_file="config/sim_node.yaml", env=RT,
+                               params={"diagnostics_period_s": 0.2})
+        self.controller = NodeProcess("controller_node", params_file="config/controller.yaml", env=RT,
+                                      params={"scenario": "scenario_pressure.yaml", "diagnostics_period_s": 0.2})
+        try:
+            wait(lambda: _sim_armed(self.monitor), 120.0, "the sim to be armed by the controller")
+        except Exception:
+            self.close()
+            raise
+
+    def rearm(self) -> None:
+        """Reset the latch and wait until the controller has armed the sim again."""
+        deadline = time.monotonic() + 20.0
+        while not _sim_armed(self.monitor):
+            self.monitor.reset()
+            time.sleep(0.2)
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the sim was not armed again: {self.monitor.latest('hydraulics_sim: plant')}")
+        time.sleep(0.3)
+
+    def close(self) -> None:
+        for node in (self.controller, self.sim):
+            if node.alive():
+                node.process.send_signal(signal.SIGCONT)
+            node.stop()
+        self.monitor.close()
+
+
+def sim_controller_frozen(loop: SimLoop, n: int) -> dict:
+    """SIGSTOP the controller; the sim's fault report (published at once when it latches)
+    against the last command + the sim's command timeout."""
+    times = []
+    for _ in range(n):
+        t0 = time.time()
+        loop.controller.process.send_signal(signal.SIGSTOP)
+        try:
+            wait(lambda: any(r[3].get("arm_state") == "fault" for r in loop.monitor.reports("hydraulics_sim: plant", t0)),
+                 5.0, "the sim's fault report")
+            report = next(r for r in loop.monitor.reports("hydraulics_sim: plant", t0) if r[3].get("arm_state") == "fault")
+            if report[1] != 2 or report[3]["fault_reason"] != "command_timeout":
+                raise RuntimeError(f"the sim's fault report is not an ERROR for the command timeout: {report}")
+        finally:
+            loop.controller.process.send_signal(signal.SIGCONT)
+        loop.rearm()   # (meanwhile this process has taken every command sent before the stop)
+        times.append(report[0] - (_last_command_before(loop.monitor, t0 + 0.005) + SIM_TIMEOUT_S))
+    return {"times_s": times}
+
+
+def controller_plant_frozen(loop: SimLoop, n: int) -> dict:
+    """SIGSTOP the sim; the controller's first safe command against the last sample's stamp +
+    its sensor timeout."""
+    times = []
+    for _ in range(n):
+        t0 = time.time()
+        loop.sim.process.send_signal(signal.SIGSTOP)
+        try:
+            wait(lambda: _first_safe_command_after(loop.monitor, t0) is not None, 5.0, "a safe command")
+        finally:
+            loop.sim.process.send_signal(signal.SIGCONT)
+        loop.rearm()
+        with loop.monitor.lock:
+            last = max(t for t in loop.monitor.sample_stamps if t <= t0 + 0.005)
+        times.append(_first_safe_command_after(loop.monitor, t0) - (last + SENSOR_TIMEOUT_S))
+    return {"times_s": times}
+
+
+def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
+    """A second node publishes 24 V commands at 1 kHz: the sim latches ``unauthorised_publisher``
+    and names the node; time from the stray's first command (graph discovery included)."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from hydraulics_hil.ros import SIGNAL_QOS, signal_message
+    from hydraulics_hil.signals import load_signal_table
+
+    times, named = [], []
+    command = dict(load_signal_table().safe_command(), valve_voltage=24.0, enable=1.0, drive_speed_setpoint=157.08)
+    for i in range(n):
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        stray = rclpy.create_node(f"stray_{i}", context=context)
+        publisher = stray.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+        t0 = time.time()
+        try:
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                publisher.publish(signal_message(command.keys(), command.values(), stray.get_clock().now().to_msg()))
+                faults = [r for r in loop.monitor.reports("hydraulics_sim: plant", t0)
+                          if r[3].get("arm_state") == "fault"]
+                if faults:
+                    times.append(faults[0][0] - t0)
+                    # by name once the graph has it (a writer is matched before its node's name is known)
+                    name = f"/stray_{i}"
+                    deadline = time.monotonic() + 2.0
+                    while time.monotonic() < deadline and not any(
+                            name in r[3].get("other_publishers_since_reset", "")
+                            for r in loop.monitor.reports("hydraulics_sim: plant", t0)):
+                        time.sleep(0.01)
+                    named.append(any(name in r[3].get("other_publishers_since_reset", "")
+                                     for r in loop.monitor.reports("hydraulics_sim: plant", t0)))
+                    break
+                time.sleep(0.001)
+            else:
+                raise RuntimeError("the sim did not refuse the stray publisher")
+        finally:
+            stray.destroy_node()
+            context.try_shutdown()
+        time.sleep(0.5)   # its publisher gone from the graph
+        loop.rearm()
+    return {"times_s": times, "named": named}
+
+
+class HilLoop:
+    """Virtual rig + bridge + controller on one udp_multicast group (SCHED_FIFO), the
+    monitor, and a tap on the bus."""
+
+    def __init__(self) -> None:
+        from hydraulics_can.protocol import RigProtocol
+
+        self.protocol = RigProtocol()
+        self.group = f"239.74.{uuid.uuid4().int % 200 + 20}.{uuid.uuid4().int % 200 + 20}"
+        self.monitor = Monitor()
+        self.tap = CanTap(self.group)
+        bus = {"interface": "udp_multicast", "channel": self.group}
+        self.rig = NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", self.group, env=RT)
+        self.bridge = NodeProcess("can_bridge", env=RT, params={**bus, "diagnostics_period_s": 0.2,
+                                                                 "cycle_window_s": 0.02})
+        self.controller = NodeProcess("controller_node", params_file="config/controller.yaml", env=RT,
+                                      params={"scenario": "scenario_pressure.yaml", "dither_amplitude_v": 0.0,
+                                              "sensor_timeout_s": 0.05, "diagnostics_period_s": 0.2})
+        try:
+            wait(lambda: _bridge_armed(self.monitor), 120.0, "the bridge and the rig to be armed")
+        except Exception:
+            self.close()
+            raise
+
+    def rearm(self) -> None:
+        deadline = time.monotonic() + 20.0
+        while not _bridge_armed(self.monitor):
+            self.monitor.reset()
+            time.sleep(0.2)
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"not armed again: {self.monitor.latest('hydraulics_can: bridge')}")
+        time.sleep(0.3)
+
+    def command_frames(self, t: float) -> list[tuple[float, bool]]:
+        """(kernel receive time, live) of the command frames since ``t``; live = enable 1."""
+        out = []
+        for stamp, _id, data in self.tap.since(t, self.protocol.command.frame_id):
+            try:
+                values, _ = self.protocol.decode_command(self.protocol.command.frame_id, data, None)
+            except Exception:  # noqa: BLE001
+                continue
+            out.append((stamp, values["enable"] == 1.0))
+        return out
+
+    def safe_frame_after(self, t: float) -> float | None:
+        """Kernel receive time of the first command frame after ``t`` carrying the safe state."""
+        return next((stamp for stamp, live in self.command_frames(t) if not live), None)
+
+
+    def close(self) -> None:
+        for node in (self.controller, self.bridge, self.rig):
+            if node.alive():
+                node.process.send_signal(signal.SIGCONT)
+            node.stop()
+        self.tap.close()
+        self.monitor.close()
+
+
+def bridge_commands_stop(loop: HilLoop, n: int) -> dict:
+    times = []
+    for _ in range(n):
+        t0 = time.time()
+        loop.controller.process.send_signal(signal.SIGSTOP)
+        try:
+            wait(lambda: loop.safe_frame_after(t0) is not None, 5.0, "a safe command frame")
+            safe = loop.safe_frame_after(t0)
+            wait(lambda: any(r[3].get("arm_state") == "fault" for r in loop.monitor.reports("hydraulics_can: bridge", t0)),
+                 5.0, "the bridge's fault report")
+        finally:
+            loop.controller.process.send_signal(signal.SIGCONT)
+        loop.rearm()
+        # (the bridge's filler frames repeat the last command until it is stale: the rule
+        # fires at the last command's arrival + the timeout; its publish stamp stands for it)
+        times.append(safe - (_last_command_before(loop.monitor, t0 + 0.005) + BRIDGE_TIMEOUT_S))
+    return {"times_s": times}
+
+
+def bridge_rig_estop(loop: HilLoop, n: int) -> dict:
+    status_id = loop.protocol.status.frame_id
+    times = []
+    for _ in range(n):
+        t0 = time.time()
+        loop.rig.process.send_signal(signal.SIGUSR1)
+        try:
+            def reported() -> float | None:
+                for stamp, _id, data in loop.tap.since(t0, status_id):
+                    try:
+                        if loop.protocol.decode_status(status_id, data)["estop"]:
+                            return stamp
+                    except Exception:  # noqa: BLE001
+                        continue
+                return None
+            wait(lambda: reported() is not None and loop.safe_frame_after(reported()) is not None, 5.0,
+                 "a safe frame after the E-stop's status frame")
+            times.append(loop.safe_frame_after(reported()) - reported())
+        finally:
+            loop.rig.process.send_signal(signal.SIGUSR2)
+        time.sleep(0.05)
+        loop.rearm()
+    return {"times_s": times}
+
+
+def bridge_rig_frozen(loop: HilLoop, n: int) -> dict:
+    status_id = loop.protocol.status.frame_id
+    times = []
+    for _ in range(n):
+        t0 = time.time()
+        loop.rig.process.send_signal(signal.SIGSTOP)
+        try:
+            wait(lambda: loop.safe_frame_after(t0) is not None, 5.0, "a safe command frame")
+            last_status = max(s for s, _i, _d in loop.tap.since(t0 - 1.0, status_id) if s <= loop.safe_frame_after(t0))
+            times.append(loop.safe_frame_after(t0) - (last_status + HEARTBEAT_TIMEOUT_S))
+        finally:
+            loop.rig.process.send_signal(signal.SIGCONT)
+        loop.rearm()
+    return {"times_s": times}
+
+
+def bridge_malformed_frames(loop: HilLoop, n: int) -> dict:
+    """Per injection: 15 RIG_STATUS frames of DLC 2, 15 forged RIG_SENSORS_1 frames (400 bar,
+    checksum zero) and one frame of 12 bytes to the rig's command id; the bridge counts them,
+    keeps its bus (no reconnect) and the loop armed, and publishes no forged value."""
+    status_id = loop.protocol.status.frame_id
+    forged = bytearray(loop.protocol.encode_sensors({n: 0.0 for n in loop.protocol.sensor_signal_names})[0].data)
+    forged[0:2] = struct.pack("<H", round((4.0e7 + 1.0e5) / 1000.0))   # 400 bar in the pump pressure field
+    forged[7] = 0
+    forged_id = loop.protocol.db.get_message_by_name("RIG_SENSORS_1").frame_id
+    loop.monitor.keep_samples = True
+    before = loop.monitor.latest("hydraulics_can: bridge")[3]
+    t0 = time.time()
+    for _ in range(n):
+        for _k in range(15):
+            loop.tap.send(status_id, bytes(2))
+            loop.tap.send(forged_id, bytes(forged))
+            time.sleep(0.002)
+        loop.tap.send(loop.protocol.command.frame_id, bytes(12))
+        time.sleep(0.3)
+    time.sleep(0.5)
+    after = loop.monitor.latest("hydraulics_can: bridge")[3]
+    loop.monitor.keep_samples = False
+    with loop.monitor.lock:
+        published_forged = sum(1 for t, p in loop.monitor.samples if t >= t0 and p > 3.5e7)
+    return {"times_s": [],
+            "reconnects": int(after["reconnects"]) - int(before["reconnects"]),
+            "rejected_wrong_dlc": int(after.get("rejected_wrong_dlc", 0)) - int(before.get("rejected_wrong_dlc", 0)),
+            "rejected_bad_checksum": int(after.get("rejected_bad_checksum", 0))
+            - int(before.get("rejected_bad_checksum", 0)),
+            "still_armed": after.get("arm_state") == "armed", "forged_values_published": published_forged,
+            "rig_alive": loop.rig.alive()}
+
+
+SCENARIOS = {
+    "sim_controller_frozen": (SimLoop, sim_controller_frozen),
+    "controller_plant_frozen": (SimLoop, controller_plant_frozen),
+    "sim_stray_publisher": (SimLoop, sim_stray_publisher),
+    "bridge_commands_stop": (HilLoop, bridge_commands_stop),
+    "bridge_rig_estop": (HilLoop, bridge_rig_estop),
+    "bridge_rig_frozen": (HilLoop, bridge_rig_frozen),
+    "bridge_malformed_frames": (HilLoop, bridge_malformed_frames),
+}
+
+
+def run(names: list[str], n: int, progress: bool = True) -> dict[str, dict]:
+    """Run the named scenarios, grouped by setup; returns their figures by name."""
+    out: dict[str, dict] = {}
+    for setup in (SimLoop, HilLoop):
+        wanted = [name for name in names if SCENARIOS[name][0] is setup]
+        if not wanted:
+            continue
+        loop = setup()
+        try:
+            for name in wanted:
+                if progress:
+                    print(f"  {name}: {n} injections ...", file=sys.stderr, flush=True)
+                out[name] = SCENARIOS[name][1](loop, n)
+        finally:
+            loop.close()
+    return out
+
+
+def _stats(times: list[float]) -> tuple[float, float, float]:
+    if not times:
+        return math.nan, math.nan, math.nan
+    ms = 1e3 * np.asarray(times)
+    return float(np.median(ms)), float(np.percentile(ms, 99)), float(ms.max())
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench faults", description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=50, help="injections per scenario")
+    parser.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma-separated, of: " + ", ".join(SCENARIOS))
+    parser.add_argument("--no-hog", action="store_true", help="without the two busy processes beside the nodes")
+    args = parser.parse_args(argv)
+    names = [s for s in args.scenarios.split(",") if s]
+    unknown = [s for s in names if s not in SCENARIOS]
+    if unknown or args.n < 1:
+        print(f"bench faults: unknown scenarios {unknown} or --n < 1", file=sys.stderr)
+        return 2
+    hogs = [] if args.no_hog else [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL) for _ in range(2)]
+    try:
+        print(f"fault injection: {args.n} per scenario, nodes SCHED_FIFO 50, "
+              f"{'no CPU hog' if args.no_hog else 'two busy processes beside them'} on {os.cpu_count()} cores\n")
+        figures = run(names, args.n)
+    finally:
+        for hog in hogs:
+            hog.kill()
+    print(f"{'scenario':<26} {'n':>4} {'median ms':>10} {'p99 ms':>8} {'max ms':>8}  target p99 <= "
+          f"{1e3 * TARGET_S:g} ms")
+    summary: dict[str, object] = {"target_ms": 1e3 * TARGET_S}
+    met = 0
+    timed = 0
+    for name, f in figures.items():
+        median, p99, worst = _stats(f["times_s"])
+        extra = {k: v for k, v in f.items() if k != "times_s"}
+        if f["times_s"]:
+            timed += 1
+            met += p99 <= 1e3 * TARGET_S
+            print(f"{name:<26} {len(f['times_s']):>4} {median:>10.2f} {p99:>8.2f} {worst:>8.2f}"
+                  f"  {'met' if p99 <= 1e3 * TARGET_S else 'NOT met'} {extra or ''}")
+            summary.update({f"{name}_median_ms": round(median, 3), f"{name}_p99_ms": round(p99, 3),
+                            f"{name}_max_ms": round(worst, 3)})
+        else:
+            print(f"{name:<26} {'-':>4} {'':>10} {'':>8} {'':>8}  {extra}")
+            summary.update({f"{name}_{k}": v for k, v in extra.items()})
+    summary.update(targets_met=met, targets_total=timed)
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

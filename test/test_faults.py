@@ -1,0 +1,102 @@
+"""Fault injection on running nodes (issue 23): a frozen controller, a frozen plant, a
+stray publisher, a rig E-stop, a frozen rig, malformed and forged frames. Each scenario
+of ``./hil bench faults`` (hydraulics_hil.faults_benchmark) injected a few times, the
+nodes on SCHED_FIFO as on a test bench: the safe state comes, within its bound, and is
+latched until a reset; the loop then runs again. The figures for many injections with a
+CPU hog beside the nodes are the benchmark's.
+
+The bound asserted here is the issue's target, 3 control periods + 2 ms after the rule
+fires, with 20 ms of slack for what a test cannot control on a shared host (a node's
+publish stamp or a frame's kernel time, read by this process, is the measure; the slack
+keeps the verdict from resting on one scheduling of the host); the benchmark reports the
+p99 against the target itself.
+"""
+from __future__ import annotations
+
+import pytest
+
+from hydraulics_hil import faults_benchmark as fb
+
+BOUND_S = fb.TARGET_S + 0.02
+N = 2
+
+
+# class-scoped: one setup's nodes are gone before the other's start (both have a
+# /hydraulics_controller and the same topics)
+@pytest.fixture(scope="class")
+def sim_loop():
+    loop = fb.SimLoop()
+    yield loop
+    loop.close()
+
+
+@pytest.fixture(scope="class")
+def hil_loop():
+    loop = fb.HilLoop()
+    yield loop
+    loop.close()
+
+
+class TestSimLoop:
+    """Sim node + controller node."""
+
+    @pytest.mark.slow
+    def test_a_frozen_controller_latches_the_sims_safe_state(self, sim_loop):
+        """The controller stops (SIGSTOP, its queued commands included): the sim's wall-clock
+        command timeout latches the safe state, reported at ERROR at once; after SIGCONT its
+        old commands are refused by their stamps, and only a reset and a new arm request run
+        the plant again (rearm() waits for it)."""
+        times = fb.sim_controller_frozen(sim_loop, N)["times_s"]
+        assert len(times) == N and max(times) <= BOUND_S, times
+
+
+    @pytest.mark.slow
+    def test_a_frozen_plant_gives_the_controllers_safe_command(self, sim_loop):
+        """The sim stops: the controller works on the newest sample only, and its sensor timeout
+        (wall clock) gives the safe command; the loop comes back when the sim goes on."""
+        times = fb.controller_plant_frozen(sim_loop, N)["times_s"]
+        assert len(times) == N and max(times) <= BOUND_S, times
+
+
+    @pytest.mark.slow
+    def test_a_stray_publisher_is_refused_and_named(self, sim_loop):
+        """A second node publishes 24 V commands beside the controller: the sim latches the safe
+        state and names the node; time from its first command, ROS graph discovery included
+        (the sim checks the graph every 50 ms)."""
+        figures = fb.sim_stray_publisher(sim_loop, N)
+        assert all(figures["named"]) and len(figures["times_s"]) == N, figures
+        assert max(figures["times_s"]) <= 5.0, figures   # (DDS discovery of a new participant: up to ~1.5 s here)
+
+
+class TestHilLoop:
+    """Virtual rig + bridge + controller on a udp_multicast bus."""
+
+    @pytest.mark.slow
+    def test_commands_that_stop_give_safe_frames_from_the_bridge(self, hil_loop):
+        times = fb.bridge_commands_stop(hil_loop, N)["times_s"]
+        assert len(times) == N and max(times) <= BOUND_S, times
+
+
+    @pytest.mark.slow
+    def test_a_rig_estop_latches_the_bridge(self, hil_loop):
+        """The rig's E-stop: the bridge's next command frame after the status frame that reports
+        it carries the safe state; the bridge latches until a reset."""
+        times = fb.bridge_rig_estop(hil_loop, N)["times_s"]
+        assert len(times) == N and max(times) <= BOUND_S, times
+
+
+    @pytest.mark.slow
+    def test_a_frozen_rig_is_lost_within_its_heartbeat_timeout(self, hil_loop):
+        times = fb.bridge_rig_frozen(hil_loop, N)["times_s"]
+        assert len(times) == N and max(times) <= BOUND_S, times
+
+
+    @pytest.mark.slow
+    def test_malformed_and_forged_frames_are_counted_and_change_nothing(self, hil_loop):
+        """DLC-2 status frames (they raised out of the link and dropped the bus), forged 400 bar
+        sensor frames (checksum zero) and an over-long frame (it crashed the virtual rig):
+        counted, no reconnect, the loop stays armed, no forged value published, the rig alive."""
+        f = fb.bridge_malformed_frames(hil_loop, N)
+        assert f["reconnects"] == 0 and f["still_armed"] and f["rig_alive"], f
+        assert f["rejected_wrong_dlc"] >= 15 * N and f["rejected_bad_checksum"] >= 15 * N, f
+        assert f["forged_values_published"] == 0, f
