@@ -322,19 +322,20 @@ class CommandGuard:
         from hydraulics_hil.commands import unauthorised_publishers
 
         found: list[str] = []
+        listed = 0   # writers the graph lists on the command topic
         for topic in self.topics:
-            found += unauthorised_publishers(
-                [(i.node_namespace, i.node_name) for i in self.node.get_publishers_info_by_topic(topic)],
-                self.controller)
+            infos = self.node.get_publishers_info_by_topic(topic)
+            listed = listed or len(infos)
+            found += unauthorised_publishers([(i.node_namespace, i.node_name) for i in infos], self.controller)
         # a writer whose node's name the graph does not know yet (it comes a little after
         # the writer): not allowed to arm meanwhile, and named once it is known
         unresolved = any(UNKNOWN_NODE in name for name in found)
         found = [name for name in found if UNKNOWN_NODE not in name]
         if unresolved and not found:
             found = ["(a writer of a node not known yet)"]
-        if self.matched_publishers > 1 and not found:
+        if self.matched_publishers > listed and not found:
             # matched by DDS, not in the graph yet: a writer whose node is not known by name
-            found = [f"({self.matched_publishers} writers matched on {self.topics[0]})"]
+            found = [f"({self.matched_publishers} writers matched on {self.topics[0]}, {listed} listed)"]
         self.intruders = sorted(set(found))
         if self.intruders:
             self.seen_since_reset |= {name for name in self.intruders if name.startswith("/")}

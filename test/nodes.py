@@ -74,3 +74,7 @@ class Commander:
 
     def reset(self) -> None:
         self.reset_publisher.publish(self._Empty())
+
+    def destroy(self) -> None:
+        for publisher in (self.command, self.arm_publisher, self.reset_publisher):
+            self.node.destroy_publisher(publisher)

@@ -150,6 +150,7 @@ def run_lockstep(ros_node, inputs: np.ndarray) -> np.ndarray:
         assert spin_until(ros_node, lambda: len(samples) > len(inputs), timeout=60.0), (len(samples), sim.output)
     ros_node.destroy_subscription(subscription)
     ros_node.destroy_timer(timer)
+    commander.destroy()
     return np.array([samples[k] for k in range(1, len(inputs) + 1)])
 
 
