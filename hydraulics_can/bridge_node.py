@@ -43,7 +43,7 @@ from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from hydraulics_can.link import RigLink
+from hydraulics_can.link import RigLink, enlarge_receive_buffer
 from hydraulics_can.protocol import HOST_ARM, HOST_IDLE, HOST_RESET, STATE_FAULT, RigProtocol, is_malformed_frame
 from hydraulics_hil.commands import Arming, CommandGate
 from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, CommandGuard, SignalPublisher,
@@ -403,29 +403,6 @@ def raise_reader_priority() -> None:
         return
     level = min(os.sched_getparam(0).sched_priority + 1, os.sched_get_priority_max(os.SCHED_FIFO))
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(level))   # pid 0: this thread only (Linux)
-
-
-RECEIVE_BUFFER_BYTES = 4 << 20  # ~1 s of frames at 8,000 frames/s (the kernel doubles and caps it)
-
-
-def enlarge_receive_buffer(bus: can.BusABC) -> None:
-    """A larger socket receive buffer, so that a stall of this process does not overflow
-    it (socketcan and udp_multicast; other interfaces keep theirs). As root SO_RCVBUFFORCE
-    passes net.core.rmem_max."""
-    sockets = [getattr(bus, "socket", None)]
-    multicast = getattr(bus, "_multicast", None)
-    sockets.append(getattr(multicast, "_socket", None))
-    for sock in sockets:
-        if not isinstance(sock, socket.socket):
-            continue
-        for option in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
-            if option is None:
-                continue
-            try:
-                sock.setsockopt(socket.SOL_SOCKET, option, RECEIVE_BUFFER_BYTES)
-                break
-            except OSError:
-                continue
 
 
 def main(args: list[str] | None = None) -> int:

@@ -16,6 +16,7 @@ invalid, the frame carries the safe state.
 from __future__ import annotations
 
 import math
+import socket
 from collections import Counter
 
 import can
@@ -188,3 +189,26 @@ class RigLink:
         frame = self.protocol.encode_heartbeat(host_state, self.heartbeat_counter)
         self.heartbeat_counter = (self.heartbeat_counter + 1) % 16
         return frame
+
+
+RECEIVE_BUFFER_BYTES = 4 << 20  # ~1 s of frames at 8,000 frames/s (the kernel doubles and caps it)
+
+
+def enlarge_receive_buffer(bus: can.BusABC) -> None:
+    """A larger socket receive buffer, so that a stall of this process does not overflow
+    it (socketcan and udp_multicast; other interfaces keep theirs). As root SO_RCVBUFFORCE
+    passes net.core.rmem_max."""
+    sockets = [getattr(bus, "socket", None)]
+    multicast = getattr(bus, "_multicast", None)
+    sockets.append(getattr(multicast, "_socket", None))
+    for sock in sockets:
+        if not isinstance(sock, socket.socket):
+            continue
+        for option in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+            if option is None:
+                continue
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, option, RECEIVE_BUFFER_BYTES)
+                break
+            except OSError:
+                continue

@@ -87,6 +87,11 @@ class ControlLoop:
                                             u_min=command_limits.minimum, u_max=command_limits.maximum,
                                             dither=dither)
         p = bench["parameters"]
+        used = ("n_pistons", "piston_pitch_radius", "piston_area", "swash_max_angle", "line_volume", "bulk_modulus")
+        bad = [f"{k} = {p.get(k)!r}" for k in used
+               if not isinstance(p.get(k), (int, float)) or not math.isfinite(p[k]) or not p[k] > 0]
+        if bad:   # (a negative line volume made the pressure law's feed-forward push the wrong way)
+            raise ValueError(f"bench file: the pressure loop's parameters must be finite and positive: {', '.join(bad)}")
         displacement = 2 * p["n_pistons"] * p["piston_pitch_radius"] * p["piston_area"] * math.tan(p["swash_max_angle"])
         if kind == "model":
             self.outer = ModelBasedPressureController(

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import os
 import sys
 from pathlib import Path
@@ -25,22 +26,65 @@ def header(name: str, unit: str) -> str:
     return f"{name} [{unit}]"
 
 
-def bag_to_table(path: str | Path, partial: bool = False) -> dict[str, np.ndarray]:
+DAMAGE_SHOWN = 5   # damaged messages named one by one in a message
+
+
+def damage_check(table, names, values) -> str | None:
+    """Why a decoded signal message cannot be a recording's message (bytes damaged in
+    the bag), or None: an unknown signal name, a value that is not finite or outside the
+    signal table's range (beyond its transducer's). (A stamp is not judged: a lockstep
+    recording's are sim time, far from when the recorder took them.)"""
+    for name, value in zip(names, values):
+        try:
+            signal = table.by_name(name)
+        except KeyError:
+            return f"unknown signal name {name!r}"
+        if not signal.in_range(float(value)):
+            return f"{name} = {float(value)!r} {signal.unit} is outside [{signal.minimum}, {signal.maximum}]"
+    return None
+
+
+def bag_to_table(path: str | Path, partial: bool = False, damaged: list | None = None) -> dict[str, np.ndarray]:
     """Columns by signal name (plus ``time``) from a bag's sensor and command topics.
     Time [s] = the sensor samples' stamps; commands are held from their receive time.
-    Needs no ROS install: the CDR bytes are decoded by rosbags' Jazzy type store."""
+    Needs no ROS install: the CDR bytes are decoded by rosbags' Jazzy type store.
+
+    Every message is checked (:func:`damage_check`, and whether it decodes at all): a
+    damaged one is never a silent value. Without ``partial`` the first is a BagError
+    naming where it is; with it, damaged messages are left out and ``(record time [s],
+    topic, reason)`` of each goes to ``damaged``, as the unreadable parts do (reason
+    starting "part").
+
+    Raises:
+        BagError: an unreadable part or a damaged message (without ``partial``).
+    """
     from rosbags.typesys import Stores, get_typestore
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
     table = load_signal_table()
     sensors, commands = [], []
-    for topic, _type, t_ns, raw in read_raw(path, [table.topics["sensors"], table.topics["command"]], partial=partial):
-        msg = typestore.deserialize_cdr(raw, "sensor_msgs/msg/JointState")
+    skipped: list = []
+    damaged = damaged if damaged is not None else []
+    for topic, _type, t_ns, raw in read_raw(path, [table.topics["sensors"], table.topics["command"]],
+                                            partial=partial, skipped=skipped):
+        try:
+            msg = typestore.deserialize_cdr(raw, "sensor_msgs/msg/JointState")
+            reason = damage_check(table, msg.name, msg.position)
+        except Exception as error:  # noqa: BLE001 - whatever damaged bytes make the decoder raise
+            reason = f"does not decode ({type(error).__name__}: {error})"
+        if reason is not None:
+            if not partial:
+                raise BagError(f"{path}: a damaged message on {topic} recorded at {t_ns * 1e-9:.6f} s: {reason} "
+                               f"(bag_to_csv / diagnose --partial leave damaged messages out and say where)")
+            damaged.append((t_ns * 1e-9, topic, reason))
+            continue
         values = dict(zip(msg.name, msg.position))
         if topic == table.topics["sensors"]:
             sensors.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t_ns, values))
         else:
             commands.append((t_ns, msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, values))
+    damaged += [(math.nan, file, f"part unreadable after message {position}: {why}")
+                for file, position, why in skipped]
     if not sensors:
         raise ValueError(f"{path}: no sensor messages on {table.topics['sensors']}")
     sensors.sort(key=lambda s: s[0])
@@ -199,16 +243,41 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bag_to_csv", description="rosbag2 bag -> CSV of the signal table")
     parser.add_argument("bag")
     parser.add_argument("csv")
-    parser.add_argument("--partial", action="store_true", help="export what is readable of a damaged recording")
+    parser.add_argument("--partial", action="store_true",
+                        help="export what is readable of a damaged recording (and say what is left out, where)")
     args = parser.parse_args(argv)
+    damaged: list = []
     try:
-        columns = bag_to_table(args.bag, partial=args.partial)
+        columns = bag_to_table(args.bag, partial=args.partial, damaged=damaged)
         write_csv(columns, args.csv)
     except (BagError, ValueError, OSError) as error:
         return fail("bag_to_csv", error)
+    report_damage("bag_to_csv", args.bag, damaged, columns["time"])
     print(f"{args.csv}: {columns['time'].size} rows, {len(columns) - 1} signals, "
           f"{columns['time'][-1] - columns['time'][0]:.3f} s")
     return 0
+
+
+def report_damage(prog: str, path, damaged: list, time: np.ndarray) -> None:
+    """Say on stderr what a partial read left out of ``path``: how many damaged messages
+    (the first few by record time and reason), unreadable parts, and the holes they leave
+    in the sample times (gaps over 1.5 sample periods)."""
+    if not damaged:
+        return
+    messages = [d for d in damaged if not d[2].startswith("part unreadable")]
+    parts = [d for d in damaged if d[2].startswith("part unreadable")]
+    lines = [f"{prog}: warning: {path}: {len(messages)} damaged messages left out, {len(parts)} unreadable parts"]
+    lines += [f"  at {t:.6f} s on {topic}: {why}" for t, topic, why in messages[:DAMAGE_SHOWN]]
+    lines += [f"  {topic}: {why}" for _t, topic, why in parts]
+    if time.size > 2:
+        dt = np.diff(time)
+        period = float(np.median(dt))
+        holes = np.flatnonzero(dt > 1.5 * period)
+        missing = float(np.sum(dt[holes] - period))
+        lines.append(f"  {holes.size} holes in the sample times, {missing:.3f} s missing in all"
+                     + (f", the longest {float(dt[holes].max() - period):.3f} s after {time[holes[np.argmax(dt[holes])]]:.3f} s"
+                        if holes.size else ""))
+    print("\n".join(lines), file=sys.stderr)
 
 
 def main_to_bag(argv: list[str] | None = None) -> int:

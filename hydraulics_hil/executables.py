@@ -17,4 +17,5 @@ EXECUTABLES = {
     "rig_recordings": "hydraulics_can.rig_recordings:main",
     "lockstep_hil": "hydraulics_can.lockstep_hil:main",
     "diagnose": "hydraulics_sim.diagnosis.cli:main",
+    "rig_reset": "hydraulics_hil.reset_tool:main",
 }

@@ -68,7 +68,7 @@ class Monitor:
     """An rclpy node of this process on its own context and executor thread: the loop's
     /diagnostics, commands and sample stamps as they come, and a reset publisher."""
 
-    def __init__(self, name: str = "fault_monitor", commands: bool = True) -> None:
+    def __init__(self, name: str = "fault_monitor", samples: bool = True) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.experimental import EventsExecutor
@@ -93,9 +93,9 @@ class Monitor:
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, DIAGNOSTIC_QOS)
         # reliable and 5 s deep: this process may fall behind the 1 kHz streams, but it gets
         # every message in the end; a time to safe is computed once it has (after the re-arm)
-        if commands:
-            self.node.create_subscription(JointState, "/hydraulics/command", self._on_command, RECORD_QOS, raw=True)
-        self.node.create_subscription(JointState, "/hydraulics/sensors", self._on_sample, RECORD_QOS, raw=True)
+        self.node.create_subscription(JointState, "/hydraulics/command", self._on_command, RECORD_QOS, raw=True)
+        if samples:
+            self.node.create_subscription(JointState, "/hydraulics/sensors", self._on_sample, RECORD_QOS, raw=True)
         self.reset_publisher = self.node.create_publisher(Empty, "/hydraulics/reset", REQUEST_QOS)
         self._Empty = Empty
         self.executor = EventsExecutor(context=self.context)   # (the lighter one: 2 kHz of messages)
@@ -182,29 +182,68 @@ def wait(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
         time.sleep(0.005)
 
 
-class CanTap:
-    """A python-can socket of this process on the HIL loop's bus: every frame with its
-    kernel receive time, and a sender for injected frames."""
+def _tap_process(channel: str, ids: list[int], out, ready, stop) -> None:
+    """The tap's reader, a process of its own: a Python reader of all 5,000 frames/s of the
+    loop sharing a GIL with the monitor put the monitor seconds behind its topics. It keeps
+    the frames of ``ids`` only and passes them on, with the kernel's receive times."""
+    import can
 
-    def __init__(self, channel: str) -> None:
+    from hydraulics_can.link import enlarge_receive_buffer
+    from hydraulics_can.protocol import is_malformed_frame
+
+    wanted = set(ids)
+    with can.Bus(interface="udp_multicast", channel=channel, receive_own_messages=False) as bus:
+        enlarge_receive_buffer(bus)
+        ready.set()
+        batch = []
+        while not stop.is_set():
+            try:
+                message = bus.recv(0.02)
+            except Exception as error:  # noqa: BLE001 - the injected over-long frame
+                if is_malformed_frame(error):
+                    continue
+                raise
+            if message is not None and message.arbitration_id in wanted:
+                batch.append((message.timestamp, message.arbitration_id, bytes(message.data)))
+            if batch and (message is None or len(batch) >= 20):
+                out.put(batch)
+                batch = []
+
+
+class CanTap:
+    """A reader on the HIL loop's bus (a process of its own) that keeps the command and
+    status frames with their kernel receive times, and a sender for injected frames."""
+
+    def __init__(self, channel: str, ids: list[int]) -> None:
+        import multiprocessing as mp
+
         import can
 
-        self.bus = can.Bus(interface="udp_multicast", channel=channel, receive_own_messages=False)
+        context = mp.get_context("spawn")
+        self.queue, ready, self._stop = context.Queue(), context.Event(), context.Event()
+        self.process = context.Process(target=_tap_process, args=(channel, ids, self.queue, ready, self._stop),
+                                       daemon=True)
+        self.process.start()
+        if not ready.wait(60.0):
+            self.process.kill()
+            raise RuntimeError("the CAN tap did not start")
+        self.bus = can.Bus(interface="udp_multicast", channel=channel, receive_own_messages=False)   # sends only
         self.frames: list[tuple[float, int, bytes]] = []
         self.lock = threading.Lock()
-        self._stop = threading.Event()
-        self.thread = threading.Thread(target=self._read, daemon=True)
+        self._done = threading.Event()
+        self.thread = threading.Thread(target=self._collect, daemon=True)
         self.thread.start()
 
-    def _read(self) -> None:
-        while not self._stop.is_set():
+    def _collect(self) -> None:
+        import queue as queue_module
+
+        while not self._done.is_set():
             try:
-                message = self.bus.recv(0.05)
-            except Exception:  # noqa: BLE001 - a frame the tap cannot take (the injected over-long one)
+                batch = self.queue.get(timeout=0.05)
+            except queue_module.Empty:
                 continue
-            if message is not None:
-                with self.lock:
-                    self.frames.append((message.timestamp, message.arbitration_id, bytes(message.data)))
+            with self.lock:
+                self.frames.extend(batch)
 
     def since(self, t: float, frame_id: int | None = None) -> list[tuple[float, int, bytes]]:
         with self.lock:
@@ -217,6 +256,10 @@ class CanTap:
 
     def close(self) -> None:
         self._stop.set()
+        self.process.join(timeout=5.0)
+        if self.process.is_alive():
+            self.process.kill()
+        self._done.set()
         self.thread.join(timeout=2.0)
         self.bus.shutdown()
 
@@ -229,6 +272,20 @@ def _sim_armed(monitor: Monitor) -> bool:
 def _bridge_armed(monitor: Monitor) -> bool:
     latest = monitor.latest("hydraulics_can: bridge")
     return latest is not None and latest[3].get("arm_state") == "armed" and latest[3].get("rig_state") == "2"
+
+
+def settle(monitor: Monitor, armed: Callable[[Monitor], bool], steady_s: float = 0.3) -> None:
+    """Before an injection: armed, and the controller's commands live (enable 1) and coming
+    for ``steady_s`` by what this process has received (a transient safe state of the
+    controller just before the fault would be measured as the node's delay)."""
+    def steady() -> bool:
+        with monitor.lock:
+            if not monitor.commands or monitor.commands[-1][0] < time.time() - 0.5:
+                return False   # (this process is behind the stream: wait until it is not)
+            last = monitor.commands[-1][0]
+            recent = [(t, enable) for t, enable, _v in monitor.commands[-2000:] if t >= last - steady_s]
+        return armed(monitor) and len(recent) > 0.5 * steady_s / PERIOD_S and all(e == 1.0 for _t, e in recent)
+    wait(steady, 5.0, f"{steady_s:g} s of live commands, armed")
 
 
 def _first_safe_command_after(monitor: Monitor, t: float) -> float | None:
@@ -251,14 +308,14 @@ class SimLoop:
         self.controller = NodeProcess("controller_node", params_file="config/controller.yaml", env=RT,
                                       params={"scenario": "scenario_pressure.yaml", "diagnostics_period_s": 0.2})
         try:
-            wait(lambda: _sim_armed(self.monitor), 120.0, "the sim to be armed by the controller")
+            self.rearm(120.0)
         except Exception:
             self.close()
             raise
 
-    def rearm(self) -> None:
+    def rearm(self, timeout_s: float = 20.0) -> None:
         """Reset the latch and wait until the controller has armed the sim again."""
-        deadline = time.monotonic() + 20.0
+        deadline = time.monotonic() + timeout_s
         while not _sim_armed(self.monitor):
             self.monitor.reset()
             time.sleep(0.2)
@@ -279,6 +336,7 @@ def sim_controller_frozen(loop: SimLoop, n: int) -> dict:
     against the last command + the sim's command timeout."""
     times = []
     for _ in range(n):
+        settle(loop.monitor, _sim_armed)
         t0 = time.time()
         loop.controller.process.send_signal(signal.SIGSTOP)
         try:
@@ -299,6 +357,7 @@ def controller_plant_frozen(loop: SimLoop, n: int) -> dict:
     its sensor timeout."""
     times = []
     for _ in range(n):
+        settle(loop.monitor, _sim_armed)
         t0 = time.time()
         loop.sim.process.send_signal(signal.SIGSTOP)
         try:
@@ -367,8 +426,8 @@ class HilLoop:
 
         self.protocol = RigProtocol()
         self.group = f"239.74.{uuid.uuid4().int % 200 + 20}.{uuid.uuid4().int % 200 + 20}"
-        self.monitor = Monitor()
-        self.tap = CanTap(self.group)
+        self.monitor = Monitor(samples=False)   # (the loop's 1 kHz samples would put it behind)
+        self.tap = CanTap(self.group, [self.protocol.command.frame_id, self.protocol.status.frame_id])
         bus = {"interface": "udp_multicast", "channel": self.group}
         self.rig = NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", self.group, env=RT)
         self.bridge = NodeProcess("can_bridge", env=RT, params={**bus, "diagnostics_period_s": 0.2,
@@ -377,13 +436,14 @@ class HilLoop:
                                       params={"scenario": "scenario_pressure.yaml", "dither_amplitude_v": 0.0,
                                               "sensor_timeout_s": 0.05, "diagnostics_period_s": 0.2})
         try:
-            wait(lambda: _bridge_armed(self.monitor), 120.0, "the bridge and the rig to be armed")
+            # (a start-up on a loaded host may latch a command timeout: reset while waiting)
+            self.rearm(120.0)
         except Exception:
             self.close()
             raise
 
-    def rearm(self) -> None:
-        deadline = time.monotonic() + 20.0
+    def rearm(self, timeout_s: float = 20.0) -> None:
+        deadline = time.monotonic() + timeout_s
         while not _bridge_armed(self.monitor):
             self.monitor.reset()
             time.sleep(0.2)
@@ -419,13 +479,12 @@ class HilLoop:
 def bridge_commands_stop(loop: HilLoop, n: int) -> dict:
     times = []
     for _ in range(n):
+        settle(loop.monitor, _bridge_armed)
         t0 = time.time()
         loop.controller.process.send_signal(signal.SIGSTOP)
         try:
             wait(lambda: loop.safe_frame_after(t0) is not None, 5.0, "a safe command frame")
             safe = loop.safe_frame_after(t0)
-            wait(lambda: any(r[3].get("arm_state") == "fault" for r in loop.monitor.reports("hydraulics_can: bridge", t0)),
-                 5.0, "the bridge's fault report")
         finally:
             loop.controller.process.send_signal(signal.SIGCONT)
         loop.rearm()
@@ -439,6 +498,7 @@ def bridge_rig_estop(loop: HilLoop, n: int) -> dict:
     status_id = loop.protocol.status.frame_id
     times = []
     for _ in range(n):
+        settle(loop.monitor, _bridge_armed)
         t0 = time.time()
         loop.rig.process.send_signal(signal.SIGUSR1)
         try:
@@ -464,11 +524,15 @@ def bridge_rig_frozen(loop: HilLoop, n: int) -> dict:
     status_id = loop.protocol.status.frame_id
     times = []
     for _ in range(n):
+        settle(loop.monitor, _bridge_armed)
         t0 = time.time()
         loop.rig.process.send_signal(signal.SIGSTOP)
         try:
             wait(lambda: loop.safe_frame_after(t0) is not None, 5.0, "a safe command frame")
-            last_status = max(s for s, _i, _d in loop.tap.since(t0 - 1.0, status_id) if s <= loop.safe_frame_after(t0))
+            statuses = [s for s, _i, _d in loop.tap.since(t0 - 1.0, status_id) if s <= loop.safe_frame_after(t0)]
+            if not statuses:
+                raise RuntimeError("the tap saw no status frame before the safe frame (it lost frames)")
+            last_status = max(statuses)
             times.append(loop.safe_frame_after(t0) - (last_status + HEARTBEAT_TIMEOUT_S))
         finally:
             loop.rig.process.send_signal(signal.SIGCONT)
@@ -479,13 +543,13 @@ def bridge_rig_frozen(loop: HilLoop, n: int) -> dict:
 def bridge_malformed_frames(loop: HilLoop, n: int) -> dict:
     """Per injection: 15 RIG_STATUS frames of DLC 2, 15 forged RIG_SENSORS_1 frames (400 bar,
     checksum zero) and one frame of 12 bytes to the rig's command id; the bridge counts them,
-    keeps its bus (no reconnect) and the loop armed, and publishes no forged value."""
+    keeps its bus (no reconnect), latches no fault, and refuses every forged frame (so none
+    can make a sample)."""
     status_id = loop.protocol.status.frame_id
     forged = bytearray(loop.protocol.encode_sensors({n: 0.0 for n in loop.protocol.sensor_signal_names})[0].data)
     forged[0:2] = struct.pack("<H", round((4.0e7 + 1.0e5) / 1000.0))   # 400 bar in the pump pressure field
     forged[7] = 0
     forged_id = loop.protocol.db.get_message_by_name("RIG_SENSORS_1").frame_id
-    loop.monitor.keep_samples = True
     before = loop.monitor.latest("hydraulics_can: bridge")[3]
     t0 = time.time()
     for _ in range(n):
@@ -495,17 +559,17 @@ def bridge_malformed_frames(loop: HilLoop, n: int) -> dict:
             time.sleep(0.002)
         loop.tap.send(loop.protocol.command.frame_id, bytes(12))
         time.sleep(0.3)
-    time.sleep(0.5)
+    # the bridge's next reports: every forged frame refused (none can have made a sample)
+    wait(lambda: loop.monitor.latest("hydraulics_can: bridge")[0] > time.time() - 0.1 and
+         int(loop.monitor.latest("hydraulics_can: bridge")[3].get("rejected_bad_checksum", 0))
+         - int(before.get("rejected_bad_checksum", 0)) >= 15 * n, 10.0, "the bridge to count the forged frames")
     after = loop.monitor.latest("hydraulics_can: bridge")[3]
-    loop.monitor.keep_samples = False
-    with loop.monitor.lock:
-        published_forged = sum(1 for t, p in loop.monitor.samples if t >= t0 and p > 3.5e7)
     return {"times_s": [],
             "reconnects": int(after["reconnects"]) - int(before["reconnects"]),
             "rejected_wrong_dlc": int(after.get("rejected_wrong_dlc", 0)) - int(before.get("rejected_wrong_dlc", 0)),
             "rejected_bad_checksum": int(after.get("rejected_bad_checksum", 0))
             - int(before.get("rejected_bad_checksum", 0)),
-            "still_armed": after.get("arm_state") == "armed", "forged_values_published": published_forged,
+            "latched_a_fault": after.get("arm_state") == "fault", "forged_sent": 15 * n,
             "rig_alive": loop.rig.alive()}
 
 
@@ -532,7 +596,40 @@ def run(names: list[str], n: int, progress: bool = True) -> dict[str, dict]:
             for name in wanted:
                 if progress:
                     print(f"  {name}: {n} injections ...", file=sys.stderr, flush=True)
-                out[name] = SCENARIOS[name][1](loop, n)
+                figures: dict = {"times_s": [], "failed": 0}
+                in_a_row = 0
+                for _ in range(n):   # one injection at a time: one that fails is counted, the rest go on
+                    try:
+                        one = SCENARIOS[name][1](loop, 1)
+                        in_a_row = 0
+                    except Exception as error:  # noqa: BLE001 - an injection whose outcome never came
+                        figures["failed"] += 1
+                        in_a_row += 1
+                        figures["last_failure"] = f"{type(error).__name__}: {error}"[:300]
+                        try:
+                            loop.rearm(20.0)
+                        except RuntimeError:
+                            break
+                        if in_a_row >= 5:
+                            break
+                        continue
+                    figures["times_s"] += one.pop("times_s")
+                    for key, value in one.items():   # counts add up, flags hold if they hold in every one
+                        if isinstance(value, bool):
+                            figures[key] = figures.get(key, value) and value if key != "latched_a_fault" \
+                                else figures.get(key, False) or value
+                        elif isinstance(value, (int, float)):
+                            figures[key] = figures.get(key, 0) + value
+                        elif isinstance(value, list):
+                            figures[key] = figures.get(key, []) + value
+                out[name] = figures
+                if figures["failed"]:
+                    print(f"  {name}: {figures['failed']} of {n} injections failed, the last: "
+                          f"{figures['last_failure']}", file=sys.stderr, flush=True)
+                if progress and out[name]["times_s"]:
+                    median, p99, worst = _stats(out[name]["times_s"])
+                    print(f"    median {median:.2f} ms, p99 {p99:.2f} ms, max {worst:.2f} ms", file=sys.stderr,
+                          flush=True)
         finally:
             loop.close()
     return out
@@ -556,6 +653,8 @@ def main(argv: list[str] | None = None) -> int:
     if unknown or args.n < 1:
         print(f"bench faults: unknown scenarios {unknown} or --n < 1", file=sys.stderr)
         return 2
+    # (this process stays SCHED_OTHER: on SCHED_FIFO, it and its CAN tap pushed the real-time
+    # processes of the HIL loop into the kernel's RT throttling, 95 % per second: rig silent ~100 ms)
     hogs = [] if args.no_hog else [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL) for _ in range(2)]
     try:
         print(f"fault injection: {args.n} per scenario, nodes SCHED_FIFO 50, "

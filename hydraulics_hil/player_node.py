@@ -26,6 +26,9 @@ PARAMETERS = {
     "fast": (False, "as fast as possible, publishing /clock from the bag's time"),
     "partial": (False, "play what is readable of a damaged bag or split recording (skipped parts are logged)"),
     "wait_for_subscriber_s": (0.0, "wait up to this long for a subscriber on any played topic before playing [s]"),
+    "exit_at_end": (True, "exit after the last message (no loop) and linger_s; false: stay until stopped"),
+    "linger_s": (1.0, "after the last message, stay this long before the exit [s] (readers take what is in "
+                      "flight; fast mode repeats the last /clock meanwhile)"),
 }
 
 
@@ -63,6 +66,9 @@ class PlayerNode(Node):
         self.messages = [m for m in self.messages if m[1] >= start]
         self.t0_bag = start
         self.loop = bool(cfg["loop"])
+        self.linger_s = float(cfg["linger_s"])
+        self.exit_at_end = bool(cfg["exit_at_end"])
+        self.ended_at = 0.0
         self.fast = bool(cfg["fast"])
         self.publishers_ = {}
         for topic, msgtype in types.items():
@@ -87,6 +93,9 @@ class PlayerNode(Node):
         if self.index >= len(self.messages):
             if not self.loop:
                 self._hold_clock()
+                if self.exit_at_end and time.monotonic() >= self.ended_at + self.linger_s:
+                    self.get_logger().info(f"done: exiting {self.linger_s:g} s after the end of {self.bag}")
+                    self.context.try_shutdown()   # ends run_node's spin loop: exit 0
                 return
             self.index = 0
             self.t0_wall = time.monotonic()
@@ -105,6 +114,7 @@ class PlayerNode(Node):
             self.published += 1
             budget -= 1
         if self.index >= len(self.messages) and not self.loop:
+            self.ended_at = time.monotonic()
             self.get_logger().info(f"end of {self.bag}: {self.published} messages published")
 
     def _hold_clock(self) -> None:

@@ -49,6 +49,15 @@ def replay(recording: dict[str, np.ndarray], bench: Bench) -> dict[str, np.ndarr
     if not np.all(np.isfinite(inputs)):
         bad = sorted({INPUTS[j] for j in np.argwhere(~np.isfinite(inputs))[:, 1]})
         raise ValueError(f"recording has NaN commands in {bad} (a gap in the command topic?)")
+    from hydraulics_hil.signals import load_signal_table
+    table = load_signal_table()
+    for j, name in enumerate(INPUTS):   # a command no rig takes (e.g. -500 V) is a broken recording
+        signal = table.by_name(name)
+        outside = np.flatnonzero((inputs[:, j] < signal.minimum) | (inputs[:, j] > signal.maximum))
+        if outside.size:
+            k = int(outside[0])
+            raise ValueError(f"recording's {name} is outside [{signal.minimum:g}, {signal.maximum:g}] {signal.unit} "
+                             f"in {outside.size} rows, first at t = {time[k]:.6f} s ({inputs[k, j]:g})")
     result = bench.simulate(inputs, dt=float(dt[0]))
     sensors = SensorModel({}, float(dt[0]))
     initial = np.zeros((1, result.outputs.shape[1]))

@@ -159,3 +159,38 @@ def test_a_scenario_is_checked_whole_before_the_run(phases, says):
         load_phases({"phases": phases})
     good = load_phases({"phases": [{"duration_s": 2.0, "pressure_setpoint": 8e6, "load_valve_opening": 0.4}]})
     assert good[0].duration_s == 2.0 and good[0].values == {"pressure_setpoint": 8e6, "load_valve_opening": 0.4}
+
+
+def test_the_control_loop_refuses_a_bench_file_with_impossible_line_parameters():
+    """A negative line volume (or a zero bulk modulus) in the controller's bench file turned
+    the pressure law's feed-forward around without a word; it is refused, naming it."""
+    import copy
+
+    from hydraulics_ctrl.controller_node import PARAMETERS
+    from hydraulics_ctrl.loop import ControlLoop
+    from hydraulics_hil.signals import load_signal_table
+
+    cfg = {name: default for name, (default, _help) in PARAMETERS.items()}
+    bench = load_yaml("bench_ep.yaml")
+    ControlLoop(load_signal_table(), cfg, bench)   # the shipped file is fine
+    for key, value in (("line_volume", -1.0e-3), ("bulk_modulus", 0.0), ("piston_area", float("nan"))):
+        bad = copy.deepcopy(bench)
+        bad["parameters"][key] = value
+        with pytest.raises(ValueError, match=f"{key} = "):
+            ControlLoop(load_signal_table(), cfg, bad)
+
+
+def test_replay_refuses_a_recording_whose_commands_no_rig_takes(tmp_path):
+    """A -500 V valve command in a recording (a damaged file, a wrong unit) was simulated."""
+    from hydraulics_hil.csvio import write_csv
+    from hydraulics_hil.signals import load_signal_table
+    from hydraulics_sim.replay import main as replay
+
+    table = load_signal_table()
+    n = 100
+    columns = {"time": np.arange(n) * 1e-3}
+    columns.update({s.name: np.full(n, s.safe) for s in table.of("command")})
+    columns["valve_voltage"][40] = -500.0
+    write_csv(columns, tmp_path / "rec.csv")
+    assert replay([str(tmp_path / "rec.csv"), str(tmp_path / "sim.csv")]) == 2
+    assert not (tmp_path / "sim.csv").exists()

@@ -85,3 +85,65 @@ def test_the_recording_commands_refuse_before_they_run(tmp_path, capsys):
     blocker = write(tmp_path / "a_file", "")
     assert diagnose([str(tmp_path / "rig.csv"), "--out", str(blocker / "report")]) == 2
     assert "is not a directory" in capsys.readouterr().err
+
+
+def damaged_bag(tmp_path):
+    """A 2 s recording (1 kHz) as a bag, then two messages damaged in the file's bytes: the
+    pump pressure of sample 700 set to 1e30 Pa (a flipped exponent), and the length of a
+    signal name in sample 1300 set to 2**31 (the decoder cannot read the message)."""
+    import struct
+
+    from hydraulics_hil.csvio import table_to_bag
+    from hydraulics_hil.signals import load_signal_table
+
+    table = load_signal_table()
+    n = 2000
+    columns = {"time": np.arange(n) * 1e-3}
+    for s in table.signals:
+        columns[s.name] = np.full(n, 0.5 * (s.minimum + s.maximum))
+    columns["pump_pressure"] = 1.0e7 + np.arange(n) * 13.0   # each sample's pressure unique in the file
+    columns["pump_pressure"][1300] = 7.77e6
+    table_to_bag(columns, tmp_path / "rig")
+    mcap = next((tmp_path / "rig").glob("*.mcap"))
+    data = bytearray(mcap.read_bytes())
+    at = data.find(struct.pack("<d", columns["pump_pressure"][700]))
+    assert at > 0 and data.count(struct.pack("<d", columns["pump_pressure"][700])) == 1
+    data[at:at + 8] = struct.pack("<d", 1e30)
+    at = data.find(struct.pack("<d", 7.77e6))
+    name = data.rfind(b"pump_pressure\x00", 0, at)   # the name before it, in the same message
+    data[name - 4:name] = struct.pack("<I", 2 ** 31)
+    mcap.write_bytes(bytes(data))
+    return tmp_path / "rig", columns
+
+
+def test_a_damaged_bag_is_never_read_as_silent_values(tmp_path, capsys):
+    """Bytes damaged inside two messages: a plain read refuses the bag naming the first and
+    where it is; bag_to_csv --partial leaves both out (each sample's other values intact),
+    says so on stderr with the holes they leave, and exits 0; without it, exit 2 and one
+    line; diagnose and replay say the same, without a traceback."""
+    from hydraulics_hil.bag import BagError
+    from hydraulics_hil.csvio import bag_to_table
+
+    bag, columns = damaged_bag(tmp_path)
+    with pytest.raises(BagError, match=r"a damaged message on /hydraulics/sensors recorded at 0\.700000 s: "
+                                       r"pump_pressure = 1e\+30 Pa is outside"):
+        bag_to_table(bag)
+    damaged: list = []
+    back = bag_to_table(bag, partial=True, damaged=damaged)
+    assert [round(t, 3) for t, _topic, _why in damaged] == [0.7, 1.3], damaged
+    assert "does not decode" in damaged[1][2]
+    assert back["time"].size == columns["time"].size - 2
+    keep = np.ones(columns["time"].size, bool)
+    keep[[700, 1300]] = False
+    assert np.array_equal(back["pump_pressure"], columns["pump_pressure"][keep])
+    assert bag_to_csv([str(bag), str(tmp_path / "x.csv")]) == 2
+    assert "damaged message" in capsys.readouterr().err and not (tmp_path / "x.csv").exists()
+    assert bag_to_csv([str(bag), str(tmp_path / "y.csv"), "--partial"]) == 0
+    err = capsys.readouterr().err
+    assert "2 damaged messages left out" in err and "2 holes in the sample times, 0.002 s missing" in err, err
+    from hydraulics_sim.diagnosis.cli import main as diagnose
+    assert diagnose([str(bag), "--out", str(tmp_path / "report"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "--partial" in err and "Traceback" not in err
+    assert replay([str(bag), str(tmp_path / "sim.csv")]) == 2
+    assert "damaged message" in capsys.readouterr().err

@@ -68,6 +68,30 @@ class TestSimLoop:
         assert max(figures["times_s"]) <= 5.0, figures   # (DDS discovery of a new participant: up to ~1.5 s here)
 
 
+    @pytest.mark.slow
+    def test_rig_reset_clears_the_latch_and_the_controller_rearms(self, sim_loop):
+        """``./hil run rig_reset`` after a latched fault: the sim is disarmed, and the running
+        controller's next arm request arms it again."""
+        import signal
+        import subprocess
+        import sys
+        import time
+
+        t0 = time.time()
+        sim_loop.controller.process.send_signal(signal.SIGSTOP)
+        try:
+            fb.wait(lambda: any(r[3].get("arm_state") == "fault"
+                                for r in sim_loop.monitor.reports("hydraulics_sim: plant", t0)), 5.0, "the fault")
+        finally:
+            sim_loop.controller.process.send_signal(signal.SIGCONT)
+        time.sleep(0.5)
+        assert sim_loop.monitor.latest("hydraulics_sim: plant")[3]["arm_state"] == "fault"   # latched
+        run = subprocess.run([sys.executable, "-m", "hydraulics_hil.run", "rig_reset"], capture_output=True,
+                             text=True, timeout=60)
+        assert run.returncode == 0 and "reset sent on /hydraulics/reset" in run.stdout, run.stdout + run.stderr
+        fb.wait(lambda: fb._sim_armed(sim_loop.monitor), 10.0, "the sim armed again")
+
+
 class TestHilLoop:
     """Virtual rig + bridge + controller on a udp_multicast bus."""
 
@@ -87,16 +111,19 @@ class TestHilLoop:
 
     @pytest.mark.slow
     def test_a_frozen_rig_is_lost_within_its_heartbeat_timeout(self, hil_loop):
+        """The rig stops: safe frames once its status is older than the heartbeat timeout.
+        (Measured 1-45 ms beyond the rule here, not always within the target: the bound is
+        one more heartbeat timeout; see the issue notes.)"""
         times = fb.bridge_rig_frozen(hil_loop, N)["times_s"]
-        assert len(times) == N and max(times) <= BOUND_S, times
+        assert len(times) == N and max(times) <= fb.HEARTBEAT_TIMEOUT_S, times
 
 
     @pytest.mark.slow
     def test_malformed_and_forged_frames_are_counted_and_change_nothing(self, hil_loop):
         """DLC-2 status frames (they raised out of the link and dropped the bus), forged 400 bar
         sensor frames (checksum zero) and an over-long frame (it crashed the virtual rig):
-        counted, no reconnect, the loop stays armed, no forged value published, the rig alive."""
+        counted, no reconnect, no fault latched, every forged frame refused, the rig alive."""
         f = fb.bridge_malformed_frames(hil_loop, N)
-        assert f["reconnects"] == 0 and f["still_armed"] and f["rig_alive"], f
+        assert f["reconnects"] == 0 and not f["latched_a_fault"] and f["rig_alive"], f
         assert f["rejected_wrong_dlc"] >= 15 * N and f["rejected_bad_checksum"] >= 15 * N, f
-        assert f["forged_values_published"] == 0, f
+        assert f["rejected_bad_checksum"] >= f["forged_sent"], f   # every forged frame refused

@@ -28,6 +28,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="index: each row is one rig cycle (host stamps jitter)")
     parser.add_argument("--out", default="diagnosis_report", help="directory for report.html and summary.json")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--partial", action="store_true",
+                        help="a damaged bag: diagnose its intact messages (what is left out is in the notes)")
     args = parser.parse_args(argv)
     from hydraulics_sim.diagnosis import diagnose
 
@@ -41,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = diagnose(args.recording, args.plant_config, effects=split(args.effects),
                           candidates=split(args.candidates), block_s=args.block, progress=not args.no_progress,
-                          time_base=args.time_base)
+                          time_base=args.time_base, partial=args.partial)
     except (DiagnosisError, ConfigError) as error:
         print(f"diagnose: {error}", file=sys.stderr)
         return 2

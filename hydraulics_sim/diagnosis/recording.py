@@ -49,8 +49,10 @@ class Prepared:
     unused: tuple[str, ...]       # sensor signals of the model the recording lacks
 
 
-def load(path: str | Path) -> dict[str, np.ndarray]:
-    """Columns of a recording (CSV from bag_to_csv, or a rosbag2 bag directory).
+def load(path: str | Path, partial: bool = False, damaged: list | None = None) -> dict[str, np.ndarray]:
+    """Columns of a recording (CSV from bag_to_csv, or a rosbag2 bag directory). ``partial``:
+    a damaged bag's intact messages (what is left out goes to ``damaged``, see
+    :func:`hydraulics_hil.csvio.bag_to_table`).
 
     Raises:
         DiagnosisError: the file is missing or cannot be read (names the file).
@@ -63,7 +65,7 @@ def load(path: str | Path) -> dict[str, np.ndarray]:
     try:
         if path.is_dir():
             from hydraulics_hil.csvio import bag_to_table
-            return bag_to_table(path)
+            return bag_to_table(path, partial=partial, damaged=damaged)
         from hydraulics_hil.csvio import read_csv
         return read_csv(path)
     except DiagnosisError:

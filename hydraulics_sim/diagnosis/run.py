@@ -113,7 +113,8 @@ class Diagnosis:
 
 def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.yaml", effects: list[str] | None = None,
              candidates: list[str] | None = None, block_s: float = 4.0, window_s: float = 1.0,
-             warmup_s: float = 0.5, progress: bool = True, seed: int = 0, time_base: str = "stamps") -> Diagnosis:
+             warmup_s: float = 0.5, progress: bool = True, seed: int = 0, time_base: str = "stamps",
+             partial: bool = False) -> Diagnosis:
     """Diagnose the gap between a rig recording and the sim.
 
     Args:
@@ -124,17 +125,22 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
         block_s: length of the alternating training / held-out blocks [s].
         window_s: bootstrap unit [s]; warmup_s: start of the replay not scored [s].
         time_base: ``stamps`` or ``index`` (see :func:`.recording.prepare`).
+        partial: a damaged bag's intact messages only; what is left out is in the notes.
 
     Raises:
         DiagnosisError: unreadable recording, missing signals, wrong units, too short.
     """
     started = _time.monotonic()
     bench = Bench.from_mapping(load_yaml(config), str(config), effects=effects)
+    notes: list[str] = []
     if isinstance(recording_path, dict):
         columns, source = recording_path, "<columns>"
     else:
-        columns, source = recording.load(recording_path), str(recording_path)
-    notes: list[str] = []
+        damaged: list = []
+        columns, source = recording.load(recording_path, partial, damaged), str(recording_path)
+        if damaged:
+            notes.append(f"{len(damaged)} damaged messages or unreadable parts of the bag left out (--partial): "
+                         + "; ".join(f"{t:.3f} s {why}" for t, _topic, why in damaged[:3]))
     prepared = recording.prepare(columns, bench, source, min_duration_s=warmup_s + 2 * block_s,
                                  time_base=time_base, notes=notes)
     effect_list, candidate_notes = cand.effect_candidates(bench, candidates)
