@@ -43,7 +43,7 @@ from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from hydraulics_can.link import RigLink, enlarge_receive_buffer
+from hydraulics_can.link import RigLink, enlarge_receive_buffer, prefilter_by_id
 from hydraulics_can.protocol import HOST_ARM, HOST_IDLE, HOST_RESET, STATE_FAULT, RigProtocol, is_malformed_frame
 from hydraulics_hil.commands import Arming, CommandGate
 from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, CommandGuard, SignalPublisher,
@@ -128,6 +128,7 @@ class BridgeNode(Node):
             self.bus = can.Bus(interface=str(self.cfg["interface"]), channel=str(self.cfg["channel"]),
                                bitrate=int(self.cfg["bitrate"]), can_filters=filters, receive_own_messages=False)
             enlarge_receive_buffer(self.bus)
+            prefilter_by_id(self.bus, rig_ids)   # (udp_multicast: its own frames come back)
             self.reader_error = None
             self.behind = False
             self.reader_stop = threading.Event()

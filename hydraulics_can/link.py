@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import socket
 from collections import Counter
+from collections.abc import Iterable
 
 import can
 
@@ -189,6 +190,63 @@ class RigLink:
         frame = self.protocol.encode_heartbeat(host_state, self.heartbeat_counter)
         self.heartbeat_counter = (self.heartbeat_counter + 1) % 16
         return frame
+
+
+# python-can's udp_multicast datagram (can.interfaces.udp_multicast.utils.pack_message,
+# python-can 4.x): a msgpack map of 11 entries that begins with "timestamp" (a float64)
+# and "arbitration_id" (an unsigned int); the id is read at a fixed offset
+_UDP_HEAD = b"\x8b\xa9timestamp\xcb"
+_UDP_ID_KEY = b"\xaearbitration_id"
+_UDP_ID_AT = len(_UDP_HEAD) + 8 + len(_UDP_ID_KEY)
+
+
+def peek_arbitration_id(datagram: bytes) -> int | None:
+    """The CAN id of a python-can ``udp_multicast`` datagram without unpacking it, or
+    None when its layout is not the one expected (then the datagram is unpacked whole)."""
+    if not (datagram.startswith(_UDP_HEAD) and datagram[len(_UDP_HEAD) + 8:_UDP_ID_AT] == _UDP_ID_KEY):
+        return None
+    try:
+        tag = datagram[_UDP_ID_AT]
+        if tag <= 0x7F:                       # positive fixint
+            return tag
+        size = {0xCC: 1, 0xCD: 2, 0xCE: 4}.get(tag)
+        if size is None:
+            return None
+        return int.from_bytes(datagram[_UDP_ID_AT + 1:_UDP_ID_AT + 1 + size], "big")
+    except IndexError:
+        return None
+
+
+def prefilter_by_id(bus: can.BusABC, wanted: Iterable[int]) -> bool:
+    """On a ``udp_multicast`` bus, drop the datagrams of other CAN ids before python-can
+    unpacks them (msgpack into a Message: the costly part). Every process on the group
+    hears every frame, its own included (python-can cannot leave them out): the virtual
+    rig unpacked its own 5,000 sensor frames/s, the bridge its own 1,100 command frames/s,
+    and the fault suite's CAN tap, unpacking all 6,100 frames/s to keep 1,100, fell
+    seconds behind (its receive queue full, 59,000 frames dropped in 30 s; none with
+    this filter). Other interfaces filter in the kernel (SocketCAN's can_filters) and are
+    left as they are. Returns whether the filter was installed; ``bus.prefiltered``
+    counts what it dropped."""
+    multicast = getattr(bus, "_multicast", None)
+    if multicast is None or not callable(getattr(multicast, "recv", None)):
+        return False
+    keep = frozenset(int(i) for i in wanted)
+    receive = multicast.recv
+    bus.prefiltered = 0
+
+    def recv(timeout: float | None = None):
+        while True:
+            result = receive(timeout)
+            if result is None:
+                return None
+            can_id = peek_arbitration_id(result[0])
+            if can_id is None or can_id in keep:
+                return result
+            bus.prefiltered += 1
+            timeout = 0.0   # the rest of the queue without waiting (BusABC.recv waits out its own timeout)
+
+    multicast.recv = recv
+    return True
 
 
 RECEIVE_BUFFER_BYTES = 4 << 20  # ~1 s of frames at 8,000 frames/s (the kernel doubles and caps it)

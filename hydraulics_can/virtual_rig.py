@@ -26,6 +26,7 @@ from collections import Counter
 import can
 import numpy as np
 
+from hydraulics_can.link import prefilter_by_id
 from hydraulics_can.protocol import (FAULT_BAD_COMMAND, FAULT_COMMAND_TIMEOUT, FAULT_ESTOP, FAULT_HOST_TIMEOUT,
                                      HOST_ARM, HOST_IDLE, HOST_RESET, STATE_FAULT, STATE_READY, STATE_RUNNING,
                                      ProtocolError, RigProtocol, is_malformed_frame)
@@ -234,6 +235,7 @@ def main(argv: list[str] | None = None) -> int:
                 for i in (protocol.command.frame_id, protocol.heartbeat.frame_id)]
                if args.interface == "socketcan" else None)
     with can.Bus(interface=args.interface, channel=args.channel, bitrate=args.bitrate, can_filters=filters) as bus:
+        prefilter_by_id(bus, (protocol.command.frame_id, protocol.heartbeat.frame_id))   # udp_multicast only
         rig = VirtualRig(bus, plant, protocol, 1.0 / args.rate, args.command_timeout, args.dither,
                          args.dither_frequency)
         print(f"virtual rig on {args.interface}:{args.channel}, effects: {', '.join(plant.bench.enabled) or 'none'}",

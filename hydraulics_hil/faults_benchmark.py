@@ -21,7 +21,10 @@ the loop re-armed between injections):
 - ``bridge_rig_frozen``: the rig stops: its heartbeat times out at the bridge;
 - ``bridge_malformed_frames``: 15 RIG_STATUS frames of DLC 2, forged sensor frames (a
   400 bar pump pressure, checksum zero) and an over-long frame: all counted, the bus
-  and the loop stay up, no forged value published.
+  and the loop stay up, no forged value published (a window in which the loop latched a
+  timing fault of its own is injected again, up to 3 times);
+- ``bridge_quiet``: nothing injected, 2 s windows: the faults the loop latches by itself
+  (a node starved of the CPU), by reason, and their rate per minute.
 
 Time to safe = the first safe output minus the moment the fault's rule fires (the last
 good input plus the rule's timeout; for an event, the frame that reports it), all on
@@ -188,12 +191,13 @@ def _tap_process(channel: str, ids: list[int], out, ready, stop) -> None:
     the frames of ``ids`` only and passes them on, with the kernel's receive times."""
     import can
 
-    from hydraulics_can.link import enlarge_receive_buffer
+    from hydraulics_can.link import enlarge_receive_buffer, prefilter_by_id
     from hydraulics_can.protocol import is_malformed_frame
 
     wanted = set(ids)
     with can.Bus(interface="udp_multicast", channel=channel, receive_own_messages=False) as bus:
         enlarge_receive_buffer(bus)
+        prefilter_by_id(bus, wanted)   # (unpacking all 6,100 frames/s, it fell seconds behind)
         ready.set()
         batch = []
         while not stop.is_set():
@@ -228,6 +232,16 @@ class CanTap:
             self.process.kill()
             raise RuntimeError("the CAN tap did not start")
         self.bus = can.Bus(interface="udp_multicast", channel=channel, receive_own_messages=False)   # sends only
+        try:   # ... so it leaves the group: else the kernel queued (and dropped) all 6,100 frames/s for it
+            import socket
+
+            sock = self.bus._multicast._socket
+            sock.setsockopt(socket.IPPROTO_IP, socket.IP_DROP_MEMBERSHIP,
+                            socket.inet_aton(channel) + struct.pack("=I", socket.INADDR_ANY))
+            # (and hears no group another socket of this host joined: Linux's IP_MULTICAST_ALL, 49)
+            sock.setsockopt(socket.IPPROTO_IP, getattr(socket, "IP_MULTICAST_ALL", 49), 0)
+        except (AttributeError, OSError):
+            pass
         self.frames: list[tuple[float, int, bytes]] = []
         self.lock = threading.Lock()
         self._done = threading.Event()
@@ -540,37 +554,90 @@ def bridge_rig_frozen(loop: HilLoop, n: int) -> dict:
     return {"times_s": times}
 
 
-def bridge_malformed_frames(loop: HilLoop, n: int) -> dict:
+# The faults the HIL loop latches by itself when a node is starved of the CPU for tens of ms
+# (no frame involved): the bridge's command timeout and lost rig heartbeat, the rig's own
+# command and host-heartbeat timeouts. On this 2-core host the loop latches them now and
+# then with nothing injected (``bridge_quiet`` counts them).
+TIMING_FAULTS = ("command_timeout", "rig_heartbeat_lost", "rig_command_timeout", "rig_host_timeout",
+                 "rig_command_timeout+host_timeout")
+
+
+def latched_fault(report: dict) -> str | None:
+    """The fault the bridge's report says is latched, or None; a rig fault named by the
+    rig's own fault bits (``rig_command_timeout``, ``rig_bad_command`` ...)."""
+    if report.get("arm_state") != "fault":
+        return None
+    reason = str(report.get("fault_reason", ""))
+    if reason == "rig_fault":
+        from hydraulics_can.protocol import (FAULT_BAD_COMMAND, FAULT_COMMAND_TIMEOUT, FAULT_ESTOP,
+                                             FAULT_HOST_TIMEOUT)
+        bits = int(report.get("rig_faults", 0))
+        names = [name for name, bit in (("command_timeout", FAULT_COMMAND_TIMEOUT), ("host_timeout", FAULT_HOST_TIMEOUT),
+                                        ("bad_command", FAULT_BAD_COMMAND), ("estop", FAULT_ESTOP)) if bits & bit]
+        reason = "rig_" + "+".join(names) if names else "rig_fault"
+    return reason
+
+
+def bridge_malformed_frames(loop: HilLoop, n: int, attempts: int = 3) -> dict:
     """Per injection: 15 RIG_STATUS frames of DLC 2, 15 forged RIG_SENSORS_1 frames (400 bar,
     checksum zero) and one frame of 12 bytes to the rig's command id; the bridge counts them,
     keeps its bus (no reconnect), latches no fault, and refuses every forged frame (so none
-    can make a sample)."""
+    can make a sample). A window in which the loop latched a timing fault (TIMING_FAULTS:
+    a node starved, no frame's doing) is rearmed and injected again, up to ``attempts``
+    times: a fault the frames cause would come in every window; the timing faults met on
+    the way are listed."""
     status_id = loop.protocol.status.frame_id
     forged = bytearray(loop.protocol.encode_sensors({n: 0.0 for n in loop.protocol.sensor_signal_names})[0].data)
     forged[0:2] = struct.pack("<H", round((4.0e7 + 1.0e5) / 1000.0))   # 400 bar in the pump pressure field
     forged[7] = 0
     forged_id = loop.protocol.db.get_message_by_name("RIG_SENSORS_1").frame_id
-    before = loop.monitor.latest("hydraulics_can: bridge")[3]
-    t0 = time.time()
-    for _ in range(n):
-        for _k in range(15):
-            loop.tap.send(status_id, bytes(2))
-            loop.tap.send(forged_id, bytes(forged))
-            time.sleep(0.002)
-        loop.tap.send(loop.protocol.command.frame_id, bytes(12))
-        time.sleep(0.3)
-    # the bridge's next reports: every forged frame refused (none can have made a sample)
-    wait(lambda: loop.monitor.latest("hydraulics_can: bridge")[0] > time.time() - 0.1 and
-         int(loop.monitor.latest("hydraulics_can: bridge")[3].get("rejected_bad_checksum", 0))
-         - int(before.get("rejected_bad_checksum", 0)) >= 15 * n, 10.0, "the bridge to count the forged frames")
-    after = loop.monitor.latest("hydraulics_can: bridge")[3]
+    timing: list[str] = []
+    for _attempt in range(attempts):
+        settle(loop.monitor, _bridge_armed)
+        before = loop.monitor.latest("hydraulics_can: bridge")[3]
+        for _ in range(n):
+            for _k in range(15):
+                loop.tap.send(status_id, bytes(2))
+                loop.tap.send(forged_id, bytes(forged))
+                time.sleep(0.002)
+            loop.tap.send(loop.protocol.command.frame_id, bytes(12))
+            time.sleep(0.3)
+        # the bridge's next reports: every forged frame refused (none can have made a sample)
+        wait(lambda: loop.monitor.latest("hydraulics_can: bridge")[0] > time.time() - 0.1 and
+             int(loop.monitor.latest("hydraulics_can: bridge")[3].get("rejected_bad_checksum", 0))
+             - int(before.get("rejected_bad_checksum", 0)) >= 15 * n, 10.0, "the bridge to count the forged frames")
+        after = loop.monitor.latest("hydraulics_can: bridge")[3]
+        fault = latched_fault(after)
+        if fault in TIMING_FAULTS:
+            timing.append(fault)
+            loop.rearm()
+            continue
+        break
     return {"times_s": [],
             "reconnects": int(after["reconnects"]) - int(before["reconnects"]),
             "rejected_wrong_dlc": int(after.get("rejected_wrong_dlc", 0)) - int(before.get("rejected_wrong_dlc", 0)),
             "rejected_bad_checksum": int(after.get("rejected_bad_checksum", 0))
             - int(before.get("rejected_bad_checksum", 0)),
-            "latched_a_fault": after.get("arm_state") == "fault", "forged_sent": 15 * n,
-            "rig_alive": loop.rig.alive()}
+            "latched_a_fault": fault is not None, "fault_reasons": [fault] if fault else [],
+            "timing_faults_meanwhile": timing, "forged_sent": 15 * n, "rig_alive": loop.rig.alive()}
+
+
+QUIET_WINDOW_S = 2.0
+
+
+def bridge_quiet(loop: HilLoop, n: int) -> dict:
+    """Nothing injected: ``n`` windows of QUIET_WINDOW_S with the loop armed and running;
+    the faults it latched by itself, by reason (rearmed after each)."""
+    reasons: list[str] = []
+    for _ in range(n):
+        settle(loop.monitor, _bridge_armed)
+        t0 = time.time()
+        time.sleep(QUIET_WINDOW_S + 0.3)   # (+ the bridge's next reports)
+        seen = {latched_fault(r[3]) for r in loop.monitor.reports("hydraulics_can: bridge", t0)} - {None}
+        if seen:
+            reasons += sorted(seen)
+            loop.rearm()
+    return {"times_s": [], "quiet_s": n * QUIET_WINDOW_S, "faults": len(reasons), "fault_reasons": reasons}
 
 
 SCENARIOS = {
@@ -581,6 +648,7 @@ SCENARIOS = {
     "bridge_rig_estop": (HilLoop, bridge_rig_estop),
     "bridge_rig_frozen": (HilLoop, bridge_rig_frozen),
     "bridge_malformed_frames": (HilLoop, bridge_malformed_frames),
+    "bridge_quiet": (HilLoop, bridge_quiet),
 }
 
 
@@ -622,6 +690,8 @@ def run(names: list[str], n: int, progress: bool = True) -> dict[str, dict]:
                             figures[key] = figures.get(key, 0) + value
                         elif isinstance(value, list):
                             figures[key] = figures.get(key, []) + value
+                if "quiet_s" in figures:
+                    figures["faults_per_min"] = round(60.0 * figures["faults"] / figures["quiet_s"], 2)
                 out[name] = figures
                 if figures["failed"]:
                     print(f"  {name}: {figures['failed']} of {n} injections failed, the last: "

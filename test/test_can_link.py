@@ -237,3 +237,53 @@ def test_the_lockstep_hil_recording_is_fixed_by_the_sensor_seed():
     for run_ in (first, other):
         steps = np.diff(run_["pump_pressure"][-300:]) / (signal.maximum - signal.minimum)
         assert 0.85 < np.std(steps) / (math.sqrt(2) * std) < 1.15, np.std(steps) / (math.sqrt(2) * std)
+
+
+def test_the_id_read_from_a_udp_multicast_datagram_is_python_cans_own():
+    """The prefilter reads the CAN id at a fixed place of python-can's udp_multicast
+    datagram: for every size of msgpack integer it must be the id python-can packed,
+    and a datagram of another layout must give None (it is then unpacked whole)."""
+    from can.interfaces.udp_multicast.utils import pack_message
+
+    from hydraulics_can.link import peek_arbitration_id
+
+    for can_id, extended in ((0x0, False), (0x7F, False), (0x80, False), (0x7FF, False), (0x1FFFFFFF, True)):
+        for timestamp, data in ((0.0, b""), (1.7e9, bytes(8)), (12.5, b"\x01\x02")):
+            datagram = pack_message(can.Message(arbitration_id=can_id, is_extended_id=extended, data=data,
+                                                timestamp=timestamp))
+            assert peek_arbitration_id(datagram) == can_id
+    assert peek_arbitration_id(b"") is None and peek_arbitration_id(b"\x8b\xa9timestamp") is None
+    assert peek_arbitration_id(b"\x81\xa3foo\x01" + bytes(40)) is None
+
+
+def test_the_prefilter_drops_other_ids_before_unpacking_and_keeps_the_rest():
+    """Over a real udp_multicast group (this test runs in the private network namespace):
+    a receiver prefiltered to two ids gets exactly their frames, in order, and counts the
+    rest as dropped; a malformed frame of a wanted id still reaches python-can's unpack
+    (and its error)."""
+    import uuid
+
+    from hydraulics_can.link import prefilter_by_id
+    from hydraulics_can.protocol import is_malformed_frame
+
+    group = f"239.74.{uuid.uuid4().int % 200 + 20}.{uuid.uuid4().int % 200 + 20}"
+    with can.Bus(interface="udp_multicast", channel=group) as sender, \
+            can.Bus(interface="udp_multicast", channel=group) as receiver:
+        assert prefilter_by_id(receiver, (0x101, 0x7F0))
+        sent = [(0x100 + (k % 4), bytes([k])) for k in range(40)] + [(0x7F0, b"\xaa")]
+        for can_id, data in sent:
+            sender.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        got = []
+        while (message := receiver.recv(0.5)) is not None:
+            got.append((message.arbitration_id, bytes(message.data)))
+        assert got == [(i, d) for i, d in sent if i in (0x101, 0x7F0)]
+        assert receiver.prefiltered == 30
+        sender.send(can.Message(arbitration_id=0x101, data=bytes(12), is_extended_id=False))   # a classic frame of 12 B
+        with pytest.raises(Exception) as raised:   # python-can's own refusal, as the nodes meet it
+            receiver.recv(0.5)
+        assert is_malformed_frame(raised.value), raised.value
+    virtual = can.Bus(interface="virtual", channel="prefilter_none")
+    try:
+        assert not prefilter_by_id(virtual, (0x101,))   # other interfaces: left as they are
+    finally:
+        virtual.shutdown()
