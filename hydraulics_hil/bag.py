@@ -14,6 +14,8 @@ from pathlib import Path
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from hydraulics_hil import mcapcheck
+
 STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 
 
@@ -64,6 +66,10 @@ class BagWriter:
         if self.writer is not None:
             self.writer.close()
             self.writer = None
+            # rosbags leaves every MCAP checksum zero: fill them in, so that a chunk whose
+            # bytes change is refused on reading (rosbags checks a chunk CRC that is set)
+            for file in sorted(self.path.glob("*.mcap")):
+                mcapcheck.seal(file)
 
 
 PART = "part_{:04d}"
@@ -143,15 +149,24 @@ def read_raw(path: str | Path, topics: list[str] | None = None, partial: bool = 
     time order.
 
     Args:
-        partial: play what is readable: a part that cannot be read (the one a killed
-            recorder was writing) or the damaged tail of a bag is skipped, and
-            ``(file, position, reason)`` is appended to ``skipped``, instead of raising.
+        partial: play what is readable: an MCAP part is read chunk by chunk
+            (:func:`hydraulics_hil.mcapcheck.salvage`): the messages of every intact chunk
+            are kept, and each chunk left out (its checksum fails, its records do not
+            parse) goes to ``skipped`` as ``(file, None, reason with its time span)``; a
+            part that cannot be read at all (a sqlite3 part, a file that is not MCAP) or
+            the torn tail of one a killed recorder was writing is skipped from where the
+            damage is, as ``(file, messages read, reason)``; nothing raises.
 
     Raises:
-        BagError: the bag is missing or unreadable; the message names the file and the
-            position (messages read before the damage).
+        BagError: the bag is missing or unreadable, or a chunk's checksum fails (without
+            ``partial``); the message names the file and the position.
     """
     for part in bag_parts(path):
+        if partial:
+            files = sorted(Path(part).glob("*.mcap")) if Path(part).is_dir() else []
+            if len(files) == 1:
+                yield from _salvaged(part, files[0], topics, skipped)
+                continue
         count = 0
         try:
             with Reader(part) as reader:
@@ -164,6 +179,28 @@ def read_raw(path: str | Path, topics: list[str] | None = None, partial: bool = 
             if not partial:
                 raise BagError(f"cannot read bag {where}: {error}"
                                + (" (a split recording: parts before it are complete; read with partial)"
-                                  if part != Path(path) else "")) from error
+                                  if part != Path(path) else "")
+                               + (" (--partial keeps the intact chunks)" if "checksum" in str(error) else "")) from error
             if skipped is not None:
                 skipped.append((str(part), count, str(error)))
+
+
+def _salvaged(part: Path, file: Path, topics: list[str] | None, skipped: list | None):
+    """The messages of the intact chunks of one MCAP part, in time order (see read_raw)."""
+    try:
+        found = mcapcheck.salvage(file, topics)
+    except (OSError, mcapcheck.McapDamage) as error:
+        if skipped is not None:
+            skipped.append((str(part), 0, str(error)))
+        return
+    found.messages.sort(key=lambda m: m[2])
+    yield from found.messages
+    if skipped is not None:
+        for start, end, reason in found.lost_chunks:
+            skipped.append((str(part), None, f"the chunk of {start:.3f}-{end:.3f} s left out: {reason}"))
+        if found.data_crc_ok is False and not found.lost_chunks:
+            skipped.append((str(part), None, "data-section checksum mismatch outside the chunks "
+                                             "(their messages are intact)"))
+        if found.torn_tail:
+            skipped.append((str(part), len(found.messages),
+                            "the file ends without its DataEnd record (a recorder stopped while writing it)"))

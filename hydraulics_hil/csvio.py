@@ -83,7 +83,7 @@ def bag_to_table(path: str | Path, partial: bool = False, damaged: list | None =
             sensors.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t_ns, values))
         else:
             commands.append((t_ns, msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, values))
-    damaged += [(math.nan, file, f"part unreadable after message {position}: {why}")
+    damaged += [(math.nan, file, why if position is None else f"part unreadable after message {position}: {why}")
                 for file, position, why in skipped]
     if not sensors:
         raise ValueError(f"{path}: no sensor messages on {table.topics['sensors']}")
@@ -264,11 +264,13 @@ def report_damage(prog: str, path, damaged: list, time: np.ndarray) -> None:
     in the sample times (gaps over 1.5 sample periods)."""
     if not damaged:
         return
-    messages = [d for d in damaged if not d[2].startswith("part unreadable")]
-    parts = [d for d in damaged if d[2].startswith("part unreadable")]
-    lines = [f"{prog}: warning: {path}: {len(messages)} damaged messages left out, {len(parts)} unreadable parts"]
+    messages = [d for d in damaged if not math.isnan(d[0])]
+    parts = [d for d in damaged if math.isnan(d[0]) and not d[2].startswith("the chunk of")]
+    chunks = [d for d in damaged if math.isnan(d[0]) and d[2].startswith("the chunk of")]
+    lines = [f"{prog}: warning: {path}: {len(messages)} damaged messages left out, {len(parts)} unreadable parts"
+             + (f", {len(chunks)} damaged chunks left out" if chunks else "")]
     lines += [f"  at {t:.6f} s on {topic}: {why}" for t, topic, why in messages[:DAMAGE_SHOWN]]
-    lines += [f"  {topic}: {why}" for _t, topic, why in parts]
+    lines += [f"  {topic}: {why}" for _t, topic, why in parts + chunks]
     if time.size > 2:
         dt = np.diff(time)
         period = float(np.median(dt))

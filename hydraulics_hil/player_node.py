@@ -58,7 +58,8 @@ class PlayerNode(Node):
             types.pop("/clock", None)
             self.get_logger().info("fast mode: the recorded /clock is not replayed; the player publishes its own")
         for file, position, reason in skipped:
-            self.get_logger().warning(f"skipped the unreadable rest of {file} after message {position}: {reason}")
+            self.get_logger().warning(f"{file}: {reason}" if position is None else
+                                      f"skipped the unreadable rest of {file} after message {position}: {reason}")
         if not self.messages:
             raise BagError(f"{self.bag}: no messages")
         self.messages.sort(key=lambda m: m[1])

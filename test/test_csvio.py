@@ -90,7 +90,9 @@ def test_the_recording_commands_refuse_before_they_run(tmp_path, capsys):
 def damaged_bag(tmp_path):
     """A 2 s recording (1 kHz) as a bag, then two messages damaged in the file's bytes: the
     pump pressure of sample 700 set to 1e30 Pa (a flipped exponent), and the length of a
-    signal name in sample 1300 set to 2**31 (the decoder cannot read the message)."""
+    signal name in sample 1300 set to 2**31 (the decoder cannot read the message). The
+    file's checksums are then computed again (as if the bytes had been damaged before
+    they were written, where no checksum can see it): the message checks must catch it."""
     import struct
 
     from hydraulics_hil.csvio import table_to_bag
@@ -113,6 +115,8 @@ def damaged_bag(tmp_path):
     name = data.rfind(b"pump_pressure\x00", 0, at)   # the name before it, in the same message
     data[name - 4:name] = struct.pack("<I", 2 ** 31)
     mcap.write_bytes(bytes(data))
+    from hydraulics_hil import mcapcheck
+    mcapcheck.seal(mcap)
     return tmp_path / "rig", columns
 
 
