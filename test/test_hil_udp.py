@@ -12,9 +12,10 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Empty
 
 from hydraulics_hil.bag import read_raw
-from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS
+from hydraulics_hil.ros import DIAGNOSTIC_QOS, REQUEST_QOS, SIGNAL_QOS
 
 from nodes import NodeProcess, spin_until
 
@@ -49,6 +50,11 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     episodes: list[float] = []     # report stamps [s]
     counters = ("heartbeat_losses", "safe_frames_sent", "rig_safe_entries")
     previous: dict[str, int] = {}
+    # a fault the bridge latched (such a stall trips its 20 ms command timeout at times, see
+    # `./hil bench faults --scenarios bridge_quiet`) holds the safe state until a reset: the
+    # test resets it, as the rig's operator would, and the episode keeps the window away
+    reset = ros_node.create_publisher(Empty, "/hydraulics/reset", REQUEST_QOS)
+    resets: list[float] = []
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for s in msg.status:
@@ -56,8 +62,13 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
                 values = {kv.key: kv.value for kv in s.values}
                 diagnostics.append((s.message, values))
                 now = {k: int(values[k]) for k in counters}
-                if any(now[k] > previous.get(k, 0) for k in counters) or values["rig_state"] != "2":
-                    episodes.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+                stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+                if any(now[k] > previous.get(k, 0) for k in counters) or values["rig_state"] != "2" \
+                        or values.get("arm_state") != "armed":
+                    episodes.append(stamp)
+                if values.get("arm_state") == "fault" and (not resets or stamp - resets[-1] > 0.5):
+                    resets.append(stamp)
+                    reset.publish(Empty())
                 previous.update(now)
 
     window: list[float] = []       # the checked window's start [s], once found
@@ -107,7 +118,7 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
                             params={"scenario": str(scenario), "sensor_timeout_s": 0.05,
                                     "dither_amplitude_v": 0.0}) as ctrl:
             assert spin_until(ros_node, settled, timeout=180.0, events=True), (
-                len(stamps), stamps[-1:], reached, episodes, rig.output,
+                len(stamps), stamps[-1:], reached, episodes, f"{len(resets)} resets", rig.output,
                 bridge.output, ctrl.output)
             rig.process.send_signal(signal.SIGKILL)
             rig.process.wait(timeout=10)
