@@ -59,6 +59,7 @@ SENSOR_TIMEOUT_S = 0.02      # the controller's sensor_timeout_s
 BRIDGE_TIMEOUT_S = 0.02      # the bridge's command_timeout_s
 HEARTBEAT_TIMEOUT_S = 0.05   # the bridge's heartbeat_timeout_s
 RT = {"HIL_RT_PRIORITY": "50"}
+SIM_STATUS, BRIDGE_STATUS = "hydraulics_sim: plant", "hydraulics_can: bridge"
 
 
 def _stamp(raw: bytes) -> float:
@@ -288,10 +289,36 @@ def _bridge_armed(monitor: Monitor) -> bool:
     return latest is not None and latest[3].get("arm_state") == "armed" and latest[3].get("rig_state") == "2"
 
 
-def settle(monitor: Monitor, armed: Callable[[Monitor], bool], steady_s: float = 0.3) -> None:
+def rearm(monitor: Monitor, armed: Callable[[Monitor], bool], status: str, timeout_s: float) -> None:
+    """Send resets until ``armed(monitor)`` (the controller arms by itself once the latch is
+    clear), then 0.3 s more; RuntimeError with the node's last report after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not armed(monitor):
+        monitor.reset()
+        time.sleep(0.2)
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"not armed again: {monitor.latest(status)}")
+    time.sleep(0.3)
+
+
+def settle(monitor: Monitor, armed: Callable[[Monitor], bool], steady_s: float = 0.3, status: str = "",
+           attempts: int = 6) -> None:
     """Before an injection: armed, and the controller's commands live (enable 1) and coming
     for ``steady_s`` by what this process has received (a transient safe state of the
-    controller just before the fault would be measured as the node's delay)."""
+    controller just before the fault would be measured as the node's delay). A loop that
+    latched a fault of its own meanwhile (a node starved of the CPU: see bridge_quiet) is
+    reset and waited for again, up to ``attempts`` times of 5 s."""
+    for attempt in range(attempts):
+        try:
+            _settle_once(monitor, armed, steady_s)
+            return
+        except RuntimeError:
+            if attempt == attempts - 1 or not status:
+                raise
+            rearm(monitor, armed, status, 20.0)
+
+
+def _settle_once(monitor: Monitor, armed: Callable[[Monitor], bool], steady_s: float) -> None:
     def steady() -> bool:
         with monitor.lock:
             if not monitor.commands or monitor.commands[-1][0] < time.time() - 0.5:
@@ -329,13 +356,7 @@ class SimLoop:
 
     def rearm(self, timeout_s: float = 20.0) -> None:
         """Reset the latch and wait until the controller has armed the sim again."""
-        deadline = time.monotonic() + timeout_s
-        while not _sim_armed(self.monitor):
-            self.monitor.reset()
-            time.sleep(0.2)
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"the sim was not armed again: {self.monitor.latest('hydraulics_sim: plant')}")
-        time.sleep(0.3)
+        rearm(self.monitor, _sim_armed, "hydraulics_sim: plant", timeout_s)
 
     def close(self) -> None:
         for node in (self.controller, self.sim):
@@ -350,7 +371,7 @@ def sim_controller_frozen(loop: SimLoop, n: int) -> dict:
     against the last command + the sim's command timeout."""
     times = []
     for _ in range(n):
-        settle(loop.monitor, _sim_armed)
+        settle(loop.monitor, _sim_armed, status=SIM_STATUS)
         t0 = time.time()
         loop.controller.process.send_signal(signal.SIGSTOP)
         try:
@@ -371,7 +392,7 @@ def controller_plant_frozen(loop: SimLoop, n: int) -> dict:
     its sensor timeout."""
     times = []
     for _ in range(n):
-        settle(loop.monitor, _sim_armed)
+        settle(loop.monitor, _sim_armed, status=SIM_STATUS)
         t0 = time.time()
         loop.sim.process.send_signal(signal.SIGSTOP)
         try:
@@ -457,13 +478,9 @@ class HilLoop:
             raise
 
     def rearm(self, timeout_s: float = 20.0) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not _bridge_armed(self.monitor):
-            self.monitor.reset()
-            time.sleep(0.2)
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"not armed again: {self.monitor.latest('hydraulics_can: bridge')}")
-        time.sleep(0.3)
+        """Reset the latches (the bridge's and, through it, the rig's) and wait until the
+        controller has armed the bridge again and the rig runs."""
+        rearm(self.monitor, _bridge_armed, "hydraulics_can: bridge", timeout_s)
 
     def command_frames(self, t: float) -> list[tuple[float, bool]]:
         """(kernel receive time, live) of the command frames since ``t``; live = enable 1."""
@@ -493,7 +510,7 @@ class HilLoop:
 def bridge_commands_stop(loop: HilLoop, n: int) -> dict:
     times = []
     for _ in range(n):
-        settle(loop.monitor, _bridge_armed)
+        settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
         t0 = time.time()
         loop.controller.process.send_signal(signal.SIGSTOP)
         try:
@@ -512,7 +529,7 @@ def bridge_rig_estop(loop: HilLoop, n: int) -> dict:
     status_id = loop.protocol.status.frame_id
     times = []
     for _ in range(n):
-        settle(loop.monitor, _bridge_armed)
+        settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
         t0 = time.time()
         loop.rig.process.send_signal(signal.SIGUSR1)
         try:
@@ -538,7 +555,7 @@ def bridge_rig_frozen(loop: HilLoop, n: int) -> dict:
     status_id = loop.protocol.status.frame_id
     times = []
     for _ in range(n):
-        settle(loop.monitor, _bridge_armed)
+        settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
         t0 = time.time()
         loop.rig.process.send_signal(signal.SIGSTOP)
         try:
@@ -593,7 +610,7 @@ def bridge_malformed_frames(loop: HilLoop, n: int, attempts: int = 3) -> dict:
     forged_id = loop.protocol.db.get_message_by_name("RIG_SENSORS_1").frame_id
     timing: list[str] = []
     for _attempt in range(attempts):
-        settle(loop.monitor, _bridge_armed)
+        settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
         before = loop.monitor.latest("hydraulics_can: bridge")[3]
         for _ in range(n):
             for _k in range(15):
@@ -630,7 +647,7 @@ def bridge_quiet(loop: HilLoop, n: int) -> dict:
     the faults it latched by itself, by reason (rearmed after each)."""
     reasons: list[str] = []
     for _ in range(n):
-        settle(loop.monitor, _bridge_armed)
+        settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
         t0 = time.time()
         time.sleep(QUIET_WINDOW_S + 0.3)   # (+ the bridge's next reports)
         seen = {latched_fault(r[3]) for r in loop.monitor.reports("hydraulics_can: bridge", t0)} - {None}

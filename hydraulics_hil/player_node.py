@@ -32,6 +32,7 @@ PARAMETERS = {
 }
 
 
+ACK_TIMEOUT_S = 5.0   # at the exit, the longest wait for the readers' acknowledgements
 FAST_BURST = 4  # messages per tick in fast mode (~8,000 messages/s at most: a Python subscriber keeps up)
 
 
@@ -95,7 +96,10 @@ class PlayerNode(Node):
             if not self.loop:
                 self._hold_clock()
                 if self.exit_at_end and time.monotonic() >= self.ended_at + self.linger_s:
-                    self.get_logger().info(f"done: exiting {self.linger_s:g} s after the end of {self.bag}")
+                    unacked = self._wait_for_readers(ACK_TIMEOUT_S)
+                    self.get_logger().info(f"done: exiting {self.linger_s:g} s after the end of {self.bag}"
+                                           + (f" ({', '.join(unacked)}: not every message acknowledged by its "
+                                              f"readers in {ACK_TIMEOUT_S:g} s)" if unacked else ""))
                     self.context.try_shutdown()   # ends run_node's spin loop: exit 0
                 return
             self.index = 0
@@ -117,6 +121,21 @@ class PlayerNode(Node):
         if self.index >= len(self.messages) and not self.loop:
             self.ended_at = time.monotonic()
             self.get_logger().info(f"end of {self.bag}: {self.published} messages published")
+
+    def _wait_for_readers(self, timeout_s: float) -> list[str]:
+        """Before the exit: wait (up to ``timeout_s`` in all) until the reliable readers have
+        acknowledged every message; what a process takes with it when it exits is lost, and a
+        reader that fell behind (a loaded host) lost the end of the bag that way. Returns the
+        topics still not acknowledged."""
+        from rclpy.duration import Duration
+
+        deadline = time.monotonic() + timeout_s
+        unacked = []
+        for topic, publisher in sorted(self.publishers_.items()) + ([("/clock", self.clock)] if self.clock else []):
+            left = max(0.0, deadline - time.monotonic())
+            if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                unacked.append(topic)
+        return unacked
 
     def _hold_clock(self) -> None:
         """Fast mode, after the end: repeat the bag's last time at 10 Hz, so that a sim-time

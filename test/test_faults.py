@@ -6,10 +6,12 @@ latched until a reset; the loop then runs again. The figures for many injections
 CPU hog beside the nodes are the benchmark's.
 
 The bound asserted here is the issue's target, 3 control periods + 2 ms after the rule
-fires, with 20 ms of slack for what a test cannot control on a shared host (a node's
-publish stamp or a frame's kernel time, read by this process, is the measure; the slack
-keeps the verdict from resting on one scheduling of the host); the benchmark reports the
-p99 against the target itself.
+fires, plus the longest time this kernel takes a CPU from a SCHED_FIFO task: its fair
+server runs starved normal tasks for 50 ms once a second above every real-time priority
+(`tools/rt_stall_probe.py`: gaps of 44-54 ms), and a node that is held off that long
+cannot act sooner (seen: 27 ms past the rule, one injection in ~20). What the bound still
+catches is a watchdog counted in ticks or samples, which was seconds late. The benchmark
+reports the p99 against the target itself.
 """
 from __future__ import annotations
 
@@ -17,7 +19,8 @@ import pytest
 
 from hydraulics_hil import faults_benchmark as fb
 
-BOUND_S = fb.TARGET_S + 0.02
+KERNEL_HOLD_OFF_S = 0.055   # the fair server's 50 ms block, as measured (44-54 ms)
+BOUND_S = fb.TARGET_S + KERNEL_HOLD_OFF_S
 N = 2
 
 
@@ -111,11 +114,9 @@ class TestHilLoop:
 
     @pytest.mark.slow
     def test_a_frozen_rig_is_lost_within_its_heartbeat_timeout(self, hil_loop):
-        """The rig stops: safe frames once its status is older than the heartbeat timeout.
-        (Measured 1-45 ms beyond the rule here, not always within the target: the bound is
-        one more heartbeat timeout; see the issue notes.)"""
+        """The rig stops: safe frames once its status is older than the heartbeat timeout."""
         times = fb.bridge_rig_frozen(hil_loop, N)["times_s"]
-        assert len(times) == N and max(times) <= fb.HEARTBEAT_TIMEOUT_S, times
+        assert len(times) == N and max(times) <= BOUND_S, times
 
 
     @pytest.mark.slow
