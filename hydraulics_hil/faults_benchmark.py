@@ -319,14 +319,29 @@ def settle(monitor: Monitor, armed: Callable[[Monitor], bool], steady_s: float =
 
 
 def _settle_once(monitor: Monitor, armed: Callable[[Monitor], bool], steady_s: float) -> None:
+    why = ["nothing received yet"]   # what held it up last (in the error after the timeout)
+
     def steady() -> bool:
         with monitor.lock:
             if not monitor.commands or monitor.commands[-1][0] < time.time() - 0.5:
-                return False   # (this process is behind the stream: wait until it is not)
+                # (this process is behind the stream: wait until it is not)
+                why[0] = ("this process behind the command stream by "
+                          f"{time.time() - monitor.commands[-1][0]:.2f} s" if monitor.commands else "no command")
+                return False
             last = monitor.commands[-1][0]
             recent = [(t, enable) for t, enable, _v in monitor.commands[-2000:] if t >= last - steady_s]
-        return armed(monitor) and len(recent) > 0.5 * steady_s / PERIOD_S and all(e == 1.0 for _t, e in recent)
-    wait(steady, 5.0, f"{steady_s:g} s of live commands, armed")
+        if not armed(monitor):
+            why[0] = "not armed"
+            return False
+        if len(recent) <= 0.5 * steady_s / PERIOD_S or not all(e == 1.0 for _t, e in recent):
+            why[0] = (f"{len(recent)} commands in the last {steady_s:g} s, "
+                      f"{sum(e != 1.0 for _t, e in recent)} of them safe")
+            return False
+        return True
+    try:
+        wait(steady, 5.0, f"{steady_s:g} s of live commands, armed")
+    except RuntimeError as error:
+        raise RuntimeError(f"{error} (last: {why[0]})") from None
 
 
 def _first_safe_command_after(monitor: Monitor, t: float) -> float | None:
