@@ -59,6 +59,7 @@ SENSOR_TIMEOUT_S = 0.02      # the controller's sensor_timeout_s
 BRIDGE_TIMEOUT_S = 0.02      # the bridge's command_timeout_s
 HEARTBEAT_TIMEOUT_S = 0.05   # the bridge's heartbeat_timeout_s
 RT = {"HIL_RT_PRIORITY": "50"}
+MONITOR_RT_PRIORITY = 10     # the monitor's threads: below the nodes, above normal processes
 SIM_STATUS, BRIDGE_STATUS = "hydraulics_sim: plant", "hydraulics_can: bridge"
 
 
@@ -81,6 +82,15 @@ class Monitor:
 
         from hydraulics_hil.ros import DIAGNOSTIC_QOS, RECORD_QOS, REQUEST_QOS
 
+        # its threads (DDS's, started with the context and node, and the executor's) on
+        # SCHED_FIFO below the nodes: on normal scheduling beside two busy processes it fell
+        # 9-11 s behind the command stream, and settle() could not judge (the main thread
+        # goes back to its own policy below)
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(MONITOR_RT_PRIORITY))
+        except OSError:
+            pass   # (not permitted: it stays on normal scheduling)
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node(name, context=self.context)
@@ -107,6 +117,7 @@ class Monitor:
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+        os.sched_setscheduler(0, policy, param)
 
     def _spin(self) -> None:
         while not self._stop.is_set():
