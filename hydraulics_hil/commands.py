@@ -34,8 +34,10 @@ class CommandGate:
 
     Args:
         table: the signal table; its ``command`` signals define the layout.
-        timeout_s: a command is stale this long after the last good one arrived [s]
-            (and a message older than this by its stamp is refused); ``0``: never stale.
+        timeout_s: a command is stale this long after the last good one was made, by its
+            stamp (or arrived, for a message without one) [s]: a delivery delay does not
+            lengthen the time a command drives the rig; a message older than this by its
+            stamp is refused; ``0``: never stale.
     """
 
     def __init__(self, table: SignalTable, timeout_s: float) -> None:
@@ -96,7 +98,10 @@ class CommandGate:
             new[i] = value
         self.values = new
         self.accepted += 1
-        self.last_good_time = now
+        # fresh from when it was made: a command delivered 60 ms late on a loaded host stayed
+        # good for the whole timeout after its arrival (the bridge's safe frame came 113 ms
+        # after the stamp + timeout); a stamp in the future shortens nothing
+        self.last_good_time = now - max(0.0, age_s or 0.0)
         return None
 
     def _reject(self, reason: str) -> str:

@@ -100,6 +100,18 @@ def test_gate_rejects_a_command_older_than_its_timeout_by_its_stamp():
     assert gate.value(gate.current(1.004), "valve_voltage") == 3.0
 
 
+def test_a_late_command_is_stale_at_its_stamp_plus_the_timeout_not_later():
+    """A command delivered 15 ms after its stamp drives the rig until 20 ms after it was
+    made, not 20 ms after it arrived; a stamp ahead of the receiver's clock lengthens nothing."""
+    gate = CommandGate(load_signal_table(), timeout_s=0.02)
+    assert gate.update(*whole(valve_voltage=12.0, enable=1.0), now=1.0, age_s=0.015) is None
+    assert not gate.is_stale(1.004)          # made at 0.985: fresh until 1.005
+    assert gate.is_stale(1.0051)
+    assert list(gate.current(1.0051)) == list(gate.safe)
+    assert gate.update(*whole(valve_voltage=12.0, enable=1.0), now=2.0, age_s=-0.01) is None
+    assert not gate.is_stale(2.0199) and gate.is_stale(2.0201)   # from its arrival, as without a stamp
+
+
 def test_arming_latches_every_fault_until_a_reset():
     from hydraulics_hil.commands import Arming, unauthorised_publishers
 
