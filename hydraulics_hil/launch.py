@@ -20,6 +20,10 @@ from hydraulics_hil.paths import ConfigError, config_dir, load_yaml
 
 UP_TIMEOUT_S = 60.0  # --duration runs from here on even if a node has not said a word yet
 REALTIME_NODES = ("sim_node", "controller_node", "can_bridge", "virtual_rig")  # they apply HIL_RT_PRIORITY
+# with --realtime the recorder runs on SCHED_FIFO too, this far below the loop: it never
+# preempts the loop, and the rest of the machine cannot starve it (on normal scheduling,
+# beside the FIFO loop's ~1.6 of 2 cores and two busy processes, it kept 9.6 s of a run)
+RECORDER_RT_BELOW = 10
 
 
 def build(setup: dict, values: dict[str, str]) -> list[list[str]]:
@@ -78,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         env = dict(os.environ)
         if args.realtime and command[3] in REALTIME_NODES:
             env["HIL_RT_PRIORITY"] = str(args.realtime)
+        elif args.realtime and command[3] == "recorder":
+            env["HIL_RT_PRIORITY"] = str(max(1, args.realtime - RECORDER_RT_BELOW))
         name = command[3]
         process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         processes.append((name, process))
