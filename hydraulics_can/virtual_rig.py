@@ -198,11 +198,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--effects", default=None, help="comma-separated effects to switch on (default: the file's)")
     parser.add_argument("--rate", type=float, default=1000.0, help="cycle rate [Hz]")
     parser.add_argument("--command-timeout", type=float, default=0.05, help="safe state after this [s]")
+    parser.add_argument("--host-timeout", type=float, default=0.05,
+                        help="no host heartbeat for this long: safe state, latched [s]")
     parser.add_argument("--dither", type=float, default=5.0, help="valve amplifier dither amplitude [V] (0: off)")
     parser.add_argument("--dither-frequency", type=float, default=100.0, help="dither frequency [Hz]")
     args = parser.parse_args(argv)
     try:
         for name, value in (("rate_hz", args.rate), ("command_timeout_s", args.command_timeout),
+                            ("host_timeout_s", args.host_timeout),
                             ("dither_amplitude_v", args.dither), ("dither_frequency_hz", args.dither_frequency)):
             check_parameter(name, value)
         applied = realtime_from_environment()   # HIL_RT_PRIORITY / HIL_CPUS, as the nodes
@@ -237,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     with can.Bus(interface=args.interface, channel=args.channel, bitrate=args.bitrate, can_filters=filters) as bus:
         prefilter_by_id(bus, (protocol.command.frame_id, protocol.heartbeat.frame_id))   # udp_multicast only
         rig = VirtualRig(bus, plant, protocol, 1.0 / args.rate, args.command_timeout, args.dither,
-                         args.dither_frequency)
+                         args.dither_frequency, args.host_timeout)
         print(f"virtual rig on {args.interface}:{args.channel}, effects: {', '.join(plant.bench.enabled) or 'none'}",
               flush=True)
         next_time = time.monotonic()

@@ -29,9 +29,18 @@ the loop re-armed between injections):
 Time to safe = the first safe output minus the moment the fault's rule fires (the last
 good input plus the rule's timeout; for an event, the frame that reports it), all on
 this machine's wall clock: the nodes' publish stamps, the kernel receive times of the
-frames. Target (issue 23): p99 <= 3 control periods + 2 ms.
+frames. Target (issue 23): p99 <= 3 control periods + 2 ms. The CAN tap's socket
+drop count is read every 50 ms: an injection in whose window it lost frames is measured
+again (``redone_tap_drops``).
 
-    ./hil bench faults [--n 50] [--no-hog] [--scenarios a,b]
+Beside busy processes this kernel (Linux 6.12+'s fair server) holds every SCHED_FIFO
+task off its CPU for up to ~50 ms at times, whatever its priority: a FIFO 99 probe
+beside the HIL loop and two ``yes`` woke up to 38 ms late at p99 (1.7 ms without them).
+Watchdogs shorter than that latch by themselves (the nodes' own 20-50 ms: 23 faults per
+minute); ``--loop-timeout 0.1`` sets every watchdog of the HIL loop above it (0 in 60 s),
+as the tests do, and the tails of the times to safe are that hold-off.
+
+    ./hil bench faults [--n 50] [--no-hog] [--scenarios a,b] [--loop-timeout S]
 """
 from __future__ import annotations
 
@@ -206,13 +215,25 @@ def _tap_process(channel: str, ids: list[int], out, ready, stop) -> None:
     from hydraulics_can.link import enlarge_receive_buffer, prefilter_by_id
     from hydraulics_can.protocol import is_malformed_frame
 
+    # on SCHED_FIFO below the nodes, as the monitor: on normal scheduling beside two busy
+    # processes its socket dropped 47,000 of 120,000 frames in 20 s, and a time to safe
+    # measured from the frames it kept came out up to 110 ms long
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(MONITOR_RT_PRIORITY))
+    except OSError:
+        pass   # (not permitted: normal scheduling, and possibly lost frames)
     wanted = set(ids)
     with can.Bus(interface="udp_multicast", channel=channel, receive_own_messages=False) as bus:
         enlarge_receive_buffer(bus)
         prefilter_by_id(bus, wanted)   # (unpacking all 6,100 frames/s, it fell seconds behind)
+        inode = os.fstat(bus._multicast._socket.fileno()).st_ino
         ready.set()
         batch = []
+        next_count = 0.0
         while not stop.is_set():
+            if time.monotonic() >= next_count:   # the socket's drop count, as the kernel keeps it
+                next_count = time.monotonic() + TAP_DROP_CHECK_S
+                batch.append((time.time(), TAP_DROPS_ID, str(_socket_drops(inode)).encode()))
             try:
                 message = bus.recv(0.02)
             except Exception as error:  # noqa: BLE001 - the injected over-long frame
@@ -224,6 +245,25 @@ def _tap_process(channel: str, ids: list[int], out, ready, stop) -> None:
             if batch and (message is None or len(batch) >= 20):
                 out.put(batch)
                 batch = []
+
+
+TAP_DROPS_ID = -1          # a tap record that carries its socket's drop count, not a frame
+TAP_DROP_CHECK_S = 0.05
+
+
+def _socket_drops(inode: int) -> int:
+    """Datagrams the kernel dropped for the socket ``inode`` (its receive buffer full):
+    the last column of /proc/net/udp (this network namespace's sockets)."""
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            with open(table) as f:
+                for line in f.readlines()[1:]:
+                    fields = line.split()
+                    if fields[9] == str(inode):
+                        return int(fields[-1])
+        except OSError:
+            continue
+    return -1
 
 
 class CanTap:
@@ -273,7 +313,21 @@ class CanTap:
 
     def since(self, t: float, frame_id: int | None = None) -> list[tuple[float, int, bytes]]:
         with self.lock:
-            return [f for f in self.frames if f[0] >= t and (frame_id is None or f[1] == frame_id)]
+            return [f for f in self.frames if f[0] >= t and f[1] != TAP_DROPS_ID
+                    and (frame_id is None or f[1] == frame_id)]
+
+    def dropped(self, t0: float, t1: float) -> bool:
+        """Whether the tap's socket dropped frames between ``t0`` and ``t1`` (wall clock), as
+        its drop counts read every TAP_DROP_CHECK_S tell: a time measured from its frames
+        would then be too long (the safe frame or the last status among those lost). Waits
+        for a count read after ``t1``."""
+        wait(lambda: any(f[1] == TAP_DROPS_ID and f[0] > t1 for f in self.frames[-200:]), 5.0,
+             "the tap's drop count")
+        with self.lock:
+            counts = [(f[0], int(f[2])) for f in self.frames if f[1] == TAP_DROPS_ID]
+        before = max((c for t, c in counts if t <= t0), default=0)
+        after = min((c for t, c in counts if t > t1), default=before)
+        return after > before or after < 0
 
     def send(self, frame_id: int, data: bytes) -> None:
         import can
@@ -480,22 +534,29 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
 
 class HilLoop:
     """Virtual rig + bridge + controller on one udp_multicast group (SCHED_FIFO), the
-    monitor, and a tap on the bus."""
+    monitor, and a tap on the bus. ``timeout_s``: every watchdog of the loop (the bridge's
+    command and heartbeat timeouts, the rig's command and host timeouts, the controller's
+    sensor timeout) at this one value instead of the nodes' own defaults (None)."""
 
-    def __init__(self) -> None:
+    def __init__(self, timeout_s: float | None = None) -> None:
         from hydraulics_can.protocol import RigProtocol
 
+        self.command_timeout_s = timeout_s or BRIDGE_TIMEOUT_S
+        self.heartbeat_timeout_s = timeout_s or HEARTBEAT_TIMEOUT_S
         self.protocol = RigProtocol()
         self.group = f"239.74.{uuid.uuid4().int % 200 + 20}.{uuid.uuid4().int % 200 + 20}"
         self.monitor = Monitor(samples=False)   # (the loop's 1 kHz samples would put it behind)
         self.tap = CanTap(self.group, [self.protocol.command.frame_id, self.protocol.status.frame_id])
         bus = {"interface": "udp_multicast", "channel": self.group}
-        self.rig = NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", self.group, env=RT)
-        self.bridge = NodeProcess("can_bridge", env=RT, params={**bus, "diagnostics_period_s": 0.2,
-                                                                 "cycle_window_s": 0.02})
+        rig_timeouts = ("--command-timeout", str(timeout_s), "--host-timeout", str(timeout_s)) if timeout_s else ()
+        self.rig = NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", self.group,
+                               *rig_timeouts, env=RT)
+        self.bridge = NodeProcess("can_bridge", env=RT, params={
+            **bus, "diagnostics_period_s": 0.2, "cycle_window_s": 0.02,
+            "command_timeout_s": self.command_timeout_s, "heartbeat_timeout_s": self.heartbeat_timeout_s})
         self.controller = NodeProcess("controller_node", params_file="config/controller.yaml", env=RT,
                                       params={"scenario": "scenario_pressure.yaml", "dither_amplitude_v": 0.0,
-                                              "sensor_timeout_s": 0.05, "diagnostics_period_s": 0.2})
+                                              "sensor_timeout_s": timeout_s or 0.05, "diagnostics_period_s": 0.2})
         try:
             # (a start-up on a loaded host may latch a command timeout: reset while waiting)
             self.rearm(120.0)
@@ -533,68 +594,87 @@ class HilLoop:
         self.monitor.close()
 
 
-def bridge_commands_stop(loop: HilLoop, n: int) -> dict:
-    times = []
+def _tap_timed(loop: HilLoop, n: int, once: Callable[[HilLoop, float], tuple[float, float]],
+               attempts: int = 3) -> dict:
+    """``n`` injections of ``once(loop, t0)`` -> (time to safe [s], wall-clock time its last
+    frame was seen), each on a settled loop and followed by a re-arm; an injection in whose
+    window (from 1 s before it) the tap's socket dropped frames is measured again, up to
+    ``attempts`` times, and counted in ``redone_tap_drops``."""
+    times, redone = [], 0
     for _ in range(n):
-        settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
-        t0 = time.time()
-        loop.controller.process.send_signal(signal.SIGSTOP)
-        try:
-            wait(lambda: loop.safe_frame_after(t0) is not None, 5.0, "a safe command frame")
-            safe = loop.safe_frame_after(t0)
-        finally:
-            loop.controller.process.send_signal(signal.SIGCONT)
-        loop.rearm()
-        # (the bridge's filler frames repeat the last command until it is stale: the rule
-        # fires at the last command's arrival + the timeout; its publish stamp stands for it)
-        times.append(safe - (_last_command_before(loop.monitor, t0 + 0.005) + BRIDGE_TIMEOUT_S))
-    return {"times_s": times}
+        for _attempt in range(attempts):
+            settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
+            t0 = time.time()
+            value, seen = once(loop, t0)
+            loop.rearm()
+            if not loop.tap.dropped(t0 - 1.0, seen):
+                times.append(value)
+                break
+            redone += 1
+        else:
+            raise RuntimeError(f"the CAN tap dropped frames in {attempts} injections in a row")
+    return {"times_s": times, "redone_tap_drops": redone}
+
+
+def _commands_stop_once(loop: HilLoop, t0: float) -> tuple[float, float]:
+    loop.controller.process.send_signal(signal.SIGSTOP)
+    try:
+        wait(lambda: loop.safe_frame_after(t0) is not None, 5.0, "a safe command frame")
+        safe, seen = loop.safe_frame_after(t0), time.time()
+    finally:
+        loop.controller.process.send_signal(signal.SIGCONT)
+    # (the bridge's filler frames repeat the last command until it is stale: the rule
+    # fires at the last command's arrival + the timeout; its publish stamp stands for it)
+    wait(lambda: not math.isnan(_last_command_before(loop.monitor, t0 + 0.005)), 10.0,
+         "the monitor's last command before the stop")
+    return safe - (_last_command_before(loop.monitor, t0 + 0.005) + loop.command_timeout_s), seen
+
+
+def bridge_commands_stop(loop: HilLoop, n: int) -> dict:
+    return _tap_timed(loop, n, _commands_stop_once)
+
+
+def _rig_estop_once(loop: HilLoop, t0: float) -> tuple[float, float]:
+    status_id = loop.protocol.status.frame_id
+    loop.rig.process.send_signal(signal.SIGUSR1)
+    try:
+        def reported() -> float | None:
+            for stamp, _id, data in loop.tap.since(t0, status_id):
+                try:
+                    if loop.protocol.decode_status(status_id, data)["estop"]:
+                        return stamp
+                except Exception:  # noqa: BLE001
+                    continue
+            return None
+        wait(lambda: reported() is not None and loop.safe_frame_after(reported()) is not None, 5.0,
+             "a safe frame after the E-stop's status frame")
+        value, seen = loop.safe_frame_after(reported()) - reported(), time.time()
+    finally:
+        loop.rig.process.send_signal(signal.SIGUSR2)
+    time.sleep(0.05)
+    return value, seen
 
 
 def bridge_rig_estop(loop: HilLoop, n: int) -> dict:
+    return _tap_timed(loop, n, _rig_estop_once)
+
+
+def _rig_frozen_once(loop: HilLoop, t0: float) -> tuple[float, float]:
     status_id = loop.protocol.status.frame_id
-    times = []
-    for _ in range(n):
-        settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
-        t0 = time.time()
-        loop.rig.process.send_signal(signal.SIGUSR1)
-        try:
-            def reported() -> float | None:
-                for stamp, _id, data in loop.tap.since(t0, status_id):
-                    try:
-                        if loop.protocol.decode_status(status_id, data)["estop"]:
-                            return stamp
-                    except Exception:  # noqa: BLE001
-                        continue
-                return None
-            wait(lambda: reported() is not None and loop.safe_frame_after(reported()) is not None, 5.0,
-                 "a safe frame after the E-stop's status frame")
-            times.append(loop.safe_frame_after(reported()) - reported())
-        finally:
-            loop.rig.process.send_signal(signal.SIGUSR2)
-        time.sleep(0.05)
-        loop.rearm()
-    return {"times_s": times}
+    loop.rig.process.send_signal(signal.SIGSTOP)
+    try:
+        wait(lambda: loop.safe_frame_after(t0) is not None, 5.0, "a safe command frame")
+        safe, seen = loop.safe_frame_after(t0), time.time()
+        statuses = [s for s, _i, _d in loop.tap.since(t0 - 1.0, status_id) if s <= safe]
+        if not statuses:
+            raise RuntimeError("the tap saw no status frame before the safe frame (it lost frames)")
+    finally:
+        loop.rig.process.send_signal(signal.SIGCONT)
+    return safe - (max(statuses) + loop.heartbeat_timeout_s), seen
 
 
 def bridge_rig_frozen(loop: HilLoop, n: int) -> dict:
-    status_id = loop.protocol.status.frame_id
-    times = []
-    for _ in range(n):
-        settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
-        t0 = time.time()
-        loop.rig.process.send_signal(signal.SIGSTOP)
-        try:
-            wait(lambda: loop.safe_frame_after(t0) is not None, 5.0, "a safe command frame")
-            statuses = [s for s, _i, _d in loop.tap.since(t0 - 1.0, status_id) if s <= loop.safe_frame_after(t0)]
-            if not statuses:
-                raise RuntimeError("the tap saw no status frame before the safe frame (it lost frames)")
-            last_status = max(statuses)
-            times.append(loop.safe_frame_after(t0) - (last_status + HEARTBEAT_TIMEOUT_S))
-        finally:
-            loop.rig.process.send_signal(signal.SIGCONT)
-        loop.rearm()
-    return {"times_s": times}
+    return _tap_timed(loop, n, _rig_frozen_once)
 
 
 # The faults the HIL loop latches by itself when a node is starved of the CPU for tens of ms
@@ -695,14 +775,15 @@ SCENARIOS = {
 }
 
 
-def run(names: list[str], n: int, progress: bool = True) -> dict[str, dict]:
-    """Run the named scenarios, grouped by setup; returns their figures by name."""
+def run(names: list[str], n: int, progress: bool = True, loop_timeout_s: float | None = None) -> dict[str, dict]:
+    """Run the named scenarios, grouped by setup; returns their figures by name.
+    ``loop_timeout_s``: the HIL loop's watchdogs (see :class:`HilLoop`)."""
     out: dict[str, dict] = {}
     for setup in (SimLoop, HilLoop):
         wanted = [name for name in names if SCENARIOS[name][0] is setup]
         if not wanted:
             continue
-        loop = setup()
+        loop = setup(loop_timeout_s) if setup is HilLoop else setup()
         try:
             for name in wanted:
                 if progress:
@@ -760,19 +841,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n", type=int, default=50, help="injections per scenario")
     parser.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma-separated, of: " + ", ".join(SCENARIOS))
     parser.add_argument("--no-hog", action="store_true", help="without the two busy processes beside the nodes")
+    parser.add_argument("--loop-timeout", type=float, default=None, metavar="S",
+                        help="every watchdog of the HIL loop at S seconds (default: the nodes' own, 20-50 ms; "
+                             "the tests use 0.1, above this kernel's ~50 ms hold-off of SCHED_FIFO tasks)")
     args = parser.parse_args(argv)
     names = [s for s in args.scenarios.split(",") if s]
     unknown = [s for s in names if s not in SCENARIOS]
-    if unknown or args.n < 1:
-        print(f"bench faults: unknown scenarios {unknown} or --n < 1", file=sys.stderr)
+    if unknown or args.n < 1 or (args.loop_timeout is not None and not args.loop_timeout > 0):
+        print(f"bench faults: unknown scenarios {unknown}, --n < 1 or --loop-timeout <= 0", file=sys.stderr)
         return 2
     # (this process stays SCHED_OTHER: on SCHED_FIFO, it and its CAN tap pushed the real-time
     # processes of the HIL loop into the kernel's RT throttling, 95 % per second: rig silent ~100 ms)
     hogs = [] if args.no_hog else [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL) for _ in range(2)]
     try:
-        print(f"fault injection: {args.n} per scenario, nodes SCHED_FIFO 50, "
+        timeouts = f"HIL loop watchdogs {args.loop_timeout:g} s" if args.loop_timeout else "the nodes' own watchdogs"
+        print(f"fault injection: {args.n} per scenario, nodes SCHED_FIFO 50, {timeouts}, "
               f"{'no CPU hog' if args.no_hog else 'two busy processes beside them'} on {os.cpu_count()} cores\n")
-        figures = run(names, args.n)
+        figures = run(names, args.n, loop_timeout_s=args.loop_timeout)
     finally:
         for hog in hogs:
             hog.kill()

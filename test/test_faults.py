@@ -21,6 +21,11 @@ from hydraulics_hil import faults_benchmark as fb
 
 KERNEL_HOLD_OFF_S = 0.055   # the fair server's 50 ms block, as measured (44-54 ms)
 BOUND_S = fb.TARGET_S + KERNEL_HOLD_OFF_S
+# the HIL loop's watchdogs for these tests: above that hold-off, so that the loop does not
+# latch faults by itself on a loaded host (two busy processes beside it: 23 faults/min at the
+# nodes' own 20-50 ms, 0 in 60 s at 0.1 s); what is asserted is measured from the moment
+# the rule fires, whatever its timeout
+LOOP_TIMEOUT_S = 0.1
 N = 2
 
 
@@ -35,7 +40,7 @@ def sim_loop():
 
 @pytest.fixture(scope="class")
 def hil_loop():
-    loop = fb.HilLoop()
+    loop = fb.HilLoop(timeout_s=LOOP_TIMEOUT_S)
     yield loop
     loop.close()
 

@@ -23,6 +23,11 @@ GROUP = "239.74.163.7"
 RECOVERY_S = 2.0   # from the safe state back to the set point (drive and pressure), with margin [s]
 REPORT_S = 0.5     # the bridge's diagnostics period (0.25 s) with margin [s]
 BUS = {"interface": "udp_multicast", "channel": GROUP}
+# every watchdog of the loop at 0.1 s, above the ~50 ms this kernel holds a SCHED_FIFO task
+# off while normal tasks starve (tools/rt_stall_probe.py): at the nodes' own 20-50 ms the loop
+# latched faults by itself beside two busy processes (23 per minute, ./hil bench faults
+# --scenarios bridge_quiet), and no 2 s window free of them came
+TIMEOUT_S = 0.1
 
 
 
@@ -102,7 +107,10 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     # samples: it may see a fraction of them); the window is judged on what the bridge
     # published, recorded by the recorder, which loses none
     bag = tmp_path / "hil"
-    recorder = NodeProcess("recorder", params={"output": str(bag)})
+    # the recorder on SCHED_FIFO below the loop (as `./hil launch --realtime 50` runs it): on
+    # normal scheduling, beside the FIFO loop and two busy processes, its bag held 9.6 s of the
+    # run (a fresh-clone run of issue 22)
+    recorder = NodeProcess("recorder", params={"output": str(bag)}, env={"HIL_RT_PRIORITY": "40"})
     recorder.wait_for("recording ")
     # the three loop processes on SCHED_FIFO, as on a test bench (`./hil launch hil-virtual
     # --realtime 50`; CI runs as root): on normal scheduling a loaded CI run made this
@@ -110,12 +118,14 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     # subscriber and the rest of the machine competing with it
     try:
         rt = {"HIL_RT_PRIORITY": "50"}
-        with NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", GROUP, env=rt) as rig, \
-                NodeProcess("can_bridge", env=rt, params={**BUS, "diagnostics_period_s": 0.25,
-                                                   "cycle_window_s": 0.02}) as bridge, \
+        with NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", GROUP,
+                            "--command-timeout", str(TIMEOUT_S), "--host-timeout", str(TIMEOUT_S), env=rt) as rig, \
+                NodeProcess("can_bridge", env=rt, params={**BUS, "diagnostics_period_s": 0.25, "cycle_window_s": 0.02,
+                                                   "command_timeout_s": TIMEOUT_S,
+                                                   "heartbeat_timeout_s": TIMEOUT_S}) as bridge, \
                 NodeProcess("controller_node", params_file="config/controller.yaml", env=rt,
                             # the rig's valve amplifier dithers (virtual_rig --dither 5): none over the bus
-                            params={"scenario": str(scenario), "sensor_timeout_s": 0.05,
+                            params={"scenario": str(scenario), "sensor_timeout_s": TIMEOUT_S,
                                     "dither_amplitude_v": 0.0}) as ctrl:
             assert spin_until(ros_node, settled, timeout=180.0, events=True), (
                 len(stamps), stamps[-1:], reached, episodes, f"{len(resets)} resets", rig.output,
