@@ -2,7 +2,7 @@
 # up to 300 bar, on a bench with line volume, load throttle, relief valve and a
 # cylinder. Seed 002 gives no numbers: each value says where it comes from.
 # "derived" values follow from the others (the arithmetic is in the comment).
-# Units: SI throughout. Parameter names: hydraulics_sim/models/layout.py.
+# Units: SI throughout. Parameter names: hydraulics_sim/plants/ep_bench/layout.py.
 model: detailed              # detailed (seed 002 sec. 2.1) or reduced (sec. 3)
 parameters:
   # fluid: HLP46 mineral oil at 40 degC

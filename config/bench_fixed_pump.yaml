@@ -1,4 +1,4 @@
-# Parameters of the fixed_pump_line plant (hydraulics_sim/plants/fixed_pump_line.py).
+# Parameters of the fixed_pump_line plant (hydraulics_sim/plants/fixed_pump_line/plant.py).
 # A small bench: 45 cm^3/rev at 1500 rpm (157 rad/s) gives 1.125e-3 m^3/s (67.5 l/min).
 displacement_m3_per_rev: 4.5e-5     # 45 cm^3/rev, typical mid-size axial piston unit
 line_volume_m3: 2.0e-3              # 2 l of hose and manifold between pump and load valve

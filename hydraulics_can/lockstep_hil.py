@@ -27,7 +27,7 @@ from hydraulics_ctrl.loop import ControlLoop, load_phases
 from hydraulics_hil.csvio import fail, unwritable, write_csv
 from hydraulics_hil.paths import ConfigError, load_node_parameters, load_yaml
 from hydraulics_hil.signals import load_signal_table
-from hydraulics_sim.models.layout import INPUTS
+from hydraulics_sim.plants.ep_bench.layout import INPUTS
 from hydraulics_sim.plants import make_plant
 
 

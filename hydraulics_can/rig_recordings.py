@@ -35,7 +35,7 @@ from hydraulics_can.virtual_rig import VirtualRig
 from hydraulics_hil.csvio import fail, write_csv
 from hydraulics_hil.paths import ConfigError, load_yaml
 from hydraulics_sim import scenarios
-from hydraulics_sim.models.layout import INPUTS
+from hydraulics_sim.plants.ep_bench.layout import INPUTS
 from hydraulics_sim.plants import make_plant
 
 # effect types hidden in the cases: every model effect of the registry (sensor effects are

@@ -32,7 +32,7 @@ from hydraulics_can.protocol import (FAULT_BAD_COMMAND, FAULT_COMMAND_TIMEOUT, F
                                      ProtocolError, RigProtocol, is_malformed_frame)
 from hydraulics_hil.paths import ConfigError, check_parameter, load_yaml
 from hydraulics_hil.realtime import realtime_from_environment
-from hydraulics_sim.models.layout import INPUTS
+from hydraulics_sim.plants.ep_bench.layout import INPUTS
 from hydraulics_sim.plants import make_plant
 
 FAULT_BITS = {"command_timeout": FAULT_COMMAND_TIMEOUT, "bad_checksum": FAULT_BAD_COMMAND,

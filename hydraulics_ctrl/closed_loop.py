@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hydraulics_sim.models.layout import INPUTS
+from hydraulics_sim.plants.ep_bench.layout import INPUTS
 
 
 @dataclass

@@ -12,13 +12,13 @@ def _numba_cache_dir() -> str:
     """A numba cache directory keyed by the hash of the compiled sources.
 
     numba checks a cached function against its own file only: after an edit of
-    ``models/ep_bench.py`` the cached ``solver`` would still run the old model. Keying
-    the directory by every file that uses numba and by the models (whose constants
+    ``plants/ep_bench/model.py`` the cached ``solver`` would still run the old model. Keying
+    the directory by every file that uses numba and by the plants (whose constants
     compiled code reads) makes such an edit start from a fresh cache."""
     digest = hashlib.sha1()
     root = Path(__file__).resolve().parent
     for path in sorted(root.rglob("*.py")):
-        if path.parent.name != "models" and b"numba" not in path.read_bytes():
+        if "plants" not in path.relative_to(root).parts and b"numba" not in path.read_bytes():
             continue
         digest.update(path.relative_to(root).as_posix().encode())
         digest.update(path.read_bytes())

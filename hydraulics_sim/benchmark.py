@@ -29,10 +29,10 @@ import numba as nb
 import numpy as np
 
 from hydraulics_sim import scenarios
-from hydraulics_sim.bench import Bench, reference_simulate, simulate_batch
+from hydraulics_sim.plants.ep_bench.bench import Bench, reference_simulate, simulate_batch
 from hydraulics_sim.effects import EFFECTS
-from hydraulics_sim.models import ep_bench
-from hydraulics_sim.models.layout import P
+from hydraulics_sim.plants.ep_bench import model as ep_bench
+from hydraulics_sim.plants.ep_bench.layout import P
 from hydraulics_sim.sensors import SensorModel
 
 MODEL_EFFECTS = tuple(name for name, cls in EFFECTS.items() if cls.kind == "model")

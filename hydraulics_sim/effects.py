@@ -3,7 +3,7 @@
 Each effect is a named term with parameters whose *neutral* value switches it
 off exactly (the term is multiplied by, or is, that parameter). ``model``
 effects enter the compiled right-hand side where the physics puts them (a
-force, torque or flow balance of :mod:`hydraulics_sim.models.ep_bench`);
+force, torque or flow balance of :mod:`hydraulics_sim.plants.ep_bench.model`);
 ``sensor`` effects act on the measured signals (:class:`SensorModel`).
 
 Add one by writing a class and decorating it with :func:`register_effect`:
@@ -19,8 +19,8 @@ from typing import ClassVar
 import numba as nb
 import numpy as np
 
-from hydraulics_sim.models.ep_bench import JIT
-from hydraulics_sim.models.layout import P
+from hydraulics_sim.plants.ep_bench.model import JIT
+from hydraulics_sim.plants.ep_bench.layout import P
 
 
 class Effect:
@@ -47,7 +47,7 @@ def register_effect(cls: type[Effect]) -> type[Effect]:
         unknown = [k for k in cls.parameters if k not in P]
         if unknown:
             raise ValueError(f"effect {cls.name!r}: {unknown} are not model parameters "
-                             f"(hydraulics_sim/models/layout.py)")
+                             f"(hydraulics_sim/plants/ep_bench/layout.py)")
     EFFECTS[cls.name] = cls
     return cls
 

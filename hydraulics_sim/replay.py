@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from hydraulics_hil.paths import load_yaml
-from hydraulics_sim.bench import Bench
-from hydraulics_sim.models.layout import INPUTS
+from hydraulics_sim.plants.ep_bench.bench import Bench
+from hydraulics_sim.plants.ep_bench.layout import INPUTS
 from hydraulics_sim.sensors import SensorModel
 
 
@@ -61,7 +61,7 @@ def replay(recording: dict[str, np.ndarray], bench: Bench) -> dict[str, np.ndarr
     result = bench.simulate(inputs, dt=float(dt[0]))
     sensors = SensorModel({}, float(dt[0]))
     initial = np.zeros((1, result.outputs.shape[1]))
-    from hydraulics_sim.models import ep_bench
+    from hydraulics_sim.plants.ep_bench import model as ep_bench
     scratch = np.empty(ep_bench.OUT_WIDTH)
     ep_bench.outputs(bench.initial_state(), inputs[0], bench.parameter_vector(), scratch)
     initial[0] = scratch[:ep_bench.N_OUTPUTS]

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hydraulics_sim.bench import inputs_from
+from hydraulics_sim.plants.ep_bench.bench import inputs_from
 
 NOMINAL_SPEED = 157.08  # rad/s, 1500 rpm
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.effects import EFFECTS
-from hydraulics_sim.models.ep_bench import JIT, OUTPUTS
+from hydraulics_sim.plants.ep_bench.model import JIT, OUTPUTS
 
 SENSOR_EFFECTS = ("sensor_delay", "sensor_noise", "sensor_quantisation")  # order of the signal chain
 

@@ -24,8 +24,8 @@ import math
 import numba as nb
 import numpy as np
 
-from hydraulics_sim.models import ep_bench
-from hydraulics_sim.models.layout import N_INPUTS, N_PARAMS, N_STATES
+from hydraulics_sim.plants.ep_bench import model as ep_bench
+from hydraulics_sim.plants.ep_bench.layout import N_INPUTS, N_PARAMS, N_STATES
 
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 # Output steps between Jacobian updates when nothing else calls for one (needs_refresh),

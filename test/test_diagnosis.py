@@ -12,10 +12,10 @@ import pytest
 
 from hydraulics_hil.paths import load_yaml
 from hydraulics_sim import scenarios
-from hydraulics_sim.bench import Bench
+from hydraulics_sim.plants.ep_bench.bench import Bench
 from hydraulics_sim.diagnosis import DiagnosisError, diagnose, metrics, recording, where
-from hydraulics_sim.models import ep_bench
-from hydraulics_sim.models.layout import INPUTS
+from hydraulics_sim.plants.ep_bench import model as ep_bench
+from hydraulics_sim.plants.ep_bench.layout import INPUTS
 from hydraulics_sim.sensors import SensorModel
 
 DT = 1e-3
@@ -382,7 +382,7 @@ def test_a_second_effect_is_named_only_above_the_first_fits_slack():
     second effect is negligible in size means the first fit left slack, and then no pair is
     named, not the next best one; a pair of sizeable effects is named when it removes most
     of what the first leaves and enough of the whole gap."""
-    from hydraulics_sim.diagnosis.run import MIN_REDUCTION, SECOND_GAIN, SECOND_MIN_SCALE, second_effect
+    from hydraulics_sim.diagnosis.diagnose import MIN_REDUCTION, SECOND_GAIN, SECOND_MIN_SCALE, second_effect
 
     def row(second, scale, gap_pct, before_pct=10.0):
         return {"effects": ["valve_deadband", second], "scales": {"valve_deadband": 0.88, second: scale},

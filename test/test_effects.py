@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hydraulics_sim import scenarios
-from hydraulics_sim.bench import Bench, inputs_from
+from hydraulics_sim.plants.ep_bench.bench import Bench, inputs_from
 from hydraulics_sim.effects import BOX_MULLER_MIN_DRAWS, EFFECTS, Effect, register_effect, standard_normal
 from hydraulics_sim.sensors import SensorModel
 
@@ -188,7 +188,7 @@ def test_a_user_effect_is_one_registered_class(nominal):
 
     try:
         bench = nominal.with_effects(["worn_valve_test"], valve_overlap=1e-4, valve_leak_area=3e-9)
-        from hydraulics_sim.models.layout import P
+        from hydraulics_sim.plants.ep_bench.layout import P
         assert bench.parameter_vector()[P["valve_overlap"]] == 1e-4
         u = hold(seconds=0.3)
         assert not np.array_equal(bench.simulate(u).outputs, nominal.simulate(u).outputs)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from hydraulics_sim import scenarios
-from hydraulics_sim.bench import Bench, inputs_from, reference_simulate, simulate_batch
+from hydraulics_sim.plants.ep_bench.bench import Bench, inputs_from, reference_simulate, simulate_batch
 from hydraulics_sim.effects import EFFECTS
-from hydraulics_sim.models.layout import STATES
+from hydraulics_sim.plants.ep_bench.layout import STATES
 
 DT = 1e-3
 
@@ -212,8 +212,8 @@ def test_the_reference_holds_a_plate_resting_on_its_stop_without_chattering(monk
     within 5,000 rhs calls, the plate at or above its stop and at rest while on it (to 1e-12
     rad/s, never into it), and the
     fixed-step solver within 0.5 % NRMSE of it."""
-    from hydraulics_sim import bench as bench_module
-    from hydraulics_sim.models import ep_bench
+    from hydraulics_sim.plants.ep_bench import bench as bench_module
+    from hydraulics_sim.plants.ep_bench import model as ep_bench
     bench = Bench.from_config().with_effects([n for n, cls in EFFECTS.items() if cls.kind == "model"])
     u = scenarios.mixed(2.0)
     start = bench.simulate(u[:1400]).states[-1]
@@ -251,8 +251,8 @@ def test_derived_constants_follow_the_physics_of_each_run():
     at equal pressure drop a 21 % denser oil passes 1/1.1 of the flow. And a batch row
     whose density was changed after parameter_vector() (its derived slots stale) must
     run as a bench built with that density."""
-    from hydraulics_sim.models import ep_bench
-    from hydraulics_sim.models.layout import P
+    from hydraulics_sim.plants.ep_bench import model as ep_bench
+    from hydraulics_sim.plants.ep_bench.layout import P
     bench = Bench.from_config()
     p = bench.parameter_vector()
     rho = bench.physics["density"]
@@ -296,7 +296,7 @@ def test_runs_are_deterministic_and_the_batch_equals_single_runs():
     assert np.array_equal(batch[1], other.simulate(u).outputs)
     # into a reused buffer (as the effect search runs batch after batch): the same, whatever
     # the buffer held before
-    from hydraulics_sim.models import ep_bench
+    from hydraulics_sim.plants.ep_bench import model as ep_bench
     buffer = np.full((2, u.shape[0], ep_bench.OUT_WIDTH), np.nan)
     for _ in range(2):
         again = simulate_batch(np.stack([other.parameter_vector(), bench.parameter_vector()]), u,
@@ -311,7 +311,7 @@ def test_the_solvers_outputs_are_the_outputs_of_its_states(model):
     (ep_bench.rhs_outputs); they must be what ep_bench.outputs gives for the state and
     inputs of that step, to the bit, with every effect on (the stops, cavitation floor
     and the reduced model's algebraic states included)."""
-    from hydraulics_sim.models import ep_bench
+    from hydraulics_sim.plants.ep_bench import model as ep_bench
     bench = Bench.from_config(effects=[]).with_model(model).with_effects(
         [n for n, cls in EFFECTS.items() if cls.kind == "model"])
     u = scenarios.mixed(1.0)
@@ -374,8 +374,8 @@ def test_physically_impossible_parameters_are_refused(key, value, says):
 BAD_ARGUMENTS = '''
 import numpy as np
 from hydraulics_sim import scenarios, solver
-from hydraulics_sim.bench import Bench, simulate_batch
-from hydraulics_sim.models import ep_bench
+from hydraulics_sim.plants.ep_bench.bench import Bench, simulate_batch
+from hydraulics_sim.plants.ep_bench import model as ep_bench
 bench = Bench.from_config()
 u = scenarios.mixed(0.05)
 T = u.shape[0]
@@ -428,8 +428,8 @@ def test_jacobian_structure_holds_and_grouped_columns_equal_dense_differences(mo
     dependency the dense finite differences find is in the pattern, and the grouped
     Jacobian equals the dense one entry for entry."""
     from hydraulics_sim import solver
-    from hydraulics_sim.models import ep_bench
-    from hydraulics_sim.models.layout import P
+    from hydraulics_sim.plants.ep_bench import model as ep_bench
+    from hydraulics_sim.plants.ep_bench.layout import P
 
     rng = np.random.default_rng(7)
     model_effects = [name for name, cls in EFFECTS.items() if cls.kind == "model"]
@@ -477,7 +477,7 @@ def test_friction_slopes_are_the_friction_terms_share_of_the_jacobian(name, stat
     on the reference bench) and for the bearing's pure Coulomb friction everywhere; with Stribeck friction
     (spool, cylinder) the slope, taken with the largest force of the term, bounds it; far
     outside the zone both vanish."""
-    from hydraulics_sim.models import ep_bench
+    from hydraulics_sim.plants.ep_bench import model as ep_bench
 
     j = [s for s, _unit in STATES].index(state)   # dy[velocity] is the acceleration
     on = Bench.from_config(effects=[effect])
@@ -518,7 +518,7 @@ def test_the_substep_size_carried_between_steps_is_a_power_of_two_fraction_of_dt
     at 20 ns, and the substeps took ~47 doublings back; mixed scenario, 13 % of all
     substeps). So each step hands on dt / 2^L, the level whose factored W is kept."""
     from hydraulics_sim import solver
-    from hydraulics_sim.models import ep_bench
+    from hydraulics_sim.plants.ep_bench import model as ep_bench
 
     u = scenarios.mixed(2.0)
     for model in ("detailed", "reduced"):

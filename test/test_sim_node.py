@@ -131,7 +131,7 @@ def run_lockstep(ros_node, inputs: np.ndarray) -> np.ndarray:
     """Drive a lockstep sim node: answer sample k (stamp k ms) with command row k."""
     from builtin_interfaces.msg import Time as StampMsg
 
-    from hydraulics_sim.models.layout import INPUTS
+    from hydraulics_sim.plants.ep_bench.layout import INPUTS
     samples: dict[int, list[float]] = {}
     commander = Commander(ros_node)
 
@@ -169,7 +169,7 @@ def test_lockstep_says_what_sample_zero_waits_for(ros_node):
 
 def test_lockstep_runs_are_identical_and_equal_the_offline_simulation(ros_node):
     from hydraulics_sim import scenarios
-    from hydraulics_sim.bench import Bench
+    from hydraulics_sim.plants.ep_bench.bench import Bench
     from hydraulics_sim.sensors import SensorModel
 
     inputs = scenarios.full_stroke(0.5)

@@ -9,7 +9,7 @@ configured for it in the bench file (the shape of e.g. a Stribeck curve is kept,
 its size is fitted). Feedback-spring offset may take either sign.
 
 Every evaluation is a full replay of the recording through the batched solver
-(:func:`hydraulics_sim.bench.simulate_batch`, candidates in parallel), reduced at
+(:func:`hydraulics_sim.plants.ep_bench.bench.simulate_batch`, candidates in parallel), reduced at
 once to per-window sums of squared residuals, so that training loss, held-out
 gap and bootstraps come from the same numbers.
 """
@@ -21,12 +21,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hydraulics_sim import solver
-from hydraulics_sim.bench import Bench, simulate_batch
+from hydraulics_sim.plants.ep_bench.bench import Bench, simulate_batch
 from hydraulics_sim.diagnosis.metrics import Scorer, batch_window_sse
-from hydraulics_sim.models import ep_bench
+from hydraulics_sim.plants.ep_bench import model as ep_bench
 from hydraulics_sim.diagnosis.recording import Prepared
 from hydraulics_sim.effects import EFFECTS
-from hydraulics_sim.models.layout import P
+from hydraulics_sim.plants.ep_bench.layout import P
 from hydraulics_sim.sensors import SensorModel
 
 RECALIBRATE = "recalibrate_nominal"

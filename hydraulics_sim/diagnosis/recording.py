@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from hydraulics_hil.signals import load_signal_table
-from hydraulics_sim.bench import Bench
-from hydraulics_sim.models.layout import INPUTS, S
+from hydraulics_sim.plants.ep_bench.bench import Bench
+from hydraulics_sim.plants.ep_bench.layout import INPUTS, S
 from hydraulics_sim.sensors import SensorModel
 
 SLOW_STATES = ("cylinder_position", "cylinder_pressure_a", "cylinder_pressure_b")

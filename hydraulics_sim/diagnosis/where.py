@@ -11,7 +11,7 @@ from scipy import signal as sps
 
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.diagnosis.metrics import tolerant_square
-from hydraulics_sim.models.layout import INPUTS
+from hydraulics_sim.plants.ep_bench.layout import INPUTS
 
 BANDS_HZ = ((0.0, 1.0), (1.0, 10.0), (10.0, 50.0), (50.0, 200.0), (200.0, 500.0))
 SMOOTH_S = 0.02          # moving average for derivatives of noisy signals

@@ -1,14 +1,17 @@
-"""Plant registry: name -> plant class. Pick one with the sim node's ``plant``
-parameter; add one by writing a class with the :class:`Plant` methods and
-registering it here (or calling :func:`register_plant`)."""
+"""Plants: one folder each (``plants/<name>/``), and this registry of their step-by-step
+adapters for the sim node. Pick one with the sim node's ``plant`` parameter; add one by
+writing its folder, a class with the :class:`Plant` methods in its ``plant.py``, and
+one line in :data:`PLANTS` (or calling :func:`register_plant`).
+
+The registry names the classes as ``module:Class`` and imports a plant only when it is
+made, so that the solver and the other cores can import a plant's model without
+importing every plant (and the plant adapters, which import the solver, in a cycle)."""
 from __future__ import annotations
 
+import importlib
 from typing import Protocol
 
 import numpy as np
-
-from hydraulics_sim.plants.ep_bench import EPBenchPlant
-from hydraulics_sim.plants.fixed_pump_line import FixedPumpLine
 
 
 class Plant(Protocol):
@@ -22,16 +25,26 @@ class Plant(Protocol):
     def sensors(self) -> np.ndarray: ...
 
 
-PLANTS: dict[str, type] = {"ep_bench": EPBenchPlant, "fixed_pump_line": FixedPumpLine}
+PLANTS: dict[str, str | type] = {
+    "ep_bench": "hydraulics_sim.plants.ep_bench.plant:EPBenchPlant",
+    "fixed_pump_line": "hydraulics_sim.plants.fixed_pump_line.plant:FixedPumpLine",
+}
 
 
-def register_plant(name: str, cls: type) -> None:
+def register_plant(name: str, cls: type | str) -> None:
     PLANTS[name] = cls
 
 
-def make_plant(name: str, params: dict) -> Plant:
+def plant_class(name: str) -> type:
     try:
-        cls = PLANTS[name]
+        entry = PLANTS[name]
     except KeyError:
         raise KeyError(f"unknown plant {name!r}; available: {', '.join(sorted(PLANTS))}") from None
-    return cls(params)
+    if isinstance(entry, str):
+        module, _, attribute = entry.partition(":")
+        entry = getattr(importlib.import_module(module), attribute)
+    return entry
+
+
+def make_plant(name: str, params: dict) -> Plant:
+    return plant_class(name)(params)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from hydraulics_hil.paths import load_yaml
-from hydraulics_sim.bench import Bench
+from hydraulics_sim.plants.ep_bench.bench import Bench
 from hydraulics_sim.diagnosis import candidates as cand
 from hydraulics_sim.diagnosis import metrics, recording, where
 from hydraulics_sim.diagnosis.recording import DiagnosisError
@@ -405,7 +405,7 @@ def _decide(ranking: list[dict], before_total: float, effect_list) -> tuple[dict
 def _excitation_difference(inputs: np.ndarray, sp: metrics.Split) -> dict:
     """How the training and held-out commands differ: RMS rate of change of the valve
     voltage (steps give large, smooth sweeps small) and its std, per split."""
-    from hydraulics_sim.models.layout import INPUTS
+    from hydraulics_sim.plants.ep_bench.layout import INPUTS
     v = inputs[:, INPUTS.index("valve_voltage")]
     rate = np.abs(np.diff(v, prepend=v[0]))
     out = {}

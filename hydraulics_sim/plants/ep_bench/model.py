@@ -8,7 +8,7 @@ rig of seed 000, SAE 2011-01-2278) and, through a 4/3 directional valve, a
 double-acting cylinder with a mass load (seed 001, Processes 2022, 10, 786,
 sec. 3.4).
 
-Layout of ``y``, ``u`` and ``p``: :mod:`hydraulics_sim.models.layout`. All SI.
+Layout of ``y``, ``u`` and ``p``: :mod:`hydraulics_sim.plants.ep_bench.layout`. All SI.
 ``p[model_reduced] = 1`` selects the reduced-order model of seed 002 sec. 3;
 its fast states (swash rate, control pressure, spool velocity) then have zero
 derivative here and are given algebraically by :func:`outputs`.
@@ -26,7 +26,7 @@ import math
 import numba as nb
 import numpy as np
 
-from hydraulics_sim.models.layout import INPUTS, PARAMETERS, STATES
+from hydraulics_sim.plants.ep_bench.layout import INPUTS, PARAMETERS, STATES
 
 for _i, (_name, _unit) in enumerate(STATES):
     globals()[f"Y_{_name.upper()}"] = _i

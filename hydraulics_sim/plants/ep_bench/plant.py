@@ -1,12 +1,12 @@
-"""The EP pump bench (:mod:`hydraulics_sim.bench`) as a step-by-step plant for the sim node."""
+"""The EP pump bench (:mod:`hydraulics_sim.plants.ep_bench.bench`) as a step-by-step plant for the sim node."""
 from __future__ import annotations
 
 import numpy as np
 
 from hydraulics_sim import solver
-from hydraulics_sim.bench import Bench
-from hydraulics_sim.models import ep_bench
-from hydraulics_sim.models.layout import INPUTS, N_STATES
+from hydraulics_sim.plants.ep_bench.bench import Bench
+from hydraulics_sim.plants.ep_bench import model as ep_bench
+from hydraulics_sim.plants.ep_bench.layout import INPUTS, N_STATES
 from hydraulics_sim.sensors import SensorModel
 
 

@@ -17,8 +17,8 @@ import numpy as np
 from hydraulics_hil.paths import ConfigError, load_yaml
 from hydraulics_sim import solver
 from hydraulics_sim.effects import EFFECTS
-from hydraulics_sim.models import ep_bench
-from hydraulics_sim.models.layout import EFFECT_PARAMETERS, INPUTS, N_INPUTS, N_PARAMS, N_STATES, P, PHYSICS, S
+from hydraulics_sim.plants.ep_bench import model as ep_bench
+from hydraulics_sim.plants.ep_bench.layout import EFFECT_PARAMETERS, INPUTS, N_INPUTS, N_PARAMS, N_STATES, P, PHYSICS, S
 
 # shape parameters of effects: not switched, always at these values unless the config sets them
 SHAPE_DEFAULTS = {"spool_friction_velocity": 1.0e-3, "cylinder_stribeck_velocity": 0.01,

@@ -1,1 +1,0 @@
-"""Plant models as plain, numba-compiled functions ``rhs(t, y, u, p, dy)``."""

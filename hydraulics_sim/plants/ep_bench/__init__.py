@@ -1,0 +1,9 @@
+"""The EP bench of seed 002: an electro-proportionally controlled axial piston pump on a
+throttle bench (detailed and reduced-order models).
+
+- ``layout.py``: the state, input and parameter vectors, every slot named with its unit;
+- ``model.py``: the numba right-hand side and outputs, each term citing its seed equation;
+- ``bench.py``: a bench file (``config/bench_ep.yaml``) -> parameter vector; ``simulate``,
+  ``simulate_batch`` and the Radau reference ``reference_simulate``;
+- ``plant.py``: the step-by-step adapter the sim node and the virtual rig run.
+"""
