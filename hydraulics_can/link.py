@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import math
 import socket
+import struct
+import sys
 from collections import Counter
 from collections.abc import Iterable
 
@@ -231,6 +233,7 @@ def prefilter_by_id(bus: can.BusABC, wanted: Iterable[int]) -> bool:
     if multicast is None or not callable(getattr(multicast, "recv", None)):
         return False
     keep = frozenset(int(i) for i in wanted)
+    bus.kernel_filter = _attach_id_filter(getattr(multicast, "_socket", None), keep)
     receive = multicast.recv
     bus.prefiltered = 0
 
@@ -247,6 +250,72 @@ def prefilter_by_id(bus: can.BusABC, wanted: Iterable[int]) -> bool:
 
     multicast.recv = recv
     return True
+
+
+def id_filter_program(wanted: Iterable[int]) -> list[tuple[int, int, int, int]]:
+    """A classic BPF program (``(code, jt, jf, k)`` instructions) for a UDP socket of
+    python-can's ``udp_multicast`` bus that drops, in the kernel, the datagrams of the
+    layout :func:`peek_arbitration_id` reads whose CAN id is not in ``wanted``; a datagram
+    of any other layout, or too short for it, is passed on (python-can then unpacks it,
+    or counts it malformed). A socket filter sees the UDP header first: the payload
+    begins at offset 8."""
+    ids = sorted(set(int(i) for i in wanted))
+    at = 8 + _UDP_ID_AT                                  # the id's msgpack tag
+    key = 8 + len(_UDP_HEAD) + 8                         # the "arbitration_id" key
+    ld_len, ldb, ldh, ldw = 0x80, 0x30, 0x28, 0x20       # BPF_LD|W|LEN, BPF_LD|B/H/W|ABS
+    jeq, jgt, jge, ret = 0x15, 0x25, 0x35, 0x06          # BPF_JMP|JEQ/JGT/JGE|K, BPF_RET|K
+    code: list[tuple] = [(ld_len, 0, 0, 0), (jge, 0, "accept", at + 5),
+                         (ldb, 0, 0, 8), (jeq, 0, "accept", _UDP_HEAD[0]),
+                         (ldb, 0, 0, 9), (jeq, 0, "accept", _UDP_HEAD[1]),
+                         (ldw, 0, 0, key), (jeq, 0, "accept", int.from_bytes(_UDP_ID_KEY[0:4], "big")),
+                         (ldw, 0, 0, key + 4), (jeq, 0, "accept", int.from_bytes(_UDP_ID_KEY[4:8], "big")),
+                         (ldb, 0, 0, at),
+                         (jeq, "uint16", 0, 0xCD), (jeq, "uint8", 0, 0xCC), (jeq, "uint32", 0, 0xCE),
+                         (jgt, "accept", "fixint", 0x7F)]
+    for label, load, limit in (("fixint", None, 0x7F), ("uint8", ldb, 0xFF), ("uint16", ldh, 0xFFFF),
+                               ("uint32", ldw, 0xFFFFFFFF)):
+        code.append(label)
+        if load is not None:
+            code.append((load, 0, 0, at + 1))
+        code += [(jeq, "accept", 0, i) for i in ids if i <= limit]
+        code.append((ret, 0, 0, 0))                      # another id: dropped
+    code += ["accept", (ret, 0, 0, 0xFFFFFFFF)]
+    labels, program = {}, []
+    for item in code:
+        if isinstance(item, str):
+            labels[item] = len(program)
+        else:
+            program.append(item)
+    out = []
+    for n, (op, jt, jf, k) in enumerate(program):
+        jt, jf = ((labels[j] - n - 1) if isinstance(j, str) else j for j in (jt, jf))
+        if not (0 <= jt <= 255 and 0 <= jf <= 255):
+            raise ValueError(f"too many CAN ids for one filter program ({len(ids)})")
+        out.append((op, jt, jf, k))
+    return out
+
+
+def _attach_id_filter(sock: object, wanted: Iterable[int]) -> bool:
+    """Attach :func:`id_filter_program` to ``sock`` (SO_ATTACH_FILTER, Linux); False where
+    it cannot be attached (the Python filter of :func:`prefilter_by_id` still applies).
+    The frames of the other ids then cost this process nothing: no wake-up, no room in
+    its receive buffer."""
+    import ctypes
+
+    if not isinstance(sock, socket.socket) or not sys.platform.startswith("linux"):
+        return False
+    try:
+        program = id_filter_program(wanted)
+    except ValueError:
+        return False
+    raw = b"".join(struct.pack("HBBI", *instruction) for instruction in program)
+    buffer = ctypes.create_string_buffer(raw, len(raw))
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, getattr(socket, "SO_ATTACH_FILTER", 26),
+                        struct.pack("HL", len(program), ctypes.addressof(buffer)))
+    except OSError:
+        return False
+    return True   # (the kernel copies the program: the buffer may go)
 
 
 RECEIVE_BUFFER_BYTES = 4 << 20  # ~1 s of frames at 8,000 frames/s (the kernel doubles and caps it)

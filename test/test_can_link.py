@@ -256,6 +256,38 @@ def test_the_id_read_from_a_udp_multicast_datagram_is_python_cans_own():
     assert peek_arbitration_id(b"\x81\xa3foo\x01" + bytes(40)) is None
 
 
+def test_the_kernel_filter_passes_exactly_the_wanted_ids_and_every_other_layout():
+    """The socket filter program on a plain UDP socket (loopback): datagrams packed by
+    python-can for ids of every msgpack integer size pass exactly when wanted; a datagram
+    too short for the layout, one of another layout and an empty one all pass (python-can
+    then unpacks them, or counts them malformed: the filter must not hide them)."""
+    import socket
+
+    from can.interfaces.udp_multicast.utils import pack_message
+
+    from hydraulics_can.link import _attach_id_filter
+
+    wanted = {0x7, 0x80, 0x201, 0x1FFFFFFF}
+    frames = [(i, i > 0x7FF) for i in (0x0, 0x7, 0x7F, 0x80, 0xFF, 0x110, 0x201, 0x7FF, 0x10000, 0x1FFFFFFF)]
+    odd = [b"", b"\x8b\xa9timestamp", pack_message(can.Message(arbitration_id=0x110))[:30],
+           b"\x81\xa3foo\x01" + bytes(60)]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        rx.bind(("127.0.0.1", 0))
+        assert _attach_id_filter(rx, wanted)
+        sent = [pack_message(can.Message(arbitration_id=i, is_extended_id=x, data=bytes(8), timestamp=1.7e9))
+                for i, x in frames] + odd
+        for datagram in sent:
+            tx.sendto(datagram, rx.getsockname())
+        rx.settimeout(0.5)
+        got = []
+        try:
+            while True:
+                got.append(rx.recv(4096))
+        except socket.timeout:
+            pass
+    assert got == [d for (i, _x), d in zip(frames, sent) if i in wanted] + odd
+
+
 def test_the_prefilter_drops_other_ids_before_unpacking_and_keeps_the_rest():
     """Over a real udp_multicast group (this test runs in the private network namespace):
     a receiver prefiltered to two ids gets exactly their frames, in order, and counts the
@@ -277,7 +309,8 @@ def test_the_prefilter_drops_other_ids_before_unpacking_and_keeps_the_rest():
         while (message := receiver.recv(0.5)) is not None:
             got.append((message.arbitration_id, bytes(message.data)))
         assert got == [(i, d) for i, d in sent if i in (0x101, 0x7F0)]
-        assert receiver.prefiltered == 30
+        # the 30 others were dropped by the kernel's socket filter: none reached python-can
+        assert receiver.kernel_filter and receiver.prefiltered == 0
         sender.send(can.Message(arbitration_id=0x101, data=bytes(12), is_extended_id=False))   # a classic frame of 12 B
         with pytest.raises(Exception) as raised:   # python-can's own refusal, as the nodes meet it
             receiver.recv(0.5)
