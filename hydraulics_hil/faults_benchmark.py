@@ -624,9 +624,13 @@ def _commands_stop_once(loop: HilLoop, t0: float) -> tuple[float, float]:
     finally:
         loop.controller.process.send_signal(signal.SIGCONT)
     # (the bridge's filler frames repeat the last command until it is stale: the rule
-    # fires at the last command's arrival + the timeout; its publish stamp stands for it)
-    wait(lambda: not math.isnan(_last_command_before(loop.monitor, t0 + 0.005)), 10.0,
-         "the monitor's last command before the stop")
+    # fires at the last command's stamp + the timeout.) The monitor, behind the stream at
+    # times, has every command before the stop once it has one stamped after the safe
+    # frame (reliable, in order: the controller publishes again after SIGCONT)
+    def caught_up() -> bool:
+        with loop.monitor.lock:
+            return bool(loop.monitor.commands) and loop.monitor.commands[-1][0] > safe
+    wait(caught_up, 30.0, "the monitor's commands up to the safe frame")
     return safe - (_last_command_before(loop.monitor, t0 + 0.005) + loop.command_timeout_s), seen
 
 

@@ -69,7 +69,7 @@ def test_recorded_loop_reads_back_complete(tmp_path):
     assert set(again) == set(columns) and all(np.array_equal(again[k], columns[k], equal_nan=True) for k in columns)
     assert open(tmp_path / "loop.csv").readline().startswith("time [s],pump_pressure [Pa]")
     # replay through the sim: the recorded commands reproduce the recorded (lockstep) run exactly
-    from hydraulics_sim.bench import Bench
+    from hydraulics_sim.plants.ep_bench.bench import Bench
     from hydraulics_sim.replay import replay
     simulated = replay(columns, Bench.from_config())
     for name in ("pump_pressure", "swash_angle", "pump_flow"):
@@ -177,9 +177,16 @@ def test_split_recording_and_sigkill_durability(tmp_path):
     recorder = NodeProcess("recorder", params={"output": str(bag), "split_duration_s": 1.0})
     recorder.wait_for("recording ")
     with NodeProcess("sim_node", params={"command_timeout_s": 5.0}):
-        # three parts closed (each a complete bag with its metadata): an observed event
+        # three parts closed (each a complete bag with its metadata) and the next one being
+        # written: observed events (killed between closing a part and opening the next, a
+        # loaded run saw three parts and no fourth)
+        def written() -> tuple[int, int]:
+            parts = list(bag.glob("part_*"))
+            complete = sum((p / "metadata.yaml").exists() for p in parts)
+            return complete, len(parts) - complete
+
         deadline = time.monotonic() + 120.0
-        while (len([p for p in bag.glob("part_*") if (p / "metadata.yaml").exists()]) < 3
+        while (not (written()[0] >= 3 and written()[1] >= 1)
                and time.monotonic() < deadline and recorder.alive()):
             time.sleep(0.05)
         recorder.process.send_signal(signal.SIGKILL)
