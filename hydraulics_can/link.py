@@ -219,7 +219,7 @@ def peek_arbitration_id(datagram: bytes) -> int | None:
         return None
 
 
-def prefilter_by_id(bus: can.BusABC, wanted: Iterable[int]) -> bool:
+def prefilter_by_id(bus: can.BusABC, wanted: Iterable[int], kernel: bool = True) -> bool:
     """On a ``udp_multicast`` bus, drop the datagrams of other CAN ids before python-can
     unpacks them (msgpack into a Message: the costly part). Every process on the group
     hears every frame, its own included (python-can cannot leave them out): the virtual
@@ -233,7 +233,9 @@ def prefilter_by_id(bus: can.BusABC, wanted: Iterable[int]) -> bool:
     if multicast is None or not callable(getattr(multicast, "recv", None)):
         return False
     keep = frozenset(int(i) for i in wanted)
-    bus.kernel_filter = _attach_id_filter(getattr(multicast, "_socket", None), keep)
+    # (``kernel``: also the socket filter; the kernel counts what it drops in the socket's
+    # drop count, so a reader that watches that count for overflow leaves it out)
+    bus.kernel_filter = kernel and _attach_id_filter(getattr(multicast, "_socket", None), keep)
     receive = multicast.recv
     bus.prefiltered = 0
 

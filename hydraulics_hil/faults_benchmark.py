@@ -225,7 +225,9 @@ def _tap_process(channel: str, ids: list[int], out, ready, stop) -> None:
     wanted = set(ids)
     with can.Bus(interface="udp_multicast", channel=channel, receive_own_messages=False) as bus:
         enlarge_receive_buffer(bus)
-        prefilter_by_id(bus, wanted)   # (unpacking all 6,100 frames/s, it fell seconds behind)
+        # (unpacking all 6,100 frames/s, it fell seconds behind.) No socket filter: the
+        # kernel counts what a filter drops among the socket's drops, read below for overflow
+        prefilter_by_id(bus, wanted, kernel=False)
         inode = os.fstat(bus._multicast._socket.fileno()).st_ino
         ready.set()
         batch = []

@@ -339,7 +339,7 @@ def test_the_second_effect_is_sought_where_the_first_leaves_the_gap(tmp_path, li
     alone and ranks behind PAIR_CANDIDATES others by it. The pair candidates are chosen by
     what they explain of the gap the first effect leaves, so the pair is tried and named,
     and the torque loss fitted to its hidden size."""
-    from hydraulics_sim.diagnosis import run as diagnosis_run
+    from hydraulics_sim.diagnosis import pipeline as diagnosis_run
 
     hidden = {"entrained_air": 1.5923289812694095, "torque_loss": 0.7390560331590118}
     case = {"case": "c11", "effects": hidden, "noise_relative_std": 0.0008228272507444604,
@@ -382,7 +382,7 @@ def test_a_second_effect_is_named_only_above_the_first_fits_slack():
     second effect is negligible in size means the first fit left slack, and then no pair is
     named, not the next best one; a pair of sizeable effects is named when it removes most
     of what the first leaves and enough of the whole gap."""
-    from hydraulics_sim.diagnosis.diagnose import MIN_REDUCTION, SECOND_GAIN, SECOND_MIN_SCALE, second_effect
+    from hydraulics_sim.diagnosis.pipeline import MIN_REDUCTION, SECOND_GAIN, SECOND_MIN_SCALE, second_effect
 
     def row(second, scale, gap_pct, before_pct=10.0):
         return {"effects": ["valve_deadband", second], "scales": {"valve_deadband": 0.88, second: scale},

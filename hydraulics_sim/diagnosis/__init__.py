@@ -13,6 +13,6 @@ Stages (one module each): :mod:`.recording` (load, check, prepare),
 withheld effects.
 """
 from hydraulics_sim.diagnosis.recording import DiagnosisError
-from hydraulics_sim.diagnosis.diagnose import Diagnosis, diagnose
+from hydraulics_sim.diagnosis.pipeline import Diagnosis, diagnose
 
 __all__ = ["Diagnosis", "DiagnosisError", "diagnose"]
