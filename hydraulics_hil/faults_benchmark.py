@@ -31,7 +31,8 @@ good input plus the rule's timeout; for an event, the frame that reports it), al
 this machine's wall clock: the nodes' publish stamps, the kernel receive times of the
 frames. Target (issue 23): p99 <= 3 control periods + 2 ms. The CAN tap's socket
 drop count is read every 50 ms: an injection in whose window it lost frames is measured
-again (``redone_tap_drops``).
+again (``redone_tap_drops``), as is one of ``bridge_commands_stop`` whose bus showed a
+command that the monitor never got (``redone_monitor_holes``).
 
 Beside busy processes this kernel (Linux 6.12+'s fair server) holds every SCHED_FIFO
 task off its CPU for up to ~50 ms at times, whatever its priority: a FIFO 99 probe
@@ -582,6 +583,23 @@ class HilLoop:
             out.append((stamp, values["enable"] == 1.0))
         return out
 
+    def last_new_command_frame(self, t: float, before: float) -> float | None:
+        """Kernel receive time of the newest live command frame in [t, before) whose valve
+        voltage differs from the frame before it: a command the bridge received then (its
+        filler frames repeat the last one unchanged)."""
+        last, previous = None, None
+        for stamp, _id, data in self.tap.since(t, self.protocol.command.frame_id):
+            if stamp >= before:
+                break
+            try:
+                values, _ = self.protocol.decode_command(self.protocol.command.frame_id, data, None)
+            except Exception:  # noqa: BLE001
+                continue
+            if values["enable"] == 1.0 and previous is not None and values["valve_voltage"] != previous:
+                last = stamp
+            previous = values["valve_voltage"]
+        return last
+
     def safe_frame_after(self, t: float) -> float | None:
         """Kernel receive time of the first command frame after ``t`` carrying the safe state."""
         return next((stamp for stamp, live in self.command_frames(t) if not live), None)
@@ -602,20 +620,38 @@ def _tap_timed(loop: HilLoop, n: int, once: Callable[[HilLoop, float], tuple[flo
     frame was seen), each on a settled loop and followed by a re-arm; an injection in whose
     window (from 1 s before it) the tap's socket dropped frames is measured again, up to
     ``attempts`` times, and counted in ``redone_tap_drops``."""
-    times, redone = [], 0
+    times, redone, holes = [], 0, 0
     for _ in range(n):
         for _attempt in range(attempts):
             settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
             t0 = time.time()
-            value, seen = once(loop, t0)
+            try:
+                value, seen = once(loop, t0)
+            except Redo:
+                loop.rearm()
+                holes += 1
+                continue
             loop.rearm()
             if not loop.tap.dropped(t0 - 1.0, seen):
                 times.append(value)
                 break
             redone += 1
         else:
-            raise RuntimeError(f"the CAN tap dropped frames in {attempts} injections in a row")
-    return {"times_s": times, "redone_tap_drops": redone}
+            raise RuntimeError(f"the CAN tap or the monitor lost messages in {attempts} injections in a row")
+    return {"times_s": times, "redone_tap_drops": redone, "redone_monitor_holes": holes}
+
+
+# margin of the monitor-hole check of ``bridge_commands_stop`` (frame receive times against
+# publish stamps, both on this machine's wall clock)
+MONITOR_HOLE_S = 0.002
+
+
+class Redo(RuntimeError):
+    """An injection whose measurement lost its reference (not the nodes' failure): injected again."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
 
 
 def _commands_stop_once(loop: HilLoop, t0: float) -> tuple[float, float]:
@@ -633,7 +669,16 @@ def _commands_stop_once(loop: HilLoop, t0: float) -> tuple[float, float]:
         with loop.monitor.lock:
             return bool(loop.monitor.commands) and loop.monitor.commands[-1][0] > safe
     wait(caught_up, 30.0, "the monitor's commands up to the safe frame")
-    return safe - (_last_command_before(loop.monitor, t0 + 0.005) + loop.command_timeout_s), seen
+    last = _last_command_before(loop.monitor, safe)   # (the controller publishes again after SIGCONT, past safe)
+    # cross-check with the bus: a command reaches the frames within the timeout of its
+    # stamp (the gate refuses it later), so a new value in a live frame later than the
+    # monitor's last command + the timeout means the monitor lost commands (the time to
+    # safe would be measured from an older one)
+    new_frame = loop.last_new_command_frame(t0 - 1.0, safe)
+    if new_frame is not None and new_frame > last + loop.command_timeout_s + MONITOR_HOLE_S:
+        raise Redo("monitor_hole", f"the bus carried a new command {1e3 * (new_frame - last):.0f} ms after "
+                                   "the monitor's last one")
+    return safe - (last + loop.command_timeout_s), seen
 
 
 def bridge_commands_stop(loop: HilLoop, n: int) -> dict:
@@ -652,8 +697,24 @@ def _rig_estop_once(loop: HilLoop, t0: float) -> tuple[float, float]:
                 except Exception:  # noqa: BLE001
                     continue
             return None
-        wait(lambda: reported() is not None and loop.safe_frame_after(reported()) is not None, 5.0,
-             "a safe frame after the E-stop's status frame")
+        try:
+            wait(lambda: reported() is not None and loop.safe_frame_after(reported()) is not None, 5.0,
+                 "a safe frame after the E-stop's status frame")
+        except RuntimeError as error:
+            statuses = loop.tap.since(t0, status_id)
+            newest = []
+            for _stamp, _id, data in statuses[-3:]:
+                try:
+                    newest.append(loop.protocol.decode_status(status_id, data))
+                except Exception as bad:  # noqa: BLE001
+                    newest.append(f"undecodable: {bad}")
+            frames = loop.command_frames(t0)
+            raise RuntimeError(
+                f"{error}: since the injection the tap has {len(statuses)} status frames (E-stop reported at "
+                f"{'-' if reported() is None else f'{reported() - t0:+.3f} s'}; the newest: {newest}), "
+                f"{len(frames)} command frames ({sum(1 for _s, live in frames if not live)} safe; the newest at "
+                f"{f'{frames[-1][0] - t0:+.3f} s' if frames else '-'}), the rig process "
+                f"{'alive' if loop.rig.alive() else 'gone'}") from None
         value, seen = loop.safe_frame_after(reported()) - reported(), time.time()
     finally:
         loop.rig.process.send_signal(signal.SIGUSR2)

@@ -6,10 +6,12 @@ latched until a reset; the loop then runs again. The figures for many injections
 CPU hog beside the nodes are the benchmark's.
 
 The bound asserted here is the issue's target, 3 control periods + 2 ms after the rule
-fires, plus the longest time this kernel takes a CPU from a SCHED_FIFO task: its fair
-server runs starved normal tasks for 50 ms once a second above every real-time priority
-(`tools/rt_stall_probe.py`: gaps of 44-54 ms), and a node that is held off that long
-cannot act sooner (seen: 27 ms past the rule, one injection in ~20). What the bound still
+fires, plus what a loaded host of this kind adds: its kernel's fair server runs starved
+normal tasks for 50 ms once a second above every real-time priority (`tools/rt_stall_probe.py`:
+gaps of 44-54 ms), and a node held off that long then works off the frames and messages
+that queued meanwhile before it can see the one that fires the rule (the bridge reads
+5,000 frames/s at ~0.85 of a core, so 55 ms of backlog take it ~47 ms). Seen beside two
+busy processes: 27 ms and 79 ms past the rule, one injection in ~20. What the bound still
 catches is a watchdog counted in ticks or samples, which was seconds late. The benchmark
 reports the p99 against the target itself.
 """
@@ -20,7 +22,8 @@ import pytest
 from hydraulics_hil import faults_benchmark as fb
 
 KERNEL_HOLD_OFF_S = 0.055   # the fair server's 50 ms block, as measured (44-54 ms)
-BOUND_S = fb.TARGET_S + KERNEL_HOLD_OFF_S
+BACKLOG_CPU_SHARE = 0.85    # the busiest node's CPU share at full rate (the bridge): time to work off a backlog per second of it
+BOUND_S = fb.TARGET_S + KERNEL_HOLD_OFF_S * (1.0 + BACKLOG_CPU_SHARE)
 # the HIL loop's watchdogs for these tests: above that hold-off, so that the loop does not
 # latch faults by itself on a loaded host (two busy processes beside it: 23 faults/min at the
 # nodes' own 20-50 ms, 0 in 60 s at 0.1 s); what is asserted is measured from the moment
