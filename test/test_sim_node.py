@@ -244,7 +244,7 @@ def test_a_real_time_sim_that_falls_behind_says_so(ros_node):
     stamps stay the plant's 1 ms grid, without a hole."""
     import time
 
-    from hydraulics_sim.sim_node import MAX_CATCH_UP
+    from hydraulics_sim.pacing import MAX_CATCH_UP
 
     stamps: list[int] = []
     reports: list[tuple[int, str, dict[str, str]]] = []
