@@ -239,149 +239,28 @@ def simulate_batch(params: np.ndarray, inputs: np.ndarray, y0: np.ndarray, dt: f
     return out[:, :, :ep_bench.N_OUTPUTS]
 
 
-MAX_STOP_EVENTS = 1000  # contacts and releases in one output step before reference_simulate gives up
-SLIDING_RELEASES = 3   # releases of one pair in one output step after which it is held there (sliding contact)
-
-
 def reference_simulate(bench: Bench, inputs: np.ndarray, dt: float = 1e-3, rtol: float = 1e-8,
                        y0: np.ndarray | None = None) -> SimResult:
     """The accuracy reference: ``scipy.integrate.solve_ivp`` (Radau) on the same
     right-hand side over each output step (inputs held, as in :meth:`Bench.simulate`),
-    with the limit stops enforced at the end of each step as the fixed-step solver
-    does after its substeps (seed 002 Remark 1).
-
-    Within an output step the limit stops are a hybrid system: a pair that stop()
-    holds on a stop at the start of an interval is frozen there (its rates and
-    Jacobian rows 0, a velocity into the stop removed) until the acceleration (a
-    first-order stop of the reduced model: the rate) that it would have off the stop
-    turns outwards, a solve_ivp event; a free pair's reaching a stop is an event too,
-    where it is set onto it and its velocity into it removed (inelastic contact).
-    Integrated through instead, a body resting on its stop while its net force
-    crosses zero was a sliding mode that Radau resolved with ~1e-11 s steps
-    (959,489 rhs calls in one output step, ARCHITECTURE.md). ``y0``: as in :meth:`Bench.simulate`."""
-    from scipy.integrate import solve_ivp
+    the limit stops a hybrid system (:class:`hydraulics_sim.reference.StopIntegrator`),
+    enforced at the end of each step as the fixed-step solver does after its substeps
+    (seed 002 Remark 1). The plate and spool of the reduced model are first-order stops
+    (no velocity state: released by their rate). ``y0``: as in :meth:`Bench.simulate`."""
+    from hydraulics_sim.reference import StopIntegrator
 
     inputs = _check_inputs(inputs)
     p = bench.parameter_vector()
     y = bench.initial_state() if y0 is None else _check_state(y0).copy()
-    atol = solver.atol_for(rtol)
-    dy = np.empty(N_STATES)
-    free = np.empty(N_STATES)
-    probe = np.empty(N_STATES)
-    jac = np.empty((N_STATES, N_STATES))
-    scratch = np.empty((3, N_STATES))
-    states = np.empty((inputs.shape[0], N_STATES))
-    out = np.empty((inputs.shape[0], ep_bench.OUT_WIDTH))
     reduced = p[P["model_reduced"]] >= 0.5
     pairs = [(int(i_x), int(i_v), *ep_bench.stop_bounds(p, k)) for k, (i_x, i_v) in enumerate(ep_bench.STOP_PAIRS)]
-    # a first-order stop (the reduced model's plate and spool: no velocity state) is released by its rate
-    first_order = [reduced and k < 2 for k in range(len(pairs))]
-
-    def held_pairs(t, state, u, released, sliding):
-        """Pairs that stop() holds at ``state`` (those just released excepted) or that slide
-        on it, each as (index, side: -1 lower stop, +1 upper). A pair within 1e-12 of its
-        travel of a stop is set onto it first, its velocity into the stop removed (a plate
-        released at the end of one output step, 1.6e-24 rad off its stop and heading back,
-        stalled Radau in the next: reduced model, mixed 2 s, t = 1.748 s)."""
-        for k, (i_x, i_v, lo, hi) in enumerate(pairs):
-            if k in released:
-                continue
-            tol = 1e-12 * (hi - lo)
-            if state[i_x] >= hi - tol or state[i_x] <= lo + tol:
-                side = 1 if state[i_x] >= hi - tol else -1
-                state[i_x] = hi if side > 0 else lo
-                if first_order[k] or side * state[i_v] > 0.0:
-                    state[i_v] = 0.0
-        ep_bench.rhs(t, state, u, p, dy)
-        held = []
-        for k, (i_x, _i_v, lo, hi) in enumerate(pairs):
-            on_stop = state[i_x] >= hi or state[i_x] <= lo
-            if k not in released and (ep_bench.held_on_stop(state, dy, p, k) or (k in sliding and on_stop)):
-                held.append((k, 1 if state[i_x] >= hi else -1))
-        return held
-
-    def outward_rate(t, state, u, k, side):
-        """The pair's acceleration (rate) off the stop, positive outwards: the right-hand side
-        with its position a hair inside the stop (stop() then lets it move)."""
-        i_x, i_v, lo, hi = pairs[k]
-        probe[:] = state
-        probe[i_x] -= side * 1e-9 * (hi - lo)
-        ep_bench.rhs(t, probe, u, p, free)
-        return -side * (free[i_x] if first_order[k] else free[i_v])
-
-    def solve_interval(t0, t1, state, u, held, sliding, step_start):
-        frozen = [i for k, _ in held for i in pairs[k][:2]]
-
-        def fun(t, x, u):
-            ep_bench.rhs(t, x, u, p, dy)
-            dy[frozen] = 0.0
-            return dy.copy()
-
-        def jacobian(t, x, u):
-            ep_bench.rhs(t, x, u, p, scratch[0])
-            solver.jacobian(t, x, u, p, scratch[0], jac, scratch[1], scratch[2])
-            jac[frozen, :] = 0.0
-            return jac.copy()
-
-        events, meaning = [], []
-        for k, (i_x, _i_v, lo, hi) in enumerate(pairs):
-            side = dict(held).get(k)
-            if side is not None and k in sliding:
-                continue   # held to the end of the output step
-            if side is not None:
-                events.append(lambda t, x, u, k=k, side=side: outward_rate(t, x, u, k, side))
-                events[-1].direction = 1.0
-                meaning.append(("release", k, side))
-            else:
-                for bound, sign in ((lo, 1.0), (hi, -1.0)):
-                    events.append(lambda t, x, u, i_x=i_x, bound=bound, sign=sign: sign * (x[i_x] - bound))
-                    events[-1].direction = -1.0
-                    meaning.append(("contact", k, -1 if sign > 0 else 1))
-        for event in events:
-            event.terminal = True
-        sol = solve_ivp(fun, (t0, t1), state, method="Radau", rtol=rtol, atol=atol, args=(u,), jac=jacobian,
-                        first_step=min(dt / 4, t1 - t0), events=events)
-        if sol.status < 0:
-            raise RuntimeError(f"solve_ivp failed {t0 * 1e3:.6f} ms into the output step at "
-                               f"t = {step_start:.4f} s: {sol.message}")
-        fired = next((meaning[j] for j, te in enumerate(sol.t_events) if te.size), None) if sol.status == 1 else None
-        return sol.t[-1], sol.y[:, -1].copy(), fired
-
+    integrator = StopIntegrator(ep_bench.rhs, solver.jacobian, ep_bench.held_on_stop, p, pairs,
+                                [reduced and k < 2 for k in range(len(pairs))], N_STATES, dt, rtol,
+                                solver.atol_for(rtol))
+    states = np.empty((inputs.shape[0], N_STATES))
+    out = np.empty((inputs.shape[0], ep_bench.OUT_WIDTH))
     for k, u in enumerate(inputs):
-        # each output step on its own time axis [0, dt] (the model is autonomous: rhs does not
-        # read t): a restart 5e-15 s after an event at t = 1.447 s was below what solve_ivp
-        # resolves of t there (every model effect, mixed 2 s: "step size less than spacing")
-        t, t_end = 0.0, dt
-        released: set[int] = set()
-        # a pair whose net force off the stop hovers at zero (a sliding contact: released, it
-        # comes straight back, the old t = 0.275 s of mixed) is held to the end of the output
-        # step after SLIDING_RELEASES releases; the next step's start decides afresh (it
-        # leaves the stop at most one output step late)
-        releases = [0] * len(pairs)
-        sliding: set[int] = set()
-        for _ in range(MAX_STOP_EVENTS):
-            held = held_pairs(t, y, u, released, sliding)
-            t, y, fired = solve_interval(t, t_end, y, u, held, sliding, k * dt)
-            released = set()
-            if fired is None:
-                break
-            kind, pair, side = fired
-            if kind == "contact":   # onto the stop at rest (inelastic; held_pairs then decides)
-                i_x, i_v, lo, hi = pairs[pair]
-                y[i_x] = hi if side > 0 else lo
-                y[i_v] = 0.0   # (also a residue outward: the rod on its stop at 1.4e-27 m/s, pulled back in,
-                # met the stop again at once, 1000 times in the output step at t = 0.276 s)
-            else:
-                released = {pair}
-                releases[pair] += 1
-                if releases[pair] >= SLIDING_RELEASES:
-                    sliding.add(pair)
-                    released = set()
-            if t_end - t <= 1e-12 * dt:
-                break
-        else:
-            raise RuntimeError(f"reference_simulate: more than {MAX_STOP_EVENTS} stop contacts and releases in "
-                               f"the output step at t = {k * dt:.4f} s")
+        y = integrator.step(y, u, k * dt)
         ep_bench.project(y, p)
         states[k] = y
         ep_bench.outputs(y, u, p, out[k])
