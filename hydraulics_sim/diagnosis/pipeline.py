@@ -1,4 +1,8 @@
-"""The diagnosis pipeline: recording -> replay -> align -> WHERE -> WHICH -> HOW FAR."""
+"""The diagnosis pipeline as stages, each a function with a typed result: prepare
+(:class:`Baseline`: the recording replayed by the nominal sim, aligned, split, its noise),
+noise floor, locate (WHERE), gap (:class:`Gap`), fit (:class:`Fits`, WHICH), select
+(:class:`Selection`), how far (:class:`HowFar`, HOW FAR); :func:`diagnose` runs them in
+order into a :class:`Diagnosis`, the report's data."""
 from __future__ import annotations
 
 import sys
@@ -111,11 +115,291 @@ class Diagnosis:
         return write_report(self, Path(out_dir))
 
 
+@dataclass
+class Baseline:
+    """Stage *prepare*: the recording replayed by the nominal sim, aligned, and the scoring
+    set up (split into training and held-out blocks, noise per signal, signal ranges)."""
+
+    bench: Bench
+    source: str
+    prepared: recording.Prepared
+    effects: list                      # candidate effects (hydraulics_sim.diagnosis.candidates.Candidate)
+    base: np.ndarray                   # the nominal parameter vector
+    evaluator: cand.Evaluator
+    nominal: np.ndarray                # nominal replay, all samples
+    alignment: metrics.Alignment
+    sim_slice: slice
+    rig: np.ndarray                    # the aligned recording [samples, signals]
+    time_axis: np.ndarray              # its time [s]
+    split: metrics.Split
+    noise: np.ndarray                  # sensor noise std per signal (SI units)
+    scale: np.ndarray                  # signal range per signal (SI units)
+    scorer: metrics.Scorer
+
+    @property
+    def inputs(self) -> np.ndarray:
+        return self.prepared.inputs[self.sim_slice]
+
+
+@dataclass
+class Gap:
+    """Stage *gap*: the nominal sim's gap, per signal on the held-out blocks and in total
+    (fractions of range beyond noise)."""
+
+    nominal_sse: np.ndarray
+    held_out: np.ndarray
+    total: float
+    train_total: float
+
+
+@dataclass
+class Fits:
+    """Stage *fit*: every candidate fitted alone on the training blocks, and their ranking
+    by the held-out gap (rows as in the summary)."""
+
+    by_name: dict                      # candidate name -> candidates.Fit (recalibration included)
+    recalibration: object
+    ranking: list[dict]
+
+
+@dataclass
+class Selection:
+    """Stage *select*: the verdict, the effects named, and the pairs tried."""
+
+    outcome: dict
+    named: list[str]
+    pairs: list[dict]
+    best_pair: dict | None
+
+
+@dataclass
+class HowFar:
+    """Stage *how far*: the held-out gap before and after the named effects are added."""
+
+    figures: dict
+    after: np.ndarray | None           # the replay with them, aligned (None: nothing added)
+
+
+def load_recording(path: str | Path | dict, partial: bool, notes: list[str]) -> tuple[dict, str]:
+    """Columns and a name of the recording (CSV, bag directory or columns)."""
+    if isinstance(path, dict):
+        return path, "<columns>"
+    damaged: list = []
+    columns = recording.load(path, partial, damaged)
+    if damaged:
+        notes.append(f"{len(damaged)} damaged messages or unreadable parts of the bag left out (--partial): "
+                     + "; ".join(f"{t:.3f} s {why}" for t, _topic, why in damaged[:3]))
+    return columns, str(path)
+
+
+def prepare(columns: dict, source: str, bench: Bench, candidates: list[str] | None, block_s: float,
+            window_s: float, warmup_s: float, time_base: str, notes: list[str]) -> Baseline:
+    """Stage *prepare*: check and resample the recording, pick the candidates, replay it with
+    the nominal sim, check the units, remove the time offset, split, read the noise."""
+    prepared = recording.prepare(columns, bench, source, min_duration_s=warmup_s + 2 * block_s,
+                                 time_base=time_base, notes=notes)
+    effect_list, candidate_notes = cand.effect_candidates(bench, candidates)
+    notes += candidate_notes
+    if not effect_list:
+        raise DiagnosisError(f"no candidate effects to try (the sim configuration has them all on?): {notes}")
+    base = bench.parameter_vector()
+    evaluator = cand.Evaluator(prepared, None, base)  # scorer set below
+    nominal = evaluator.simulate(base[None, :])[0]
+    metrics.check_units(prepared, nominal)
+    alignment = metrics.align(prepared, nominal)
+    sim_slice, rig_slice = alignment.slices(prepared.time.size)
+    rig = prepared.measured[rig_slice]
+    time_axis = prepared.time[1:][sim_slice]
+    sp = metrics.split(time_axis, block_s, window_s, warmup_s)
+    noise = metrics.noise_std(rig - nominal[sim_slice], prepared.dt)
+    scale = metrics.signal_range(rig, noise)
+    scorer = metrics.Scorer(rig=rig, scale=scale, noise=noise, split=sp, sim_slice=sim_slice)
+    evaluator.scorer = scorer
+    if alignment.lag != 0:
+        notes.append(f"the sensors lag the commands by {1e3 * alignment.offset_s:.1f} ms more than the sim "
+                     f"(from {alignment.signal}): removed before the analysis (a transport/sensor delay or an "
+                     f"offset between the command and sensor clocks)")
+    return Baseline(bench=bench, source=source, prepared=prepared, effects=effect_list, base=base,
+                    evaluator=evaluator, nominal=nominal, alignment=alignment, sim_slice=sim_slice, rig=rig,
+                    time_axis=time_axis, split=sp, noise=noise, scale=scale, scorer=scorer)
+
+
+def noise_floor(b: Baseline, seed: int) -> None:
+    """Stage *noise floor*: what the nominal sim scores against a rig that is the nominal sim
+    (replays from initial states drawn within the sensor noise); the scorer reads gaps above it."""
+    floor_rng = np.random.default_rng([seed, 1])
+    y0_draws = b.prepared.y0 + floor_rng.standard_normal((metrics.FLOOR_DRAWS, b.prepared.y0.size)) * \
+        recording.initial_state_std(b.prepared, b.noise)
+    replays = b.evaluator.simulate(np.repeat(b.base[None, :], metrics.FLOOR_DRAWS, axis=0), y0=y0_draws)
+    b.scorer.set_floor(replays, b.evaluator.limits, b.nominal, floor_rng)
+
+
+def locate(b: Baseline) -> dict:
+    """Stage *locate* (WHERE): the gap by signal, operating regime, frequency band and time window."""
+    loc = where.locate(b.prepared.signals, b.rig, b.nominal[b.sim_slice], b.inputs, b.scale, b.noise,
+                       b.prepared.dt, b.split.window >= 0, b.bench.physics["swash_max_angle"],
+                       b.bench.physics["swash_min_angle"])
+    for w in loc["windows"]:
+        w["start_s"] = float(b.time_axis[w["start_index"]])
+        w["end_s"] = w["start_s"] + 0.5
+    return loc
+
+
+def nominal_gap(b: Baseline, notes: list[str]) -> Gap:
+    """Stage *gap*: the nominal sim's gap on the held-out and training blocks."""
+    sse = cand.Evaluation("nominal", {}, b.scorer.window_sse(b.nominal)).sse
+    held = b.scorer.gaps(sse, b.split.held_out)
+    total = float(b.scorer.total(held))
+    train = float(b.scorer.total(b.scorer.gaps(sse, b.split.train)))
+    if train < 0.25 * total:
+        notes.append(f"the training blocks show little of the gap the held-out blocks show ({100 * train:.2f} % "
+                     f"vs {100 * total:.2f} % of range): their excitation may miss what differs, so the fitted "
+                     f"magnitudes are poorly determined (see their 5-95 % ranges); record training blocks that work "
+                     f"the same parts of the bench (e.g. the cylinder) in another way")
+    return Gap(nominal_sse=sse, held_out=held, total=total, train_total=train)
+
+
+def fit(b: Baseline, gap: Gap, rng: np.random.Generator) -> Fits:
+    """Stage *fit* (WHICH, first part): each candidate alone and the recalibration of the
+    nominal parameters, fitted on the training blocks; ranked by the held-out gap, with
+    bootstrap intervals of the reduction and of the fitted parameters."""
+    scorer, sp, effect_list = b.scorer, b.split, b.effects
+    fits = cand.fit_effects(b.evaluator, effect_list)
+    recal = cand.fit_recalibration(b.evaluator, b.bench)
+    all_fits = {**fits, cand.RECALIBRATE: recal}
+    names = list(all_fits)
+    sse_best = np.array([all_fits[n].best.sse for n in names])
+    boot = _bootstrap_reduction(scorer, gap.nominal_sse, sse_best, rng)
+    reductions = 1.0 - scorer.total(scorer.gaps(sse_best, sp.held_out)) / max(gap.total, 1e-300)
+    order = np.argsort(-reductions, kind="stable")   # ties: the registry's order
+    ranking = []
+    for rank, i in enumerate(order):
+        n = names[i]
+        fitted = all_fits[n]
+        if n != cand.RECALIBRATE:
+            c = next(c for c in effect_list if c.name == n)
+            fitted.uncertainty = cand.bootstrap_parameters(fitted, c, scorer, rng)
+        after = scorer.gaps(fitted.best.sse, sp.held_out)
+        ranking.append({"rank": rank + 1, "candidate": n,
+                        "enters": "nominal parameters: " + ", ".join(cand.RECALIBRATED) if n == cand.RECALIBRATE
+                        else next(c.enters for c in effect_list if c.name == n),
+                        "held_out_gap_pct": 100 * float(scorer.total(after)),
+                        "held_out_reduction_pct": 100 * float(reductions[i]),
+                        "reduction_ci_pct": [100 * float(x) for x in np.percentile(boot[:, i], [5, 95])],
+                        "p_top": float(np.mean(np.argmax(boot, axis=1) == i)),
+                        "train_loss": float(scorer.train_loss(fitted.best.sse)),
+                        "parameters": fitted.parameters,
+                        "parameter_range_5_95": {k: list(v) for k, v in fitted.uncertainty.items()}})
+    return Fits(by_name=all_fits, recalibration=recal, ranking=ranking)
+
+
+def select(b: Baseline, gap: Gap, fits: Fits, progress: bool) -> Selection:
+    """Stage *select* (WHICH, second part): the verdict on the ranking; then the forward
+    selection of a second effect, after a named one and where the best alone fell short
+    (unexplained, or ambiguous with the runner-up) but removes a robust part of the gap:
+    two effects that are each needed (a blinded case of cylinder friction and speed
+    ripple: 27 % each alone, 5-95 % from 19 and 8 %)."""
+    scorer, sp, effect_list, ranking, all_fits = b.scorer, b.split, b.effects, fits.ranking, fits.by_name
+    outcome, chosen = _decide(ranking, gap.total, effect_list)
+    pair_rows: list[dict] = []
+    best_pair = None
+    partial = (outcome["verdict"] in ("unexplained", "ambiguous") and ranking[0]["candidate"] != cand.RECALIBRATE
+               and ranking[0]["held_out_reduction_pct"] >= 100 * MIN_REDUCTION_LOW
+               and ranking[0]["reduction_ci_pct"][0] > 0.0)
+    if not (outcome["verdict"] == "effect" or partial):
+        return Selection(outcome=outcome, named=chosen, pairs=pair_rows, best_pair=None)
+    first = next(c for c in effect_list if c.name == ranking[0]["candidate"])
+    s1 = all_fits[first.name].best.settings[first.name]
+    after1 = float(scorer.total(scorer.gaps(all_fits[first.name].best.sse, sp.held_out)))
+    if after1 <= GAP_SIGNIFICANT:
+        return Selection(outcome=outcome, named=chosen, pairs=pair_rows, best_pair=None)
+    others = _pair_candidates(scorer, gap.nominal_sse, all_fits, first.name,
+                              [next(c for c in effect_list if c.name == r["candidate"]) for r in ranking
+                               if r["candidate"] not in (first.name, cand.RECALIBRATE)])
+    grids = {}
+    for c in others:
+        s = all_fits[c.name].best.settings[c.name]
+        grids[c.name] = (np.abs(s) if abs(s) > 1e-3 else 0.3) * np.sign(s or 1) * np.array([0.1, 0.3, 0.6, 1.0, 1.6, 3.0])
+        if c.signed:
+            grids[c.name] = np.concatenate([grids[c.name], -grids[c.name]])
+    # a bar of its own: growing the first one's total made it step back (90 % -> 61 %)
+    b.evaluator.progress.close()
+    bar = Progress(cand.expected_runs([len(g) for g in grids.values()]) + 12,
+                   label=f"second effect with {first.name}", enabled=progress)
+    b.evaluator.progress = bar
+    pair_fits = cand.fit_effects(b.evaluator, others, fixed={first: s1}, label_prefix=first.name + " + ",
+                                 grids=grids)
+    for name, pf in pair_fits.items():
+        g = float(scorer.total(scorer.gaps(pf.best.sse, sp.held_out)))
+        pair_rows.append({"effects": [first.name, name], "held_out_gap_pct": 100 * g,
+                          "held_out_reduction_pct": 100 * (1 - g / gap.total),
+                          "scales": {first.name: s1, name: pf.best.settings[name]},
+                          "parameters": {first.name: first.values(s1), name: pf.parameters}})
+    pair_rows.sort(key=lambda r: r["held_out_gap_pct"])
+    best_pair = second_effect(pair_rows, 100 * after1)
+    if best_pair is None:
+        return Selection(outcome=outcome, named=chosen, pairs=pair_rows, best_pair=None)
+    second = next(c for c in others if c.name == best_pair["effects"][1])
+    # refit the first effect with the second in place (short grid around its value)
+    s2 = best_pair["scales"][second.name]
+    refit = cand.fit_effects(b.evaluator, [first], fixed={second: s2}, label_prefix=second.name + " + ",
+                             grids={first.name: s1 * np.array([0.5, 0.75, 1.0, 1.33, 2.0])})
+    g = float(scorer.total(scorer.gaps(refit[first.name].best.sse, sp.held_out)))
+    if g < best_pair["held_out_gap_pct"] / 100:
+        s1 = refit[first.name].best.settings[first.name]
+        best_pair.update(held_out_gap_pct=100 * g, held_out_reduction_pct=100 * (1 - g / gap.total),
+                         scales={first.name: s1, second.name: s2},
+                         parameters={first.name: first.values(s1), second.name: second.values(s2)})
+    chosen = [first.name, second.name]
+    outcome = {"verdict": "effects", "named": chosen,
+               "text": f"{first.name} and {second.name} together (forward selection): held-out gap "
+                       f"-{best_pair['held_out_reduction_pct']:.0f} %, against "
+                       f"-{ranking[0]['held_out_reduction_pct']:.0f} % for {first.name} alone"
+                       + (" (neither alone explains it)" if partial else "")}
+    return Selection(outcome=outcome, named=chosen, pairs=pair_rows, best_pair=best_pair)
+
+
+def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
+    """Stage *how far* (HOW FAR): the sim with what was named, replayed and scored on the
+    held-out blocks against the nominal sim's gap."""
+    effect_list, all_fits, chosen = b.effects, fits.by_name, selection.named
+    verdict = selection.outcome["verdict"]
+    if verdict == "effects":
+        settings = {next(c for c in effect_list if c.name == n): s for n, s in selection.best_pair["scales"].items()}
+        p_after = b.evaluator.params(settings)
+        parameters = selection.best_pair["parameters"]
+    elif verdict in ("effect", "ambiguous"):
+        c = next(c for c in effect_list if c.name == chosen[0])
+        p_after = b.evaluator.params({c: all_fits[c.name].best.settings[c.name]})
+        parameters = {c.name: all_fits[c.name].parameters}
+    elif verdict == "recalibrate":
+        p_after = b.base.copy()
+        for name, value in fits.recalibration.parameters.items():
+            p_after[cand.P[name]] = value
+        parameters = {cand.RECALIBRATE: fits.recalibration.parameters}
+    else:
+        p_after, parameters = None, {}
+    figures = {"before_pct": 100 * gap.total,
+               "before_per_signal_pct": {s: 100 * float(g) for s, g in zip(b.prepared.signals, gap.held_out)}}
+    if p_after is None:
+        return HowFar(figures=figures, after=None)
+    after_sim = b.evaluator.simulate(p_after[None, :])[0]
+    after_held = b.scorer.gaps(b.scorer.window_sse(after_sim), b.split.held_out)
+    after_total = float(b.scorer.total(after_held))
+    figures.update(after_pct=100 * after_total, shrink_pct=100 * (1 - after_total / max(gap.total, 1e-300)),
+                   after_per_signal_pct={s: 100 * float(g) for s, g in zip(b.prepared.signals, after_held)},
+                   added=chosen, parameters=parameters,
+                   parameter_range_5_95={n: next((r["parameter_range_5_95"] for r in fits.ranking
+                                                  if r["candidate"] == n), {}) for n in chosen})
+    return HowFar(figures=figures, after=after_sim[b.sim_slice])
+
+
 def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.yaml", effects: list[str] | None = None,
              candidates: list[str] | None = None, block_s: float = 4.0, window_s: float = 1.0,
              warmup_s: float = 0.5, progress: bool = True, seed: int = 0, time_base: str = "stamps",
              partial: bool = False) -> Diagnosis:
-    """Diagnose the gap between a rig recording and the sim.
+    """Diagnose the gap between a rig recording and the sim: the stages above in order
+    (prepare, noise floor, locate, gap, fit, select, how far), then the report's data.
 
     Args:
         recording_path: CSV (bag_to_csv), rosbag2 bag directory, or columns (dict).
@@ -133,189 +417,32 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     started = _time.monotonic()
     bench = Bench.from_mapping(load_yaml(config), str(config), effects=effects)
     notes: list[str] = []
-    if isinstance(recording_path, dict):
-        columns, source = recording_path, "<columns>"
-    else:
-        damaged: list = []
-        columns, source = recording.load(recording_path, partial, damaged), str(recording_path)
-        if damaged:
-            notes.append(f"{len(damaged)} damaged messages or unreadable parts of the bag left out (--partial): "
-                         + "; ".join(f"{t:.3f} s {why}" for t, _topic, why in damaged[:3]))
-    prepared = recording.prepare(columns, bench, source, min_duration_s=warmup_s + 2 * block_s,
-                                 time_base=time_base, notes=notes)
-    effect_list, candidate_notes = cand.effect_candidates(bench, candidates)
-    notes += candidate_notes
-    if not effect_list:
-        raise DiagnosisError(f"no candidate effects to try (the sim configuration has them all on?): {notes}")
-    base = bench.parameter_vector()
-    # nominal replay, units, alignment
-    evaluator = cand.Evaluator(prepared, None, base)  # scorer set below
-    nominal = evaluator.simulate(base[None, :])[0]
-    metrics.check_units(prepared, nominal)
-    alignment = metrics.align(prepared, nominal)
-    sim_slice, rig_slice = alignment.slices(prepared.time.size)
-    rig = prepared.measured[rig_slice]
-    time_axis = prepared.time[1:][sim_slice]
-    sp = metrics.split(time_axis, block_s, window_s, warmup_s)
-    noise = metrics.noise_std(rig - nominal[sim_slice], prepared.dt)
-    scale = metrics.signal_range(rig, noise)
-    scorer = metrics.Scorer(rig=rig, scale=scale, noise=noise, split=sp, sim_slice=sim_slice)
-    evaluator.scorer = scorer
-    # the floor: what the nominal sim would score against a rig that is the nominal sim
-    floor_rng = np.random.default_rng([seed, 1])
-    y0_draws = prepared.y0 + floor_rng.standard_normal((metrics.FLOOR_DRAWS, prepared.y0.size)) * \
-        recording.initial_state_std(prepared, noise)
-    replays = evaluator.simulate(np.repeat(base[None, :], metrics.FLOOR_DRAWS, axis=0), y0=y0_draws)
-    scorer.set_floor(replays, evaluator.limits, nominal, floor_rng)
-    if alignment.lag != 0:
-        notes.append(f"the sensors lag the commands by {1e3 * alignment.offset_s:.1f} ms more than the sim "
-                     f"(from {alignment.signal}): removed before the analysis (a transport/sensor delay or an "
-                     f"offset between the command and sensor clocks)")
-    # WHERE
-    inputs_aligned = prepared.inputs[sim_slice]
-    loc = where.locate(prepared.signals, rig, nominal[sim_slice], inputs_aligned, scale, noise, prepared.dt,
-                       sp.window >= 0, bench.physics["swash_max_angle"], bench.physics["swash_min_angle"])
-    for w in loc["windows"]:
-        w["start_s"] = float(time_axis[w["start_index"]])
-        w["end_s"] = w["start_s"] + 0.5
-    nominal_eval = cand.Evaluation("nominal", {}, scorer.window_sse(nominal))
-    before_held = scorer.gaps(nominal_eval.sse, sp.held_out)
-    before_total = float(scorer.total(before_held))
-    before_train = float(scorer.total(scorer.gaps(nominal_eval.sse, sp.train)))
-    if before_train < 0.25 * before_total:
-        notes.append(f"the training blocks show little of the gap the held-out blocks show ({100 * before_train:.2f} % "
-                     f"vs {100 * before_total:.2f} % of range): their excitation may miss what differs, so the fitted "
-                     f"magnitudes are poorly determined (see their 5-95 % ranges); record training blocks that work "
-                     f"the same parts of the bench (e.g. the cylinder) in another way")
-    # WHICH
-    n_runs = cand.expected_runs([len(cand._grid(c)) for c in effect_list])
-    bar = Progress(n_runs + 40, enabled=progress)
-    evaluator.progress = bar
-    fits = cand.fit_effects(evaluator, effect_list)
-    recal = cand.fit_recalibration(evaluator, bench)
-    all_fits = {**fits, cand.RECALIBRATE: recal}
-    rng = np.random.default_rng(seed)
-    names = list(all_fits)
-    sse_best = np.array([all_fits[n].best.sse for n in names])
-    boot = _bootstrap_reduction(scorer, nominal_eval.sse, sse_best, rng)
-    reductions = 1.0 - scorer.total(scorer.gaps(sse_best, sp.held_out)) / max(before_total, 1e-300)
-    order = np.argsort(-reductions, kind="stable")   # ties: the registry's order
-    ranking = []
-    for rank, i in enumerate(order):
-        n = names[i]
-        fit = all_fits[n]
-        if n != cand.RECALIBRATE:
-            c = next(c for c in effect_list if c.name == n)
-            fit.uncertainty = cand.bootstrap_parameters(fit, c, scorer, rng)
-        after = scorer.gaps(fit.best.sse, sp.held_out)
-        ranking.append({"rank": rank + 1, "candidate": n,
-                        "enters": "nominal parameters: " + ", ".join(cand.RECALIBRATED) if n == cand.RECALIBRATE
-                        else next(c.enters for c in effect_list if c.name == n),
-                        "held_out_gap_pct": 100 * float(scorer.total(after)),
-                        "held_out_reduction_pct": 100 * float(reductions[i]),
-                        "reduction_ci_pct": [100 * float(x) for x in np.percentile(boot[:, i], [5, 95])],
-                        "p_top": float(np.mean(np.argmax(boot, axis=1) == i)),
-                        "train_loss": float(scorer.train_loss(fit.best.sse)),
-                        "parameters": fit.parameters,
-                        "parameter_range_5_95": {k: list(v) for k, v in fit.uncertainty.items()}})
-    outcome, chosen = _decide(ranking, before_total, effect_list)
-    # forward selection of a second effect: after a named one, and where the best alone fell
-    # short (unexplained, or ambiguous with the runner-up) but removes a robust part of the
-    # gap: two effects that are each needed (a blinded case of cylinder friction and speed
-    # ripple: 27 % each alone, 5-95 % from 19 and 8 %)
-    pair_rows = []
-    partial = (outcome["verdict"] in ("unexplained", "ambiguous") and ranking[0]["candidate"] != cand.RECALIBRATE
-               and ranking[0]["held_out_reduction_pct"] >= 100 * MIN_REDUCTION_LOW
-               and ranking[0]["reduction_ci_pct"][0] > 0.0)
-    if outcome["verdict"] == "effect" or partial:
-        first = next(c for c in effect_list if c.name == ranking[0]["candidate"])
-        s1 = all_fits[first.name].best.settings[first.name]
-        after1 = float(scorer.total(scorer.gaps(all_fits[first.name].best.sse, sp.held_out)))
-        if after1 > GAP_SIGNIFICANT:
-            others = _pair_candidates(scorer, nominal_eval.sse, all_fits, first.name,
-                                      [next(c for c in effect_list if c.name == r["candidate"]) for r in ranking
-                                       if r["candidate"] not in (first.name, cand.RECALIBRATE)])
-            grids = {}
-            for c in others:
-                s = all_fits[c.name].best.settings[c.name]
-                grids[c.name] = (np.abs(s) if abs(s) > 1e-3 else 0.3) * np.sign(s or 1) * np.array([0.1, 0.3, 0.6, 1.0, 1.6, 3.0])
-                if c.signed:
-                    grids[c.name] = np.concatenate([grids[c.name], -grids[c.name]])
-            # a bar of its own: growing the first one's total made it step back (90 % -> 61 %)
-            bar.close()
-            bar = Progress(cand.expected_runs([len(g) for g in grids.values()]) + 12,
-                           label=f"second effect with {first.name}", enabled=progress)
-            evaluator.progress = bar
-            pair_fits = cand.fit_effects(evaluator, others, fixed={first: s1}, label_prefix=first.name + " + ",
-                                         grids=grids)
-            for name, pf in pair_fits.items():
-                g = float(scorer.total(scorer.gaps(pf.best.sse, sp.held_out)))
-                pair_rows.append({"effects": [first.name, name], "held_out_gap_pct": 100 * g,
-                                  "held_out_reduction_pct": 100 * (1 - g / before_total),
-                                  "scales": {first.name: s1, name: pf.best.settings[name]},
-                                  "parameters": {first.name: first.values(s1), name: pf.parameters}})
-            pair_rows.sort(key=lambda r: r["held_out_gap_pct"])
-            best_pair = second_effect(pair_rows, 100 * after1)
-            if best_pair is not None:
-                second = next(c for c in others if c.name == best_pair["effects"][1])
-                # refit the first effect with the second in place (short grid around its value)
-                s2 = best_pair["scales"][second.name]
-                refit = cand.fit_effects(evaluator, [first], fixed={second: s2}, label_prefix=second.name + " + ",
-                                         grids={first.name: s1 * np.array([0.5, 0.75, 1.0, 1.33, 2.0])})
-                g = float(scorer.total(scorer.gaps(refit[first.name].best.sse, sp.held_out)))
-                if g < best_pair["held_out_gap_pct"] / 100:
-                    s1 = refit[first.name].best.settings[first.name]
-                    best_pair.update(held_out_gap_pct=100 * g, held_out_reduction_pct=100 * (1 - g / before_total),
-                                     scales={first.name: s1, second.name: s2},
-                                     parameters={first.name: first.values(s1), second.name: second.values(s2)})
-                chosen = [first.name, second.name]
-                outcome = {"verdict": "effects", "named": chosen,
-                           "text": f"{first.name} and {second.name} together (forward selection): held-out gap "
-                                   f"-{best_pair['held_out_reduction_pct']:.0f} %, against "
-                                   f"-{ranking[0]['held_out_reduction_pct']:.0f} % for {first.name} alone"
-                                   + (" (neither alone explains it)" if partial else "")}
-    bar.close()
-    # HOW FAR, and traces for the report
-    settings: dict = {}
-    if outcome["verdict"] == "effects":
-        settings = {next(c for c in effect_list if c.name == n): s for n, s in best_pair["scales"].items()}
-        p_after = evaluator.params(settings)
-        parameters = best_pair["parameters"]
-    elif outcome["verdict"] in ("effect", "ambiguous"):
-        c = next(c for c in effect_list if c.name == chosen[0])
-        p_after = evaluator.params({c: all_fits[c.name].best.settings[c.name]})
-        parameters = {c.name: all_fits[c.name].parameters}
-    elif outcome["verdict"] == "recalibrate":
-        p_after = base.copy()
-        for name, value in recal.parameters.items():
-            p_after[cand.P[name]] = value
-        parameters = {cand.RECALIBRATE: recal.parameters}
-    else:
-        p_after, parameters = None, {}
-    how_far = {"before_pct": 100 * before_total,
-               "before_per_signal_pct": {s: 100 * float(g) for s, g in zip(prepared.signals, before_held)}}
-    traces = {"time": time_axis, "rig": rig, "nominal": nominal[sim_slice], "inputs": inputs_aligned,
-              "held_out_mask": np.isin(sp.window, sp.held_out), "scale": scale, "where_spectrum": loc["spectrum"]}
-    if p_after is not None:
-        after_sim = evaluator.simulate(p_after[None, :])[0]
-        after_eval = scorer.window_sse(after_sim)
-        after_held = scorer.gaps(after_eval, sp.held_out)
-        after_total = float(scorer.total(after_held))
-        how_far.update(after_pct=100 * after_total, shrink_pct=100 * (1 - after_total / max(before_total, 1e-300)),
-                       after_per_signal_pct={s: 100 * float(g) for s, g in zip(prepared.signals, after_held)},
-                       added=chosen, parameters=parameters,
-                       parameter_range_5_95={n: next((r["parameter_range_5_95"] for r in ranking
-                                                      if r["candidate"] == n), {}) for n in chosen})
-        traces["after"] = after_sim[sim_slice]
-    return Diagnosis(source=source, config=str(config), duration_s=float(prepared.time[-1]), dt=prepared.dt,
-                     signals=prepared.signals, unused_signals=prepared.unused, alignment=alignment,
-                     noise={s: float(v) for s, v in zip(prepared.signals, noise)}, where=loc, ranking=ranking,
-                     outcome={**outcome, "pairs": pair_rows}, how_far=how_far, notes=notes,
-                     wall_s=_time.monotonic() - started,
+    columns, source = load_recording(recording_path, partial, notes)
+    b = prepare(columns, source, bench, candidates, block_s, window_s, warmup_s, time_base, notes)
+    noise_floor(b, seed)
+    loc = locate(b)
+    gap = nominal_gap(b, notes)
+    b.evaluator.progress = Progress(cand.expected_runs([len(cand._grid(c)) for c in b.effects]) + 40,
+                                    enabled=progress)
+    fits = fit(b, gap, np.random.default_rng(seed))
+    selection = select(b, gap, fits, progress)
+    b.evaluator.progress.close()
+    far = how_far(b, gap, fits, selection)
+    traces = {"time": b.time_axis, "rig": b.rig, "nominal": b.nominal[b.sim_slice], "inputs": b.inputs,
+              "held_out_mask": np.isin(b.split.window, b.split.held_out), "scale": b.scale,
+              "where_spectrum": loc["spectrum"]}
+    if far.after is not None:
+        traces["after"] = far.after
+    sp = b.split
+    return Diagnosis(source=source, config=str(config), duration_s=float(b.prepared.time[-1]), dt=b.prepared.dt,
+                     signals=b.prepared.signals, unused_signals=b.prepared.unused, alignment=b.alignment,
+                     noise={s: float(v) for s, v in zip(b.prepared.signals, b.noise)}, where=loc,
+                     ranking=fits.ranking, outcome={**selection.outcome, "pairs": selection.pairs},
+                     how_far=far.figures, notes=notes, wall_s=_time.monotonic() - started,
                      split={"block_s": block_s, "window_s": window_s, "warmup_s": warmup_s,
                             "train_windows": int(sp.train.size), "held_out_windows": int(sp.held_out.size),
                             "rule": "alternating blocks: even blocks train, odd blocks held out",
-                            "excitation_difference": _excitation_difference(inputs_aligned, sp)},
+                            "excitation_difference": _excitation_difference(b.inputs, sp)},
                      traces=traces)
 
 
