@@ -39,7 +39,8 @@ PARAMETERS = {
                                                          "is refused and reported"),
     "heartbeat_period_s": (0.01, "period of the host heartbeat frame to the rig [s]"),
     "diagnostics_period_s": (1.0, "period of /diagnostics [s]"),
-    "dbc": ("rig.dbc", "DBC file of the rig protocol"),
+    "dbc": ("rig.dbc", "DBC file of the rig protocol (a plant's own: e.g. fixed_pump_line/rig.dbc)"),
+    "signals": ("signals.yaml", "signal table of the rig (with the DBC: e.g. fixed_pump_line/signals.yaml)"),
 }
 
 
@@ -47,7 +48,7 @@ class BridgeNode(Node):
     def __init__(self) -> None:
         super().__init__("hydraulics_can_bridge")
         self.cfg = declare_parameters(self, PARAMETERS)
-        self.table = load_signal_table()
+        self.table = load_signal_table(str(self.cfg["signals"]))
         self.bridge = Bridge(
             RigProtocol(str(self.cfg["dbc"]), self.table), interface=str(self.cfg["interface"]),
             channel=str(self.cfg["channel"]), bitrate=int(self.cfg["bitrate"]), rate_hz=float(self.cfg["rate_hz"]),

@@ -1,5 +1,6 @@
-"""Virtual rig: a stand-in for the rig electronics that speaks config/rig.dbc on a
-CAN bus, backed by the plant model of hydraulics_sim.
+"""Virtual rig: a stand-in for the rig electronics that speaks a plant's CAN protocol
+(its DBC and signal table, e.g. config/rig.dbc) on a CAN bus, backed by one of the
+plant models of hydraulics_sim (``--plant``, default the EP bench).
 
 Every 1 ms it takes the frames that came (command and host heartbeat), steps the
 plant, and sends the four sensor frames of the cycle (cycle counter, checksum);
@@ -13,6 +14,7 @@ asks for a reset. Frames that do not decode are counted by reason, never fatal.
 No ROS.
 
 Run: ``./hil run virtual_rig --interface udp_multicast --channel 239.74.163.2``
+(``--plant fixed_pump_line``: the fixed pump line on config/fixed_pump_line/'s protocol)
 """
 from __future__ import annotations
 
@@ -32,8 +34,8 @@ from hydraulics_can.protocol import (FAULT_BAD_COMMAND, FAULT_COMMAND_TIMEOUT, F
                                      ProtocolError, RigProtocol, is_malformed_frame)
 from hydraulics_hil.paths import ConfigError, check_parameter, load_yaml
 from hydraulics_hil.realtime import realtime_from_environment
-from hydraulics_sim.plants.ep_bench.layout import INPUTS
-from hydraulics_sim.plants import make_plant
+from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.plants import PLANTS, make_plant, plant_files
 
 FAULT_BITS = {"command_timeout": FAULT_COMMAND_TIMEOUT, "bad_checksum": FAULT_BAD_COMMAND,
               "bad_counter": FAULT_BAD_COMMAND, "host_timeout": FAULT_HOST_TIMEOUT, "estop": FAULT_ESTOP}
@@ -74,6 +76,8 @@ class VirtualRig:
         # commanded voltage: a host stall then cannot freeze the dither at a peak
         self.dither_amplitude = dither_amplitude_v
         self.dither_frequency = dither_frequency_hz
+        if dither_amplitude_v and "valve_voltage" not in plant.command_names:
+            raise ValueError("dither: this plant has no valve_voltage command")
         self.safe_entries = 0
         self._was_safe = True
 
@@ -166,7 +170,7 @@ class VirtualRig:
             limits = self.protocol.table.by_name("valve_voltage")
             dither = self.dither_amplitude * math.sin(2.0 * math.pi * self.dither_frequency * self.cycles * self.period)
             command["valve_voltage"] = min(max(command["valve_voltage"] + dither, limits.minimum), limits.maximum)
-        self.plant.step(np.array([command[name] for name in INPUTS]), self.period)
+        self.plant.step(np.array([command[name] for name in self.plant.command_names]), self.period)
         measured = dict(zip(self.plant.sensor_names, self.plant.sensors()))
         for frame in self.protocol.encode_sensors(measured, self.cycles):
             self._send(frame.arbitration_id, frame.data)
@@ -194,19 +198,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--interface", default="socketcan", help="python-can interface (socketcan, udp_multicast, virtual)")
     parser.add_argument("--channel", default="vcan0")
     parser.add_argument("--bitrate", type=int, default=1_000_000)
-    parser.add_argument("--plant-config", default="bench_ep.yaml", help="bench file (effects of this 'rig')")
+    parser.add_argument("--plant", default="ep_bench", choices=sorted(PLANTS), help="plant model of this 'rig'")
+    parser.add_argument("--plant-config", default=None,
+                        help="bench file (effects of this 'rig'; default: the plant's, e.g. bench_ep.yaml)")
+    parser.add_argument("--signals", default=None, help="signal table (default: the plant's)")
+    parser.add_argument("--dbc", default=None, help="DBC of the rig protocol (default: the plant's)")
     parser.add_argument("--effects", default=None, help="comma-separated effects to switch on (default: the file's)")
     parser.add_argument("--rate", type=float, default=1000.0, help="cycle rate [Hz]")
     parser.add_argument("--command-timeout", type=float, default=0.05, help="safe state after this [s]")
     parser.add_argument("--host-timeout", type=float, default=0.05,
                         help="no host heartbeat for this long: safe state, latched [s]")
-    parser.add_argument("--dither", type=float, default=5.0, help="valve amplifier dither amplitude [V] (0: off)")
+    parser.add_argument("--dither", type=float, default=None,
+                        help="valve amplifier dither amplitude [V] (0: off; default 5 where the plant has a valve)")
     parser.add_argument("--dither-frequency", type=float, default=100.0, help="dither frequency [Hz]")
     args = parser.parse_args(argv)
     try:
         for name, value in (("rate_hz", args.rate), ("command_timeout_s", args.command_timeout),
                             ("host_timeout_s", args.host_timeout),
-                            ("dither_amplitude_v", args.dither), ("dither_frequency_hz", args.dither_frequency)):
+                            ("dither_amplitude_v", 0.0 if args.dither is None else args.dither),
+                            ("dither_frequency_hz", args.dither_frequency)):
             check_parameter(name, value)
         applied = realtime_from_environment()   # HIL_RT_PRIORITY / HIL_CPUS, as the nodes
     except ValueError as error:
@@ -215,11 +225,22 @@ def main(argv: list[str] | None = None) -> int:
     if applied:
         print(f"virtual_rig: real-time scheduling: {applied}", file=sys.stderr)
     try:
-        config = load_yaml(args.plant_config)
+        files = plant_files(args.plant)
+        config = load_yaml(args.plant_config or files.bench)
         if args.effects is not None:
+            if "enabled_effects" not in config:
+                raise ValueError(f"--effects: the {args.plant} plant's bench file has no enabled_effects")
             config["enabled_effects"] = [e for e in args.effects.split(",") if e]
-        plant = make_plant("ep_bench", config)
-        protocol = RigProtocol()
+        plant = make_plant(args.plant, config)
+        protocol = RigProtocol(args.dbc or files.dbc, load_signal_table(args.signals or files.signals))
+        missing = [n for n in plant.command_names if n not in protocol.signal_of]
+        if missing or set(plant.sensor_names) != set(protocol.sensor_signal_names):
+            raise ValueError(f"the {args.plant} plant's commands {list(plant.command_names)} and sensors "
+                             f"{list(plant.sensor_names)} are not those of the protocol "
+                             f"({list(protocol.signal_of)})")
+        dither = args.dither if args.dither is not None else 5.0 if "valve_voltage" in plant.command_names else 0.0
+        if dither and "valve_voltage" not in plant.command_names:
+            raise ValueError(f"--dither: the {args.plant} plant has no valve_voltage command")
     except (ConfigError, ProtocolError, ValueError, KeyError, TypeError, OSError) as error:
         print(f"virtual_rig: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
         return 2
@@ -239,9 +260,10 @@ def main(argv: list[str] | None = None) -> int:
                if args.interface == "socketcan" else None)
     with can.Bus(interface=args.interface, channel=args.channel, bitrate=args.bitrate, can_filters=filters) as bus:
         prefilter_by_id(bus, (protocol.command.frame_id, protocol.heartbeat.frame_id))   # udp_multicast only
-        rig = VirtualRig(bus, plant, protocol, 1.0 / args.rate, args.command_timeout, args.dither,
+        rig = VirtualRig(bus, plant, protocol, 1.0 / args.rate, args.command_timeout, dither,
                          args.dither_frequency, args.host_timeout)
-        print(f"virtual rig on {args.interface}:{args.channel}, effects: {', '.join(plant.bench.enabled) or 'none'}",
+        effects = getattr(getattr(plant, "bench", None), "enabled", ())
+        print(f"virtual rig ({args.plant}) on {args.interface}:{args.channel}, effects: {', '.join(effects) or 'none'}",
               flush=True)
         next_time = time.monotonic()
         while not stop:

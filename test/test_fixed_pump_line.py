@@ -74,3 +74,91 @@ def test_bad_parameters_are_refused(params):
         make_plant("fixed_pump_line", params)
     with pytest.raises(KeyError, match="available"):
         make_plant("no_such_plant", params)
+
+
+def test_its_own_protocol_carries_the_bernoulli_equilibrium_through_the_rig_and_bridge(params):
+    """The fixed pump line behind the virtual rig on its own signal table and DBC
+    (config/fixed_pump_line/: two sensor frames, three commands), read by the bridge's core
+    over python-can's virtual bus: armed at 157.08 rad/s and 60 % opening, the pressure
+    the bridge publishes settles at the throttle's Bernoulli pressure (seed 000 Eq. (2))
+    and the two flows agree, within the DBC's resolution."""
+    import time
+
+    import can
+
+    from hydraulics_can.bridge import Bridge
+    from hydraulics_can.protocol import STATE_RUNNING, RigProtocol
+    from hydraulics_can.virtual_rig import VirtualRig
+    from hydraulics_hil.signals import load_signal_table
+    from hydraulics_sim.plants import plant_files
+
+    files = plant_files("fixed_pump_line")
+    protocol = RigProtocol(files.dbc, load_signal_table(files.signals))
+    assert protocol.sensor_messages == ["RIG_SENSORS_1", "RIG_SENSORS_2"]
+    now = [0.0]
+    samples = []
+    rig_bus = can.Bus(interface="virtual", channel="fixed_pump_line_loop", receive_own_messages=False)
+    bridge = Bridge(protocol, interface="virtual", channel="fixed_pump_line_loop", heartbeat_timeout_s=60.0,
+                    cycle_window_s=None, command_timeout_s=0.1, clock=lambda: now[0],
+                    on_sample=lambda stamp, values: samples.append(values))
+    try:
+        assert bridge.connect()
+        rig = VirtualRig(rig_bus, make_plant("fixed_pump_line", load_yaml(files.bench)), protocol, DT)
+        omega, opening = 157.08, 0.6
+        command = {"drive_speed_setpoint": omega, "load_valve_opening": opening, "enable": 1.0}
+        for k in range(1500):
+            now[0] = k * DT
+            rig.cycle()
+            if k == 0:   # the rig's first status frame is in: arm
+                deadline = time.monotonic() + 20.0
+                while bridge.link.last_status_time is None and time.monotonic() < deadline:
+                    time.sleep(0.001)
+                assert bridge.arming.request_arm(bridge.rig_refusal())
+            bridge.gate.update(list(command), list(command.values()), now[0], 0.0)
+            bridge.request_command()
+        deadline = time.monotonic() + 20.0
+        while len(samples) < 1500 and time.monotonic() < deadline:
+            time.sleep(0.001)
+    finally:
+        bridge.close()
+        rig_bus.shutdown()
+    assert len(samples) == 1500 and not bridge.link.rejected and not rig.rejected
+    assert bridge.link.rig_state == STATE_RUNNING and bridge.arming.armed
+    last = samples[-1]
+    q = params["displacement_m3_per_rev"] * omega / (2 * math.pi)
+    area = params["discharge_coefficient"] * params["load_valve_area_m2"] * opening
+    resolution = protocol.resolution()
+    assert last["pump_pressure"] == pytest.approx(params["density_kg_m3"] / 2 * (q / area) ** 2,
+                                                  rel=1e-3, abs=resolution["pump_pressure"][0])
+    assert last["load_flow"] == pytest.approx(last["pump_flow"], abs=2 * resolution["pump_flow"][0])
+    assert last["drive_speed"] == pytest.approx(omega, abs=resolution["drive_speed"][0] + 0.01)
+
+
+def test_the_virtual_rig_runs_it_on_its_own_protocol_and_refuses_what_it_lacks():
+    """``virtual_rig --plant fixed_pump_line`` takes the plant's bench file, signal table and
+    DBC, runs, and stops cleanly on SIGTERM; a valve dither or an effects list (the plant has
+    neither a valve nor an effects registry) ends it at once with one line and status 2."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    command = [sys.executable, "-m", "hydraulics_can.virtual_rig", "--interface", "virtual", "--channel",
+               "fixed_pump_line_cli", "--plant", "fixed_pump_line"]
+    for extra, why in ((["--dither", "2"], "no valve_voltage command"), (["--effects", "valve_deadband"],
+                                                                         "no enabled_effects")):
+        refused = subprocess.run(command + extra, capture_output=True, text=True, timeout=120)
+        assert refused.returncode == 2 and why in refused.stderr, refused.stderr
+        assert "Traceback" not in refused.stderr
+    rig = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = rig.stdout.readline()   # printed once its bus is open and it cycles
+        assert first.startswith("virtual rig (fixed_pump_line) on virtual:fixed_pump_line_cli"), first
+        time.sleep(0.2)
+        rig.send_signal(signal.SIGTERM)
+        out, err = rig.communicate(timeout=60)
+    finally:
+        if rig.poll() is None:
+            rig.kill()
+    assert rig.returncode == 0, err
+    assert "virtual rig stopped after" in out and "Traceback" not in err

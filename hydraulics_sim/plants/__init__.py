@@ -1,7 +1,9 @@
 """Plants: one folder each (``plants/<name>/``), and this registry of their step-by-step
-adapters for the sim node. Pick one with the sim node's ``plant`` parameter; add one by
-writing its folder, a class with the :class:`Plant` methods in its ``plant.py``, and
-one line in :data:`PLANTS` (or calling :func:`register_plant`).
+adapters for the sim node and the virtual rig. Pick one with the sim node's ``plant``
+parameter or the virtual rig's ``--plant``; add one by writing its folder (a class with
+the :class:`Plant` methods in its ``plant.py``; in its ``__init__.py`` the names of its
+config files, ``SIGNALS``, ``DBC`` and ``BENCH``), its config files, and one line in
+:data:`PLANTS` (or calling :func:`register_plant`).
 
 The registry names the classes as ``module:Class`` and imports a plant only when it is
 made, so that the solver and the other cores can import a plant's model without
@@ -9,7 +11,7 @@ importing every plant (and the plant adapters, which import the solver, in a cyc
 from __future__ import annotations
 
 import importlib
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -48,3 +50,26 @@ def plant_class(name: str) -> type:
 
 def make_plant(name: str, params: dict) -> Plant:
     return plant_class(name)(params)
+
+
+class PlantFiles(NamedTuple):
+    """A plant's config files (names in config/): signal table, CAN protocol, default bench file."""
+
+    signals: str
+    dbc: str
+    bench: str
+
+
+def plant_files(name: str) -> PlantFiles:
+    """The config files plant ``name``'s package declares (``SIGNALS``, ``DBC``, ``BENCH``),
+    read without importing its model."""
+    try:
+        entry = PLANTS[name]
+    except KeyError:
+        raise KeyError(f"unknown plant {name!r}; available: {', '.join(sorted(PLANTS))}") from None
+    module = entry.partition(":")[0] if isinstance(entry, str) else entry.__module__
+    package = importlib.import_module(module.rsplit(".", 1)[0])
+    missing = [k for k in ("SIGNALS", "DBC", "BENCH") if not hasattr(package, k)]
+    if missing:
+        raise KeyError(f"plant {name!r}: its package {package.__name__} does not name its {', '.join(missing)}")
+    return PlantFiles(package.SIGNALS, package.DBC, package.BENCH)

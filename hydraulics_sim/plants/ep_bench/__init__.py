@@ -7,3 +7,8 @@ throttle bench (detailed and reduced-order models).
   ``simulate_batch`` and the Radau reference ``reference_simulate``;
 - ``plant.py``: the step-by-step adapter the sim node and the virtual rig run.
 """
+
+# the plant's config files (config/): its signal table, its CAN protocol, its default bench file
+SIGNALS = "signals.yaml"
+DBC = "rig.dbc"
+BENCH = "bench_ep.yaml"

@@ -1,2 +1,8 @@
 """A fixed-displacement pump on a line volume with a throttle and a relief valve
-(``plant.py``): the smallest plant, for the sim node's contract tests."""
+(``plant.py``): the smallest plant. Its rig has its own signal table and CAN protocol
+(``config/fixed_pump_line/``)."""
+
+# the plant's config files (config/): its signal table, its CAN protocol, its default bench file
+SIGNALS = "fixed_pump_line/signals.yaml"
+DBC = "fixed_pump_line/rig.dbc"
+BENCH = "bench_fixed_pump.yaml"
