@@ -44,7 +44,8 @@ def damage_check(table, names, values) -> str | None:
     return None
 
 
-def bag_to_table(path: str | Path, partial: bool = False, damaged: list | None = None) -> dict[str, np.ndarray]:
+def bag_to_table(path: str | Path, partial: bool = False, damaged: list | None = None,
+                 signals: str = "signals.yaml") -> dict[str, np.ndarray]:
     """Columns by signal name (plus ``time``) from a bag's sensor and command topics.
     Time [s] = the sensor samples' stamps; commands are held from their receive time.
     Needs no ROS install: the CDR bytes are decoded by rosbags' Jazzy type store.
@@ -61,7 +62,7 @@ def bag_to_table(path: str | Path, partial: bool = False, damaged: list | None =
     from rosbags.typesys import Stores, get_typestore
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
-    table = load_signal_table()
+    table = load_signal_table(signals)
     sensors, commands = [], []
     skipped: list = []
     damaged = damaged if damaged is not None else []
@@ -108,8 +109,8 @@ def bag_to_table(path: str | Path, partial: bool = False, damaged: list | None =
     return {k: np.asarray(v, dtype=float) for k, v in columns.items()}
 
 
-def write_csv(columns: dict[str, np.ndarray], out: str | Path) -> None:
-    table = load_signal_table()
+def write_csv(columns: dict[str, np.ndarray], out: str | Path, signals: str = "signals.yaml") -> None:
+    table = load_signal_table(signals)
     names = [n for n in columns if n != "time"]
     with open(out, "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
@@ -123,7 +124,7 @@ class CsvError(ValueError):
     the row or column, and what is wrong with it."""
 
 
-def read_csv(path: str | Path) -> dict[str, np.ndarray]:
+def read_csv(path: str | Path, signals: str = "signals.yaml") -> dict[str, np.ndarray]:
     """Columns by signal name from a CSV written by :func:`write_csv` (units checked).
 
     An empty cell or ``nan`` reads as NaN (a missing sample); every other cell must be a
@@ -135,7 +136,7 @@ def read_csv(path: str | Path) -> dict[str, np.ndarray]:
             cell that is not a number (named by its line and column).
         OSError: the file cannot be opened.
     """
-    table = load_signal_table()
+    table = load_signal_table(signals)
     try:
         with open(path, newline="", encoding="utf-8") as handle:
             rows = [row for row in csv.reader(handle) if row]
@@ -152,7 +153,7 @@ def read_csv(path: str | Path) -> dict[str, np.ndarray]:
         unit = unit.rstrip("]")
         if name != "time" and name not in table.names():
             raise CsvError(f"{path}: column {column!r} is not a signal of the signal table "
-                           f"(config/signals.yaml; known: time, {', '.join(table.names())})")
+                           f"({signals}; known: time, {', '.join(table.names())})")
         expected = "s" if name == "time" else table.by_name(name).unit
         if unit != expected:
             raise CsvError(f"{path}: column {name!r} is in {unit!r}, expected {expected!r} (SI)")
@@ -207,7 +208,8 @@ def unwritable(path: str | Path, directory: bool = False) -> str | None:
     return None
 
 
-def table_to_bag(columns: dict[str, np.ndarray], out: str | Path, storage: str = "mcap") -> int:
+def table_to_bag(columns: dict[str, np.ndarray], out: str | Path, storage: str = "mcap",
+                 signals: str = "signals.yaml") -> int:
     """CSV columns (as :func:`read_csv` returns them) -> a rosbag2 bag with the sensor and
     command topics (sensor_msgs/JointState, SI), the inverse of :func:`bag_to_table`:
     the command of row k is stamped and received at sample k's time, as a lockstep
@@ -220,7 +222,7 @@ def table_to_bag(columns: dict[str, np.ndarray], out: str | Path, storage: str =
     joint_state = typestore.types["sensor_msgs/msg/JointState"]
     header = typestore.types["std_msgs/msg/Header"]
     stamp_type = typestore.types["builtin_interfaces/msg/Time"]
-    table = load_signal_table()
+    table = load_signal_table(signals)
     groups = {table.topics["sensors"]: [s.name for s in table.of("sensor") if s.name in columns],
               table.topics["command"]: [s.name for s in table.of("command") if s.name in columns]}
     count = 0
@@ -245,11 +247,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("csv")
     parser.add_argument("--partial", action="store_true",
                         help="export what is readable of a damaged recording (and say what is left out, where)")
+    parser.add_argument("--signals", default="signals.yaml",
+                        help="signal table of the recording (a plant's own: e.g. fixed_pump_line/signals.yaml)")
     args = parser.parse_args(argv)
     damaged: list = []
     try:
-        columns = bag_to_table(args.bag, partial=args.partial, damaged=damaged)
-        write_csv(columns, args.csv)
+        columns = bag_to_table(args.bag, partial=args.partial, damaged=damaged, signals=args.signals)
+        write_csv(columns, args.csv, args.signals)
     except (BagError, ValueError, OSError) as error:
         return fail("bag_to_csv", error)
     report_damage("bag_to_csv", args.bag, damaged, columns["time"])
@@ -287,9 +291,11 @@ def main_to_bag(argv: list[str] | None = None) -> int:
     parser.add_argument("csv")
     parser.add_argument("bag", help="bag directory to create (refused if it exists)")
     parser.add_argument("--storage", default="mcap", choices=("mcap", "sqlite3"))
+    parser.add_argument("--signals", default="signals.yaml",
+                        help="signal table of the recording (a plant's own: e.g. fixed_pump_line/signals.yaml)")
     args = parser.parse_args(argv)
     try:
-        count = table_to_bag(read_csv(args.csv), args.bag, args.storage)
+        count = table_to_bag(read_csv(args.csv, args.signals), args.bag, args.storage, args.signals)
     except (BagError, ValueError, OSError) as error:
         return fail("csv_to_bag", error)
     print(f"{args.bag}: {count} messages")

@@ -31,11 +31,12 @@ from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, SIGNAL_
                                 declare_parameters, diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.pacing import MAX_CATCH_UP, PacedPlant
-from hydraulics_sim.plants import make_plant
+from hydraulics_sim.plants import make_plant, plant_files
 
 PARAMETERS = {
     "plant": ("ep_bench", "plant model, a name from hydraulics_sim.plants.PLANTS"),
-    "plant_config": ("bench_ep.yaml", "plant parameter file (path, or a file in config/)"),
+    "plant_config": ("", "plant parameter file (path, or a file in config/); empty: the plant's own "
+                         "(bench_ep.yaml, bench_fixed_pump.yaml)"),
     "lockstep": (False, "advance one step per command stamped with the last sample's time; publish /clock"),
     "lockstep_subscribers": (1, "lockstep: publish the first sample only once this many subscriptions match the "
                                 "sensor topic (the controller's; one more per recorder or monitor), so that none "
@@ -47,7 +48,7 @@ PARAMETERS = {
                                                          "and arm; any other publisher on the command or arm topic "
                                                          "is refused and reported"),
     "diagnostics_period_s": (1.0, "period of the /diagnostics message [s]"),
-    "signals": ("signals.yaml", "signal table file"),
+    "signals": ("", "signal table file; empty: the plant's own (signals.yaml, fixed_pump_line/signals.yaml)"),
     "dither_amplitude_v": (0.0, "valve amplifier dither added to the commanded valve voltage [V] (0: off)"),
     "dither_frequency_hz": (100.0, "valve amplifier dither frequency [Hz]"),
 }
@@ -59,8 +60,9 @@ class SimNode(Node):
     def __init__(self) -> None:
         super().__init__("hydraulics_sim")
         cfg = declare_parameters(self, PARAMETERS)
-        table = load_signal_table(str(cfg["signals"]))
-        plant = make_plant(str(cfg["plant"]), load_yaml(str(cfg["plant_config"])))
+        files = plant_files(str(cfg["plant"]))
+        table = load_signal_table(str(cfg["signals"]) or files.signals)
+        plant = make_plant(str(cfg["plant"]), load_yaml(str(cfg["plant_config"]) or files.bench))
         self.period = 1.0 / float(cfg["rate_hz"])
         dither = None
         if float(cfg["dither_amplitude_v"]):

@@ -38,9 +38,9 @@ class Commander:
     """The test process as the authorised controller of a sim node or bridge: whole
     commands (the signal table's safe command with the given values in place) stamped
     with the node's clock, and arm / disarm / reset requests. Start the commanded node
-    with ``params=commander.params()``."""
+    with ``params=commander.params()``; ``signals``: the commanded rig's signal table."""
 
-    def __init__(self, node, qos=None) -> None:
+    def __init__(self, node, qos=None, signals: str = "signals.yaml") -> None:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Empty, String
 
@@ -48,7 +48,7 @@ class Commander:
         from hydraulics_hil.signals import load_signal_table
 
         self.node = node
-        self.safe = load_signal_table().safe_command()
+        self.safe = load_signal_table(signals).safe_command()
         self.command = node.create_publisher(JointState, "/hydraulics/command", qos or SIGNAL_QOS)
         self.arm_publisher = node.create_publisher(String, "/hydraulics/arm", REQUEST_QOS)
         self.reset_publisher = node.create_publisher(Empty, "/hydraulics/reset", REQUEST_QOS)

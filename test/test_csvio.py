@@ -151,3 +151,34 @@ def test_a_damaged_bag_is_never_read_as_silent_values(tmp_path, capsys):
     assert "--partial" in err and "Traceback" not in err
     assert replay([str(bag), str(tmp_path / "sim.csv")]) == 2
     assert "damaged message" in capsys.readouterr().err
+
+
+def test_a_plants_own_signal_table_gives_its_own_columns(tmp_path):
+    """A recording of the fixed pump line in its own signal table (config/fixed_pump_line/):
+    csv_to_bag and bag_to_csv with --signals carry exactly its four sensors and three
+    commands, value for value; read with the EP bench's table, the sensors it lacks are
+    missing samples (NaN), not values; and a column of the other table is refused."""
+    from hydraulics_hil.signals import load_signal_table
+
+    signals = "fixed_pump_line/signals.yaml"
+    table = load_signal_table(signals)
+    rng = np.random.default_rng(5)
+    n = 300
+    columns = {"time": np.arange(n) * 1e-3}
+    for s in table.signals:
+        columns[s.name] = rng.uniform(s.minimum, s.maximum, n)
+    write_csv(columns, tmp_path / "line.csv", signals)
+    assert csv_to_bag([str(tmp_path / "line.csv"), str(tmp_path / "bag"), "--signals", signals]) == 0
+    assert bag_to_csv([str(tmp_path / "bag"), str(tmp_path / "back.csv"), "--signals", signals]) == 0
+    back = read_csv(tmp_path / "back.csv", signals)
+    assert set(back) == {"time", "pump_pressure", "drive_speed", "pump_flow", "load_flow",
+                         "drive_speed_setpoint", "load_valve_opening", "enable"}
+    for name in ("pump_pressure", "drive_speed", "pump_flow", "load_flow"):
+        np.testing.assert_array_equal(back[name], columns[name])
+    np.testing.assert_allclose(back["time"], columns["time"], atol=1e-9)
+    from hydraulics_hil.csvio import bag_to_table
+    as_ep = bag_to_table(tmp_path / "bag")
+    assert np.all(np.isnan(as_ep["swash_angle"])) and np.array_equal(as_ep["pump_pressure"], columns["pump_pressure"])
+    write(tmp_path / "ep.csv", "time [s],swash_angle [rad]\n0,0.1\n")
+    with pytest.raises(CsvError, match="swash_angle.*fixed_pump_line/signals.yaml"):
+        read_csv(tmp_path / "ep.csv", signals)

@@ -33,7 +33,7 @@ def test_sim_node_rate_and_physics_across_processes(ros_node):
     ros_node.create_subscription(
         DiagnosticArray, "/diagnostics",
         lambda m: diagnostics.extend({kv.key: kv.value for kv in s.values} for s in m.status), DIAGNOSTIC_QOS)
-    commander = Commander(ros_node)
+    commander = Commander(ros_node, signals="fixed_pump_line/signals.yaml")   # the plant's own table
     opening = 0.5
     live = {"drive_speed_setpoint": OMEGA, "load_valve_opening": opening, "enable": 1.0}
     ros_node.create_timer(0.01, lambda: commander.send(live))
@@ -74,16 +74,17 @@ def test_sim_node_rate_and_physics_across_processes(ros_node):
 
 
 def test_sim_node_goes_safe_without_commands(ros_node):
-    """No command at all: the rig stays disabled (drive at rest, no pressure) and says so."""
+    """No command at all: the rig stays disabled (drive at rest, no pressure) and says so.
+    (The plant named alone: its own bench file and signal table, config/fixed_pump_line/.)"""
     samples: list[dict[str, float]] = []
     diagnostics: list[str] = []
     ros_node.create_subscription(JointState, "/hydraulics/sensors",
                                  lambda m: samples.append(dict(zip(m.name, m.position))), SIGNAL_QOS)
     ros_node.create_subscription(DiagnosticArray, "/diagnostics",
                                  lambda m: diagnostics.extend(s.message for s in m.status), DIAGNOSTIC_QOS)
-    with NodeProcess("sim_node", params={"diagnostics_period_s": 0.2, "plant": "fixed_pump_line",
-                                         "plant_config": "bench_fixed_pump.yaml"}) as sim:
+    with NodeProcess("sim_node", params={"diagnostics_period_s": 0.2, "plant": "fixed_pump_line"}) as sim:
         assert spin_until(ros_node, lambda: len(samples) > 500 and diagnostics, timeout=20.0), sim.output
+    assert set(samples[-1]) == {"pump_pressure", "drive_speed", "pump_flow", "load_flow"}
     assert samples[-1]["drive_speed"] == 0.0 and samples[-1]["pump_pressure"] == 0.0
     assert any("safe state" in m for m in diagnostics)
 
