@@ -168,6 +168,11 @@ def read_raw(path: str | Path, topics: list[str] | None = None, partial: bool = 
                 yield from _salvaged(part, files[0], topics, skipped)
                 continue
         count = 0
+        if not partial:
+            files = sorted(Path(part).glob("*.mcap")) if Path(part).is_dir() else []
+            if len(files) == 1 and mcapcheck.summary_crc_ok(files[0]) is False:
+                raise BagError(f"cannot read bag {part}: the summary section's checksum fails (its chunk index "
+                               f"is damaged; --partial reads the chunks in file order without it)")
         try:
             with Reader(part) as reader:
                 connections = [c for c in reader.connections if topics is None or c.topic in topics]
@@ -201,6 +206,9 @@ def _salvaged(part: Path, file: Path, topics: list[str] | None, skipped: list | 
         if found.data_crc_ok is False and not found.lost_chunks:
             skipped.append((str(part), None, "data-section checksum mismatch outside the chunks "
                                              "(their messages are intact)"))
+        if found.summary_crc_ok is False:
+            skipped.append((str(part), None, "summary-section checksum mismatch (the chunk index is damaged; "
+                                             "the chunks were read in file order, without it)"))
         if found.torn_tail:
             skipped.append((str(part), len(found.messages),
                             "the file ends without its DataEnd record (a recorder stopped while writing it)"))

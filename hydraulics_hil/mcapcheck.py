@@ -5,9 +5,11 @@ and, reading, checks a chunk's CRC only where it is not zero, failing the whole 
 the first bad chunk. So:
 
 - :func:`seal` fills in, after rosbags closed a file, each chunk's ``uncompressed_crc``
-  (CRC-32 of the chunk's records) and the DataEnd record's ``data_section_crc`` (CRC-32
-  of every byte before the DataEnd record, the magic included): rosbags' reader then
-  refuses a chunk whose bytes changed;
+  (CRC-32 of the chunk's records), the DataEnd record's ``data_section_crc`` (CRC-32
+  of every byte before the DataEnd record, the magic included) and the Footer's
+  ``summary_crc`` (CRC-32 from the start of the summary section through the Footer's
+  ``summary_offset_start`` field): rosbags' reader then refuses a chunk whose bytes
+  changed, and a damaged summary (its chunk index: where the reader looks) is known;
 - :func:`salvage` reads a damaged file chunk by chunk: the messages of every chunk whose
   CRC holds (or that has none) are kept, a chunk whose CRC fails or whose records do not
   parse is left out whole and reported with its time span, and a torn tail (a recorder
@@ -19,7 +21,9 @@ Chunk (0x06): message_start_time, message_end_time, uncompressed_size (uint64),
 uncompressed_crc (uint32), compression (uint32-prefixed string), records (uint64-prefixed);
 Channel (0x04): id (uint16), schema_id (uint16), topic (string), ...; Schema (0x03): id
 (uint16), name (string), ...; Message (0x05): channel_id (uint16), sequence (uint32),
-log_time, publish_time (uint64), data; DataEnd (0x0F): data_section_crc (uint32).
+log_time, publish_time (uint64), data; DataEnd (0x0F): data_section_crc (uint32);
+Footer (0x02, the last record, before the closing magic): summary_start,
+summary_offset_start (uint64), summary_crc (uint32).
 No ROS import: a file in, numbers out.
 """
 from __future__ import annotations
@@ -31,7 +35,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 MAGIC = b"\x89MCAP0\r\n"
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_DATA_END = 0x03, 0x04, 0x05, 0x06, 0x0F
+OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_DATA_END = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0F
+FOOTER_CONTENT = 8 + 8 + 4         # summary_start, summary_offset_start, summary_crc
 _CHUNK_CRC_AT = 8 + 8 + 8          # within a chunk's content: after the two times and the size
 
 
@@ -107,11 +112,48 @@ def seal(path: str | Path) -> int:
         elif opcode == OP_DATA_END:
             patches.append((content, zlib.crc32(data[:at])))   # (over the chunks as sealed above)
             break
+    summary = _summary_span(data)
+    if summary is not None:
+        patches.append((summary[1], zlib.crc32(data[summary[0]:summary[1]])))
     with open(path, "r+b") as stream:   # the file's size and layout do not change
         for offset, crc in patches:
             stream.seek(offset)
             stream.write(struct.pack("<I", crc))
     return sealed
+
+
+def _summary_span(data) -> tuple[int, int] | None:
+    """(start, end) of the bytes the Footer's ``summary_crc`` covers (the summary section
+    through the Footer's ``summary_offset_start``; ``end`` is where the CRC field is), or
+    None: no footer at the end, or no summary section."""
+    at = len(data) - len(MAGIC) - 9 - FOOTER_CONTENT
+    if at < len(MAGIC) or data[at] != OP_FOOTER or struct.unpack_from("<Q", data, at + 1)[0] != FOOTER_CONTENT \
+            or bytes(data[len(data) - len(MAGIC):]) != MAGIC:
+        return None
+    (start,) = struct.unpack_from("<Q", data, at + 9)
+    end = at + 9 + 16
+    return (start, end) if 0 < start < at else None
+
+
+def summary_crc_ok(path: str | Path) -> bool | None:
+    """Whether the Footer's ``summary_crc`` holds, reading only the file's tail (the summary
+    section is small: schemas, channels, chunk index, statistics); None: no footer, no
+    summary section, or a CRC of zero (not computed)."""
+    with open(path, "rb") as stream:
+        stream.seek(0, 2)
+        size = stream.tell()
+        tail = len(MAGIC) + 9 + FOOTER_CONTENT
+        if size < len(MAGIC) + tail:
+            return None
+        stream.seek(size - tail)
+        footer = stream.read(tail)
+        if footer[0] != OP_FOOTER or footer[-len(MAGIC):] != MAGIC:
+            return None
+        start, _offsets, crc = struct.unpack_from("<QQI", footer, 9)
+        if crc == 0 or not 0 < start < size - tail:
+            return None
+        stream.seek(start)
+        return zlib.crc32(stream.read(size - tail + 9 + 16 - start)) == crc
 
 
 @dataclass
@@ -122,6 +164,7 @@ class Salvage:
     lost_chunks: list[tuple[float, float, str]] = field(default_factory=list)
     torn_tail: bool = False
     data_crc_ok: bool | None = None     # None: no DataEnd record, or its CRC is zero
+    summary_crc_ok: bool | None = None  # None: no footer or summary section, or its CRC is zero
 
 
 def salvage(path: str | Path, topics: list[str] | None = None) -> Salvage:
@@ -179,4 +222,8 @@ def salvage(path: str | Path, topics: list[str] | None = None) -> Salvage:
             break
     else:
         out.torn_tail = True   # no DataEnd record: the writer never closed the file
+    summary = _summary_span(data)
+    if summary is not None:
+        (crc,) = struct.unpack_from("<I", data, summary[1])
+        out.summary_crc_ok = None if crc == 0 else zlib.crc32(data[summary[0]:summary[1]]) == crc
     return out

@@ -90,3 +90,34 @@ def test_partial_keeps_every_intact_chunk_and_says_which_span_is_missing(tmp_pat
     kept = [int.from_bytes(raw[:4], "little") for *_rest, raw in back]
     assert kept == list(range(len(kept))) and 500 < len(kept) < 2500, len(kept)
     assert any("without its DataEnd" in why for _f, _n, why in skipped), skipped
+
+
+def footer_fields(data: bytes) -> tuple[int, int, int]:
+    """(summary_start, summary_crc, CRC-32 of the span the spec names: from the summary
+    section's start through the Footer's summary_offset_start field). The Footer is the
+    last record: opcode 0x02, length 20, before the closing magic."""
+    at = len(data) - 8 - 9 - 20
+    assert data[at] == 0x02 and struct.unpack_from("<Q", data, at + 1)[0] == 20
+    start, _offsets, crc = struct.unpack_from("<QQI", data, at + 9)
+    return start, crc, zlib.crc32(data[start:at + 9 + 16])
+
+
+def test_the_summary_carries_its_checksum_and_a_damaged_one_is_refused(tmp_path):
+    """The Footer's summary CRC is set (rosbags writes 0) and is the spec's; one byte
+    changed in the summary section (where a reader finds the chunks): a plain read refuses
+    the bag naming the summary, --partial reads every message in file order and says the
+    summary was damaged."""
+    mcap = write_bag(tmp_path / "bag")
+    data = bytearray(mcap.read_bytes())
+    start, crc, expected = footer_fields(bytes(data))
+    assert start > 0 and crc == expected != 0
+    assert mcapcheck.salvage(mcap).summary_crc_ok is True
+    data[start + 12] ^= 0x01                # inside the summary's first record
+    mcap.write_bytes(bytes(data))
+    assert mcapcheck.summary_crc_ok(mcap) is False and mcapcheck.salvage(mcap).summary_crc_ok is False
+    with pytest.raises(BagError, match="summary section's checksum fails.*--partial"):
+        list(read_raw(tmp_path / "bag"))
+    skipped: list = []
+    back = list(read_raw(tmp_path / "bag", partial=True, skipped=skipped))
+    assert [raw for *_rest, raw in back] == [payload(k) for k in range(N)]
+    assert any("summary-section checksum mismatch" in why for _f, _n, why in skipped), skipped
