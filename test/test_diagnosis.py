@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -60,6 +61,29 @@ def test_known_time_offset_is_recovered(nominal):
     assert alignment.lag == 7
     assert alignment.offset_s == pytest.approx(7e-3, abs=0.5e-3)
     assert alignment.signal == "coil_current"
+
+
+def test_a_delay_on_one_channel_is_read_on_that_channel_alone(nominal):
+    """The pump pressure transducer lags 6 ms (a CAN gateway, a filter), the other channels
+    none: the common offset (from the coil current) stays 0, the pump pressure alone shows
+    a clear lag of 6 ms, every other channel none, and the notes say so."""
+    from hydraulics_sim.diagnosis import pipeline
+
+    columns = synthetic(nominal, scenarios.identification(12.0, seed=2), noise=0.001)
+    p = columns["pump_pressure"]
+    columns["pump_pressure"] = np.concatenate([np.full(6, p[0]), p[:-6]])
+    notes: list[str] = []
+    b = pipeline.prepare(columns, "<test>", nominal, None, 4.0, 1.0, 0.5, "stamps", notes)
+    assert b.alignment.lag == 0
+    found = pipeline.locate(b)["channel_lags"]
+    lags = {c["signal"]: c for c in found}
+    notes = pipeline.channel_lag_notes(found)
+    said = [re.match(r"pump_pressure lags the sim by (\d+\.\d) ms", n) for n in notes]
+    assert len(notes) == 1 and said[0] and float(said[0].group(1)) == pytest.approx(6.0, abs=0.5), notes
+    assert lags["pump_pressure"]["clear"] and lags["pump_pressure"]["lag_ms"] == pytest.approx(6.0, abs=0.5)
+    others = {s: round(c["lag_ms"], 2) for s, c in lags.items() if s != "pump_pressure" and (c["clear"] or
+                                                                                           abs(c["lag_ms"]) >= 1.0)}
+    assert not others, others
 
 
 def test_replay_starts_from_the_rig_state_not_from_one_noisy_sample(nominal):

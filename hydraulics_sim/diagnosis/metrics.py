@@ -88,6 +88,54 @@ def align(prepared: Prepared, sim: np.ndarray, max_lag_s: float = 0.05) -> Align
     return Alignment(int(lags[best]), offset * prepared.dt, name, np.column_stack([lags * prepared.dt, cost]))
 
 
+CHANNEL_LAG_MAX_S = 0.02      # the search span of a channel's own lag, each way [s]
+CHANNEL_LAG_MIN_SAMPLES = 2   # a channel lag reported: at least this many samples ...
+CHANNEL_LAG_GAIN = 0.5        # ... and its residual at least this much smaller shifted
+
+
+@dataclass
+class ChannelLag:
+    """A channel's own time offset against the nominal sim, after the global alignment."""
+
+    signal: str
+    lag_s: float                  # > 0: the recorded channel lags the sim [s] (sub-sample)
+    residual_ratio: float         # mean squared residual shifted / unshifted (< 1: the shift explains some)
+    clear: bool                   # at least CHANNEL_LAG_MIN_SAMPLES, and the residual CHANNEL_LAG_GAIN smaller
+
+
+def channel_lags(signals: tuple[str, ...], rig: np.ndarray, sim: np.ndarray, dt: float, keep: np.ndarray,
+                 max_lag_s: float = CHANNEL_LAG_MAX_S) -> list[ChannelLag]:
+    """Each channel's lag against the nominal sim (``rig``, ``sim``: the aligned (N,
+    n_signals) arrays; ``keep`` masks out the warm-up): the shift of the recorded channel
+    alone that minimises its mean squared residual, refined by a parabola. A sensor or
+    transport delay on one channel shows as a clear lag on that channel only; so does a
+    dynamic slower than modelled (entrained air delays a pressure build-up), which is why
+    a lag is reported, not removed."""
+    max_lag = max(1, int(round(max_lag_s / dt)))
+    start = int(np.argmax(keep)) if keep.any() else 0
+    n = rig.shape[0] - start - 2 * max_lag
+    out = []
+    if n < 10 * max_lag:
+        return out
+    lags = np.arange(-max_lag, max_lag + 1)
+    for j, name in enumerate(signals):
+        base = sim[start + max_lag:start + max_lag + n, j]
+        cost = np.array([np.mean((rig[start + max_lag + lag:start + max_lag + lag + n, j] - base) ** 2)
+                         for lag in lags])
+        best = int(np.argmin(cost))
+        offset = float(lags[best])
+        if 0 < best < lags.size - 1:
+            c0, c1, c2 = cost[best - 1:best + 2]
+            denom = c0 - 2 * c1 + c2
+            if denom > 0:
+                offset += 0.5 * (c0 - c2) / denom
+        zero = cost[max_lag]
+        ratio = float(cost[best] / zero) if zero > 0 else 1.0
+        out.append(ChannelLag(name, offset * dt, ratio,
+                              abs(int(lags[best])) >= CHANNEL_LAG_MIN_SAMPLES and ratio <= CHANNEL_LAG_GAIN))
+    return out
+
+
 @dataclass
 class Split:
     """Windows over the aligned samples and their split into training and held-out blocks."""

@@ -91,7 +91,9 @@ class Diagnosis:
         if band and band["share"] > 0:
             where_text += f", {100 * band['share']:.0f} % of it in {band['signal']} at " \
                           f"{band['band_hz'][0]:g}-{band['band_hz'][1]:g} Hz"
-        lines.append(f"WHERE: {where_text}; time offset {1e3 * self.alignment.offset_s:+.1f} ms removed")
+        lagging = [f"{c['signal']} {c['lag_ms']:+.1f} ms" for c in self.where.get("channel_lags", []) if c["clear"]]
+        lines.append(f"WHERE: {where_text}; time offset {1e3 * self.alignment.offset_s:+.1f} ms removed"
+                     + (f"; channels lagging on their own: {', '.join(lagging)}" if lagging else ""))
         lines.append(f"WHICH: {o['text']}")
         hf = self.how_far
         lines.append(f"HOW FAR (held-out): total gap {hf['before_pct']:.3f} % -> "
@@ -242,7 +244,19 @@ def locate(b: Baseline) -> dict:
     for w in loc["windows"]:
         w["start_s"] = float(b.time_axis[w["start_index"]])
         w["end_s"] = w["start_s"] + 0.5
+    lags = metrics.channel_lags(b.prepared.signals, b.rig, b.nominal[b.sim_slice], b.prepared.dt,
+                                b.split.window >= 0)
+    loc["channel_lags"] = [{"signal": c.signal, "lag_ms": 1e3 * c.lag_s, "residual_ratio": c.residual_ratio,
+                            "clear": c.clear} for c in lags]
     return loc
+
+
+def channel_lag_notes(channel_lags: list[dict]) -> list[str]:
+    """One note per channel whose own lag is clear (:func:`.metrics.channel_lags`)."""
+    return [f"{c['signal']} lags the sim by {c['lag_ms']:.1f} ms beyond the common offset (its residual "
+            f"{100 * (1 - c['residual_ratio']):.0f} % smaller shifted): a sensor or transport delay on that "
+            f"channel, or a dynamic slower than modelled there (e.g. entrained air); not removed"
+            for c in channel_lags if c["clear"]]
 
 
 def nominal_gap(b: Baseline, notes: list[str]) -> Gap:
@@ -421,6 +435,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     b = prepare(columns, source, bench, candidates, block_s, window_s, warmup_s, time_base, notes)
     noise_floor(b, seed)
     loc = locate(b)
+    notes += channel_lag_notes(loc["channel_lags"])
     gap = nominal_gap(b, notes)
     b.evaluator.progress = Progress(cand.expected_runs([len(cand._grid(c)) for c in b.effects]) + 40,
                                     enabled=progress)
