@@ -425,3 +425,20 @@ def test_a_second_effect_is_named_only_above_the_first_fits_slack():
     weak = [row("flow_forces", 0.7, 0.5, before_pct=0.5 / (1 - 0.99 * MIN_REDUCTION))]
     assert second_effect(weak, 5.0) is None
     assert second_effect([], after_first) is None
+
+
+@pytest.mark.slow
+def test_a_delay_on_one_channel_is_named_as_that_channels_delay(nominal):
+    """The rig is the nominal sim but its pump pressure transducer lags 6 ms: the
+    diagnosis names sensor_delay on that channel, at 6 ms, and adding it removes most of
+    the held-out gap; no model effect is named for it."""
+    columns = synthetic(nominal, scenarios.identification(12.0, seed=2), noise=0.001)
+    p = columns["pump_pressure"]
+    columns["pump_pressure"] = np.concatenate([np.full(6, p[0]), p[:-6]])
+    result = diagnose(columns, "bench_ep.yaml", effects=[], progress=False)
+    outcome = result.outcome
+    assert outcome["named"] == ["sensor_delay:pump_pressure"], outcome["text"]
+    delay = result.how_far["parameters"]["sensor_delay:pump_pressure"]["delay_s"]
+    assert delay == pytest.approx(6e-3, abs=0.5e-3)
+    assert result.how_far["shrink_pct"] >= 80.0
+

@@ -82,6 +82,55 @@ def effect_candidates(bench: Bench, names: list[str] | None = None) -> tuple[lis
     return out, notes
 
 
+DELAY = "sensor_delay"                 # a channel's own delay: candidate "sensor_delay:<signal>"
+DELAY_GRID = np.arange(-20.0, 20.25, 0.25)   # delays tried [samples] (+-20 ms at 1 kHz)
+
+
+@dataclass(eq=False)
+class DelayCandidate(Candidate):
+    """One sensor channel's own delay (a transducer filter, a gateway, a bus): the recorded
+    channel is the plant's value ``delay`` earlier. Its "scale" is the delay in samples;
+    it acts on the replay's outputs, not on the model's parameters."""
+
+    column: int = 0                   # the channel's column in the prepared signals
+    dt: float = 1e-3
+
+    def apply(self, p: np.ndarray, scale: float) -> None:
+        pass   # (no model parameter: see :func:`delayed`)
+
+    def values(self, scale: float) -> dict[str, float]:
+        return {"delay_s": float(scale) * self.dt}
+
+
+def delay_candidates(signals: tuple[str, ...], clear: list[str], dt: float) -> list[DelayCandidate]:
+    """A delay candidate for each channel in ``clear`` (the channels whose own lag the
+    WHERE stage found clear: :func:`hydraulics_sim.diagnosis.metrics.channel_lags`)."""
+    return [DelayCandidate(f"{DELAY}:{name}", {"delay_s": dt}, f"the {name} channel's timing: a sensor or "
+                           f"transport delay of that channel alone", signed=True, column=signals.index(name), dt=dt)
+            for name in clear]
+
+
+def delayed(sim: np.ndarray, column: int, samples: float) -> np.ndarray:
+    """``sim`` (T, n_signals) with one column delayed by ``samples`` (fractional: linear
+    interpolation; held at the ends)."""
+    out = sim.copy()
+    index = np.arange(sim.shape[0], dtype=float)
+    out[:, column] = np.interp(index - samples, index, sim[:, column])
+    return out
+
+
+def fit_delays(scorer: Scorer, nominal: np.ndarray, candidates: list[DelayCandidate]) -> dict[str, Fit]:
+    """Each channel delay fitted on the training windows over DELAY_GRID, on the nominal
+    replay ``nominal`` (T-1, n_signals; no solver run: a delay moves outputs only)."""
+    fits = {}
+    for c in candidates:
+        evaluations = [Evaluation(c.name, {c.name: float(d)}, scorer.window_sse(delayed(nominal, c.column, d)))
+                       for d in DELAY_GRID]
+        best = min(evaluations, key=lambda e: scorer.train_loss(e.sse))
+        fits[c.name] = Fit(c.name, evaluations, best, c.values(best.settings[c.name]))
+    return fits
+
+
 @dataclass
 class Evaluation:
     label: str

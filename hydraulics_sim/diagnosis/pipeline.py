@@ -162,6 +162,7 @@ class Fits:
     by_name: dict                      # candidate name -> candidates.Fit (recalibration included)
     recalibration: object
     ranking: list[dict]
+    delays: list = field(default_factory=list)   # the channel-delay candidates fitted
 
 
 @dataclass
@@ -273,14 +274,20 @@ def nominal_gap(b: Baseline, notes: list[str]) -> Gap:
     return Gap(nominal_sse=sse, held_out=held, total=total, train_total=train)
 
 
-def fit(b: Baseline, gap: Gap, rng: np.random.Generator) -> Fits:
+def fit(b: Baseline, gap: Gap, seed: int, delays: list | None = None) -> Fits:
     """Stage *fit* (WHICH, first part): each candidate alone and the recalibration of the
     nominal parameters, fitted on the training blocks; ranked by the held-out gap, with
-    bootstrap intervals of the reduction and of the fitted parameters."""
+    bootstrap intervals of the reduction and of the fitted parameters. ``delays``: the
+    channel-delay candidates (:func:`.candidates.delay_candidates`), fitted on the nominal
+    replay; their bootstraps draw from a stream of their own, so that the other
+    candidates' figures do not depend on whether a channel lags."""
+    rng, delay_rng = np.random.default_rng(seed), np.random.default_rng([seed, 2])
     scorer, sp, effect_list = b.scorer, b.split, b.effects
+    delays = list(delays or [])
     fits = cand.fit_effects(b.evaluator, effect_list)
     recal = cand.fit_recalibration(b.evaluator, b.bench)
-    all_fits = {**fits, cand.RECALIBRATE: recal}
+    all_fits = {**fits, **cand.fit_delays(scorer, b.nominal, delays), cand.RECALIBRATE: recal}
+    candidate_of = {c.name: c for c in [*effect_list, *delays]}
     names = list(all_fits)
     sse_best = np.array([all_fits[n].best.sse for n in names])
     boot = _bootstrap_reduction(scorer, gap.nominal_sse, sse_best, rng)
@@ -291,12 +298,13 @@ def fit(b: Baseline, gap: Gap, rng: np.random.Generator) -> Fits:
         n = names[i]
         fitted = all_fits[n]
         if n != cand.RECALIBRATE:
-            c = next(c for c in effect_list if c.name == n)
-            fitted.uncertainty = cand.bootstrap_parameters(fitted, c, scorer, rng)
+            c = candidate_of[n]
+            fitted.uncertainty = cand.bootstrap_parameters(
+                fitted, c, scorer, delay_rng if isinstance(c, cand.DelayCandidate) else rng)
         after = scorer.gaps(fitted.best.sse, sp.held_out)
         ranking.append({"rank": rank + 1, "candidate": n,
                         "enters": "nominal parameters: " + ", ".join(cand.RECALIBRATED) if n == cand.RECALIBRATE
-                        else next(c.enters for c in effect_list if c.name == n),
+                        else candidate_of[n].enters,
                         "held_out_gap_pct": 100 * float(scorer.total(after)),
                         "held_out_reduction_pct": 100 * float(reductions[i]),
                         "reduction_ci_pct": [100 * float(x) for x in np.percentile(boot[:, i], [5, 95])],
@@ -304,7 +312,7 @@ def fit(b: Baseline, gap: Gap, rng: np.random.Generator) -> Fits:
                         "train_loss": float(scorer.train_loss(fitted.best.sse)),
                         "parameters": fitted.parameters,
                         "parameter_range_5_95": {k: list(v) for k, v in fitted.uncertainty.items()}})
-    return Fits(by_name=all_fits, recalibration=recal, ranking=ranking)
+    return Fits(by_name=all_fits, recalibration=recal, ranking=ranking, delays=delays)
 
 
 def select(b: Baseline, gap: Gap, fits: Fits, progress: bool) -> Selection:
@@ -320,7 +328,9 @@ def select(b: Baseline, gap: Gap, fits: Fits, progress: bool) -> Selection:
     partial = (outcome["verdict"] in ("unexplained", "ambiguous") and ranking[0]["candidate"] != cand.RECALIBRATE
                and ranking[0]["held_out_reduction_pct"] >= 100 * MIN_REDUCTION_LOW
                and ranking[0]["reduction_ci_pct"][0] > 0.0)
-    if not (outcome["verdict"] == "effect" or partial):
+    model_effect = any(c.name == ranking[0]["candidate"] for c in effect_list)
+    if not (outcome["verdict"] == "effect" or partial) or not model_effect:
+        # (a channel delay on top: named alone; a delay in a pair is not searched yet)
         return Selection(outcome=outcome, named=chosen, pairs=pair_rows, best_pair=None)
     first = next(c for c in effect_list if c.name == ranking[0]["candidate"])
     s1 = all_fits[first.name].best.settings[first.name]
@@ -328,8 +338,8 @@ def select(b: Baseline, gap: Gap, fits: Fits, progress: bool) -> Selection:
     if after1 <= GAP_SIGNIFICANT:
         return Selection(outcome=outcome, named=chosen, pairs=pair_rows, best_pair=None)
     others = _pair_candidates(scorer, gap.nominal_sse, all_fits, first.name,
-                              [next(c for c in effect_list if c.name == r["candidate"]) for r in ranking
-                               if r["candidate"] not in (first.name, cand.RECALIBRATE)])
+                              [c for r in ranking for c in effect_list
+                               if c.name == r["candidate"] and c.name != first.name])
     grids = {}
     for c in others:
         s = all_fits[c.name].best.settings[c.name]
@@ -378,10 +388,15 @@ def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
     held-out blocks against the nominal sim's gap."""
     effect_list, all_fits, chosen = b.effects, fits.by_name, selection.named
     verdict = selection.outcome["verdict"]
+    p_after, after_sim, parameters = None, None, {}
     if verdict == "effects":
         settings = {next(c for c in effect_list if c.name == n): s for n, s in selection.best_pair["scales"].items()}
         p_after = b.evaluator.params(settings)
         parameters = selection.best_pair["parameters"]
+    elif verdict in ("effect", "ambiguous") and chosen[0].startswith(cand.DELAY + ":"):
+        c = next(c for c in fits.delays if c.name == chosen[0])
+        after_sim = cand.delayed(b.nominal, c.column, all_fits[c.name].best.settings[c.name])
+        parameters = {c.name: all_fits[c.name].parameters}
     elif verdict in ("effect", "ambiguous"):
         c = next(c for c in effect_list if c.name == chosen[0])
         p_after = b.evaluator.params({c: all_fits[c.name].best.settings[c.name]})
@@ -391,13 +406,12 @@ def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
         for name, value in fits.recalibration.parameters.items():
             p_after[cand.P[name]] = value
         parameters = {cand.RECALIBRATE: fits.recalibration.parameters}
-    else:
-        p_after, parameters = None, {}
     figures = {"before_pct": 100 * gap.total,
                "before_per_signal_pct": {s: 100 * float(g) for s, g in zip(b.prepared.signals, gap.held_out)}}
-    if p_after is None:
+    if p_after is not None:
+        after_sim = b.evaluator.simulate(p_after[None, :])[0]
+    if after_sim is None:
         return HowFar(figures=figures, after=None)
-    after_sim = b.evaluator.simulate(p_after[None, :])[0]
     after_held = b.scorer.gaps(b.scorer.window_sse(after_sim), b.split.held_out)
     after_total = float(b.scorer.total(after_held))
     figures.update(after_pct=100 * after_total, shrink_pct=100 * (1 - after_total / max(gap.total, 1e-300)),
@@ -439,7 +453,8 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     gap = nominal_gap(b, notes)
     b.evaluator.progress = Progress(cand.expected_runs([len(cand._grid(c)) for c in b.effects]) + 40,
                                     enabled=progress)
-    fits = fit(b, gap, np.random.default_rng(seed))
+    clear = [c["signal"] for c in loc["channel_lags"] if c["clear"]]
+    fits = fit(b, gap, seed, cand.delay_candidates(b.prepared.signals, clear, b.prepared.dt))
     selection = select(b, gap, fits, progress)
     b.evaluator.progress.close()
     far = how_far(b, gap, fits, selection)
