@@ -442,3 +442,43 @@ def test_a_delay_on_one_channel_is_named_as_that_channels_delay(nominal):
     assert delay == pytest.approx(6e-3, abs=0.5e-3)
     assert result.how_far["shrink_pct"] >= 80.0
 
+
+@pytest.mark.slow
+def test_a_pump_only_rig_is_diagnosed_with_the_commands_and_sensors_it_has(nominal):
+    """A pump-only rig (no directional valve, no enable line, no cylinder sensors): the
+    recording holds neither command nor the cylinder's three sensors. The diagnosis
+    replays it with the valve centred and the amplifier on, says so, compares the six
+    sensors there are, and finds no gap (the rig is the nominal sim). Where a cylinder
+    did move but the directional valve's command is not recorded, the assumption shows
+    as a gap on the cylinder's sensors, not hidden.
+
+    (Scenario 2 instead of 12 gives a false "unexplained" here, 0.33 % in the control
+    pressure: at 4.645 s the pump sits at its 328 bar relief and the control pressure
+    chatters there in the rig's run but not in the replays from the estimated initial
+    state; a 1e-9 rad change of the initial swash angle moves it by 133 bar. Issue 25.)"""
+    inputs = scenarios.identification(12.0, seed=12)
+    inputs[:, INPUTS.index("directional_valve")] = 0.0
+    inputs[:, INPUTS.index("enable")] = 1.0
+    cylinder = ("cylinder_position", "cylinder_pressure_a", "cylinder_pressure_b")
+    columns = {k: v for k, v in synthetic(nominal, inputs, noise=0.002).items()
+               if k not in ("directional_valve", "enable", *cylinder)}
+    result = diagnose(columns, "bench_ep.yaml", effects=[], progress=False)
+    assert result.outcome["verdict"] == "no_gap", result.outcome["text"]
+    assert set(result.unused_signals) == set(cylinder)
+    assert not set(cylinder) & set(result.signals)
+    notes = " ".join(result.notes)
+    assert "no directional_valve command: held centred" in notes and "no enable command" in notes
+    assert all(name in notes for name in cylinder)
+    # the two commands a replay cannot do without are still refused, each by name
+    for name in ("valve_voltage", "drive_speed_setpoint"):
+        with pytest.raises(DiagnosisError, match=f"command signals.*{name}"):
+            diagnose({k: v for k, v in columns.items() if k != name}, effects=[], progress=False)
+    from hydraulics_sim.diagnosis import pipeline
+
+    moved = synthetic(nominal, scenarios.identification(12.0, seed=12), noise=0.002)
+    del moved["directional_valve"]
+    notes: list[str] = []
+    b = pipeline.prepare(moved, "<test>", nominal, None, 4.0, 1.0, 0.5, "stamps", notes)
+    pipeline.noise_floor(b, 0)
+    gap = dict(zip(b.prepared.signals, pipeline.nominal_gap(b, notes).held_out))
+    assert gap["cylinder_position"] > 0.2, gap   # 44 % of its range: the strokes are missed

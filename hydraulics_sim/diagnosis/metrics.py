@@ -20,6 +20,7 @@ import numpy as np
 from scipy import signal as sps
 
 from hydraulics_sim.diagnosis.recording import DiagnosisError, Prepared
+from hydraulics_sim.sensors import SensorModel
 
 NOISE_BAND = (0.4, 1.0)  # fraction of Nyquist over which the residual's white floor is read
 FLOOR_DRAWS = 8          # fake rigs averaged for the floor (Scorer.set_floor)
@@ -319,10 +320,15 @@ def check_units(prepared: Prepared, sim: np.ndarray) -> None:
     """
     known = {1e-5: "bar instead of Pa", 1e-6: "MPa instead of Pa", 180 / np.pi: "degrees instead of rad",
              6e4: "l/min instead of m^3/s", 1e3: "mm or milli-units instead of SI", 30 / np.pi: "rpm instead of rad/s"}
+    ranges = SensorModel({}, prepared.dt).ranges[prepared.columns]
     for j, name in enumerate(prepared.signals):
         rig = np.percentile(np.abs(prepared.measured[:, j]), 99)
         model = np.percentile(np.abs(sim[:, j]), 99)
         if rig <= 0 or model <= 0:
+            continue
+        if model < 0.01 * (ranges[j, 1] - ranges[j, 0]):
+            # the sim keeps it within 1 % of its transducer range of zero (a blocked cylinder's
+            # chambers): the rig's reading there is noise and offset, not a unit to judge
             continue
         ratio = rig / model
         if ratio < 0.05 or ratio > 20:

@@ -25,6 +25,13 @@ SLOW_STATES = ("cylinder_position", "cylinder_pressure_a", "cylinder_pressure_b"
 # first scored window then dominated the fit).
 FAST_PRESSURES = ("pump_pressure", "control_pressure")
 REQUIRED_SENSORS = ("pump_pressure", "swash_angle")  # without these the EP bench cannot be judged
+# commands a rig may not have, the value the replay holds each at when it is not
+# recorded, and what that means (said in the notes): a pump-only rig has no directional
+# valve and no cylinder; a rig whose valve amplifier has no enable line is always enabled
+ASSUMED_COMMANDS = {
+    "directional_valve": (0.0, "held centred (0: the cylinder lines blocked), as on a pump-only rig"),
+    "enable": (1.0, "taken as on throughout (1: the valve amplifier has no enable line)"),
+}
 # states set from the first samples of the recording (the rig need not start at rest)
 INITIAL_FROM_SIGNALS = ("swash_angle", "control_pressure", "coil_current", "spool_position", "pump_pressure",
                         "drive_speed", "cylinder_position", "cylinder_pressure_a", "cylinder_pressure_b")
@@ -92,10 +99,17 @@ def prepare(columns: dict[str, np.ndarray], bench: Bench, source: str = "<record
     table = load_signal_table()
     if "time" not in columns:
         raise DiagnosisError(f"{source}: no time column")
-    missing_cmd = [n for n in INPUTS if n not in columns]
+    missing_cmd = [n for n in INPUTS if n not in columns and n not in ASSUMED_COMMANDS]
     if missing_cmd:
         raise DiagnosisError(f"{source}: the recording lacks the command signals {missing_cmd}; the replay "
-                             f"needs every command ({', '.join(INPUTS)})")
+                             f"needs them ({', '.join(n for n in INPUTS if n not in ASSUMED_COMMANDS)}; "
+                             f"{' and '.join(ASSUMED_COMMANDS)} may be left out)")
+    columns = dict(columns)
+    for name, (value, meaning) in ASSUMED_COMMANDS.items():
+        if name not in columns:
+            columns[name] = np.full(np.shape(columns["time"]), value)
+            if notes is not None:
+                notes.append(f"the recording has no {name} command: {meaning}")
     sensor_model = SensorModel({}, 1e-3)
     present = [n for n in sensor_model.names if n in columns and np.isfinite(columns[n]).mean() > 0.99]
     lacking = [n for n in REQUIRED_SENSORS if n not in present]
@@ -138,6 +152,10 @@ def prepare(columns: dict[str, np.ndarray], bench: Bench, source: str = "<record
         raise DiagnosisError(f"{source}: the valve voltage and the load valve never change: no excitation to "
                              f"diagnose from")
     signals = tuple(present)
+    if notes is not None and len(present) < len(sensor_model.names):
+        notes.append("sensors not compared (not recorded, or more than 1 % of their samples missing; the states "
+                     "read from them start at the bench file's initial values): "
+                     + ", ".join(n for n in sensor_model.names if n not in present))
     measured = np.column_stack([np.asarray(columns[n], dtype=float) for n in signals])
     measured = _fill_gaps(measured)
     y0 = bench.initial_state()
