@@ -482,3 +482,28 @@ def test_a_pump_only_rig_is_diagnosed_with_the_commands_and_sensors_it_has(nomin
     pipeline.noise_floor(b, 0)
     gap = dict(zip(b.prepared.signals, pipeline.nominal_gap(b, notes).held_out))
     assert gap["cylinder_position"] > 0.2, gap   # 44 % of its range: the strokes are missed
+
+
+@pytest.mark.slow
+def test_an_effect_the_sim_has_on_is_refit_when_the_rig_shows_another_size(nominal):
+    """The sim has the pump's volumetric loss on at the bench file's size; the rig's pump
+    leaks three times as much (a worn pump): the leakage is not out of reach because it
+    is "already on". The diagnosis refits it, names it at about 3 x the bench file's
+    size, and the held-out gap shrinks; the sim's own size (a rig that matches) leaves
+    no gap to explain."""
+    inputs = scenarios.identification(12.0, seed=12)
+    config = nominal.effect_settings["volumetric_loss"]
+    worn = nominal.with_effects(["volumetric_loss"], leak_p=3.0 * config["leak_p"], leak_pw=3.0 * config["leak_pw"])
+    result = diagnose(synthetic(worn, inputs, noise=0.002), "bench_ep.yaml", effects=["volumetric_loss"],
+                      progress=False)
+    outcome = result.outcome
+    assert outcome["named"] == ["volumetric_loss"], outcome["text"]
+    top = result.ranking[0]
+    assert top["refit"] and top["scale"] == pytest.approx(3.0, rel=0.2)
+    assert "on in the sim" in outcome["text"]
+    assert result.how_far["shrink_pct"] >= 80.0
+    assert any("volumetric_loss: on in the sim configuration" in n for n in result.notes)
+    same = nominal.with_effects(["volumetric_loss"])
+    result = diagnose(synthetic(same, inputs, noise=0.002), "bench_ep.yaml", effects=["volumetric_loss"],
+                      progress=False)
+    assert result.outcome["verdict"] == "no_gap", result.outcome["text"]

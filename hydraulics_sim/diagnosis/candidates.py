@@ -1,8 +1,9 @@
 """Candidate explanations of a gap and their fits.
 
-A candidate is an unmodelled effect of the registry (:data:`hydraulics_sim.effects.EFFECTS`)
-that the sim configuration leaves off, or the baseline "recalibrate the nominal
-parameters only". An effect enters the compiled model where the physics puts it
+A candidate is an effect of the registry (:data:`hydraulics_sim.effects.EFFECTS`): one the
+sim configuration leaves off, or one it has on, refit (scale 1 = the bench file's size);
+a sensor channel's own delay; or the baseline "recalibrate the nominal parameters only".
+An effect enters the compiled model where the physics puts it
 (its parameter slots in the force, torque and flow balances); the fit searches
 its magnitude: the effect's parameter vector is ``scale x`` the magnitudes
 configured for it in the bench file (the shape of e.g. a Stribeck curve is kept,
@@ -48,6 +49,7 @@ class Candidate:
     reference: dict[str, float]       # parameter -> value at scale 1 (SI)
     enters: str
     signed: bool = False
+    refit: bool = False               # on in the sim already: scale 1 is the bench file's size
 
     def apply(self, p: np.ndarray, scale: float) -> None:
         for key, value in self.reference.items():
@@ -59,8 +61,11 @@ class Candidate:
 
 
 def effect_candidates(bench: Bench, names: list[str] | None = None) -> tuple[list[Candidate], list[str]]:
-    """The model effects the bench leaves off (or ``names``), each with its configured
-    magnitudes as the reference. Returns (candidates, notes on the ones left out)."""
+    """Every model effect of the registry (or those in ``names``), each with its configured
+    magnitudes as the reference (scale 1). An effect the sim has on already is refit: the
+    rig may show it at another size than the bench file says (scale 0 would be none of it,
+    1 the bench file's), so it is a candidate like the others, not taken as exact.
+    Returns (candidates, notes on the ones left out or refit)."""
     out, notes = [], []
     for name, cls in EFFECTS.items():
         if names is not None and name not in names:
@@ -70,15 +75,18 @@ def effect_candidates(bench: Bench, names: list[str] | None = None) -> tuple[lis
                 notes.append(f"{name}: a sensor effect; the time offset is estimated by the alignment, "
                              f"noise is the floor the gap is measured above")
             continue
-        if name in bench.enabled:
-            notes.append(f"{name}: already on in the sim configuration")
-            continue
+        refit = name in bench.enabled
         configured = bench.effect_settings.get(name, {})
-        reference = {k: configured.get(k, 0.0) for k in cls.parameters}
+        # (refit: scale 1 must be the sim's values exactly, unconfigured keys neutral as there)
+        reference = bench.effect_values(name) if refit else {k: configured.get(k, 0.0) for k in cls.parameters}
         if all(reference[k] == cls.parameters[k] for k in reference):
             notes.append(f"{name}: no magnitude configured in the bench file's effects section; cannot fit its scale")
             continue
-        out.append(Candidate(name, reference, cls.enters, signed=name in SIGNED))
+        if refit:
+            notes.append(f"{name}: on in the sim configuration; its size is refit like any candidate's "
+                         f"(scale 1 = the bench file's)")
+        out.append(Candidate(name, reference, cls.enters + (" (on in the sim: its size refit)" if refit else ""),
+                             signed=name in SIGNED, refit=refit))
     return out, notes
 
 

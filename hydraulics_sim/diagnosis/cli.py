@@ -22,7 +22,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plant-config", default="bench_ep.yaml", help="the sim's bench file")
     parser.add_argument("--effects", default=None,
                         help="comma-separated effects the sim has on (default: the bench file's enabled_effects)")
-    parser.add_argument("--candidates", default=None, help="comma-separated candidate effects (default: all left off)")
+    parser.add_argument("--candidates", default=None, help="comma-separated candidate effects (default: all; those the sim has on are refit)")
     parser.add_argument("--block", type=float, default=4.0, help="training / held-out block length [s]")
     parser.add_argument("--time-base", default="stamps", choices=("stamps", "index"),
                         help="index: each row is one rig cycle (host stamps jitter)")

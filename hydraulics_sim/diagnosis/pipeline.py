@@ -204,7 +204,7 @@ def prepare(columns: dict, source: str, bench: Bench, candidates: list[str] | No
     effect_list, candidate_notes = cand.effect_candidates(bench, candidates)
     notes += candidate_notes
     if not effect_list:
-        raise DiagnosisError(f"no candidate effects to try (the sim configuration has them all on?): {notes}")
+        raise DiagnosisError(f"no candidate effects to try: {notes}")
     base = bench.parameter_vector()
     evaluator = cand.Evaluator(prepared, None, base)  # scorer set below
     nominal = evaluator.simulate(base[None, :])[0]
@@ -310,6 +310,8 @@ def fit(b: Baseline, gap: Gap, seed: int, delays: list | None = None) -> Fits:
                         "reduction_ci_pct": [100 * float(x) for x in np.percentile(boot[:, i], [5, 95])],
                         "p_top": float(np.mean(np.argmax(boot, axis=1) == i)),
                         "train_loss": float(scorer.train_loss(fitted.best.sse)),
+                        "refit": bool(getattr(candidate_of.get(n), "refit", False)),
+                        "scale": float(fitted.best.settings[n]) if n in fitted.best.settings else None,
                         "parameters": fitted.parameters,
                         "parameter_range_5_95": {k: list(v) for k, v in fitted.uncertainty.items()}})
     return Fits(by_name=all_fits, recalibration=recal, ranking=ranking, delays=delays)
@@ -433,7 +435,8 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
         recording_path: CSV (bag_to_csv), rosbag2 bag directory, or columns (dict).
         config: bench file of the sim (nominal parameters, effects on, effect magnitudes).
         effects: override the bench file's ``enabled_effects`` (the sim as it stands).
-        candidates: effects to consider (default: every model effect the sim leaves off).
+        candidates: effects to consider (default: every model effect of the registry; those the
+            sim has on are refit, scale 1 being the bench file's size).
         block_s: length of the alternating training / held-out blocks [s].
         window_s: bootstrap unit [s]; warmup_s: start of the replay not scored [s].
         time_base: ``stamps`` or ``index`` (see :func:`.recording.prepare`).
@@ -553,6 +556,8 @@ def _decide(ranking: list[dict], before_total: float, effect_list) -> tuple[dict
                          f"{best['held_out_reduction_pct']:.0f} % of the held-out gap; the excitation in this "
                          f"recording does not tell them apart (record more varied excitation)"}, [best["candidate"]])
     values = ", ".join(f"{k} = {v:.4g}" for k, v in best["parameters"].items())
+    if best.get("refit"):   # on in the sim already: the rig shows another size of it
+        values = f"on in the sim, but the rig shows {best['scale']:.3g} x the bench file's size: {values}"
     return ({"verdict": "effect", "named": [best["candidate"]],
              "text": f"{best['candidate']} ({values}): held-out gap -{best['held_out_reduction_pct']:.0f} % "
                      f"(5-95 %: {best['reduction_ci_pct'][0]:.0f} to {best['reduction_ci_pct'][1]:.0f} %, "
