@@ -81,3 +81,14 @@ effects:
   sensor_quantisation: {bits: 12}
 # Effects on in this configuration (the rest sit at their neutral values).
 enabled_effects: [flow_forces, valve_deadband, volumetric_loss, torque_loss]
+# What this file is least sure of, with the range a real rig's value may take (SI,
+# datasheet-style tolerances). The gap diagnosis's recalibration stays inside these
+# bands and reports a value that ends on a bound ("the bench file's X looks wrong").
+tolerances:
+  bulk_modulus: [1.36e9, 1.84e9]              # +-15 %: entrained air, hoses, temperature
+  load_valve_discharge_coefficient: [0.55, 0.67]  # +-10 %, sharp-edged orifice
+  magnet_force_gain: [45.0, 55.0]             # +-10 %: solenoid and amplifier spread
+  restoring_spring_pretension: [80.0, 120.0]  # +-20 %: spring preload
+  swash_viscous_friction: [0.1, 2.5]          # N m s/rad, an estimate: x5 either way
+  cylinder_viscous_friction: [500.0, 8000.0]  # N s/m, an estimate: x4 either way
+  drive_time_constant: [0.001, 0.1]           # s: a drive that imposes the speed to a soft one

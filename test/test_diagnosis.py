@@ -507,3 +507,53 @@ def test_an_effect_the_sim_has_on_is_refit_when_the_rig_shows_another_size(nomin
     result = diagnose(synthetic(same, inputs, noise=0.002), "bench_ep.yaml", effects=["volumetric_loss"],
                       progress=False)
     assert result.outcome["verdict"] == "no_gap", result.outcome["text"]
+
+
+def rig_with(bench: Bench, **physics: float) -> Bench:
+    """``bench`` with other nominal values (a rig that is not its datasheet)."""
+    return Bench(dict(bench.physics, **physics), bench.effect_settings, bench.enabled, bench.model, dict(bench.shape))
+
+
+@pytest.mark.slow
+def test_nominal_values_off_within_tolerance_are_recalibrated_within_the_bands(nominal):
+    """The rig's drive imposes its speed almost at once (5 ms, where the bench file says
+    50 ms) and its oil is softer (1.45 GPa against 1.6, inside the file's +-15 %): no
+    effect. The recalibration finds both within their tolerance bands and explains the
+    gap; no effect is named for it."""
+    inputs = scenarios.identification(12.0, seed=12)
+    rig = rig_with(nominal, drive_time_constant=0.005, bulk_modulus=1.45e9)
+    result = diagnose(synthetic(rig, inputs, noise=0.002), "bench_ep.yaml", effects=[], progress=False)
+    assert result.outcome["verdict"] == "recalibrate", result.outcome["text"]
+    fitted = result.how_far["parameters"]["recalibrate_nominal"]
+    assert fitted["drive_time_constant"] == pytest.approx(0.005, rel=0.4)   # from 50 ms
+    assert fitted["bulk_modulus"] == pytest.approx(1.45e9, rel=0.04)         # from 1.6 GPa
+    assert result.how_far["shrink_pct"] >= 80.0
+
+
+@pytest.mark.slow
+def test_a_nominal_value_outside_its_tolerance_is_reported_at_the_bound(nominal):
+    """A rig whose bulk modulus is 1.1 GPa, below the bench file's 1.36-1.84 GPa band:
+    the recalibration may not follow it past the band. It ends on the low end and the
+    notes say the bench file's bulk modulus looks wrong."""
+    inputs = scenarios.identification(12.0, seed=12)
+    result = diagnose(synthetic(rig_with(nominal, bulk_modulus=1.1e9), inputs, noise=0.002), "bench_ep.yaml",
+                      effects=[], progress=False)
+    row = next(r for r in result.ranking if r["candidate"] == "recalibrate_nominal")
+    assert row["parameters"]["bulk_modulus"] == pytest.approx(1.36e9, rel=1e-3)
+    assert row["at_bound"].get("bulk_modulus") == "low"
+    assert any("bulk_modulus ends on the low end" in n and "looks wrong" in n for n in result.notes)
+
+
+def test_tolerances_come_from_the_bench_file_and_bad_ones_are_refused(nominal):
+    from hydraulics_sim.diagnosis import candidates as cand
+
+    raw = load_yaml("bench_ep.yaml")
+    bands = cand.tolerances(raw, nominal)
+    for name, (lo, hi) in bands.items():
+        assert lo <= nominal.physics[name] <= hi, name
+    assert bands["bulk_modulus"] == (1.36e9, 1.84e9)
+    assert cand.tolerances({}, nominal)["bulk_modulus"] == pytest.approx((1.36e9, 1.84e9))   # the defaults
+    for bad, says in (({"nope": [1, 2]}, "not a parameter"), ({"bulk_modulus": [2e9, 3e9]}, "contain the nominal"),
+                      ({"bulk_modulus": "soft"}, "must be \\[low, high\\]"), ({"bulk_modulus": [0, 2e9]}, "positive")):
+        with pytest.raises(DiagnosisError, match=says):
+            cand.tolerances({"tolerances": bad}, nominal)

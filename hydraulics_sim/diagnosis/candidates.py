@@ -31,9 +31,49 @@ from hydraulics_sim.plants.ep_bench.layout import P
 from hydraulics_sim.sensors import SensorModel
 
 RECALIBRATE = "recalibrate_nominal"
-# nominal parameters the recalibration baseline may move (the ones a bench file is least sure of)
-RECALIBRATED = ("bulk_modulus", "load_valve_discharge_coefficient", "magnet_force_gain",
-                "restoring_spring_pretension", "swash_viscous_friction", "cylinder_viscous_friction")
+# nominal parameters the recalibration baseline may move (the ones a bench file is least sure
+# of), each within a tolerance band [x nominal] a real rig's value may take; a bench file's
+# ``tolerances`` section (absolute bounds, SI) replaces these (:func:`tolerances`)
+RECALIBRATED = {"bulk_modulus": (0.85, 1.15), "load_valve_discharge_coefficient": (0.9, 1.1),
+                "magnet_force_gain": (0.9, 1.1), "restoring_spring_pretension": (0.8, 1.2),
+                "swash_viscous_friction": (0.2, 5.0), "cylinder_viscous_friction": (0.25, 4.0),
+                "drive_time_constant": (0.02, 2.0)}
+RECAL_ROUNDS = 4                         # pattern-search rounds of the recalibration ...
+RECAL_POINTS = 6                         # ... and the points across each band in the first
+AT_BOUND = 0.01                          # a fitted value within 1 % of its band's (log) width of an end sits on it
+
+
+def tolerances(raw: dict | None, bench: Bench, source: str = "<bench>") -> dict[str, tuple[float, float]]:
+    """The recalibration's bounds [SI] per nominal parameter: the bench file's ``tolerances``
+    section (``name: [low, high]``) or, without one, :data:`RECALIBRATED` around the nominal
+    values. Parameters whose nominal value is 0 are left out (no log factor).
+
+    Raises:
+        DiagnosisError: an unknown parameter, bounds that are not two finite positive
+            numbers, or a band that does not contain the nominal value.
+    """
+    from hydraulics_sim.diagnosis.recording import DiagnosisError
+
+    section = (raw or {}).get("tolerances")
+    if section is None:
+        return {n: (bench.physics[n] * lo, bench.physics[n] * hi) for n, (lo, hi) in RECALIBRATED.items()
+                if bench.physics.get(n, 0.0) > 0.0}
+    if not isinstance(section, dict):
+        raise DiagnosisError(f"{source}: tolerances must map parameter names to [low, high], not {section!r}")
+    out = {}
+    for name, band in section.items():
+        if name not in bench.physics:
+            raise DiagnosisError(f"{source}: tolerances: {name!r} is not a parameter of the bench file")
+        try:
+            lo, hi = (float(x) for x in band)
+        except (TypeError, ValueError):
+            raise DiagnosisError(f"{source}: tolerances: {name} must be [low, high] in SI units, not {band!r}") from None
+        nominal = bench.physics[name]
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo <= nominal <= hi):
+            raise DiagnosisError(f"{source}: tolerances: {name} = [{lo:g}, {hi:g}] must be positive and contain "
+                                 f"the nominal value {nominal:g}")
+        out[name] = (lo, hi)
+    return out
 SIGNED = {"feedback_offset"}          # effects whose magnitude may be negative
 SCALES = np.geomspace(0.03, 30.0, 10)  # first grid of magnitudes (x configured value)
 ZOOM_ROUNDS = 3                         # refinements around the best magnitude
@@ -215,6 +255,7 @@ class Fit:
     best: Evaluation
     parameters: dict[str, float]      # fitted values, SI
     uncertainty: dict[str, tuple[float, float]] = field(default_factory=dict)  # 5-95 % bootstrap range
+    at_bound: dict[str, str] = field(default_factory=dict)   # recalibration: parameter -> "low"/"high" end
 
 
 def _grid(candidate: Candidate) -> np.ndarray:
@@ -321,11 +362,22 @@ def _parabola(scales: list[float], losses: list[float]) -> float | None:
     return xm
 
 
-def fit_recalibration(evaluator: Evaluator, bench: Bench, iterations: int = 4, step: float = 0.05) -> Fit:
-    """Baseline: Levenberg-Marquardt on log factors of :data:`RECALIBRATED` nominal
-    parameters (finite-difference Jacobian, one batched run per iteration), training
-    windows only. No effect term is added."""
-    names = [n for n in RECALIBRATED if bench.physics.get(n, 0.0) != 0.0]
+def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tuple[float, float]] | None = None,
+                      iterations: int = 4, step: float = 0.05) -> Fit:
+    """Baseline: the nominal parameters within ``bounds`` (:func:`tolerances`) fitted on
+    the training windows, in log factors; no effect term is added. First a coordinate
+    pattern search over each band (:data:`RECAL_ROUNDS` rounds, all points of a round in
+    one batched run, the band's ends included in the first): the loss over a nominal
+    value is far from quadratic (an event such as the relief opening or a stroke's end
+    comes earlier or later), and Gauss-Newton steps from the nominal point were a few
+    per cent where the rig was 30 % off (bulk modulus 1.1 GPa against 1.6: LM stopped at
+    1.55). Then Levenberg-Marquardt polishes (finite-difference Jacobian; a step is
+    clipped into the bands). ``Fit.at_bound``: the parameters whose fitted value sits
+    on an end of its band."""
+    bounds = tolerances(None, bench) if bounds is None else bounds
+    names = [n for n in bounds if bench.physics.get(n, 0.0) > 0.0 and bounds[n][1] > bounds[n][0]]
+    lower = np.array([np.log(bounds[n][0] / bench.physics[n]) for n in names])
+    upper = np.array([np.log(bounds[n][1] / bench.physics[n]) for n in names])
     scorer = evaluator.scorer
     train_mask = np.isin(scorer.split.window, scorer.split.train)
     idx = np.flatnonzero(train_mask)[::4]
@@ -339,26 +391,67 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, iterations: int = 4, s
     def residual(sim: np.ndarray) -> np.ndarray:
         return ((scorer.rig[idx] - sim[scorer.sim_slice][idx]) / scorer.scale).ravel()
 
-    theta = np.zeros(len(names))
-    lam = 1e-2
     evals: list[Evaluation] = []
-    current = None
+
+    def evaluate(thetas: list[np.ndarray]) -> list[Evaluation]:
+        sims = evaluator.simulate(np.array([params_for(t) for t in thetas]))
+        evaluator.progress(len(thetas))
+        done = [Evaluation(RECALIBRATE, dict(zip(names, np.exp(t))), scorer.window_sse(s))
+                for t, s in zip(thetas, sims)]
+        evals.extend(done)
+        return done
+
+    theta = np.zeros(len(names))
+    current = evaluate([theta])[0]
+    width = upper - lower
+    for round_ in range(RECAL_ROUNDS):
+        trials = []
+        for j in range(len(names)):
+            if round_ == 0:
+                points = np.linspace(lower[j], upper[j], RECAL_POINTS)
+            else:
+                h = width[j] / 2.0 ** (round_ + 1)
+                points = np.clip(theta[j] + np.array([-h, -h / 2, h / 2, h]), lower[j], upper[j])
+            for x in points:
+                if abs(x - theta[j]) > 1e-9 * max(width[j], 1e-12):
+                    t = theta.copy()
+                    t[j] = x
+                    trials.append((j, t))
+        if not trials:
+            break
+        done = evaluate([t for _, t in trials])
+        loss = np.array([scorer.train_loss(e.sse) for e in done])
+        best_per = {}
+        for (j, t), value, e in zip(trials, loss, done):
+            if value < scorer.train_loss(current.sse) and (j not in best_per or value < best_per[j][0]):
+                best_per[j] = (value, t[j], e)
+        if not best_per:
+            continue
+        combined = theta.copy()
+        for j, (_, x, _) in best_per.items():
+            combined[j] = x
+        options = [(v, e, np.where(np.arange(theta.size) == j, x, theta)) for j, (v, x, e) in best_per.items()]
+        if len(best_per) > 1:
+            e = evaluate([combined])[0]
+            options.append((scorer.train_loss(e.sse), e, combined))
+        value, e, t = min(options, key=lambda o: o[0])
+        current, theta = e, t
+    lam = 1e-2
     for _ in range(iterations):
-        thetas = [theta] + [theta + step * np.eye(len(names))[j] for j in range(len(names))]
+        # (a difference step away from the band's upper end, so that every run stays inside it)
+        thetas = [theta] + [theta + (step if theta[j] + step <= upper[j] else -step) * np.eye(len(names))[j]
+                            for j in range(len(names))]
         sims = evaluator.simulate(np.array([params_for(t) for t in thetas]))
         evaluator.progress(len(thetas))
         r0 = residual(sims[0])
-        if current is None:
-            current = Evaluation(RECALIBRATE, dict(zip(names, np.exp(theta))), scorer.window_sse(sims[0]))
-            evals.append(current)
-        jac = np.column_stack([(residual(s) - r0) / step for s in sims[1:]])
+        jac = np.column_stack([(residual(s) - r0) / (t - theta)[j] for j, (s, t) in enumerate(zip(sims[1:], thetas[1:]))])
         if not (np.all(np.isfinite(jac)) and np.all(np.isfinite(r0))):
             break   # a run that did not stay finite: the fit so far stands (a NaN step would be refused)
         jtj, jtr = jac.T @ jac, jac.T @ r0
         trials = []
         for factor in (lam, lam * 10, lam * 100):
             delta = -np.linalg.solve(jtj + factor * np.diag(np.diag(jtj) + 1e-12), jtr)
-            trials.append((factor, np.clip(theta + delta, -1.5, 1.5)))
+            trials.append((factor, np.clip(theta + delta, lower, upper)))
         sims = evaluator.simulate(np.array([params_for(t) for _, t in trials]))
         evaluator.progress(len(trials))
         candidates = [Evaluation(RECALIBRATE, dict(zip(names, np.exp(t))), scorer.window_sse(s))
@@ -371,7 +464,19 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, iterations: int = 4, s
             lam *= 100
     evaluator.evaluations.extend(evals)
     parameters = {n: bench.physics[n] * f for n, f in current.settings.items()}
-    return Fit(RECALIBRATE, evals, current, parameters)
+    fitted = np.log(np.array([current.settings[n] for n in names]))
+    width = np.maximum(width, 1e-12)
+    at_bound = {n: ("low" if fitted[j] - lower[j] <= AT_BOUND * width[j] else "high")
+                for j, n in enumerate(names)
+                if upper[j] > lower[j] and min(fitted[j] - lower[j], upper[j] - fitted[j]) <= AT_BOUND * width[j]}
+    return Fit(RECALIBRATE, evals, current, parameters, at_bound=at_bound)
+
+
+def recalibration_runs(n: int, iterations: int = 4, start: bool = False) -> int:
+    """About how many replays :func:`fit_recalibration` of ``n`` parameters makes (the
+    progress bar's share): the pattern search's rounds, their combined points, the LM."""
+    search = (0 if start else n * RECAL_POINTS) + (RECAL_ROUNDS - 1) * 4 * n + RECAL_ROUNDS
+    return 1 + search + iterations * (n + 4)
 
 
 def bootstrap_parameters(fit: Fit, candidate: Candidate, scorer: Scorer, rng: np.random.Generator,

@@ -137,6 +137,7 @@ class Baseline:
     noise: np.ndarray                  # sensor noise std per signal (SI units)
     scale: np.ndarray                  # signal range per signal (SI units)
     scorer: metrics.Scorer
+    tolerances: dict = field(default_factory=dict)   # recalibration bounds [SI] (candidates.tolerances)
 
     @property
     def inputs(self) -> np.ndarray:
@@ -196,7 +197,8 @@ def load_recording(path: str | Path | dict, partial: bool, notes: list[str]) -> 
 
 
 def prepare(columns: dict, source: str, bench: Bench, candidates: list[str] | None, block_s: float,
-            window_s: float, warmup_s: float, time_base: str, notes: list[str]) -> Baseline:
+            window_s: float, warmup_s: float, time_base: str, notes: list[str],
+            tolerances: dict | None = None) -> Baseline:
     """Stage *prepare*: check and resample the recording, pick the candidates, replay it with
     the nominal sim, check the units, remove the time offset, split, read the noise."""
     prepared = recording.prepare(columns, bench, source, min_duration_s=warmup_s + 2 * block_s,
@@ -224,7 +226,8 @@ def prepare(columns: dict, source: str, bench: Bench, candidates: list[str] | No
                      f"offset between the command and sensor clocks)")
     return Baseline(bench=bench, source=source, prepared=prepared, effects=effect_list, base=base,
                     evaluator=evaluator, nominal=nominal, alignment=alignment, sim_slice=sim_slice, rig=rig,
-                    time_axis=time_axis, split=sp, noise=noise, scale=scale, scorer=scorer)
+                    time_axis=time_axis, split=sp, noise=noise, scale=scale, scorer=scorer,
+                    tolerances=cand.tolerances(None, bench) if tolerances is None else tolerances)
 
 
 def noise_floor(b: Baseline, seed: int) -> None:
@@ -285,7 +288,7 @@ def fit(b: Baseline, gap: Gap, seed: int, delays: list | None = None) -> Fits:
     scorer, sp, effect_list = b.scorer, b.split, b.effects
     delays = list(delays or [])
     fits = cand.fit_effects(b.evaluator, effect_list)
-    recal = cand.fit_recalibration(b.evaluator, b.bench)
+    recal = cand.fit_recalibration(b.evaluator, b.bench, b.tolerances)
     all_fits = {**fits, **cand.fit_delays(scorer, b.nominal, delays), cand.RECALIBRATE: recal}
     candidate_of = {c.name: c for c in [*effect_list, *delays]}
     names = list(all_fits)
@@ -303,7 +306,8 @@ def fit(b: Baseline, gap: Gap, seed: int, delays: list | None = None) -> Fits:
                 fitted, c, scorer, delay_rng if isinstance(c, cand.DelayCandidate) else rng)
         after = scorer.gaps(fitted.best.sse, sp.held_out)
         ranking.append({"rank": rank + 1, "candidate": n,
-                        "enters": "nominal parameters: " + ", ".join(cand.RECALIBRATED) if n == cand.RECALIBRATE
+                        "enters": "nominal parameters within their tolerances: " + ", ".join(b.tolerances)
+                        if n == cand.RECALIBRATE
                         else candidate_of[n].enters,
                         "held_out_gap_pct": 100 * float(scorer.total(after)),
                         "held_out_reduction_pct": 100 * float(reductions[i]),
@@ -311,10 +315,23 @@ def fit(b: Baseline, gap: Gap, seed: int, delays: list | None = None) -> Fits:
                         "p_top": float(np.mean(np.argmax(boot, axis=1) == i)),
                         "train_loss": float(scorer.train_loss(fitted.best.sse)),
                         "refit": bool(getattr(candidate_of.get(n), "refit", False)),
+                        "at_bound": dict(fitted.at_bound),
                         "scale": float(fitted.best.settings[n]) if n in fitted.best.settings else None,
                         "parameters": fitted.parameters,
                         "parameter_range_5_95": {k: list(v) for k, v in fitted.uncertainty.items()}})
     return Fits(by_name=all_fits, recalibration=recal, ranking=ranking, delays=delays)
+
+
+def recalibration_bound_notes(recalibration, tolerances: dict) -> list[str]:
+    """A note for each nominal parameter the recalibration left on an end of its tolerance
+    band: the rig wants a value the bench file says it cannot have."""
+    out = []
+    for name, end in recalibration.at_bound.items():
+        lo, hi = tolerances[name]
+        out.append(f"recalibration: {name} ends on the {end} end of its tolerance band [{lo:.4g}, {hi:.4g}] "
+                   f"(fitted {recalibration.parameters[name]:.4g}): the bench file's {name} looks wrong, or "
+                   f"the gap is not a nominal error")
+    return out
 
 
 def select(b: Baseline, gap: Gap, fits: Fits, progress: bool) -> Selection:
@@ -446,18 +463,22 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
         DiagnosisError: unreadable recording, missing signals, wrong units, too short.
     """
     started = _time.monotonic()
-    bench = Bench.from_mapping(load_yaml(config), str(config), effects=effects)
+    raw = load_yaml(config)
+    bench = Bench.from_mapping(raw, str(config), effects=effects)
+    tolerances = cand.tolerances(raw, bench, str(config))
     notes: list[str] = []
     columns, source = load_recording(recording_path, partial, notes)
-    b = prepare(columns, source, bench, candidates, block_s, window_s, warmup_s, time_base, notes)
+    b = prepare(columns, source, bench, candidates, block_s, window_s, warmup_s, time_base, notes, tolerances)
     noise_floor(b, seed)
     loc = locate(b)
     notes += channel_lag_notes(loc["channel_lags"])
     gap = nominal_gap(b, notes)
-    b.evaluator.progress = Progress(cand.expected_runs([len(cand._grid(c)) for c in b.effects]) + 40,
+    b.evaluator.progress = Progress(cand.expected_runs([len(cand._grid(c)) for c in b.effects])
+                                    + cand.recalibration_runs(len(b.tolerances)),
                                     enabled=progress)
     clear = [c["signal"] for c in loc["channel_lags"] if c["clear"]]
     fits = fit(b, gap, seed, cand.delay_candidates(b.prepared.signals, clear, b.prepared.dt))
+    notes += recalibration_bound_notes(fits.recalibration, b.tolerances)
     selection = select(b, gap, fits, progress)
     b.evaluator.progress.close()
     far = how_far(b, gap, fits, selection)
@@ -546,8 +567,10 @@ def _decide(ranking: list[dict], before_total: float, effect_list) -> tuple[dict
                          f"(5-95 %: {best['reduction_ci_pct'][0]:.0f} to {best['reduction_ci_pct'][1]:.0f} %)"}, [])
     if best["candidate"] == "recalibrate_nominal":
         return ({"verdict": "recalibrate", "named": [best["candidate"]],
-                 "text": f"recalibrating the nominal parameters explains it (held-out gap "
-                         f"-{best['held_out_reduction_pct']:.0f} %); no unmodelled effect is needed"}, [best["candidate"]])
+                 "text": f"recalibrating the nominal parameters within their tolerances explains it (held-out gap "
+                         f"-{best['held_out_reduction_pct']:.0f} %); no unmodelled effect is needed"
+                         + "".join(f"; {n} sits on the {e} end of its tolerance: the bench file's {n} looks wrong"
+                                   for n, e in best.get("at_bound", {}).items())}, [best["candidate"]])
     second = ranking[1]
     if (best["held_out_reduction_pct"] - second["held_out_reduction_pct"] < 100 * AMBIGUOUS_MARGIN
             and best["p_top"] < 0.7):
