@@ -119,7 +119,11 @@ def test_recorded_loop_reads_back_complete(tmp_path):
     node.create_subscription(JointState, "/hydraulics/sensors", fast.append, SIGNAL_QOS, raw=True)
     node.create_subscription(Clock, "/clock", clock.append, SIGNAL_QOS, raw=True)
     try:
-        with NodeProcess("player", params={"bag": str(bag), "fast": True, "wait_for_subscriber_s": 20.0}) as player:
+        # linger 5 s (repeating the last /clock every 0.1 s): with the default 1 s, a run of
+        # .ci/run beside two busy processes and a diagnosis lost every repeat of the final
+        # /clock to a stall of this process (its last /clock 125 ms short of the bag's end)
+        with NodeProcess("player", params={"bag": str(bag), "fast": True, "wait_for_subscriber_s": 20.0,
+                                           "linger_s": 5.0}) as player:
             spin_until(node, lambda: len(fast) > 0, timeout=30.0, events=True)
             start = __import__("time").monotonic()
             # done when the player's /clock reaches the bag's end (messages lost to a stall of this
@@ -128,7 +132,7 @@ def test_recorded_loop_reads_back_complete(tmp_path):
                        events=True)
             fast_wall = __import__("time").monotonic() - start
             spin_until(node, lambda: len(fast) >= len(recorded), timeout=1.0, events=True)
-            # it leaves by itself after the end (linger_s, 1 s), with status 0: it used to stay
+            # it leaves by itself after the end (linger_s), with status 0: it used to stay
             assert player.process.wait(timeout=30) == 0, player.output
             assert "done: exiting" in player.output, player.output
     finally:
