@@ -557,3 +557,22 @@ def test_tolerances_come_from_the_bench_file_and_bad_ones_are_refused(nominal):
                       ({"bulk_modulus": "soft"}, "must be \\[low, high\\]"), ({"bulk_modulus": [0, 2e9]}, "positive")):
         with pytest.raises(DiagnosisError, match=says):
             cand.tolerances({"tolerances": bad}, nominal)
+
+
+@pytest.mark.slow
+def test_an_effect_on_a_rig_whose_nominal_values_are_off_is_named_with_them(nominal):
+    """The rig has spool friction, and its nominal values are not the bench file's: the
+    drive imposes its speed (5 ms, not 50 ms) and the oil is softer (1.45 GPa, not 1.6),
+    both inside the file's tolerances. Alone, spool friction removes 66 % of the held-out
+    gap and the recalibration 6 %; fitted together (stage joint) they remove nearly all of
+    it: spool friction is named at its size, with the nominal values found."""
+    inputs = scenarios.identification(12.0, seed=12)
+    rig = rig_with(nominal, drive_time_constant=0.005, bulk_modulus=1.45e9).with_effects(["spool_friction"])
+    result = diagnose(synthetic(rig, inputs, noise=0.002), "bench_ep.yaml", effects=[], progress=False)
+    outcome = result.outcome
+    assert outcome["verdict"] == "effect" and outcome["named"] == ["spool_friction"], outcome["text"]
+    fitted = result.how_far["parameters"]
+    assert fitted["spool_friction"]["spool_coulomb_friction"] == pytest.approx(4.0, rel=0.1)
+    assert fitted["recalibrate_nominal"]["drive_time_constant"] == pytest.approx(0.005, rel=0.4)
+    assert fitted["recalibrate_nominal"]["bulk_modulus"] == pytest.approx(1.45e9, rel=0.04)
+    assert result.how_far["shrink_pct"] >= 90.0

@@ -363,7 +363,8 @@ def _parabola(scales: list[float], losses: list[float]) -> float | None:
 
 
 def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tuple[float, float]] | None = None,
-                      iterations: int = 4, step: float = 0.05) -> Fit:
+                      iterations: int = 4, step: float = 0.05, start: dict[str, float] | None = None,
+                      effect: Candidate | None = None, wide: bool | None = None) -> Fit:
     """Baseline: the nominal parameters within ``bounds`` (:func:`tolerances`) fitted on
     the training windows, in log factors; no effect term is added. First a coordinate
     pattern search over each band (:data:`RECAL_ROUNDS` rounds, all points of a round in
@@ -373,19 +374,39 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tupl
     per cent where the rig was 30 % off (bulk modulus 1.1 GPa against 1.6: LM stopped at
     1.55). Then Levenberg-Marquardt polishes (finite-difference Jacobian; a step is
     clipped into the bands). ``Fit.at_bound``: the parameters whose fitted value sits
-    on an end of its band."""
+    on an end of its band.
+
+    ``start``: factors [x nominal] to start from (an earlier fit's ``best.settings``);
+    the search then skips the first, band-wide round unless ``wide``. ``effect``: fit that candidate's
+    scale jointly, as one more coordinate (log of its magnitude within SCALES' range, its
+    sign kept from ``start[effect.name]``, which must then be given)."""
     bounds = tolerances(None, bench) if bounds is None else bounds
     names = [n for n in bounds if bench.physics.get(n, 0.0) > 0.0 and bounds[n][1] > bounds[n][0]]
-    lower = np.array([np.log(bounds[n][0] / bench.physics[n]) for n in names])
-    upper = np.array([np.log(bounds[n][1] / bench.physics[n]) for n in names])
+    lower = [np.log(bounds[n][0] / bench.physics[n]) for n in names]
+    upper = [np.log(bounds[n][1] / bench.physics[n]) for n in names]
+    sign = 1.0
+    if effect is not None:
+        sign = float(np.sign(start[effect.name]) or 1.0)
+        lower.append(np.log(SCALES[0]))
+        upper.append(np.log(SCALES[-1]))
+    lower, upper = np.array(lower), np.array(upper)
+    n_nominal = len(names)
     scorer = evaluator.scorer
     train_mask = np.isin(scorer.split.window, scorer.split.train)
     idx = np.flatnonzero(train_mask)[::4]
+
+    def settings_of(theta: np.ndarray) -> dict[str, float]:
+        out = dict(zip(names, np.exp(theta[:n_nominal])))
+        if effect is not None:
+            out[effect.name] = sign * float(np.exp(theta[-1]))
+        return out
 
     def params_for(theta: np.ndarray) -> np.ndarray:
         p = evaluator.base.copy()
         for name, t in zip(names, theta):
             p[P[name]] = bench.physics[name] * np.exp(t)
+        if effect is not None:
+            effect.apply(p, sign * np.exp(theta[-1]))
         return p
 
     def residual(sim: np.ndarray) -> np.ndarray:
@@ -396,17 +417,22 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tupl
     def evaluate(thetas: list[np.ndarray]) -> list[Evaluation]:
         sims = evaluator.simulate(np.array([params_for(t) for t in thetas]))
         evaluator.progress(len(thetas))
-        done = [Evaluation(RECALIBRATE, dict(zip(names, np.exp(t))), scorer.window_sse(s))
-                for t, s in zip(thetas, sims)]
+        done = [Evaluation(RECALIBRATE, settings_of(t), scorer.window_sse(s)) for t, s in zip(thetas, sims)]
         evals.extend(done)
         return done
 
-    theta = np.zeros(len(names))
+    theta = np.zeros(lower.size)
+    if start is not None:
+        first = [np.log(start.get(n, 1.0)) for n in names]
+        if effect is not None:
+            first.append(np.log(max(abs(start[effect.name]), SCALES[0])))
+        theta = np.clip(np.array(first), lower, upper)
     current = evaluate([theta])[0]
     width = upper - lower
-    for round_ in range(RECAL_ROUNDS):
+    wide = start is None if wide is None else wide
+    for round_ in range(0 if wide else 1, RECAL_ROUNDS):
         trials = []
-        for j in range(len(names)):
+        for j in range(theta.size):
             if round_ == 0:
                 points = np.linspace(lower[j], upper[j], RECAL_POINTS)
             else:
@@ -439,8 +465,8 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tupl
     lam = 1e-2
     for _ in range(iterations):
         # (a difference step away from the band's upper end, so that every run stays inside it)
-        thetas = [theta] + [theta + (step if theta[j] + step <= upper[j] else -step) * np.eye(len(names))[j]
-                            for j in range(len(names))]
+        thetas = [theta] + [theta + (step if theta[j] + step <= upper[j] else -step) * np.eye(theta.size)[j]
+                            for j in range(theta.size)]
         sims = evaluator.simulate(np.array([params_for(t) for t in thetas]))
         evaluator.progress(len(thetas))
         r0 = residual(sims[0])
@@ -452,30 +478,27 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tupl
         for factor in (lam, lam * 10, lam * 100):
             delta = -np.linalg.solve(jtj + factor * np.diag(np.diag(jtj) + 1e-12), jtr)
             trials.append((factor, np.clip(theta + delta, lower, upper)))
-        sims = evaluator.simulate(np.array([params_for(t) for _, t in trials]))
-        evaluator.progress(len(trials))
-        candidates = [Evaluation(RECALIBRATE, dict(zip(names, np.exp(t))), scorer.window_sse(s))
-                      for (_, t), s in zip(trials, sims)]
-        evals += candidates
+        candidates = evaluate([t for _, t in trials])
         k = int(np.argmin([scorer.train_loss(e.sse) for e in candidates]))
         if scorer.train_loss(candidates[k].sse) < scorer.train_loss(current.sse):
             current, theta, lam = candidates[k], trials[k][1], trials[k][0] / 3
         else:
             lam *= 100
     evaluator.evaluations.extend(evals)
-    parameters = {n: bench.physics[n] * f for n, f in current.settings.items()}
+    parameters = {n: bench.physics[n] * current.settings[n] for n in names}
     fitted = np.log(np.array([current.settings[n] for n in names]))
-    width = np.maximum(width, 1e-12)
+    width = np.maximum(width[:n_nominal], 1e-12)
+    lower, upper = lower[:n_nominal], upper[:n_nominal]
     at_bound = {n: ("low" if fitted[j] - lower[j] <= AT_BOUND * width[j] else "high")
                 for j, n in enumerate(names)
                 if upper[j] > lower[j] and min(fitted[j] - lower[j], upper[j] - fitted[j]) <= AT_BOUND * width[j]}
     return Fit(RECALIBRATE, evals, current, parameters, at_bound=at_bound)
 
 
-def recalibration_runs(n: int, iterations: int = 4, start: bool = False) -> int:
-    """About how many replays :func:`fit_recalibration` of ``n`` parameters makes (the
+def recalibration_runs(n: int, iterations: int = 4, wide: bool = True) -> int:
+    """About how many replays :func:`fit_recalibration` of ``n`` coordinates makes (the
     progress bar's share): the pattern search's rounds, their combined points, the LM."""
-    search = (0 if start else n * RECAL_POINTS) + (RECAL_ROUNDS - 1) * 4 * n + RECAL_ROUNDS
+    search = (n * RECAL_POINTS if wide else 0) + (RECAL_ROUNDS - 1) * 4 * n + RECAL_ROUNDS
     return 1 + search + iterations * (n + 4)
 
 

@@ -25,6 +25,7 @@ SECOND_GAIN = 0.6           # a second effect must remove 60 % of the gap the fi
 SECOND_MIN_SCALE = 0.2      # ... at 20 % or more of the bench file's (typical) magnitude of that effect
 AMBIGUOUS_MARGIN = 0.05     # two candidates closer than this in reduction, neither clearly on top
 PAIR_CANDIDATES = 4
+JOINT_TOP = 3               # effects refit together with the nominal values (stage joint)
 BOOTSTRAP = 300
 
 
@@ -174,6 +175,7 @@ class Selection:
     named: list[str]
     pairs: list[dict]
     best_pair: dict | None
+    joint: dict | None = None          # stage joint: the effect named with recalibrated nominal values
 
 
 @dataclass
@@ -402,13 +404,110 @@ def select(b: Baseline, gap: Gap, fits: Fits, progress: bool) -> Selection:
     return Selection(outcome=outcome, named=chosen, pairs=pair_rows, best_pair=best_pair)
 
 
+def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0, progress: bool = True) -> Selection:
+    """Stage *joint* (WHICH, third part): a real rig never matches its datasheet, so the
+    gap may hold an effect and nominal values off within their tolerances at once. Where
+    the verdict leaves a significant held-out gap (unexplained, recalibrate, ambiguous, or
+    one effect that leaves more than GAP_SIGNIFICANT), each of the JOINT_TOP best effects
+    is fitted together with the nominal values (its scale one more coordinate of the
+    recalibration's search, from the bench file's values and the effect's size alone;
+    started from the recalibration alone, the search stayed near values that fitted the
+    training blocks without the effect and did worse held out than the effect alone). The best is named when it
+    removes MIN_REDUCTION of the gap (robustly: MIN_REDUCTION_LOW at the 5 % point of its
+    bootstrap), SECOND_GAIN of what each of these leaves: the recalibration alone, the
+    effect alone, the verdict so far; at SECOND_MIN_SCALE or more of the bench file's size;
+    and the runner-up is not within AMBIGUOUS_MARGIN of it."""
+    from dataclasses import replace
+
+    verdict, scorer, sp, recal = selection.outcome["verdict"], b.scorer, b.split, fits.recalibration
+    held = lambda sse: float(scorer.total(scorer.gaps(sse, sp.held_out)))   # noqa: E731
+    if verdict == "effect" and selection.named and any(c.name == selection.named[0] for c in b.effects):
+        so_far = held(fits.by_name[selection.named[0]].best.sse)
+    elif verdict == "recalibrate":
+        so_far = held(recal.best.sse)
+    elif verdict in ("unexplained", "ambiguous"):
+        so_far = gap.total
+    else:
+        return selection
+    recal_gap = held(recal.best.sse)
+    if so_far <= GAP_SIGNIFICANT or recal_gap <= GAP_SIGNIFICANT:
+        return selection
+    top = [c for r in fits.ranking for c in b.effects if c.name == r["candidate"]][:JOINT_TOP]
+    b.evaluator.progress.close()
+    b.evaluator.progress = Progress(2 * len(top) * cand.recalibration_runs(len(b.tolerances) + 1, 2),
+                                    label="effects with the nominal values", enabled=progress)
+    rows = []
+    for c in top:
+        s = fits.by_name[c.name].best.settings[c.name]
+        # two starts: the effect's size alone (which may hold part of a nominal error) and
+        # the bench file's typical size (a blinded cylinder friction with bulk modulus and
+        # load-valve coefficient off: from its size alone, 1.2, the search ended at -25 %;
+        # from 1, at -91 %)
+        starts = [s] + ([float(np.sign(s) or 1.0)] if abs(abs(s) - 1.0) > 0.1 else [])
+        fitted = min((cand.fit_recalibration(b.evaluator, b.bench, b.tolerances, iterations=2,
+                                             start={c.name: x}, effect=c, wide=True) for x in starts),
+                     key=lambda f: scorer.train_loss(f.best.sse))
+        scale = fitted.best.settings[c.name]
+        g = held(fitted.best.sse)
+        rows.append({"effect": c.name, "scale": float(scale), "held_out_gap_pct": 100 * g,
+                     "held_out_reduction_pct": 100 * (1 - g / gap.total), "sse": fitted.best.sse,
+                     "alone_gap_pct": 100 * held(fits.by_name[c.name].best.sse),
+                     "parameters": {c.name: c.values(scale), cand.RECALIBRATE: dict(fitted.parameters)},
+                     "at_bound": dict(fitted.at_bound)})
+    rows.sort(key=lambda r: r["held_out_gap_pct"])
+    outcome = dict(selection.outcome, joint=[{k: v for k, v in r.items() if k != "sse"} for r in rows])
+    # a joint fit whose effect ended negligible is a recalibration alone (one that searched
+    # better than the baseline's): it sets the bar the effects must clear, it names nothing
+    for r in rows:
+        if abs(r["scale"]) < SECOND_MIN_SCALE:
+            recal_gap = min(recal_gap, r["held_out_gap_pct"] / 100)
+    rows = [r for r in rows if abs(r["scale"]) >= SECOND_MIN_SCALE]
+    if not rows:
+        return replace(selection, outcome=outcome)
+    best = rows[0]
+    robust = np.percentile(_bootstrap_reduction(scorer, gap.nominal_sse, best["sse"][None],
+                                                np.random.default_rng([seed, 3]))[:, 0], 5) >= MIN_REDUCTION_LOW
+    clear = len(rows) < 2 or best["held_out_reduction_pct"] - rows[1]["held_out_reduction_pct"] >= 100 * AMBIGUOUS_MARGIN
+    gain = best["held_out_gap_pct"] < (1 - SECOND_GAIN) * 100 * min(recal_gap, so_far, best["alone_gap_pct"] / 100)
+    if not (best["held_out_reduction_pct"] >= 100 * MIN_REDUCTION and robust and gain):
+        return replace(selection, outcome=outcome)
+    c = next(c for c in top if c.name == best["effect"])
+    if not clear:
+        outcome.update(verdict="ambiguous", named=[c.name],
+                       text=f"{c.name} or {rows[1]['effect']}, each with the nominal values recalibrated within "
+                            f"their tolerances: both remove about {best['held_out_reduction_pct']:.0f} % of the "
+                            f"held-out gap; this recording does not tell them apart (record more varied excitation)")
+        return Selection(outcome=outcome, named=[c.name], pairs=selection.pairs, best_pair=None,
+                         joint={"candidate": c, "scale": best["scale"], "nominal": best["parameters"][cand.RECALIBRATE],
+                                "parameters": dict(best["parameters"])})
+    nominal = best["parameters"][cand.RECALIBRATE]
+    moved = ", ".join(f"{n} {v:.4g}" for n, v in nominal.items() if abs(v / b.bench.physics[n] - 1.0) > 0.01)
+    values = ", ".join(f"{k} = {v:.4g}" for k, v in best["parameters"][c.name].items())
+    outcome.update(verdict="effect", named=[c.name], recalibrated=nominal,
+                   text=f"{c.name} ({values}) with the nominal values recalibrated within their tolerances "
+                        f"({moved or 'all within 1 % of the bench file'}): held-out gap "
+                        f"-{best['held_out_reduction_pct']:.0f} %, against -{100 * (1 - recal_gap / gap.total):.0f} % "
+                        f"for the recalibration alone and -{100 * (1 - best['alone_gap_pct'] / 100 / gap.total):.0f} % "
+                        f"for {c.name} alone")
+    return Selection(outcome=outcome, named=[c.name], pairs=selection.pairs, best_pair=None,
+                     joint={"candidate": c, "scale": best["scale"], "nominal": nominal,
+                            "parameters": dict(best["parameters"])})
+
+
 def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
     """Stage *how far* (HOW FAR): the sim with what was named, replayed and scored on the
     held-out blocks against the nominal sim's gap."""
     effect_list, all_fits, chosen = b.effects, fits.by_name, selection.named
     verdict = selection.outcome["verdict"]
     p_after, after_sim, parameters = None, None, {}
-    if verdict == "effects":
+    if selection.joint is not None:
+        j = selection.joint
+        p_after = b.base.copy()
+        for name, value in j["nominal"].items():
+            p_after[cand.P[name]] = value
+        j["candidate"].apply(p_after, j["scale"])
+        parameters = j["parameters"]
+    elif verdict == "effects":
         settings = {next(c for c in effect_list if c.name == n): s for n, s in selection.best_pair["scales"].items()}
         p_after = b.evaluator.params(settings)
         parameters = selection.best_pair["parameters"]
@@ -479,7 +578,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     clear = [c["signal"] for c in loc["channel_lags"] if c["clear"]]
     fits = fit(b, gap, seed, cand.delay_candidates(b.prepared.signals, clear, b.prepared.dt))
     notes += recalibration_bound_notes(fits.recalibration, b.tolerances)
-    selection = select(b, gap, fits, progress)
+    selection = joint(b, gap, fits, select(b, gap, fits, progress), seed, progress)
     b.evaluator.progress.close()
     far = how_far(b, gap, fits, selection)
     traces = {"time": b.time_axis, "rig": b.rig, "nominal": b.nominal[b.sim_slice], "inputs": b.inputs,
