@@ -576,3 +576,22 @@ def test_an_effect_on_a_rig_whose_nominal_values_are_off_is_named_with_them(nomi
     assert fitted["recalibrate_nominal"]["drive_time_constant"] == pytest.approx(0.005, rel=0.4)
     assert fitted["recalibrate_nominal"]["bulk_modulus"] == pytest.approx(1.45e9, rel=0.04)
     assert result.how_far["shrink_pct"] >= 90.0
+
+
+def test_only_a_channel_that_lags_inside_the_search_gets_a_delay_candidate():
+    """A sensor delay makes a channel lag; it cannot make one lead. A rig whose drive is
+    ten times faster than the bench file's (5 ms against 50 ms) made the drive speed
+    "lag" -20.0 ms, the end of the +-20 ms search: no delay candidate for that, and the
+    note says it leads and what that points to."""
+    from hydraulics_sim.diagnosis import pipeline
+
+    lags = [{"signal": "pump_pressure", "lag_ms": 6.0, "residual_ratio": 0.1, "clear": True},
+            {"signal": "drive_speed", "lag_ms": -20.0, "residual_ratio": 0.3, "clear": True},
+            {"signal": "swash_angle", "lag_ms": 20.0, "residual_ratio": 0.3, "clear": True},
+            {"signal": "coil_current", "lag_ms": 3.0, "residual_ratio": 0.9, "clear": False}]
+    assert pipeline.delay_channels(lags) == ["pump_pressure"]
+    notes = pipeline.channel_lag_notes(lags)
+    assert len(notes) == 3
+    assert notes[0].startswith("pump_pressure lags the sim by 6.0 ms")
+    assert notes[1].startswith("drive_speed leads the sim by 20.0 ms") and "no sensor delay" in notes[1]
+    assert "end of the search" in notes[1] and "end of the search" in notes[2]

@@ -131,7 +131,7 @@ def effect_candidates(bench: Bench, names: list[str] | None = None) -> tuple[lis
 
 
 DELAY = "sensor_delay"                 # a channel's own delay: candidate "sensor_delay:<signal>"
-DELAY_GRID = np.arange(-20.0, 20.25, 0.25)   # delays tried [samples] (+-20 ms at 1 kHz)
+DELAY_GRID = np.arange(0.0, 20.25, 0.25)     # delays tried [samples] (0-20 ms at 1 kHz; a delay is not a lead)
 
 
 @dataclass(eq=False)
@@ -154,7 +154,7 @@ def delay_candidates(signals: tuple[str, ...], clear: list[str], dt: float) -> l
     """A delay candidate for each channel in ``clear`` (the channels whose own lag the
     WHERE stage found clear: :func:`hydraulics_sim.diagnosis.metrics.channel_lags`)."""
     return [DelayCandidate(f"{DELAY}:{name}", {"delay_s": dt}, f"the {name} channel's timing: a sensor or "
-                           f"transport delay of that channel alone", signed=True, column=signals.index(name), dt=dt)
+                           f"transport delay of that channel alone", column=signals.index(name), dt=dt)
             for name in clear]
 
 

@@ -94,7 +94,8 @@ class Diagnosis:
                           f"{band['band_hz'][0]:g}-{band['band_hz'][1]:g} Hz"
         lagging = [f"{c['signal']} {c['lag_ms']:+.1f} ms" for c in self.where.get("channel_lags", []) if c["clear"]]
         lines.append(f"WHERE: {where_text}; time offset {1e3 * self.alignment.offset_s:+.1f} ms removed"
-                     + (f"; channels lagging on their own: {', '.join(lagging)}" if lagging else ""))
+                     + (f"; channels off in time on their own (+ lags, - leads): {', '.join(lagging)}"
+                        if lagging else ""))
         lines.append(f"WHICH: {o['text']}")
         hf = self.how_far
         lines.append(f"HOW FAR (held-out): total gap {hf['before_pct']:.3f} % -> "
@@ -259,10 +260,31 @@ def locate(b: Baseline) -> dict:
 
 def channel_lag_notes(channel_lags: list[dict]) -> list[str]:
     """One note per channel whose own lag is clear (:func:`.metrics.channel_lags`)."""
-    return [f"{c['signal']} lags the sim by {c['lag_ms']:.1f} ms beyond the common offset (its residual "
-            f"{100 * (1 - c['residual_ratio']):.0f} % smaller shifted): a sensor or transport delay on that "
-            f"channel, or a dynamic slower than modelled there (e.g. entrained air); not removed"
-            for c in channel_lags if c["clear"]]
+    edge = 1e3 * metrics.CHANNEL_LAG_MAX_S
+    out = []
+    for c in channel_lags:
+        if not c["clear"]:
+            continue
+        at_edge = f" (at the +-{edge:g} ms end of the search: more, or not a shift at all)" \
+            if abs(c["lag_ms"]) >= edge - 0.5 else ""
+        shifted = f"its residual {100 * (1 - c['residual_ratio']):.0f} % smaller shifted"
+        if c["lag_ms"] > 0:
+            out.append(f"{c['signal']} lags the sim by {c['lag_ms']:.1f} ms beyond the common offset{at_edge} "
+                       f"({shifted}): a sensor or transport delay on that channel, or a dynamic slower than "
+                       f"modelled there (e.g. entrained air); not removed")
+        else:
+            out.append(f"{c['signal']} leads the sim by {-c['lag_ms']:.1f} ms beyond the common offset{at_edge} "
+                       f"({shifted}): no sensor delay does that; a dynamic faster than modelled there (e.g. a "
+                       f"time constant in the bench file too long)")
+    return out
+
+
+def delay_channels(channel_lags: list[dict]) -> list[str]:
+    """The channels that get a ``sensor_delay`` candidate: a clear lag (the recorded channel
+    behind the sim; a lead is no delay) inside the search's range (one at its end is no
+    measured delay: a drive 10x faster than the bench file's showed as -20.0 ms)."""
+    edge = 1e3 * metrics.CHANNEL_LAG_MAX_S
+    return [c["signal"] for c in channel_lags if c["clear"] and 0.0 < c["lag_ms"] < edge - 0.5]
 
 
 def nominal_gap(b: Baseline, notes: list[str]) -> Gap:
@@ -575,8 +597,8 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     b.evaluator.progress = Progress(cand.expected_runs([len(cand._grid(c)) for c in b.effects])
                                     + cand.recalibration_runs(len(b.tolerances)),
                                     enabled=progress)
-    clear = [c["signal"] for c in loc["channel_lags"] if c["clear"]]
-    fits = fit(b, gap, seed, cand.delay_candidates(b.prepared.signals, clear, b.prepared.dt))
+    fits = fit(b, gap, seed, cand.delay_candidates(b.prepared.signals, delay_channels(loc["channel_lags"]),
+                                                   b.prepared.dt))
     notes += recalibration_bound_notes(fits.recalibration, b.tolerances)
     selection = joint(b, gap, fits, select(b, gap, fits, progress), seed, progress)
     b.evaluator.progress.close()
