@@ -494,26 +494,23 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
     if not (best["held_out_reduction_pct"] >= 100 * MIN_REDUCTION and robust and gain):
         return replace(selection, outcome=outcome)
     c = next(c for c in top if c.name == best["effect"])
-    if not clear:
+    nominal = best["parameters"][cand.RECALIBRATE]
+    if clear:
+        moved = ", ".join(f"{n} {v:.4g}" for n, v in nominal.items() if abs(v / b.bench.physics[n] - 1.0) > 0.01)
+        values = ", ".join(f"{k} = {v:.4g}" for k, v in best["parameters"][c.name].items())
+        outcome.update(verdict="effect", named=[c.name], recalibrated=nominal,
+                       text=f"{c.name} ({values}) with the nominal values recalibrated within their tolerances "
+                            f"({moved or 'all within 1 % of the bench file'}): held-out gap "
+                            f"-{best['held_out_reduction_pct']:.0f} %, against -{100 * (1 - recal_gap / gap.total):.0f} % "
+                            f"for the recalibration alone and -{100 * (1 - best['alone_gap_pct'] / 100 / gap.total):.0f} % "
+                            f"for {c.name} alone")
+    else:
         outcome.update(verdict="ambiguous", named=[c.name],
                        text=f"{c.name} or {rows[1]['effect']}, each with the nominal values recalibrated within "
                             f"their tolerances: both remove about {best['held_out_reduction_pct']:.0f} % of the "
                             f"held-out gap; this recording does not tell them apart (record more varied excitation)")
-        return Selection(outcome=outcome, named=[c.name], pairs=selection.pairs, best_pair=None,
-                         joint={"candidate": c, "scale": best["scale"], "nominal": best["parameters"][cand.RECALIBRATE],
-                                "parameters": dict(best["parameters"])})
-    nominal = best["parameters"][cand.RECALIBRATE]
-    moved = ", ".join(f"{n} {v:.4g}" for n, v in nominal.items() if abs(v / b.bench.physics[n] - 1.0) > 0.01)
-    values = ", ".join(f"{k} = {v:.4g}" for k, v in best["parameters"][c.name].items())
-    outcome.update(verdict="effect", named=[c.name], recalibrated=nominal,
-                   text=f"{c.name} ({values}) with the nominal values recalibrated within their tolerances "
-                        f"({moved or 'all within 1 % of the bench file'}): held-out gap "
-                        f"-{best['held_out_reduction_pct']:.0f} %, against -{100 * (1 - recal_gap / gap.total):.0f} % "
-                        f"for the recalibration alone and -{100 * (1 - best['alone_gap_pct'] / 100 / gap.total):.0f} % "
-                        f"for {c.name} alone")
     return Selection(outcome=outcome, named=[c.name], pairs=selection.pairs, best_pair=None,
-                     joint={"candidate": c, "scale": best["scale"], "nominal": nominal,
-                            "parameters": dict(best["parameters"])})
+                     joint={"candidate": c, "scale": best["scale"], "parameters": dict(best["parameters"])})
 
 
 def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
@@ -525,7 +522,7 @@ def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
     if selection.joint is not None:
         j = selection.joint
         p_after = b.base.copy()
-        for name, value in j["nominal"].items():
+        for name, value in j["parameters"][cand.RECALIBRATE].items():
             p_after[cand.P[name]] = value
         j["candidate"].apply(p_after, j["scale"])
         parameters = j["parameters"]
