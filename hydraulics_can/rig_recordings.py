@@ -46,8 +46,24 @@ HIDDEN_TYPES = ("spool_friction", "swash_friction", "valve_deadband", "volumetri
 MAGNITUDE = (0.5, 2.0)          # x the bench file's magnitude, log-uniform
 NOISE_STD = (0.0005, 0.002)     # relative sensor noise (x signal range of the table), uniform
 
+# --- the variant rig: a rig that is not the diagnosis's model ---------------------------------
+# What a real rig does that the candidates' forms do not (issue 25 item 6): its own nominal
+# values inside the bench file's tolerances, effect shapes other than the bench file's (a
+# Tustin-like Stribeck exponent instead of the Gaussian, another static/Coulomb ratio and
+# Stribeck velocity, a turbulent share of the leakage, another polytropic index, ...), a
+# latency of its own on every sensor channel, coloured (low-pass) noise and a slow drift.
+VARIANT_TYPES = HIDDEN_TYPES + ("sensor_delay",)   # sensor_delay: one channel lags 3-8 ms
+VARIANT_DELAY_CHANNELS = ("pump_pressure", "control_pressure", "swash_angle", "drive_torque")
+CHANNEL_LATENCY_S = (0.0, 1.0e-3)     # every channel's own latency (anti-alias filter, frame slot)
+HIDDEN_DELAY_S = (3.0e-3, 8.0e-3)
+COLOURED_STD = (0.0005, 0.0015)       # x the table's range, first-order low-pass noise
+COLOURED_CORRELATION_S = (0.002, 0.02)
+DRIFT = (0.0005, 0.003)               # x the table's range, a slow offset over the recording
+TOLERANCE_INSIDE = 0.9                # nominal values drawn over this share of each band (log)
+LEAK_REFERENCE_PA = 2.0e7             # the turbulent share of the leakage is set at 200 bar
 
-def plan_cases(n_cases: int, seed: int) -> list[dict]:
+
+def plan_cases(n_cases: int, seed: int, types: tuple[str, ...] = HIDDEN_TYPES) -> list[dict]:
     """Case list: about 1/8 without hidden effect, 1/5 with two, the rest one effect,
     every type used; magnitudes and noise random."""
     rng = np.random.default_rng(seed)
@@ -55,9 +71,9 @@ def plan_cases(n_cases: int, seed: int) -> list[dict]:
     n_two = max(1, round(n_cases / 5)) if n_cases >= 3 else 0
     n_one = n_cases - n_none - n_two
     effects: list[list[str]] = [[]] * n_none
-    effects += [[HIDDEN_TYPES[i % len(HIDDEN_TYPES)]] for i in range(n_one)]
+    effects += [[types[i % len(types)]] for i in range(n_one)]
     for _ in range(n_two):
-        effects.append(sorted(rng.choice(HIDDEN_TYPES, 2, replace=False).tolist()))
+        effects.append(sorted(rng.choice(types, 2, replace=False).tolist()))
     order = rng.permutation(len(effects))
     cases = []
     for k, i in enumerate(order):
@@ -69,11 +85,118 @@ def plan_cases(n_cases: int, seed: int) -> list[dict]:
     return cases
 
 
+def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
+    return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+
+
+def _variant_effect(name: str, scale: float, values: dict, rng: np.random.Generator, speed: float) -> dict:
+    """The hidden effect ``name`` as the variant rig has it: ``scale`` x the bench file's
+    size, in a shape of its own (the parameters, shape keys included, for the rig's file)."""
+    v = {k: float(x) for k, x in values.items()}
+    out = {k: scale * x for k, x in v.items()}
+    if name == "spool_friction":       # seed 002 (12b) with another curve
+        out["spool_static_friction"] = out["spool_coulomb_friction"] * rng.uniform(1.1, 2.5)
+        out["spool_stribeck_coefficient"] = v["spool_stribeck_coefficient"] * _log_uniform(rng, 0.3, 3.0)
+        out["spool_stribeck_exponent"] = rng.uniform(0.6, 1.2)
+    elif name == "cylinder_friction":
+        out["cylinder_static_friction"] = out["cylinder_coulomb_friction"] * rng.uniform(1.1, 2.5)
+        out["cylinder_stribeck_velocity"] = _log_uniform(rng, 3e-3, 3e-2)
+        out["cylinder_stribeck_exponent"] = rng.uniform(0.6, 1.2)
+    elif name == "volumetric_loss":     # part of the loss through a turbulent gap (sqrt law)
+        laminar = rng.uniform(0.3, 0.8)
+        at_reference = out["leak_p"] * LEAK_REFERENCE_PA + out["leak_pw"] * LEAK_REFERENCE_PA * speed
+        out.update(leak_p=laminar * out["leak_p"], leak_pw=laminar * out["leak_pw"],
+                   leak_turbulent=(1 - laminar) * at_reference / np.sqrt(LEAK_REFERENCE_PA))
+    elif name == "torque_loss":         # each term of the polynomial of its own size
+        out = {k: x * _log_uniform(rng, 0.6, 1.6) for k, x in out.items()}
+    elif name == "valve_deadband":
+        out["valve_overlap"] *= _log_uniform(rng, 0.7, 1.4)
+        out["valve_leak_area"] *= _log_uniform(rng, 0.5, 2.0)
+    elif name == "entrained_air":
+        out["air_polytropic_index"] = rng.uniform(1.0, 1.4)
+    elif name == "cylinder_leakage":
+        out["cylinder_external_leakage"] = out["cylinder_internal_leakage"] * rng.uniform(0.0, 0.5)
+    return {k: float(x) for k, x in out.items()}
+
+
+def plan_variant(cases: list[dict], base: dict, seed: int) -> list[dict]:
+    """Give each case what makes the variant rig differ from the model (module comment):
+    nominal values, effect shapes, channel latencies, coloured noise and drift. A hidden
+    ``sensor_delay`` becomes ``sensor_delay:<channel>`` with its delay in ``delays_s``."""
+    from hydraulics_sim.diagnosis.candidates import tolerances
+    from hydraulics_sim.plants.ep_bench.bench import Bench
+    from hydraulics_sim.sensors import SensorModel
+    bench = Bench.from_mapping(base)
+    bands = tolerances(base, bench, "bench file")
+    sensors = SensorModel({}, 1e-3).names
+    rng = np.random.default_rng([seed, 25])
+    out = []
+    for case in cases:
+        case = dict(case)
+        effects = dict(case["effects"])
+        delays = {ch: float(rng.uniform(*CHANNEL_LATENCY_S)) for ch in sensors}
+        if "sensor_delay" in effects:
+            del effects["sensor_delay"]
+            channel = str(rng.choice(VARIANT_DELAY_CHANNELS))
+            delays[channel] = float(rng.uniform(*HIDDEN_DELAY_S))
+            effects[f"sensor_delay:{channel}"] = 1.0
+        case["effects"] = effects
+        nominal = {}
+        for name, (lo, hi) in sorted(bands.items()):
+            lo, hi = np.log(lo), np.log(hi)
+            margin = 0.5 * (1 - TOLERANCE_INSIDE) * (hi - lo)
+            nominal[name] = float(np.exp(rng.uniform(lo + margin, hi - margin)))
+        case["variant"] = {
+            "nominal": nominal,
+            "effect_parameters": {name: _variant_effect(name, scale, base["effects"][name], rng,
+                                                        scenarios.NOMINAL_SPEED)
+                                  for name, scale in effects.items() if not name.startswith("sensor_delay")},
+            "delays_s": delays,
+            "coloured_relative_std": float(rng.uniform(*COLOURED_STD)),
+            "coloured_correlation_s": float(rng.uniform(*COLOURED_CORRELATION_S)),
+            "drift_relative": float(rng.uniform(*DRIFT)), "sensor_seed": int(rng.integers(0, 2**31))}
+        out.append(case)
+    return out
+
+
+def variant_sensors(columns: dict[str, np.ndarray], variant: dict, protocol: RigProtocol,
+                    ranges: dict[str, float]) -> dict[str, np.ndarray]:
+    """What the variant rig's transducers add to the decoded sensor columns: each
+    channel's delay (linear interpolation, the first value held before it), first-order
+    low-pass noise, a slow drift (a quarter sine over the recording, from 0), then the
+    DBC's resolution again."""
+    from scipy.signal import lfilter
+    t = columns["time"]
+    dt = float(t[1] - t[0])
+    rng = np.random.default_rng(variant["sensor_seed"])
+    resolution = protocol.resolution()
+    a = np.exp(-dt / variant["coloured_correlation_s"])
+    out = dict(columns)
+    for name in protocol.sensor_signal_names:
+        x = np.interp(t - variant["delays_s"].get(name, 0.0), t, columns[name])
+        span = ranges[name]
+        noise = lfilter([np.sqrt(1 - a * a)], [1.0, -a], rng.standard_normal(t.size))
+        x = x + variant["coloured_relative_std"] * span * noise
+        x = x + variant["drift_relative"] * span * rng.choice((-1.0, 1.0)) * np.sin(0.5 * np.pi * t / t[-1])
+        lsb = resolution[name][0]
+        out[name] = np.round(x / lsb) * lsb
+    return out
+
+
 def rig_config(base: dict, case: dict) -> dict:
     """The virtual rig's bench file for a case: the hidden effects at their scaled
-    magnitudes plus sensor noise; everything else as the nominal file."""
+    magnitudes plus sensor noise; everything else as the nominal file. A variant case
+    (:func:`plan_variant`) brings its own nominal values and effect parameters."""
     config = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
     config["effects"] = {k: dict(v) for k, v in (base.get("effects") or {}).items()}
+    variant = case.get("variant")
+    if variant:
+        config["parameters"].update(variant["nominal"])
+        config["effects"].update({k: dict(v) for k, v in variant["effect_parameters"].items()})
+        config["effects"]["sensor_noise"] = {"relative_std": case["noise_relative_std"]}
+        config["enabled_effects"] = sorted(variant["effect_parameters"]) + ["sensor_noise"]
+        config["sensor_seed"] = case["noise_seed"]
+        return config
     for name, scale in case["effects"].items():
         config["effects"][name] = {k: scale * float(v) for k, v in config["effects"][name].items()}
     config["effects"]["sensor_noise"] = {"relative_std": case["noise_relative_std"]}
@@ -124,18 +247,27 @@ def record_case(config: dict, inputs: np.ndarray, dt: float = 1e-3, channel: str
 
 def generate(out_dir: str | Path, n_cases: int = 30, duration_s: float = 24.0, seed: int = 1,
              plant_config: str = "bench_ep.yaml", key_path: str | Path | None = None, progress: bool = True,
-             cases: list[dict] | None = None) -> Path:
+             cases: list[dict] | None = None, variant: bool = False) -> Path:
     """Write ``n_cases`` recordings (or the given ``cases``, as :func:`plan_cases` makes
     them) to ``out_dir``/recordings and the answer key to ``key_path`` (default
-    ``out_dir``/answer_key.json, outside the recordings folder)."""
+    ``out_dir``/answer_key.json, outside the recordings folder). ``variant``: from the
+    variant rig (:func:`plan_variant`), not the model's own."""
     out = Path(out_dir)
     rec_dir = out / "recordings"
     rec_dir.mkdir(parents=True, exist_ok=True)
     base = load_yaml(plant_config)
-    cases = plan_cases(n_cases, seed) if cases is None else cases
+    if cases is None:
+        cases = plan_cases(n_cases, seed, VARIANT_TYPES if variant else HIDDEN_TYPES)
+    if variant:
+        cases = plan_variant(cases, base, seed)
+        from hydraulics_sim.sensors import SensorModel
+        table = SensorModel({}, 1e-3)
+        ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
     for i, case in enumerate(cases):
         inputs = scenarios.identification(duration_s, seed=case["scenario_seed"])
         columns = record_case(rig_config(base, case), inputs)
+        if variant:
+            columns = variant_sensors(columns, case["variant"], RigProtocol(), ranges)
         write_csv(columns, rec_dir / f"{case['case']}.csv")
         if progress:
             print(f"\rrecording {i + 1}/{len(cases)} ({duration_s:g} s each)", end="", file=sys.stderr, flush=True)
@@ -154,11 +286,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=24.0, help="seconds per recording")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--plant-config", default="bench_ep.yaml")
+    parser.add_argument("--variant", action="store_true",
+                        help="record from the variant rig (other nominal values, effect shapes, latencies, noise)")
     args = parser.parse_args(argv)
     if args.cases < 1 or not args.duration > 0:
         parser.error(f"--cases must be at least 1 and --duration positive (got {args.cases}, {args.duration})")
     try:
-        key = generate(args.out_dir, args.cases, args.duration, args.seed, args.plant_config)
+        key = generate(args.out_dir, args.cases, args.duration, args.seed, args.plant_config, variant=args.variant)
     except (ConfigError, ValueError, OSError) as error:
         return fail("rig_recordings", error)
     print(f"{args.cases} recordings in {Path(args.out_dir) / 'recordings'}; answer key (for the scorer only): {key}")

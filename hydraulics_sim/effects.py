@@ -81,7 +81,7 @@ class VolumetricLoss(Effect):
     name = "volumetric_loss"
     enters = "pump flow balance, seed 002 (9): leakage q_l(p_h, omega_c) rising with pressure"
     source = "seed 002 (9), Fig. 3"
-    parameters = {"leak_p": 0.0, "leak_pw": 0.0, "leak_w": 0.0}
+    parameters = {"leak_p": 0.0, "leak_pw": 0.0, "leak_w": 0.0, "leak_turbulent": 0.0}
 
 
 @register_effect

@@ -40,6 +40,44 @@ def test_volumetric_loss_costs_more_flow_at_high_pressure(nominal):
     assert high_loss == pytest.approx(expected, rel=0.1)
 
 
+def test_turbulent_leakage_grows_with_the_root_of_the_pressure(nominal):
+    """The gap flow the polynomial lacks: q = c_t sqrt(p) (orifice law), so the flow lost at
+    two line pressures goes as the root of their ratio, not as the ratio itself."""
+    c_t = 8.2e-9   # m^3/(s Pa^0.5): 45 cm^3/s at 300 bar, as the laminar 1.5e-12 m^3/(s Pa)
+    leaky = nominal.with_effects(["volumetric_loss"], leak_p=0.0, leak_pw=0.0, leak_turbulent=c_t)
+    lost = []
+    for opening in (0.9, 0.35):
+        a, b = nominal.simulate(hold(opening=opening)), leaky.simulate(hold(opening=opening))
+        lost.append((a["pump_flow"][-1] - b["pump_flow"][-1], b["pump_pressure"][-1]))
+    (low_loss, low_p), (high_loss, high_p) = lost
+    assert high_p > 2 * low_p
+    assert high_loss == pytest.approx(c_t * math.sqrt(high_p), rel=0.1)
+    assert high_loss / low_loss == pytest.approx(math.sqrt(high_p / low_p), rel=0.1)
+
+
+@pytest.mark.parametrize("exponent", [1.0, 2.0])
+def test_a_stribeck_exponent_in_the_bench_file_shapes_the_spool_friction(exponent):
+    """Stribeck curve F = F_c + (F_s - F_c) exp(-(c w^2)^(delta/2)) (delta = 2: seed 002 (12b);
+    1: Tustin). Set under the effect's entry of a bench file, the exponent is in force."""
+    from hydraulics_hil.paths import ConfigError, load_yaml
+    from hydraulics_sim.plants.ep_bench import model
+    raw = load_yaml("bench_ep.yaml")
+    raw["effects"]["spool_friction"]["spool_stribeck_exponent"] = exponent
+    bench = Bench.from_mapping(raw, effects=["spool_friction"])
+    assert bench.shape["spool_stribeck_exponent"] == exponent
+    p = bench.parameter_vector()
+    f = raw["effects"]["spool_friction"]
+    k_s, k_c, c = f["spool_static_friction"], f["spool_coulomb_friction"], f["spool_stribeck_coefficient"]
+    for c_w2 in (0.25, 1.0, 4.0):    # (c w^2): below, at and above the Stribeck velocity 1/sqrt(c)
+        w = math.sqrt(c_w2 / c)        # m/s, far above the sign's regularisation (tanh = 1)
+        friction = (model.spool_forces(0.0, w, 0.0, 0.0, 0.0, p, False)
+                    - model.spool_forces(0.0, w, 0.0, 0.0, 0.0, p, True))
+        assert friction == pytest.approx(k_c + (k_s - k_c) * math.exp(-c_w2 ** (exponent / 2)), rel=1e-9)
+    raw["effects"]["spool_friction"]["spool_stribeck_exponent"] = 0.0
+    with pytest.raises(ConfigError, match="must be > 0"):
+        Bench.from_mapping(raw, effects=["spool_friction"])
+
+
 def test_torque_loss_adds_the_polynomial_to_the_shaft_torque(nominal):
     lossy = nominal.with_effects(["torque_loss"])
     a, b = nominal.simulate(hold()), lossy.simulate(hold())

@@ -21,7 +21,10 @@ from hydraulics_sim.plants.ep_bench import model as ep_bench
 from hydraulics_sim.plants.ep_bench.layout import EFFECT_PARAMETERS, INPUTS, N_INPUTS, N_PARAMS, N_STATES, P, PHYSICS, S
 
 # shape parameters of effects: not switched, always at these values unless the config sets them
-SHAPE_DEFAULTS = {"spool_friction_velocity": 1.0e-3, "cylinder_stribeck_velocity": 0.01,
+# (a bench file sets one under any effect's entry; the Stribeck exponents: 2 = the Gaussian
+# curve of seed 002 (12b), model.spool_forces)
+SHAPE_DEFAULTS = {"spool_friction_velocity": 1.0e-3, "spool_stribeck_exponent": 2.0,
+                  "cylinder_stribeck_velocity": 0.01, "cylinder_stribeck_exponent": 2.0,
                   "air_polytropic_index": 1.4, "speed_ripple_order": 9.0}
 OUTPUTS = ep_bench.OUTPUTS
 # every effect slot of the parameter vector is owned by a registered effect or is a shape
@@ -115,7 +118,13 @@ class Bench:
             bad = {k: v for k, v in values.items() if not math.isfinite(v)}
             if bad:
                 raise ConfigError(f"{path}: effect {name!r}: {bad} not finite")
-        bench = cls(physics=physics, effect_settings=settings,
+        shape = dict(SHAPE_DEFAULTS)   # a shape key under an effect's entry is in force (not ignored)
+        for values in settings.values():
+            shape.update({k: v for k, v in values.items() if k in SHAPE_DEFAULTS})
+        bad = [f"{k} = {v:g}" for k, v in shape.items() if not v > 0]
+        if bad:
+            raise ConfigError(f"{path}: effect shape parameters must be > 0: {', '.join(bad)}")
+        bench = cls(physics=physics, effect_settings=settings, shape=shape,
                     model=model or str(raw.get("model", "detailed")))
         for name, values in settings.items():
             if name not in EFFECTS:

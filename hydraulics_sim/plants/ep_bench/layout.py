@@ -64,13 +64,14 @@ PHYSICS = (
 EFFECT_PARAMETERS = (
     # spool_friction, seed 002 (12b)
     ("spool_static_friction", "N"), ("spool_coulomb_friction", "N"), ("spool_stribeck_coefficient", "s^2/m^2"),
-    ("spool_friction_velocity", "m/s"),
+    ("spool_friction_velocity", "m/s"), ("spool_stribeck_exponent", "1"),
     # swash_friction, seed 002 (4a)
     ("swash_coulomb_friction", "N*m"),
     # valve_deadband, seed 002 (8) and Fig. 4
     ("valve_overlap", "m"), ("valve_leak_area", "m^2"),
     # volumetric_loss, seed 002 (9), polynomial as (6)
     ("leak_p", "m^3/(s*Pa)"), ("leak_pw", "m^3/(s*Pa*rad/s)"), ("leak_w", "m^3/rad"),
+    ("leak_turbulent", "m^3/(s*Pa^0.5)"),
     # torque_loss, seed 002 (6)
     ("torque_loss_0", "N*m"), ("torque_loss_w", "N*m*s/rad"), ("torque_loss_p", "N*m/Pa"), ("torque_loss_pw", "N*m*s/(Pa*rad)"),
     # flow_forces, seed 002 (13): 1 = full jet force
@@ -81,6 +82,7 @@ EFFECT_PARAMETERS = (
     ("air_fraction", "1"), ("air_polytropic_index", "1"),
     # cylinder_friction (Stribeck)
     ("cylinder_coulomb_friction", "N"), ("cylinder_static_friction", "N"), ("cylinder_stribeck_velocity", "m/s"),
+    ("cylinder_stribeck_exponent", "1"),
     # cylinder_leakage, seed 001 sec. 3.4
     ("cylinder_internal_leakage", "m^3/(s*Pa)"), ("cylinder_external_leakage", "m^3/(s*Pa)"),
     # drive_speed_ripple

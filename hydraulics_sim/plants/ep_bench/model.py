@@ -195,9 +195,14 @@ def spool_forces(s_v, w_v, i, sin_phi, f_jet, p, with_friction):
     if with_friction and spool_friction_on(p):
         k_h = p[P_SPOOL_STATIC_FRICTION]
         k_c = p[P_SPOOL_COULOMB_FRICTION]
-        # sign(w_v) regularised over spool_friction_velocity (Karnopp-free smooth form)
-        f_d += (k_c + (k_h - k_c) * math.exp(-p[P_SPOOL_STRIBECK_COEFFICIENT] * w_v * w_v)) * math.tanh(
-            w_v / p[P_SPOOL_FRICTION_VELOCITY])
+        # sign(w_v) regularised over spool_friction_velocity (Karnopp-free smooth form). The
+        # Stribeck curve exp(-(c w^2)^(delta/2)): delta = 2 is seed 002's Gaussian (12b); a rig may
+        # show another exponent (Armstrong-Helouvry 1994 reports 0.5 .. 2; 1 is Tustin's law)
+        x = p[P_SPOOL_STRIBECK_COEFFICIENT] * w_v * w_v
+        delta = p[P_SPOOL_STRIBECK_EXPONENT]
+        if delta != 2.0:
+            x = x ** (0.5 * delta)
+        f_d += (k_c + (k_h - k_c) * math.exp(-x)) * math.tanh(w_v / p[P_SPOOL_FRICTION_VELOCITY])
     return -c0 * s_v - f_d - f_fb - f_jet + p[P_MAGNET_FORCE_GAIN] * i
 
 
@@ -301,15 +306,23 @@ def cylinder_friction(v, p):
         f_c = p[P_CYLINDER_COULOMB_FRICTION]
         f_s = p[P_CYLINDER_STATIC_FRICTION]
         v_s = p[P_CYLINDER_STRIBECK_VELOCITY]
-        f += (f_c + (f_s - f_c) * math.exp(-(v / v_s) ** 2)) * math.tanh(v / cylinder_friction_sign_velocity(p))
+        delta = p[P_CYLINDER_STRIBECK_EXPONENT]   # 2: Gaussian; 1: Tustin (as the spool's, above)
+        x = (v / v_s) ** 2 if delta == 2.0 else abs(v / v_s) ** delta
+        f += (f_c + (f_s - f_c) * math.exp(-x)) * math.tanh(v / cylinder_friction_sign_velocity(p))
     return f
 
 
 @nb.njit(**JIT)
 def pump_leakage(p_h, omega_c, p):
     """Volumetric loss ``q_l(p_h, omega_c)`` [m^3/s], seed 002 (9) with a polynomial as
-    Fig. 3: ``c_p p + c_pw p omega + c_w omega``, leakage rising with pressure."""
-    return p[P_LEAK_P] * p_h + p[P_LEAK_PW] * p_h * omega_c + p[P_LEAK_W] * omega_c
+    Fig. 3: ``c_p p + c_pw p omega + c_w omega``, leakage rising with pressure; plus a
+    turbulent gap flow ``c_t sign(p) sqrt(|p|)`` (the orifice law of seed 002 (8), smooth
+    below the transition pressure) that the polynomial lacks: 0 unless a bench file sets
+    ``leak_turbulent`` [m^3/(s*Pa^0.5)] (the variant rig of the blinded benchmark does)."""
+    q = p[P_LEAK_P] * p_h + p[P_LEAK_PW] * p_h * omega_c + p[P_LEAK_W] * omega_c
+    if p[P_LEAK_TURBULENT] != 0.0:
+        q += p[P_LEAK_TURBULENT] * signed_sqrt(p_h, p[P_ORIFICE_TRANSITION_PRESSURE])
+    return q
 
 
 @nb.njit(**JIT)
