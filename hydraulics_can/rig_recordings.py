@@ -56,9 +56,11 @@ VARIANT_TYPES = HIDDEN_TYPES + ("sensor_delay",)   # sensor_delay: one channel l
 VARIANT_DELAY_CHANNELS = ("pump_pressure", "control_pressure", "swash_angle", "drive_torque")
 CHANNEL_LATENCY_S = (0.0, 1.0e-3)     # every channel's own latency (anti-alias filter, frame slot)
 HIDDEN_DELAY_S = (3.0e-3, 8.0e-3)
-COLOURED_STD = (0.0005, 0.0015)       # x the table's range, first-order low-pass noise
-COLOURED_CORRELATION_S = (0.002, 0.02)
-DRIFT = (0.0005, 0.003)               # x the table's range, a slow offset over the recording
+# transducer noise through its anti-alias filter (a first-order low pass at 50-500 Hz), of
+# the own rig's white noise level; a slow drift (warm-up) of 0.02-0.1 % of full scale
+COLOURED_STD = (0.0005, 0.0015)       # x the table's range
+COLOURED_CORRELATION_S = (0.0003, 0.003)
+DRIFT = (0.0002, 0.001)               # x the table's range, over the recording
 TOLERANCE_INSIDE = 0.9                # nominal values drawn over this share of each band (log)
 LEAK_REFERENCE_PA = 2.0e7             # the turbulent share of the leakage is set at 200 bar
 
@@ -152,6 +154,7 @@ def plan_variant(cases: list[dict], base: dict, seed: int) -> list[dict]:
                                                         scenarios.NOMINAL_SPEED)
                                   for name, scale in effects.items() if not name.startswith("sensor_delay")},
             "delays_s": delays,
+            "white_relative_std": case["noise_relative_std"],
             "coloured_relative_std": float(rng.uniform(*COLOURED_STD)),
             "coloured_correlation_s": float(rng.uniform(*COLOURED_CORRELATION_S)),
             "drift_relative": float(rng.uniform(*DRIFT)), "sensor_seed": int(rng.integers(0, 2**31))}
@@ -161,10 +164,11 @@ def plan_variant(cases: list[dict], base: dict, seed: int) -> list[dict]:
 
 def variant_sensors(columns: dict[str, np.ndarray], variant: dict, protocol: RigProtocol,
                     ranges: dict[str, float]) -> dict[str, np.ndarray]:
-    """What the variant rig's transducers add to the decoded sensor columns: each
-    channel's delay (linear interpolation, the first value held before it), first-order
-    low-pass noise, a slow drift (a quarter sine over the recording, from 0), then the
-    DBC's resolution again."""
+    """What the variant rig's transducers add to the decoded (noise-free) sensor columns:
+    each channel's delay (linear interpolation, the first value held before it), white
+    noise (``white_relative_std``, the ADC's), first-order low-pass noise (the sensor's,
+    through its filter), a slow drift (a quarter sine over the recording, from 0), then
+    the DBC's resolution again."""
     from scipy.signal import lfilter
     t = columns["time"]
     dt = float(t[1] - t[0])
@@ -177,6 +181,7 @@ def variant_sensors(columns: dict[str, np.ndarray], variant: dict, protocol: Rig
         span = ranges[name]
         noise = lfilter([np.sqrt(1 - a * a)], [1.0, -a], rng.standard_normal(t.size))
         x = x + variant["coloured_relative_std"] * span * noise
+        x = x + variant.get("white_relative_std", 0.0) * span * rng.standard_normal(t.size)
         x = x + variant["drift_relative"] * span * rng.choice((-1.0, 1.0)) * np.sin(0.5 * np.pi * t / t[-1])
         lsb = resolution[name][0]
         out[name] = np.round(x / lsb) * lsb
@@ -193,9 +198,9 @@ def rig_config(base: dict, case: dict) -> dict:
     if variant:
         config["parameters"].update(variant["nominal"])
         config["effects"].update({k: dict(v) for k, v in variant["effect_parameters"].items()})
-        config["effects"]["sensor_noise"] = {"relative_std": case["noise_relative_std"]}
-        config["enabled_effects"] = sorted(variant["effect_parameters"]) + ["sensor_noise"]
-        config["sensor_seed"] = case["noise_seed"]
+        # (no white noise on the plant's side: variant_sensors adds it after each channel's
+        # latency, as an ADC does after its anti-alias filter)
+        config["enabled_effects"] = sorted(variant["effect_parameters"])
         return config
     for name, scale in case["effects"].items():
         config["effects"][name] = {k: scale * float(v) for k, v in config["effects"][name].items()}

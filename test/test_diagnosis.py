@@ -595,3 +595,41 @@ def test_only_a_channel_that_lags_inside_the_search_gets_a_delay_candidate():
     assert notes[0].startswith("pump_pressure lags the sim by 6.0 ms")
     assert notes[1].startswith("drive_speed leads the sim by 20.0 ms") and "no sensor delay" in notes[1]
     assert "end of the search" in notes[1] and "end of the search" in notes[2]
+
+
+def test_fractional_advance_keeps_white_noise_power_and_moves_a_sine():
+    """The latency shift is an all-pass: white noise keeps its variance (linear
+    interpolation at half a sample halves it), a sine moves by exactly the shift."""
+    rng = np.random.default_rng(5)
+    n = 20000
+    noise = rng.standard_normal((n, 1))
+    assert np.var(metrics.fractional_advance(noise, 0.5)[600:-600]) == pytest.approx(1.0, rel=0.03)
+    k = np.arange(n, dtype=float)
+    f = 7.3 / 1000.0                     # cycles per sample (7.3 Hz at 1 kHz)
+    moved = metrics.fractional_advance(np.sin(2 * np.pi * f * k)[:, None], 0.37)[:, 0]
+    assert np.max(np.abs(moved - np.sin(2 * np.pi * f * (k + 0.37)))[600:-600]) < 1e-3
+
+
+def test_each_channels_latency_is_removed_and_a_no_effect_rig_reads_no_gap(nominal):
+    """A rig whose transducers lag 0.7-1.2 ms each (anti-alias filters), effect-free: each
+    latency is read to 0.15 ms and removed, the notes name them, and the held-out gap is
+    at the floor (0.000 %; left in, these latencies read 0.099 % of range: on the variant
+    rig's 0-1 ms, 0.69 % with the true nominal values)."""
+    inputs = scenarios.identification(12.0, seed=12)
+    columns = synthetic(nominal, inputs, noise=0.0)
+    latency = {"pump_pressure": 1.2e-3, "control_pressure": 0.7e-3, "swash_angle": 1.0e-3, "spool_position": 1.1e-3,
+               "drive_torque": 0.9e-3, "pump_flow": 1.2e-3}
+    t = columns["time"]
+    rng = np.random.default_rng(4)
+    table = SensorModel({}, DT)
+    for j, name in enumerate(table.names):   # the latency on the clean signal, then the ADC's white noise
+        x = np.interp(t - latency.get(name, 0.0), t, columns[name])
+        columns[name] = x + 0.0005 * (table.ranges[j, 1] - table.ranges[j, 0]) * rng.standard_normal(t.size)
+    result = diagnose(columns, "bench_ep.yaml", effects=[], progress=False)
+    said = next(n for n in result.notes if n.startswith("channel latencies removed"))
+    read = {m.group(1): float(m.group(2)) for m in re.finditer(r"(\w+) ([+-]\d+\.\d+) ms", said)}
+    assert set(read) == set(latency), said
+    for name, lag in latency.items():
+        assert read[name] == pytest.approx(1e3 * lag, abs=0.15), (name, read)
+    assert result.outcome["verdict"] == "no_gap"
+    assert result.how_far["before_pct"] < 0.02, result.how_far["before_per_signal_pct"]

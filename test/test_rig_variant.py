@@ -86,7 +86,7 @@ def test_the_transducers_delay_colour_and_drift_as_drawn():
     columns = {"time": t} | {name: ramp.copy() for name in protocol.sensor_signal_names}
     ranges = {name: 4.51e7 for name in protocol.sensor_signal_names}
     variant = {"delays_s": {"pump_pressure": 5.4e-3}, "coloured_relative_std": 1e-3,
-               "coloured_correlation_s": 0.01, "drift_relative": 0.0, "sensor_seed": 3}
+               "coloured_correlation_s": 0.003, "drift_relative": 0.0, "sensor_seed": 3}
     quiet = rr.variant_sensors(columns, variant | {"coloured_relative_std": 0.0}, protocol, ranges)
     step = np.flatnonzero(quiet["pump_pressure"] > 5e6)[0] * dt
     assert step == pytest.approx(1.0 + 5.4e-3, abs=1.5e-3)
@@ -95,7 +95,7 @@ def test_the_transducers_delay_colour_and_drift_as_drawn():
     assert np.std(e) == pytest.approx(1e-3 * 4.51e7, rel=0.15)
     # first-order low pass: lag-1 autocorrelation exp(-dt / tau)
     r1 = np.corrcoef(e[:-1], e[1:])[0, 1]
-    assert r1 == pytest.approx(math.exp(-dt / 0.01), abs=0.02)
+    assert r1 == pytest.approx(math.exp(-dt / 0.003), abs=0.02)
     drifting = rr.variant_sensors(columns, variant | {"coloured_relative_std": 0.0, "drift_relative": 2e-3},
                                   protocol, ranges)
     end = drifting["swash_angle"][-1] - ramp[-1]

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
+import scipy.fft
 from scipy import signal as sps
 
 from hydraulics_sim.diagnosis.recording import DiagnosisError, Prepared
@@ -135,6 +136,57 @@ def channel_lags(signals: tuple[str, ...], rig: np.ndarray, sim: np.ndarray, dt:
         out.append(ChannelLag(name, offset * dt, ratio,
                               abs(int(lags[best])) >= CHANNEL_LAG_MIN_SAMPLES and ratio <= CHANNEL_LAG_GAIN))
     return out
+
+
+LATENCY_MAX_SAMPLES = 1.5    # a channel's own lag up to this is its transducer's latency ...
+LATENCY_GAIN = 0.8           # ... when the shift takes at least 20 % off its residual
+LATENCY_MIN_SAMPLES = 0.1    # (a smaller one is left alone)
+
+
+LATENCY_PAD = 512            # samples held at each end around the FFT shift (its wrap-around far away)
+
+
+def fractional_advance(x: np.ndarray, samples: np.ndarray | float) -> np.ndarray:
+    """``x(k + h)`` for each column of ``x`` (N, n) and its shift ``h`` [samples, fraction
+    allowed]: a phase ramp on the FFT (an all-pass, so white noise keeps its power and
+    the noise floor its meaning; linear interpolation halved a channel's noise at half a
+    sample), the ends held over LATENCY_PAD samples so that the wrap-around stays far
+    from the data."""
+    n = x.shape[0]
+    padded = np.pad(x, ((LATENCY_PAD, LATENCY_PAD), (0, 0)), mode="edge")
+    m = scipy.fft.next_fast_len(padded.shape[0])
+    spectrum = np.fft.rfft(padded, n=m, axis=0)
+    ramp = np.exp(2j * np.pi * np.fft.rfftfreq(m)[:, None] * np.broadcast_to(samples, (x.shape[1],))[None, :])
+    return np.fft.irfft(spectrum * ramp, n=m, axis=0)[LATENCY_PAD:LATENCY_PAD + n]
+
+
+def remove_latencies(signals: tuple[str, ...], rig: np.ndarray, sim: np.ndarray, keep: np.ndarray,
+                     dt: float, noise: np.ndarray) -> tuple[np.ndarray, dict[str, float]]:
+    """Shift each channel by its transducer's latency back onto the sim's time base: the
+    fractional shift within +-LATENCY_MAX_SAMPLES (0.05-sample steps,
+    :func:`fractional_advance`) that minimises the channel's squared residual against the
+    nominal ``sim`` over ``keep``, applied when it takes LATENCY_GAIN off that residual
+    beyond the white ``noise`` (std per channel; a shift cannot remove noise).
+    Every channel of a real rig has one (its anti-alias filter, its slot in the frame
+    cycle): at 1 kHz, 0-1 ms on each channel left the variant rig's true-nominal sim
+    0.69 % of range off, more than a weak effect. Larger lags are not touched: a sensor
+    delay candidate, or a slower dynamic (:func:`channel_lags`). Returns the shifted copy
+    and the latencies removed [s] (> 0: the channel lagged)."""
+    shifts = np.arange(-LATENCY_MAX_SAMPLES, LATENCY_MAX_SAMPLES + 1e-9, 0.05)
+    zero = int(np.argmin(np.abs(shifts)))
+    cost = np.array([np.mean((fractional_advance(rig, h)[keep] - sim[keep]) ** 2, axis=0) for h in shifts])
+    cost = cost - noise[None, :] ** 2
+    best = np.argmin(cost, axis=0)
+    columns = np.arange(rig.shape[1])
+    # a minimum on the search's end is a larger lag (a delay candidate), not a latency
+    inside = (best > 0) & (best < shifts.size - 1)
+    use = inside & (np.abs(shifts[best]) >= LATENCY_MIN_SAMPLES) & (cost[zero] > 0) & \
+        (cost[best, columns] <= LATENCY_GAIN * cost[zero])
+    if not use.any():
+        return rig.copy(), {}
+    shifted = fractional_advance(rig, np.where(use, shifts[best], 0.0))
+    out = np.where(use[None, :], shifted, rig)
+    return out, {signals[j]: float(shifts[best[j]] * dt) for j in np.flatnonzero(use)}
 
 
 @dataclass

@@ -220,6 +220,11 @@ def prepare(columns: dict, source: str, bench: Bench, candidates: list[str] | No
     time_axis = prepared.time[1:][sim_slice]
     sp = metrics.split(time_axis, block_s, window_s, warmup_s)
     noise = metrics.noise_std(rig - nominal[sim_slice], prepared.dt)
+    rig, latencies = metrics.remove_latencies(prepared.signals, rig, nominal[sim_slice], sp.window >= 0,
+                                              prepared.dt, noise)
+    if latencies:
+        notes.append("channel latencies removed (each channel's own sub-sample lag against the sim): "
+                     + ", ".join(f"{n} {1e3 * v:+.2f} ms" for n, v in latencies.items()))
     scale = metrics.signal_range(rig, noise)
     scorer = metrics.Scorer(rig=rig, scale=scale, noise=noise, split=sp, sim_slice=sim_slice)
     evaluator.scorer = scorer
