@@ -8,13 +8,10 @@ import sys
 from pathlib import Path
 
 
-def _numba_cache_dir() -> str:
-    """A numba cache directory keyed by the hash of the compiled sources.
-
-    numba checks a cached function against its own file only: after an edit of
-    ``plants/ep_bench/model.py`` the cached ``solver`` would still run the old model. Keying
-    the directory by every file that uses numba and by the plants (whose constants
-    compiled code reads) makes such an edit start from a fresh cache."""
+def numba_source_digest() -> str:
+    """Hash of every file that uses numba and of the plants (whose constants compiled code
+    reads): the key of a numba cache directory (:func:`_numba_cache_dir`; the SocketCAN VM
+    test's portable cache uses it too)."""
     digest = hashlib.sha1()
     root = Path(__file__).resolve().parent
     for path in sorted(root.rglob("*.py")):
@@ -22,8 +19,18 @@ def _numba_cache_dir() -> str:
             continue
         digest.update(path.relative_to(root).as_posix().encode())
         digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _numba_cache_dir() -> str:
+    """A numba cache directory keyed by the hash of the compiled sources.
+
+    numba checks a cached function against its own file only: after an edit of
+    ``plants/ep_bench/model.py`` the cached ``solver`` would still run the old model. Keying
+    the directory by every file that uses numba and by the plants (whose constants
+    compiled code reads) makes such an edit start from a fresh cache."""
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return str(base / "hydraulics_hil" / "numba" / digest.hexdigest()[:16])
+    return str(base / "hydraulics_hil" / "numba" / numba_source_digest())
 
 
 if not os.environ.get("NUMBA_CACHE_DIR"):

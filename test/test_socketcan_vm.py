@@ -24,7 +24,11 @@ VM_TIMEOUT_S = 2400
 
 
 def portable_numba_cache() -> Path:
-    cache = ROOT / ".cache" / "vm-numba"
+    # keyed by the compiled sources, as the host's cache (hydraulics_sim._numba_cache_dir): numba
+    # checks a cached solver against solver.py only, so one fixed folder ran the model of
+    # before an edit of the plant's layout (pump pressure 0 bar in the loop over vcan0)
+    from hydraulics_sim import numba_source_digest
+    cache = ROOT / ".cache" / "vm-numba" / numba_source_digest()
     subprocess.run([sys.executable, "-c", WARM_UP], cwd=ROOT, check=True, timeout=1800,
                    env={**os.environ, **PORTABLE_NUMBA, "NUMBA_CACHE_DIR": str(cache)})
     return cache
