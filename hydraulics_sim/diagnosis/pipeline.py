@@ -26,6 +26,14 @@ SECOND_MIN_SCALE = 0.2      # ... at 20 % or more of the bench file's (typical) 
 AMBIGUOUS_MARGIN = 0.05     # two candidates closer than this in reduction, neither clearly on top
 PAIR_CANDIDATES = 4
 JOINT_TOP = 3               # effects refit together with the nominal values (stage joint)
+# Model selection in stage joint: each named term costs its model this factor on the held-out
+# gap (a complexity penalty): recalibration + effect is preferred to the recalibration alone
+# (or the effect alone, or the verdict so far) only if its gap x (1 + JOINT_COMPLEXITY) is
+# smaller, i.e. it removes a quarter of what the simpler model leaves. (The rule before, 60 %
+# of it, refused the right effect on the variant rig where the simpler model's remainder holds
+# what no candidate has: drift, another friction curve; flow forces at 0.57 and torque loss at
+# 0.59 of the recalibration's gap, the runner-up at 0.97-1.3.)
+JOINT_COMPLEXITY = 1.0 / 3.0
 BOOTSTRAP = 300
 
 
@@ -441,9 +449,13 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
     started from the recalibration alone, the search stayed near values that fitted the
     training blocks without the effect and did worse held out than the effect alone). The best is named when it
     removes MIN_REDUCTION of the gap (robustly: MIN_REDUCTION_LOW at the 5 % point of its
-    bootstrap), SECOND_GAIN of what each of these leaves: the recalibration alone, the
-    effect alone, the verdict so far; at SECOND_MIN_SCALE or more of the bench file's size;
-    and the runner-up is not within AMBIGUOUS_MARGIN of it."""
+    bootstrap), wins the model selection against each simpler model (its held-out gap
+    times 1 + JOINT_COMPLEXITY below the recalibration alone, the effect alone and the
+    verdict so far), at SECOND_MIN_SCALE or more of the bench file's size; and the
+    runner-up is not within AMBIGUOUS_MARGIN of it. The effects tried are those that do
+    best on top of the recalibrated nominal values (:func:`_screen_on_recalibration`).
+    A joint fit whose effect ends negligible is a recalibration, and becomes the verdict
+    when it beats the one so far."""
     from dataclasses import replace
 
     verdict, scorer, sp, recal = selection.outcome["verdict"], b.scorer, b.split, fits.recalibration
@@ -459,17 +471,18 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
     recal_gap = held(recal.best.sse)
     if so_far <= GAP_SIGNIFICANT or recal_gap <= GAP_SIGNIFICANT:
         return selection
-    top = [c for r in fits.ranking for c in b.effects if c.name == r["candidate"]][:JOINT_TOP]
     b.evaluator.progress.close()
-    b.evaluator.progress = Progress(2 * len(top) * cand.recalibration_runs(len(b.tolerances) + 1, 2),
+    n_screen = sum(len(cand._grid(c)) for c in b.effects)
+    b.evaluator.progress = Progress(n_screen + 2 * JOINT_TOP * cand.recalibration_runs(len(b.tolerances) + 1, 2),
                                     label="effects with the nominal values", enabled=progress)
+    top, screened = _screen_on_recalibration(b, recal)
     rows = []
     for c in top:
-        s = fits.by_name[c.name].best.settings[c.name]
-        # two starts: the effect's size alone (which may hold part of a nominal error) and
-        # the bench file's typical size (a blinded cylinder friction with bulk modulus and
-        # load-valve coefficient off: from its size alone, 1.2, the search ended at -25 %;
-        # from 1, at -91 %)
+        s = screened[c.name]
+        # two starts: the effect's best size on top of the recalibration, and the bench
+        # file's typical size (a blinded cylinder friction with bulk modulus and load-valve
+        # coefficient off: from its size alone, 1.2, the search ended at -25 %; from 1, at
+        # -91 %)
         starts = [s] + ([float(np.sign(s) or 1.0)] if abs(abs(s) - 1.0) > 0.1 else [])
         fitted = min((cand.fit_recalibration(b.evaluator, b.bench, b.tolerances, iterations=2,
                                              start={c.name: x}, effect=c, wide=True) for x in starts),
@@ -488,15 +501,46 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
     for r in rows:
         if abs(r["scale"]) < SECOND_MIN_SCALE:
             recal_gap = min(recal_gap, r["held_out_gap_pct"] / 100)
+    negligible = [r for r in rows if abs(r["scale"]) < SECOND_MIN_SCALE]
     rows = [r for r in rows if abs(r["scale"]) >= SECOND_MIN_SCALE]
-    if not rows:
-        return replace(selection, outcome=outcome)
-    best = rows[0]
-    robust = np.percentile(_bootstrap_reduction(scorer, gap.nominal_sse, best["sse"][None],
-                                                np.random.default_rng([seed, 3]))[:, 0], 5) >= MIN_REDUCTION_LOW
-    clear = len(rows) < 2 or best["held_out_reduction_pct"] - rows[1]["held_out_reduction_pct"] >= 100 * AMBIGUOUS_MARGIN
-    gain = best["held_out_gap_pct"] < (1 - SECOND_GAIN) * 100 * min(recal_gap, so_far, best["alone_gap_pct"] / 100)
-    if not (best["held_out_reduction_pct"] >= 100 * MIN_REDUCTION and robust and gain):
+    best = rows[0] if rows else None
+    if best is not None:
+        robust = np.percentile(_bootstrap_reduction(scorer, gap.nominal_sse, best["sse"][None],
+                                                    np.random.default_rng([seed, 3]))[:, 0], 5) >= MIN_REDUCTION_LOW
+        clear = len(rows) < 2 or best["held_out_reduction_pct"] - rows[1]["held_out_reduction_pct"] >= \
+            100 * AMBIGUOUS_MARGIN
+        simpler = min(recal_gap, so_far, best["alone_gap_pct"] / 100)
+        gain = (1 + JOINT_COMPLEXITY) * best["held_out_gap_pct"] < 100 * simpler
+        if gain:
+            # ablation: the recalibration alone, searched again from the joint fit's nominal
+            # values. The search over the nominal values is local and the loss rugged, so a
+            # joint fit is also another start; what it finds must be the effect's doing (a
+            # no-effect variant rig: drive speed ripple at 0.54 % of range against 0.82 % for
+            # the recalibration; searched again from the ripple's nominal values, the
+            # recalibration alone read "recalibrate", 93 % shrink)
+            start = {n: v / b.bench.physics[n] for n, v in best["parameters"][cand.RECALIBRATE].items()}
+            ablated = cand.fit_recalibration(b.evaluator, b.bench, b.tolerances, iterations=2, start=start, wide=False)
+            recal_gap = min(recal_gap, held(ablated.best.sse))
+            outcome["ablated_gap_pct"] = 100 * held(ablated.best.sse)
+            gain = (1 + JOINT_COMPLEXITY) * best["held_out_gap_pct"] < 100 * min(recal_gap, so_far,
+                                                                                 best["alone_gap_pct"] / 100)
+    if best is None or not (best["held_out_reduction_pct"] >= 100 * MIN_REDUCTION and robust and gain):
+        # no effect earns its place; a joint fit that ended with a negligible effect may still be
+        # the better recalibration, and better than the verdict so far (an effect named alone
+        # at 3.6 % where the nominal values alone reach 0.6 %: "recalibrate", not that effect)
+        better = min(negligible, key=lambda r: r["held_out_gap_pct"], default=None)
+        # (against a recalibration so far: the same model, the better fit; else the penalty)
+        penalty = 1.0 if verdict == "recalibrate" else 1 + JOINT_COMPLEXITY
+        if better is not None and penalty * better["held_out_gap_pct"] < 100 * so_far \
+                and better["held_out_reduction_pct"] >= 100 * MIN_REDUCTION:
+            c = next(c for c in top if c.name == better["effect"])
+            outcome.update(verdict="recalibrate", named=[cand.RECALIBRATE],
+                           text=f"recalibrating the nominal parameters within their tolerances explains it (held-out "
+                                f"gap -{better['held_out_reduction_pct']:.0f} %, against -{100 * (1 - so_far / gap.total):.0f} "
+                                f"% for the verdict before: {', '.join(selection.named) or 'none'}); no unmodelled "
+                                f"effect is needed")
+            return Selection(outcome=outcome, named=[cand.RECALIBRATE], pairs=selection.pairs, best_pair=None,
+                             joint={"candidate": c, "scale": better["scale"], "parameters": dict(better["parameters"])})
         return replace(selection, outcome=outcome)
     c = next(c for c in top if c.name == best["effect"])
     nominal = best["parameters"][cand.RECALIBRATE]
@@ -516,6 +560,31 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
                             f"held-out gap; this recording does not tell them apart (record more varied excitation)")
     return Selection(outcome=outcome, named=[c.name], pairs=selection.pairs, best_pair=None,
                      joint={"candidate": c, "scale": best["scale"], "parameters": dict(best["parameters"])})
+
+
+def _screen_on_recalibration(b: Baseline, recal: cand.Fit) -> tuple[list, dict[str, float]]:
+    """Which effects stage joint refits: each effect's log grid on top of the recalibrated
+    nominal values (one batched run), ranked by training loss; the JOINT_TOP best and each
+    one's best scale. (Ranked by the effects alone, the nominal error hid the right one: a
+    swash friction was not among the first five alone on a rig with its drive time
+    constant and spring pretension off.)"""
+    p = b.base.copy()
+    for name, value in recal.parameters.items():
+        p[cand.P[name]] = value
+    labelled = []
+    for c in b.effects:
+        for scale in cand._grid(c):
+            q = p.copy()
+            c.apply(q, float(scale))
+            labelled.append((c.name, {c.name: float(scale)}, q))
+    best: dict[str, tuple[float, float]] = {}
+    for e in b.evaluator.run(labelled):
+        name = next(iter(e.settings))
+        loss = float(b.scorer.train_loss(e.sse))
+        if name not in best or loss < best[name][0]:
+            best[name] = (loss, e.settings[name])
+    order = sorted(b.effects, key=lambda c: best[c.name][0])   # (stable: ties keep the registry's order)
+    return order[:JOINT_TOP], {n: s for n, (_loss, s) in best.items()}
 
 
 def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
