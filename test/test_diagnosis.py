@@ -633,3 +633,26 @@ def test_each_channels_latency_is_removed_and_a_no_effect_rig_reads_no_gap(nomin
         assert read[name] == pytest.approx(1e3 * lag, abs=0.15), (name, read)
     assert result.outcome["verdict"] == "no_gap"
     assert result.how_far["before_pct"] < 0.02, result.how_far["before_per_signal_pct"]
+
+
+@pytest.mark.slow
+def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_model_selection(tmp_path):
+    """A variant-rig case (hydraulics_can.rig_recordings, seed 1, case 2: flow forces x1.37,
+    its own nominal values inside the tolerances, latencies, coloured noise, drift): the
+    recalibration alone leaves 1.65 % of range, recalibration + flow forces 1.04 %, the
+    runner-up 1.45 %. The 60 % rule of before refused flow forces; the complexity penalty
+    (x 4/3 per named term) names it, with the nominal values recalibrated."""
+    from hydraulics_can import rig_recordings as rr
+    from hydraulics_can.protocol import RigProtocol
+    from hydraulics_hil.csvio import write_csv
+
+    base = load_yaml("bench_ep.yaml")
+    case = rr.plan_variant(rr.plan_cases(20, 1, rr.VARIANT_TYPES), base, 1)[2]
+    assert case["effects"] == {"flow_forces": pytest.approx(1.37, abs=0.01)}
+    columns = rr.record_case(rr.rig_config(base, case), scenarios.identification(24.0, seed=case["scenario_seed"]))
+    table = SensorModel({}, DT)
+    ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
+    write_csv(rr.variant_sensors(columns, case["variant"], RigProtocol(), ranges), tmp_path / "rig.csv")
+    result = diagnose(tmp_path / "rig.csv", "bench_ep.yaml", effects=[], progress=False)
+    assert result.outcome["verdict"] == "effect" and result.outcome["named"] == ["flow_forces"], result.outcome["text"]
+    assert result.how_far["shrink_pct"] > 70
