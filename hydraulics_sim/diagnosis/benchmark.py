@@ -130,7 +130,9 @@ def main(argv: list[str] | None = None) -> int:
     result_json: dict = {"recording_s": args.duration}
     for rig in rigs:
         figures = run_rig(rig, out / rig, args.cases, args.duration, args.seed)
-        result_json.update({f"{rig}_{k}": (round(float(figures[k]), 1) if isinstance(figures[k], float) else figures[k])
+        # (a figure with no case to average, e.g. pairs when none was drawn: null, not NaN)
+        result_json.update({f"{rig}_{k}": ((round(float(figures[k]), 1) if np.isfinite(figures[k]) else None)
+                                           if isinstance(figures[k], float) else figures[k])
                             for k in ("n_cases", "top1_accuracy_pct", "exact_set_pct", "two_effect_accuracy_pct",
                                       "false_positives_no_effect", "median_shrink_named_right_pct")})
         result_json[f"{rig}_median_case_wall_s"] = round(float(np.median([r["wall_s"] for r in figures["cases"]])), 2)
