@@ -460,7 +460,10 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
 
     verdict, scorer, sp, recal = selection.outcome["verdict"], b.scorer, b.split, fits.recalibration
     held = lambda sse: float(scorer.total(scorer.gaps(sse, sp.held_out)))   # noqa: E731
-    if verdict == "effect" and selection.named and any(c.name == selection.named[0] for c in b.effects):
+    if verdict in ("effect", "ambiguous") and selection.named and any(c.name == selection.named[0] for c in b.effects):
+        # (ambiguous: the gap its first candidate leaves; from the nominal gap, a joint fit that
+        # ended a recalibration turned "volumetric_loss or recalibrate_nominal, 60 % vs 59 %"
+        # into "recalibrate" on the variant rig's 60 s speed case)
         so_far = held(fits.by_name[selection.named[0]].best.sse)
     elif verdict == "recalibrate":
         so_far = held(recal.best.sse)
