@@ -501,10 +501,8 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
     outcome = dict(selection.outcome, joint=[{k: v for k, v in r.items() if k != "sse"} for r in rows])
     # a joint fit whose effect ended negligible is a recalibration alone (one that searched
     # better than the baseline's): it sets the bar the effects must clear, it names nothing
-    for r in rows:
-        if abs(r["scale"]) < SECOND_MIN_SCALE:
-            recal_gap = min(recal_gap, r["held_out_gap_pct"] / 100)
     negligible = [r for r in rows if abs(r["scale"]) < SECOND_MIN_SCALE]
+    recal_gap = min([recal_gap] + [r["held_out_gap_pct"] / 100 for r in negligible])
     rows = [r for r in rows if abs(r["scale"]) >= SECOND_MIN_SCALE]
     best = rows[0] if rows else None
     if best is not None:
@@ -512,8 +510,10 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
                                                     np.random.default_rng([seed, 3]))[:, 0], 5) >= MIN_REDUCTION_LOW
         clear = len(rows) < 2 or best["held_out_reduction_pct"] - rows[1]["held_out_reduction_pct"] >= \
             100 * AMBIGUOUS_MARGIN
-        simpler = min(recal_gap, so_far, best["alone_gap_pct"] / 100)
-        gain = (1 + JOINT_COMPLEXITY) * best["held_out_gap_pct"] < 100 * simpler
+        def wins() -> bool:   # the model selection against each simpler model
+            return (1 + JOINT_COMPLEXITY) * best["held_out_gap_pct"] < 100 * min(recal_gap, so_far,
+                                                                                 best["alone_gap_pct"] / 100)
+        gain = wins()
         if gain:
             # ablation: the recalibration alone, searched again from the joint fit's nominal
             # values. The search over the nominal values is local and the loss rugged, so a
@@ -523,10 +523,10 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
             # recalibration alone read "recalibrate", 93 % shrink)
             start = {n: v / b.bench.physics[n] for n, v in best["parameters"][cand.RECALIBRATE].items()}
             ablated = cand.fit_recalibration(b.evaluator, b.bench, b.tolerances, iterations=2, start=start, wide=False)
-            recal_gap = min(recal_gap, held(ablated.best.sse))
-            outcome["ablated_gap_pct"] = 100 * held(ablated.best.sse)
-            gain = (1 + JOINT_COMPLEXITY) * best["held_out_gap_pct"] < 100 * min(recal_gap, so_far,
-                                                                                 best["alone_gap_pct"] / 100)
+            ablated_gap = held(ablated.best.sse)
+            recal_gap = min(recal_gap, ablated_gap)
+            outcome["ablated_gap_pct"] = 100 * ablated_gap
+            gain = wins()
     if best is None or not (best["held_out_reduction_pct"] >= 100 * MIN_REDUCTION and robust and gain):
         # no effect earns its place; a joint fit that ended with a negligible effect may still be
         # the better recalibration, and better than the verdict so far (an effect named alone
@@ -565,15 +565,21 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
                      joint={"candidate": c, "scale": best["scale"], "parameters": dict(best["parameters"])})
 
 
+def _with_nominal(b: Baseline, values: dict[str, float]) -> np.ndarray:
+    """The nominal parameter vector with the recalibrated ``values`` [SI] put in."""
+    p = b.base.copy()
+    for name, value in values.items():
+        p[cand.P[name]] = value
+    return p
+
+
 def _screen_on_recalibration(b: Baseline, recal: cand.Fit) -> tuple[list, dict[str, float]]:
     """Which effects stage joint refits: each effect's log grid on top of the recalibrated
     nominal values (one batched run), ranked by training loss; the JOINT_TOP best and each
     one's best scale. (Ranked by the effects alone, the nominal error hid the right one: a
     swash friction was not among the first five alone on a rig with its drive time
     constant and spring pretension off.)"""
-    p = b.base.copy()
-    for name, value in recal.parameters.items():
-        p[cand.P[name]] = value
+    p = _with_nominal(b, recal.parameters)
     labelled = []
     for c in b.effects:
         for scale in cand._grid(c):
@@ -598,9 +604,7 @@ def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
     p_after, after_sim, parameters = None, None, {}
     if selection.joint is not None:
         j = selection.joint
-        p_after = b.base.copy()
-        for name, value in j["parameters"][cand.RECALIBRATE].items():
-            p_after[cand.P[name]] = value
+        p_after = _with_nominal(b, j["parameters"][cand.RECALIBRATE])
         j["candidate"].apply(p_after, j["scale"])
         parameters = j["parameters"]
     elif verdict == "effects":
@@ -616,9 +620,7 @@ def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
         p_after = b.evaluator.params({c: all_fits[c.name].best.settings[c.name]})
         parameters = {c.name: all_fits[c.name].parameters}
     elif verdict == "recalibrate":
-        p_after = b.base.copy()
-        for name, value in fits.recalibration.parameters.items():
-            p_after[cand.P[name]] = value
+        p_after = _with_nominal(b, fits.recalibration.parameters)
         parameters = {cand.RECALIBRATE: fits.recalibration.parameters}
     figures = {"before_pct": 100 * gap.total,
                "before_per_signal_pct": {s: 100 * float(g) for s, g in zip(b.prepared.signals, gap.held_out)}}
