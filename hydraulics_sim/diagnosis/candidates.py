@@ -40,7 +40,9 @@ RECALIBRATED = {"bulk_modulus": (0.85, 1.15), "load_valve_discharge_coefficient"
                 "drive_time_constant": (0.02, 2.0)}
 RECAL_ROUNDS = 4                         # pattern-search rounds of the recalibration ...
 RECAL_POINTS = 6                         # ... and the points across each band in the first
-AT_BOUND = 0.01                          # a fitted value within 1 % of its band's (log) width of an end sits on it
+AT_BOUND = 0.03                          # a fitted value within 3 % of its band's (log) width of an end sits on it
+# (1 % missed a bulk modulus fitted to a 1.1 GPa rig at 1.364 GPa, 0.3 % off the band's
+# 1.36 GPa end, where the other values had moved with it: the note "looks wrong" went unsaid)
 
 
 def tolerances(raw: dict | None, bench: Bench, source: str = "<bench>") -> dict[str, tuple[float, float]]:
@@ -409,8 +411,15 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tupl
             effect.apply(p, sign * np.exp(theta[-1]))
         return p
 
+    # the LM's residuals are weighted so that their squares sum, window by window, to the
+    # capped training loss the search minimises (metrics.WINDOW_CAP): an event the replay
+    # places tens of ms off in one window must not steer the step (set at each iteration)
+    weight = np.ones((idx.size, scorer.rig.shape[1]))
+    train_windows = np.unique(scorer.split.window[idx])
+    position = np.searchsorted(train_windows, scorer.split.window[idx])
+
     def residual(sim: np.ndarray) -> np.ndarray:
-        return ((scorer.rig[idx] - sim[scorer.sim_slice][idx]) / scorer.scale).ravel()
+        return (weight * (scorer.rig[idx] - sim[scorer.sim_slice][idx]) / scorer.scale).ravel()
 
     evals: list[Evaluation] = []
 
@@ -465,6 +474,7 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tupl
     lam = 1e-2
     for _ in range(iterations):
         # (a difference step away from the band's upper end, so that every run stays inside it)
+        weight = scorer.window_weights(current.sse, train_windows)[position]
         thetas = [theta] + [theta + (step if theta[j] + step <= upper[j] else -step) * np.eye(theta.size)[j]
                             for j in range(theta.size)]
         sims = evaluator.simulate(np.array([params_for(t) for t in thetas]))
@@ -474,9 +484,16 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tupl
         if not (np.all(np.isfinite(jac)) and np.all(np.isfinite(r0))):
             break   # a run that did not stay finite: the fit so far stands (a NaN step would be refused)
         jtj, jtr = jac.T @ jac, jac.T @ r0
+        # a value on an end of its band that the loss would push further out stays there (the
+        # step is solved for the others: a clipped joint step moved them as if it had gone on,
+        # and a bulk modulus fitted to a 1.1 GPa rig crept 0.3 % off the band's 1.36 GPa end)
+        tiny = 1e-9 * np.maximum(width, 1e-12)
+        free = ~(((theta <= lower + tiny) & (jtr > 0.0)) | ((theta >= upper - tiny) & (jtr < 0.0)))
         trials = []
         for factor in (lam, lam * 10, lam * 100):
-            delta = -np.linalg.solve(jtj + factor * np.diag(np.diag(jtj) + 1e-12), jtr)
+            delta = np.zeros_like(theta)
+            sub = jtj[np.ix_(free, free)]
+            delta[free] = -np.linalg.solve(sub + factor * np.diag(np.diag(sub) + 1e-12), jtr[free])
             trials.append((factor, np.clip(theta + delta, lower, upper)))
         candidates = evaluate([t for _, t in trials])
         k = int(np.argmin([scorer.train_loss(e.sse) for e in candidates]))

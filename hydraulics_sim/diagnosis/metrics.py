@@ -10,6 +10,18 @@ replay from initial states drawn within the estimate's uncertainty, plus white
 noise of the level read from the residual's spectrum, scored as the rig is) and
 ``se`` the spread of a perfect model's MSE around it. The total gap is the RMS of the signals'
 gaps. A sim that matches the rig up to sensor noise has a gap near zero.
+
+The MSE is pooled over 0.5 s windows, and one window counts at most WINDOW_CAP
+times the median window's MSE of that signal (:meth:`Scorer.capped`; the floor's
+fakes are pooled the same way, and so is the training loss every fit minimises). An
+event on a knife's edge (the spool leaving its stop, a cylinder chamber chattering at
+its relief) comes tens of ms earlier or later for a change of a nominal value far
+inside its tolerance: on a no-effect variant-rig case one such held-out window held
+2/3 of the nominal-value fit's residual (its MSE 50x the other windows'), the fit had
+traded it for two training windows of the same kind, and the held-out gap read 2.6 %
+where the rig's own values give 0.76 % (with the cap: 0.76 % and 0.43 %). The price:
+a departure confined to less than half of the windows counts at most the cap (a real
+one still reads as a gap, but not at its full size), so read where it is in WHERE.
 """
 from __future__ import annotations
 
@@ -26,6 +38,7 @@ from hydraulics_sim.sensors import SensorModel
 NOISE_BAND = (0.4, 1.0)  # fraction of Nyquist over which the residual's white floor is read
 FLOOR_DRAWS = 8          # fake rigs averaged for the floor (Scorer.set_floor)
 FLOOR_Z = 2.0            # a gap counts once the excess MSE exceeds this many standard errors of the floor
+WINDOW_CAP = 10.0        # one window's MSE counts at most this many times the median window's (Scorer.capped)
 
 
 def noise_std(residual: np.ndarray, dt: float) -> np.ndarray:
@@ -338,7 +351,7 @@ class Scorer:
         if self.floor is None:
             fl = (self.noise / self.scale) ** 2
             return fl, fl * np.sqrt(2.0 / n)
-        draws = self.floor[:, windows, :].sum(axis=1) / n     # (K, n_signals)
+        draws = self.capped(self.floor, windows).sum(axis=1) / n     # (K, n_signals)
         k = draws.shape[0]
         fl = draws.mean(axis=0)
         # the spread of what a perfect model scores: white noise alone gives fl sqrt(2/n);
@@ -351,7 +364,7 @@ class Scorer:
         """Per-signal gap (fraction of range, beyond the floor) over ``windows``.
         ``sse``: (n_windows, n_signals) or (B, n_windows, n_signals)."""
         counts = self.counts[windows]
-        mse = sse[..., windows, :].sum(axis=-2) / counts.sum()
+        mse = self.capped(sse, windows).sum(axis=-2) / counts.sum()
         fl, se = self.floor_mse(windows)
         return np.sqrt(np.maximum(mse - fl - FLOOR_Z * se, 0.0))
 
@@ -360,7 +373,19 @@ class Scorer:
         return np.sqrt(np.mean(gaps ** 2, axis=-1))
 
     def train_loss(self, sse: np.ndarray) -> np.ndarray:
-        return sse[..., self.split.train, :].sum(axis=(-2, -1))
+        return self.capped(sse, self.split.train).sum(axis=(-2, -1))
+
+    def capped(self, sse: np.ndarray, windows: np.ndarray) -> np.ndarray:
+        """``sse[..., windows, :]`` with each window's MSE capped at WINDOW_CAP x the median window's (per signal)."""
+        part = sse[..., windows, :]
+        counts = self.counts[windows][:, None]
+        m = part / counts
+        return np.minimum(m, WINDOW_CAP * np.median(m, axis=-2, keepdims=True)) * counts
+
+    def window_weights(self, sse: np.ndarray, windows: np.ndarray) -> np.ndarray:
+        """(len(windows), n_signals) factors on a residual that make its squares sum to :meth:`capped`."""
+        raw = sse[..., windows, :]
+        return np.sqrt(self.capped(sse, windows) / np.maximum(raw, 1e-300))
 
 
 def check_units(prepared: Prepared, sim: np.ndarray) -> None:
