@@ -26,6 +26,7 @@ one still reads as a gap, but not at its full size), so read where it is in WHER
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numba as nb
 import numpy as np
@@ -292,8 +293,9 @@ class Scorer:
         fraction of a sample otherwise counts as MPa of residual)."""
         return self._window_sse_against(self.rig, sim[self.sim_slice])
 
-    @property
+    @cached_property
     def counts(self) -> np.ndarray:
+        """(n_windows,) samples per window (read on every loss: computed once)."""
         w = self.split.window
         return np.bincount(w[w >= 0], minlength=self.split.n_windows).astype(float)
 
