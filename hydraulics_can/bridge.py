@@ -5,7 +5,9 @@ A bus thread takes the rig's frames off the bus as they arrive and hands each co
 sensor sample on at once (``on_sample``), stamped with the kernel receive time of its
 last frame. A command goes out as a command frame at once (:meth:`Bridge.request_command`);
 the owner's 1 ms tick (:meth:`Bridge.tick`) sends one only when none went out for 1.5
-periods (the safe state when commands stopped). Where the interface has a file descriptor
+periods (the safe state when commands stopped); a status frame that reports the rig's
+fault or E-stop makes the bus thread send the safe frame as soon as it has read the frames
+queued with it. Where the interface has a file descriptor
 (socketcan, udp_multicast), the bus thread also sends the command frames: it waits in
 ``select`` on the bus and on a wake-up socket that :meth:`Bridge.request_command` writes
 to, so all bus I/O and encoding runs in one thread and the callers only validate. (With
@@ -101,6 +103,10 @@ class Bridge:
         self.sent = 0
         self.last_sent = -float("inf")
         self.lock = threading.Lock()  # the link's and the gate's state: bus thread vs callers
+        # one command frame at a time, in counter order (a tripped rig makes the bus thread
+        # send where the callers send too)
+        self.send_lock = threading.Lock()
+        self.send_now = False  # the rig's status turned to fault or E-stop: a safe frame at once
         # callers wake the bus thread to send a command frame (where bus_thread_sends:
         # interfaces with a file descriptor)
         self.wake_rx, self.wake_tx = socket.socketpair()
@@ -162,6 +168,8 @@ class Bridge:
             message = self.receive(bus, 0.05)
             if message is not None:
                 self.on_frame(message)
+            if self.send_now:
+                self.send_command(bus)
 
     def serve_bus(self, bus: can.BusABC, stop: threading.Event) -> None:
         """Bus loop of an interface with a file descriptor: frames in (first, when both
@@ -170,11 +178,13 @@ class Bridge:
         while not stop.is_set():
             ready, _, _ = select.select([fd, self.wake_rx], [], [], 0.05)
             self.drain(bus, fd)
-            if self.wake_rx in ready:
+            woken = self.wake_rx in ready
+            if woken:
                 try:
                     self.wake_rx.recv(4096)   # any number of wake-ups: one frame, the newest command
                 except BlockingIOError:
                     pass
+            if woken or self.send_now:
                 self.send_command(bus)
 
     def drain(self, bus: can.BusABC, fd: int) -> None:
@@ -212,6 +222,10 @@ class Bridge:
         self.backoff = FIRST_BACKOFF_S  # frames flow: the next failure starts the backoff afresh
         with self.lock:
             sample = self.link.on_message(message)
+            if self.link.tripped:
+                # the rig reports its fault or E-stop: the safe frame goes out as soon as
+                # this pass of the bus is read, not with the next command or tick
+                self.link.tripped, self.send_now = False, True
         if sample is not None:
             self.on_sample(*sample)
 
@@ -322,6 +336,11 @@ class Bridge:
         """One command frame: the gate's command, or the safe state when it is stale,
         invalid, disarmed, or the rig's heartbeat is missing or it reports a fault or
         E-stop. Raises the bus's error."""
+        with self.send_lock:
+            self.send_now = False
+            self._send_command(bus)
+
+    def _send_command(self, bus: can.BusABC) -> None:
         # the bus timestamps are wall-clock (kernel receive time); the bus thread has read
         # every frame received up to read_up_to
         now_bus = self.bus_time()

@@ -64,6 +64,7 @@ class RigLink:
         self.heartbeat_counter = 0
         self.heartbeat_losses = 0
         self.events: list[str] = []  # what the host must act on, since the owner last took them
+        self.tripped = False  # a status frame put the rig into fault or E-stop: a safe frame is due now
         self._alive = False
 
     def on_message(self, message: can.Message) -> tuple[float, dict[str, float]] | None:
@@ -142,9 +143,11 @@ class RigLink:
             self.rig_safe_entries += 1
         if state == STATE_FAULT and self.rig_state != STATE_FAULT:
             self.events.append("rig_fault")
+            self.tripped = True
         estop = bool(raw["estop"])
         if estop and not self.rig_estop:
             self.events.append("rig_estop")
+            self.tripped = True
         self.rig_state, self.rig_estop, self.rig_faults = state, estop, raw["fault_bits"]
 
     def take_events(self) -> list[str]:

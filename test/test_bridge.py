@@ -148,11 +148,16 @@ def test_it_arms_on_a_live_rig_and_sends_the_fresh_command_then_the_safe_state_a
 def test_the_rigs_estop_makes_the_next_frame_safe_and_latches(rig):
     bridge, rig_bus, protocol, clock, _samples = rig
     arm_with_a_running_rig(bridge, rig_bus, protocol, clock)
+    sent = bridge.sent
     send(rig_bus, protocol.encode_status(2, STATE_RUNNING, estop=True))
-    until(lambda: bridge.link.rig_estop, "read the E-stop")
-    bridge.request_command()   # the command is fresh, the bridge armed: the E-stop alone makes it safe
+    # no command and no tick: the bus thread sends the safe frame once it has read the
+    # E-stop (the command is fresh, the bridge armed: the E-stop alone makes it safe)
+    until(lambda: bridge.sent > sent, "send a frame on the E-stop")
     commands, _ = received(rig_bus, protocol)
-    assert commands[-1]["enable"] == 0.0 and bridge.arming.armed
+    assert len(commands) == 1 and commands[0]["enable"] == 0.0 and bridge.arming.armed
+    bridge.request_command()
+    commands, _ = received(rig_bus, protocol)
+    assert commands[-1]["enable"] == 0.0
     assert bridge.check_faults() == "rig_estop"
     assert bridge.arming.state == "fault" and bridge.rig_refusal() == "rig_in_fault"
 
