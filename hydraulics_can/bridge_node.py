@@ -101,8 +101,17 @@ class BridgeNode(Node):
         super().destroy_node()
 
 
+# DDS over UDP only, not Fast DDS's shared memory: a write to the shared-memory port of a
+# reader whose process is stopped (SIGSTOP, a debugger, the host freezing it) can wait up
+# to the port's 1 s health check, and rclpy's publish holds the GIL meanwhile, so the bus
+# thread sent no frame at all for 0.3-2 s (3 such gaps in 90 s of a controller stopped and
+# continued every 5-50 ms beside two busy processes; over UDP none above 87 ms). The rig
+# must get its safe frames whatever a subscriber does.
+DDS_TRANSPORTS = "UDPv4"
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node(BridgeNode, __doc__.strip().splitlines()[0], PARAMETERS, args)
+    return run_node(BridgeNode, __doc__.strip().splitlines()[0], PARAMETERS, args, transports=DDS_TRANSPORTS)
 
 
 if __name__ == "__main__":

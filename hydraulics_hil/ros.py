@@ -3,6 +3,7 @@ and the ``main()`` runner. The only module of hydraulics_hil that imports rclpy.
 from __future__ import annotations
 
 import gc
+import os
 import sys
 from array import array
 from collections.abc import Callable, Sequence
@@ -106,8 +107,12 @@ def _print_help(prog: str, description: str, parameters: dict[str, tuple[object,
 
 
 def run_node(make_node: Callable[[], Node], description: str,
-             parameters: dict[str, tuple[object, str]], args: list[str] | None = None) -> int:
+             parameters: dict[str, tuple[object, str]], args: list[str] | None = None,
+             transports: str | None = None) -> int:
     """Standard ``main()``: ``--help``, rclpy init with ROS args, spin, clean stop.
+
+    ``transports``: Fast DDS's builtin transports for this node's participant
+    (``FASTDDS_BUILTIN_TRANSPORTS``, e.g. ``UDPv4``) unless the environment sets them.
 
     Spins with ``rclpy.experimental.EventsExecutor`` (lower CPU and jitter than the
     single-threaded executor at 1 kHz, see ARCHITECTURE.md) and never calls its
@@ -140,6 +145,9 @@ def run_node(make_node: Callable[[], Node], description: str,
         return 2
     if applied:
         print(f"{prog}: real-time scheduling: {applied}", file=sys.stderr)
+    if transports and "FASTDDS_BUILTIN_TRANSPORTS" not in os.environ:
+        os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = transports   # read when rclpy.init creates the participant
+        print(f"{prog}: DDS transports: {transports}", file=sys.stderr)
     rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = executor = None
     try:
