@@ -2,6 +2,7 @@
 each fault to the safe state, with a CPU hog (two busy processes) beside the nodes.
 
 The nodes run SCHED_FIFO as on a test bench (``HIL_RT_PRIORITY``; CI runs as root),
+the virtual rig, a stand-in for hardware, on normal scheduling at nice -10 (``HIL_NICE``),
 over DDS in the private network namespace and, for the HIL loop, python-can's
 ``udp_multicast`` bus. Scenarios (each injected ``--n`` times; the latch is reset and
 the loop re-armed between injections):
@@ -69,6 +70,13 @@ SENSOR_TIMEOUT_S = 0.02      # the controller's sensor_timeout_s
 BRIDGE_TIMEOUT_S = 0.02      # the bridge's command_timeout_s
 HEARTBEAT_TIMEOUT_S = 0.05   # the bridge's heartbeat_timeout_s
 RT = {"HIL_RT_PRIORITY": "50"}
+# The virtual rig stands in for the rig's electronics, which on a test bench are not the
+# host's load: normal scheduling, favoured among normal tasks. On SCHED_FIFO its 0.46 core
+# put the HIL loop's real-time load at 1.9 of the 2 cores, so the busy processes beside it
+# starved and the kernel's fair server held the bridge off for ~50 ms about once a second
+# (bridge_rig_estop beside two `yes`: 2 of 50 injections over 5 ms with the rig on FIFO,
+# 0 of 50 with it on nice -10, /tmp/s27/estop.py in session 27).
+RIG_SCHEDULING = {"HIL_RT_PRIORITY": "0", "HIL_NICE": "-10"}
 MONITOR_RT_PRIORITY = 10     # the monitor's threads: below the nodes, above normal processes
 SIM_STATUS, BRIDGE_STATUS = "hydraulics_sim: plant", "hydraulics_can: bridge"
 
@@ -553,7 +561,7 @@ class HilLoop:
         bus = {"interface": "udp_multicast", "channel": self.group}
         rig_timeouts = ("--command-timeout", str(timeout_s), "--host-timeout", str(timeout_s)) if timeout_s else ()
         self.rig = NodeProcess("virtual_rig", "--interface", "udp_multicast", "--channel", self.group,
-                               *rig_timeouts, env=RT)
+                               *rig_timeouts, env=RIG_SCHEDULING)
         self.bridge = NodeProcess("can_bridge", env=RT, params={
             **bus, "diagnostics_period_s": 0.2, "cycle_window_s": 0.02,
             "command_timeout_s": self.command_timeout_s, "heartbeat_timeout_s": self.heartbeat_timeout_s})

@@ -5,7 +5,9 @@ from __future__ import annotations
 def realtime_from_environment() -> str:
     """Real-time scheduling for a 1 kHz node on a test bench, from the environment:
     ``HIL_RT_PRIORITY`` (1-99: SCHED_FIFO at that priority; unset or 0: normal) and
-    ``HIL_CPUS`` (comma-separated CPU numbers to pin the process to). Applied to the
+    ``HIL_CPUS`` (comma-separated CPU numbers to pin the process to) and ``HIL_NICE``
+    (-20..19: the nice value under normal scheduling, e.g. for a stand-in of hardware
+    that must keep its rate without adding real-time load to the host). Applied to the
     calling thread before rclpy starts its threads, so they inherit it. Returns what was
     applied (for the log). Raises ValueError for a bad value or a refusal by the kernel
     (no CAP_SYS_NICE / RLIMIT_RTPRIO)."""
@@ -20,6 +22,16 @@ def realtime_from_environment() -> str:
         except (ValueError, OSError) as error:
             raise ValueError(f"HIL_CPUS={cpus!r}: {error}") from None
         applied.append(f"CPUs {sorted(wanted)}")
+    nice = os.environ.get("HIL_NICE", "").strip()
+    if nice:
+        try:
+            value = int(nice)
+            if not -20 <= value <= 19:
+                raise ValueError("must be -20..19")
+            os.setpriority(os.PRIO_PROCESS, 0, value)
+        except (ValueError, OSError) as error:
+            raise ValueError(f"HIL_NICE={nice!r}: {error}") from None
+        applied.append(f"nice {value}")
     priority = os.environ.get("HIL_RT_PRIORITY", "").strip()
     if priority and priority != "0":
         try:

@@ -65,6 +65,24 @@ def test_realtime_scheduling_from_the_environment():
     assert bad.returncode != 0 and "HIL_RT_PRIORITY='high'" in bad.stderr
 
 
+def test_a_nice_value_from_the_environment():
+    """HIL_NICE sets the process's nice value under normal scheduling (a hardware stand-in
+    that must keep its rate without real-time load, CI runs as root); out of range is refused."""
+    import os
+    import subprocess
+    import sys
+
+    probe = ("import os; from hydraulics_hil.realtime import realtime_from_environment as r; print(r()); "
+             "print(os.sched_getscheduler(0) == os.SCHED_OTHER, os.getpriority(os.PRIO_PROCESS, 0))")
+    env = {k: v for k, v in os.environ.items() if k not in ("HIL_RT_PRIORITY", "HIL_CPUS")}
+    env["HIL_NICE"] = "-7"
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[:2] == ["nice -7", "True -7"], out.stdout + out.stderr
+    env["HIL_NICE"] = "25"
+    bad = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True)
+    assert bad.returncode != 0 and "HIL_NICE='25'" in bad.stderr
+
+
 def test_a_hung_teardown_ends_the_process_with_its_stacks():
     """A node whose teardown hangs (rclpy/DDS; seen once in a loaded CI run) leaves by
     itself after SHUTDOWN_TIMEOUT_S with its threads' stacks on stderr: status 1 when its
