@@ -171,6 +171,8 @@ class RigLink:
                                       or (backlog and self.last_frame_time - last <= self.heartbeat_timeout))
         if self._alive and not alive:
             self.heartbeat_losses += 1
+            # (for the owner to latch, even when the rig is back before it looks)
+            self.events.append("rig_heartbeat_lost")
         self._alive = alive
         return alive
 

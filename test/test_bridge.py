@@ -162,6 +162,19 @@ def test_the_rigs_estop_makes_the_next_frame_safe_and_latches(rig):
     assert bridge.arming.state == "fault" and bridge.rig_refusal() == "rig_in_fault"
 
 
+def test_a_heartbeat_loss_latches_though_the_rig_is_back_before_the_tick(rig):
+    """A frame judged the rig lost (its status older than the timeout), the next status came
+    before the tick looked: the tick still latches the loss."""
+    bridge, rig_bus, protocol, clock, _samples = rig
+    arm_with_a_running_rig(bridge, rig_bus, protocol, clock)
+    last = bridge.link.last_status_time
+    with bridge.lock:   # (what send_command judges per frame, at a bus time past the timeout)
+        assert not bridge.link.rig_alive(last + 2 * HEARTBEAT_TIMEOUT_S)
+        assert bridge.link.rig_alive(last)
+    assert bridge.check_faults() == "rig_heartbeat_lost"
+    assert bridge.arming.state == "fault"
+
+
 def test_a_jump_of_the_rigs_status_counter_latches(rig):
     bridge, rig_bus, protocol, clock, _samples = rig
     arm_with_a_running_rig(bridge, rig_bus, protocol, clock)

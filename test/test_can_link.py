@@ -213,6 +213,9 @@ def test_a_host_that_reads_late_does_not_call_a_running_rig_lost():
     link.on_message(status_frame(protocol, 101, 1.07))
     assert link.rig_alive(1.2, backlog=True) and link.alive
     assert link.status_gap_max == pytest.approx(0.07)
+    # the loss (one: it held until the status at 1.07 s) is an event for the owner to
+    # latch, though the rig is back by now
+    assert link.take_events() == ["rig_heartbeat_lost"] and link.heartbeat_losses == 1
 
 
 def test_the_lockstep_hil_recording_is_fixed_by_the_sensor_seed():
