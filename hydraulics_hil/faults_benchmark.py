@@ -13,8 +13,11 @@ the loop re-armed between injections):
   the safe command;
 - ``sim_stray_publisher``: a second node commands 24 V beside the controller: the sim
   latches the moment DDS matches its writer (before its first command can arrive) and
-  names it once the graph knows it (time from its first publish, the DDS discovery of
-  a new participant included: no command of it reaches the sim before that);
+  names it once the graph knows it. Time from the moment the stray's writer first
+  matched a command reader (the sim's or the monitor's: no command of it can reach the
+  sim before its reader matched; where the monitor matched first this counts the sim's
+  own discovery too), negative where the sim latched first; from its first
+  publish (``from_first_publish_s``) it is the DDS discovery of a new participant, 1-3 s;
 - ``bridge_commands_stop``: the controller stops: the bridge's command timeout gives
   safe frames on the bus;
 - ``bridge_rig_estop``: the rig's E-stop (SIGUSR1): the bridge's first safe frame after
@@ -26,6 +29,9 @@ the loop re-armed between injections):
   timing fault of its own is injected again, up to 3 times);
 - ``bridge_quiet``: nothing injected, 2 s windows: the faults the loop latches by itself
   (a node starved of the CPU), by reason, and their rate per minute.
+
+For the bridge's timed scenarios a second row, ``<scenario>_report``: the bridge's
+/diagnostics at ERROR with the fault latched (its publish stamp), from the same moment.
 
 Time to safe = the first safe output minus the moment the fault's rule fires (the last
 good input plus the rule's timeout; for an event, the frame that reports it), all on
@@ -506,7 +512,7 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
     from hydraulics_hil.ros import SIGNAL_QOS, signal_message
     from hydraulics_hil.signals import load_signal_table
 
-    times, named = [], []
+    times, from_publish, named = [], [], []
     command = dict(load_signal_table().safe_command(), valve_voltage=24.0, enable=1.0, drive_speed_setpoint=157.08)
     for i in range(n):
         context = rclpy.Context()
@@ -514,14 +520,25 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
         stray = rclpy.create_node(f"stray_{i}", context=context)
         publisher = stray.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
         t0 = time.time()
+        matched = None   # when the stray's writer first matched a command reader (the sim's or the monitor's)
         try:
             deadline = time.monotonic() + 5.0
             while time.monotonic() < deadline:
                 publisher.publish(signal_message(command.keys(), command.values(), stray.get_clock().now().to_msg()))
+                if matched is None and publisher.get_subscription_count() >= 1:
+                    matched = time.time()
                 faults = [r for r in loop.monitor.reports("hydraulics_sim: plant", t0)
                           if r[3].get("arm_state") == "fault"]
                 if faults:
-                    times.append(faults[0][0] - t0)
+                    from_publish.append(faults[0][0] - t0)
+                    until = time.monotonic() + 2.0   # (the sim may match the writer first: then negative)
+                    while matched is None and time.monotonic() < until:
+                        time.sleep(0.001)
+                        if publisher.get_subscription_count() >= 1:
+                            matched = time.time()
+                    if matched is None:
+                        raise RuntimeError("the stray's writer matched no command reader")
+                    times.append(faults[0][0] - matched)
                     # by name once the graph has it (a writer is matched before its node's name is known)
                     name = f"/stray_{i}"
                     deadline = time.monotonic() + 2.0
@@ -540,7 +557,7 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
             context.try_shutdown()
         time.sleep(0.5)   # its publisher gone from the graph
         loop.rearm()
-    return {"times_s": times, "named": named}
+    return {"times_s": times, "from_first_publish_s": from_publish, "named": named}
 
 
 class HilLoop:
@@ -622,31 +639,46 @@ class HilLoop:
         self.monitor.close()
 
 
-def _tap_timed(loop: HilLoop, n: int, once: Callable[[HilLoop, float], tuple[float, float]],
+def _tap_timed(loop: HilLoop, n: int, once: Callable[[HilLoop, float], tuple[float, float, float]],
                attempts: int = 3) -> dict:
-    """``n`` injections of ``once(loop, t0)`` -> (time to safe [s], wall-clock time its last
-    frame was seen), each on a settled loop and followed by a re-arm; an injection in whose
-    window (from 1 s before it) the tap's socket dropped frames is measured again, up to
-    ``attempts`` times, and counted in ``redone_tap_drops``."""
-    times, redone, holes = [], 0, 0
+    """``n`` injections of ``once(loop, t0)`` -> (kernel receive time of the first safe frame,
+    the time the fault's rule fired, wall-clock time its last frame was seen), each on a
+    settled loop and followed by a re-arm. Two figures per injection: the time to the safe
+    frame (``times_s``) and to the bridge's /diagnostics at ERROR with the fault latched
+    (``report_times_s``, its publish stamp). An injection in whose window (from 1 s before
+    it) the tap's socket dropped frames is measured again, up to ``attempts`` times, and
+    counted in ``redone_tap_drops``."""
+    times, reports, redone, holes = [], [], 0, 0
     for _ in range(n):
         for _attempt in range(attempts):
             settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
             t0 = time.time()
             try:
-                value, seen = once(loop, t0)
+                safe, rule, seen = once(loop, t0)
             except Redo:
                 loop.rearm()
                 holes += 1
                 continue
+            report = _first_fault_report(loop.monitor, BRIDGE_STATUS, t0)
             loop.rearm()
             if not loop.tap.dropped(t0 - 1.0, seen):
-                times.append(value)
+                times.append(safe - rule)
+                reports.append(report - rule)
                 break
             redone += 1
         else:
             raise RuntimeError(f"the CAN tap or the monitor lost messages in {attempts} injections in a row")
-    return {"times_s": times, "redone_tap_drops": redone, "redone_monitor_holes": holes}
+    return {"times_s": times, "report_times_s": reports, "redone_tap_drops": redone, "redone_monitor_holes": holes}
+
+
+def _first_fault_report(monitor: Monitor, status: str, t0: float, timeout_s: float = 5.0) -> float:
+    """Publish stamp of the first /diagnostics report of ``status`` since ``t0`` at ERROR
+    with a fault latched."""
+    def first() -> float | None:
+        return next((r[0] for r in monitor.reports(status, t0) if r[1] == 2 and r[3].get("arm_state") == "fault"),
+                    None)
+    wait(lambda: first() is not None, timeout_s, f"{status}'s fault report at ERROR")
+    return first()
 
 
 # margin of the monitor-hole check of ``bridge_commands_stop`` (frame receive times against
@@ -662,7 +694,7 @@ class Redo(RuntimeError):
         self.reason = reason
 
 
-def _commands_stop_once(loop: HilLoop, t0: float) -> tuple[float, float]:
+def _commands_stop_once(loop: HilLoop, t0: float) -> tuple[float, float, float]:
     loop.controller.process.send_signal(signal.SIGSTOP)
     try:
         wait(lambda: loop.safe_frame_after(t0) is not None, 5.0, "a safe command frame")
@@ -686,14 +718,14 @@ def _commands_stop_once(loop: HilLoop, t0: float) -> tuple[float, float]:
     if new_frame is not None and new_frame > last + loop.command_timeout_s + MONITOR_HOLE_S:
         raise Redo("monitor_hole", f"the bus carried a new command {1e3 * (new_frame - last):.0f} ms after "
                                    "the monitor's last one")
-    return safe - (last + loop.command_timeout_s), seen
+    return safe, last + loop.command_timeout_s, seen
 
 
 def bridge_commands_stop(loop: HilLoop, n: int) -> dict:
     return _tap_timed(loop, n, _commands_stop_once)
 
 
-def _rig_estop_once(loop: HilLoop, t0: float) -> tuple[float, float]:
+def _rig_estop_once(loop: HilLoop, t0: float) -> tuple[float, float, float]:
     status_id = loop.protocol.status.frame_id
     loop.rig.process.send_signal(signal.SIGUSR1)
     try:
@@ -723,18 +755,19 @@ def _rig_estop_once(loop: HilLoop, t0: float) -> tuple[float, float]:
                 f"{len(frames)} command frames ({sum(1 for _s, live in frames if not live)} safe; the newest at "
                 f"{f'{frames[-1][0] - t0:+.3f} s' if frames else '-'}), the rig process "
                 f"{'alive' if loop.rig.alive() else 'gone'}") from None
-        value, seen = loop.safe_frame_after(reported()) - reported(), time.time()
+        rule, seen = reported(), time.time()
+        safe = loop.safe_frame_after(rule)
     finally:
         loop.rig.process.send_signal(signal.SIGUSR2)
     time.sleep(0.05)
-    return value, seen
+    return safe, rule, seen
 
 
 def bridge_rig_estop(loop: HilLoop, n: int) -> dict:
     return _tap_timed(loop, n, _rig_estop_once)
 
 
-def _rig_frozen_once(loop: HilLoop, t0: float) -> tuple[float, float]:
+def _rig_frozen_once(loop: HilLoop, t0: float) -> tuple[float, float, float]:
     status_id = loop.protocol.status.frame_id
     loop.rig.process.send_signal(signal.SIGSTOP)
     try:
@@ -745,7 +778,7 @@ def _rig_frozen_once(loop: HilLoop, t0: float) -> tuple[float, float]:
             raise RuntimeError("the tap saw no status frame before the safe frame (it lost frames)")
     finally:
         loop.rig.process.send_signal(signal.SIGCONT)
-    return safe - (max(statuses) + loop.heartbeat_timeout_s), seen
+    return safe, max(statuses) + loop.heartbeat_timeout_s, seen
 
 
 def bridge_rig_frozen(loop: HilLoop, n: int) -> dict:
@@ -941,9 +974,16 @@ def main(argv: list[str] | None = None) -> int:
     summary: dict[str, object] = {"target_ms": 1e3 * TARGET_S}
     met = 0
     timed = 0
+    rows = []
     for name, f in figures.items():
+        extra = {k: (f"median {1e3 * float(np.median(v)):.0f} ms" if k.endswith("_s") and isinstance(v, list) and v
+                     else v) for k, v in f.items() if k not in ("times_s", "report_times_s")}
+        rows.append((name, f["times_s"], extra))
+        if f.get("report_times_s"):   # the same injections: the bridge's /diagnostics at ERROR
+            rows.append((f"{name}_report", f["report_times_s"], {}))
+    for name, times, extra in rows:
+        f = {"times_s": times}
         median, p99, worst = _stats(f["times_s"])
-        extra = {k: v for k, v in f.items() if k != "times_s"}
         if f["times_s"]:
             timed += 1
             met += p99 <= 1e3 * TARGET_S

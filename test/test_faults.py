@@ -72,8 +72,8 @@ class TestSimLoop:
     @pytest.mark.slow
     def test_a_stray_publisher_is_refused_and_named(self, sim_loop):
         """A second node publishes 24 V commands beside the controller: the sim latches the safe
-        state and names the node; time from its first command, ROS graph discovery included
-        (the sim checks the graph every 50 ms)."""
+        state and names the node; time from the stray writer's first match of a command reader
+        (the sim checks the graph every 50 ms and latches on DDS's matched event)."""
         figures = fb.sim_stray_publisher(sim_loop, N)
         assert all(figures["named"]) and len(figures["times_s"]) == N, figures
         assert max(figures["times_s"]) <= 5.0, figures   # (DDS discovery of a new participant: up to ~1.5 s here)
@@ -108,23 +108,29 @@ class TestHilLoop:
 
     @pytest.mark.slow
     def test_commands_that_stop_give_safe_frames_from_the_bridge(self, hil_loop):
-        times = fb.bridge_commands_stop(hil_loop, N)["times_s"]
+        result = fb.bridge_commands_stop(hil_loop, N)
+        times, reports = result["times_s"], result["report_times_s"]   # safe frame; /diagnostics at ERROR
         assert len(times) == N and max(times) <= BOUND_S, times
+        assert len(reports) == N and max(reports) <= BOUND_S, reports
 
 
     @pytest.mark.slow
     def test_a_rig_estop_latches_the_bridge(self, hil_loop):
         """The rig's E-stop: the bridge's next command frame after the status frame that reports
         it carries the safe state; the bridge latches until a reset."""
-        times = fb.bridge_rig_estop(hil_loop, N)["times_s"]
+        result = fb.bridge_rig_estop(hil_loop, N)
+        times, reports = result["times_s"], result["report_times_s"]   # safe frame; /diagnostics at ERROR
         assert len(times) == N and max(times) <= BOUND_S, times
+        assert len(reports) == N and max(reports) <= BOUND_S, reports
 
 
     @pytest.mark.slow
     def test_a_frozen_rig_is_lost_within_its_heartbeat_timeout(self, hil_loop):
         """The rig stops: safe frames once its status is older than the heartbeat timeout."""
-        times = fb.bridge_rig_frozen(hil_loop, N)["times_s"]
+        result = fb.bridge_rig_frozen(hil_loop, N)
+        times, reports = result["times_s"], result["report_times_s"]   # safe frame; /diagnostics at ERROR
         assert len(times) == N and max(times) <= BOUND_S, times
+        assert len(reports) == N and max(reports) <= BOUND_S, reports
 
 
     @pytest.mark.slow
