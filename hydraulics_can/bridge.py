@@ -107,6 +107,10 @@ class Bridge:
         # send where the callers send too)
         self.send_lock = threading.Lock()
         self.send_now = False  # the rig's status turned to fault or E-stop: a safe frame at once
+        # what the rig's side told while the bridge was armed, for the tick to latch (even if
+        # the controller disarmed meanwhile: a lost heartbeat still needs a reset)
+        self.faults_while_armed: list[str] = []
+        self.armed_seen = -float("inf")   # the last time the bridge was seen armed [s, clock]
         # callers wake the bus thread to send a command frame (where bus_thread_sends:
         # interfaces with a file descriptor)
         self.wake_rx, self.wake_tx = socket.socketpair()
@@ -222,12 +226,24 @@ class Bridge:
         self.backoff = FIRST_BACKOFF_S  # frames flow: the next failure starts the backoff afresh
         with self.lock:
             sample = self.link.on_message(message)
+            self._collect_events()
             if self.link.tripped:
                 # the rig reports its fault or E-stop: the safe frame goes out as soon as
                 # this pass of the bus is read, not with the next command or tick
                 self.link.tripped, self.send_now = False, True
         if sample is not None:
             self.on_sample(*sample)
+
+    def _collect_events(self) -> None:
+        """(With ``lock`` held.) The link's events since the last call, kept if the bridge was
+        armed within the heartbeat timeout: a loss is seen a timeout after the rig fell
+        silent, and the controller may have disarmed meanwhile (its own sensor timeout)."""
+        now = self.clock()
+        if self.arming.armed:
+            self.armed_seen = now
+        events = self.link.take_events()
+        if events and now - self.armed_seen <= self.link.heartbeat_timeout:
+            self.faults_while_armed += events
 
     def stop_reader(self) -> None:
         self.reader_stop.set()
@@ -264,7 +280,9 @@ class Bridge:
         if self.bus is None:
             return "bus_down"
         with self.lock:
-            if not self.link.rig_alive(self.bus_time(), self.behind):
+            alive = self.link.rig_alive(self.bus_time(), self.behind)
+            self._collect_events()
+            if not alive:
                 return "rig_heartbeat_lost"
             if self.link.rig_state == STATE_FAULT or self.link.rig_estop:
                 return "rig_in_fault"
@@ -305,14 +323,16 @@ class Bridge:
         stalled = self._last_check is not None and now - self._last_check > 0.5 * self.gate.timeout_s
         self._last_check = now
         with self.lock:
-            events = self.link.take_events()
+            self._collect_events()
+            events, self.faults_while_armed = self.faults_while_armed, []
             armed = self.arming.armed
             stale = self.gate.is_stale(now) and not stalled
             lost = self.bus is not None and self.link.last_status_time is not None and not self.link.alive
-        if not armed:
-            return None
-        reason = ("bus_down" if self.bus is None else "rig_heartbeat_lost" if lost
-                  else "command_timeout" if stale else events[0] if events else None)
+        if armed:
+            reason = ("bus_down" if self.bus is None else "rig_heartbeat_lost" if lost
+                      else "command_timeout" if stale else events[0] if events else None)
+        else:   # what the rig told while armed, disarmed since (by the controller's request)
+            reason = events[0] if events else None
         if reason is not None:
             self.on_fault(reason)
         return reason
@@ -353,6 +373,7 @@ class Bridge:
                     and not self.link.rig_estop)
             command = dict(zip(self.gate.names, self.gate.values)) if live else None
             frame, safe = self.link.command_frame(command, now_bus, self.behind)
+            self._collect_events()
             if now - self.last_heartbeat >= self.heartbeat_period:
                 self.last_heartbeat = now
                 state = (HOST_ARM if self.arming.armed and not safe else HOST_RESET if now < self.reset_until
@@ -372,6 +393,7 @@ class Bridge:
         """(level, message, values) of the bridge's state now, for /diagnostics."""
         with self.lock:
             alive = self.bus is not None and self.link.rig_alive(self.bus_time(), self.behind)   # judged now
+            self._collect_events()
             stale = self.gate.is_stale(self.clock())
         link = self.link
         values = {"bus_open": self.bus is not None, "rig_alive": alive, "rig_state": link.rig_state,

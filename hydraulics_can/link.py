@@ -181,8 +181,8 @@ class RigLink:
         """The next command frame and whether it carries the safe state. ``command`` is
         None when the host must not move the rig (stale, disarmed); ``backlog`` as for
         :meth:`rig_alive`."""
-        safe = (command is None or not self.rig_alive(now, backlog)
-                or any(not math.isfinite(v) for v in command.values()))
+        alive = self.rig_alive(now, backlog)   # judged at every frame, armed or not (a loss is an event)
+        safe = command is None or not alive or any(not math.isfinite(v) for v in command.values())
         values = self.protocol.table.safe_command() if safe else command
         try:
             frame = self.protocol.encode_command(values, self.counter)

@@ -162,17 +162,25 @@ def test_the_rigs_estop_makes_the_next_frame_safe_and_latches(rig):
     assert bridge.arming.state == "fault" and bridge.rig_refusal() == "rig_in_fault"
 
 
-def test_a_heartbeat_loss_latches_though_the_rig_is_back_before_the_tick(rig):
-    """A frame judged the rig lost (its status older than the timeout), the next status came
-    before the tick looked: the tick still latches the loss."""
+def test_a_heartbeat_loss_latches_though_the_rig_is_back_and_disarmed_before_the_tick(rig):
+    """The controller disarmed (its own sensor timeout), then a frame judged the rig lost
+    (its status older than the timeout, so it fell silent while armed), then the rig came
+    back, all before the tick looked: the tick still latches the loss, and an arm request
+    is refused until a reset. (The test's clock stands still: the disarm is within the
+    heartbeat timeout of the loss.)"""
     bridge, rig_bus, protocol, clock, _samples = rig
     arm_with_a_running_rig(bridge, rig_bus, protocol, clock)
     last = bridge.link.last_status_time
-    with bridge.lock:   # (what send_command judges per frame, at a bus time past the timeout)
-        assert not bridge.link.rig_alive(last + 2 * HEARTBEAT_TIMEOUT_S)
-        assert bridge.link.rig_alive(last)
-    assert bridge.check_faults() == "rig_heartbeat_lost"
-    assert bridge.arming.state == "fault"
+    bridge.request_command()   # a live frame while armed
+    bridge.arming.disarm()   # (before the loss is seen: within the heartbeat timeout of it)
+    bridge.wall_clock = lambda: last + 2 * HEARTBEAT_TIMEOUT_S   # the bus time of the next frame
+    bridge.request_command()
+    commands, _ = received(rig_bus, protocol)
+    assert commands[-1]["enable"] == 0.0
+    bridge.wall_clock = time.time
+    assert bridge.rig_refusal() is None   # the rig is back
+    assert bridge.check_faults() == "rig_heartbeat_lost" and bridge.arming.state == "fault"
+    assert not bridge.arming.request_arm(bridge.rig_refusal())
 
 
 def test_a_jump_of_the_rigs_status_counter_latches(rig):
