@@ -226,7 +226,8 @@ class Bridge:
         self.backoff = FIRST_BACKOFF_S  # frames flow: the next failure starts the backoff afresh
         with self.lock:
             sample = self.link.on_message(message)
-            self._collect_events()
+            if self.link.events:   # (5,000 frames/s: the rest only when the frame told something)
+                self._collect_events()
             if self.link.tripped:
                 # the rig reports its fault or E-stop: the safe frame goes out as soon as
                 # this pass of the bus is read, not with the next command or tick
@@ -235,9 +236,10 @@ class Bridge:
             self.on_sample(*sample)
 
     def _collect_events(self) -> None:
-        """(With ``lock`` held.) The link's events since the last call, kept if the bridge was
-        armed within the heartbeat timeout: a loss is seen a timeout after the rig fell
-        silent, and the controller may have disarmed meanwhile (its own sensor timeout)."""
+        """(With ``lock`` held; at every command frame and tick, and for a frame that raised
+        an event.) The link's events since the last call, kept if the bridge was armed
+        within the heartbeat timeout: a loss is seen a timeout after the rig fell silent,
+        and the controller may have disarmed meanwhile (its own sensor timeout)."""
         now = self.clock()
         if self.arming.armed:
             self.armed_seen = now

@@ -104,9 +104,7 @@ class BridgeNode(Node):
 # DDS over UDP only, not Fast DDS's shared memory: a write to the shared-memory port of a
 # reader whose process is stopped (SIGSTOP, a debugger, the host freezing it) can wait up
 # to the port's 1 s health check, and rclpy's publish holds the GIL meanwhile, so the bus
-# thread sent no frame at all for 0.3-2 s (3 such gaps in 90 s of a controller stopped and
-# continued every 5-50 ms beside two busy processes; over UDP none above 87 ms). The rig
-# must get its safe frames whatever a subscriber does.
+# thread sent no frame at all. The rig must get its safe frames whatever a subscriber does.
 DDS_TRANSPORTS = "UDPv4"
 
 

@@ -77,11 +77,9 @@ BRIDGE_TIMEOUT_S = 0.02      # the bridge's command_timeout_s
 HEARTBEAT_TIMEOUT_S = 0.05   # the bridge's heartbeat_timeout_s
 RT = {"HIL_RT_PRIORITY": "50"}
 # The virtual rig stands in for the rig's electronics, which on a test bench are not the
-# host's load: normal scheduling, favoured among normal tasks. On SCHED_FIFO its 0.46 core
-# put the HIL loop's real-time load at 1.9 of the 2 cores, so the busy processes beside it
-# starved and the kernel's fair server held the bridge off for ~50 ms about once a second
-# (bridge_rig_estop beside two `yes`: 2 of 50 injections over 5 ms with the rig on FIFO,
-# 0 of 50 with it on nice -10, /tmp/s27/estop.py in session 27).
+# host's load: normal scheduling, favoured among normal tasks. On SCHED_FIFO its real-time
+# load beside the nodes' starved the busy processes, and the kernel's fair server then
+# held the bridge off for ~50 ms about once a second.
 RIG_SCHEDULING = {"HIL_RT_PRIORITY": "0", "HIL_NICE": "-10"}
 MONITOR_RT_PRIORITY = 10     # the monitor's threads: below the nodes, above normal processes
 SIM_STATUS, BRIDGE_STATUS = "hydraulics_sim: plant", "hydraulics_can: bridge"
@@ -521,12 +519,16 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
         publisher = stray.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
         t0 = time.time()
         matched = None   # when the stray's writer first matched a command reader (the sim's or the monitor's)
+
+        def note_match() -> None:
+            nonlocal matched
+            if matched is None and publisher.get_subscription_count() >= 1:
+                matched = time.time()
         try:
             deadline = time.monotonic() + 5.0
             while time.monotonic() < deadline:
                 publisher.publish(signal_message(command.keys(), command.values(), stray.get_clock().now().to_msg()))
-                if matched is None and publisher.get_subscription_count() >= 1:
-                    matched = time.time()
+                note_match()
                 faults = [r for r in loop.monitor.reports("hydraulics_sim: plant", t0)
                           if r[3].get("arm_state") == "fault"]
                 if faults:
@@ -534,8 +536,7 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
                     until = time.monotonic() + 2.0   # (the sim may match the writer first: then negative)
                     while matched is None and time.monotonic() < until:
                         time.sleep(0.001)
-                        if publisher.get_subscription_count() >= 1:
-                            matched = time.time()
+                        note_match()
                     if matched is None:
                         raise RuntimeError("the stray's writer matched no command reader")
                     times.append(faults[0][0] - matched)
