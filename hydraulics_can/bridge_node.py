@@ -84,7 +84,8 @@ class BridgeNode(Node):
         with self.bridge.lock:
             reason = self.guard.on_command(msg)
         if reason:
-            self.get_logger().warning(f"command refused ({reason})", throttle_duration_sec=1.0)
+            if reason != "unauthorised_publisher":   # (the guard names the writer once)
+                self.get_logger().warning(f"command refused ({reason})", throttle_duration_sec=1.0)
         else:
             self.bridge.request_command()  # at once
 

@@ -12,12 +12,16 @@ the loop re-armed between injections):
 - ``controller_plant_frozen``: the sim stops: the controller's sensor timeout gives
   the safe command;
 - ``sim_stray_publisher``: a second node commands 24 V beside the controller: the sim
-  latches the moment DDS matches its writer (before its first command can arrive) and
-  names it once the graph knows it. Time from the moment the stray's writer first
-  matched a command reader (the sim's or the monitor's: no command of it can reach the
-  sim before its reader matched; where the monitor matched first this counts the sim's
-  own discovery too), negative where the sim latched first; from its first
-  publish (``from_first_publish_s``) it is the DDS discovery of a new participant, 1-3 s;
+  latches when DDS matches its writer (the matched event, or the match count read at
+  each command, whichever comes first: the latch comes before its first command is
+  taken), refuses every command while it is there, and names it once the graph knows
+  it. Its target is not a time: none of the stray's commands taken (the stamp of the
+  newest command the sim took, in each of its reports, is never one of the stray's),
+  every stray named. No command of it can reach the sim before the sim's reader
+  matched its writer, and when that happens is DDS discovery, not the sim's rule: the
+  times are for information, from the stray's first match of any command reader (the
+  sim's or the monitor's, ``from_match_s``) and from its first publish
+  (``from_first_publish_s``, the discovery of a new participant, 1-3 s here);
 - ``bridge_commands_stop``: the controller stops: the bridge's command timeout gives
   safe frames on the bus;
 - ``bridge_rig_estop``: the rig's E-stop (SIGUSR1): the bridge's first safe frame after
@@ -503,20 +507,22 @@ def controller_plant_frozen(loop: SimLoop, n: int) -> dict:
 
 def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
     """A second node publishes 24 V commands at 1 kHz: the sim latches ``unauthorised_publisher``
-    and names the node; time from the stray's first command (graph discovery included)."""
+    and names the node, and takes none of its commands (its reports carry the stamp of the
+    newest command it took: never one of the stray's)."""
     import rclpy
     from sensor_msgs.msg import JointState
 
     from hydraulics_hil.ros import SIGNAL_QOS, signal_message
     from hydraulics_hil.signals import load_signal_table
 
-    times, from_publish, named = [], [], []
+    from_match, from_publish, named, taken = [], [], [], 0
     command = dict(load_signal_table().safe_command(), valve_voltage=24.0, enable=1.0, drive_speed_setpoint=157.08)
     for i in range(n):
         context = rclpy.Context()
         rclpy.init(context=context)
         stray = rclpy.create_node(f"stray_{i}", context=context)
         publisher = stray.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
+        stamps: set[int] = set()   # of every command the stray sent [ns]
         t0 = time.time()
         matched = None   # when the stray's writer first matched a command reader (the sim's or the monitor's)
 
@@ -524,14 +530,25 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
             nonlocal matched
             if matched is None and publisher.get_subscription_count() >= 1:
                 matched = time.time()
+
+        def publish() -> None:
+            now = stray.get_clock().now()
+            stamps.add(now.nanoseconds)
+            publisher.publish(signal_message(command.keys(), command.values(), now.to_msg()))
+            note_match()
+
+        def reports() -> list:
+            return loop.monitor.reports("hydraulics_sim: plant", t0)
         try:
             deadline = time.monotonic() + 5.0
             while time.monotonic() < deadline:
-                publisher.publish(signal_message(command.keys(), command.values(), stray.get_clock().now().to_msg()))
-                note_match()
-                faults = [r for r in loop.monitor.reports("hydraulics_sim: plant", t0)
-                          if r[3].get("arm_state") == "fault"]
+                publish()
+                faults = [r for r in reports() if r[3].get("arm_state") == "fault"]
                 if faults:
+                    if faults[0][3].get("fault_reason") != "unauthorised_publisher":
+                        raise RuntimeError(f"the sim latched {faults[0][3].get('fault_reason')!r}, not "
+                                           f"unauthorised_publisher, {faults[0][0] - t0:.3f} s after the stray "
+                                           f"began, its writer {'not ' if matched is None else ''}matched")
                     from_publish.append(faults[0][0] - t0)
                     until = time.monotonic() + 2.0   # (the sim may match the writer first: then negative)
                     while matched is None and time.monotonic() < until:
@@ -539,16 +556,16 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
                         note_match()
                     if matched is None:
                         raise RuntimeError("the stray's writer matched no command reader")
-                    times.append(faults[0][0] - matched)
-                    # by name once the graph has it (a writer is matched before its node's name is known)
+                    from_match.append(faults[0][0] - matched)
+                    # by name once the graph has it (a writer is matched before its node's name is known);
+                    # the stray goes on publishing meanwhile
                     name = f"/stray_{i}"
-                    deadline = time.monotonic() + 2.0
-                    while time.monotonic() < deadline and not any(
-                            name in r[3].get("other_publishers_since_reset", "")
-                            for r in loop.monitor.reports("hydraulics_sim: plant", t0)):
-                        time.sleep(0.01)
-                    named.append(any(name in r[3].get("other_publishers_since_reset", "")
-                                     for r in loop.monitor.reports("hydraulics_sim: plant", t0)))
+                    until = time.monotonic() + 2.0
+                    while time.monotonic() < until and not any(
+                            name in r[3].get("other_publishers_since_reset", "") for r in reports()):
+                        publish()
+                        time.sleep(0.001)
+                    named.append(any(name in r[3].get("other_publishers_since_reset", "") for r in reports()))
                     break
                 time.sleep(0.001)
             else:
@@ -556,9 +573,12 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
         finally:
             stray.destroy_node()
             context.try_shutdown()
-        time.sleep(0.5)   # its publisher gone from the graph
+        time.sleep(0.5)   # its publisher gone from the graph; the sim's reports of the time it was there are in
+        taken += any(int(r[3].get("accepted_command_stamp_ns", 0)) in stamps for r in reports())
         loop.rearm()
-    return {"times_s": times, "from_first_publish_s": from_publish, "named": named}
+    return {"times_s": [], "from_match_s": from_match, "from_first_publish_s": from_publish,
+            "named": sum(named), "stray_commands_taken": taken,
+            "target_met": taken == 0 and sum(named) == n, "target": "no stray command taken, every stray named"}
 
 
 class HilLoop:
@@ -923,6 +943,8 @@ def run(names: list[str], n: int, progress: bool = True, loop_timeout_s: float |
                             figures[key] = figures.get(key, 0) + value
                         elif isinstance(value, list):
                             figures[key] = figures.get(key, []) + value
+                        else:
+                            figures.setdefault(key, value)
                 if "quiet_s" in figures:
                     figures["faults_per_min"] = round(60.0 * figures["faults"] / figures["quiet_s"], 2)
                 out[name] = figures
@@ -976,10 +998,13 @@ def main(argv: list[str] | None = None) -> int:
     met = 0
     timed = 0
     rows = []
+    checked: list[tuple[str, bool, str]] = []
     for name, f in figures.items():
         extra = {k: (f"median {1e3 * float(np.median(v)):.0f} ms" if k.endswith("_s") and isinstance(v, list) and v
-                     else v) for k, v in f.items() if k not in ("times_s", "report_times_s")}
+                     else v) for k, v in f.items() if k not in ("times_s", "report_times_s", "target_met", "target")}
         rows.append((name, f["times_s"], extra))
+        if "target_met" in f:   # a target that is not a time (the stray: none of its commands taken)
+            checked.append((name, bool(f["target_met"]) and not f.get("failed"), f["target"]))
         if f.get("report_times_s"):   # the same injections: the bridge's /diagnostics at ERROR
             rows.append((f"{name}_report", f["report_times_s"], {}))
     for name, times, extra in rows:
@@ -994,8 +1019,13 @@ def main(argv: list[str] | None = None) -> int:
                             f"{name}_max_ms": round(worst, 3)})
         else:
             print(f"{name:<26} {'-':>4} {'':>10} {'':>8} {'':>8}  {extra}")
-            summary.update({f"{name}_{k}": v for k, v in extra.items()})
-    summary.update(targets_met=met, targets_total=timed)
+            summary.update({f"{name}_{k}": v for k, v in extra.items() if not str(v).startswith("median ")})
+            summary.update({f"{name}_{k[:-2]}_median_ms": round(1e3 * float(np.median(v)), 1)
+                            for k, v in figures[name].items() if k.endswith("_s") and isinstance(v, list) and v})
+    for name, ok, target in checked:
+        print(f"{name:<26} target: {target}: {'met' if ok else 'NOT met'}")
+        summary[f"{name}_target_met"] = ok
+    summary.update(targets_met=met + sum(ok for _, ok, _ in checked), targets_total=timed + len(checked))
     print(json.dumps(summary))
     return 0
 

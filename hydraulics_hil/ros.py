@@ -264,6 +264,8 @@ class CommandGuard:
         self.topics = (table.topics["command"], table.topics["arm"])
         self.intruders: list[str] = []     # other publishers on the command or arm topic, now
         self.matched_publishers = 0        # writers matched to the command subscription (DDS)
+        self.subscription = None           # the command subscription (subscribe_commands)
+        self.accepted_stamp_ns = 0         # the stamp of the newest command the gate took
         self.seen_since_reset: set[str] = set()   # every other publisher seen since the last reset
         self.intruders_seen: set[str] = set()
         self.requests: dict[str, int] = {}
@@ -277,22 +279,45 @@ class CommandGuard:
         only at the next look at the graph."""
         from rclpy.event_handler import SubscriptionEventCallbacks
 
-        self.node.create_subscription(JointState, self.topics[0], callback, qos,
-                                      event_callbacks=SubscriptionEventCallbacks(matched=self.on_matched))
+        self.subscription = self.node.create_subscription(
+            JointState, self.topics[0], callback, qos,
+            event_callbacks=SubscriptionEventCallbacks(matched=self.on_matched))
 
     def on_matched(self, status) -> None:
         self.matched_publishers = int(status.current_count)
         self.check_graph()
+        if int(status.current_count_change) > 0 and self.arming.armed:
+            # a new writer while armed is never the controller's (its writer made the commands
+            # that armed this node), even if the graph does not show it yet: e.g. a stray that
+            # came as the controller's writer went, the graph still listing the old one
+            self.fault("unauthorised_publisher")
+
+    def check_writers(self) -> None:
+        """DDS's count of writers matched to the command subscription, at each message: the
+        executor may take a new writer's first command before its matched event."""
+        count = self.subscription.get_publisher_count() if self.subscription is not None else 0
+        if count != self.matched_publishers:
+            self.matched_publishers = count
+            self.check_graph()
 
     def on_command(self, msg: JointState, lockstep: bool = False) -> str | None:
-        """Validate a command message into the gate; returns why it was refused, or None."""
+        """Validate a command message into the gate; returns why it was refused, or None.
+        While a writer other than the controller's is on the topic, every command is refused
+        (``unauthorised_publisher``): no message says which writer sent it."""
+        self.check_writers()
+        if self.intruders:
+            return self.gate.refuse("unauthorised_publisher")
         stamp = stamp_ns(msg)
         if lockstep:
-            return self.gate.update(msg.name, msg.position, self.clock())
-        if stamp == 0:
+            reason = self.gate.update(msg.name, msg.position, self.clock())
+        elif stamp == 0:
             return self.gate.refuse("unstamped")
-        age = (self.node.get_clock().now().nanoseconds - stamp) * 1e-9
-        return self.gate.update(msg.name, msg.position, self.clock(), age)
+        else:
+            age = (self.node.get_clock().now().nanoseconds - stamp) * 1e-9
+            reason = self.gate.update(msg.name, msg.position, self.clock(), age)
+        if reason is None:
+            self.accepted_stamp_ns = stamp
+        return reason
 
     def refusal(self) -> str | None:
         """Why the node may not arm now (None: it may)."""
@@ -368,4 +393,5 @@ class CommandGuard:
         return {**self.arming.summary(), "authorised_controller": self.controller,
                 "other_publishers": ",".join(self.intruders) or "-",
                 "other_publishers_since_reset": ",".join(sorted(self.seen_since_reset)) or "-",
+                "accepted_command_stamp_ns": self.accepted_stamp_ns,
                 **{f"requests_{k}": v for k, v in sorted(self.requests.items())}}

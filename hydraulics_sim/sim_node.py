@@ -104,7 +104,7 @@ class SimNode(Node):
 
     def on_command(self, msg: JointState) -> None:
         reason = self.guard.on_command(msg)
-        if reason is not None:
+        if reason is not None and reason != "unauthorised_publisher":   # (the guard names the writer once)
             self.get_logger().warning(f"command refused ({reason}): {dict(zip(msg.name, msg.position))}",
                                       throttle_duration_sec=1.0)
 
@@ -155,7 +155,7 @@ class SimNode(Node):
             self.stale_lockstep_commands += 1  # an answer to an older sample (or a repeat)
             return
         reason = self.guard.on_command(msg, lockstep=True)
-        if reason is not None:
+        if reason is not None and reason != "unauthorised_publisher":
             self.get_logger().warning(f"lockstep command refused ({reason})", throttle_duration_sec=1.0)
         self.paced.lockstep()
         self.publish_sample()

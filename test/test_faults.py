@@ -72,11 +72,11 @@ class TestSimLoop:
     @pytest.mark.slow
     def test_a_stray_publisher_is_refused_and_named(self, sim_loop):
         """A second node publishes 24 V commands beside the controller: the sim latches the safe
-        state and names the node; time from the stray writer's first match of a command reader
-        (the sim checks the graph every 50 ms and latches on DDS's matched event)."""
+        state, takes none of its commands (by the stamp of the newest command in each of its
+        reports) and names the node."""
         figures = fb.sim_stray_publisher(sim_loop, N)
-        assert all(figures["named"]) and len(figures["times_s"]) == N, figures
-        assert max(figures["times_s"]) <= 5.0, figures   # (DDS discovery of a new participant: up to ~1.5 s here)
+        assert figures["named"] == N and figures["stray_commands_taken"] == 0, figures
+        assert len(figures["from_match_s"]) == N and figures["target_met"], figures
 
 
     @pytest.mark.slow

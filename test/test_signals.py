@@ -136,3 +136,110 @@ def test_gate_refuses_a_timeout_that_is_not_a_number():
     """NaN compares false with every age: such a gate would never go stale."""
     with pytest.raises(ValueError, match="finite"):
         CommandGate(load_signal_table(), timeout_s=math.nan)
+
+
+class _FakeNode:
+    """The few calls :class:`CommandGuard` makes on a node, with a graph and a DDS match
+    count the test sets: the guard's rules without a running ROS graph."""
+
+    class _Subscription:
+        def __init__(self) -> None:
+            self.writers = 0
+
+        def get_publisher_count(self) -> int:
+            return self.writers
+
+    class _Logger:
+        def __init__(self) -> None:
+            self.errors: list[str] = []
+
+        def error(self, text: str, **_) -> None:
+            self.errors.append(text)
+
+        def info(self, text: str, **_) -> None:
+            pass
+
+    class _Clock:
+        def __init__(self) -> None:
+            self.ns = 10**18
+
+        def now(self):
+            return type("Now", (), {"nanoseconds": self.ns})()
+
+    def __init__(self) -> None:
+        self.graph: list[tuple[str, str]] = []   # (namespace, node name) of the command topic's writers
+        self.command_subscription = self._Subscription()
+        self.logger, self.clock = self._Logger(), self._Clock()
+
+    def create_subscription(self, _type, topic, _callback, _qos, event_callbacks=None):
+        return self.command_subscription if event_callbacks is not None else self._Subscription()
+
+    def create_timer(self, *_):
+        return None
+
+    def get_publishers_info_by_topic(self, topic):
+        return [type("Info", (), {"node_namespace": ns, "node_name": name})()
+                for ns, name in self.graph] if topic == "/hydraulics/command" else []
+
+    def get_logger(self):
+        return self.logger
+
+    def get_clock(self):
+        return self.clock
+
+
+def _command_message(stamp_ns: int, **values):
+    names, position = whole(**values)
+    stamp = type("Stamp", (), {"sec": stamp_ns // 10**9, "nanosec": stamp_ns % 10**9})()
+    return type("Msg", (), {"name": names, "position": position, "header": type("H", (), {"stamp": stamp})()})()
+
+
+def _armed_guard():
+    from hydraulics_hil.commands import Arming
+    from hydraulics_hil.ros import LATEST_QOS, CommandGuard
+
+    node, now = _FakeNode(), [100.0]
+    gate, arming = CommandGate(load_signal_table(), timeout_s=0.02), Arming()
+    guard = CommandGuard(node, load_signal_table(), gate, arming, "/hydraulics_controller", lambda: None,
+                         lambda: now[0])
+    guard.subscribe_commands(lambda msg: None, LATEST_QOS)
+    node.graph = [("/", "hydraulics_controller")]
+    node.command_subscription.writers = 1
+    assert guard.on_command(_command_message(node.clock.ns, valve_voltage=3.0, enable=1.0)) is None
+    guard.on_arm(type("Arm", (), {"data": "arm"})())
+    assert arming.armed
+    return node, guard, gate, arming
+
+
+def test_a_second_writers_command_is_refused_before_its_matched_event_or_the_graph():
+    """The executor may take a stray's first command before DDS's matched event and before
+    the graph lists its node: the match count, read at each message, refuses it and latches
+    the safe state; the gate keeps the controller's command (by its stamp)."""
+    node, guard, gate, arming = _armed_guard()
+    controller_stamp = node.clock.ns
+    node.command_subscription.writers = 2              # DDS matched the stray's writer; no event yet
+    node.clock.ns += 1_000_000
+    reason = guard.on_command(_command_message(node.clock.ns, valve_voltage=24.0, enable=1.0))
+    assert reason == "unauthorised_publisher"
+    assert arming.state == "fault" and arming.fault_reason == "unauthorised_publisher"
+    assert guard.summary()["accepted_command_stamp_ns"] == controller_stamp
+    assert gate.value(gate.values, "valve_voltage") == 3.0
+    # the graph names it later; the controller's own commands are refused while it is there
+    node.graph.append(("/", "stray"))
+    guard.check_graph()
+    assert guard.intruders == ["/stray"] and "/stray" in guard.summary()["other_publishers_since_reset"]
+    assert guard.on_command(_command_message(node.clock.ns, valve_voltage=3.0, enable=1.0)) == "unauthorised_publisher"
+    # gone from DDS and the graph: commands are taken again, the latch holds until a reset
+    node.graph.pop()
+    node.command_subscription.writers = 1
+    assert guard.on_command(_command_message(node.clock.ns, valve_voltage=3.0, enable=1.0)) is None
+    assert arming.state == "fault"
+
+
+def test_a_new_writer_while_armed_latches_though_the_count_did_not_rise():
+    """The controller's writer goes as a stray's comes: the count stays 1 and the graph still
+    lists the controller, but DDS's matched event says a writer was added while armed."""
+    node, guard, _gate, arming = _armed_guard()
+    status = type("Matched", (), {"current_count": 1, "current_count_change": 1})()
+    guard.on_matched(status)
+    assert arming.state == "fault" and arming.fault_reason == "unauthorised_publisher"
