@@ -126,10 +126,9 @@ def plan_variant(cases: list[dict], base: dict, seed: int) -> list[dict]:
     nominal values, effect shapes, channel latencies, coloured noise and drift. A hidden
     ``sensor_delay`` becomes ``sensor_delay:<channel>`` with its delay in ``delays_s``."""
     from hydraulics_sim.diagnosis.candidates import tolerances
-    from hydraulics_sim.plants.ep_bench.bench import Bench
+    from hydraulics_sim.plants.ep_bench.diagnosis import EPBenchDiagnosis
     from hydraulics_sim.sensors import SensorModel
-    bench = Bench.from_mapping(base)
-    bands = tolerances(base, bench, "bench file")
+    bands = tolerances(base, EPBenchDiagnosis.from_mapping(base, "bench file"), "bench file")
     sensors = SensorModel({}, 1e-3).names
     rng = np.random.default_rng([seed, 25])
     out = []

@@ -16,10 +16,13 @@ from hydraulics_sim import scenarios
 from hydraulics_sim.plants.ep_bench.bench import Bench
 from hydraulics_sim.diagnosis import DiagnosisError, diagnose, metrics, recording, where
 from hydraulics_sim.plants.ep_bench import model as ep_bench
+from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.plants.ep_bench.diagnosis import EPBenchDiagnosis
 from hydraulics_sim.plants.ep_bench.layout import INPUTS
 from hydraulics_sim.sensors import SensorModel
 
 DT = 1e-3
+UNITS = {s.name: s.unit for s in load_signal_table().signals}
 
 
 @pytest.fixture(scope="module")
@@ -54,10 +57,10 @@ def test_noise_floor_read_through_a_spectral_line_and_slow_signal():
 def test_known_time_offset_is_recovered(nominal):
     inputs = scenarios.identification(10.0, seed=2)
     columns = synthetic(nominal, inputs, delay=7)
-    prepared = recording.prepare(columns, nominal)
+    prepared = recording.prepare(columns, EPBenchDiagnosis(nominal))
     sim = nominal.simulate(prepared.inputs, y0=prepared.y0)
     cols = SensorModel({}, DT).columns[prepared.columns]
-    alignment = metrics.align(prepared, sim.outputs[:, cols])
+    alignment = metrics.align(prepared, sim.outputs[:, cols], EPBenchDiagnosis.alignment_signal)
     assert alignment.lag == 7
     assert alignment.offset_s == pytest.approx(7e-3, abs=0.5e-3)
     assert alignment.signal == "coil_current"
@@ -73,7 +76,7 @@ def test_a_delay_on_one_channel_is_read_on_that_channel_alone(nominal):
     p = columns["pump_pressure"]
     columns["pump_pressure"] = np.concatenate([np.full(6, p[0]), p[:-6]])
     notes: list[str] = []
-    b = pipeline.prepare(columns, "<test>", nominal, None, 4.0, 1.0, 0.5, "stamps", notes)
+    b = pipeline.prepare(columns, "<test>", EPBenchDiagnosis(nominal), None, 4.0, 1.0, 0.5, "stamps", notes)
     assert b.alignment.lag == 0
     found = pipeline.locate(b)["channel_lags"]
     lags = {c["signal"]: c for c in found}
@@ -92,7 +95,7 @@ def test_replay_starts_from_the_rig_state_not_from_one_noisy_sample(nominal):
     the cavitation floor, and with entrained air it built pressure 0.3 s late."""
     columns = synthetic(nominal, scenarios.identification(10.0, seed=2), noise=0.0012, seed=53)
     assert columns["pump_pressure"][0] <= -0.9e5  # the draw this test is about
-    prepared = recording.prepare(columns, nominal)
+    prepared = recording.prepare(columns, EPBenchDiagnosis(nominal))
     p0 = prepared.y0[[name for name, _unit in ep_bench.STATES].index("pump_pressure")]
     assert abs(p0) < 0.6e5  # the median of 10 samples: 3 of its standard deviations (~0.2 bar)
 
@@ -113,7 +116,7 @@ def test_residual_is_localised_to_its_regime_and_band(nominal):
     noise = metrics.noise_std(rig - clean, DT)
     scale = metrics.signal_range(rig, noise)
     result = where.locate(names, rig, clean, inputs, scale, noise, DT, t > 0.5,
-                          nominal.physics["swash_max_angle"], nominal.physics["swash_min_angle"])
+                          EPBenchDiagnosis(nominal).regimes, INPUTS, UNITS)
     assert result["per_signal"][0]["signal"] == "pump_pressure"
     pressure_rows = [r for r in result["regimes"] if r["variable"] == "pump pressure"]
     assert max(pressure_rows, key=lambda r: r["density"])["regime"] == ">= 200 bar"
@@ -135,7 +138,7 @@ def test_cylinder_friction_residual_is_in_the_cylinder_after_it_first_moves(nomi
     noise = np.full(a.shape[1], 1e-12)
     t = np.arange(a.shape[0]) * DT
     result = where.locate(sensors.names, a, b, inputs, metrics.signal_range(a, noise), noise, DT, t > 0.5,
-                          nominal.physics["swash_max_angle"], nominal.physics["swash_min_angle"])
+                          EPBenchDiagnosis(nominal).regimes, INPUTS, UNITS)
     assert result["per_signal"][0]["signal"].startswith("cylinder_pressure")
     first_motion = int(np.argmax(np.abs(inputs[:, INPUTS.index("directional_valve")]) > 0.05))
     assert first_motion >= 500
@@ -523,7 +526,7 @@ def test_a_pump_only_rig_is_diagnosed_with_the_commands_and_sensors_it_has(nomin
     moved = synthetic(nominal, scenarios.identification(12.0, seed=12), noise=0.002)
     del moved["directional_valve"]
     notes: list[str] = []
-    b = pipeline.prepare(moved, "<test>", nominal, None, 4.0, 1.0, 0.5, "stamps", notes)
+    b = pipeline.prepare(moved, "<test>", EPBenchDiagnosis(nominal), None, 4.0, 1.0, 0.5, "stamps", notes)
     pipeline.noise_floor(b, 0)
     gap = dict(zip(b.prepared.signals, pipeline.nominal_gap(b, notes).held_out))
     assert gap["cylinder_position"] > 0.2, gap   # 44 % of its range: the strokes are missed
@@ -593,15 +596,15 @@ def test_tolerances_come_from_the_bench_file_and_bad_ones_are_refused(nominal):
     from hydraulics_sim.diagnosis import candidates as cand
 
     raw = load_yaml("bench_ep.yaml")
-    bands = cand.tolerances(raw, nominal)
+    bands = cand.tolerances(raw, EPBenchDiagnosis(nominal))
     for name, (lo, hi) in bands.items():
         assert lo <= nominal.physics[name] <= hi, name
     assert bands["bulk_modulus"] == (1.36e9, 1.84e9)
-    assert cand.tolerances({}, nominal)["bulk_modulus"] == pytest.approx((1.36e9, 1.84e9))   # the defaults
+    assert cand.tolerances({}, EPBenchDiagnosis(nominal))["bulk_modulus"] == pytest.approx((1.36e9, 1.84e9))   # the defaults
     for bad, says in (({"nope": [1, 2]}, "not a parameter"), ({"bulk_modulus": [2e9, 3e9]}, "contain the nominal"),
                       ({"bulk_modulus": "soft"}, "must be \\[low, high\\]"), ({"bulk_modulus": [0, 2e9]}, "positive")):
         with pytest.raises(DiagnosisError, match=says):
-            cand.tolerances({"tolerances": bad}, nominal)
+            cand.tolerances({"tolerances": bad}, EPBenchDiagnosis(nominal))
 
 
 @pytest.mark.slow

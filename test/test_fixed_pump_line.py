@@ -136,8 +136,8 @@ def test_its_own_protocol_carries_the_bernoulli_equilibrium_through_the_rig_and_
 
 def test_the_virtual_rig_runs_it_on_its_own_protocol_and_refuses_what_it_lacks():
     """``virtual_rig --plant fixed_pump_line`` takes the plant's bench file, signal table and
-    DBC, runs, and stops cleanly on SIGTERM; a valve dither or an effects list (the plant has
-    neither a valve nor an effects registry) ends it at once with one line and status 2."""
+    DBC, runs, and stops cleanly on SIGTERM; a valve dither (the plant has no valve) or an
+    effect that is not the plant's ends it at once with one line and status 2."""
     import signal
     import subprocess
     import sys
@@ -146,7 +146,7 @@ def test_the_virtual_rig_runs_it_on_its_own_protocol_and_refuses_what_it_lacks()
     command = [sys.executable, "-m", "hydraulics_can.virtual_rig", "--interface", "virtual", "--channel",
                "fixed_pump_line_cli", "--plant", "fixed_pump_line"]
     for extra, why in ((["--dither", "2"], "no valve_voltage command"), (["--effects", "valve_deadband"],
-                                                                         "no enabled_effects")):
+                                                                         "not effects of the fixed pump line")):
         refused = subprocess.run(command + extra, capture_output=True, text=True, timeout=120)
         assert refused.returncode == 2 and why in refused.stderr, refused.stderr
         assert "Traceback" not in refused.stderr

@@ -14,6 +14,7 @@ from hydraulics_can.protocol import RigProtocol
 from hydraulics_hil.paths import load_yaml
 from hydraulics_sim.diagnosis.candidates import tolerances
 from hydraulics_sim.plants.ep_bench.bench import Bench
+from hydraulics_sim.plants.ep_bench.diagnosis import EPBenchDiagnosis
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +26,7 @@ def planned():
 
 def test_nominal_values_are_drawn_inside_the_tolerances_and_differ_from_the_file(planned):
     base, cases = planned
-    bands = tolerances(base, Bench.from_mapping(base))
+    bands = tolerances(base, EPBenchDiagnosis(Bench.from_mapping(base)))
     for case in cases:
         nominal = case["variant"]["nominal"]
         assert set(nominal) == set(bands)

@@ -10,7 +10,7 @@ configured for it in the bench file (the shape of e.g. a Stribeck curve is kept,
 its size is fitted). Feedback-spring offset may take either sign.
 
 Every evaluation is a full replay of the recording through the batched solver
-(:func:`hydraulics_sim.plants.ep_bench.bench.simulate_batch`, candidates in parallel), reduced at
+(the plant's :meth:`DiagnosisModel.simulate_into`, candidates in parallel), reduced at
 once to per-window sums of squared residuals, so that training loss, held-out
 gap and bootstraps come from the same numbers.
 """
@@ -21,23 +21,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hydraulics_sim import solver
-from hydraulics_sim.plants.ep_bench.bench import Bench, simulate_batch
 from hydraulics_sim.diagnosis.metrics import Scorer, batch_window_sse
-from hydraulics_sim.plants.ep_bench import model as ep_bench
+from hydraulics_sim.diagnosis.model import DiagnosisModel
 from hydraulics_sim.diagnosis.recording import Prepared
-from hydraulics_sim.effects import EFFECTS
-from hydraulics_sim.plants.ep_bench.layout import P
-from hydraulics_sim.sensors import SensorModel
 
 RECALIBRATE = "recalibrate_nominal"
-# nominal parameters the recalibration baseline may move (the ones a bench file is least sure
-# of), each within a tolerance band [x nominal] a real rig's value may take; a bench file's
-# ``tolerances`` section (absolute bounds, SI) replaces these (:func:`tolerances`)
-RECALIBRATED = {"bulk_modulus": (0.85, 1.15), "load_valve_discharge_coefficient": (0.9, 1.1),
-                "magnet_force_gain": (0.9, 1.1), "restoring_spring_pretension": (0.8, 1.2),
-                "swash_viscous_friction": (0.2, 5.0), "cylinder_viscous_friction": (0.25, 4.0),
-                "drive_time_constant": (0.02, 2.0)}
 RECAL_ROUNDS = 4                         # pattern-search rounds of the recalibration ...
 RECAL_POINTS = 6                         # ... and the points across each band in the first
 AT_BOUND = 0.03                          # a fitted value within 3 % of its band's (log) width of an end sits on it
@@ -45,10 +33,11 @@ AT_BOUND = 0.03                          # a fitted value within 3 % of its band
 # 1.36 GPa end, where the other values had moved with it: the note "looks wrong" went unsaid)
 
 
-def tolerances(raw: dict | None, bench: Bench, source: str = "<bench>") -> dict[str, tuple[float, float]]:
+def tolerances(raw: dict | None, model: DiagnosisModel, source: str = "<bench>") -> dict[str, tuple[float, float]]:
     """The recalibration's bounds [SI] per nominal parameter: the bench file's ``tolerances``
-    section (``name: [low, high]``) or, without one, :data:`RECALIBRATED` around the nominal
-    values. Parameters whose nominal value is 0 are left out (no log factor).
+    section (``name: [low, high]``) or, without one, the plant's ``recalibrated`` factor
+    bands around the nominal values. Parameters whose nominal value is 0 are left out (no
+    log factor).
 
     Raises:
         DiagnosisError: an unknown parameter, bounds that are not two finite positive
@@ -58,25 +47,24 @@ def tolerances(raw: dict | None, bench: Bench, source: str = "<bench>") -> dict[
 
     section = (raw or {}).get("tolerances")
     if section is None:
-        return {n: (bench.physics[n] * lo, bench.physics[n] * hi) for n, (lo, hi) in RECALIBRATED.items()
-                if bench.physics.get(n, 0.0) > 0.0}
+        return {n: (model.physics[n] * lo, model.physics[n] * hi) for n, (lo, hi) in model.recalibrated.items()
+                if model.physics.get(n, 0.0) > 0.0}
     if not isinstance(section, dict):
         raise DiagnosisError(f"{source}: tolerances must map parameter names to [low, high], not {section!r}")
     out = {}
     for name, band in section.items():
-        if name not in bench.physics:
+        if name not in model.physics or name not in model.parameter_index:
             raise DiagnosisError(f"{source}: tolerances: {name!r} is not a parameter of the bench file")
         try:
             lo, hi = (float(x) for x in band)
         except (TypeError, ValueError):
             raise DiagnosisError(f"{source}: tolerances: {name} must be [low, high] in SI units, not {band!r}") from None
-        nominal = bench.physics[name]
+        nominal = model.physics[name]
         if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo <= nominal <= hi):
             raise DiagnosisError(f"{source}: tolerances: {name} = [{lo:g}, {hi:g}] must be positive and contain "
                                  f"the nominal value {nominal:g}")
         out[name] = (lo, hi)
     return out
-SIGNED = {"feedback_offset"}          # effects whose magnitude may be negative
 SCALES = np.geomspace(0.03, 30.0, 10)  # first grid of magnitudes (x configured value)
 ZOOM_ROUNDS = 3                         # refinements around the best magnitude
 ZOOM_TOP = 5                            # candidates that get the dense second grid
@@ -92,35 +80,35 @@ class Candidate:
     enters: str
     signed: bool = False
     refit: bool = False               # on in the sim already: scale 1 is the bench file's size
+    neutral: dict[str, float] = field(default_factory=dict)   # parameter -> its value with the effect off
+    index: dict[str, int] = field(default_factory=dict)       # parameter -> its slot in the parameter vector
 
     def apply(self, p: np.ndarray, scale: float) -> None:
         for key, value in self.reference.items():
-            p[P[key]] = EFFECTS[self.name].parameters[key] + scale * (value - EFFECTS[self.name].parameters[key])
+            p[self.index[key]] = self.neutral[key] + scale * (value - self.neutral[key])
 
     def values(self, scale: float) -> dict[str, float]:
-        neutral = EFFECTS[self.name].parameters
-        return {k: neutral[k] + scale * (v - neutral[k]) for k, v in self.reference.items()}
+        return {k: self.neutral[k] + scale * (v - self.neutral[k]) for k, v in self.reference.items()}
 
 
-def effect_candidates(bench: Bench, names: list[str] | None = None) -> tuple[list[Candidate], list[str]]:
+def effect_candidates(model: DiagnosisModel, names: list[str] | None = None) -> tuple[list[Candidate], list[str]]:
     """Every model effect of the registry (or those in ``names``), each with its configured
     magnitudes as the reference (scale 1). An effect the sim has on already is refit: the
     rig may show it at another size than the bench file says (scale 0 would be none of it,
     1 the bench file's), so it is a candidate like the others, not taken as exact.
     Returns (candidates, notes on the ones left out or refit)."""
     out, notes = [], []
-    for name, cls in EFFECTS.items():
+    for name in names or []:
+        if name not in model.effects:
+            notes.append(f"{name}: not a model effect of the {model.plant} plant (a sensor effect's time offset "
+                         f"is estimated by the alignment, noise is the floor the gap is measured above)")
+    for name, cls in model.effects.items():
         if names is not None and name not in names:
             continue
-        if cls.kind != "model":
-            if names is not None:
-                notes.append(f"{name}: a sensor effect; the time offset is estimated by the alignment, "
-                             f"noise is the floor the gap is measured above")
-            continue
-        refit = name in bench.enabled
-        configured = bench.effect_settings.get(name, {})
+        refit = name in model.enabled
+        configured = model.effect_settings.get(name, {})
         # (refit: scale 1 must be the sim's values exactly, unconfigured keys neutral as there)
-        reference = bench.effect_values(name) if refit else {k: configured.get(k, 0.0) for k in cls.parameters}
+        reference = model.effect_values(name) if refit else {k: configured.get(k, 0.0) for k in cls.parameters}
         if all(reference[k] == cls.parameters[k] for k in reference):
             notes.append(f"{name}: no magnitude configured in the bench file's effects section; cannot fit its scale")
             continue
@@ -128,7 +116,8 @@ def effect_candidates(bench: Bench, names: list[str] | None = None) -> tuple[lis
             notes.append(f"{name}: on in the sim configuration; its size is refit like any candidate's "
                          f"(scale 1 = the bench file's)")
         out.append(Candidate(name, reference, cls.enters + (" (on in the sim: its size refit)" if refit else ""),
-                             signed=name in SIGNED, refit=refit))
+                             signed=name in model.signed_effects, refit=refit, neutral=dict(cls.parameters),
+                             index={k: model.parameter_index[k] for k in reference}))
     return out, notes
 
 
@@ -195,33 +184,36 @@ class Evaluator:
     prepared: Prepared
     scorer: Scorer
     base: np.ndarray                  # nominal parameter vector of the sim configuration
+    model: DiagnosisModel
     progress: Callable[[int], None] = lambda n: None
     evaluations: list[Evaluation] = field(default_factory=list)
     failed: int = 0                   # runs whose outputs were not finite (scored as infinitely bad)
 
     def __post_init__(self) -> None:
-        sensors = SensorModel({}, self.prepared.dt)
-        self.columns = sensors.columns[self.prepared.columns]
-        self.limits = sensors.ranges[self.prepared.columns]   # transducer range (SensorModel.saturate)
+        self.columns = self.model.output_columns()[self.prepared.columns]
+        self.limits = self.model.sensor_ranges()[self.prepared.columns]   # transducer range
+
+    def _replay(self, params: np.ndarray, y0: np.ndarray) -> np.ndarray:
+        """(B, T-1, out_width) outputs into one reused buffer (no per-run temporaries)."""
+        n = params.shape[0]
+        if getattr(self, "_buffer", None) is None or self._buffer.shape[0] < n:
+            self._buffer = np.empty((max(n, BATCH), self.prepared.inputs.shape[0], self.model.out_width))
+        out = self._buffer[:n]
+        y0 = np.ascontiguousarray(np.broadcast_to(y0, (n, self.prepared.y0.size)), dtype=float)
+        self.model.simulate_into(y0, self.prepared.inputs, np.ascontiguousarray(params, dtype=float),
+                                 self.prepared.dt, out)
+        return out
 
     def simulate(self, params: np.ndarray, y0: np.ndarray | None = None) -> np.ndarray:
         """Measured-signal outputs (B, T-1, n_signals) of parameter sets ``params``, from
         the recording's initial state or from ``y0`` ((n,) or (B, n))."""
-        y0 = self.prepared.y0 if y0 is None else y0
-        out = simulate_batch(params, self.prepared.inputs, y0, dt=self.prepared.dt)
+        out = self._replay(params, self.prepared.y0 if y0 is None else y0)
         # what the rig's transducers would read: saturated at their range
         return np.clip(out[:, :, self.columns], self.limits[:, 0], self.limits[:, 1])
 
     def window_sse(self, params: np.ndarray) -> np.ndarray:
-        """(B, n_windows, n_signals) of parameter sets ``params``: the solver writes into
-        one reused buffer, a compiled kernel reduces it (no per-run temporaries)."""
-        n = params.shape[0]
-        if getattr(self, "_buffer", None) is None or self._buffer.shape[0] < n:
-            self._buffer = np.empty((max(n, BATCH), self.prepared.inputs.shape[0], ep_bench.OUT_WIDTH))
-        out = self._buffer[:n]
-        y0 = np.ascontiguousarray(np.broadcast_to(self.prepared.y0, (n, self.prepared.y0.size)))
-        solver.simulate_batch(y0, self.prepared.inputs, np.ascontiguousarray(params), self.prepared.dt,
-                              solver.atol_for(solver.DEFAULT_RTOL), solver.DEFAULT_RTOL, out)
+        """(B, n_windows, n_signals) of parameter sets ``params``, reduced by a compiled kernel."""
+        out = self._replay(params, self.prepared.y0)
         sc = self.scorer
         return batch_window_sse(out, self.columns, np.ascontiguousarray(self.limits[:, 0]),
                                 np.ascontiguousarray(self.limits[:, 1]), sc.sim_slice.start, sc.rig, sc.scale,
@@ -364,7 +356,7 @@ def _parabola(scales: list[float], losses: list[float]) -> float | None:
     return xm
 
 
-def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tuple[float, float]] | None = None,
+def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[str, tuple[float, float]] | None = None,
                       iterations: int = 4, step: float = 0.05, start: dict[str, float] | None = None,
                       effect: Candidate | None = None, wide: bool | None = None) -> Fit:
     """Baseline: the nominal parameters within ``bounds`` (:func:`tolerances`) fitted on
@@ -382,10 +374,10 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tupl
     the search then skips the first, band-wide round unless ``wide``. ``effect``: fit that candidate's
     scale jointly, as one more coordinate (log of its magnitude within SCALES' range, its
     sign kept from ``start[effect.name]``, which must then be given)."""
-    bounds = tolerances(None, bench) if bounds is None else bounds
-    names = [n for n in bounds if bench.physics.get(n, 0.0) > 0.0 and bounds[n][1] > bounds[n][0]]
-    lower = [np.log(bounds[n][0] / bench.physics[n]) for n in names]
-    upper = [np.log(bounds[n][1] / bench.physics[n]) for n in names]
+    bounds = tolerances(None, model) if bounds is None else bounds
+    names = [n for n in bounds if model.physics.get(n, 0.0) > 0.0 and bounds[n][1] > bounds[n][0]]
+    lower = [np.log(bounds[n][0] / model.physics[n]) for n in names]
+    upper = [np.log(bounds[n][1] / model.physics[n]) for n in names]
     sign = 1.0
     if effect is not None:
         sign = float(np.sign(start[effect.name]) or 1.0)
@@ -406,7 +398,7 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tupl
     def params_for(theta: np.ndarray) -> np.ndarray:
         p = evaluator.base.copy()
         for name, t in zip(names, theta):
-            p[P[name]] = bench.physics[name] * np.exp(t)
+            p[model.parameter_index[name]] = model.physics[name] * np.exp(t)
         if effect is not None:
             effect.apply(p, sign * np.exp(theta[-1]))
         return p
@@ -502,7 +494,7 @@ def fit_recalibration(evaluator: Evaluator, bench: Bench, bounds: dict[str, tupl
         else:
             lam *= 100
     evaluator.evaluations.extend(evals)
-    parameters = {n: bench.physics[n] * current.settings[n] for n in names}
+    parameters = {n: model.physics[n] * current.settings[n] for n in names}
     fitted = np.log(np.array([current.settings[n] for n in names]))
     width = np.maximum(width[:n_nominal], 1e-12)
     lower, upper = lower[:n_nominal], upper[:n_nominal]

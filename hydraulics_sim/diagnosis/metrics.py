@@ -34,7 +34,6 @@ import scipy.fft
 from scipy import signal as sps
 
 from hydraulics_sim.diagnosis.recording import DiagnosisError, Prepared
-from hydraulics_sim.sensors import SensorModel
 
 NOISE_BAND = (0.4, 1.0)  # fraction of Nyquist over which the residual's white floor is read
 FLOOR_DRAWS = 8          # fake rigs averaged for the floor (Scorer.set_floor)
@@ -75,14 +74,14 @@ class Alignment:
         return slice(lo, hi + 1), slice(lo + 1 + self.lag, hi + 2 + self.lag)
 
 
-def align(prepared: Prepared, sim: np.ndarray, max_lag_s: float = 0.05) -> Alignment:
+def align(prepared: Prepared, sim: np.ndarray, signal: str | None = None, max_lag_s: float = 0.05) -> Alignment:
     """Estimate the time offset between the recorded commands and sensors against the
-    nominal sim ``sim`` (T-1, n_signals). Read from the coil current when it is
-    recorded (its RL dynamics, seed 002 (11), are the best-known part of the model and
-    no hydraulic effect moves it), else from all signals together."""
+    nominal sim ``sim`` (T-1, n_signals). Read from ``signal`` when it is recorded and
+    moves (the plant's best-known dynamics that no effect moves: the EP bench's coil
+    current, its RL circuit of seed 002 (11)), else from all signals together."""
     n = prepared.time.size
-    use = [prepared.signals.index("coil_current")] if "coil_current" in prepared.signals else list(range(sim.shape[1]))
-    if "coil_current" in prepared.signals and np.std(prepared.measured[:, use[0]]) < 1e-3:
+    use = [prepared.signals.index(signal)] if signal in prepared.signals else list(range(sim.shape[1]))
+    if signal in prepared.signals and np.std(prepared.measured[:, use[0]]) < 1e-3:
         use = list(range(sim.shape[1]))
     scale = np.std(prepared.measured[:, use], axis=0) + 1e-12
     max_lag = int(round(max_lag_s / prepared.dt))
@@ -390,7 +389,7 @@ class Scorer:
         return np.sqrt(self.capped(sse, windows) / np.maximum(raw, 1e-300))
 
 
-def check_units(prepared: Prepared, sim: np.ndarray) -> None:
+def check_units(prepared: Prepared, sim: np.ndarray, ranges: np.ndarray) -> None:
     """A recorded signal whose span differs from the sim's by a factor typical of a
     unit mix-up (bar vs Pa, deg vs rad, l/min vs m^3/s ...) is an error, not a gap.
 
@@ -399,7 +398,6 @@ def check_units(prepared: Prepared, sim: np.ndarray) -> None:
     """
     known = {1e-5: "bar instead of Pa", 1e-6: "MPa instead of Pa", 180 / np.pi: "degrees instead of rad",
              6e4: "l/min instead of m^3/s", 1e3: "mm or milli-units instead of SI", 30 / np.pi: "rpm instead of rad/s"}
-    ranges = SensorModel({}, prepared.dt).ranges[prepared.columns]
     for j, name in enumerate(prepared.signals):
         rig = np.percentile(np.abs(prepared.measured[:, j]), 99)
         model = np.percentile(np.abs(sim[:, j]), 99)
@@ -415,4 +413,4 @@ def check_units(prepared: Prepared, sim: np.ndarray) -> None:
             hint = f" ({known[guess]}?)" if abs(np.log(ratio / guess)) < 0.7 else ""
             raise DiagnosisError(f"{prepared.source}: {name} is {ratio:.3g} times what the sim predicts for the "
                                  f"recorded commands{hint}; the recording must be in SI units "
-                                 f"(config/signals.yaml)")
+                                 f"(the plant's signal table)")

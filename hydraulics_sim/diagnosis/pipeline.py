@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from hydraulics_hil.paths import load_yaml
-from hydraulics_sim.plants.ep_bench.bench import Bench
+from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.diagnosis import candidates as cand
 from hydraulics_sim.diagnosis import metrics, recording, where
+from hydraulics_sim.diagnosis.model import DiagnosisModel, model_for
 from hydraulics_sim.diagnosis.recording import DiagnosisError
 
 GAP_SIGNIFICANT = 0.002     # total held-out gap (fraction of range) below which the sim agrees within noise
@@ -132,7 +133,7 @@ class Baseline:
     """Stage *prepare*: the recording replayed by the nominal sim, aligned, and the scoring
     set up (split into training and held-out blocks, noise per signal, signal ranges)."""
 
-    bench: Bench
+    model: DiagnosisModel              # the plant as the diagnosis sees it (its bench file's values)
     source: str
     prepared: recording.Prepared
     effects: list                      # candidate effects (hydraulics_sim.diagnosis.candidates.Candidate)
@@ -148,6 +149,11 @@ class Baseline:
     scale: np.ndarray                  # signal range per signal (SI units)
     scorer: metrics.Scorer
     tolerances: dict = field(default_factory=dict)   # recalibration bounds [SI] (candidates.tolerances)
+    table: object = None                             # the plant's signal table (hydraulics_hil.signals)
+
+    @property
+    def units(self) -> dict[str, str]:
+        return {sig.name: sig.unit for sig in self.table.signals}
 
     @property
     def inputs(self) -> np.ndarray:
@@ -195,34 +201,36 @@ class HowFar:
     after: np.ndarray | None           # the replay with them, aligned (None: nothing added)
 
 
-def load_recording(path: str | Path | dict, partial: bool, notes: list[str]) -> tuple[dict, str]:
-    """Columns and a name of the recording (CSV, bag directory or columns)."""
+def load_recording(path: str | Path | dict, partial: bool, notes: list[str],
+                   signals: str = "signals.yaml") -> tuple[dict, str]:
+    """Columns and a name of the recording (CSV, bag directory or columns), read with the
+    plant's signal table ``signals``."""
     if isinstance(path, dict):
         return path, "<columns>"
     damaged: list = []
-    columns = recording.load(path, partial, damaged)
+    columns = recording.load(path, partial, damaged, signals)
     if damaged:
         notes.append(f"{len(damaged)} damaged messages or unreadable parts of the bag left out (--partial): "
                      + "; ".join(f"{t:.3f} s {why}" for t, _topic, why in damaged[:3]))
     return columns, str(path)
 
 
-def prepare(columns: dict, source: str, bench: Bench, candidates: list[str] | None, block_s: float,
+def prepare(columns: dict, source: str, model: DiagnosisModel, candidates: list[str] | None, block_s: float,
             window_s: float, warmup_s: float, time_base: str, notes: list[str],
-            tolerances: dict | None = None) -> Baseline:
+            tolerances: dict | None = None, table=None) -> Baseline:
     """Stage *prepare*: check and resample the recording, pick the candidates, replay it with
     the nominal sim, check the units, remove the time offset, split, read the noise."""
-    prepared = recording.prepare(columns, bench, source, min_duration_s=warmup_s + 2 * block_s,
-                                 time_base=time_base, notes=notes)
-    effect_list, candidate_notes = cand.effect_candidates(bench, candidates)
+    prepared = recording.prepare(columns, model, source, min_duration_s=warmup_s + 2 * block_s,
+                                 time_base=time_base, notes=notes, table=table)
+    effect_list, candidate_notes = cand.effect_candidates(model, candidates)
     notes += candidate_notes
     if not effect_list:
         raise DiagnosisError(f"no candidate effects to try: {notes}")
-    base = bench.parameter_vector()
-    evaluator = cand.Evaluator(prepared, None, base)  # scorer set below
+    base = model.parameter_vector()
+    evaluator = cand.Evaluator(prepared, None, base, model)  # scorer set below
     nominal = evaluator.simulate(base[None, :])[0]
-    metrics.check_units(prepared, nominal)
-    alignment = metrics.align(prepared, nominal)
+    metrics.check_units(prepared, nominal, evaluator.limits)
+    alignment = metrics.align(prepared, nominal, model.alignment_signal)
     sim_slice, rig_slice = alignment.slices(prepared.time.size)
     rig = prepared.measured[rig_slice]
     time_axis = prepared.time[1:][sim_slice]
@@ -240,10 +248,11 @@ def prepare(columns: dict, source: str, bench: Bench, candidates: list[str] | No
         notes.append(f"the sensors lag the commands by {1e3 * alignment.offset_s:.1f} ms more than the sim "
                      f"(from {alignment.signal}): removed before the analysis (a transport/sensor delay or an "
                      f"offset between the command and sensor clocks)")
-    return Baseline(bench=bench, source=source, prepared=prepared, effects=effect_list, base=base,
+    return Baseline(model=model, source=source, prepared=prepared, effects=effect_list, base=base,
                     evaluator=evaluator, nominal=nominal, alignment=alignment, sim_slice=sim_slice, rig=rig,
                     time_axis=time_axis, split=sp, noise=noise, scale=scale, scorer=scorer,
-                    tolerances=cand.tolerances(None, bench) if tolerances is None else tolerances)
+                    tolerances=cand.tolerances(None, model) if tolerances is None else tolerances,
+                    table=table or load_signal_table())
 
 
 def noise_floor(b: Baseline, seed: int) -> None:
@@ -251,7 +260,7 @@ def noise_floor(b: Baseline, seed: int) -> None:
     (replays from initial states drawn within the sensor noise); the scorer reads gaps above it."""
     floor_rng = np.random.default_rng([seed, 1])
     y0_draws = b.prepared.y0 + floor_rng.standard_normal((metrics.FLOOR_DRAWS, b.prepared.y0.size)) * \
-        recording.initial_state_std(b.prepared, b.noise)
+        b.model.initial_state_std(b.prepared.signals, b.noise, b.prepared.dt, b.prepared.y0.size)
     replays = b.evaluator.simulate(np.repeat(b.base[None, :], metrics.FLOOR_DRAWS, axis=0), y0=y0_draws)
     b.scorer.set_floor(replays, b.evaluator.limits, b.nominal, floor_rng)
 
@@ -259,8 +268,7 @@ def noise_floor(b: Baseline, seed: int) -> None:
 def locate(b: Baseline) -> dict:
     """Stage *locate* (WHERE): the gap by signal, operating regime, frequency band and time window."""
     loc = where.locate(b.prepared.signals, b.rig, b.nominal[b.sim_slice], b.inputs, b.scale, b.noise,
-                       b.prepared.dt, b.split.window >= 0, b.bench.physics["swash_max_angle"],
-                       b.bench.physics["swash_min_angle"])
+                       b.prepared.dt, b.split.window >= 0, b.model.regimes, b.model.inputs, b.units)
     for w in loc["windows"]:
         w["start_s"] = float(b.time_axis[w["start_index"]])
         w["end_s"] = w["start_s"] + 0.5
@@ -325,7 +333,7 @@ def fit(b: Baseline, gap: Gap, seed: int, delays: list | None = None) -> Fits:
     scorer, sp, effect_list = b.scorer, b.split, b.effects
     delays = list(delays or [])
     fits = cand.fit_effects(b.evaluator, effect_list)
-    recal = cand.fit_recalibration(b.evaluator, b.bench, b.tolerances)
+    recal = cand.fit_recalibration(b.evaluator, b.model, b.tolerances)
     all_fits = {**fits, **cand.fit_delays(scorer, b.nominal, delays), cand.RECALIBRATE: recal}
     candidate_of = {c.name: c for c in [*effect_list, *delays]}
     names = list(all_fits)
@@ -487,7 +495,7 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
         # coefficient off: from its size alone, 1.2, the search ended at -25 %; from 1, at
         # -91 %)
         starts = [s] + ([float(np.sign(s) or 1.0)] if abs(abs(s) - 1.0) > 0.1 else [])
-        fitted = min((cand.fit_recalibration(b.evaluator, b.bench, b.tolerances, iterations=2,
+        fitted = min((cand.fit_recalibration(b.evaluator, b.model, b.tolerances, iterations=2,
                                              start={c.name: x}, effect=c, wide=True) for x in starts),
                      key=lambda f: scorer.train_loss(f.best.sse))
         scale = fitted.best.settings[c.name]
@@ -521,8 +529,8 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
             # no-effect variant rig: drive speed ripple at 0.54 % of range against 0.82 % for
             # the recalibration; searched again from the ripple's nominal values, the
             # recalibration alone read "recalibrate", 93 % shrink)
-            start = {n: v / b.bench.physics[n] for n, v in best["parameters"][cand.RECALIBRATE].items()}
-            ablated = cand.fit_recalibration(b.evaluator, b.bench, b.tolerances, iterations=2, start=start, wide=False)
+            start = {n: v / b.model.physics[n] for n, v in best["parameters"][cand.RECALIBRATE].items()}
+            ablated = cand.fit_recalibration(b.evaluator, b.model, b.tolerances, iterations=2, start=start, wide=False)
             ablated_gap = held(ablated.best.sse)
             recal_gap = min(recal_gap, ablated_gap)
             outcome["ablated_gap_pct"] = 100 * ablated_gap
@@ -548,7 +556,7 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
     c = next(c for c in top if c.name == best["effect"])
     nominal = best["parameters"][cand.RECALIBRATE]
     if clear:
-        moved = ", ".join(f"{n} {v:.4g}" for n, v in nominal.items() if abs(v / b.bench.physics[n] - 1.0) > 0.01)
+        moved = ", ".join(f"{n} {v:.4g}" for n, v in nominal.items() if abs(v / b.model.physics[n] - 1.0) > 0.01)
         values = ", ".join(f"{k} = {v:.4g}" for k, v in best["parameters"][c.name].items())
         outcome.update(verdict="effect", named=[c.name], recalibrated=nominal,
                        text=f"{c.name} ({values}) with the nominal values recalibrated within their tolerances "
@@ -569,7 +577,7 @@ def _with_nominal(b: Baseline, values: dict[str, float]) -> np.ndarray:
     """The nominal parameter vector with the recalibrated ``values`` [SI] put in."""
     p = b.base.copy()
     for name, value in values.items():
-        p[cand.P[name]] = value
+        p[b.model.parameter_index[name]] = value
     return p
 
 
@@ -660,12 +668,20 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
         DiagnosisError: unreadable recording, missing signals, wrong units, too short.
     """
     started = _time.monotonic()
+    from hydraulics_sim.plants import plant_files
+
     raw = load_yaml(config)
-    bench = Bench.from_mapping(raw, str(config), effects=effects)
-    tolerances = cand.tolerances(raw, bench, str(config))
+    try:
+        model = model_for(raw, str(config), effects)
+    except ValueError as error:   # (a plant's bench file check)
+        raise DiagnosisError(str(error)) from None
+    signals = plant_files(model.plant).signals
+    table = load_signal_table(signals)
+    tolerances = cand.tolerances(raw, model, str(config))
     notes: list[str] = []
-    columns, source = load_recording(recording_path, partial, notes)
-    b = prepare(columns, source, bench, candidates, block_s, window_s, warmup_s, time_base, notes, tolerances)
+    columns, source = load_recording(recording_path, partial, notes, signals)
+    b = prepare(columns, source, model, candidates, block_s, window_s, warmup_s, time_base, notes, tolerances,
+                table)
     noise_floor(b, seed)
     loc = locate(b)
     notes += channel_lag_notes(loc["channel_lags"])
@@ -681,7 +697,8 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     far = how_far(b, gap, fits, selection)
     traces = {"time": b.time_axis, "rig": b.rig, "nominal": b.nominal[b.sim_slice], "inputs": b.inputs,
               "held_out_mask": np.isin(b.split.window, b.split.held_out), "scale": b.scale,
-              "where_spectrum": loc["spectrum"]}
+              "where_spectrum": loc["spectrum"],
+              "map_axis": b.model.map_axis({name: b.rig[:, j] for j, name in enumerate(b.prepared.signals)})}
     if far.after is not None:
         traces["after"] = far.after
     sp = b.split
@@ -693,7 +710,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
                      split={"block_s": block_s, "window_s": window_s, "warmup_s": warmup_s,
                             "train_windows": int(sp.train.size), "held_out_windows": int(sp.held_out.size),
                             "rule": "alternating blocks: even blocks train, odd blocks held out",
-                            "excitation_difference": _excitation_difference(b.inputs, sp)},
+                            "excitation_difference": _excitation_difference(b.inputs, sp, b.model, b.table)},
                      traces=traces)
 
 
@@ -784,15 +801,19 @@ def _decide(ranking: list[dict], before_total: float, effect_list) -> tuple[dict
                      f"top in {100 * best['p_top']:.0f} % of bootstrap resamples)"}, [best["candidate"]])
 
 
-def _excitation_difference(inputs: np.ndarray, sp: metrics.Split) -> dict:
-    """How the training and held-out commands differ: RMS rate of change of the valve
-    voltage (steps give large, smooth sweeps small) and its std, per split."""
-    from hydraulics_sim.plants.ep_bench.layout import INPUTS
-    v = inputs[:, INPUTS.index("valve_voltage")]
+def _excitation_difference(inputs: np.ndarray, sp: metrics.Split, model: DiagnosisModel, table) -> dict:
+    """How the training and held-out commands differ: RMS rate of change of the plant's
+    first excitation command (the EP bench: the valve voltage; steps give large, smooth
+    sweeps small) and its std, per split. A step: a change of more than 1/960 of the
+    command's range in one sample (0.05 V of the valve's 48 V)."""
+    name = model.excitation[0][0] if model.excitation else model.inputs[0]
+    signal = table.by_name(name)
+    v = inputs[:, model.inputs.index(name)]
     rate = np.abs(np.diff(v, prepend=v[0]))
+    step = (signal.maximum - signal.minimum) / 960.0
     out = {}
-    for name, windows in (("train", sp.train), ("held_out", sp.held_out)):
+    for split_name, windows in (("train", sp.train), ("held_out", sp.held_out)):
         m = np.isin(sp.window, windows)
-        out[name] = {"valve_voltage_std_V": float(np.std(v[m])),
-                     "valve_voltage_step_fraction": float(np.mean(rate[m] > 0.05))}
+        out[split_name] = {f"{name}_std_{signal.unit}": float(np.std(v[m])),
+                           f"{name}_step_fraction": float(np.mean(rate[m] > step))}
     return out

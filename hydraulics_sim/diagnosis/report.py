@@ -88,24 +88,29 @@ def _gap_bars(d) -> str:
     return _png(fig)
 
 
-def _regime_map(d, bench_swash_max: float) -> str:
+def _regime_map(d) -> str:
+    """The residual density over pump pressure and the plant's second map variable
+    (``traces["map_axis"]``: :meth:`DiagnosisModel.map_axis`); none without either."""
     import matplotlib.pyplot as plt
     tr = d.traces
+    if tr.get("map_axis") is None or "pump_pressure" not in d.signals:
+        return "<p>(no regime map for this plant or recording)</p>"
+    values, label, edges = tr["map_axis"]
     keep = tr["time"] >= d.split["warmup_s"]
     rig = tr["rig"][keep]
     resid = ((rig - tr["nominal"][keep]) / tr["scale"]) ** 2
     noise = np.array([(d.noise[s] / tr["scale"][j]) ** 2 for j, s in enumerate(d.signals)])
     excess = np.mean(resid - noise, axis=1)
     p = rig[:, d.signals.index("pump_pressure")] / 1e5
-    alpha = np.tan(np.clip(rig[:, d.signals.index("swash_angle")], 0, None)) / np.tan(bench_swash_max)
-    pe, ae = np.linspace(0, max(p.max(), 1.0), 9), np.linspace(0, 1.05, 8)
-    total, _, _ = np.histogram2d(p, alpha, [pe, ae], weights=excess)
-    count, _, _ = np.histogram2d(p, alpha, [pe, ae])
+    x = values[keep]
+    pe = np.linspace(0, max(p.max(), 1.0), 9)
+    total, _, _ = np.histogram2d(p, x, [pe, edges], weights=excess)
+    count, _, _ = np.histogram2d(p, x, [pe, edges])
     density = np.where(count > 50, total / np.maximum(count, 1), np.nan) / max(excess.mean(), 1e-300)
     fig, ax = plt.subplots(figsize=(6, 4))
-    im = ax.pcolormesh(ae, pe, density, cmap="magma_r", shading="flat")
+    im = ax.pcolormesh(edges, pe, density, cmap="magma_r", shading="flat")
     fig.colorbar(im, ax=ax, label="residual density (1 = average)")
-    ax.set_xlabel("displacement ratio [1]")
+    ax.set_xlabel(label)
     ax.set_ylabel("pump pressure [bar]")
     ax.set_title("where the nominal sim departs (noise removed)", fontsize=9)
     return _png(fig)
@@ -138,11 +143,9 @@ def write_report(d, out_dir: Path) -> Path:
     """Write ``report.html`` and ``summary.json`` into ``out_dir``; returns the HTML path."""
     import matplotlib
     matplotlib.use("Agg")
-    from hydraulics_hil.paths import load_yaml
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = d.summary()
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
-    swash_max = float(load_yaml(d.config)["parameters"]["swash_max_angle"])
     top = [r["signal"] for r in d.where["per_signal"][:4]]
     ranking_rows = []
     for r in d.ranking:
@@ -181,7 +184,7 @@ def write_report(d, out_dir: Path) -> Path:
              _table(d.where["per_signal"], [("signal", "signal"), ("unit", "unit"), ("gap_pct", "gap %"),
                                             ("nrmse_pct", "NRMSE % (incl. noise)"), ("noise_pct", "noise %"),
                                             ("rmse", "RMSE [unit]"), ("range", "range [unit]")]),
-             "<h2>Where: operating regime</h2>", _regime_map(d, swash_max),
+             "<h2>Where: operating regime</h2>", _regime_map(d),
              _table(regimes, [("variable", "variable"), ("regime", "regime"), ("fraction_pct", "% of time"),
                               ("density", "residual density"), ("share_pct", "% of residual"),
                               ("worst_signal", "worst signal"), ("worst_gap_pct", "its gap %")]),

@@ -2,8 +2,9 @@
 adapters for the sim node and the virtual rig. Pick one with the sim node's ``plant``
 parameter or the virtual rig's ``--plant``; add one by writing its folder (a class with
 the :class:`Plant` methods in its ``plant.py``; in its ``__init__.py`` the names of its
-config files, ``SIGNALS``, ``DBC`` and ``BENCH``), its config files, and one line in
-:data:`PLANTS` (or calling :func:`register_plant`).
+config files, ``SIGNALS``, ``DBC`` and ``BENCH``, and, for the gap diagnosis, ``DIAGNOSIS``:
+its :class:`hydraulics_sim.diagnosis.model.DiagnosisModel`), its config files, and one
+line in :data:`PLANTS` (or calling :func:`register_plant`).
 
 The registry names the classes as ``module:Class`` and imports a plant only when it is
 made, so that the solver and the other cores can import a plant's model without
@@ -60,15 +61,20 @@ class PlantFiles(NamedTuple):
     bench: str
 
 
-def plant_files(name: str) -> PlantFiles:
-    """The config files plant ``name``'s package declares (``SIGNALS``, ``DBC``, ``BENCH``),
-    read without importing its model."""
+def plant_package(name: str):
+    """Plant ``name``'s package (``plants/<name>/__init__.py``), without importing its model."""
     try:
         entry = PLANTS[name]
     except KeyError:
         raise KeyError(f"unknown plant {name!r}; available: {', '.join(sorted(PLANTS))}") from None
     module = entry.partition(":")[0] if isinstance(entry, str) else entry.__module__
-    package = importlib.import_module(module.rsplit(".", 1)[0])
+    return importlib.import_module(module.rsplit(".", 1)[0])
+
+
+def plant_files(name: str) -> PlantFiles:
+    """The config files plant ``name``'s package declares (``SIGNALS``, ``DBC``, ``BENCH``),
+    read without importing its model."""
+    package = plant_package(name)
     missing = [k for k in ("SIGNALS", "DBC", "BENCH") if not hasattr(package, k)]
     if missing:
         raise KeyError(f"plant {name!r}: its package {package.__name__} does not name its {', '.join(missing)}")

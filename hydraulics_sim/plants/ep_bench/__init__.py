@@ -5,10 +5,13 @@ throttle bench (detailed and reduced-order models).
 - ``model.py``: the numba right-hand side and outputs, each term citing its seed equation;
 - ``bench.py``: a bench file (``config/bench_ep.yaml``) -> parameter vector; ``simulate``,
   ``simulate_batch`` and the Radau reference ``reference_simulate``;
-- ``plant.py``: the step-by-step adapter the sim node and the virtual rig run.
+- ``plant.py``: the step-by-step adapter the sim node and the virtual rig run;
+- ``diagnosis.py``: the plant as the gap diagnosis sees it.
 """
 
 # the plant's config files (config/): its signal table, its CAN protocol, its default bench file
 SIGNALS = "signals.yaml"
 DBC = "rig.dbc"
 BENCH = "bench_ep.yaml"
+# its gap diagnosis (hydraulics_sim.diagnosis.model.DiagnosisModel)
+DIAGNOSIS = "hydraulics_sim.plants.ep_bench.diagnosis:EPBenchDiagnosis"

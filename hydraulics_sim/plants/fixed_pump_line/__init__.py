@@ -6,3 +6,5 @@
 SIGNALS = "fixed_pump_line/signals.yaml"
 DBC = "fixed_pump_line/rig.dbc"
 BENCH = "bench_fixed_pump.yaml"
+# its gap diagnosis (hydraulics_sim.diagnosis.model.DiagnosisModel)
+DIAGNOSIS = "hydraulics_sim.plants.fixed_pump_line.diagnosis:FixedPumpLineDiagnosis"

@@ -18,6 +18,7 @@ Equations:
 Integration: backward Euler over each step (L-stable, so the stiff pressure
 state is stable at any step), solved exactly: the throttle term is linear in
 ``s = sqrt(p)``, so each branch of the relief characteristic gives a quadratic.
+The effects (pump leakage, entrained air, drive speed droop) are in :mod:`.model`.
 """
 from __future__ import annotations
 
@@ -25,38 +26,49 @@ import math
 
 import numpy as np
 
+from hydraulics_sim.plants.fixed_pump_line import model
+from hydraulics_sim.plants.fixed_pump_line.bench import FixedPumpBench
+
 
 class FixedPumpLine:
-    """Fixed pump + line volume + throttle + relief (see module docstring).
+    """Fixed pump + line volume + throttle + relief (see module docstring), one step at a
+    time through the compiled step of :mod:`.model` (the diagnosis replays the same).
 
     Args:
-        params: ``displacement_m3_per_rev``, ``line_volume_m3``, ``bulk_modulus_pa``,
+        params: a bench file's contents (``config/bench_fixed_pump.yaml``): the nominal
+            values ``displacement_m3_per_rev``, ``line_volume_m3``, ``bulk_modulus_pa``,
             ``density_kg_m3``, ``discharge_coefficient``, ``load_valve_area_m2``,
             ``relief_crack_pa``, ``relief_gradient_m3_s_pa``, ``drive_time_constant_s``,
-            ``initial_pressure_pa``.
+            ``initial_pressure_pa``; its ``enabled_effects`` are on at their ``effects`` sizes.
     """
 
-    sensor_names = ("pump_pressure", "drive_speed", "pump_flow", "load_flow")
-    command_names = ("drive_speed_setpoint", "load_valve_opening", "enable")
+    sensor_names = model.OUTPUTS
+    command_names = model.INPUTS
 
     def __init__(self, params: dict) -> None:
-        required = ("displacement_m3_per_rev", "line_volume_m3", "bulk_modulus_pa", "density_kg_m3",
-                    "discharge_coefficient", "load_valve_area_m2", "relief_crack_pa",
-                    "relief_gradient_m3_s_pa", "drive_time_constant_s")
-        missing = [k for k in required if k not in params]
-        if missing:
-            raise ValueError(f"fixed_pump_line: missing parameters {missing}")
-        self.p = {k: float(v) for k, v in params.items()}
-        for key in required:
-            if not self.p[key] > 0:
-                raise ValueError(f"fixed_pump_line: {key} must be positive, got {self.p[key]}")
+        self.bench = FixedPumpBench.from_mapping(params, "plant_config")
+        self.p = dict(self.bench.physics)
+        self.vector = self.bench.parameter_vector()
+        self._y = np.zeros(2)
+        self._out = np.zeros(4)
         self.reset()
 
     def reset(self) -> None:
-        self.pressure = self.p.get("initial_pressure_pa", 0.0)
-        self.omega = 0.0
-        self._pump_flow = 0.0
-        self._load_flow = 0.0
+        self._y[:] = self.bench.initial_state()
+        self._out[:] = 0.0
+        self._out[0] = self._y[0]
+
+    @property
+    def pressure(self) -> float:
+        return float(self._y[0])
+
+    @pressure.setter
+    def pressure(self, value: float) -> None:
+        self._y[0] = value
+
+    @property
+    def omega(self) -> float:
+        return float(self._y[1])
 
     def throttle_coefficient(self, opening: float) -> float:
         """``k`` in ``Q_L = k sqrt(p)`` [m^3/s/Pa^0.5] (seed 000 Eq. (2))."""
@@ -72,29 +84,7 @@ class FixedPumpLine:
 
     def step(self, command: np.ndarray, dt: float) -> None:
         omega_ref, opening, enable = (float(c) for c in command)
-        if enable < 0.5:
-            omega_ref = 0.0
-        # drive lag, backward Euler
-        tau = self.p["drive_time_constant_s"]
-        self.omega = (self.omega + dt / tau * omega_ref) / (1.0 + dt / tau)
-        q_pump = self.pump_flow(self.omega)
-        k = self.throttle_coefficient(opening)
-        c = dt * self.p["bulk_modulus_pa"] / self.p["line_volume_m3"]
-        # backward Euler: p1 = p0 + c (q_pump - k sqrt(p1) - G (p1 - pc)^+), for p1 >= 0
-        p0 = max(self.pressure, 0.0)
-        p1 = self._solve_quadratic(1.0, c * k, -(p0 + c * q_pump))
-        pc, g = self.p["relief_crack_pa"], self.p["relief_gradient_m3_s_pa"]
-        if p1 > pc:  # relief branch: (1 + c g) s^2 + c k s - (p0 + c q + c g pc) = 0
-            p1 = self._solve_quadratic(1.0 + c * g, c * k, -(p0 + c * q_pump + c * g * pc))
-        self.pressure = p1
-        self._pump_flow = q_pump
-        self._load_flow = k * math.sqrt(p1)
-
-    @staticmethod
-    def _solve_quadratic(a: float, b: float, c: float) -> float:
-        """Non-negative root s of a s^2 + b s + c = 0 (c <= 0), returned as p = s^2."""
-        s = (-b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a)
-        return max(s, 0.0) ** 2
+        model.step(self._y, self.vector, omega_ref, opening, enable, dt, self._out)
 
     def sensors(self) -> np.ndarray:
-        return np.array([self.pressure, self.omega, self._pump_flow, self._load_flow])
+        return self._out.copy()

@@ -1,0 +1,116 @@
+"""The plant contract of the gap diagnosis: what a plant declares so that the stages
+(prepare, noise floor, locate, fit, select, how far) run on its recordings.
+
+A plant provides a subclass of :class:`DiagnosisModel` in ``plants/<name>/diagnosis.py``
+and names it in its package (``DIAGNOSIS = "module:Class"``); :func:`model_for` builds
+it from a bench file. Nothing in :mod:`hydraulics_sim.diagnosis` names a plant's states
+or parameters: they come through this class.
+"""
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping
+
+import numpy as np
+
+
+class DiagnosisModel:
+    """One plant as the diagnosis sees it, built from a bench file.
+
+    Attributes a subclass sets:
+        plant: the plant's name (``plants.PLANTS``).
+        inputs: the replay's command signals, in the order of its input columns.
+        assumed_commands: command -> (value held when not recorded, what that means).
+        required_sensors: signals without which a recording cannot be judged.
+        sensor_names: the measurable outputs (signal-table names), in the order of
+            :meth:`output_columns` and :meth:`sensor_ranges`.
+        alignment_signal: the signal the global command-to-sensor lag is read from when
+            recorded (the best-known dynamics, moved by no effect); None: all signals.
+        excitation: (command, least std) pairs: a recording in which none of them moves
+            this much has nothing to diagnose from.
+        physics: nominal parameter name -> value (SI), as the bench file says.
+        parameter_index: parameter name -> its slot in :meth:`parameter_vector`.
+        effects: effect name -> its class (``parameters``: the neutral values, ``enters``).
+        enabled: the effects the sim has on.
+        effect_settings: effect -> its parameters as configured (a fit's scale 1).
+        signed_effects: effects whose magnitude may be negative.
+        recalibrated: nominal parameter -> (low, high) factor band a rig's value may take
+            when the bench file has no ``tolerances``.
+        out_width: columns of :meth:`simulate_into`'s output.
+    """
+
+    plant: str
+    inputs: tuple[str, ...]
+    assumed_commands: Mapping[str, tuple[float, str]] = {}
+    required_sensors: tuple[str, ...] = ()
+    sensor_names: tuple[str, ...]
+    alignment_signal: str | None = None
+    excitation: tuple[tuple[str, float], ...] = ()
+    physics: Mapping[str, float]
+    parameter_index: Mapping[str, int]
+    effects: Mapping[str, type]
+    enabled: tuple[str, ...] = ()
+    effect_settings: Mapping[str, Mapping[str, float]] = {}
+    signed_effects: frozenset[str] = frozenset()
+    recalibrated: Mapping[str, tuple[float, float]] = {}
+    out_width: int
+
+    def effect_values(self, name: str) -> dict[str, float]:
+        """An effect's parameters as the sim runs it (configured if on, else neutral)."""
+        raise NotImplementedError
+
+    def parameter_vector(self) -> np.ndarray:
+        """The sim's parameter vector (nominal values and the effects on)."""
+        raise NotImplementedError
+
+    def output_columns(self) -> np.ndarray:
+        """The column of each of :attr:`sensor_names` in :meth:`simulate_into`'s output."""
+        raise NotImplementedError
+
+    def sensor_ranges(self) -> np.ndarray:
+        """(len(sensor_names), 2) transducer ranges [SI]: what the rig can read."""
+        raise NotImplementedError
+
+    def initial_state(self, measured: np.ndarray, signals: tuple[str, ...], dt: float) -> np.ndarray:
+        """The replay's initial state from the recording's first samples (``measured``
+        (T, len(signals))) and the bench file's initial values for the rest."""
+        raise NotImplementedError
+
+    def initial_state_std(self, signals: tuple[str, ...], noise: np.ndarray, dt: float, n_states: int) -> np.ndarray:
+        """Standard deviation of each state of :meth:`initial_state` given the sensor
+        noise std per signal (0 for a state not read from a signal)."""
+        raise NotImplementedError
+
+    def simulate_into(self, y0: np.ndarray, inputs: np.ndarray, params: np.ndarray, dt: float,
+                      out: np.ndarray) -> None:
+        """Replays of parameter sets ``params`` (B, P) from ``y0`` (B, n) under ``inputs``
+        (T, len(inputs)); ``out`` (B, T, out_width) gets the outputs after each step."""
+        raise NotImplementedError
+
+    def regimes(self, rig: dict[str, np.ndarray], inputs: np.ndarray, dt: float) -> dict[str, np.ndarray]:
+        """Operating-regime labels (variable -> per-sample strings) for the WHERE stage;
+        none by default."""
+        return {}
+
+    def map_axis(self, rig: dict[str, np.ndarray]) -> tuple[np.ndarray, str, np.ndarray] | None:
+        """The report's regime map's second variable beside the pump pressure: (values per
+        sample, axis label with unit, bin edges); None: no map."""
+        return None
+
+
+def model_for(raw: Mapping, source: str, effects: list[str] | None = None) -> DiagnosisModel:
+    """The diagnosis model of the plant a bench file is for (its ``plant`` key, default
+    ``ep_bench``), built from the file's contents ``raw``."""
+    from hydraulics_sim.plants import PLANTS, plant_package
+
+    name = str(raw.get("plant", "ep_bench"))
+    if name not in PLANTS:
+        from hydraulics_sim.diagnosis.recording import DiagnosisError
+        raise DiagnosisError(f"{source}: plant {name!r} is not a known plant ({', '.join(sorted(PLANTS))})")
+    package = plant_package(name)
+    entry = getattr(package, "DIAGNOSIS", None)
+    if entry is None:
+        from hydraulics_sim.diagnosis.recording import DiagnosisError
+        raise DiagnosisError(f"{source}: plant {name!r} has no gap diagnosis (its package names no DIAGNOSIS)")
+    module, _, attribute = entry.partition(":")
+    return getattr(importlib.import_module(module), attribute).from_mapping(raw, source, effects)

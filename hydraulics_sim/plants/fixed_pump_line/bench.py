@@ -1,0 +1,68 @@
+"""The fixed pump line's bench file as an object: nominal values, the effects on in the
+sim, the effects' reference magnitudes and the tolerances of the nominal values.
+
+A bench file (``config/bench_fixed_pump.yaml``) holds the nominal values at its top
+level (:data:`.model.NOMINAL`, SI), ``initial_pressure_pa``, and optionally
+``effects`` (effect -> its parameters: the size a diagnosis fits its scale from),
+``enabled_effects`` (those the sim has on, at those sizes) and ``tolerances``.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hydraulics_sim.plants.fixed_pump_line import model
+
+
+@dataclass
+class FixedPumpBench:
+    physics: dict[str, float]
+    effect_settings: dict[str, dict[str, float]] = field(default_factory=dict)
+    enabled: tuple[str, ...] = ()
+    initial_pressure: float = 0.0
+
+    @classmethod
+    def from_mapping(cls, raw: Mapping, source: str = "<bench>", effects: list[str] | None = None) -> FixedPumpBench:
+        """Raises ValueError naming ``source`` and the key on a missing, non-positive or
+        unknown value."""
+        missing = [k for k in model.NOMINAL if k not in raw]
+        if missing:
+            raise ValueError(f"{source}: fixed_pump_line: missing parameters {missing}")
+        physics = {}
+        for key in model.NOMINAL:
+            try:
+                physics[key] = float(raw[key])
+            except (TypeError, ValueError):
+                raise ValueError(f"{source}: fixed_pump_line: {key} must be a number, not {raw[key]!r}") from None
+            if not physics[key] > 0:
+                raise ValueError(f"{source}: fixed_pump_line: {key} must be positive, got {physics[key]}")
+        settings = {}
+        for name, values in (raw.get("effects") or {}).items():
+            if name not in model.EFFECTS or not isinstance(values, Mapping):
+                raise ValueError(f"{source}: effects: {name!r} is not an effect of the fixed pump line "
+                                 f"({', '.join(model.EFFECTS)}) with its parameters")
+            unknown = [k for k in values if k not in model.EFFECTS[name].parameters]
+            if unknown:
+                raise ValueError(f"{source}: effects: {name}: unknown parameters {unknown}")
+            settings[name] = {k: float(v) for k, v in values.items()}
+        enabled = tuple(raw.get("enabled_effects") or ()) if effects is None else tuple(effects)
+        unknown = [e for e in enabled if e not in model.EFFECTS]
+        if unknown:
+            raise ValueError(f"{source}: enabled effects {unknown} are not effects of the fixed pump line "
+                             f"({', '.join(model.EFFECTS)})")
+        return cls(physics, settings, enabled, float(raw.get("initial_pressure_pa", 0.0)))
+
+    def effect_values(self, name: str) -> dict[str, float]:
+        """The effect's parameters as the sim runs it: configured if on, else neutral."""
+        values = model.EFFECTS[name].neutral()
+        if name in self.enabled:
+            values.update(self.effect_settings.get(name, {}))
+        return values
+
+    def parameter_vector(self) -> np.ndarray:
+        return model.parameter_vector(self.physics, {name: self.effect_values(name) for name in self.enabled})
+
+    def initial_state(self) -> np.ndarray:
+        return np.array([self.initial_pressure, 0.0])

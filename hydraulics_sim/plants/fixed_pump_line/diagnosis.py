@@ -1,0 +1,101 @@
+"""The fixed pump line as the gap diagnosis sees it (:class:`DiagnosisModel`): its
+replay (:func:`.model.simulate_batch`), its sensors from its own signal table, its
+three effects and the tolerances of its nominal values, its operating regimes."""
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.diagnosis.model import DiagnosisModel
+from hydraulics_sim.diagnosis.where import SMOOTH_S, smooth
+from hydraulics_sim.plants.fixed_pump_line import SIGNALS, model
+from hydraulics_sim.plants.fixed_pump_line.bench import FixedPumpBench
+
+PRESSURE_SAMPLES_S = 0.01   # the initial pressure and speed: the median of the first 10 ms (against sensor noise)
+
+
+class FixedPumpLineDiagnosis(DiagnosisModel):
+    plant = "fixed_pump_line"
+    inputs = model.INPUTS
+    assumed_commands = {"enable": (1.0, "taken as on throughout (1: the drive has no enable line)")}
+    required_sensors = ("pump_pressure",)
+    sensor_names = model.OUTPUTS
+    alignment_signal = "drive_speed"   # the drive's lag: no hydraulic effect but the droop moves it
+    excitation = (("load_valve_opening", 1e-4), ("drive_speed_setpoint", 1e-3))
+    parameter_index = model.P
+    effects = model.EFFECTS
+    # what a data sheet leaves open: the effective bulk modulus (hoses, air, temperature),
+    # the throttle's discharge coefficient, the drive's speed loop
+    recalibrated = {"bulk_modulus_pa": (0.85, 1.15), "discharge_coefficient": (0.9, 1.1),
+                    "drive_time_constant_s": (0.5, 2.0)}
+    out_width = len(model.OUTPUTS)
+
+    def __init__(self, bench: FixedPumpBench) -> None:
+        self.bench = bench
+        self.physics = bench.physics
+        self.enabled = bench.enabled
+        self.effect_settings = bench.effect_settings
+        table = load_signal_table(SIGNALS)
+        self._ranges = np.array([[table.by_name(n).minimum, table.by_name(n).maximum] for n in self.sensor_names])
+
+    @classmethod
+    def from_mapping(cls, raw: Mapping, source: str, effects: list[str] | None = None) -> FixedPumpLineDiagnosis:
+        return cls(FixedPumpBench.from_mapping(raw, source, effects))
+
+    def effect_values(self, name: str) -> dict[str, float]:
+        return self.bench.effect_values(name)
+
+    def parameter_vector(self) -> np.ndarray:
+        return self.bench.parameter_vector()
+
+    def output_columns(self) -> np.ndarray:
+        return np.arange(len(self.sensor_names))
+
+    def sensor_ranges(self) -> np.ndarray:
+        return self._ranges
+
+    def initial_state(self, measured: np.ndarray, signals: tuple[str, ...], dt: float) -> np.ndarray:
+        y0 = self.bench.initial_state()
+        if "pump_pressure" in signals:
+            n = max(1, int(round(PRESSURE_SAMPLES_S / dt)))
+            y0[0] = max(float(np.median(measured[:n, signals.index("pump_pressure")])), 0.0)
+        if "drive_speed" in signals:   # (a shaft at rest reads noise about 0: not a reverse speed)
+            n = max(1, int(round(PRESSURE_SAMPLES_S / dt)))
+            y0[1] = max(float(np.median(measured[:n, signals.index("drive_speed")])), 0.0)
+        return y0
+
+    def initial_state_std(self, signals: tuple[str, ...], noise: np.ndarray, dt: float, n_states: int) -> np.ndarray:
+        """1.2533 sigma / sqrt(n) for a median of n samples (its asymptotic efficiency)."""
+        std = np.zeros(n_states)
+        if "pump_pressure" in signals:
+            n = max(1, int(round(PRESSURE_SAMPLES_S / dt)))
+            std[0] = 1.2533 / np.sqrt(n) * noise[signals.index("pump_pressure")]
+        if "drive_speed" in signals:
+            n = max(1, int(round(PRESSURE_SAMPLES_S / dt)))
+            std[1] = 1.2533 / np.sqrt(n) * noise[signals.index("drive_speed")]
+        return std
+
+    def simulate_into(self, y0: np.ndarray, inputs: np.ndarray, params: np.ndarray, dt: float,
+                      out: np.ndarray) -> None:
+        model.simulate_batch(y0, inputs, params, dt, out)
+
+    def regimes(self, rig: dict[str, np.ndarray], inputs: np.ndarray, dt: float) -> dict[str, np.ndarray]:
+        n = int(round(SMOOTH_S / dt))
+        p_bar = smooth(rig["pump_pressure"], n) / 1e5
+        crack_bar = self.physics["relief_crack_pa"] / 1e5
+        out = {"line pressure": np.array(["< 50 bar", "50-150 bar", f"150 bar to {crack_bar:.0f} bar",
+                                          "relief open"], dtype=object)[np.digitize(p_bar, [50, 150, crack_bar])]}
+        dp = np.gradient(p_bar, dt)
+        out["dynamics"] = np.where(np.abs(dp) > 50.0, "transient", "steady state").astype(object)
+        opening = inputs[:, model.INPUTS.index("load_valve_opening")]
+        out["load valve"] = np.array(["< 25 % open", "25-60 % open", ">= 60 % open"], dtype=object)[
+            np.digitize(opening, [0.25, 0.6])]
+        return out
+
+    def map_axis(self, rig: dict[str, np.ndarray]) -> tuple[np.ndarray, str, np.ndarray] | None:
+        if "drive_speed" not in rig:
+            return None
+        speed = rig["drive_speed"]
+        return speed, "drive speed [rad/s]", np.linspace(min(float(speed.min()), 0.0), max(float(speed.max()), 1.0), 8)
