@@ -14,28 +14,15 @@ The gap diagnosis enumerates :data:`EFFECTS` as its candidates.
 from __future__ import annotations
 
 import math
-from typing import ClassVar
 
 import numba as nb
 import numpy as np
 
+from hydraulics_sim.effect import Effect
 from hydraulics_sim.plants.ep_bench.model import JIT
 from hydraulics_sim.plants.ep_bench.layout import P
 
-
-class Effect:
-    """Base class. ``parameters``: name -> neutral value (switches the effect off);
-    ``enters``: where it acts (shown to users and in the gap report)."""
-
-    name: ClassVar[str]
-    kind: ClassVar[str] = "model"
-    enters: ClassVar[str]
-    source: ClassVar[str]
-    parameters: ClassVar[dict[str, float]]
-
-    @classmethod
-    def neutral(cls) -> dict[str, float]:
-        return dict(cls.parameters)
+__all__ = ["EFFECTS", "Effect", "register_effect"]
 
 
 EFFECTS: dict[str, type[Effect]] = {}

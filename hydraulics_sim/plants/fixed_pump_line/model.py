@@ -34,7 +34,7 @@ import math
 import numba as nb
 import numpy as np
 
-from hydraulics_sim.effects import Effect
+from hydraulics_sim.effect import Effect
 
 # parameter vector: the bench file's nominal values, then the effects' parameters
 PARAMETERS = ("displacement_m3_per_rev", "line_volume_m3", "bulk_modulus_pa", "density_kg_m3",
