@@ -4,7 +4,10 @@ each fault to the safe state, with a CPU hog (two busy processes) beside the nod
 The nodes run SCHED_FIFO as on a test bench (``HIL_RT_PRIORITY``; CI runs as root),
 the virtual rig, a stand-in for hardware, on normal scheduling at nice -10 (``HIL_NICE``),
 over DDS in the private network namespace and, for the HIL loop, python-can's
-``udp_multicast`` bus. Scenarios (each injected ``--n`` times; the latch is reset and
+``udp_multicast`` bus. This process's own participants (the monitor, the stray) speak
+UDP only (:func:`udp_participant`): with shared memory, 1 in about 100 stray
+injections saw the controller's commands stop for 100 ms as the stray's participant
+was made (0 in 100 over UDP). Scenarios (each injected ``--n`` times; the latch is reset and
 the loop re-armed between injections):
 
 - ``sim_controller_frozen``: the controller stops (SIGSTOP): the sim's command timeout
@@ -57,6 +60,7 @@ as the tests do, and the tails of the times to safe are that hold-off.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -95,6 +99,23 @@ def _stamp(raw: bytes) -> float:
     return sec + nanosec * 1e-9
 
 
+@contextlib.contextmanager
+def udp_participant():
+    """This process's DDS participants made meanwhile speak UDP only (Fast DDS reads
+    ``FASTDDS_BUILTIN_TRANSPORTS`` when ``rclpy.init`` makes one): the bench's own
+    participants (the monitor, the stray) then hold no shared-memory port that a node
+    under test writes into; the nodes keep their own transports."""
+    before = os.environ.get("FASTDDS_BUILTIN_TRANSPORTS")
+    os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ["FASTDDS_BUILTIN_TRANSPORTS"]
+        else:
+            os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = before
+
+
 class Monitor:
     """An rclpy node of this process on its own context and executor thread: the loop's
     /diagnostics, commands and sample stamps as they come, and a reset publisher."""
@@ -118,8 +139,9 @@ class Monitor:
         except OSError:
             pass   # (not permitted: it stays on normal scheduling)
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node(name, context=self.context)
+        with udp_participant():
+            rclpy.init(context=self.context)
+            self.node = rclpy.create_node(name, context=self.context)
         self.diagnostics: list[tuple[float, str, int, str, dict[str, str]]] = []
         self.commands: list[tuple[float, float, float]] = []   # (stamp, enable, valve voltage)
         self.last_sample = 0.0    # newest sample stamp seen [s]
@@ -519,8 +541,9 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
     command = dict(load_signal_table().safe_command(), valve_voltage=24.0, enable=1.0, drive_speed_setpoint=157.08)
     for i in range(n):
         context = rclpy.Context()
-        rclpy.init(context=context)
-        stray = rclpy.create_node(f"stray_{i}", context=context)
+        with udp_participant():
+            rclpy.init(context=context)
+            stray = rclpy.create_node(f"stray_{i}", context=context)
         publisher = stray.create_publisher(JointState, "/hydraulics/command", SIGNAL_QOS)
         stamps: set[int] = set()   # of every command the stray sent [ns]
         t0 = time.time()
