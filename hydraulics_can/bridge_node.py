@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 from hydraulics_can.bridge import Bridge
 from hydraulics_can.protocol import RigProtocol
 from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, CommandGuard, SignalPublisher,
-                                declare_parameters, diagnostic_array, run_node)
+                                Throttle, declare_parameters, diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 
 PARAMETERS = {
@@ -47,6 +47,7 @@ PARAMETERS = {
 class BridgeNode(Node):
     def __init__(self) -> None:
         super().__init__("hydraulics_can_bridge")
+        self.throttle = Throttle(1.0)   # log lines on the command path (see Throttle)
         self.cfg = declare_parameters(self, PARAMETERS)
         self.table = load_signal_table(str(self.cfg["signals"]))
         self.bridge = Bridge(
@@ -84,8 +85,8 @@ class BridgeNode(Node):
         with self.bridge.lock:
             reason = self.guard.on_command(msg)
         if reason:
-            if reason != "unauthorised_publisher":   # (the guard names the writer once)
-                self.get_logger().warning(f"command refused ({reason})", throttle_duration_sec=1.0)
+            if reason != "unauthorised_publisher" and self.throttle("refused"):   # (the guard names the writer once)
+                self.get_logger().warning(f"command refused ({reason})")
         else:
             self.bridge.request_command()  # at once
 

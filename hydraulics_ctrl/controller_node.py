@@ -32,7 +32,7 @@ from hydraulics_hil.commands import ARM, ARM_PERIOD_S, DISARM
 from hydraulics_hil.loopstats import LoopStats, SequenceCounter
 from hydraulics_hil.paths import load_yaml
 from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, REQUEST_QOS, SIGNAL_QOS,
-                                SignalPublisher, declare_parameters, diagnostic_array, run_node)
+                                SignalPublisher, Throttle, declare_parameters, diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 
 PARAMETERS = {
@@ -80,6 +80,7 @@ class ControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("hydraulics_controller")
+        self.throttle = Throttle(1.0)   # log lines on the sample path (see Throttle)
         cfg = declare_parameters(self, PARAMETERS)
         self.table = load_signal_table(str(cfg["signals"]))
         self.loop = ControlLoop(self.table, cfg, load_yaml(str(cfg["bench_config"])))
@@ -133,8 +134,8 @@ class ControllerNode(Node):
         if reason is None:
             self._sample_stamp_ns = stamp_ns
             self._new_sample = True
-        else:
-            self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
+        elif self.throttle("rejected"):
+            self.get_logger().warning(f"sensor message rejected ({reason})")
         if self.sensor_triggered:
             # a rejected sample drives its cycle too (from the last valid data, safe after the
             # timeout): left to the timer, the executor served 1 kHz of rejected samples and a
@@ -157,8 +158,8 @@ class ControllerNode(Node):
         start = time.monotonic()
         sim_time = stamp_ns * 1e-9
         reason = self.loop.on_sensors(msg.name, msg.position, sim_time)
-        if reason:
-            self.get_logger().warning(f"sensor message rejected ({reason})", throttle_duration_sec=1.0)
+        if reason and self.throttle("rejected"):
+            self.get_logger().warning(f"sensor message rejected ({reason})")
         self.advance_scenario(sim_time)
         command = self.loop.cycle(sim_time, self.period)
         self.publisher.publish([command[n] for n in self.names], msg.header.stamp)
@@ -167,8 +168,8 @@ class ControllerNode(Node):
 
     def on_setpoint(self, msg: JointState) -> None:
         for name, value in zip(msg.name, msg.position):
-            if not self.loop.set_setpoint(name, value):
-                self.get_logger().warning(f"set point {name}={value} refused", throttle_duration_sec=1.0)
+            if not self.loop.set_setpoint(name, value) and self.throttle("setpoint"):
+                self.get_logger().warning(f"set point {name}={value} refused")
 
     def advance_scenario(self, now: float) -> None:
         if not self.phases or self.loop.sensors is None:

@@ -3,8 +3,10 @@ and the ``main()`` runner. The only module of hydraulics_hil that imports rclpy.
 from __future__ import annotations
 
 import gc
+import math
 import os
 import sys
+import time
 from array import array
 from collections.abc import Callable, Sequence
 
@@ -223,6 +225,27 @@ def _shutdown_watchdog(prog: str, phase: list[str], timeout_s: float | None = No
     timer.daemon = True
     timer.start()
     return timer
+
+
+class Throttle:
+    """At most one log line per ``period_s`` and key, judged before rclpy is called. rclpy's
+    own ``throttle_duration_sec`` is judged only after every enabled call has built its
+    caller's id (``inspect.getframeinfo``): 0.36 ms a call, throttled or not, measured here
+    (median of 20,000; p99 0.73 ms). A warning per refused command then cost the sim most
+    of a core at 2 kHz of refusals, and its 100 ms command timeout fired."""
+
+    def __init__(self, period_s: float = 1.0, clock: Callable[[], float] = time.monotonic) -> None:
+        self.period_s = float(period_s)
+        self.clock = clock
+        self._last: dict[str, float] = {}
+
+    def __call__(self, key: str = "") -> bool:
+        """True (log now) at the first call of ``key`` and once ``period_s`` has passed since the last True."""
+        now = self.clock()
+        if now - self._last.get(key, -math.inf) < self.period_s:
+            return False
+        self._last[key] = now
+        return True
 
 
 def stamp_ns(msg) -> int:

@@ -28,7 +28,7 @@ from sensor_msgs.msg import JointState
 from hydraulics_hil.commands import CommandGate
 from hydraulics_hil.paths import load_yaml
 from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, SIGNAL_QOS, CommandGuard, SignalPublisher,
-                                declare_parameters, diagnostic_array, run_node)
+                                Throttle, declare_parameters, diagnostic_array, run_node)
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.pacing import MAX_CATCH_UP, PacedPlant
 from hydraulics_sim.plants import make_plant, plant_files
@@ -59,6 +59,7 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("hydraulics_sim")
+        self.throttle = Throttle(1.0)   # log lines on the command path (see Throttle)
         cfg = declare_parameters(self, PARAMETERS)
         files = plant_files(str(cfg["plant"]))
         table = load_signal_table(str(cfg["signals"]) or files.signals)
@@ -104,9 +105,9 @@ class SimNode(Node):
 
     def on_command(self, msg: JointState) -> None:
         reason = self.guard.on_command(msg)
-        if reason is not None and reason != "unauthorised_publisher":   # (the guard names the writer once)
-            self.get_logger().warning(f"command refused ({reason}): {dict(zip(msg.name, msg.position))}",
-                                      throttle_duration_sec=1.0)
+        if reason is not None and reason != "unauthorised_publisher" and self.throttle("refused"):
+            # (the guard names an unauthorised writer once)
+            self.get_logger().warning(f"command refused ({reason}): {dict(zip(msg.name, msg.position))}")
 
     def on_tick(self) -> None:
         """Advance the plant to the wall clock (:meth:`PacedPlant.run`), each sample published."""
@@ -155,8 +156,8 @@ class SimNode(Node):
             self.stale_lockstep_commands += 1  # an answer to an older sample (or a repeat)
             return
         reason = self.guard.on_command(msg, lockstep=True)
-        if reason is not None and reason != "unauthorised_publisher":
-            self.get_logger().warning(f"lockstep command refused ({reason})", throttle_duration_sec=1.0)
+        if reason is not None and reason != "unauthorised_publisher" and self.throttle("refused"):
+            self.get_logger().warning(f"lockstep command refused ({reason})")
         self.paced.lockstep()
         self.publish_sample()
 

@@ -243,3 +243,16 @@ def test_a_new_writer_while_armed_latches_though_the_count_did_not_rise():
     status = type("Matched", (), {"current_count": 1, "current_count_change": 1})()
     guard.on_matched(status)
     assert arming.state == "fault" and arming.fault_reason == "unauthorised_publisher"
+
+
+def test_a_throttled_log_line_is_judged_by_key_and_period_before_rclpy_is_called():
+    from hydraulics_hil.ros import Throttle
+
+    now = [0.0]
+    throttle = Throttle(1.0, clock=lambda: now[0])
+    assert throttle("refused") and not throttle("refused")     # the first, then held back
+    assert throttle("stale")                                     # another key: its own period
+    now[0] = 0.999
+    assert not throttle("refused")
+    now[0] = 1.0
+    assert throttle("refused") and not throttle("refused")
