@@ -5,9 +5,8 @@ The nodes run SCHED_FIFO as on a test bench (``HIL_RT_PRIORITY``; CI runs as roo
 the virtual rig, a stand-in for hardware, on normal scheduling at nice -10 (``HIL_NICE``),
 over DDS in the private network namespace and, for the HIL loop, python-can's
 ``udp_multicast`` bus. This process's own participants (the monitor, the stray) speak
-UDP only (:func:`udp_participant`): with shared memory, 1 in about 100 stray
-injections saw the controller's commands stop for 100 ms as the stray's participant
-was made (0 in 100 over UDP). Scenarios (each injected ``--n`` times; the latch is reset and
+UDP only (:func:`udp_participant`): with shared memory, the making of a stray's
+participant now and then stopped the controller's commands to the sim for 100 ms. Scenarios (each injected ``--n`` times; the latch is reset and
 the loop re-armed between injections):
 
 - ``sim_controller_frozen``: the controller stops (SIGSTOP): the sim's command timeout

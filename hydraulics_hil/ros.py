@@ -230,9 +230,9 @@ def _shutdown_watchdog(prog: str, phase: list[str], timeout_s: float | None = No
 class Throttle:
     """At most one log line per ``period_s`` and key, judged before rclpy is called. rclpy's
     own ``throttle_duration_sec`` is judged only after every enabled call has built its
-    caller's id (``inspect.getframeinfo``): 0.36 ms a call, throttled or not, measured here
-    (median of 20,000; p99 0.73 ms). A warning per refused command then cost the sim most
-    of a core at 2 kHz of refusals, and its 100 ms command timeout fired."""
+    caller's id (``inspect.getframeinfo``), a fraction of a millisecond throttled or not:
+    on a per-message path (a refused command, a rejected sample) that took most of a core
+    from a node under a flood of bad messages."""
 
     def __init__(self, period_s: float = 1.0, clock: Callable[[], float] = time.monotonic) -> None:
         self.period_s = float(period_s)

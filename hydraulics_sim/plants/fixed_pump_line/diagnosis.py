@@ -13,7 +13,8 @@ from hydraulics_sim.diagnosis.where import SMOOTH_S, smooth
 from hydraulics_sim.plants.fixed_pump_line import SIGNALS, model
 from hydraulics_sim.plants.fixed_pump_line.bench import FixedPumpBench
 
-PRESSURE_SAMPLES_S = 0.01   # the initial pressure and speed: the median of the first 10 ms (against sensor noise)
+INITIAL_SAMPLES_S = 0.01   # the initial pressure and speed: the median of the first 10 ms (against sensor noise)
+STATE_OF = {"pump_pressure": 0, "drive_speed": 1}   # the states read from a recording, by signal
 
 
 class FixedPumpLineDiagnosis(DiagnosisModel):
@@ -57,24 +58,22 @@ class FixedPumpLineDiagnosis(DiagnosisModel):
         return self._ranges
 
     def initial_state(self, measured: np.ndarray, signals: tuple[str, ...], dt: float) -> np.ndarray:
+        """Pressure and speed: the median of their first samples, at least 0 (an empty line,
+        a shaft at rest reading noise about 0: not a reverse speed)."""
         y0 = self.bench.initial_state()
-        if "pump_pressure" in signals:
-            n = max(1, int(round(PRESSURE_SAMPLES_S / dt)))
-            y0[0] = max(float(np.median(measured[:n, signals.index("pump_pressure")])), 0.0)
-        if "drive_speed" in signals:   # (a shaft at rest reads noise about 0: not a reverse speed)
-            n = max(1, int(round(PRESSURE_SAMPLES_S / dt)))
-            y0[1] = max(float(np.median(measured[:n, signals.index("drive_speed")])), 0.0)
+        n = max(1, int(round(INITIAL_SAMPLES_S / dt)))
+        for name, state in STATE_OF.items():
+            if name in signals:
+                y0[state] = max(float(np.median(measured[:n, signals.index(name)])), 0.0)
         return y0
 
     def initial_state_std(self, signals: tuple[str, ...], noise: np.ndarray, dt: float, n_states: int) -> np.ndarray:
         """1.2533 sigma / sqrt(n) for a median of n samples (its asymptotic efficiency)."""
         std = np.zeros(n_states)
-        if "pump_pressure" in signals:
-            n = max(1, int(round(PRESSURE_SAMPLES_S / dt)))
-            std[0] = 1.2533 / np.sqrt(n) * noise[signals.index("pump_pressure")]
-        if "drive_speed" in signals:
-            n = max(1, int(round(PRESSURE_SAMPLES_S / dt)))
-            std[1] = 1.2533 / np.sqrt(n) * noise[signals.index("drive_speed")]
+        n = max(1, int(round(INITIAL_SAMPLES_S / dt)))
+        for name, state in STATE_OF.items():
+            if name in signals:
+                std[state] = 1.2533 / np.sqrt(n) * noise[signals.index(name)]
         return std
 
     def simulate_into(self, y0: np.ndarray, inputs: np.ndarray, params: np.ndarray, dt: float,

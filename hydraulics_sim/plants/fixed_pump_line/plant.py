@@ -51,8 +51,8 @@ class FixedPumpLine:
         self.vector = self.bench.parameter_vector()
         self._y = np.zeros(2)
         self._out = np.zeros(4)
-        # compile / load the numba cache now, not in the sim node's first tick (a 1-2 s
-        # first step put catch-up bursts into its first seconds of samples)
+        # compile / load the numba cache now, not in the sim node's first tick (a slow first
+        # step puts catch-up bursts into the first seconds of samples)
         model.step(np.zeros(2), self.vector, 0.0, 1.0, 0.0, 1e-3, np.zeros(4))
         self.reset()
 
