@@ -34,7 +34,8 @@ the loop re-armed between injections):
   and the loop stay up, no forged value published (a window in which the loop latched a
   timing fault of its own is injected again, up to 3 times);
 - ``bridge_quiet``: nothing injected, 2 s windows: the faults the loop latches by itself
-  (a node starved of the CPU), by reason, and their rate per minute.
+  (a node starved of the CPU), by reason, and their rate per minute; how many of the
+  windows with a fault saw the host take a vCPU for half a timeout or more.
 
 For the bridge's timed scenarios a second row, ``<scenario>_report``: the bridge's
 /diagnostics at ERROR with the fault latched (its publish stamp), from the same moment.
@@ -47,12 +48,19 @@ drop count is read every 50 ms: an injection in whose window it lost frames is m
 again (``redone_tap_drops``), as is one of ``bridge_commands_stop`` whose bus showed a
 command that the monitor never got (``redone_monitor_holes``).
 
-Beside busy processes this kernel (Linux 6.12+'s fair server) holds every SCHED_FIFO
-task off its CPU for up to ~50 ms at times, whatever its priority: a FIFO 99 probe
-beside the HIL loop and two ``yes`` woke up to 38 ms late at p99 (1.7 ms without them).
-Watchdogs shorter than that latch by themselves (the nodes' own 20-50 ms: 23 faults per
+Two things beside the nodes take the CPU from a SCHED_FIFO task, whatever its priority.
+The kernel's fair server (Linux 6.12+) runs starved normal tasks for up to ~50 ms once a
+second on a CPU that real-time tasks keep busy (``tools/rt_stall_probe.py``). And on a
+virtual machine the host takes a whole vCPU at times: beside two ``yes`` a FIFO task
+that sleeps 1 ms woke ~100 ms late a few times a minute in some runs, and not once in
+90 s in others, each time with the vCPU's ``steal`` in ``/proc/stat`` up by ~10 ticks
+(``tools/rt_stall_probe.py --sleep-ms 1``); without the busy processes, never. Watchdogs
+shorter than such a hold-off latch by themselves (the nodes' own 20-50 ms: 23 faults per
 minute); ``--loop-timeout 0.1`` sets every watchdog of the HIL loop above it (0 in 60 s),
-as the tests do, and the tails of the times to safe are that hold-off.
+as the tests do. An injection in whose window the host stole a vCPU
+(:class:`HostSteal`) is measured again and counted (``redone_host_steal``; its time in
+``host_stolen_max_ms``): no node can act while its CPU is not there, and a bare-metal
+bench PC has no steal. The fair server's hold-offs stay in the figures.
 
     ./hil bench faults [--n 50] [--no-hog] [--scenarios a,b] [--loop-timeout S]
 """
@@ -144,7 +152,7 @@ class Monitor:
         self.diagnostics: list[tuple[float, str, int, str, dict[str, str]]] = []
         self.commands: list[tuple[float, float, float]] = []   # (stamp, enable, valve voltage)
         self.last_sample = 0.0    # newest sample stamp seen [s]
-        self.sample_stamps: list[float] = []
+        self.sample_stamps: list[tuple[float, float]] = []   # (stamp, when this process got it) [s]
         self.samples: list[tuple[float, float]] = []   # (stamp, pump pressure) when keep_samples
         self.keep_samples = False
         self._layouts: dict[int, tuple[int, int, int, int]] = {}
@@ -206,7 +214,7 @@ class Monitor:
     def _on_sample(self, raw: bytes) -> None:
         stamp = _stamp(raw)
         self.last_sample = max(self.last_sample, stamp)
-        self.sample_stamps.append(stamp)
+        self.sample_stamps.append((stamp, time.time()))
         if self.keep_samples:
             from rclpy.serialization import deserialize_message
 
@@ -384,6 +392,73 @@ class CanTap:
         self.bus.shutdown()
 
 
+class HostSteal:
+    """The time the hypervisor of a virtual machine gave this machine's vCPUs to others:
+    the ``steal`` column of ``/proc/stat`` per CPU (in clock ticks of 10 ms), read every
+    ``period_s`` on a thread. A vCPU taken away stops every task on it, whatever its
+    scheduling; no setting of the guest avoids it. Here, beside two busy processes, the
+    host took a vCPU for ~100 ms a few times a minute at some hours and not once in 90 s
+    at others (``tools/rt_stall_probe.py --sleep-ms 1``); without them, never. A bare-metal
+    bench PC has no steal (the column stays 0)."""
+
+    TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
+
+    def __init__(self, period_s: float | None = 0.01) -> None:
+        """``period_s`` None: no sampling thread (``samples`` filled by the caller)."""
+        self.samples: list[tuple[float, list[int]]] = []
+        self.lock = threading.Lock()
+        self._done = threading.Event()
+        self._period_s = period_s
+        self.thread = threading.Thread(target=self._sample, name="host_steal", daemon=True)
+        if period_s is not None:
+            self.thread.start()
+
+    @staticmethod
+    def read() -> list[int]:
+        """Steal ticks so far, per CPU."""
+        with open("/proc/stat") as f:
+            return [int(line.split()[8]) for line in f if line.startswith("cpu") and not line.startswith("cpu ")]
+
+    def _sample(self) -> None:
+        while not self._done.wait(self._period_s):
+            sample = (time.time(), self.read())
+            with self.lock:
+                self.samples.append(sample)
+                if len(self.samples) > 100_000:
+                    del self.samples[:50_000]
+
+    def stolen_s(self, t0: float, t1: float) -> float:
+        """The most any one vCPU was taken from this machine between wall times ``t0`` and
+        ``t1`` [s], at a tick's resolution (a steal is counted when its vCPU runs again:
+        read up to 0.1 s past ``t1``, waiting for the samples if need be). Ticks that grow
+        one at a time are the host's short preemptions; 0 below 2 ticks in a row."""
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            with self.lock:
+                if self.samples and self.samples[-1][0] >= t1 + 0.1:
+                    break
+            time.sleep(0.02)
+        with self.lock:
+            inside = [ticks for t, ticks in self.samples if t0 <= t <= t1 + 0.1]
+            before = [ticks for t, ticks in self.samples if t < t0][-1:]
+        rows = before + inside
+        if len(rows) < 2:
+            return 0.0
+        worst = max(b - a for a, b in zip(rows[0], rows[-1]))
+        return worst * self.TICK_S if worst >= 2 else 0.0
+
+    def close(self) -> None:
+        self._done.set()
+        if self.thread.is_alive():
+            self.thread.join(timeout=1.0)
+
+
+def stolen(loop, rule: float, safe: float) -> bool:
+    """Whether the host took a vCPU from this machine while the rule fired and the safe
+    output came (from 0.1 s before the rule: a node held off then works off a backlog)."""
+    return loop.steal.stolen_s(rule - 0.1, safe) > 0.0
+
+
 def _sim_armed(monitor: Monitor) -> bool:
     latest = monitor.latest("hydraulics_sim: plant")
     return latest is not None and latest[3].get("arm_state") == "armed" and not latest[2].startswith("no valid")
@@ -463,6 +538,7 @@ class SimLoop:
     """Sim node + controller node (real time, SCHED_FIFO), and the monitor."""
 
     def __init__(self) -> None:
+        self.steal = HostSteal()
         self.monitor = Monitor()
         self.sim = NodeProcess("sim_node", params_file="config/sim_node.yaml", env=RT,
                                params={"diagnostics_period_s": 0.2})
@@ -484,46 +560,71 @@ class SimLoop:
                 node.process.send_signal(signal.SIGCONT)
             node.stop()
         self.monitor.close()
+        self.steal.close()
 
 
 def sim_controller_frozen(loop: SimLoop, n: int) -> dict:
     """SIGSTOP the controller; the sim's fault report (published at once when it latches)
     against the last command + the sim's command timeout."""
-    times = []
-    for _ in range(n):
-        settle(loop.monitor, _sim_armed, status=SIM_STATUS)
-        t0 = time.time()
-        loop.controller.process.send_signal(signal.SIGSTOP)
-        try:
-            wait(lambda: any(r[3].get("arm_state") == "fault" for r in loop.monitor.reports("hydraulics_sim: plant", t0)),
-                 5.0, "the sim's fault report")
-            report = next(r for r in loop.monitor.reports("hydraulics_sim: plant", t0) if r[3].get("arm_state") == "fault")
-            if report[1] != 2 or report[3]["fault_reason"] != "command_timeout":
-                raise RuntimeError(f"the sim's fault report is not an ERROR for the command timeout: {report}")
-        finally:
-            loop.controller.process.send_signal(signal.SIGCONT)
-        loop.rearm()   # (meanwhile this process has taken every command sent before the stop)
-        times.append(report[0] - (_last_command_before(loop.monitor, t0 + 0.005) + SIM_TIMEOUT_S))
-    return {"times_s": times}
+    return _redone_if_stolen(loop, n, _controller_frozen_once)
+
+
+def _controller_frozen_once(loop: SimLoop) -> tuple[float, float]:
+    settle(loop.monitor, _sim_armed, status=SIM_STATUS)
+    t0 = time.time()
+    loop.controller.process.send_signal(signal.SIGSTOP)
+    try:
+        wait(lambda: any(r[3].get("arm_state") == "fault" for r in loop.monitor.reports("hydraulics_sim: plant", t0)),
+             5.0, "the sim's fault report")
+        report = next(r for r in loop.monitor.reports("hydraulics_sim: plant", t0) if r[3].get("arm_state") == "fault")
+        if report[1] != 2 or report[3]["fault_reason"] != "command_timeout":
+            raise RuntimeError(f"the sim's fault report is not an ERROR for the command timeout: {report}")
+    finally:
+        loop.controller.process.send_signal(signal.SIGCONT)
+    loop.rearm()   # (meanwhile this process has taken every command sent before the stop)
+    return report[0], _last_command_before(loop.monitor, t0 + 0.005) + SIM_TIMEOUT_S
 
 
 def controller_plant_frozen(loop: SimLoop, n: int) -> dict:
     """SIGSTOP the sim; the controller's first safe command against the last sample's stamp +
     its sensor timeout."""
-    times = []
+    return _redone_if_stolen(loop, n, _plant_frozen_once)
+
+
+def _plant_frozen_once(loop: SimLoop) -> tuple[float, float]:
+    settle(loop.monitor, _sim_armed, status=SIM_STATUS)
+    t0 = time.time()
+    loop.sim.process.send_signal(signal.SIGSTOP)
+    try:
+        wait(lambda: _first_safe_command_after(loop.monitor, t0) is not None, 5.0, "a safe command")
+    finally:
+        resumed = time.time()
+        loop.sim.process.send_signal(signal.SIGCONT)
+    loop.rearm()
+    # the last sample sent before the stop: the last that came before the sim resumed (once
+    # resumed, it catches up the missed steps, stamped on its grid inside the stop: taken by
+    # their stamps, these made the times 4 ms early, -4.1 ms at the median)
+    with loop.monitor.lock:
+        last = max(stamp for stamp, got in loop.monitor.sample_stamps if got < resumed)
+    return _first_safe_command_after(loop.monitor, t0), last + SENSOR_TIMEOUT_S
+
+
+def _redone_if_stolen(loop, n: int, once: Callable, attempts: int = 3) -> dict:
+    """``n`` injections of ``once(loop)`` -> (the safe output's time, the time the rule
+    fired); one in whose window the host took a vCPU (:class:`HostSteal`) is measured
+    again, up to ``attempts`` times, and counted in ``redone_host_steal`` (its time kept
+    in ``host_stolen_s``)."""
+    times, stolen_times = [], []
     for _ in range(n):
-        settle(loop.monitor, _sim_armed, status=SIM_STATUS)
-        t0 = time.time()
-        loop.sim.process.send_signal(signal.SIGSTOP)
-        try:
-            wait(lambda: _first_safe_command_after(loop.monitor, t0) is not None, 5.0, "a safe command")
-        finally:
-            loop.sim.process.send_signal(signal.SIGCONT)
-        loop.rearm()
-        with loop.monitor.lock:
-            last = max(t for t in loop.monitor.sample_stamps if t <= t0 + 0.005)
-        times.append(_first_safe_command_after(loop.monitor, t0) - (last + SENSOR_TIMEOUT_S))
-    return {"times_s": times}
+        for _attempt in range(attempts):
+            safe, rule = once(loop)
+            if not stolen(loop, rule, safe):
+                times.append(safe - rule)
+                break
+            stolen_times.append(safe - rule)
+        else:
+            raise RuntimeError(f"the host took a vCPU in {attempts} injections in a row")
+    return {"times_s": times, "redone_host_steal": len(stolen_times), "host_stolen_s": stolen_times}
 
 
 def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
@@ -536,9 +637,14 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
     from hydraulics_hil.ros import SIGNAL_QOS, signal_message
     from hydraulics_hil.signals import load_signal_table
 
-    from_match, from_publish, named, taken = [], [], [], 0
+    from_match, from_publish, named, taken, redone = [], [], [], 0, 0
     command = dict(load_signal_table().safe_command(), valve_voltage=24.0, enable=1.0, drive_speed_setpoint=157.08)
-    for i in range(n):
+    i = -1
+    while len(from_match) < n:
+        i += 1
+        if redone > 3 + n // 10:
+            raise RuntimeError(f"the host took a vCPU in {redone} stray injections")
+        stolen_here = False   # the sim's own command timeout latched while the host took a vCPU
         context = rclpy.Context()
         with udp_participant():
             rclpy.init(context=context)
@@ -568,6 +674,10 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
                 faults = [r for r in reports() if r[3].get("arm_state") == "fault"]
                 if faults:
                     if faults[0][3].get("fault_reason") != "unauthorised_publisher":
+                        if faults[0][3].get("fault_reason") == "command_timeout" and \
+                                loop.steal.stolen_s(t0 - SIM_TIMEOUT_S, faults[0][0]) > 0.0:
+                            stolen_here = True
+                            break
                         raise RuntimeError(f"the sim latched {faults[0][3].get('fault_reason')!r}, not "
                                            f"unauthorised_publisher, {faults[0][0] - t0:.3f} s after the stray "
                                            f"began, its writer {'not ' if matched is None else ''}matched")
@@ -596,10 +706,14 @@ def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
             stray.destroy_node()
             context.try_shutdown()
         time.sleep(0.5)   # its publisher gone from the graph; the sim's reports of the time it was there are in
+        if stolen_here:
+            redone += 1
+            loop.rearm()
+            continue
         taken += any(int(r[3].get("accepted_command_stamp_ns", 0)) in stamps for r in reports())
         loop.rearm()
     return {"times_s": [], "from_match_s": from_match, "from_first_publish_s": from_publish,
-            "named": sum(named), "stray_commands_taken": taken,
+            "named": sum(named), "stray_commands_taken": taken, "redone_host_steal": redone,
             "target_met": taken == 0 and sum(named) == n, "target": "no stray command taken, every stray named"}
 
 
@@ -616,6 +730,7 @@ class HilLoop:
         self.heartbeat_timeout_s = timeout_s or HEARTBEAT_TIMEOUT_S
         self.protocol = RigProtocol()
         self.group = f"239.74.{uuid.uuid4().int % 200 + 20}.{uuid.uuid4().int % 200 + 20}"
+        self.steal = HostSteal()
         self.monitor = Monitor(samples=False)   # (the loop's 1 kHz samples would put it behind)
         self.tap = CanTap(self.group, [self.protocol.command.frame_id, self.protocol.status.frame_id])
         bus = {"interface": "udp_multicast", "channel": self.group}
@@ -680,6 +795,7 @@ class HilLoop:
             node.stop()
         self.tap.close()
         self.monitor.close()
+        self.steal.close()
 
 
 def _tap_timed(loop: HilLoop, n: int, once: Callable[[HilLoop, float], tuple[float, float, float]],
@@ -690,8 +806,9 @@ def _tap_timed(loop: HilLoop, n: int, once: Callable[[HilLoop, float], tuple[flo
     frame (``times_s``) and to the bridge's /diagnostics at ERROR with the fault latched
     (``report_times_s``, its publish stamp). An injection in whose window (from 1 s before
     it) the tap's socket dropped frames is measured again, up to ``attempts`` times, and
-    counted in ``redone_tap_drops``."""
-    times, reports, redone, holes = [], [], 0, 0
+    counted in ``redone_tap_drops``, as is one in whose window the host took a vCPU
+    (``redone_host_steal``, :class:`HostSteal`)."""
+    times, reports, redone, holes, stolen_times = [], [], 0, 0, []
     for _ in range(n):
         for _attempt in range(attempts):
             settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
@@ -704,14 +821,19 @@ def _tap_timed(loop: HilLoop, n: int, once: Callable[[HilLoop, float], tuple[flo
                 continue
             report = _first_fault_report(loop.monitor, BRIDGE_STATUS, t0)
             loop.rearm()
-            if not loop.tap.dropped(t0 - 1.0, seen):
+            if loop.tap.dropped(t0 - 1.0, seen):
+                redone += 1
+            elif stolen(loop, rule, max(safe, report)):
+                stolen_times.append(safe - rule)
+            else:
                 times.append(safe - rule)
                 reports.append(report - rule)
                 break
-            redone += 1
         else:
-            raise RuntimeError(f"the CAN tap or the monitor lost messages in {attempts} injections in a row")
-    return {"times_s": times, "report_times_s": reports, "redone_tap_drops": redone, "redone_monitor_holes": holes}
+            raise RuntimeError(f"the CAN tap lost frames, the monitor messages or the host a vCPU in {attempts} "
+                               "injections in a row")
+    return {"times_s": times, "report_times_s": reports, "redone_tap_drops": redone, "redone_monitor_holes": holes,
+            "redone_host_steal": len(stolen_times), "host_stolen_s": stolen_times}
 
 
 def _first_fault_report(monitor: Monitor, status: str, t0: float, timeout_s: float = 5.0) -> float:
@@ -903,6 +1025,7 @@ def bridge_quiet(loop: HilLoop, n: int) -> dict:
     """Nothing injected: ``n`` windows of QUIET_WINDOW_S with the loop armed and running;
     the faults it latched by itself, by reason (rearmed after each)."""
     reasons: list[str] = []
+    stolen_windows = 0
     for _ in range(n):
         settle(loop.monitor, _bridge_armed, status=BRIDGE_STATUS)
         t0 = time.time()
@@ -910,8 +1033,10 @@ def bridge_quiet(loop: HilLoop, n: int) -> dict:
         seen = {latched_fault(r[3]) for r in loop.monitor.reports("hydraulics_can: bridge", t0)} - {None}
         if seen:
             reasons += sorted(seen)
+            stolen_windows += loop.steal.stolen_s(t0, time.time()) >= 0.5 * (loop.command_timeout_s or 0.0)
             loop.rearm()
-    return {"times_s": [], "quiet_s": n * QUIET_WINDOW_S, "faults": len(reasons), "fault_reasons": reasons}
+    return {"times_s": [], "quiet_s": n * QUIET_WINDOW_S, "faults": len(reasons), "fault_reasons": reasons,
+            "fault_windows_with_host_steal": stolen_windows}
 
 
 SCENARIOS = {
@@ -1039,6 +1164,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"  {'met' if p99 <= 1e3 * TARGET_S else 'NOT met'} {extra or ''}")
             summary.update({f"{name}_median_ms": round(median, 3), f"{name}_p99_ms": round(p99, 3),
                             f"{name}_max_ms": round(worst, 3)})
+            summary.update({f"{name}_{k}": v for k, v in extra.items() if k.startswith("redone_")})
+            if figures.get(name, {}).get("host_stolen_s"):   # (for information: those injections were redone)
+                summary[f"{name}_host_stolen_max_ms"] = round(1e3 * max(figures[name]["host_stolen_s"]), 1)
         else:
             print(f"{name:<26} {'-':>4} {'':>10} {'':>8} {'':>8}  {extra}")
             summary.update({f"{name}_{k}": v for k, v in extra.items() if not str(v).startswith("median ")})

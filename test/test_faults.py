@@ -13,7 +13,9 @@ that queued meanwhile before it can see the one that fires the rule (the bridge 
 5,000 frames/s at ~0.85 of a core, so 55 ms of backlog take it ~47 ms). Seen beside two
 busy processes: 27 ms and 79 ms past the rule, one injection in ~20. What the bound still
 catches is a watchdog counted in ticks or samples, which was seconds late. The benchmark
-reports the p99 against the target itself.
+reports the p99 against the target itself. On a virtual machine the host may also take a
+vCPU away (~100 ms, counted in ``/proc/stat``'s steal): an injection during which it did
+is measured again (``fb.HostSteal``), since no node runs while its CPU is gone.
 """
 from __future__ import annotations
 
@@ -30,6 +32,17 @@ BOUND_S = fb.TARGET_S + KERNEL_HOLD_OFF_S * (1.0 + BACKLOG_CPU_SHARE)
 # the rule fires, whatever its timeout
 LOOP_TIMEOUT_S = 0.1
 N = 2
+
+
+def test_host_steal_counts_a_vcpu_taken_away_not_the_hosts_short_preemptions():
+    steal = fb.HostSteal(period_s=None)   # samples given: (wall time [s], steal ticks per CPU)
+    tick = fb.HostSteal.TICK_S
+    steal.samples = [(10.0, [5, 7]), (10.2, [5, 7]), (10.3, [6, 7]), (10.5, [6, 17]), (10.9, [6, 17]),
+                     (12.0, [6, 18]), (13.0, [6, 18])]
+    assert steal.stolen_s(10.25, 10.45) == pytest.approx(10 * tick)   # CPU 1: 10 ticks, seen at 10.5
+    assert steal.stolen_s(10.6, 10.8) == 0.0                          # after it: nothing
+    assert steal.stolen_s(11.5, 12.5) == 0.0                          # one tick: a short preemption
+    assert steal.stolen_s(9.0, 12.5) == pytest.approx(11 * tick)      # the most on one CPU, not the sum
 
 
 # class-scoped: one setup's nodes are gone before the other's start (both have a
