@@ -416,9 +416,11 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
     evals: list[Evaluation] = []
 
     def evaluate(thetas: list[np.ndarray]) -> list[Evaluation]:
-        sims = evaluator.simulate(np.array([params_for(t) for t in thetas]))
+        # (the compiled per-window kernel: the same sums as scorer.window_sse of the
+        # saturated outputs, without the (B, T, S) temporaries)
+        sse = evaluator.window_sse(np.array([params_for(t) for t in thetas]))
         evaluator.progress(len(thetas))
-        done = [Evaluation(RECALIBRATE, settings_of(t), scorer.window_sse(s)) for t, s in zip(thetas, sims)]
+        done = [Evaluation(RECALIBRATE, settings_of(t), s) for t, s in zip(thetas, sse)]
         evals.extend(done)
         return done
 
