@@ -108,7 +108,9 @@ class ControllerNode(Node):
         self.create_timer(float(cfg["diagnostics_period_s"]), self.on_diagnostics)
         self.cycles = 0
         self.stats = LoopStats(self.period)
-        self.sensor_sequence = SequenceCounter()
+        # a hole longer than the sensor timeout is the plant side's outage (stopped or
+        # restarted: the safe state came), not samples lost on the way
+        self.sensor_sequence = SequenceCounter(outage_after=max(1, round(float(cfg["sensor_timeout_s"]) / self.period)))
         self._sample_stamp_ns: int | None = None
         self._new_sample = False
         self._last_answer_stamp_ns = 0   # publish stamp of the command that answered the last sample [ns]
@@ -239,7 +241,9 @@ class ControllerNode(Node):
         values = {"cycles": self.cycles, "safe_state": self.loop.safe, "safe_entries": self.loop.safe_entries,
                   "last_sample_command_stamp_ns": self._last_answer_stamp_ns,
                   **self.stats.summary(), "sensor_messages": self.sensor_sequence.received,
-                  "lost_sensor_messages": self.sensor_sequence.lost, "limited_setpoints": self.loop.limited_setpoints,
+                  "lost_sensor_messages": self.sensor_sequence.lost,
+                  "sensor_outages": self.sensor_sequence.outages,
+                  "sensor_outage_samples": self.sensor_sequence.outage_messages, "limited_setpoints": self.loop.limited_setpoints,
                   **{f"rejected_{k}": v for k, v in sorted(self.loop.rejected.items())},
                   **{k: round(v, 6) for k, v in self.loop.setpoint.items()}}
         stale = self.loop.safe

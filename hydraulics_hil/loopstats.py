@@ -97,16 +97,29 @@ def sample_indices(stamps_ns, period_s: float = 1e-3):
 
 class SequenceCounter:
     """Counts messages lost between one publisher and us from a number that rises by
-    one per message (rclpy's ``publication_sequence_number``, or a sample index)."""
+    one per message (rclpy's ``publication_sequence_number``, or a sample index).
 
-    def __init__(self) -> None:
+    ``outage_after``: a hole of more than this many messages is an outage of the
+    publisher (stopped, stalled or restarted: it sent nothing), counted apart in
+    ``outages`` and ``outage_messages``, not as messages lost on the way (None: every
+    hole is loss)."""
+
+    def __init__(self, outage_after: int | None = None) -> None:
         self.received = 0
         self.lost = 0
+        self.outages = 0
+        self.outage_messages = 0
+        self.outage_after = outage_after
         self._last: int | None = None
 
     def update(self, sequence: int) -> None:
         self.received += 1
         if self._last is not None and sequence > self._last + 1:
-            self.lost += sequence - self._last - 1
+            hole = sequence - self._last - 1
+            if self.outage_after is not None and hole > self.outage_after:
+                self.outages += 1
+                self.outage_messages += hole
+            else:
+                self.lost += hole
         if self._last is None or sequence > self._last:
             self._last = sequence

@@ -204,6 +204,21 @@ def test_loop_statistics_percentiles_match_the_exact_ones_and_stay_cheap():
     assert d.percentile(0.2) == 0.0
 
 
+def test_a_publishers_outage_is_not_counted_as_messages_lost_on_the_way():
+    """A plant side stopped or restarted for longer than the receiver's timeout sent
+    nothing: an outage, apart from the odd sample the transport dropped (issue 23)."""
+    from hydraulics_hil.loopstats import SequenceCounter
+
+    counter = SequenceCounter(outage_after=20)   # a 20 ms sensor timeout at 1 kHz
+    for index in [0, 1, 2, 4, 5, 600, 601, 603, 603, 602]:   # (a repeat and a late one: not loss)
+        counter.update(index)
+    assert (counter.received, counter.lost, counter.outages, counter.outage_messages) == (10, 2, 1, 594)
+    plain = SequenceCounter()
+    for index in [0, 1, 2, 4, 5, 600]:
+        plain.update(index)
+    assert plain.lost == 595 and plain.outages == 0
+
+
 def test_sim_node_valve_amplifier_dither_drives_the_coil_as_its_rl_circuit(ros_node):
     """``dither_amplitude_v`` adds the rig amplifier's dither per plant step: at a constant
     command of 6 V, the coil current (seed 002 (11), L di/dt = u - R i) has the mean u/R and
