@@ -6,7 +6,7 @@
     rate_hz: 1000.0             # command rate
     bench_config: bench_ep.yaml # nominal unit parameters for the model-based parts
     scenario: ""                # scenario file (set points, load steps); "" = set points from the topic only
-    sensor_timeout_s: 0.02      # no valid sensor message for this long -> safe state (this VM stalls 5-65 ms at times)
+    sensor_timeout_s: 0.02      # no valid sensor message for this long -> safe state (a host that stalls processes for longer needs more: README)
     diagnostics_period_s: 1.0
     # set-point limits
     pressure_min_pa: 0.0

@@ -4,9 +4,8 @@ the bridge's link core (:class:`~hydraulics_can.link.RigLink`) -> the controller
 
 The same code paths as the real-time setup ``./hil launch hil-virtual`` except
 DDS and the wall clock: deterministic and as fast as the machine allows, so the
-recording is exactly what the rig's plant saw (on this VM the real-time loop
-stalls for 5-170 ms at times; a rig whose host stalls is not one a replay can
-follow). Writes a CSV in the csvio convention (row k: sensors after rig cycle k,
+recording is exactly what the rig's plant saw (a real-time loop whose host
+stalls it is not one a replay can follow). Writes a CSV in the csvio convention (row k: sensors after rig cycle k,
 the command the rig applies in cycle k+1, decoded from its frame).
 
     ./hil run lockstep_hil OUT.csv [--effects a,b] [--scenario scenario_gap_demo.yaml]

@@ -276,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
             if delay > 0:
                 time.sleep(delay)
             elif delay < -5 * rig.period:
-                # fell behind (this VM stalls processes for up to ~0.17 s): resynchronise
+                # fell behind (a host that stalls the process): resynchronise
                 # instead of running a burst of cycles in which no command could arrive,
                 # which would trip the command timeout although the host is fine
                 next_time = time.monotonic()

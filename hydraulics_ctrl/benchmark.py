@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"at the monitor over {wall:.0f} s: sensors {counters['sensors'].received} received, "
           f"{counters['sensors'].lost} lost; commands {counters['command'].received} received, "
           f"{counters['command'].lost} lost")
-    print("note: the whole-run figures of the nodes include start-up; this VM pauses processes now and then")
+    print("note: the whole-run figures of the nodes include start-up; a host may pause processes now and then")
     figures = {
         "seconds": round(wall, 1), "monitor": not args.no_monitor, "rt_priority": args.realtime,
         "lost_sensor_samples_at_controller": int(f(ctrl, "lost_sensor_messages")),

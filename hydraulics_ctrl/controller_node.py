@@ -141,8 +141,7 @@ class ControllerNode(Node):
         if self.sensor_triggered:
             # a rejected sample drives its cycle too (from the last valid data, safe after the
             # timeout): left to the timer, the executor served 1 kHz of rejected samples and a
-            # 1 kHz timer, fell behind on this VM (~180 cycles in a second of NaN samples, so
-            # the 20-cycle timeout took ~100 ms) and stalled for up to 259 ms
+            # 1 kHz timer, fell behind, and the timeout in cycles came late in time
             self._last_sample_cycle = time.monotonic()
             self.run_cycle()
 

@@ -6,7 +6,7 @@
    python-can virtual bus (:mod:`hydraulics_can.lockstep_hil`), recorded as the
    rig's CSV. ``--realtime`` runs ``./hil launch hil-virtual`` instead (separate
    processes over udp_multicast and DDS, in real time): on a machine that stalls
-   processes for tens of ms, as this VM does, such a recording is not one a replay
+   processes for tens of ms (virtual machines do), such a recording is not one a replay
    can follow (the rig's plant pauses while the host clock runs on).
 2. The pure sim loop on the same scenario (``./hil launch sim``: sim node and
    controller node as separate processes, real time), recorded to a bag.

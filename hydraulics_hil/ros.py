@@ -21,8 +21,8 @@ from hydraulics_hil.paths import check_parameter
 from hydraulics_hil.realtime import realtime_from_environment  # noqa: F401 - part of this module's API
 
 # One stamped message per direction per cycle; reliable so that losses are real losses.
-# Deep enough for 0.5 s at 1 kHz: this VM stalls a process for up to ~65 ms now and
-# then, and the sim node publishes the steps it catches up on in one burst.
+# Deep enough for 0.5 s at 1 kHz: a host may stall a process for tens of ms, and the
+# sim node publishes the steps it catches up on in one burst.
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500,
                         reliability=ReliabilityPolicy.RELIABLE)
 # the writers of the 1 kHz streams: a reader that misses messages (a recorder process

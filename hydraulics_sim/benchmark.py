@@ -43,8 +43,8 @@ ROUNDS = 3  # passes over the real-time-factor table (best of each row)
 
 def _best_time(function, repeats: int | None = None) -> tuple[float, object]:
     """Shortest wall time of ``repeats`` runs [s] and the last result. ``None``: as many
-    runs as fill ~0.5 s (5 to 50): this VM runs at half speed for stretches, and a
-    best of 3 of a 2 ms run often caught none of its normal-speed stretches."""
+    runs as fill ~0.5 s (5 to 50): a virtual machine may run at half speed for
+    stretches, and a best of 3 of a 2 ms run can catch none of its normal-speed ones."""
     start = time.perf_counter()
     result = function()
     best = time.perf_counter() - start
@@ -107,9 +107,8 @@ def main(argv: list[str] | None = None) -> int:
             for name, inputs in runs.items():
                 rows.append({"model": model, "label": label, "effects": effects, "bench": bench, "sensors": sensors,
                              "name": name, "inputs": inputs, "wall": math.inf, "wall_sensors": math.inf})
-    # ROUNDS passes over the table, each row's best kept: this VM runs at half speed for
-    # stretches of seconds, and one pass let such a stretch take whole rows (a pass in one:
-    # reduced all on mixed 816x, the passes before and after it ~1350x)
+    # ROUNDS passes over the table, each row's best kept: a host that runs at half speed
+    # for stretches of seconds lets one pass take whole rows
     for _ in range(1 if args.quick else ROUNDS):
         for row in rows:
             def run(bench=row["bench"], inputs=row["inputs"], sensors=row["sensors"]):
@@ -176,8 +175,7 @@ def main(argv: list[str] | None = None) -> int:
             ("configured bench, physics +-10 %", "batch_recalibration", recalibration, buffer),
             ("all effects on, random magnitudes", "batch_all_effects", search, buffer),
             ("configured, a fresh output array per call", "batch_recalibration_fresh_out", recalibration, None)):
-        # best of 5 (~0.5 s each): this VM runs at half speed for stretches (12 runs of the
-        # configured batch here: 918-1055 simulated s/s)
+        # best of 5 (~0.5 s each): a host may run at half speed for stretches
         wall, _ = _best_time(lambda params=params, out=out: simulate_batch(
             params, inputs, configured.initial_state(), out=out), 5)
         throughput = args.batch * inputs.shape[0] * 1e-3 / wall

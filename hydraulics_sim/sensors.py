@@ -52,7 +52,7 @@ class SensorModel:
     def saturate(self, values: np.ndarray, in_place: bool = False) -> np.ndarray:
         """A transducer reads no further than its range (the signal table's min/max),
         as the rig's sensors and the DBC do. ``in_place``: clip ``values`` itself (a
-        fresh 1 MB result costs ~0.5 ms of page faults on this VM for a 10 s run)."""
+        fresh result costs its page faults on every call)."""
         if values.ndim != 2 or values.shape[1] != self._lo.size:   # (the compiled clip does not check)
             raise ValueError(f"measured signals must be (T, {self._lo.size}), got {values.shape}")
         if not in_place:

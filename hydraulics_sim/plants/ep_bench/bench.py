@@ -222,8 +222,8 @@ def simulate_batch(params: np.ndarray, inputs: np.ndarray, y0: np.ndarray, dt: f
 
     ``out``: a C-contiguous float (B, T, ep_bench.OUT_WIDTH) array to write into, for a
     caller that runs batch after batch (as the effect search does, candidates.window_sse):
-    the result is a view of it. A fresh 115 MB array (256 sets of 2 s) is paged in by
-    the kernel at each call, ~5 % of the batch's wall time on this VM."""
+    the result is a view of it (a fresh array of that size is paged in by the kernel
+    at each call)."""
     inputs = _check_inputs(inputs)
     _check_step(dt, rtol)
     params = np.ascontiguousarray(params, dtype=float)
