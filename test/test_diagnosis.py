@@ -126,6 +126,23 @@ def test_residual_is_localised_to_its_regime_and_band(nominal):
     assert top_band["share"] > 0.9
 
 
+def test_a_residual_within_the_noise_is_placed_in_no_regime(nominal):
+    """The sim as the rig, plus white noise at the estimated level: no regime has a gap
+    denser than the (absent) whole, so WHERE names none (a mean excess about 0 once
+    made one regime 3.5e290x denser than the rest in the headline)."""
+    inputs = scenarios.identification(12.0, seed=5)
+    sim = nominal.simulate(inputs)
+    names = SensorModel({}, DT).names
+    clean = sim.outputs[:, SensorModel({}, DT).columns]
+    rig = clean + np.random.default_rng(2).standard_normal(clean.shape) * 1e-3 * np.abs(clean).max(axis=0)
+    noise = metrics.noise_std(rig - clean, DT) * 1.05   # (the estimate a little above the truth: excess < 0)
+    t = np.arange(rig.shape[0]) * DT
+    result = where.locate(names, rig, clean, inputs, metrics.signal_range(rig, noise), noise, DT, t > 0.5,
+                          EPBenchDiagnosis(nominal).regimes, INPUTS, UNITS)
+    assert result["regimes"] == [], result["regimes"][:2]
+    assert all(r["gap_pct"] == 0.0 for r in result["per_signal"]), result["per_signal"]
+
+
 def test_cylinder_friction_residual_is_in_the_cylinder_after_it_first_moves(nominal):
     """Rod friction acts only once the rod moves (then it also holds the rod, and the
     trapped chamber pressures, where the frictionless rod would go on): the gap is in

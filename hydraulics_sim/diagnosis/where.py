@@ -44,8 +44,10 @@ def locate(signals: tuple[str, ...], rig: np.ndarray, sim: np.ndarray, inputs: n
                           "rmse": float(np.sqrt(mse[j]) * scale[j]), "range": float(scale[j])}
                          for j, s in enumerate(signals)), key=lambda d: -d["gap_pct"])
     excess = np.mean(resid ** 2 - noise_n ** 2, axis=1)   # per sample, mean over signals
-    total = max(float(excess.mean()), 1e-300)
-    labels = regimes({s: rig[:, j] for j, s in enumerate(signals)}, inputs, dt)
+    total = float(excess.mean())
+    # a residual within the noise on average has no gap to place in a regime (its
+    # density against a mean excess of about 0 would be any number)
+    labels = regimes({s: rig[:, j] for j, s in enumerate(signals)}, inputs, dt) if total > 0.0 else {}
     regime_rows = []
     for variable, lab in labels.items():
         for value in dict.fromkeys(lab):
