@@ -102,6 +102,15 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
     if not present:
         raise DiagnosisError(f"{source}: the recording has none of the sensor signals the model predicts "
                              f"({', '.join(names)})")
+    # samples before the first command (the recorder and the plant up before the
+    # controller): what the plant was commanded then is not in the recording
+    known = np.all(np.isfinite(np.column_stack([np.asarray(columns[n], dtype=float) for n in inputs_names])), axis=1)
+    first = int(np.argmax(known)) if known.any() else 0
+    if first > 0:
+        if notes is not None:
+            notes.append(f"the first {first} samples ({columns['time'][first] - columns['time'][0]:.3f} s) came "
+                         "before the first command and are left out")
+        columns = {k: (v[first:] if np.ndim(v) and np.shape(v)[0] == known.size else v) for k, v in columns.items()}
     time = np.asarray(columns["time"], dtype=float)
     if time.size < 10:
         raise DiagnosisError(f"{source}: only {time.size} samples")
