@@ -51,6 +51,14 @@ class FixedPumpLine:
         self.vector = self.bench.parameter_vector()
         self._y = np.zeros(2)
         self._out = np.zeros(4)
+        # what the rig's transducers read: saturated at their ranges in the plant's signal
+        # table (the diagnosis replays it so: a reading beyond a range is no rig's)
+        from hydraulics_hil.signals import load_signal_table
+        from hydraulics_sim.plants.fixed_pump_line import SIGNALS
+
+        table = load_signal_table(SIGNALS)
+        self._low = np.array([table.by_name(n).minimum for n in self.sensor_names])
+        self._high = np.array([table.by_name(n).maximum for n in self.sensor_names])
         # compile / load the numba cache now, not in the sim node's first tick (a slow first
         # step puts catch-up bursts into the first seconds of samples)
         model.step(np.zeros(2), self.vector, 0.0, 1.0, 0.0, 1e-3, np.zeros(4))
@@ -90,4 +98,4 @@ class FixedPumpLine:
         model.step(self._y, self.vector, omega_ref, opening, enable, dt, self._out)
 
     def sensors(self) -> np.ndarray:
-        return self._out.copy()
+        return np.clip(self._out, self._low, self._high)
