@@ -1,6 +1,7 @@
 # Setups for the launcher: ./hil launch SETUP [--bag DIR] [--interface I --channel C] [--duration S]
 # {config} = the config directory, {bag} = the bag directory, {interface}/{channel} = the CAN bus,
-# {scenario} = the controller's scenario file, {rig_effects} = the virtual rig's effects (comma-separated).
+# {scenario} = the controller's scenario file, {rig_effects} = the virtual rig's effects (comma-separated),
+# {plant_config} = the sim node's bench file (empty: the plant's own).
 setups:
   sim:
     description: sim node + controller + recorder (software in the loop)
@@ -8,6 +9,12 @@ setups:
       # the valve amplifier dithers in the plant, as on the rig (virtual_rig --dither 5): none from the controller
       - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "dither_amplitude_v:=5.0"]
       - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0"]
+      - [recorder, --ros-args, -p, "output:={bag}"]
+  fixed-pump:
+    description: sim node of the fixed pump line + its 14 s open-loop identification scenario + recorder (run 16 s)
+    nodes:
+      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=fixed_pump_line", -p, "plant_config:=\"{plant_config}\"", -p, "authorised_controller:=/hydraulics_open_loop"]
+      - [open_loop_node, --ros-args, -p, "plant:=fixed_pump_line", -p, "duration_s:=14.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   hil-virtual:
     description: virtual rig + CAN bridge + controller + recorder (the whole HIL loop without hardware)

@@ -242,7 +242,8 @@ class ControllerNode(Node):
                   **self.stats.summary(), "sensor_messages": self.sensor_sequence.received,
                   "lost_sensor_messages": self.sensor_sequence.lost,
                   "sensor_outages": self.sensor_sequence.outages,
-                  "sensor_outage_samples": self.sensor_sequence.outage_messages, "limited_setpoints": self.loop.limited_setpoints,
+                  "sensor_outage_samples": self.sensor_sequence.outage_messages,
+                  "limited_setpoints": self.loop.limited_setpoints,
                   **{f"rejected_{k}": v for k, v in sorted(self.loop.rejected.items())},
                   **{k: round(v, 6) for k, v in self.loop.setpoint.items()}}
         stale = self.loop.safe

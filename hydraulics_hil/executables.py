@@ -7,6 +7,7 @@ starts them from the venv. This file must import nothing: setup.py reads it.
 EXECUTABLES = {
     "sim_node": "hydraulics_sim.sim_node:main",
     "controller_node": "hydraulics_ctrl.controller_node:main",
+    "open_loop_node": "hydraulics_ctrl.open_loop_node:main",
     "virtual_rig": "hydraulics_can.virtual_rig:main",
     "can_bridge": "hydraulics_can.bridge_node:main",
     "recorder": "hydraulics_hil.recorder_node:main",

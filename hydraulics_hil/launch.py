@@ -19,7 +19,7 @@ from hydraulics_hil.executables import EXECUTABLES
 from hydraulics_hil.paths import ConfigError, config_dir, load_yaml
 
 UP_TIMEOUT_S = 60.0  # --duration runs from here on even if a node has not said a word yet
-REALTIME_NODES = ("sim_node", "controller_node", "can_bridge", "virtual_rig")  # they apply HIL_RT_PRIORITY
+REALTIME_NODES = ("sim_node", "controller_node", "open_loop_node", "can_bridge", "virtual_rig")  # they apply HIL_RT_PRIORITY
 # with --realtime the recorder runs on SCHED_FIFO too, this far below the loop: it never
 # preempts the loop, and the rest of the machine cannot starve it (on normal scheduling,
 # beside the FIFO loop's ~1.6 of 2 cores and two busy processes, it kept 9.6 s of a run)
@@ -56,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rig-effects", default=None,
                         help="effects of the virtual rig, comma-separated (default: the bench file's)")
     parser.add_argument("--scenario", default="scenario_pressure.yaml", help="the controller's scenario file")
+    parser.add_argument("--plant-config", default="",
+                        help="fixed-pump: the sim node's bench file (e.g. a copy with an effect on, as a rig "
+                             "the diagnosis is not told of; default: the plant's own)")
     parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: run until Ctrl-C)")
     parser.add_argument("--realtime", type=int, default=0, metavar="PRIORITY",
                         help="run the 1 kHz loop nodes (sim, controller, bridge) SCHED_FIFO at this priority "
@@ -66,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     if rig_effects is None:
         rig_effects = ",".join(load_yaml("bench_ep.yaml").get("enabled_effects") or [])
     values = {"config": str(config_dir()), "bag": args.bag, "interface": args.interface, "channel": args.channel,
-              "rig_effects": rig_effects, "scenario": args.scenario}
+              "rig_effects": rig_effects, "scenario": args.scenario, "plant_config": args.plant_config}
     commands = build(setup, values)
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):

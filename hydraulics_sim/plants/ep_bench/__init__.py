@@ -13,5 +13,7 @@ throttle bench (detailed and reduced-order models).
 SIGNALS = "signals.yaml"
 DBC = "rig.dbc"
 BENCH = "bench_ep.yaml"
+# its identification scenario, (duration [s], dt [s], seed) -> (T, command_names) (open_loop_node)
+SCENARIO = "hydraulics_sim.scenarios:identification"
 # its gap diagnosis (hydraulics_sim.diagnosis.model.DiagnosisModel)
 DIAGNOSIS = "hydraulics_sim.plants.ep_bench.diagnosis:EPBenchDiagnosis"

@@ -6,5 +6,7 @@
 SIGNALS = "fixed_pump_line/signals.yaml"
 DBC = "fixed_pump_line/rig.dbc"
 BENCH = "bench_fixed_pump.yaml"
+# its identification scenario, (duration [s], dt [s], seed) -> (T, command_names) (open_loop_node)
+SCENARIO = "hydraulics_sim.plants.fixed_pump_line.scenarios:identification"
 # its gap diagnosis (hydraulics_sim.diagnosis.model.DiagnosisModel)
 DIAGNOSIS = "hydraulics_sim.plants.fixed_pump_line.diagnosis:FixedPumpLineDiagnosis"
