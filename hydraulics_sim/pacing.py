@@ -53,6 +53,8 @@ class PacedPlant:
                            dither[2])
         self.steps = 0
         self.ticks = 0
+        # the plant command of the last step, as applied (the gate's decision, dither included)
+        self.applied = np.array(gate.safe[self.command_index], dtype=float)
         self.stats = LoopStats(period_s)
         self.late_ticks = 0       # ticks that had to catch up missed steps
         self.dropped_steps = 0    # steps given up after a stall longer than MAX_CATCH_UP periods
@@ -117,7 +119,8 @@ class PacedPlant:
         return max(due, 0)
 
     def step(self, command: np.ndarray, live: bool) -> None:
-        self.plant.step(self.dithered(command, live), self.period)
+        self.applied = np.array(self.dithered(command, live), dtype=float)
+        self.plant.step(self.applied, self.period)
         self.steps += 1
 
     def lockstep(self) -> None:

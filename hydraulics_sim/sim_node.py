@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.time import Time
@@ -77,7 +78,13 @@ class SimNode(Node):
         self.stale_lockstep_commands = 0
         self._dropped_reported = 0
         self._t0_ns = 0   # the ROS clock at the first tick [ns]
-        self.publisher = SignalPublisher(self, table.topics["sensors"], plant.sensor_names, PUBLISH_QOS)
+        # with each sample, the command applied in its step, where the table has an
+        # applied_<command> sensor for it (the diagnosis replays what the plant got)
+        echo = [(i, f"applied_{n}") for i, n in enumerate(plant.command_names)
+                if f"applied_{n}" in table.names("sensor")]
+        self.echo_index = np.array([i for i, _ in echo], dtype=int)
+        self.publisher = SignalPublisher(self, table.topics["sensors"],
+                                         (*plant.sensor_names, *(name for _, name in echo)), PUBLISH_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.lockstep = bool(cfg["lockstep"])
         self.lockstep_subscribers = int(cfg["lockstep_subscribers"])
@@ -122,7 +129,8 @@ class SimNode(Node):
                 f"{self.paced.dropped_steps * self.period:.3f} s behind the wall clock", throttle_duration_sec=5.0)
 
     def publish_at(self, sensors, offset_ns: int) -> None:
-        self.publisher.publish(sensors, Time(nanoseconds=self._t0_ns + offset_ns).to_msg())
+        self.publisher.publish(np.concatenate((sensors, self.paced.applied[self.echo_index])),
+                               Time(nanoseconds=self._t0_ns + offset_ns).to_msg())
 
     def sample_stamp_ns(self) -> int:
         return round(self.paced.steps * self.period * 1e9)
@@ -148,7 +156,7 @@ class SimNode(Node):
                 return
         stamp = Time(nanoseconds=self.sample_stamp_ns()).to_msg()
         self.clock.publish(Clock(clock=stamp))
-        self.publisher.publish(self.plant.sensors(), stamp)
+        self.publisher.publish(np.concatenate((self.plant.sensors(), self.paced.applied[self.echo_index])), stamp)
 
     def on_lockstep_command(self, msg: JointState) -> None:
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec

@@ -20,6 +20,9 @@ def protocol():
 def test_every_table_signal_is_on_the_bus_with_its_unit_and_range(protocol):
     table = load_signal_table()
     for signal in table.signals:
+        if signal.name.startswith("applied_"):   # the sim's echo of the applied command: not on the rig's bus
+            assert signal.can is None and signal.name not in protocol.signal_of, signal.name
+            continue
         assert signal.name in protocol.signal_of, f"{signal.name} has no CAN mapping"
         message, name = protocol.signal_of[signal.name]
         dbc = protocol.db.get_message_by_name(message).get_signal_by_name(name)
@@ -52,7 +55,8 @@ def test_sensor_frames_round_trip_within_half_an_lsb(protocol):
     rng = np.random.default_rng(0)
     lsb = protocol.resolution()
     for _ in range(200):
-        values = {s.name: rng.uniform(s.minimum, s.maximum) for s in table.of("sensor")}
+        # (the table's sensors on the bus: the applied-command echoes have no CAN signal)
+        values = {s.name: rng.uniform(s.minimum, s.maximum) for s in table.of("sensor") if s.can}
         decoded = {}
         for frame in protocol.encode_sensors(values, counter=11):
             fields, counter = protocol.decode_sensors(frame.arbitration_id, frame.data)

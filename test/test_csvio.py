@@ -172,7 +172,9 @@ def test_a_plants_own_signal_table_gives_its_own_columns(tmp_path):
     assert bag_to_csv([str(tmp_path / "bag"), str(tmp_path / "back.csv"), "--signals", signals]) == 0
     back = read_csv(tmp_path / "back.csv", signals)
     assert set(back) == {"time", "pump_pressure", "drive_speed", "pump_flow", "load_flow",
-                         "drive_speed_setpoint", "load_valve_opening", "enable"}
+                         "drive_speed_setpoint", "load_valve_opening", "enable",
+                         # (its table's echo of the applied command)
+                         "applied_drive_speed_setpoint", "applied_load_valve_opening", "applied_enable"}
     for name in ("pump_pressure", "drive_speed", "pump_flow", "load_flow"):
         np.testing.assert_array_equal(back[name], columns[name])
     np.testing.assert_allclose(back["time"], columns["time"], atol=1e-9)

@@ -4,6 +4,9 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import numpy as np
+import pytest
+
 from hydraulics_hil.bag import read_raw
 
 from nodes import ROOT
@@ -97,3 +100,25 @@ def test_a_hung_teardown_ends_the_process_with_its_stacks():
         assert out.returncode == code and time.monotonic() - start < 15
         assert f"teardown hung for 0.5 s in {phase}" in out.stderr and "time.sleep" not in out.stdout
         assert "<module>" in out.stderr   # the main thread's stack
+
+
+@pytest.mark.slow
+def test_a_real_time_sim_recording_diagnosed_against_its_own_bench_file_reads_no_gap(tmp_path):
+    """Issue 25: ``./hil launch sim`` for 20 s (its valve amplifier dithers 5 V in the
+    plant, as on the rig), bag_to_csv, diagnose against the bench file the sim ran: no
+    gap. The sim echoes the command it applied in each step (applied_<command>, dither
+    included) and the diagnosis replays that; from the commanded values alone the same
+    recording read "no candidate explains it" (6.3 % of range, spool position at
+    50-200 Hz)."""
+    from hydraulics_hil.csvio import bag_to_table, write_csv
+    from hydraulics_sim.diagnosis import diagnose
+
+    bag = tmp_path / "sim_run"
+    result = launch("sim", "--bag", str(bag), "--duration", "20", timeout=150.0)
+    assert result.returncode == 0, result.stdout + result.stderr
+    columns = bag_to_table(bag)
+    assert np.isfinite(columns["applied_valve_voltage"]).all()
+    write_csv(columns, tmp_path / "sim.csv")
+    diagnosis = diagnose(tmp_path / "sim.csv", progress=False)
+    assert diagnosis.outcome["verdict"] == "no_gap", diagnosis.headline()
+    assert any("as it echoed them" in note for note in diagnosis.notes), diagnosis.notes

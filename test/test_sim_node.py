@@ -84,8 +84,12 @@ def test_sim_node_goes_safe_without_commands(ros_node):
                                  lambda m: diagnostics.extend(s.message for s in m.status), DIAGNOSTIC_QOS)
     with NodeProcess("sim_node", params={"diagnostics_period_s": 0.2, "plant": "fixed_pump_line"}) as sim:
         assert spin_until(ros_node, lambda: len(samples) > 500 and diagnostics, timeout=20.0), sim.output
-    assert set(samples[-1]) == {"pump_pressure", "drive_speed", "pump_flow", "load_flow"}
+    # the four sensors, and the command applied in the step: the table's safe command
+    assert set(samples[-1]) == {"pump_pressure", "drive_speed", "pump_flow", "load_flow",
+                                "applied_drive_speed_setpoint", "applied_load_valve_opening", "applied_enable"}
     assert samples[-1]["drive_speed"] == 0.0 and samples[-1]["pump_pressure"] == 0.0
+    assert (samples[-1]["applied_enable"], samples[-1]["applied_drive_speed_setpoint"],
+            samples[-1]["applied_load_valve_opening"]) == (0.0, 0.0, 1.0)
     assert any("safe state" in m for m in diagnostics)
 
 
@@ -178,7 +182,10 @@ def test_lockstep_runs_are_identical_and_equal_the_offline_simulation(ros_node):
     second = run_lockstep(ros_node, inputs)
     assert np.array_equal(first, second)
     offline = SensorModel({}, 1e-3).measure(Bench.from_config().simulate(inputs).outputs)
-    assert np.array_equal(first, offline)
+    sensors = offline.shape[1]
+    assert np.array_equal(first[:, :sensors], offline)
+    # then the echo of the command applied in each step: sample k + 1 carries command k
+    assert np.array_equal(first[:, sensors:], inputs)
 
 
 def test_loop_statistics_percentiles_match_the_exact_ones_and_stay_cheap():

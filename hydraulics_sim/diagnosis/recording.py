@@ -143,6 +143,17 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
         if np.any(values < signal.minimum - 1e-9) or np.any(values > signal.maximum + 1e-9):
             raise DiagnosisError(f"{source}: command {name} leaves [{signal.minimum}, {signal.maximum}] "
                                  f"{signal.unit}: wrong units?")
+    # what the plant side applied in each step, where it echoes that with its samples
+    # (applied_<command>: the gate's decision and the amplifier's dither, which the
+    # commanded values do not show): sample k carries step k's, and inputs[k] drives
+    # step k + 1
+    echoed = [n for n in inputs_names if f"applied_{n}" in columns
+              and np.all(np.isfinite(np.asarray(columns[f"applied_{n}"], dtype=float)))]
+    for name in echoed:
+        inputs[:, inputs_names.index(name)] = np.asarray(columns[f"applied_{name}"], dtype=float)[1:]
+    if echoed and notes is not None:
+        notes.append(f"replayed with the commands the plant side applied in each step, as it echoed them "
+                     f"({', '.join(echoed)}), not the commanded values")
     if model.excitation and all(np.std(inputs[:, inputs_names.index(n)]) < least for n, least in model.excitation):
         moved = " and ".join(n.replace("_", " ") for n, _ in model.excitation)
         raise DiagnosisError(f"{source}: the {moved} never change: no excitation to diagnose from")
