@@ -252,8 +252,14 @@ class ControllerNode(Node):
                                                   "error" if stale else "ok", message, values))
 
 
+# DDS over UDP only, as the bridge's: a write into the shared-memory port of a reader whose
+# process stopped or died can wait for the port's health check with the GIL held, and the
+# safe command with it (a CI run: 4.0 s from the killed sim's last sample to the safe command)
+DDS_TRANSPORTS = "UDPv4"
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node(ControllerNode, __doc__.strip().splitlines()[0], PARAMETERS, args)
+    return run_node(ControllerNode, __doc__.strip().splitlines()[0], PARAMETERS, args, transports=DDS_TRANSPORTS)
 
 
 if __name__ == "__main__":
