@@ -129,8 +129,11 @@ class SimNode(Node):
                 f"{self.paced.dropped_steps * self.period:.3f} s behind the wall clock", throttle_duration_sec=5.0)
 
     def publish_at(self, sensors, offset_ns: int) -> None:
-        self.publisher.publish(np.concatenate((sensors, self.paced.applied[self.echo_index])),
-                               Time(nanoseconds=self._t0_ns + offset_ns).to_msg())
+        self.publisher.publish(self.with_echo(sensors), Time(nanoseconds=self._t0_ns + offset_ns).to_msg())
+
+    def with_echo(self, sensors):
+        """A sample's values: the plant's sensors, then the echo of the command applied in its step."""
+        return np.concatenate((sensors, self.paced.applied[self.echo_index]))
 
     def sample_stamp_ns(self) -> int:
         return round(self.paced.steps * self.period * 1e9)
@@ -156,7 +159,7 @@ class SimNode(Node):
                 return
         stamp = Time(nanoseconds=self.sample_stamp_ns()).to_msg()
         self.clock.publish(Clock(clock=stamp))
-        self.publisher.publish(np.concatenate((self.plant.sensors(), self.paced.applied[self.echo_index])), stamp)
+        self.publisher.publish(self.with_echo(self.plant.sensors()), stamp)
 
     def on_lockstep_command(self, msg: JointState) -> None:
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
