@@ -13,6 +13,10 @@ the loop re-armed between injections):
   latches the safe state (its /diagnostics at ERROR, published at once);
 - ``controller_plant_frozen``: the sim stops: the controller's sensor timeout gives
   the safe command;
+- ``controller_plant_killed``: the sim is killed (SIGKILL): the same (from the controller's
+  answer to the last sample it got, as the sim's stamps are its plant time), and the longest pause
+  in the controller's commands around the kill (``command_gap_max_ms``); a new sim is
+  started after each;
 - ``sim_stray_publisher``: a second node commands 24 V beside the controller: the sim
   latches when DDS matches its writer (the matched event, or the match count read at
   each command, whichever comes first: the latch comes before its first command is
@@ -98,6 +102,7 @@ RT = {"HIL_RT_PRIORITY": "50"}
 RIG_SCHEDULING = {"HIL_RT_PRIORITY": "0", "HIL_NICE": "-10"}
 MONITOR_RT_PRIORITY = 10     # the monitor's threads: below the nodes, above normal processes
 SIM_STATUS, BRIDGE_STATUS = "hydraulics_sim: plant", "hydraulics_can: bridge"
+CONTROLLER_STATUS = "hydraulics_ctrl: controller"
 
 
 def _stamp(raw: bytes) -> float:
@@ -540,8 +545,7 @@ class SimLoop:
     def __init__(self) -> None:
         self.steal = HostSteal()
         self.monitor = Monitor()
-        self.sim = NodeProcess("sim_node", params_file="config/sim_node.yaml", env=RT,
-                               params={"diagnostics_period_s": 0.2})
+        self.sim = self.start_sim()
         self.controller = NodeProcess("controller_node", params_file="config/controller.yaml", env=RT,
                                       params={"scenario": "scenario_pressure.yaml", "diagnostics_period_s": 0.2})
         try:
@@ -553,6 +557,10 @@ class SimLoop:
     def rearm(self, timeout_s: float = 20.0) -> None:
         """Reset the latch and wait until the controller has armed the sim again."""
         rearm(self.monitor, _sim_armed, "hydraulics_sim: plant", timeout_s)
+
+    @staticmethod
+    def start_sim() -> NodeProcess:
+        return NodeProcess("sim_node", params_file="config/sim_node.yaml", env=RT, params={"diagnostics_period_s": 0.2})
 
     def close(self) -> None:
         for node in (self.controller, self.sim):
@@ -607,6 +615,52 @@ def _plant_frozen_once(loop: SimLoop) -> tuple[float, float]:
     with loop.monitor.lock:
         last = max(stamp for stamp, got in loop.monitor.sample_stamps if got < resumed)
     return _first_safe_command_after(loop.monitor, t0), last + SENSOR_TIMEOUT_S
+
+
+def controller_plant_killed(loop: SimLoop, n: int) -> dict:
+    """SIGKILL the sim (its DDS readers die with it, unannounced); the controller's first safe
+    command against its answer to the last sample + its sensor timeout, and the longest pause in
+    the controller's commands from 0.1 s before the kill to 1 s after it (``command_gaps_s``:
+    a write that waited on the dead reader would show here; not kept when the host took a
+    vCPU in that window). A new sim is started after each."""
+    gaps: list[float] = []
+    behind: list[float] = []   # how far each killed sim's plant time was behind the wall clock [s]
+    figures = _redone_if_stolen(loop, n, lambda lp: _plant_killed_once(lp, gaps, behind))
+    return {**figures, "command_gaps_s": gaps, "sim_behind_wall_clock_s": behind}
+
+
+def _plant_killed_once(loop: SimLoop, gaps: list[float], behind: list[float]) -> tuple[float, float]:
+    settle(loop.monitor, _sim_armed, status=SIM_STATUS)
+    t0 = time.time()
+    behind.append(float(loop.monitor.latest(SIM_STATUS)[3].get("behind_wall_clock_s", "nan")))
+    loop.sim.process.send_signal(signal.SIGKILL)
+    try:
+        loop.sim.process.wait(timeout=10)
+        wait(lambda: _first_safe_command_after(loop.monitor, t0) is not None, 5.0, "a safe command")
+        # every command up to 1 s after the kill received (the controller goes on at 1 kHz),
+        # and a report of the controller in its safe state (every 0.2 s)
+        wait(lambda: bool(loop.monitor.commands) and loop.monitor.commands[-1][0] > t0 + 1.0, 10.0,
+             "the controller's commands for 1 s after the kill")
+        wait(lambda: any(r[3].get("safe_state") == "True" for r in loop.monitor.reports(CONTROLLER_STATUS, t0)), 5.0,
+             "the controller's report of its safe state")
+    finally:
+        loop.sim.stop()
+        restarted = time.time()
+        loop.sim = loop.start_sim()
+    # the rule: the controller's answer to the last sample it got (published as the sample
+    # came) + its sensor timeout. Not the last sample's stamp: a sim that gave up steps at
+    # its start (a stall over MAX_CATCH_UP periods, behind_wall_clock_s) stamps its samples
+    # on its plant time, once 229 ms before the wall clock, and the times came out that late
+    answered = next(int(r[3]["last_sample_command_stamp_ns"]) * 1e-9 for r in loop.monitor.reports(CONTROLLER_STATUS, t0)
+                    if r[3].get("safe_state") == "True")
+    wait(lambda: any(r[3].get("arm_state") == "armed" for r in loop.monitor.reports(SIM_STATUS, restarted)), 120.0,
+         "the new sim armed")
+    loop.rearm()
+    with loop.monitor.lock:
+        stamps = sorted(stamp for stamp, _e, _v in loop.monitor.commands if t0 - 0.1 <= stamp <= t0 + 1.0)
+    if loop.steal.stolen_s(t0 - 0.1, t0 + 1.0) == 0.0:   # (a pause while the host had the vCPU says nothing)
+        gaps.append(float(np.max(np.diff(stamps))) if len(stamps) > 1 else math.inf)
+    return _first_safe_command_after(loop.monitor, t0), answered + SENSOR_TIMEOUT_S
 
 
 def _redone_if_stolen(loop, n: int, once: Callable, attempts: int = 3) -> dict:
@@ -1042,6 +1096,7 @@ def bridge_quiet(loop: HilLoop, n: int) -> dict:
 SCENARIOS = {
     "sim_controller_frozen": (SimLoop, sim_controller_frozen),
     "controller_plant_frozen": (SimLoop, controller_plant_frozen),
+    "controller_plant_killed": (SimLoop, controller_plant_killed),
     "sim_stray_publisher": (SimLoop, sim_stray_publisher),
     "bridge_commands_stop": (HilLoop, bridge_commands_stop),
     "bridge_rig_estop": (HilLoop, bridge_rig_estop),
@@ -1092,6 +1147,12 @@ def run(names: list[str], n: int, progress: bool = True, loop_timeout_s: float |
                             figures[key] = figures.get(key, []) + value
                         else:
                             figures.setdefault(key, value)
+                if figures.get("command_gaps_s"):
+                    figures["command_gap_max_ms"] = round(1e3 * max(figures.pop("command_gaps_s")), 2)
+                if "sim_behind_wall_clock_s" in figures:
+                    behind = figures.pop("sim_behind_wall_clock_s")
+                    figures["sims_behind_wall_clock"] = int(np.sum(np.asarray(behind) > 0))
+                    figures["sim_behind_wall_clock_max_ms"] = round(1e3 * max(behind, default=0.0), 1)
                 if "quiet_s" in figures:
                     figures["faults_per_min"] = round(60.0 * figures["faults"] / figures["quiet_s"], 2)
                 out[name] = figures
@@ -1164,7 +1225,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"  {'met' if p99 <= 1e3 * TARGET_S else 'NOT met'} {extra or ''}")
             summary.update({f"{name}_median_ms": round(median, 3), f"{name}_p99_ms": round(p99, 3),
                             f"{name}_max_ms": round(worst, 3)})
-            summary.update({f"{name}_{k}": v for k, v in extra.items() if k.startswith("redone_")})
+            summary.update({f"{name}_{k}": v for k, v in extra.items() if k.startswith(("redone_", "sims_")) or k.endswith("_ms")})
             if figures.get(name, {}).get("host_stolen_s"):   # (for information: those injections were redone)
                 summary[f"{name}_host_stolen_max_ms"] = round(1e3 * max(figures[name]["host_stolen_s"]), 1)
         else:

@@ -83,6 +83,17 @@ class TestSimLoop:
 
 
     @pytest.mark.slow
+    def test_a_killed_plant_gives_the_controllers_safe_command_and_its_commands_go_on(self, sim_loop):
+        """The sim is killed (SIGKILL: its DDS endpoints vanish unannounced): the controller's
+        sensor timeout gives the safe command from its answer to the last sample, its commands
+        go on at 1 kHz meanwhile (no write waits on the dead reader: the pause between two of
+        them stays under the bound), and a new sim is armed by the running controller."""
+        figures = fb.controller_plant_killed(sim_loop, N)
+        assert len(figures["times_s"]) == N and max(figures["times_s"]) <= BOUND_S, figures
+        assert len(figures["command_gaps_s"]) <= N and max(figures["command_gaps_s"], default=0.0) <= BOUND_S, figures
+        assert fb._sim_armed(sim_loop.monitor)
+
+    @pytest.mark.slow
     def test_a_stray_publisher_is_refused_and_named(self, sim_loop):
         """A second node publishes 24 V commands beside the controller: the sim latches the safe
         state, takes none of its commands (by the stamp of the newest command in each of its
