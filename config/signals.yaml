@@ -25,13 +25,14 @@ signals:
   - {name: cylinder_pressure_a, direction: sensor, unit: Pa,      min: -1.0e5, max: 4.5e7,  description: cylinder cap-side chamber pressure, can: RIG_SENSORS_4.cylinder_pressure_a}
   - {name: cylinder_pressure_b, direction: sensor, unit: Pa,      min: -1.0e5, max: 4.5e7,  description: cylinder rod-side chamber pressure, can: RIG_SENSORS_4.cylinder_pressure_b}
   # --- the command the plant side applied in the step of each sample (sim node: the
-  # gate's decision, amplifier dither included; a rig without such an echo leaves them out).
+  # gate's decision, amplifier dither included; the rig: RIG_SENSORS_5, its amplifier's
+  # voltage and its enable; a rig without such an echo leaves the can mapping out).
   # The gap diagnosis replays these where a recording has them.
-  - {name: applied_valve_voltage, direction: sensor, unit: V,     min: -24.0,  max: 24.0,   description: valve voltage applied in the step (dither included)}
+  - {name: applied_valve_voltage, direction: sensor, unit: V,     min: -24.0,  max: 24.0,   description: valve voltage applied in the step (dither included), can: RIG_SENSORS_5.applied_valve_voltage}
   - {name: applied_drive_speed_setpoint, direction: sensor, unit: rad/s, min: 0.0, max: 320.0, description: drive speed set point applied in the step}
   - {name: applied_load_valve_opening, direction: sensor, unit: "1", min: 0.0, max: 1.0,  description: load valve opening applied in the step}
   - {name: applied_directional_valve, direction: sensor, unit: "1", min: -1.0,  max: 1.0,  description: directional valve command applied in the step}
-  - {name: applied_enable,     direction: sensor,  unit: "1",     min: 0.0,    max: 1.0,    description: enable applied in the step (0 while disarmed)}
+  - {name: applied_enable,     direction: sensor,  unit: "1",     min: 0.0,    max: 1.0,    description: enable applied in the step (0 while disarmed), can: RIG_SENSORS_5.applied_enable}
   # --- commands -------------------------------------------------------------
   - {name: valve_voltage,      direction: command, unit: V,       min: -24.0,  max: 24.0,   safe: 0.0,   description: "EP control valve effective solenoid voltage u = u1 - u2 (seed 002 (11)); 0 = minimum displacement", can: HOST_COMMAND.valve_voltage}
   - {name: drive_speed_setpoint, direction: command, unit: rad/s, min: 0.0,    max: 320.0,  safe: 157.08, description: prime mover speed set point, can: HOST_COMMAND.drive_speed_setpoint}

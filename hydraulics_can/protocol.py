@@ -31,9 +31,11 @@ FAULT_COMMAND_TIMEOUT, FAULT_BAD_COMMAND, FAULT_HOST_TIMEOUT, FAULT_ESTOP = 1 <<
 COUNTER = "command_counter"
 CHECKSUM = "command_checksum"
 SENSOR_COUNTER = "sensor_counter"
-# default rates [Hz]: four sensor frames and the command at the 1 kHz loop rate, heartbeats at 100 Hz
+# default rates [Hz]: five sensor frames (the fifth: the applied command's echo) and the
+# command at the 1 kHz loop rate, heartbeats at 100 Hz
 DEFAULT_RATES = {"RIG_SENSORS_1": 1000.0, "RIG_SENSORS_2": 1000.0, "RIG_SENSORS_3": 1000.0,
-                 "RIG_SENSORS_4": 1000.0, COMMAND_MESSAGE: 1000.0, RIG_STATUS: 100.0, HOST_HEARTBEAT: 100.0}
+                 "RIG_SENSORS_4": 1000.0, "RIG_SENSORS_5": 1000.0, COMMAND_MESSAGE: 1000.0, RIG_STATUS: 100.0,
+                 HOST_HEARTBEAT: 100.0}
 
 
 class ProtocolError(Exception):

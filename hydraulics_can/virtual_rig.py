@@ -80,6 +80,9 @@ class VirtualRig:
             raise ValueError("dither: this plant has no valve_voltage command")
         self.safe_entries = 0
         self._was_safe = True
+        # the sensors of the protocol that echo the command applied in the cycle (RIG_SENSORS_5)
+        self.echoes = [(echo, command) for echo, command in protocol.table.echoes().items()
+                       if echo in protocol.sensor_signal_names]
 
     @property
     def safe(self) -> bool:
@@ -172,6 +175,7 @@ class VirtualRig:
             command["valve_voltage"] = min(max(command["valve_voltage"] + dither, limits.minimum), limits.maximum)
         self.plant.step(np.array([command[name] for name in self.plant.command_names]), self.period)
         measured = dict(zip(self.plant.sensor_names, self.plant.sensors()))
+        measured.update({echo: command[name] for echo, name in self.echoes})
         for frame in self.protocol.encode_sensors(measured, self.cycles):
             self._send(frame.arbitration_id, frame.data)
         if self.cycles % max(1, round(0.01 / self.period)) == 0:
@@ -234,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         plant = make_plant(args.plant, config)
         protocol = RigProtocol(args.dbc or files.dbc, load_signal_table(args.signals or files.signals))
         missing = [n for n in plant.command_names if n not in protocol.signal_of]
-        if missing or set(plant.sensor_names) != set(protocol.sensor_signal_names):
+        if missing or set(plant.sensor_names) != set(protocol.sensor_signal_names) - set(protocol.table.echoes()):
             raise ValueError(f"the {args.plant} plant's commands {list(plant.command_names)} and sensors "
                              f"{list(plant.sensor_names)} are not those of the protocol "
                              f"({list(protocol.signal_of)})")

@@ -13,6 +13,7 @@ from pathlib import Path
 from hydraulics_hil.paths import ConfigError, config_file, load_yaml
 
 DIRECTIONS = ("sensor", "command")
+ECHO_PREFIX = "applied_"   # applied_<command>: a sensor echoing the command the plant side applied
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,12 @@ class SignalTable:
 
     def of(self, direction: str) -> tuple[Signal, ...]:
         return tuple(s for s in self.signals if s.direction == direction)
+
+    def echoes(self) -> dict[str, str]:
+        """The sensors that echo a command the plant side applied: {sensor: command}."""
+        commands = set(self.names("command"))
+        return {s.name: s.name[len(ECHO_PREFIX):] for s in self.of("sensor")
+                if s.name.startswith(ECHO_PREFIX) and s.name[len(ECHO_PREFIX):] in commands}
 
     def safe_command(self) -> dict[str, float]:
         """The command that puts the rig into its safe state."""

@@ -130,6 +130,36 @@ def test_the_rig_arms_only_on_the_hosts_request_and_latches_faults_until_a_reset
     assert "rig_estop" in link.take_events()
 
 
+def test_the_rig_echoes_the_voltage_its_amplifier_applied_and_its_enable(buses):
+    """RIG_SENSORS_5: while running, the commanded voltage plus the amplifier's dither
+    (amplitude A, f = 100 Hz, sin(2 pi f k T) in cycle k: the rig's own law) within the 1 mV
+    LSB, and enable 1; disarmed, 0 V and enable 0 whatever the host commands."""
+    rig_bus, host_bus, _ = buses
+    protocol = RigProtocol()
+    amplitude = 2.5
+    rig = VirtualRig(rig_bus, make_plant("ep_bench", load_yaml("bench_ep.yaml")), protocol, PERIOD,
+                     dither_amplitude_v=amplitude)
+    link = RigLink(protocol)
+    command = dict(GOOD, valve_voltage=6.0)
+    echoed = []
+    for k in range(120):
+        frame, _ = link.command_frame(command, 0.0 if link.last_status_time is None else link.last_status_time)
+        send(host_bus, frame)
+        if k % 10 == 0:
+            send(host_bus, link.heartbeat_frame(HOST_IDLE if k < 40 else HOST_ARM))
+        cycle = rig.cycles
+        rig.cycle()
+        echoed += [(cycle, rig.state, values) for _stamp, values in drain(host_bus, link)]
+    assert len(echoed) == 120
+    ready = [v for _k, state, v in echoed if state == "ready"]
+    running = [(k, v) for k, state, v in echoed if state == "running"]
+    assert len(ready) >= 40 and len(running) >= 60
+    assert all(v["applied_enable"] == 0.0 and v["applied_valve_voltage"] == 0.0 for v in ready)
+    for k, v in running:
+        expected = 6.0 + amplitude * math.sin(2.0 * math.pi * 100.0 * k * PERIOD)
+        assert v["applied_enable"] == 1.0 and abs(v["applied_valve_voltage"] - expected) <= 0.5e-3 + 1e-9, (k, v)
+
+
 def test_bad_command_frames_are_counted_and_a_bad_counter_needs_a_reset(buses):
     """A third party injects command frames: wrong length, bad checksum, a replayed counter.
     Each is counted; a bad checksum or counter while running latches a fault (a silent

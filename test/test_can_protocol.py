@@ -20,7 +20,9 @@ def protocol():
 def test_every_table_signal_is_on_the_bus_with_its_unit_and_range(protocol):
     table = load_signal_table()
     for signal in table.signals:
-        if signal.name.startswith("applied_"):   # the sim's echo of the applied command: not on the rig's bus
+        if signal.name in ("applied_drive_speed_setpoint", "applied_load_valve_opening", "applied_directional_valve"):
+            # echoes the sim sends, not the rig: its RIG_SENSORS_5 echoes the amplifier's
+            # voltage and the enable only (with enable 1 it applies the rest as commanded)
             assert signal.can is None and signal.name not in protocol.signal_of, signal.name
             continue
         assert signal.name in protocol.signal_of, f"{signal.name} has no CAN mapping"
@@ -149,13 +151,16 @@ def test_forged_zero_filled_and_misaddressed_frames_fail_their_checksum(protocol
     assert err.value.kind == "bad_checksum"
 
 
-def test_bus_load_at_the_default_rates_is_below_70_percent(protocol):
+def test_bus_load_at_the_default_rates_is_below_80_percent(protocol):
     assert frame_bits(8) == 135  # worst-case stuffed 8-byte standard frame
     load = protocol.bus_load(DEFAULT_RATES, bitrate=1.0e6)
-    # 5 eight-byte frames per 1 ms cycle (4 sensor frames, the command) plus the rig's 6-byte
-    # status and the host's 2-byte heartbeat at 100 Hz
-    assert load == pytest.approx((5 * 1000 * 135 + 100 * frame_bits(6) + 100 * frame_bits(2)) / 1e6, rel=1e-9)
-    assert load < 0.70
+    # 5 eight-byte frames per 1 ms cycle (4 sensor frames, the command), the 4-byte echo of
+    # the applied command, plus the rig's 6-byte status and the host's 2-byte heartbeat at
+    # 100 Hz: 78.9 % with worst-case bit stuffing (the echo is 4 bytes to stay under 80 %)
+    assert frame_bits(4) == 95
+    assert load == pytest.approx((5 * 1000 * 135 + 1000 * 95 + 100 * frame_bits(6) + 100 * frame_bits(2)) / 1e6,
+                                 rel=1e-9)
+    assert load < 0.80
 
 
 def feed(link, frames):
@@ -193,7 +198,7 @@ def test_a_cycle_cut_by_a_lost_bus_is_not_completed_by_a_later_one(protocol):
 def test_lost_or_forged_frames_never_join_two_cycles_into_one_sample(protocol):
     """Cycles A and B (counters 7 and 8) carry different pump pressures and load flows, so a
     mixed sample would show A's pressure with B's flow. (1) A's last frame lost: B alone
-    comes out; (2) A's first frame, then B's last three (a receive-buffer overflow): nothing,
+    comes out; (2) A's first frame, then B's others (a receive-buffer overflow): nothing,
     with or without a receive-time window (the cycle counters differ); (3) a frame repeated
     inside a cycle (a forged copy): that cycle is refused; (4) a whole cycle passes."""
     from hydraulics_can.link import RigLink
@@ -201,10 +206,10 @@ def test_lost_or_forged_frames_never_join_two_cycles_into_one_sample(protocol):
     mid = {n: 0.5 * (table.by_name(n).minimum + table.by_name(n).maximum) for n in protocol.sensor_signal_names}
     a = protocol.encode_sensors({**mid, "pump_pressure": 1.0e7, "load_flow": 0.0}, counter=7)
     b = protocol.encode_sensors({**mid, "pump_pressure": 2.0e7, "load_flow": 1.0e-4}, counter=8)
-    assert len(a) == 4
+    assert len(a) == 5   # (the fifth: the echo of the applied command)
     for window in (None, 1e-3):
         link = RigLink(protocol, cycle_window_s=window)
-        out = feed(link, [(f, 1e-4 * i) for i, f in enumerate(a[:3])] + [(f, 1e-3 + 1e-4 * i) for i, f in enumerate(b)])
+        out = feed(link, [(f, 1e-4 * i) for i, f in enumerate(a[:-1])] + [(f, 1e-3 + 1e-4 * i) for i, f in enumerate(b)])
         assert len(out) == 1 and out[0][1]["pump_pressure"] == pytest.approx(2.0e7, abs=1e3)
         assert out[0][1]["load_flow"] == pytest.approx(1.0e-4, rel=1e-2)
         assert link.rejected["incomplete_cycle"] == 1
@@ -212,9 +217,9 @@ def test_lost_or_forged_frames_never_join_two_cycles_into_one_sample(protocol):
         assert feed(link, [(a[0], 0.0)] + [(f, 0.040 + 1e-4 * i) for i, f in enumerate(b[1:])]) == []
         assert link.rejected["incomplete_cycle"] == 2   # A, and B without its first frame
     link = RigLink(protocol)
-    assert feed(link, [(a[0], 0.0), (a[1], 1e-4), (a[1], 2e-4), (a[2], 3e-4), (a[3], 4e-4)]) == []
+    assert feed(link, [(f, 1e-4 * i) for i, f in enumerate([a[0], a[1], a[1], *a[2:]])]) == []
     out = feed(link, [(f, 2e-4 * i) for i, f in enumerate(b)])
-    assert len(out) == 1 and out[0][0] == pytest.approx(6e-4) and link.samples == 1
+    assert len(out) == 1 and out[0][0] == pytest.approx(8e-4) and link.samples == 1
 
 
 def test_no_frame_stops_the_link(protocol):

@@ -89,6 +89,30 @@ def test_a_delay_on_one_channel_is_read_on_that_channel_alone(nominal):
     assert not others, others
 
 
+def test_a_rig_echo_of_voltage_and_enable_replays_the_safe_command_while_not_enabled(nominal):
+    """The rig's RIG_SENSORS_5 echoes the valve voltage and the enable only. Where its
+    enable was 0 it applied every command at its safe value (config/signals.yaml): the
+    replay takes the echoed voltage and enable, and the safe values for the rest there;
+    elsewhere the recorded commands."""
+    inputs = scenarios.identification(10.0, seed=2)
+    columns = synthetic(nominal, inputs)
+    n = columns["time"].size
+    idle = (np.arange(n) >= 3000) & (np.arange(n) < 3500)   # the rig out of its running state
+    columns["applied_enable"] = np.where(idle, 0.0, 1.0)
+    columns["applied_valve_voltage"] = np.where(idle, 0.0, columns["valve_voltage"] + 0.25)
+    notes: list[str] = []
+    prepared = recording.prepare(columns, EPBenchDiagnosis(nominal), notes=notes)
+    u = {name: prepared.inputs[:, j] for j, name in enumerate(INPUTS)}
+    safe = load_signal_table().safe_command()
+    step_idle = idle[1:]   # inputs[k] drives step k + 1: sample k + 1's echo
+    for name in ("drive_speed_setpoint", "load_valve_opening", "directional_valve"):
+        assert np.all(u[name][step_idle] == safe[name]), name
+        assert np.array_equal(u[name][~step_idle], np.asarray(columns[name][:-1])[~step_idle]), name
+    assert np.all(u["enable"][step_idle] == 0.0) and np.all(u["valve_voltage"][step_idle] == 0.0)
+    assert np.allclose(u["valve_voltage"][~step_idle], np.asarray(columns["valve_voltage"][1:])[~step_idle] + 0.25)
+    assert any("safe values while it was not enabled" in note for note in notes), notes
+
+
 def test_replay_starts_from_the_rig_state_not_from_one_noisy_sample(nominal):
     """A bench at rest (0 bar gauge) with 0.5 bar of transducer noise: this draw's first
     pressure sample reads -1 bar (the transducer's end). Started there, the replay sat on

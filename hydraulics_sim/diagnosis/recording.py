@@ -151,9 +151,19 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
               and np.all(np.isfinite(np.asarray(columns[f"applied_{n}"], dtype=float)))]
     for name in echoed:
         inputs[:, inputs_names.index(name)] = np.asarray(columns[f"applied_{name}"], dtype=float)[1:]
+    if "enable" in echoed:
+        # a plant side that echoes only some commands (the rig's RIG_SENSORS_5: the valve
+        # voltage and the enable) applied every command at its safe value while its enable was 0
+        idle = inputs[:, inputs_names.index("enable")] < 0.5
+        safe = table.safe_command()
+        for name in inputs_names:
+            if name not in echoed and name in safe and idle.any():
+                inputs[idle, inputs_names.index(name)] = safe[name]
     if echoed and notes is not None:
         notes.append(f"replayed with the commands the plant side applied in each step, as it echoed them "
-                     f"({', '.join(echoed)}), not the commanded values")
+                     f"({', '.join(echoed)}), not the commanded values"
+                     + (" (the others at their safe values while it was not enabled)"
+                        if "enable" in echoed and len(echoed) < len(inputs_names) else ""))
     if model.excitation and all(np.std(inputs[:, inputs_names.index(n)]) < least for n, least in model.excitation):
         moved = " and ".join(n.replace("_", " ") for n, _ in model.excitation)
         raise DiagnosisError(f"{source}: the {moved} never change: no excitation to diagnose from")
