@@ -40,6 +40,14 @@ from hydraulics_hil.paths import config_file, load_node_parameters, load_yaml
 
 BAR = 1e5
 PERIOD_S = 1e-3
+# --realtime: every watchdog of the HIL loop (launch --loop-timeout), above the 50-100 ms
+# hold-offs of a loaded virtual machine (at the nodes' own 20-50 ms, a run latched the
+# rig's host timeout 2 s in and recorded a pump at rest for 26 s)
+REALTIME_LOOP_TIMEOUT_S = 0.1
+# and the loop's nodes on SCHED_FIFO where this process may (as on a test bench): on normal
+# scheduling the Python virtual rig fell behind its 1 kHz 611 times in 26 s, and a 0.1 s gap
+# of its status frames latched the bridge's heartbeat fault
+REALTIME_PRIORITY = 50
 
 
 def start(exe: str, *ros_args: str) -> subprocess.Popen:
@@ -196,10 +204,17 @@ def gap_demo(args) -> int:
         print("[1/4] HIL loop: virtual rig <-CAN-> bridge <-DDS-> controller, real time, recording", flush=True)
         code = launch.main(["hil-virtual", "--interface", "udp_multicast", "--channel", channel,
                             "--bag", str(out / "rig"), "--scenario", scenario, "--duration", f"{duration + 3:.1f}",
-                            "--rig-effects", ",".join(rig_effects)])
+                            "--rig-effects", ",".join(rig_effects), "--loop-timeout", f"{REALTIME_LOOP_TIMEOUT_S:g}",
+                            *(["--realtime", str(REALTIME_PRIORITY)] if may_use_fifo(REALTIME_PRIORITY) else [])])
         if code != 0:
             return code
         tables["rig"] = bag_to_table(out / "rig")
+        why = untrusted_rig_recording(tables["rig"], bridge_samples(out / "rig"))
+        if why:
+            write_csv(tables["rig"], out / "rig.csv")
+            print(f"\nthe rig recording cannot be trusted for a diagnosis: {why}\n  recording: {out / 'rig.csv'} "
+                  f"(bag {out / 'rig'})", file=sys.stderr)
+            return 1
     else:
         from hydraulics_can.lockstep_hil import run as run_hil
         print("[1/4] HIL loop: virtual rig <-CAN (DBC, virtual bus)-> link -> controller, lockstep, recording",
@@ -231,6 +246,62 @@ def gap_demo(args) -> int:
     print(f"report: {report}\nsummary: {report.with_name('summary.json')}\n"
           f"recordings: {out / 'rig.csv'}, {out / 'sim'} (bag); {time.monotonic() - started:.0f} s in all")
     return 0
+
+
+def may_use_fifo(priority: int) -> bool:
+    """Whether this process may put nodes on SCHED_FIFO at ``priority`` (root, or an rtprio limit)."""
+    import resource
+
+    soft, _hard = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    return os.geteuid() == 0 or soft == resource.RLIM_INFINITY or soft >= priority
+
+
+def bridge_samples(bag) -> int | None:
+    """The number of samples the bridge had published by its last report in ``bag`` (its
+    /diagnostics), or None without one."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    from hydraulics_hil.bag import read_raw
+
+    published = None
+    for topic, _type, _t, raw in read_raw(bag):
+        if topic == "/diagnostics":
+            for status in deserialize_message(raw, DiagnosticArray).status:
+                if status.name == "hydraulics_can: bridge":
+                    values = {kv.key: kv.value for kv in status.values}
+                    published = int(values.get("samples", published or 0))
+    return published
+
+
+def untrusted_rig_recording(columns: dict, published: int | None = None, least_running: float = 0.95,
+                            least_kept: float = 0.99) -> str:
+    """Why a real-time recording of the rig is not one to diagnose from, or "". The bag must
+    hold at least ``least_kept`` of the ``published`` samples the bridge reported (a recorder
+    held off the CPU loses samples, and a replay by sample index would join what is left).
+    By the rig's echo of its enable (RIG_SENSORS_5), from the first sample it ran on, the
+    share of samples it ran must be at least ``least_running`` (a rig that latched a fault
+    applied its safe command meanwhile: a pump at rest, whatever the controller commanded)."""
+    recorded = int(np.asarray(columns["time"]).size)
+    if published and recorded < least_kept * published:
+        return (f"the bag holds {recorded} samples of the {published} the bridge had published by its last report "
+                f"({100 * recorded / published:.1f} %): the recorder did not keep up (run the loop with --realtime "
+                f"where the host allows it), and a replay cannot join the rest")
+    enable = np.asarray(columns.get("applied_enable", []), dtype=float)
+    if enable.size == 0 or not np.isfinite(enable).any():
+        return "it has no echo of the rig's enable (applied_enable): whether the rig ran is unknown"
+    running = enable > 0.5
+    if not running.any():
+        return "the rig never ran (its echoed enable stayed 0: it was never armed)"
+    first = int(np.argmax(running))
+    share = float(np.mean(running[first:]))
+    if share < least_running:
+        t = np.asarray(columns["time"], dtype=float)
+        stopped = first + int(np.argmax(~running[first:]))
+        return (f"the rig ran in only {100 * share:.1f} % of its samples from its first run on (it left its running "
+                f"state {t[stopped] - t[0]:.2f} s into the recording: a latched fault, see the virtual rig's and the "
+                f"bridge's lines above); at least {100 * least_running:.0f} % needed")
+    return ""
 
 
 def _compare_loops(rig: dict, sim: dict, block_s: float = 4.0) -> None:

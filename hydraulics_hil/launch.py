@@ -20,18 +20,35 @@ from hydraulics_hil.paths import ConfigError, config_dir, load_yaml
 
 UP_TIMEOUT_S = 60.0  # --duration runs from here on even if a node has not said a word yet
 REALTIME_NODES = ("sim_node", "controller_node", "open_loop_node", "can_bridge", "virtual_rig")  # they apply HIL_RT_PRIORITY
-# with --realtime the recorder runs on SCHED_FIFO too, this far below the loop: it never
-# preempts the loop, and the rest of the machine cannot starve it (on normal scheduling,
-# beside the FIFO loop's ~1.6 of 2 cores and two busy processes, it kept 9.6 s of a run)
-RECORDER_RT_BELOW = 10
+# with --realtime the recorder runs on SCHED_FIFO too, at the loop's priority: a task of the
+# same FIFO priority never preempts the loop's (it waits for its turn), and neither the
+# rest of the machine nor the loop can starve it. On normal scheduling, beside the FIFO
+# loop's ~1.6 of 2 cores and two busy processes, it kept 9.6 s of a run; 10 below the
+# loop, beside hil-virtual's rig, bridge and controller (~1.9 cores), it kept 12,830 of
+# ~38,000 messages in 20 s; at the same priority 36,181 (every one of 19,159 samples)
+RECORDER_RT_BELOW = 0
+# --loop-timeout S: every watchdog of the loop at S, by node (each node's own defaults are
+# 20-50 ms, below the 50-100 ms a loaded host of this kind holds a process off at times)
+LOOP_TIMEOUT_ARGS = {
+    "virtual_rig": ("--command-timeout", "{s}", "--host-timeout", "{s}"),
+    "can_bridge": ("-p", "command_timeout_s:={s}", "-p", "heartbeat_timeout_s:={s}"),
+    "controller_node": ("-p", "sensor_timeout_s:={s}"),
+    "sim_node": ("-p", "command_timeout_s:={s}"),
+}
 
 
-def build(setup: dict, values: dict[str, str]) -> list[list[str]]:
+def build(setup: dict, values: dict[str, str], loop_timeout_s: float = 0.0) -> list[list[str]]:
+    """The setup's node commands; ``loop_timeout_s`` > 0: every watchdog of the loop at it."""
     commands = []
     for node in setup["nodes"]:
         exe, *args = [str(part).format(**values) for part in node]
         if exe not in EXECUTABLES:
             raise ConfigError(f"setups.yaml: unknown executable {exe!r}; known: {', '.join(EXECUTABLES)}")
+        if loop_timeout_s > 0 and exe in LOOP_TIMEOUT_ARGS:
+            extra = [part.format(s=f"{loop_timeout_s:g}") for part in LOOP_TIMEOUT_ARGS[exe]]
+            if extra[0] == "-p" and "--ros-args" not in args:
+                extra.insert(0, "--ros-args")
+            args += extra   # (after the node's own: a later -p wins, as does a later option)
         commands.append([sys.executable, "-m", "hydraulics_hil.run", exe, *args])
     return commands
 
@@ -63,14 +80,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--realtime", type=int, default=0, metavar="PRIORITY",
                         help="run the 1 kHz loop nodes (sim, controller, bridge) SCHED_FIFO at this priority "
                              "(1-99; needs root or an rtprio limit); measured here: p99 period jitter 1.6 -> 0.4 ms")
+    parser.add_argument("--loop-timeout", type=float, default=0.0, metavar="S",
+                        help="every watchdog of the loop (the rig's, the bridge's, the controller's, the sim's) at S "
+                             "seconds instead of the nodes' own 20-50 ms (0.1 rides through the 50-100 ms hold-offs "
+                             "of a loaded virtual machine)")
     args = parser.parse_args(argv)
+    if not args.loop_timeout >= 0:
+        parser.error("--loop-timeout must be >= 0")
     setup = setups[args.setup]
     rig_effects = args.rig_effects
     if rig_effects is None:
         rig_effects = ",".join(load_yaml("bench_ep.yaml").get("enabled_effects") or [])
     values = {"config": str(config_dir()), "bag": args.bag, "interface": args.interface, "channel": args.channel,
               "rig_effects": rig_effects, "scenario": args.scenario, "plant_config": args.plant_config}
-    commands = build(setup, values)
+    commands = build(setup, values, args.loop_timeout)
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))

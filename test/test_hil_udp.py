@@ -107,10 +107,10 @@ def test_pressure_control_through_can_and_the_rig_heartbeat(ros_node, tmp_path):
     # samples: it may see a fraction of them); the window is judged on what the bridge
     # published, recorded by the recorder, which loses none
     bag = tmp_path / "hil"
-    # the recorder on SCHED_FIFO below the loop (as `./hil launch --realtime 50` runs it): on
-    # normal scheduling, beside the FIFO loop and two busy processes, its bag held 9.6 s of the
-    # run (a fresh-clone run of issue 22)
-    recorder = NodeProcess("recorder", params={"output": str(bag)}, env={"HIL_RT_PRIORITY": "40"})
+    # the recorder on SCHED_FIFO at the loop's priority (as `./hil launch --realtime 50` runs
+    # it): on normal scheduling, beside the FIFO loop and two busy processes, its bag held
+    # 9.6 s of the run (a fresh-clone run of issue 22); 10 below the loop, a third of it
+    recorder = NodeProcess("recorder", params={"output": str(bag)}, env={"HIL_RT_PRIORITY": "50"})
     recorder.wait_for("recording ")
     # the three loop processes on SCHED_FIFO, as on a test bench (`./hil launch hil-virtual
     # --realtime 50`; CI runs as root): on normal scheduling a loaded CI run made this

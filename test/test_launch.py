@@ -122,3 +122,45 @@ def test_a_real_time_sim_recording_diagnosed_against_its_own_bench_file_reads_no
     diagnosis = diagnose(tmp_path / "sim.csv", progress=False)
     assert diagnosis.outcome["verdict"] == "no_gap", diagnosis.headline()
     assert any("as it echoed them" in note for note in diagnosis.notes), diagnosis.notes
+
+
+def test_loop_timeout_sets_every_watchdog_of_the_loop_and_only_there():
+    """``--loop-timeout 0.1``: the rig's command and host timeouts, the bridge's command and
+    heartbeat timeouts, the controller's sensor timeout, after each node's own arguments
+    (a later -p wins); the recorder untouched; none without it."""
+    from hydraulics_hil import launch as launcher
+    from hydraulics_hil.paths import load_yaml
+
+    setups = load_yaml("setups.yaml")["setups"]
+    values = {"config": "C", "bag": "B", "interface": "udp_multicast", "channel": "g", "rig_effects": "",
+              "scenario": "s.yaml", "plant_config": ""}
+    nodes = {c[3]: c[4:] for c in launcher.build(setups["hil-virtual"], values, 0.1)}
+    assert nodes["virtual_rig"][-4:] == ["--command-timeout", "0.1", "--host-timeout", "0.1"]
+    assert nodes["can_bridge"][-4:] == ["-p", "command_timeout_s:=0.1", "-p", "heartbeat_timeout_s:=0.1"]
+    assert nodes["controller_node"][-2:] == ["-p", "sensor_timeout_s:=0.1"]
+    assert not any("timeout" in part for part in nodes["recorder"])
+    plain = {c[3]: c[4:] for c in launcher.build(setups["hil-virtual"], values)}
+    assert not any("timeout" in part for args in plain.values() for part in args)
+    result = launch("hil-virtual", "--loop-timeout", "-1")
+    assert result.returncode == 2 and "--loop-timeout must be >= 0" in result.stderr
+
+
+def test_a_rig_recording_that_lost_samples_or_a_rig_that_stopped_is_not_diagnosed():
+    """``./hil demo --realtime`` refuses a recording (exit 1, the reason) whose bag kept less
+    than 99 % of what the bridge published, or whose rig, by its echoed enable, left its
+    running state for more than 5 % of the samples after its first run."""
+    from hydraulics_hil.demo import untrusted_rig_recording
+
+    n = 20000
+    t = np.arange(n) * 1e-3
+    enable = np.ones(n)
+    enable[:300] = 0.0                                   # not yet armed: not counted
+    assert untrusted_rig_recording({"time": t, "applied_enable": enable}, published=n) == ""
+    lost = untrusted_rig_recording({"time": t, "applied_enable": enable}, published=2 * n)
+    assert "holds 20000 samples of the 40000" in lost and "50.0 %" in lost
+    tripped = enable.copy()
+    tripped[12000:] = 0.0                                # a latched fault 12 s in
+    why = untrusted_rig_recording({"time": t, "applied_enable": tripped}, published=n)
+    assert "ran in only 59.4 %" in why and "12.00 s into the recording" in why
+    assert "never ran" in untrusted_rig_recording({"time": t, "applied_enable": np.zeros(n)})
+    assert "no echo" in untrusted_rig_recording({"time": t})
