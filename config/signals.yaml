@@ -33,6 +33,9 @@ signals:
   - {name: applied_load_valve_opening, direction: sensor, unit: "1", min: 0.0, max: 1.0,  description: load valve opening applied in the step}
   - {name: applied_directional_valve, direction: sensor, unit: "1", min: -1.0,  max: 1.0,  description: directional valve command applied in the step}
   - {name: applied_enable,     direction: sensor,  unit: "1",     min: 0.0,    max: 1.0,    description: enable applied in the step (0 while disarmed), can: RIG_SENSORS_5.applied_enable}
+  # --- the rig's cycle count: the bridge unwraps its sensor frames' 4-bit counter (no CAN
+  # signal of its own); the diagnosis puts a rig recording on it, and finds the cycles a bag lacks
+  - {name: rig_cycle,          direction: sensor,  unit: "1",     min: 0.0,    max: 1.0e12, description: the rig's cycle count since the bridge's first sample (the rig's own clock)}
   # --- commands -------------------------------------------------------------
   - {name: valve_voltage,      direction: command, unit: V,       min: -24.0,  max: 24.0,   safe: 0.0,   description: "EP control valve effective solenoid voltage u = u1 - u2 (seed 002 (11)); 0 = minimum displacement", can: HOST_COMMAND.valve_voltage}
   - {name: drive_speed_setpoint, direction: command, unit: rad/s, min: 0.0,    max: 320.0,  safe: 157.08, description: prime mover speed set point, can: HOST_COMMAND.drive_speed_setpoint}

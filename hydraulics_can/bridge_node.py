@@ -22,7 +22,7 @@ from hydraulics_can.bridge import Bridge
 from hydraulics_can.protocol import RigProtocol
 from hydraulics_hil.ros import (DIAGNOSTIC_QOS, LATEST_QOS, PUBLISH_QOS, CommandGuard, SignalPublisher,
                                 Throttle, declare_parameters, diagnostic_array, run_node)
-from hydraulics_hil.signals import load_signal_table
+from hydraulics_hil.signals import CYCLE, load_signal_table
 
 PARAMETERS = {
     "interface": ("socketcan", "python-can interface: socketcan, udp_multicast, virtual, ..."),
@@ -57,8 +57,9 @@ class BridgeNode(Node):
             cycle_window_s=float(self.cfg["cycle_window_s"]) or None,
             command_timeout_s=float(self.cfg["command_timeout_s"]),
             heartbeat_period_s=float(self.cfg["heartbeat_period_s"]), on_sample=self.on_sample, log=self.log)
-        self.publisher = SignalPublisher(self, self.table.topics["sensors"], self.bridge.protocol.sensor_signal_names,
-                                         PUBLISH_QOS)
+        # the sensors on the bus, and the rig's cycle count where the table has it
+        names = (*self.bridge.protocol.sensor_signal_names, *((CYCLE,) if CYCLE in self.table.names("sensor") else ()))
+        self.publisher = SignalPublisher(self, self.table.topics["sensors"], names, PUBLISH_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.guard = CommandGuard(self, self.table, self.bridge.gate, self.bridge.arming,
                                   str(self.cfg["authorised_controller"]), self.on_diagnostics, time.monotonic,

@@ -25,6 +25,7 @@ from collections.abc import Iterable
 import can
 
 from hydraulics_can.protocol import RIG_STATUS, STATE_FAULT, STATE_RUNNING, Frame, ProtocolError, RigProtocol
+from hydraulics_hil.signals import CYCLE
 
 
 class RigLink:
@@ -52,6 +53,9 @@ class RigLink:
         self.error_frames = 0
         self.samples = 0
         self.lost_cycles = 0                 # cycles missing between two samples, by the counter
+        # the rig's cycle count, unwrapped from the counter (each sample carries it as CYCLE:
+        # the rig's own clock; 16 or more cycles lost at once are read as that count mod 16)
+        self.cycle_index = 0
         self.last_status_time: float | None = None
         self.last_frame_time = 0.0  # receive stamp of the newest frame read (any id) [s]
         self.status_gap_max = 0.0   # longest time between two status frames (receive stamps) [s]
@@ -112,9 +116,12 @@ class RigLink:
             self.rejected["incomplete_cycle"] += 1
             return None
         if self.last_cycle_counter is not None:
-            self.lost_cycles += (counter - self.last_cycle_counter - 1) % 16
+            lost = (counter - self.last_cycle_counter - 1) % 16
+            self.lost_cycles += lost
+            self.cycle_index += 1 + lost
         self.last_cycle_counter = counter
         self.samples += 1
+        sample[CYCLE] = float(self.cycle_index)
         return stamp, sample
 
     def _clear(self) -> None:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from hydraulics_hil.bag import BagError, read_raw
-from hydraulics_hil.signals import load_signal_table
+from hydraulics_hil.signals import CYCLE, load_signal_table
 
 
 def header(name: str, unit: str) -> str:
@@ -93,8 +93,8 @@ def bag_to_table(path: str | Path, partial: bool = False, damaged: list | None =
     sensors = [s for i, s in enumerate(sensors) if i == 0 or s[0] != sensors[i - 1][0]]
     columns: dict[str, list[float]] = {"time": [s[0] for s in sensors]}
     for signal in table.of("sensor"):
-        if signal.name.startswith("applied_") and not any(signal.name in s[2] for s in sensors):
-            continue   # (an echo of the applied command that this plant side does not send: no column)
+        if (signal.name.startswith("applied_") or signal.name == CYCLE) and not any(signal.name in s[2] for s in sensors):
+            continue   # (an echo of the applied command or a cycle count this plant side does not send: no column)
         columns[signal.name] = [s[2].get(signal.name, np.nan) for s in sensors]
     commands.sort(key=lambda c: c[0])
     received = np.array([c[0] for c in commands], dtype=np.int64)

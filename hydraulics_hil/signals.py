@@ -14,6 +14,7 @@ from hydraulics_hil.paths import ConfigError, config_file, load_yaml
 
 DIRECTIONS = ("sensor", "command")
 ECHO_PREFIX = "applied_"   # applied_<command>: a sensor echoing the command the plant side applied
+CYCLE = "rig_cycle"   # the rig's cycle count, unwrapped by the host link (the rig's own clock)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,9 @@ def protocol():
 def test_every_table_signal_is_on_the_bus_with_its_unit_and_range(protocol):
     table = load_signal_table()
     for signal in table.signals:
-        if signal.name in ("applied_drive_speed_setpoint", "applied_load_valve_opening", "applied_directional_valve"):
+        if signal.name in ("applied_drive_speed_setpoint", "applied_load_valve_opening", "applied_directional_valve",
+                           "rig_cycle"):
+            # (rig_cycle: the host link unwraps it from the frames' counter)
             # echoes the sim sends, not the rig: its RIG_SENSORS_5 echoes the amplifier's
             # voltage and the enable only (with enable 1 it applies the rest as commanded)
             assert signal.can is None and signal.name not in protocol.signal_of, signal.name
@@ -239,3 +241,18 @@ def test_no_frame_stops_the_link(protocol):
     assert link.samples == 0 and link.rig_state is None
     assert sum(link.rejected.values()) >= len(frames) - 5
     assert link.rejected["wrong_dlc"] >= 2 and link.rejected["bad_checksum"] >= 2 and link.rejected["unknown_id"] >= 1
+
+
+def test_each_sample_carries_the_rigs_cycle_count_unwrapped_across_lost_cycles(protocol):
+    """The link counts the rig's cycles from the frames' 4-bit counter: 40 cycles, the
+    counter wrapping twice, cycles 7-9 and 30 never arrive: the samples read 0-6, 10-29,
+    31-39 (a bag that later lacks some shows where, see recording.on_rig_cycles)."""
+    from hydraulics_can.link import RigLink
+    table = protocol.table
+    mid = {n: 0.5 * (table.by_name(n).minimum + table.by_name(n).maximum) for n in protocol.sensor_signal_names}
+    link = RigLink(protocol)
+    sent = [k for k in range(40) if k not in (7, 8, 9, 30)]
+    frames = [(f, 1e-3 * k + 1e-5 * i) for k in sent for i, f in enumerate(protocol.encode_sensors(mid, counter=k))]
+    out = feed(link, frames)
+    assert [s[1]["rig_cycle"] for s in out] == [float(k) for k in sent]
+    assert link.lost_cycles == 4

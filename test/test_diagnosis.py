@@ -113,6 +113,43 @@ def test_a_rig_echo_of_voltage_and_enable_replays_the_safe_command_while_not_ena
     assert any("safe values while it was not enabled" in note for note in notes), notes
 
 
+def test_a_rig_recording_is_put_on_the_rigs_cycle_count_and_its_lost_cycles_are_bridged(nominal):
+    """With the bridge's ``rig_cycle``: the host's stamps jump (a 60 ms stall of the bridge,
+    the rig cycling on) and 0.5 % of the cycles are not in the bag (three holes). Row k of
+    the prepared recording is cycle k at the period of consecutive stamps; the recorded
+    samples land on their cycles unchanged, the commands are held across a hole. 2 % lost
+    cycles, or a count that falls back, are refused."""
+    inputs = scenarios.identification(10.0, seed=2)
+    full = synthetic(nominal, inputs, noise=0.0)
+    n = full["time"].size
+    full["rig_cycle"] = np.arange(n, dtype=float) + 500.0          # (the bridge started earlier)
+    stamps = full["time"] + np.where(np.arange(n) >= 4000, 0.060, 0.0)   # the host's receive times
+    keep = np.ones(n, dtype=bool)
+    for start, length in ((2000, 20), (6000, 25), (8500, 5)):      # 50 of 10,001 cycles
+        keep[start:start + length] = False
+    columns = {k: (np.asarray(v)[keep] if np.ndim(v) else v) for k, v in full.items()}
+    columns["time"] = stamps[keep]
+    notes: list[str] = []
+    prepared = recording.prepare(columns, EPBenchDiagnosis(nominal), notes=notes)
+    reference = recording.prepare(full, EPBenchDiagnosis(nominal))
+    assert prepared.time.size == n and np.allclose(prepared.time, np.arange(n) * DT, atol=1e-9)
+    rows = np.flatnonzero(keep)
+    assert np.array_equal(prepared.measured[rows], reference.measured[rows])
+    assert np.array_equal(prepared.inputs[rows[rows < n - 1]], reference.inputs[rows[rows < n - 1]])
+    valve = INPUTS.index("valve_voltage")
+    assert np.all(prepared.inputs[2000:2020, valve] == full["valve_voltage"][1999])   # held
+    assert any("50 of its 10001 cycles are not in the recording (3 holes, the longest 25)" in m for m in notes), notes
+    worse = dict(columns)
+    worse_keep = np.ones(columns["time"].size, dtype=bool)
+    worse_keep[3000:3200] = False                                   # 250 cycles lost in all: 2.5 %
+    worse = {k: (np.asarray(v)[worse_keep] if np.ndim(v) else v) for k, v in columns.items()}
+    with pytest.raises(DiagnosisError, match=r"250 of the rig's 10001 cycles are not in the recording \(2.5 %"):
+        recording.prepare(worse, EPBenchDiagnosis(nominal))
+    restarted = dict(columns, rig_cycle=np.where(np.arange(columns["time"].size) < 5000, columns["rig_cycle"], 0.0))
+    with pytest.raises(DiagnosisError, match="does not rise"):
+        recording.prepare(restarted, EPBenchDiagnosis(nominal))
+
+
 def test_replay_starts_from_the_rig_state_not_from_one_noisy_sample(nominal):
     """A bench at rest (0 bar gauge) with 0.5 bar of transducer noise: this draw's first
     pressure sample reads -1 bar (the transducer's end). Started there, the replay sat on

@@ -124,6 +124,33 @@ def test_a_real_time_sim_recording_diagnosed_against_its_own_bench_file_reads_no
     assert any("as it echoed them" in note for note in diagnosis.notes), diagnosis.notes
 
 
+@pytest.mark.slow
+def test_a_real_time_hil_recording_over_can_diagnosed_against_its_own_bench_file_reads_no_gap(tmp_path):
+    """Issue 25: ``./hil launch hil-virtual --realtime 50 --loop-timeout 0.1`` for 20 s (the
+    virtual rig with the bench file's effects, its amplifier dithering 5 V, over
+    udp_multicast CAN and DDS; CI runs as root), bag_to_csv, diagnose against that bench
+    file: no gap. The bag holds every cycle the bridge published (by ``rig_cycle``), the
+    rig echoes the voltage and enable it applied (RIG_SENSORS_5), and the diagnosis puts the
+    samples on the rig's cycle count and replays the echo. Measured: 0.054 % of range held
+    out, threshold 0.20 %."""
+    from hydraulics_hil.csvio import bag_to_table, write_csv
+    from hydraulics_sim.diagnosis import diagnose
+
+    bag = tmp_path / "hil_run"
+    group = f"239.74.{np.random.default_rng().integers(1, 250)}.{np.random.default_rng().integers(1, 250)}"
+    result = launch("hil-virtual", "--interface", "udp_multicast", "--channel", group, "--bag", str(bag),
+                    "--duration", "20", "--realtime", "50", "--loop-timeout", "0.1", timeout=150.0)
+    assert result.returncode == 0, result.stdout + result.stderr
+    columns = bag_to_table(bag)
+    cycles = columns["rig_cycle"]
+    assert np.all(np.diff(cycles) >= 1) and cycles.size >= 0.99 * (cycles[-1] - cycles[0] + 1), result.stdout
+    assert np.nanmax(np.abs(columns["applied_valve_voltage"] - columns["valve_voltage"])) > 4.0   # the dither
+    write_csv(columns, tmp_path / "rig.csv")
+    diagnosis = diagnose(tmp_path / "rig.csv", progress=False, time_base="index")
+    assert diagnosis.outcome["verdict"] == "no_gap", diagnosis.headline()
+    assert any("on the rig's cycle count" in note for note in diagnosis.notes), diagnosis.notes
+
+
 def test_loop_timeout_sets_every_watchdog_of_the_loop_and_only_there():
     """``--loop-timeout 0.1``: the rig's command and host timeouts, the bridge's command and
     heartbeat timeouts, the controller's sensor timeout, after each node's own arguments

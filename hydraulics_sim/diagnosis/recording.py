@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hydraulics_hil.signals import load_signal_table
+from hydraulics_hil.signals import CYCLE, load_signal_table
 from hydraulics_sim.diagnosis.model import DiagnosisModel
 
 
@@ -93,6 +93,8 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
             columns[name] = np.full(np.shape(columns["time"]), value)
             if notes is not None:
                 notes.append(f"the recording has no {name} command: {meaning}")
+    if CYCLE in columns and np.isfinite(np.asarray(columns[CYCLE], dtype=float)).all():
+        columns = on_rig_cycles(columns, table, source, notes)
     names = model.sensor_names
     present = [n for n in names if n in columns and np.isfinite(columns[n]).mean() > 0.99]
     lacking = [n for n in model.required_sensors if n not in present]
@@ -178,6 +180,63 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
     return Prepared(source=source, dt=dt, time=time - time[0], inputs=np.ascontiguousarray(inputs),
                     signals=signals, columns=np.array([names.index(n) for n in signals]),
                     measured=measured, y0=y0, unused=tuple(n for n in names if n not in signals))
+
+
+def on_rig_cycles(columns: dict, table, source: str = "<recording>", notes: list[str] | None = None,
+                  most_missing: float = 0.01) -> dict:
+    """A recording put on the rig's own clock, its cycle count (``rig_cycle``, which the
+    bridge unwraps from the sensor frames' counter): row k is cycle k, at the period of
+    consecutive cycles' stamps. Cycles the recording lacks (a recorder held off the CPU)
+    get rows with the sensors missing (interpolated later, see :func:`_fill_gaps`) and the
+    commands and echoes of the row before (held). Stalls of the host's stamps do not move
+    a sample.
+
+    Raises:
+        DiagnosisError: the count does not rise (a restart inside the recording), or more
+            than ``most_missing`` of the cycles are not in it.
+    """
+    cycles = np.asarray(columns[CYCLE], dtype=float)
+    t = np.asarray(columns["time"], dtype=float)
+    steps = np.diff(cycles)
+    if cycles.size < 2 or np.any(steps <= 0) or np.any(steps != np.round(steps)):
+        bad = int(np.argmax(steps <= 0)) if cycles.size >= 2 else 0
+        raise DiagnosisError(f"{source}: the rig's cycle count ({CYCLE}) does not rise by whole cycles (at sample "
+                             f"{bad + 1}: a restart of the rig or the bridge inside the recording?)")
+    # the period: the mean of consecutive cycles' stamp steps, leaving out those over 5 median
+    # steps (a stall the rig resynchronised after). Not the median: the steps of a rig paced
+    # on absolute deadlines scatter skewed (5-95 %: 0.60-1.37 ms), their median was 1.004 ms
+    # where the mean was 1.0000 ms
+    step_s = np.diff(t)[steps == 1] if np.any(steps == 1) else np.diff(t)
+    dt = float(np.mean(step_s[step_s < 5.0 * np.median(step_s)]))
+    index = (cycles - cycles[0]).astype(np.int64)
+    n = int(index[-1]) + 1
+    missing = n - cycles.size
+    holes = steps[steps > 1] - 1
+    if missing > most_missing * n:
+        raise DiagnosisError(f"{source}: {missing} of the rig's {n} cycles are not in the recording "
+                             f"({100 * missing / n:.1f} %, {holes.size} holes, the longest {int(holes.max())} cycles): "
+                             f"the recorder did not keep up, and a replay cannot bridge that much (at most "
+                             f"{100 * most_missing:g} %)")
+    held = set(table.names("command")) | set(table.echoes())
+    inserted = np.setdiff1d(np.arange(n), index)
+    before = index[np.searchsorted(index, inserted) - 1]   # each inserted row's last recorded row
+    out = {}
+    for name, values in columns.items():
+        if name == "time" or not (np.ndim(values) and np.shape(values)[0] == cycles.size):
+            out[name] = values
+            continue
+        full = np.full(n, np.nan)
+        full[index] = np.asarray(values, dtype=float)
+        if name in held:
+            full[inserted] = full[before]
+        out[name] = full
+    out["time"] = t[0] + np.arange(n) * dt
+    if notes is not None:
+        notes.append(f"on the rig's cycle count ({CYCLE}) at {dt * 1e3:.3f} ms per cycle, not the host's stamps"
+                     + (f"; {missing} of its {n} cycles are not in the recording ({holes.size} holes, the longest "
+                        f"{int(holes.max())}): the sensors interpolated, the commands held across them" if missing
+                        else ""))
+    return out
 
 
 def _fill_gaps(values: np.ndarray) -> np.ndarray:
