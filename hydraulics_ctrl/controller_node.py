@@ -211,13 +211,16 @@ class ControllerNode(Node):
         now = self.get_clock().now()
         self.publisher.publish([command[n] for n in self.names], now.to_msg())
         self.cycles += 1
-        if self.loop.safe != self._was_safe:
+        changed = self.loop.safe != self._was_safe
+        if changed:
             self._was_safe = self.loop.safe
             if self.auto_arm:   # no longer in control: disarm; back in control: arm at once
                 self.request(DISARM if self.loop.safe else ARM)
         self.stats.compute.append(time.monotonic() - start)
         if from_sample:
             self._last_answer_stamp_ns = now.nanoseconds
+        if changed:
+            self.on_diagnostics()   # the safe state (ERROR) or its end reported at once, not at the next period
         if not self.loop.safe and self._sample_stamp_ns is not None and from_sample:
             # sensor-to-command latency: the sample's time at the sim to this command's publication
             self.stats.latency.append((now.nanoseconds - self._sample_stamp_ns) * 1e-9)

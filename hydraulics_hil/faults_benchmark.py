@@ -41,8 +41,9 @@ the loop re-armed between injections):
   (a node starved of the CPU), by reason, and their rate per minute; how many of the
   windows with a fault saw the host take a vCPU for half a timeout or more.
 
-For the bridge's timed scenarios a second row, ``<scenario>_report``: the bridge's
-/diagnostics at ERROR with the fault latched (its publish stamp), from the same moment.
+For the bridge's timed scenarios and the controller's a second row, ``<scenario>_report``:
+the node's /diagnostics at ERROR with the fault latched or the safe state entered (its
+publish stamp), from the same moment.
 
 Time to safe = the first safe output minus the moment the fault's rule fires (the last
 good input plus the rule's timeout; for an event, the frame that reports it), all on
@@ -614,7 +615,8 @@ def _plant_frozen_once(loop: SimLoop) -> tuple[float, float]:
     # their stamps, these made the times 4 ms early, -4.1 ms at the median)
     with loop.monitor.lock:
         last = max(stamp for stamp, got in loop.monitor.sample_stamps if got < resumed)
-    return _first_safe_command_after(loop.monitor, t0), last + SENSOR_TIMEOUT_S
+    return (_first_safe_command_after(loop.monitor, t0), last + SENSOR_TIMEOUT_S,
+            _first_controller_error_after(loop.monitor, t0))
 
 
 def controller_plant_killed(loop: SimLoop, n: int) -> dict:
@@ -660,7 +662,8 @@ def _plant_killed_once(loop: SimLoop, gaps: list[float], behind: list[float]) ->
         stamps = sorted(stamp for stamp, _e, _v in loop.monitor.commands if t0 - 0.1 <= stamp <= t0 + 1.0)
     if loop.steal.stolen_s(t0 - 0.1, t0 + 1.0) == 0.0:   # (a pause while the host had the vCPU says nothing)
         gaps.append(float(np.max(np.diff(stamps))) if len(stamps) > 1 else math.inf)
-    return _first_safe_command_after(loop.monitor, t0), answered + SENSOR_TIMEOUT_S
+    return (_first_safe_command_after(loop.monitor, t0), answered + SENSOR_TIMEOUT_S,
+            _first_controller_error_after(loop.monitor, t0))
 
 
 def _redone_if_stolen(loop, n: int, once: Callable, attempts: int = 3) -> dict:
@@ -668,17 +671,26 @@ def _redone_if_stolen(loop, n: int, once: Callable, attempts: int = 3) -> dict:
     fired); one in whose window the host took a vCPU (:class:`HostSteal`) is measured
     again, up to ``attempts`` times, and counted in ``redone_host_steal`` (its time kept
     in ``host_stolen_s``)."""
-    times, stolen_times = [], []
+    times, reports, stolen_times = [], [], []
     for _ in range(n):
         for _attempt in range(attempts):
-            safe, rule = once(loop)
+            safe, rule, *report = once(loop)
             if not stolen(loop, rule, safe):
                 times.append(safe - rule)
+                reports += [r - rule for r in report]
                 break
             stolen_times.append(safe - rule)
         else:
             raise RuntimeError(f"the host took a vCPU in {attempts} injections in a row")
-    return {"times_s": times, "redone_host_steal": len(stolen_times), "host_stolen_s": stolen_times}
+    return {"times_s": times, "redone_host_steal": len(stolen_times), "host_stolen_s": stolen_times,
+            **({"report_times_s": reports} if reports else {})}
+
+
+def _first_controller_error_after(monitor: Monitor, t: float) -> float:
+    """The stamp of the controller's first /diagnostics at ERROR (its safe state) after ``t``
+    (published at once when it enters the safe state)."""
+    wait(lambda: any(r[1] == 2 for r in monitor.reports(CONTROLLER_STATUS, t)), 5.0, "the controller's ERROR report")
+    return next(r[0] for r in monitor.reports(CONTROLLER_STATUS, t) if r[1] == 2)
 
 
 def sim_stray_publisher(loop: SimLoop, n: int) -> dict:
@@ -1213,7 +1225,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append((name, f["times_s"], extra))
         if "target_met" in f:   # a target that is not a time (the stray: none of its commands taken)
             checked.append((name, bool(f["target_met"]) and not f.get("failed"), f["target"]))
-        if f.get("report_times_s"):   # the same injections: the bridge's /diagnostics at ERROR
+        if f.get("report_times_s"):   # the same injections: the node's /diagnostics at ERROR
             rows.append((f"{name}_report", f["report_times_s"], {}))
     for name, times, extra in rows:
         f = {"times_s": times}
