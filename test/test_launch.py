@@ -41,6 +41,17 @@ def test_sim_setup_runs_records_and_stops_cleanly(tmp_path):
     assert steps.size > 1000 and len(topics.get("/hydraulics/command", [])) > 1000, {k: len(v) for k, v in topics.items()}
     assert np.array_equal(np.unique(steps), np.arange(steps[0], steps[-1] + 1)), \
         f"{steps[-1] - steps[0] + 1 - np.unique(steps).size} samples missing"
+    # and from the sim's first step on: the bag holds at least as many samples stamped up to
+    # the sim's last report as the steps it reports having run (the issue-25 run lacked the
+    # first 1.46 s: the recorder matched the sim's writer late; a step run after the report
+    # may be stamped on the sim's grid before it, so not "equal")
+    from diagnostic_msgs.msg import DiagnosticArray
+    reports = [(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, {kv.key: kv.value for kv in s.values})
+               for m in (deserialize_message(raw, DiagnosticArray) for raw in topics.get("/diagnostics", []))
+               for s in m.status if s.name == "hydraulics_sim: plant"]
+    assert reports, "no report of the sim in the bag"
+    stamp, values = reports[-1]
+    assert sum(1 for t in stamps if t <= stamp) >= int(values["steps"]), (values, len(stamps))
 
 
 def test_a_dying_node_is_named_and_the_launcher_fails(tmp_path):
