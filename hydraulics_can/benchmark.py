@@ -1,7 +1,7 @@
 """``./hil bench can``: the bridge node under load on the host transport (python-can
 ``udp_multicast`` inside the private network namespace).
 
-A rig stand-in process sends complete sensor cycles (the four RIG_SENSORS frames,
+A rig stand-in process sends complete sensor cycles (the five RIG_SENSORS frames,
 RIG_STATUS every 10th cycle) at a given cycle rate; the pump pressure of cycle k
 carries k (1 kPa resolution), so that a monitor node on /hydraulics/sensors
 counts lost cycles and measures CAN-to-topic latency (frame sent -> sensor message
@@ -11,7 +11,10 @@ arms it, and the rig stand-in times their
 frames: topic-to-CAN latency and lost commands. Reports frames/s offered,
 cycles lost, latencies median/p99 and the bridge's CPU.
 
-    ./hil bench can [--seconds 10] [--rates 1000,2667]
+    ./hil bench can [--seconds 10] [--rates 1000,1621]
+
+The second rate offers the ~8,270 frames/s of the target (it was 2,667 cycles/s while a
+cycle had four sensor frames: 4.1 frames per cycle with the status, now 5.1).
 """
 from __future__ import annotations
 
@@ -111,6 +114,12 @@ def _percentiles(values_ms) -> tuple[float, float]:
     if len(values_ms) == 0:
         return float("nan"), float("nan")
     return float(np.median(values_ms)), float(np.percentile(values_ms, 99))
+
+
+def frames_per_cycle() -> float:
+    """The frames of one sensor cycle on the bus, the rig's status (every 10th cycle) included."""
+    from hydraulics_can.protocol import RigProtocol
+    return len(RigProtocol().sensor_messages) + 0.1
 
 
 def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3.0,
@@ -221,7 +230,7 @@ def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3
     ks = [k for k in received if 0 <= k < len(sent)]
     stages = np.array([(sent[k], *received[k]) for k in ks]).reshape(-1, 5) * 1e3   # [ms]
     down = [1e3 * (arrived[k] - published[k]) for k in arrived if k in published]
-    figures = {"cycle_rate_hz": rate, "frames_per_s": achieved * 4.1, "cycles_sent": len(sent),
+    figures = {"cycle_rate_hz": rate, "frames_per_s": achieved * frames_per_cycle(), "cycles_sent": len(sent),
                "cycles_lost": len(sent) - len(ks), "bridge_cpu_pct": 100 * cpu,
                "commands_published": len(published), "commands_arrived": len([k for k in arrived if k in published]),
                # cycles the bridge decoded (its /diagnostics, once a second): loss before or after it
@@ -239,7 +248,8 @@ STAGES = {"rig_to_kernel": (0, 1), "latency": (1, 2), "delivery": (1, 3), "end_t
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench can", description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--rates", default="1000,2667", help="sensor cycles per second (4.1 frames each)")
+    parser.add_argument("--rates", default="1000,1621",
+                        help=f"sensor cycles per second ({frames_per_cycle():g} frames each)")
     parser.add_argument("--realtime", type=int, default=0, metavar="PRIORITY",
                         help="run the bridge SCHED_FIFO at this priority (HIL_RT_PRIORITY)")
     parser.add_argument("--startup", type=float, default=3.0, help="wait for the bridge to come up [s] (VM: ~40)")
