@@ -175,9 +175,10 @@ def variant_sensors(columns: dict[str, np.ndarray], variant: dict, protocol: Rig
     resolution = protocol.resolution()
     a = np.exp(-dt / variant["coloured_correlation_s"])
     out = dict(columns)
+    echoes = protocol.table.echoes()   # (the echo of the applied command: digital, no transducer)
     for name in protocol.sensor_signal_names:
-        if name in protocol.table.echoes():
-            continue   # (the echo of the applied command: digital, no transducer)
+        if name in echoes:
+            continue
         x = np.interp(t - variant["delays_s"].get(name, 0.0), t, columns[name])
         span = ranges[name]
         noise = lfilter([np.sqrt(1 - a * a)], [1.0, -a], rng.standard_normal(t.size))

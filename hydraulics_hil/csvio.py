@@ -92,9 +92,10 @@ def bag_to_table(path: str | Path, partial: bool = False, damaged: list | None =
     # a lockstep sim repeats its sample while it waits for the command: keep each sample once
     sensors = [s for i, s in enumerate(sensors) if i == 0 or s[0] != sensors[i - 1][0]]
     columns: dict[str, list[float]] = {"time": [s[0] for s in sensors]}
+    optional = {*table.echoes(), CYCLE}   # what only some plant sides send: no column where none did
     for signal in table.of("sensor"):
-        if (signal.name.startswith("applied_") or signal.name == CYCLE) and not any(signal.name in s[2] for s in sensors):
-            continue   # (an echo of the applied command or a cycle count this plant side does not send: no column)
+        if signal.name in optional and not any(signal.name in s[2] for s in sensors):
+            continue
         columns[signal.name] = [s[2].get(signal.name, np.nan) for s in sensors]
     commands.sort(key=lambda c: c[0])
     received = np.array([c[0] for c in commands], dtype=np.int64)

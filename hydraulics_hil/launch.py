@@ -26,7 +26,7 @@ REALTIME_NODES = ("sim_node", "controller_node", "open_loop_node", "can_bridge",
 # loop's ~1.6 of 2 cores and two busy processes, it kept 9.6 s of a run; 10 below the
 # loop, beside hil-virtual's rig, bridge and controller (~1.9 cores), it kept 12,830 of
 # ~38,000 messages in 20 s; at the same priority 36,181 (every one of 19,159 samples)
-RECORDER_RT_BELOW = 0
+PRIORITY_NODES = (*REALTIME_NODES, "recorder")
 # --loop-timeout S: every watchdog of the loop at S, by node (each node's own defaults are
 # 20-50 ms, below the 50-100 ms a loaded host of this kind holds a process off at times)
 LOOP_TIMEOUT_ARGS = {
@@ -106,10 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     died = None
     for command in commands:
         env = dict(os.environ)
-        if args.realtime and command[3] in REALTIME_NODES:
+        if args.realtime and command[3] in PRIORITY_NODES:
             env["HIL_RT_PRIORITY"] = str(args.realtime)
-        elif args.realtime and command[3] == "recorder":
-            env["HIL_RT_PRIORITY"] = str(max(1, args.realtime - RECORDER_RT_BELOW))
         name = command[3]
         process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         processes.append((name, process))

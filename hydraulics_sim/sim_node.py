@@ -80,8 +80,8 @@ class SimNode(Node):
         self._t0_ns = 0   # the ROS clock at the first tick [ns]
         # with each sample, the command applied in its step, where the table has an
         # applied_<command> sensor for it (the diagnosis replays what the plant got)
-        echo = [(i, f"applied_{n}") for i, n in enumerate(plant.command_names)
-                if f"applied_{n}" in table.names("sensor")]
+        echoes = {command: echo for echo, command in table.echoes().items()}
+        echo = [(i, echoes[n]) for i, n in enumerate(plant.command_names) if n in echoes]
         self.echo_index = np.array([i for i, _ in echo], dtype=int)
         self.publisher = SignalPublisher(self, table.topics["sensors"],
                                          (*plant.sensor_names, *(name for _, name in echo)), PUBLISH_QOS)
