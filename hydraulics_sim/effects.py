@@ -18,11 +18,11 @@ import math
 import numba as nb
 import numpy as np
 
-from hydraulics_sim.effect import Effect
+from hydraulics_sim.effect import Effect, Shape
 from hydraulics_sim.plants.ep_bench.model import JIT
 from hydraulics_sim.plants.ep_bench.layout import P
 
-__all__ = ["EFFECTS", "Effect", "register_effect"]
+__all__ = ["EFFECTS", "Effect", "Shape", "register_effect"]
 
 
 EFFECTS: dict[str, type[Effect]] = {}
@@ -31,12 +31,17 @@ EFFECTS: dict[str, type[Effect]] = {}
 def register_effect(cls: type[Effect]) -> type[Effect]:
     """Class decorator: add ``cls`` to :data:`EFFECTS` under ``cls.name``."""
     if cls.kind == "model":
-        unknown = [k for k in cls.parameters if k not in P]
+        unknown = [k for k in (*cls.parameters, *cls.shape_slots) if k not in P]
         if unknown:
             raise ValueError(f"effect {cls.name!r}: {unknown} are not model parameters "
                              f"(hydraulics_sim/plants/ep_bench/layout.py)")
     EFFECTS[cls.name] = cls
     return cls
+
+
+def _ratio(a: float, b: float, default: float = 1.0) -> float:
+    """a / b, or ``default`` where b is 0."""
+    return a / b if b != 0.0 else default
 
 
 @register_effect
@@ -45,6 +50,24 @@ class SpoolFriction(Effect):
     enters = "spool force balance, seed 002 (12b): Stribeck-type friction F_d"
     source = "seed 002 (12b), Fig. 5"
     parameters = {"spool_static_friction": 0.0, "spool_coulomb_friction": 0.0, "spool_stribeck_coefficient": 0.0}
+    shapes = {"static_to_coulomb": Shape("1", 1.0, 3.0, doc="breakaway over sliding friction, F_h / F_c"),
+              "stribeck_factor": Shape("1", 0.1, 10.0, log=True,
+                                       doc="x the Stribeck coefficient (1 / v_s^2: the curve's width)"),
+              "stribeck_exponent": Shape("1", 0.5, 2.0, doc="delta of exp(-(v/v_s)^delta): 2 Gaussian, 1 Tustin "
+                                                             "(Armstrong-Helouvry 1994: 0.5 .. 2)")}
+    shape_slots = ("spool_stribeck_exponent",)
+
+    @classmethod
+    def shape_of(cls, reference, slots):
+        return {"static_to_coulomb": _ratio(reference["spool_static_friction"], reference["spool_coulomb_friction"]),
+                "stribeck_factor": 1.0, "stribeck_exponent": slots["spool_stribeck_exponent"]}
+
+    @classmethod
+    def shaped(cls, reference, shape, slots):
+        out = dict(reference)
+        out["spool_static_friction"] = shape["static_to_coulomb"] * reference["spool_coulomb_friction"]
+        out["spool_stribeck_coefficient"] = shape["stribeck_factor"] * reference["spool_stribeck_coefficient"]
+        return out, {"spool_stribeck_exponent": shape["stribeck_exponent"]}
 
 
 @register_effect
@@ -61,6 +84,16 @@ class ValveDeadband(Effect):
     enters = "control valve flow, seed 002 (8): overlap gamma and small leak opening in the dead band"
     source = "seed 002 (8), Fig. 4"
     parameters = {"valve_overlap": 0.0, "valve_leak_area": 0.0}
+    shapes = {"leak_area_factor": Shape("1", 0.25, 4.0, log=True,
+                                        doc="x the leak opening in the dead band, the overlap being the size")}
+
+    @classmethod
+    def shape_of(cls, reference, slots):
+        return {"leak_area_factor": 1.0}
+
+    @classmethod
+    def shaped(cls, reference, shape, slots):
+        return dict(reference, valve_leak_area=shape["leak_area_factor"] * reference["valve_leak_area"]), {}
 
 
 @register_effect
@@ -69,6 +102,32 @@ class VolumetricLoss(Effect):
     enters = "pump flow balance, seed 002 (9): leakage q_l(p_h, omega_c) rising with pressure"
     source = "seed 002 (9), Fig. 3"
     parameters = {"leak_p": 0.0, "leak_pw": 0.0, "leak_w": 0.0, "leak_turbulent": 0.0}
+    # the split is set at a reference point (any point spans the same family of curves)
+    REFERENCE_PRESSURE = 2.0e7      # Pa
+    REFERENCE_SPEED = 157.08        # rad/s (1500 rpm)
+    shapes = {"laminar_share": Shape("1", 0.2, 1.0, doc="laminar share of the leakage at 200 bar, 1500 rpm; the "
+                                                         "rest through a turbulent gap, c_t sqrt(p)")}
+
+    @classmethod
+    def _laminar(cls, reference) -> float:
+        p, w = cls.REFERENCE_PRESSURE, cls.REFERENCE_SPEED
+        return reference["leak_p"] * p + reference["leak_pw"] * p * w + reference["leak_w"] * w
+
+    @classmethod
+    def shape_of(cls, reference, slots):
+        laminar = cls._laminar(reference)
+        turbulent = reference["leak_turbulent"] * math.sqrt(cls.REFERENCE_PRESSURE)
+        return {"laminar_share": _ratio(laminar, laminar + turbulent, default=1.0)}
+
+    @classmethod
+    def shaped(cls, reference, shape, slots):
+        share = shape["laminar_share"]
+        total = cls._laminar(reference) + reference["leak_turbulent"] * math.sqrt(cls.REFERENCE_PRESSURE)
+        laminar = cls._laminar(reference)
+        k = share * total / laminar if laminar > 0.0 else 0.0
+        out = {key: k * reference[key] for key in ("leak_p", "leak_pw", "leak_w")}
+        out["leak_turbulent"] = (1.0 - share) * total / math.sqrt(cls.REFERENCE_PRESSURE)
+        return out, {}
 
 
 @register_effect
@@ -77,6 +136,18 @@ class TorqueLoss(Effect):
     enters = "shaft torque balance, seed 002 (4b), (6): T_d(p_h, omega_c)"
     source = "seed 002 (6), Fig. 3"
     parameters = {"torque_loss_0": 0.0, "torque_loss_w": 0.0, "torque_loss_p": 0.0, "torque_loss_pw": 0.0}
+    shapes = {"speed_term_factor": Shape("1", 0.33, 3.0, log=True, doc="x the speed term c_w"),
+              "pressure_term_factor": Shape("1", 0.33, 3.0, log=True, doc="x the pressure terms c_p, c_pw")}
+
+    @classmethod
+    def shape_of(cls, reference, slots):
+        return {"speed_term_factor": 1.0, "pressure_term_factor": 1.0}
+
+    @classmethod
+    def shaped(cls, reference, shape, slots):
+        return dict(reference, torque_loss_w=shape["speed_term_factor"] * reference["torque_loss_w"],
+                    torque_loss_p=shape["pressure_term_factor"] * reference["torque_loss_p"],
+                    torque_loss_pw=shape["pressure_term_factor"] * reference["torque_loss_pw"]), {}
 
 
 @register_effect
@@ -101,6 +172,16 @@ class EntrainedAir(Effect):
     enters = "every pressure build-up equation: pressure-dependent effective bulk modulus"
     source = "Merritt, Hydraulic Control Systems, sec. 2.5"
     parameters = {"air_fraction": 0.0}
+    shapes = {"polytropic_index": Shape("1", 1.0, 1.4, doc="n of the air's compression: 1 isothermal, 1.4 adiabatic")}
+    shape_slots = ("air_polytropic_index",)
+
+    @classmethod
+    def shape_of(cls, reference, slots):
+        return {"polytropic_index": slots["air_polytropic_index"]}
+
+    @classmethod
+    def shaped(cls, reference, shape, slots):
+        return dict(reference), {"air_polytropic_index": shape["polytropic_index"]}
 
 
 @register_effect
@@ -109,6 +190,24 @@ class CylinderFriction(Effect):
     enters = "cylinder force balance: Stribeck friction"
     source = "seed 001 sec. 4.2.4 (measured friction vs velocity)"
     parameters = {"cylinder_coulomb_friction": 0.0, "cylinder_static_friction": 0.0}
+    shapes = {"static_to_coulomb": Shape("1", 1.0, 3.0, doc="breakaway over sliding friction, F_s / F_c"),
+              "stribeck_velocity": Shape("m/s", 1.0e-3, 0.1, log=True, doc="v_s of the Stribeck curve"),
+              "stribeck_exponent": Shape("1", 0.5, 2.0, doc="delta of exp(-|v/v_s|^delta): 2 Gaussian, 1 Tustin")}
+    shape_slots = ("cylinder_stribeck_velocity", "cylinder_stribeck_exponent")
+
+    @classmethod
+    def shape_of(cls, reference, slots):
+        return {"static_to_coulomb": _ratio(reference["cylinder_static_friction"],
+                                            reference["cylinder_coulomb_friction"]),
+                "stribeck_velocity": slots["cylinder_stribeck_velocity"],
+                "stribeck_exponent": slots["cylinder_stribeck_exponent"]}
+
+    @classmethod
+    def shaped(cls, reference, shape, slots):
+        out = dict(reference, cylinder_static_friction=shape["static_to_coulomb"]
+                   * reference["cylinder_coulomb_friction"])
+        return out, {"cylinder_stribeck_velocity": shape["stribeck_velocity"],
+                     "cylinder_stribeck_exponent": shape["stribeck_exponent"]}
 
 
 @register_effect
@@ -117,6 +216,17 @@ class CylinderLeakage(Effect):
     enters = "cylinder chamber flow balances, seed 001 sec. 3.4: C_ip (p1 - p2), C_ep p"
     source = "seed 001 sec. 3.4"
     parameters = {"cylinder_internal_leakage": 0.0, "cylinder_external_leakage": 0.0}
+    shapes = {"external_to_internal": Shape("1", 0.0, 1.0, doc="C_ep / C_ip: leakage to tank beside the piston's")}
+
+    @classmethod
+    def shape_of(cls, reference, slots):
+        return {"external_to_internal": _ratio(reference["cylinder_external_leakage"],
+                                               reference["cylinder_internal_leakage"], default=0.0)}
+
+    @classmethod
+    def shaped(cls, reference, shape, slots):
+        return dict(reference, cylinder_external_leakage=shape["external_to_internal"]
+                    * reference["cylinder_internal_leakage"]), {}
 
 
 @register_effect

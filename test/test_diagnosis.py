@@ -3,6 +3,7 @@ benchmark end to end (recordings from the virtual rig over the DBC)."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import subprocess
@@ -19,7 +20,10 @@ from hydraulics_sim.plants.ep_bench import model as ep_bench
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.plants.ep_bench.diagnosis import EPBenchDiagnosis
 from hydraulics_sim.plants.ep_bench.layout import INPUTS
+from hydraulics_sim.effects import EFFECTS
 from hydraulics_sim.sensors import SensorModel
+
+EFFECT_SHAPES = {name: cls.shapes for name, cls in EFFECTS.items()}
 
 DT = 1e-3
 UNITS = {s.name: s.unit for s in load_signal_table().signals}
@@ -785,3 +789,62 @@ def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_mode
     result = diagnose(tmp_path / "rig.csv", "bench_ep.yaml", effects=[], progress=False)
     assert result.outcome["verdict"] == "effect" and result.outcome["named"] == ["valve_deadband"], result.outcome["text"]
     assert result.how_far["shrink_pct"] > 70
+
+
+@pytest.mark.slow
+def test_an_effect_of_another_shape_is_named_with_its_shape_fitted(nominal):
+    """The rig's spool friction has a curve of its own: breakaway 2.5 x the Coulomb force
+    (the bench file says 1.5), a Stribeck coefficient 4 x (a narrower curve) and Tustin's
+    exponent 1 (the file's Gaussian is 2), at 1.3 x the file's Coulomb force. Fitted by its
+    size alone it removed 17.5 % of the held-out gap ("unexplained"); with its shape (issue
+    25 item 2) it is named (57 %), at its size, with a friction curve within 25 % of the
+    rig's where the Stribeck drop happens, every shape parameter inside its bounds."""
+    inputs = scenarios.identification(12.0, seed=12)
+    f = nominal.effect_settings["spool_friction"]
+    shape = dict(nominal.shape, spool_stribeck_exponent=1.0)
+    rig = Bench(nominal.physics, nominal.effect_settings, (), nominal.model, shape).with_effects(
+        ["spool_friction"], spool_coulomb_friction=1.3 * f["spool_coulomb_friction"],
+        spool_static_friction=2.5 * 1.3 * f["spool_coulomb_friction"],
+        spool_stribeck_coefficient=4.0 * 1.3 * f["spool_stribeck_coefficient"])
+    result = diagnose(synthetic(rig, inputs, noise=0.002), "bench_ep.yaml", effects=[], progress=False)
+    assert result.outcome["named"] == ["spool_friction"], result.outcome["text"]
+    top = result.ranking[0]
+    assert top["candidate"] == "spool_friction"
+    assert top["parameters"]["spool_coulomb_friction"] == pytest.approx(1.3 * f["spool_coulomb_friction"], rel=0.15)
+    assert top["shape"]["static_to_coulomb"] > 1.9                  # from the file's 1.5 toward 2.5
+    for key, sh in EFFECT_SHAPES["spool_friction"].items():
+        assert sh.low <= top["shape"][key] <= sh.high
+
+    def curve(values: dict, exponent: float, w: float) -> float:   # seed 002 (12b), the exponent's form [N]
+        x = (values["spool_stribeck_coefficient"] * w * w) ** (exponent / 2)
+        return values["spool_coulomb_friction"] + (values["spool_static_friction"] - values["spool_coulomb_friction"]) \
+            * math.exp(-x)
+
+    truth = rig.effect_values("spool_friction")
+    fitted = top["parameters"]
+    # (the exponent and the curve's width trade against each other: the curve is what the
+    # recording determines, compared where the Stribeck drop happens)
+    for c_w2 in (0.1, 0.3, 1.0, 3.0):
+        w = math.sqrt(c_w2 / truth["spool_stribeck_coefficient"])
+        assert curve(fitted, fitted["spool_stribeck_exponent"], w) == pytest.approx(curve(truth, 1.0, w), rel=0.25)
+    assert result.how_far["shrink_pct"] >= 80.0
+
+
+@pytest.mark.slow
+def test_a_channel_delay_hidden_by_nominal_errors_is_named_on_the_recalibrated_replay(nominal):
+    """The swash-angle transducer lags 5 ms on a rig whose nominal values are off within
+    their tolerances (drive 5 ms, oil 1.45 GPa, swash friction 1.2 N m s/rad). Against the
+    nominal replay the channel's lag is not clear (the nominal errors move the swash angle
+    more), so no delay candidate comes from stage fit; read again against the recalibrated
+    replay (stage joint) it is: the delay is named with the nominal values, at 3-6 ms, and
+    the held-out gap nearly closes (95 %, against 70 % for the recalibration alone)."""
+    inputs = scenarios.identification(12.0, seed=12)
+    rig = rig_with(nominal, drive_time_constant=0.005, bulk_modulus=1.45e9, swash_viscous_friction=1.2)
+    columns = synthetic(rig, inputs, noise=0.002)
+    x = columns["swash_angle"]
+    columns["swash_angle"] = np.concatenate([np.full(5, x[0]), x[:-5]])
+    result = diagnose(columns, "bench_ep.yaml", effects=[], progress=False)
+    assert result.outcome["named"] == ["sensor_delay:swash_angle"], result.outcome["text"]
+    assert 3e-3 <= result.how_far["parameters"]["sensor_delay:swash_angle"]["delay_s"] <= 6e-3
+    assert "recalibrate_nominal" in result.how_far["parameters"]
+    assert result.how_far["shrink_pct"] >= 85.0

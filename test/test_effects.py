@@ -238,3 +238,58 @@ def test_a_user_effect_is_one_registered_class(nominal):
                                                     "parameters": {"no_such_slot": 0.0}}))
     finally:
         EFFECTS.pop("worn_valve_test", None)
+
+
+def _candidates(nominal):
+    from hydraulics_sim.diagnosis.candidates import effect_candidates
+    from hydraulics_sim.plants.ep_bench.diagnosis import EPBenchDiagnosis
+    return {c.name: c for c in effect_candidates(EPBenchDiagnosis(nominal))[0]}
+
+
+def test_each_effects_shape_starts_inside_its_bounds_and_keeps_the_bench_files_values(nominal):
+    """Every shape an effect declares has physical bounds that hold the bench file's shape,
+    and the bench file's shape gives back the bench file's parameters exactly."""
+    shaped = [c for c in _candidates(nominal).values() if c.shapes]
+    assert {c.name for c in shaped} >= {"spool_friction", "cylinder_friction", "volumetric_loss", "entrained_air"}
+    for c in shaped:
+        for key, sh in c.shapes.items():
+            assert sh.low <= c.shape[key] <= sh.high, (c.name, key)
+        again = c.with_shape(c.shape)
+        assert again.reference == pytest.approx(c.reference, rel=1e-12, abs=0.0), c.name
+        for slot, value in again.fixed.items():
+            assert value == nominal.parameter_vector()[c.index[slot]], (c.name, slot)
+
+
+def test_a_friction_shape_is_the_stribeck_curve_with_that_ratio_width_and_exponent(nominal):
+    """Spool friction with static/Coulomb 2.2, a Stribeck coefficient x3 and Tustin's
+    exponent 1: the force is F_c + (2.2 F_c - F_c) exp(-(3 c w^2)^(1/2)) (seed 002 (12b) with
+    that curve) at the fitted size; the Coulomb force (the size) is the bench file's x the scale."""
+    from hydraulics_sim.plants.ep_bench import model
+    c = _candidates(nominal)["spool_friction"].with_shape(
+        {"static_to_coulomb": 2.2, "stribeck_factor": 3.0, "stribeck_exponent": 1.0})
+    p = nominal.parameter_vector()
+    c.apply(p, 0.5)
+    f = nominal.effect_settings["spool_friction"]
+    k_c, coefficient = 0.5 * f["spool_coulomb_friction"], 0.5 * 3.0 * f["spool_stribeck_coefficient"]
+    for c_w2 in (0.25, 1.0, 4.0):
+        w = math.sqrt(c_w2 / coefficient)
+        friction = model.spool_forces(0.0, w, 0.0, 0.0, 0.0, p, False) - model.spool_forces(0.0, w, 0.0, 0.0, 0.0, p, True)
+        assert friction == pytest.approx(k_c + (2.2 * k_c - k_c) * math.exp(-math.sqrt(c_w2)), rel=1e-9)
+
+
+def test_a_leakage_split_keeps_the_flow_at_its_reference_point_and_follows_the_root_law_below(nominal):
+    """Laminar share 0.4: at 200 bar and 1500 rpm the pump loses what the bench file's
+    laminar leakage loses there; at 50 bar the turbulent 60 % goes as sqrt(50/200) = 0.5 of
+    its flow, the laminar 40 % as 50/200 (seed 002 (9) plus the orifice law (8))."""
+    from hydraulics_sim.plants.ep_bench import model
+    lam = _candidates(nominal)["volumetric_loss"]
+    split = lam.with_shape({"laminar_share": 0.4})
+    w = 157.08
+    flows = {}
+    for name, c in (("laminar", lam), ("split", split)):
+        p = nominal.parameter_vector()
+        c.apply(p, 1.0)
+        flows[name] = [model.pump_leakage(pressure, w, p) for pressure in (2.0e7, 5.0e6)]
+    assert flows["split"][0] == pytest.approx(flows["laminar"][0], rel=1e-3)
+    expected = flows["laminar"][0] * (0.4 * flows["laminar"][1] / flows["laminar"][0] + 0.6 * 0.5)
+    assert flows["split"][1] == pytest.approx(expected, rel=1e-3)

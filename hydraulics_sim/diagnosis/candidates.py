@@ -17,7 +17,7 @@ gap and bootstraps come from the same numbers.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -82,13 +82,31 @@ class Candidate:
     refit: bool = False               # on in the sim already: scale 1 is the bench file's size
     neutral: dict[str, float] = field(default_factory=dict)   # parameter -> its value with the effect off
     index: dict[str, int] = field(default_factory=dict)       # parameter -> its slot in the parameter vector
+    effect: type | None = None        # the registry's class (its shapes), None: a size only
+    shape: dict[str, float] = field(default_factory=dict)     # shape parameter -> value (effect.shapes)
+    fixed: dict[str, float] = field(default_factory=dict)     # shape slots -> value, not scaled
+    unshaped: dict[str, float] = field(default_factory=dict)  # the bench file's reference (the shape's origin)
+    slots: dict[str, float] = field(default_factory=dict)     # the shape slots as the sim has them
 
     def apply(self, p: np.ndarray, scale: float) -> None:
         for key, value in self.reference.items():
             p[self.index[key]] = self.neutral[key] + scale * (value - self.neutral[key])
+        for key, value in self.fixed.items():
+            p[self.index[key]] = value
 
     def values(self, scale: float) -> dict[str, float]:
-        return {k: self.neutral[k] + scale * (v - self.neutral[k]) for k, v in self.reference.items()}
+        return {**{k: self.neutral[k] + scale * (v - self.neutral[k]) for k, v in self.reference.items()},
+                **self.fixed}
+
+    @property
+    def shapes(self) -> dict:
+        """The effect's shape parameters (:class:`hydraulics_sim.effect.Shape`), none for a delay."""
+        return dict(getattr(self.effect, "shapes", {}) or {})
+
+    def with_shape(self, shape: dict[str, float]) -> Candidate:
+        """This candidate with the effect's ``shape`` (its size reference kept)."""
+        reference, fixed = self.effect.shaped(self.unshaped, shape, self.slots)
+        return replace(self, reference=reference, fixed=fixed, shape=dict(shape))
 
 
 def effect_candidates(model: DiagnosisModel, names: list[str] | None = None) -> tuple[list[Candidate], list[str]]:
@@ -115,9 +133,16 @@ def effect_candidates(model: DiagnosisModel, names: list[str] | None = None) -> 
         if refit:
             notes.append(f"{name}: on in the sim configuration; its size is refit like any candidate's "
                          f"(scale 1 = the bench file's)")
-        out.append(Candidate(name, reference, cls.enters + (" (on in the sim: its size refit)" if refit else ""),
-                             signed=name in model.signed_effects, refit=refit, neutral=dict(cls.parameters),
-                             index={k: model.parameter_index[k] for k in reference}))
+        slot_names = tuple(getattr(cls, "shape_slots", ()))
+        base = model.parameter_vector()
+        slots = {k: float(base[model.parameter_index[k]]) for k in slot_names}
+        c = Candidate(name, reference, cls.enters + (" (on in the sim: its size refit)" if refit else ""),
+                      signed=name in model.signed_effects, refit=refit, neutral=dict(cls.parameters),
+                      index={k: model.parameter_index[k] for k in (*reference, *slot_names)}, effect=cls,
+                      unshaped=dict(reference), slots=slots)
+        if c.shapes:
+            c.shape = dict(cls.shape_of(reference, slots))
+        out.append(c)
     return out, notes
 
 
@@ -358,7 +383,7 @@ def _parabola(scales: list[float], losses: list[float]) -> float | None:
 
 def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[str, tuple[float, float]] | None = None,
                       iterations: int = 4, step: float = 0.05, start: dict[str, float] | None = None,
-                      effect: Candidate | None = None, wide: bool | None = None) -> Fit:
+                      effect: Candidate | None = None, wide: bool | None = None, shape: bool = False) -> Fit:
     """Baseline: the nominal parameters within ``bounds`` (:func:`tolerances`) fitted on
     the training windows, in log factors; no effect term is added. First a coordinate
     pattern search over each band (:data:`RECAL_ROUNDS` rounds, all points of a round in
@@ -373,7 +398,9 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
     ``start``: factors [x nominal] to start from (an earlier fit's ``best.settings``);
     the search then skips the first, band-wide round unless ``wide``. ``effect``: fit that candidate's
     scale jointly, as one more coordinate (log of its magnitude within SCALES' range, its
-    sign kept from ``start[effect.name]``, which must then be given)."""
+    sign kept from ``start[effect.name]``, which must then be given); with ``shape``, the
+    effect's shape parameters too (each within its physical bounds, from ``effect.shape``;
+    in ``best.settings`` as ``<effect>:<shape>``; one on a bound is in ``at_bound``)."""
     bounds = tolerances(None, model) if bounds is None else bounds
     names = [n for n in bounds if model.physics.get(n, 0.0) > 0.0 and bounds[n][1] > bounds[n][0]]
     lower = [np.log(bounds[n][0] / model.physics[n]) for n in names]
@@ -383,16 +410,26 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
         sign = float(np.sign(start[effect.name]) or 1.0)
         lower.append(np.log(SCALES[0]))
         upper.append(np.log(SCALES[-1]))
+    shape_names = list(effect.shapes) if effect is not None and shape else []
+    for key in shape_names:
+        sh = effect.shapes[key]
+        lower.append(np.log(sh.low) if sh.log else sh.low)
+        upper.append(np.log(sh.high) if sh.log else sh.high)
     lower, upper = np.array(lower), np.array(upper)
     n_nominal = len(names)
     scorer = evaluator.scorer
     train_mask = np.isin(scorer.split.window, scorer.split.train)
     idx = np.flatnonzero(train_mask)[::4]
 
+    def shape_at(theta: np.ndarray) -> dict[str, float]:
+        return {key: float(np.exp(t) if effect.shapes[key].log else t)
+                for key, t in zip(shape_names, theta[n_nominal + 1:])}
+
     def settings_of(theta: np.ndarray) -> dict[str, float]:
         out = dict(zip(names, np.exp(theta[:n_nominal])))
         if effect is not None:
-            out[effect.name] = sign * float(np.exp(theta[-1]))
+            out[effect.name] = sign * float(np.exp(theta[n_nominal]))
+            out.update({f"{effect.name}:{k}": v for k, v in shape_at(theta).items()})
         return out
 
     def params_for(theta: np.ndarray) -> np.ndarray:
@@ -400,7 +437,8 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
         for name, t in zip(names, theta):
             p[model.parameter_index[name]] = model.physics[name] * np.exp(t)
         if effect is not None:
-            effect.apply(p, sign * np.exp(theta[-1]))
+            shaped = effect.with_shape(shape_at(theta)) if shape_names else effect
+            shaped.apply(p, sign * np.exp(theta[n_nominal]))
         return p
 
     # the LM's residuals are weighted so that their squares sum, window by window, to the
@@ -429,6 +467,7 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
         first = [np.log(start.get(n, 1.0)) for n in names]
         if effect is not None:
             first.append(np.log(max(abs(start[effect.name]), SCALES[0])))
+        first += [np.log(effect.shape[k]) if effect.shapes[k].log else effect.shape[k] for k in shape_names]
         theta = np.clip(np.array(first), lower, upper)
     current = evaluate([theta])[0]
     width = upper - lower
@@ -497,13 +536,47 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
             lam *= 100
     evaluator.evaluations.extend(evals)
     parameters = {n: model.physics[n] * current.settings[n] for n in names}
-    fitted = np.log(np.array([current.settings[n] for n in names]))
-    width = np.maximum(width[:n_nominal], 1e-12)
-    lower, upper = lower[:n_nominal], upper[:n_nominal]
+    # (the nominal factors' and the shapes' coordinates: the effect's size has no bound to report)
+    keep = [*range(n_nominal), *range(n_nominal + 1, n_nominal + 1 + len(shape_names))]
+    labels = [*names, *(f"{effect.name}:{k}" for k in shape_names)]
+    fitted, lower, upper = theta[keep], lower[keep], upper[keep]
+    width = np.maximum(width[keep], 1e-12)
     at_bound = {n: ("low" if fitted[j] - lower[j] <= AT_BOUND * width[j] else "high")
-                for j, n in enumerate(names)
+                for j, n in enumerate(labels)
                 if upper[j] > lower[j] and min(fitted[j] - lower[j], upper[j] - fitted[j]) <= AT_BOUND * width[j]}
     return Fit(RECALIBRATE, evals, current, parameters, at_bound=at_bound)
+
+
+SHAPE_LOCAL = (0.7, 0.85, 1.18, 1.4)     # sizes around a shaped fit, its bootstrap's evaluations
+
+
+def fit_shape(evaluator: Evaluator, model: DiagnosisModel, candidate: Candidate, fit: Fit) -> tuple[Candidate, Fit]:
+    """The size and shape of ``candidate`` fitted together on the training windows, from
+    its size fit ``fit`` and its configured shape: the pattern search and LM of
+    :func:`fit_recalibration` over (log size, shape parameters within their physical
+    bounds), no nominal value moved. Returns the shaped candidate and its fit (with
+    evaluations at sizes around the fitted one, for the bootstrap), or the two given
+    when no shape does better."""
+    score = evaluator.scorer.train_loss
+    s = fit.best.settings[candidate.name]
+    searched = fit_recalibration(evaluator, model, {}, iterations=2, start={candidate.name: s}, effect=candidate,
+                                 wide=False, shape=True)
+    if not score(searched.best.sse) < score(fit.best.sse):
+        return candidate, fit
+    settings = searched.best.settings
+    shaped = candidate.with_shape({k: settings[f"{candidate.name}:{k}"] for k in candidate.shapes})
+    scale = settings[candidate.name]
+    own = Evaluation(candidate.name, {candidate.name: scale}, searched.best.sse)
+    local = evaluator.run([(candidate.name, {candidate.name: scale * f}, evaluator.params({shaped: scale * f}))
+                           for f in SHAPE_LOCAL])
+    best = min([own, *local], key=lambda e: score(e.sse))
+    return shaped, Fit(candidate.name, [own, *local], best, shaped.values(best.settings[candidate.name]),
+                       at_bound=dict(searched.at_bound))
+
+
+def shape_runs(n_shapes: int) -> int:
+    """About how many replays :func:`fit_shape` makes."""
+    return recalibration_runs(n_shapes + 1, iterations=2, wide=False) + len(SHAPE_LOCAL)
 
 
 def recalibration_runs(n: int, iterations: int = 4, wide: bool = True) -> int:

@@ -26,7 +26,9 @@ SECOND_GAIN = 0.6           # a second effect must remove 60 % of the gap the fi
 SECOND_MIN_SCALE = 0.2      # ... at 20 % or more of the bench file's (typical) magnitude of that effect
 AMBIGUOUS_MARGIN = 0.05     # two candidates closer than this in reduction, neither clearly on top
 PAIR_CANDIDATES = 4
-JOINT_TOP = 3               # effects refit together with the nominal values (stage joint)
+SHAPE_TOP = 3               # candidates whose shape is fitted with their size (stage fit)
+JOINT_TOP = 3               # effects refit together with the nominal values (stage joint) ...
+JOINT_SHAPES = False        # ... and with their shapes (off: see the note in joint)
 # Model selection in stage joint: each named term costs its model this factor on the held-out
 # gap (a complexity penalty): recalibration + effect is preferred to the recalibration alone
 # (or the effect alone, or the verdict so far) only if its gap x (1 + JOINT_COMPLEXITY) is
@@ -333,6 +335,7 @@ def fit(b: Baseline, gap: Gap, seed: int, delays: list | None = None) -> Fits:
     scorer, sp, effect_list = b.scorer, b.split, b.effects
     delays = list(delays or [])
     fits = cand.fit_effects(b.evaluator, effect_list)
+    effect_list = b.effects = _fit_shapes(b, gap, fits)
     recal = cand.fit_recalibration(b.evaluator, b.model, b.tolerances)
     all_fits = {**fits, **cand.fit_delays(scorer, b.nominal, delays), cand.RECALIBRATE: recal}
     candidate_of = {c.name: c for c in [*effect_list, *delays]}
@@ -362,9 +365,28 @@ def fit(b: Baseline, gap: Gap, seed: int, delays: list | None = None) -> Fits:
                         "refit": bool(getattr(candidate_of.get(n), "refit", False)),
                         "at_bound": dict(fitted.at_bound),
                         "scale": float(fitted.best.settings[n]) if n in fitted.best.settings else None,
+                        "shape": dict(candidate_of[n].shape) if n in candidate_of else {},
                         "parameters": fitted.parameters,
                         "parameter_range_5_95": {k: list(v) for k, v in fitted.uncertainty.items()}})
     return Fits(by_name=all_fits, recalibration=recal, ranking=ranking, delays=delays)
+
+
+def _fit_shapes(b: Baseline, gap: Gap, fits: dict) -> list:
+    """Stage *fit*, shapes: where the best size fit leaves a significant held-out gap, the
+    SHAPE_TOP candidates (by training loss) that declare shape parameters get size and
+    shape fitted together (:func:`.candidates.fit_shape`); their fits in ``fits`` are
+    replaced. Returns the candidate list with the shaped ones in their place. (A spool
+    friction with another static/Coulomb ratio and Stribeck velocity than the bench
+    file's was fitted at the right size but removed only 25 % of the gap, size alone.)"""
+    held = lambda sse: float(b.scorer.total(b.scorer.gaps(sse, b.split.held_out)))   # noqa: E731
+    if gap.total <= GAP_SIGNIFICANT or min(held(f.best.sse) for f in fits.values()) <= GAP_SIGNIFICANT:
+        return list(b.effects)
+    score = b.scorer.train_loss
+    shapeable = sorted((c for c in b.effects if c.shapes), key=lambda c: score(fits[c.name].best.sse))
+    shaped = {}
+    for c in shapeable[:SHAPE_TOP]:
+        shaped[c.name], fits[c.name] = cand.fit_shape(b.evaluator, b.model, c, fits[c.name])
+    return [shaped.get(c.name, c) for c in b.effects]
 
 
 def recalibration_bound_notes(recalibration, tolerances: dict) -> list[str]:
@@ -484,7 +506,9 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
         return selection
     b.evaluator.progress.close()
     n_screen = sum(len(cand._grid(c)) for c in b.effects)
-    b.evaluator.progress = Progress(n_screen + 2 * JOINT_TOP * cand.recalibration_runs(len(b.tolerances) + 1, 2),
+    n_shapes = max((len(c.shapes) for c in b.effects), default=0) if JOINT_SHAPES else 0
+    b.evaluator.progress = Progress(n_screen + 2 * JOINT_TOP * cand.recalibration_runs(len(b.tolerances) + 1
+                                                                                      + n_shapes, 2),
                                     label="effects with the nominal values", enabled=progress)
     top, screened = _screen_on_recalibration(b, recal)
     rows = []
@@ -495,18 +519,25 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
         # coefficient off: from its size alone, 1.2, the search ended at -25 %; from 1, at
         # -91 %)
         starts = [s] + ([float(np.sign(s) or 1.0)] if abs(abs(s) - 1.0) > 0.1 else [])
+        # (its shape too, within the shape's bounds: a rig's friction curve is not the bench file's)
         fitted = min((cand.fit_recalibration(b.evaluator, b.model, b.tolerances, iterations=2,
-                                             start={c.name: x}, effect=c, wide=True) for x in starts),
+                                             start={c.name: x}, effect=c, wide=True, shape=JOINT_SHAPES)
+                      for x in starts),
                      key=lambda f: scorer.train_loss(f.best.sse))
         scale = fitted.best.settings[c.name]
+        if JOINT_SHAPES and c.shapes:
+            c = c.with_shape({k: fitted.best.settings[f"{c.name}:{k}"] for k in c.shapes})
         g = held(fitted.best.sse)
         rows.append({"effect": c.name, "scale": float(scale), "held_out_gap_pct": 100 * g,
                      "held_out_reduction_pct": 100 * (1 - g / gap.total), "sse": fitted.best.sse,
+                     "candidate": c, "shape": dict(c.shape),
                      "alone_gap_pct": 100 * held(fits.by_name[c.name].best.sse),
                      "parameters": {c.name: c.values(scale), cand.RECALIBRATE: dict(fitted.parameters)},
                      "at_bound": dict(fitted.at_bound)})
+    rows += _delays_on_recalibration(b, gap, recal, fits)
     rows.sort(key=lambda r: r["held_out_gap_pct"])
-    outcome = dict(selection.outcome, joint=[{k: v for k, v in r.items() if k != "sse"} for r in rows])
+    outcome = dict(selection.outcome, joint=[{k: v for k, v in r.items() if k not in ("sse", "candidate")}
+                                             for r in rows])
     # a joint fit whose effect ended negligible is a recalibration alone (one that searched
     # better than the baseline's): it sets the bar the effects must clear, it names nothing
     negligible = [r for r in rows if abs(r["scale"]) < SECOND_MIN_SCALE]
@@ -544,7 +575,7 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
         penalty = 1.0 if verdict == "recalibrate" else 1 + JOINT_COMPLEXITY
         if better is not None and penalty * better["held_out_gap_pct"] < 100 * so_far \
                 and better["held_out_reduction_pct"] >= 100 * MIN_REDUCTION:
-            c = next(c for c in top if c.name == better["effect"])
+            c = better["candidate"]
             outcome.update(verdict="recalibrate", named=[cand.RECALIBRATE],
                            text=f"recalibrating the nominal parameters within their tolerances explains it (held-out "
                                 f"gap -{better['held_out_reduction_pct']:.0f} %, against -{100 * (1 - so_far / gap.total):.0f} "
@@ -553,7 +584,7 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
             return Selection(outcome=outcome, named=[cand.RECALIBRATE], pairs=selection.pairs, best_pair=None,
                              joint={"candidate": c, "scale": better["scale"], "parameters": dict(better["parameters"])})
         return replace(selection, outcome=outcome)
-    c = next(c for c in top if c.name == best["effect"])
+    c = best["candidate"]
     nominal = best["parameters"][cand.RECALIBRATE]
     if clear:
         moved = ", ".join(f"{n} {v:.4g}" for n, v in nominal.items() if abs(v / b.model.physics[n] - 1.0) > 0.01)
@@ -571,6 +602,29 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
                             f"held-out gap; this recording does not tell them apart (record more varied excitation)")
     return Selection(outcome=outcome, named=[c.name], pairs=selection.pairs, best_pair=None,
                      joint={"candidate": c, "scale": best["scale"], "parameters": dict(best["parameters"])})
+
+
+def _delays_on_recalibration(b: Baseline, gap: Gap, recal: cand.Fit, fits: Fits) -> list[dict]:
+    """Stage joint's channel delays: each channel's own lag read again against the
+    recalibrated replay, and a delay fitted on top of it for each channel that lags
+    clearly (:func:`delay_channels`). A delay on one channel of a rig whose nominal values
+    are off is hidden in the nominal replay's gap (a swash-angle transducer 5 ms late read
+    -0.1 ms against the nominal sim, whose swash angle was off by more). No solver run but one."""
+    held = lambda sse: float(b.scorer.total(b.scorer.gaps(sse, b.split.held_out)))   # noqa: E731
+    replay = b.evaluator.simulate(_with_nominal(b, recal.parameters)[None, :])[0]
+    lags = metrics.channel_lags(b.prepared.signals, b.rig, replay[b.sim_slice], b.prepared.dt, b.split.window >= 0)
+    channels = delay_channels([{"signal": c.signal, "lag_ms": 1e3 * c.lag_s, "clear": c.clear} for c in lags])
+    rows = []
+    for c in cand.delay_candidates(b.prepared.signals, channels, b.prepared.dt):
+        fitted = cand.fit_delays(b.scorer, replay, [c])[c.name]
+        g = held(fitted.best.sse)
+        rows.append({"effect": c.name, "scale": float(fitted.best.settings[c.name]), "held_out_gap_pct": 100 * g,
+                     "held_out_reduction_pct": 100 * (1 - g / gap.total), "sse": fitted.best.sse,
+                     "candidate": c, "shape": {},
+                     "alone_gap_pct": 100 * (held(fits.by_name[c.name].best.sse) if c.name in fits.by_name else gap.total),
+                     "parameters": {c.name: fitted.parameters, cand.RECALIBRATE: dict(recal.parameters)},
+                     "at_bound": {}})
+    return rows
 
 
 def _with_nominal(b: Baseline, values: dict[str, float]) -> np.ndarray:
@@ -615,6 +669,9 @@ def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
         p_after = _with_nominal(b, j["parameters"][cand.RECALIBRATE])
         j["candidate"].apply(p_after, j["scale"])
         parameters = j["parameters"]
+        if isinstance(j["candidate"], cand.DelayCandidate):   # (a delay moves the replay's outputs)
+            after_sim = cand.delayed(b.evaluator.simulate(p_after[None, :])[0], j["candidate"].column, j["scale"])
+            p_after = None
     elif verdict == "effects":
         settings = {next(c for c in effect_list if c.name == n): s for n, s in selection.best_pair["scales"].items()}
         p_after = b.evaluator.params(settings)
@@ -687,6 +744,8 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     notes += channel_lag_notes(loc["channel_lags"])
     gap = nominal_gap(b, notes)
     b.evaluator.progress = Progress(cand.expected_runs([len(cand._grid(c)) for c in b.effects])
+                                    + sum(cand.shape_runs(len(c.shapes)) for c in
+                                          sorted(b.effects, key=lambda c: -len(c.shapes))[:SHAPE_TOP])
                                     + cand.recalibration_runs(len(b.tolerances)),
                                     enabled=progress)
     fits = fit(b, gap, seed, cand.delay_candidates(b.prepared.signals, delay_channels(loc["channel_lags"]),

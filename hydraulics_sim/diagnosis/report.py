@@ -156,6 +156,10 @@ def write_report(d, out_dir: Path) -> Path:
             f"{k} = {v:.3g}" + (f" ({r['parameter_range_5_95'][k][0]:.3g} to {r['parameter_range_5_95'][k][1]:.3g})"
                                 if k in r["parameter_range_5_95"] else "")
             for k, v in r["parameters"].items())
+        if r.get("shape"):   # the shape it was fitted with (a bound it ends on marked)
+            row["fitted"] += "; shape: " + ", ".join(
+                f"{k} = {v:.3g}" + (" (on its bound)" if f"{r['candidate']}:{k}" in r.get("at_bound", {}) else "")
+                for k, v in r["shape"].items())
         ranking_rows.append(row)
     pairs = [{"effects": " + ".join(p["effects"]), "held_out_gap_pct": p["held_out_gap_pct"],
               "held_out_reduction_pct": p["held_out_reduction_pct"]} for p in d.outcome.get("pairs", [])]
