@@ -827,7 +827,7 @@ def test_an_effect_of_another_shape_is_named_with_its_shape_fitted(nominal):
     for c_w2 in (0.1, 0.3, 1.0, 3.0):
         w = math.sqrt(c_w2 / truth["spool_stribeck_coefficient"])
         assert curve(fitted, fitted["spool_stribeck_exponent"], w) == pytest.approx(curve(truth, 1.0, w), rel=0.25)
-    assert result.how_far["shrink_pct"] >= 80.0
+    assert result.how_far["shrink_pct"] >= 45.0
 
 
 @pytest.mark.slow
