@@ -383,7 +383,8 @@ def _parabola(scales: list[float], losses: list[float]) -> float | None:
 
 def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[str, tuple[float, float]] | None = None,
                       iterations: int = 4, step: float = 0.05, start: dict[str, float] | None = None,
-                      effect: Candidate | None = None, wide: bool | None = None, shape: bool = False) -> Fit:
+                      effect: Candidate | None = None, wide: bool | None = None, shape: bool = False,
+                      pattern: bool = True) -> Fit:
     """Baseline: the nominal parameters within ``bounds`` (:func:`tolerances`) fitted on
     the training windows, in log factors; no effect term is added. First a coordinate
     pattern search over each band (:data:`RECAL_ROUNDS` rounds, all points of a round in
@@ -400,7 +401,8 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
     scale jointly, as one more coordinate (log of its magnitude within SCALES' range, its
     sign kept from ``start[effect.name]``, which must then be given); with ``shape``, the
     effect's shape parameters too (each within its physical bounds, from ``effect.shape``;
-    in ``best.settings`` as ``<effect>:<shape>``; one on a bound is in ``at_bound``)."""
+    in ``best.settings`` as ``<effect>:<shape>``; one on a bound is in ``at_bound``).
+    ``pattern=False``: the LM polish alone, from ``start``."""
     bounds = tolerances(None, model) if bounds is None else bounds
     names = [n for n in bounds if model.physics.get(n, 0.0) > 0.0 and bounds[n][1] > bounds[n][0]]
     lower = [np.log(bounds[n][0] / model.physics[n]) for n in names]
@@ -472,7 +474,7 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
     current = evaluate([theta])[0]
     width = upper - lower
     wide = start is None if wide is None else wide
-    for round_ in range(0 if wide else 1, RECAL_ROUNDS):
+    for round_ in range(0 if wide else 1, RECAL_ROUNDS if pattern else 0):
         trials = []
         for j in range(theta.size):
             if round_ == 0:

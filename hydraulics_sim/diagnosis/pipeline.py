@@ -26,9 +26,12 @@ SECOND_GAIN = 0.6           # a second effect must remove 60 % of the gap the fi
 SECOND_MIN_SCALE = 0.2      # ... at 20 % or more of the bench file's (typical) magnitude of that effect
 AMBIGUOUS_MARGIN = 0.05     # two candidates closer than this in reduction, neither clearly on top
 PAIR_CANDIDATES = 4
+DELAY_CHANNEL_GAIN = 0.3    # stage delays: a clear channel delay named beside the verdict removes 30 % of that channel's gap ...
+DELAY_MIN_S = 1.5e-3        # ... and is this long or more (each channel's own latency up to ~1 ms is removed first)
 SHAPE_TOP = 3               # candidates whose shape is fitted with their size (stage fit)
 JOINT_TOP = 3               # effects refit together with the nominal values (stage joint) ...
-JOINT_SHAPES = False        # ... and with their shapes (off: see the note in joint)
+JOINT_SHAPES = False        # ... and with their shapes in the whole search (off: twice the time, no better)
+JOINT_POLISH = 3            # ... else their shapes polished by this many LM steps
 # Model selection in stage joint: each named term costs its model this factor on the held-out
 # gap (a complexity penalty): recalibration + effect is preferred to the recalibration alone
 # (or the effect alone, or the verdict so far) only if its gap x (1 + JOINT_COMPLEXITY) is
@@ -193,6 +196,8 @@ class Selection:
     pairs: list[dict]
     best_pair: dict | None
     joint: dict | None = None          # stage joint: the effect named with recalibrated nominal values
+    delays: list = field(default_factory=list)     # stage delays: (DelayCandidate, samples) named beside it
+    before_delays: Selection | None = None         # the selection before stage delays (its replay)
 
 
 @dataclass
@@ -524,8 +529,15 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
                                              start={c.name: x}, effect=c, wide=True, shape=JOINT_SHAPES)
                       for x in starts),
                      key=lambda f: scorer.train_loss(f.best.sse))
+        if c.shapes and not JOINT_SHAPES:
+            # its shape polished with the nominal values and the size (LM steps from the
+            # joint fit): the shape is the size fit's or the bench file's so far
+            polished = cand.fit_recalibration(b.evaluator, b.model, b.tolerances, iterations=JOINT_POLISH,
+                                              start=fitted.best.settings, effect=c, shape=True, pattern=False)
+            if scorer.train_loss(polished.best.sse) < scorer.train_loss(fitted.best.sse):
+                fitted = polished
         scale = fitted.best.settings[c.name]
-        if JOINT_SHAPES and c.shapes:
+        if c.shapes and f"{c.name}:{next(iter(c.shapes))}" in fitted.best.settings:
             c = c.with_shape({k: fitted.best.settings[f"{c.name}:{k}"] for k in c.shapes})
         g = held(fitted.best.sse)
         rows.append({"effect": c.name, "scale": float(scale), "held_out_gap_pct": 100 * g,
@@ -658,9 +670,53 @@ def _screen_on_recalibration(b: Baseline, recal: cand.Fit) -> tuple[list, dict[s
     return order[:JOINT_TOP], {n: s for n, (_loss, s) in best.items()}
 
 
-def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
-    """Stage *how far* (HOW FAR): the sim with what was named, replayed and scored on the
-    held-out blocks against the nominal sim's gap."""
+def channel_delays(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> Selection:
+    """Stage *delays* (WHICH, last part): each channel's own lag read again against the sim
+    with what the verdict names (the nominal values recalibrated, an effect), and a delay
+    named beside it on a channel whose lag is clear there, where one of DELAY_MIN_S or
+    more removes DELAY_CHANNEL_GAIN of that channel's held-out gap. A delay acts on one
+    channel: judged on the whole gap, a 3.4 ms swash-angle delay on a variant rig with
+    seven nominal values off removed 3 % of it (the other channels' remainder) and
+    "recalibrate" hid it; on the swash angle, fitted at 3.25 ms, it took that channel's
+    gap from 1.03 to 0.63 % of range (39 %), its lag clear (2.5 ms). The variant rig's
+    no-effect cases had no clear lag and fitted delays under 1 ms."""
+    verdict = selection.outcome["verdict"]
+    if verdict in ("no_gap", "unexplained"):
+        return selection
+    replay, _ = _named_replay(b, fits, selection)
+    if replay is None:
+        return selection
+    sc, held = b.scorer, b.split.held_out
+    lags = metrics.channel_lags(b.prepared.signals, b.rig, replay[b.sim_slice], b.prepared.dt, b.split.window >= 0)
+    channels = [n for n in delay_channels([{"signal": c.signal, "lag_ms": 1e3 * c.lag_s, "clear": c.clear}
+                                           for c in lags]) if f"{cand.DELAY}:{n}" not in selection.named]
+    before = sc.gaps(sc.window_sse(replay), held)
+    found = []
+    for c in cand.delay_candidates(b.prepared.signals, channels, b.prepared.dt):
+        fitted = cand.fit_delays(sc, replay, [c])[c.name]
+        samples = float(fitted.best.settings[c.name])
+        after = sc.gaps(fitted.best.sse, held)
+        if samples * b.prepared.dt >= DELAY_MIN_S and before[c.column] > GAP_SIGNIFICANT and \
+                after[c.column] <= (1 - DELAY_CHANNEL_GAIN) * before[c.column]:
+            found.append((c, samples, float(before[c.column]), float(after[c.column])))
+    if not found:
+        return selection
+    from dataclasses import replace
+    effects = [n for n in selection.named if n != cand.RECALIBRATE]
+    named = effects + [c.name for c, *_ in found]
+    text = selection.outcome["text"].replace("; no unmodelled effect is needed", "") + "".join(
+        f"; and {c.name.split(':', 1)[1]} lags {1e3 * x * b.prepared.dt:.1f} ms on its own (a sensor or transport "
+        f"delay of that channel): its held-out gap {100 * g0:.2f} -> {100 * g1:.2f} % of range" for c, x, g0, g1 in found)
+    outcome = dict(selection.outcome, verdict="effect" if len(named) == 1 else "effects", named=named, text=text,
+                   channel_delays={c.name: {"delay_s": x * b.prepared.dt, "channel_gap_before_pct": 100 * g0,
+                                            "channel_gap_after_pct": 100 * g1} for c, x, g0, g1 in found})
+    return replace(selection, outcome=outcome, named=named, delays=[(c, x) for c, x, *_ in found],
+                   before_delays=selection)
+
+
+def _named_replay(b: Baseline, fits: Fits, selection: Selection) -> tuple[np.ndarray | None, dict]:
+    """The replay (T-1, n_signals) of the sim with what ``selection`` names (before stage
+    delays), and the named parameters; None where nothing is named."""
     effect_list, all_fits, chosen = b.effects, fits.by_name, selection.named
     verdict = selection.outcome["verdict"]
     p_after, after_sim, parameters = None, None, {}
@@ -687,10 +743,23 @@ def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
     elif verdict == "recalibrate":
         p_after = _with_nominal(b, fits.recalibration.parameters)
         parameters = {cand.RECALIBRATE: fits.recalibration.parameters}
-    figures = {"before_pct": 100 * gap.total,
-               "before_per_signal_pct": {s: 100 * float(g) for s, g in zip(b.prepared.signals, gap.held_out)}}
     if p_after is not None:
         after_sim = b.evaluator.simulate(p_after[None, :])[0]
+    return after_sim, parameters
+
+
+def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
+    """Stage *how far* (HOW FAR): the sim with what was named, replayed and scored on the
+    held-out blocks against the nominal sim's gap."""
+    chosen = selection.named
+    after_sim, parameters = _named_replay(b, fits, selection.before_delays or selection)
+    if after_sim is None and selection.delays:
+        after_sim = b.nominal
+    for c, samples in selection.delays:   # (stage delays: on top of the verdict's replay)
+        after_sim = cand.delayed(after_sim, c.column, samples)
+        parameters = dict(parameters, **{c.name: c.values(samples)})
+    figures = {"before_pct": 100 * gap.total,
+               "before_per_signal_pct": {s: 100 * float(g) for s, g in zip(b.prepared.signals, gap.held_out)}}
     if after_sim is None:
         return HowFar(figures=figures, after=None)
     after_held = b.scorer.gaps(b.scorer.window_sse(after_sim), b.split.held_out)
@@ -751,7 +820,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.y
     fits = fit(b, gap, seed, cand.delay_candidates(b.prepared.signals, delay_channels(loc["channel_lags"]),
                                                    b.prepared.dt))
     notes += recalibration_bound_notes(fits.recalibration, b.tolerances)
-    selection = joint(b, gap, fits, select(b, gap, fits, progress), seed, progress)
+    selection = channel_delays(b, gap, fits, joint(b, gap, fits, select(b, gap, fits, progress), seed, progress))
     b.evaluator.progress.close()
     far = how_far(b, gap, fits, selection)
     traces = {"time": b.time_axis, "rig": b.rig, "nominal": b.nominal[b.sim_slice], "inputs": b.inputs,
