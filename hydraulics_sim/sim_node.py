@@ -42,6 +42,11 @@ PARAMETERS = {
     "lockstep_subscribers": (1, "lockstep: publish the first sample only once this many subscriptions match the "
                                 "sensor topic (the controller's; one more per recorder or monitor), so that none "
                                 "misses the start of the run"),
+    "start_subscribers": (0, "real time: the plant's first step waits until this many subscriptions match the "
+                             "sensor topic (the controller's and a recorder's: 2), so that a recording begins "
+                             "with the run; 0 = start at once"),
+    "start_wait_s": (10.0, "real time: start after this long anyway, with a warning, if they have not matched "
+                           "[s, wall clock]"),
     "rate_hz": (1000.0, "plant step and sensor publishing rate [Hz]"),
     "command_timeout_s": (0.1, "no valid command for this long while armed: safe state, latched until a reset "
                                "[s, wall clock]; a command older than this by its stamp is refused; 0 = never"),
@@ -88,6 +93,8 @@ class SimNode(Node):
         self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTIC_QOS)
         self.lockstep = bool(cfg["lockstep"])
         self.lockstep_subscribers = int(cfg["lockstep_subscribers"])
+        self.start_subscribers = int(cfg["start_subscribers"])
+        self.start_deadline = time.monotonic() + float(cfg["start_wait_s"])
         self.guard = CommandGuard(self, table, self.gate, self.arming, str(cfg["authorised_controller"]),
                                   self.on_diagnostics,
                                   (lambda: self.paced.steps * self.period) if self.lockstep else time.monotonic,
@@ -116,9 +123,28 @@ class SimNode(Node):
             # (the guard names an unauthorised writer once)
             self.get_logger().warning(f"command refused ({reason}): {dict(zip(msg.name, msg.position))}")
 
+    def subscribers_matched(self) -> bool:
+        """Real time, before the first step: whether ``start_subscribers`` readers match
+        the sensor topic, or ``start_wait_s`` has passed (then a warning says so)."""
+        matched = self.publisher.publisher.get_subscription_count()
+        if matched >= self.start_subscribers:
+            return True
+        if time.monotonic() < self.start_deadline:
+            self.get_logger().info(f"the first step waits for {self.start_subscribers} readers of "
+                                   f"{self.publisher.publisher.topic_name} ({matched} matched so far; parameter "
+                                   f"start_subscribers)", throttle_duration_sec=2.0)
+            return False
+        self.get_logger().warning(f"starting with {matched} of {self.start_subscribers} readers of "
+                                  f"{self.publisher.publisher.topic_name} matched after start_wait_s: a recorder "
+                                  f"not yet matched misses the start of the run")
+        self.start_subscribers = 0
+        return True
+
     def on_tick(self) -> None:
         """Advance the plant to the wall clock (:meth:`PacedPlant.run`), each sample published."""
         if self.paced.t0 is None:
+            if not self.subscribers_matched():
+                return
             self._t0_ns = self.get_clock().now().nanoseconds
         dropped = self.paced.dropped_steps
         self.paced.run(time.monotonic(), self.publish_at)
