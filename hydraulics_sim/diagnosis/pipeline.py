@@ -27,7 +27,9 @@ SECOND_MIN_SCALE = 0.2      # ... at 20 % or more of the bench file's (typical) 
 AMBIGUOUS_MARGIN = 0.05     # two candidates closer than this in reduction, neither clearly on top
 PAIR_CANDIDATES = 4
 DELAY_CHANNEL_GAIN = 0.3    # stage delays: a clear channel delay named beside the verdict removes 30 % of that channel's gap ...
-DELAY_MIN_S = 1.5e-3        # ... and is this long or more (each channel's own latency up to ~1 ms is removed first)
+DELAY_MIN_S = 1.5e-3        # ... and is this long or more (each channel's own latency up to ~1 ms is removed first) ...
+DELAY_SHARED = 0.5          # ... and no other channel lags this share of it or more, its residual
+DELAY_SHARED_RATIO = 0.9    # ... this much of itself or less when shifted (a dynamic, not a sensor)
 SHAPE_TOP = 3               # candidates whose shape is fitted with their size (stage fit)
 JOINT_TOP = 3               # effects refit together with the nominal values (stage joint) ...
 JOINT_SHAPES = False        # ... and with their shapes in the whole search (off: twice the time, no better)
@@ -690,6 +692,15 @@ def channel_delays(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> S
     lags = metrics.channel_lags(b.prepared.signals, b.rig, replay[b.sim_slice], b.prepared.dt, b.split.window >= 0)
     channels = [n for n in delay_channels([{"signal": c.signal, "lag_ms": 1e3 * c.lag_s, "clear": c.clear}
                                            for c in lags]) if f"{cand.DELAY}:{n}" not in selection.named]
+    # a sensor delays its own channel; a dynamic slower than modelled delays the channels
+    # downstream too: no delay is named where another channel lags half as much or more and
+    # shifting it helps it as well (flow forces on a variant rig: swash angle 4.2 ms, and
+    # control pressure 3.6, drive torque 4.1, pump flow 3.3 ms, their residuals 27-43 %
+    # smaller shifted; the true delays: the other channels' lags under 0.8 ms, or not helped)
+    lag_of = {c.signal: c for c in lags}
+    dynamic = {n: [c.signal for c in lags if c.signal != n and c.lag_s >= DELAY_SHARED * lag_of[n].lag_s
+                   and c.residual_ratio <= DELAY_SHARED_RATIO] for n in channels}
+    channels = [n for n in channels if not dynamic[n]]
     before = sc.gaps(sc.window_sse(replay), held)
     found = []
     for c in cand.delay_candidates(b.prepared.signals, channels, b.prepared.dt):
