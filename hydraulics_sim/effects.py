@@ -122,8 +122,8 @@ class VolumetricLoss(Effect):
     @classmethod
     def shaped(cls, reference, shape, slots):
         share = shape["laminar_share"]
-        total = cls._laminar(reference) + reference["leak_turbulent"] * math.sqrt(cls.REFERENCE_PRESSURE)
         laminar = cls._laminar(reference)
+        total = laminar + reference["leak_turbulent"] * math.sqrt(cls.REFERENCE_PRESSURE)
         k = share * total / laminar if laminar > 0.0 else 0.0
         out = {key: k * reference[key] for key in ("leak_p", "leak_pw", "leak_w")}
         out["leak_turbulent"] = (1.0 - share) * total / math.sqrt(cls.REFERENCE_PRESSURE)

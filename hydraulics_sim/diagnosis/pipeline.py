@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import sys
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -493,7 +493,6 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
     best on top of the recalibrated nominal values (:func:`_screen_on_recalibration`).
     A joint fit whose effect ends negligible is a recalibration, and becomes the verdict
     when it beats the one so far."""
-    from dataclasses import replace
 
     verdict, scorer, sp, recal = selection.outcome["verdict"], b.scorer, b.split, fits.recalibration
     held = lambda sse: float(scorer.total(scorer.gaps(sse, sp.held_out)))   # noqa: E731
@@ -626,8 +625,7 @@ def _delays_on_recalibration(b: Baseline, gap: Gap, recal: cand.Fit, fits: Fits)
     -0.1 ms against the nominal sim, whose swash angle was off by more). No solver run but one."""
     held = lambda sse: float(b.scorer.total(b.scorer.gaps(sse, b.split.held_out)))   # noqa: E731
     replay = b.evaluator.simulate(_with_nominal(b, recal.parameters)[None, :])[0]
-    lags = metrics.channel_lags(b.prepared.signals, b.rig, replay[b.sim_slice], b.prepared.dt, b.split.window >= 0)
-    channels = delay_channels([{"signal": c.signal, "lag_ms": 1e3 * c.lag_s, "clear": c.clear} for c in lags])
+    _lags, channels = _lagging_channels(b, replay)
     rows = []
     for c in cand.delay_candidates(b.prepared.signals, channels, b.prepared.dt):
         fitted = cand.fit_delays(b.scorer, replay, [c])[c.name]
@@ -639,6 +637,13 @@ def _delays_on_recalibration(b: Baseline, gap: Gap, recal: cand.Fit, fits: Fits)
                      "parameters": {c.name: fitted.parameters, cand.RECALIBRATE: dict(recal.parameters)},
                      "at_bound": {}})
     return rows
+
+
+def _lagging_channels(b: Baseline, replay: np.ndarray) -> tuple[list, list[str]]:
+    """Each channel's own lag against ``replay`` (T-1, n_signals) and the channels that get
+    a delay candidate there (:func:`delay_channels`)."""
+    lags = metrics.channel_lags(b.prepared.signals, b.rig, replay[b.sim_slice], b.prepared.dt, b.split.window >= 0)
+    return lags, delay_channels([{"signal": c.signal, "lag_ms": 1e3 * c.lag_s, "clear": c.clear} for c in lags])
 
 
 def _with_nominal(b: Baseline, values: dict[str, float]) -> np.ndarray:
@@ -689,9 +694,8 @@ def channel_delays(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> S
     if replay is None:
         return selection
     sc, held = b.scorer, b.split.held_out
-    lags = metrics.channel_lags(b.prepared.signals, b.rig, replay[b.sim_slice], b.prepared.dt, b.split.window >= 0)
-    channels = [n for n in delay_channels([{"signal": c.signal, "lag_ms": 1e3 * c.lag_s, "clear": c.clear}
-                                           for c in lags]) if f"{cand.DELAY}:{n}" not in selection.named]
+    lags, channels = _lagging_channels(b, replay)
+    channels = [n for n in channels if f"{cand.DELAY}:{n}" not in selection.named]
     # a sensor delays its own channel; a dynamic slower than modelled delays the channels
     # downstream too: no delay is named where another channel lags half as much or more and
     # shifting it helps it as well (flow forces on a variant rig: swash angle 4.2 ms, and
@@ -712,7 +716,6 @@ def channel_delays(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> S
             found.append((c, samples, float(before[c.column]), float(after[c.column])))
     if not found:
         return selection
-    from dataclasses import replace
     effects = [n for n in selection.named if n != cand.RECALIBRATE]
     named = effects + [c.name for c, *_ in found]
     text = selection.outcome["text"].replace("; no unmodelled effect is needed", "") + "".join(
