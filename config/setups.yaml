@@ -7,13 +7,13 @@ setups:
     description: sim node + controller + recorder (software in the loop)
     nodes:
       # the valve amplifier dithers in the plant, as on the rig (virtual_rig --dither 5): none from the controller
-      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "dither_amplitude_v:=5.0", -p, "start_subscribers:=2"]
+      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "dither_amplitude_v:=5.0"]
       - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   fixed-pump:
     description: sim node of the fixed pump line + its 14 s open-loop identification scenario + recorder (run 16 s)
     nodes:
-      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=fixed_pump_line", -p, "plant_config:=\"{plant_config}\"", -p, "authorised_controller:=/hydraulics_open_loop", -p, "start_subscribers:=2"]
+      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=fixed_pump_line", -p, "plant_config:=\"{plant_config}\"", -p, "authorised_controller:=/hydraulics_open_loop"]
       - [open_loop_node, --ros-args, -p, "plant:=fixed_pump_line", -p, "duration_s:=14.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   hil-virtual:

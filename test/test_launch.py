@@ -32,9 +32,6 @@ def test_sim_setup_runs_records_and_stops_cleanly(tmp_path):
     assert result.returncode == 0, result.stdout + result.stderr
     assert f"recording to {bag}" in result.stdout and f"bag: {bag}" in result.stdout
     assert "[recorder] " in result.stdout and "[sim_node] " in result.stdout, result.stdout
-    # the sim's first step waited for the controller's and the recorder's readers (setups.yaml:
-    # start_subscribers 2), not for its start_wait_s to run out
-    assert "matched after start_wait_s" not in result.stdout, result.stdout
     topics: dict[str, list[bytes]] = {}
     for topic, _type, _t, raw in read_raw(bag):
         topics.setdefault(topic, []).append(raw)
