@@ -1,2 +1,3 @@
-"""hydraulics_can: the rig's CAN protocol (DBC), the bridge node and the virtual
-rig. The protocol and nodes arrive with issue 5."""
+"""hydraulics_can: the rig's CAN protocol (DBC), the host-side link, the bridge (its
+core and its node), the virtual rig and the lockstep HIL. Above hydraulics_ctrl and
+hydraulics_sim, below hydraulics_app (.importlinter)."""

@@ -1,8 +1,11 @@
-"""hydraulics_hil: what the three cores share (signal table, config files) and
-the project's tools (main job, benchmarks, node runner).
+"""hydraulics_hil: the shared base, the bottom layer. What the other packages share:
+signal tables (``signals``), config lookup (``paths``), the command gate and arming
+(``commands``), bag/CSV/MCAP I/O, loop statistics, real-time set-up, the ROS helpers
+(``ros``) and the recorder and player nodes.
 
-The cores live in ``hydraulics_sim`` (plant), ``hydraulics_ctrl`` (controllers)
-and ``hydraulics_can`` (rig protocol). Nothing in this package's top level
-imports rclpy; ROS-only helpers are in ``hydraulics_hil.ros``.
+Above it: ``hydraulics_sim`` (plants), ``hydraulics_ctrl`` (controllers),
+``hydraulics_can`` (rig), ``hydraulics_app`` (main job, launch, benchmarks); it imports
+none of them (.importlinter). Only ``ros``, the ``*_node`` modules and ``reset_tool``
+import rclpy.
 """
 __version__ = "0.1.0"

@@ -4,7 +4,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from hydraulics_hil.processes import ROOT, NodeProcess  # noqa: F401 - the tests' way to start a node
+from hydraulics_app.processes import ROOT, NodeProcess  # noqa: F401 - the tests' way to start a node
 
 
 def spin_until(node, predicate: Callable[[], bool], timeout: float, events: bool = False) -> bool:

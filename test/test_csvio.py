@@ -71,7 +71,7 @@ def test_the_commands_answer_a_bad_file_with_one_line_and_status_2(tmp_path, cap
 def test_the_recording_commands_refuse_before_they_run(tmp_path, capsys):
     """A missing output directory was found only after the whole lockstep run (then lost)."""
     from hydraulics_can.lockstep_hil import main as lockstep_hil
-    from hydraulics_can.rig_recordings import main as rig_recordings
+    from hydraulics_app.rig_recordings import main as rig_recordings
     assert lockstep_hil([str(tmp_path / "no" / "such" / "dir" / "rig.csv")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("lockstep_hil: ") and "does not exist" in err, err

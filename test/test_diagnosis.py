@@ -345,8 +345,8 @@ def test_blinded_slice_end_to_end(tmp_path):
     """Three cases recorded from the virtual rig over the DBC: no effect, one effect,
     two effects. The diagnosis sees only the CSV files (through the command line);
     the scorer compares with the key."""
-    from hydraulics_can.rig_recordings import generate
-    from hydraulics_sim.diagnosis.benchmark import score
+    from hydraulics_app.rig_recordings import generate
+    from hydraulics_app.benchmarks.diagnosis import score
 
     cases = [{"case": "a", "effects": {}, "noise_relative_std": 0.0015, "scenario_seed": 21, "noise_seed": 1},
              {"case": "b", "effects": {"volumetric_loss": 1.6}, "noise_relative_std": 0.001,
@@ -407,7 +407,7 @@ LIBM = {"host": {}, "sse2": {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA"}}
 BLINDED = """
 import json, sys
 from pathlib import Path
-from hydraulics_can.rig_recordings import generate
+from hydraulics_app.rig_recordings import generate
 from hydraulics_sim.diagnosis import diagnose
 case, out = json.loads(sys.argv[1]), Path(sys.argv[2])
 generate(out, duration_s=24.0, key_path=out / "key.json", cases=[case], progress=False)
@@ -767,7 +767,7 @@ def test_each_channels_latency_is_removed_and_a_no_effect_rig_reads_no_gap(nomin
 
 @pytest.mark.slow
 def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_model_selection(tmp_path):
-    """A variant-rig case (hydraulics_can.rig_recordings, seed 1, case 19: a valve dead band
+    """A variant-rig case (hydraulics_app.rig_recordings, seed 1, case 19: a valve dead band
     x0.63 whose overlap and leak area are scaled apart, its own nominal values inside the
     tolerances, latencies, coloured noise, drift): the effect alone leaves 4 times what the
     recalibration + dead band leaves (0.58 % of range), and the recalibration alone,
@@ -775,7 +775,7 @@ def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_mode
     named term) names the dead band, with the nominal values recalibrated. (Case 2 of the
     same plan, flow forces x1.37, was this test's case before the window cap: 1.07 %
     against 1.37 % for the recalibration, under the penalty's 4/3, now "recalibrate".)"""
-    from hydraulics_can import rig_recordings as rr
+    from hydraulics_app import rig_recordings as rr
     from hydraulics_can.protocol import RigProtocol
     from hydraulics_hil.csvio import write_csv
 

@@ -1,6 +1,6 @@
 """Fault injection on running nodes (issue 23): a frozen controller, a frozen plant, a
 stray publisher, a rig E-stop, a frozen rig, malformed and forged frames. Each scenario
-of ``./hil bench faults`` (hydraulics_hil.faults_benchmark) injected a few times, the
+of ``./hil bench faults`` (hydraulics_app.benchmarks.faults) injected a few times, the
 nodes on SCHED_FIFO as on a test bench: the safe state comes, within its bound, and is
 latched until a reset; the loop then runs again. The figures for many injections with a
 CPU hog beside the nodes are the benchmark's.
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import pytest
 
-from hydraulics_hil import faults_benchmark as fb
+from hydraulics_app.benchmarks import faults as fb
 
 KERNEL_HOLD_OFF_S = 0.055   # the fair server's 50 ms block, as measured (44-54 ms)
 BACKLOG_CPU_SHARE = 0.85    # the busiest node's CPU share at full rate (the bridge): time to work off a backlog per second of it
@@ -121,7 +121,7 @@ class TestSimLoop:
             sim_loop.controller.process.send_signal(signal.SIGCONT)
         time.sleep(0.5)
         assert sim_loop.monitor.latest("hydraulics_sim: plant")[3]["arm_state"] == "fault"   # latched
-        run = subprocess.run([sys.executable, "-m", "hydraulics_hil.run", "rig_reset"], capture_output=True,
+        run = subprocess.run([sys.executable, "-m", "hydraulics_app.run", "rig_reset"], capture_output=True,
                              text=True, timeout=60)
         assert run.returncode == 0 and "reset sent on /hydraulics/reset" in run.stdout, run.stdout + run.stderr
         fb.wait(lambda: fb._sim_armed(sim_loop.monitor), 10.0, "the sim armed again")

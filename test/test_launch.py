@@ -13,7 +13,7 @@ from nodes import ROOT
 
 
 def launch(*args: str, timeout: float = 90.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hydraulics_hil.launch", *args], cwd=ROOT, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "hydraulics_app.launch", *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout)
 
 
@@ -166,7 +166,7 @@ def test_loop_timeout_sets_every_watchdog_of_the_loop_and_only_there():
     """``--loop-timeout 0.1``: the rig's command and host timeouts, the bridge's command and
     heartbeat timeouts, the controller's sensor timeout, after each node's own arguments
     (a later -p wins); the recorder untouched; none without it."""
-    from hydraulics_hil import launch as launcher
+    from hydraulics_app import launch as launcher
     from hydraulics_hil.paths import load_yaml
 
     setups = load_yaml("setups.yaml")["setups"]
@@ -187,7 +187,7 @@ def test_a_rig_recording_that_lost_samples_or_a_rig_that_stopped_is_not_diagnose
     """``./hil demo --realtime`` refuses a recording (exit 1, the reason) whose bag kept less
     than 99 % of what the bridge published, or whose rig, by its echoed enable, left its
     running state for more than 5 % of the samples after its first run."""
-    from hydraulics_hil.demo import untrusted_rig_recording
+    from hydraulics_app.demo import untrusted_rig_recording
 
     n = 20000
     t = np.arange(n) * 1e-3

@@ -58,7 +58,7 @@ def _run_and_diagnose(tmp_path, plant_config: str = "") -> tuple[dict, object]:
     from hydraulics_sim.diagnosis import diagnose
 
     bag = tmp_path / "bag"
-    run = subprocess.run([sys.executable, "-m", "hydraulics_hil.launch", "fixed-pump", "--bag", str(bag),
+    run = subprocess.run([sys.executable, "-m", "hydraulics_app.launch", "fixed-pump", "--bag", str(bag),
                           "--duration", "16", "--plant-config", plant_config],
                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stdout + run.stderr

@@ -279,7 +279,7 @@ def test_a_minute_at_the_default_rates_loses_nothing(tmp_path):
     sim's 1 ms sample stamps have no hole; the first second, the subscription matching the
     running stream, is reported apart), and every command the controller reports on
     /diagnostics as published between its first and last report in the bag is in it."""
-    from hydraulics_hil.recorder_benchmark import run
+    from hydraulics_app.benchmarks.recorder import run
 
     seconds = 60.0
     figures = run(seconds, bag=tmp_path / "minute", progress=False)

@@ -1,5 +1,5 @@
 """The variant rig of the blinded benchmark differs from the diagnosis's model in the
-ways it claims to (hydraulics_can.rig_recordings, issue 25 item 6): each test checks
+ways it claims to (hydraulics_app.rig_recordings, issue 25 item 6): each test checks
 one difference against its definition, so a variant that silently fell back to the
 model (a shape key ignored, a delay not applied) fails here."""
 from __future__ import annotations
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from hydraulics_can import rig_recordings as rr
+from hydraulics_app import rig_recordings as rr
 from hydraulics_can.protocol import RigProtocol
 from hydraulics_hil.paths import load_yaml
 from hydraulics_sim.diagnosis.candidates import tolerances

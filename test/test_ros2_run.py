@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from hydraulics_hil.executables import EXECUTABLES
+from hydraulics_app.executables import EXECUTABLES
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
@@ -94,7 +94,7 @@ def test_installed_sim_node_runs_from_the_install_space(install_space):
 def test_an_installed_node_stopped_while_it_starts_exits_cleanly(install_space):
     """SIGTERM 0.3 s after ``ros2 run``'s executable starts, while it still imports rclpy and
     the model: exit status 0, as a node stopped later (a launcher that gives up on a slow
-    start must not see a crash). The console scripts go through hydraulics_hil.run, which
+    start must not see a crash). The console scripts go through hydraulics_app.run, which
     installs the handler before the import; the node module's own ``main`` as the entry
     point ended with -15."""
     exe = install_space / "hydraulics_hil" / "lib" / "hydraulics_hil" / "sim_node"

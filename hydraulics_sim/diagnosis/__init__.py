@@ -9,8 +9,9 @@ is added, scored on held-out data with different excitation. No ROS imports.
 
 Stages (one module each): :mod:`.recording` (load, check, prepare),
 :mod:`.metrics` (noise floor, gap, alignment), :mod:`.where`, :mod:`.candidates`
-(fits and ranking), :mod:`.report`; :mod:`.blinded` is the benchmark on
-withheld effects.
+(fits and ranking), :mod:`.pipeline` (the stages in order), :mod:`.report`; the
+plant as the diagnosis sees it is a :class:`.model.DiagnosisModel`. The blinded
+benchmark is ``hydraulics_app.benchmarks.diagnosis``.
 """
 from hydraulics_sim.diagnosis.recording import DiagnosisError
 from hydraulics_sim.diagnosis.pipeline import Diagnosis, diagnose

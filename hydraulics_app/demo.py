@@ -51,7 +51,7 @@ REALTIME_PRIORITY = 50
 
 
 def start(exe: str, *ros_args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", exe, "--ros-args", *ros_args])
+    return subprocess.Popen([sys.executable, "-m", "hydraulics_app.run", exe, "--ros-args", *ros_args])
 
 
 def stop(process: subprocess.Popen) -> int:
@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
 def gap_demo(args) -> int:
     from pathlib import Path
 
-    from hydraulics_hil import launch
+    from hydraulics_app import launch
     from hydraulics_hil.csvio import bag_to_table, write_csv
     from hydraulics_sim.diagnosis import DiagnosisError, diagnose
     from hydraulics_sim.effects import EFFECTS

@@ -1,5 +1,5 @@
 """A project executable as a process of its own, with its output collected as it comes:
-what tests, benchmarks and the fault injection start nodes with (app layer)."""
+what tests, benchmarks and the fault injection start nodes with."""
 from __future__ import annotations
 
 import os
@@ -26,7 +26,7 @@ def _die_with_parent() -> None:
 
 
 class NodeProcess:
-    """A project executable started as its own process (``python -m hydraulics_hil.run``)."""
+    """A project executable started as its own process (``python -m hydraulics_app.run``)."""
 
     def __init__(self, exe: str, *args: str, params: dict[str, object] | None = None,
                  params_file: str | None = None, env: dict[str, str] | None = None) -> None:
@@ -37,7 +37,7 @@ class NodeProcess:
             ros_args += ["--params-file", params_file]
         for name, value in (params or {}).items():
             ros_args += ["-p", f"{name}:={value}"]
-        self.command = [sys.executable, "-m", "hydraulics_hil.run", exe, *args, *ros_args]
+        self.command = [sys.executable, "-m", "hydraulics_app.run", exe, *args, *ros_args]
         self.exe = exe
         self.process = subprocess.Popen(self.command, cwd=ROOT, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True, env={**os.environ, **(env or {})},

@@ -15,7 +15,7 @@ import sys
 import threading
 import time
 
-from hydraulics_hil.executables import EXECUTABLES
+from hydraulics_app.executables import EXECUTABLES
 from hydraulics_hil.paths import ConfigError, config_dir, load_yaml
 
 UP_TIMEOUT_S = 60.0  # --duration runs from here on even if a node has not said a word yet
@@ -49,7 +49,7 @@ def build(setup: dict, values: dict[str, str], loop_timeout_s: float = 0.0) -> l
             if extra[0] == "-p" and "--ros-args" not in args:
                 extra.insert(0, "--ros-args")
             args += extra   # (after the node's own: a later -p wins, as does a later option)
-        commands.append([sys.executable, "-m", "hydraulics_hil.run", exe, *args])
+        commands.append([sys.executable, "-m", "hydraulics_app.run", exe, *args])
     return commands
 
 

@@ -87,7 +87,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from hydraulics_hil.processes import NodeProcess
+from hydraulics_app.processes import NodeProcess
 
 PERIOD_S = 1e-3
 TARGET_S = 3 * PERIOD_S + 2e-3

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from hydraulics_hil.loopstats import sample_indices
-from hydraulics_hil.processes import NodeProcess
+from hydraulics_app.processes import NodeProcess
 from hydraulics_hil.paths import config_file
 
 STARTUP_STEPS = 1000  # the first second of a bag at 1 kHz: subscription matching, not counted as loss

@@ -15,7 +15,7 @@ EXECUTABLES = {
     "bag_to_csv": "hydraulics_hil.csvio:main",
     "csv_to_bag": "hydraulics_hil.csvio:main_to_bag",
     "replay": "hydraulics_sim.replay:main",
-    "rig_recordings": "hydraulics_can.rig_recordings:main",
+    "rig_recordings": "hydraulics_app.rig_recordings:main",
     "lockstep_hil": "hydraulics_can.lockstep_hil:main",
     "diagnose": "hydraulics_sim.diagnosis.cli:main",
     "rig_reset": "hydraulics_hil.reset_tool:main",

@@ -1,6 +1,6 @@
 """``./hil bench diagnosis``: the blinded benchmark of the gap diagnosis.
 
-1. The generator (:mod:`hydraulics_can.rig_recordings`) records cases from the
+1. The generator (:mod:`hydraulics_app.rig_recordings`) records cases from the
    virtual rig with hidden effects and writes the answer key to its own file.
 2. The diagnosis sees only each recording and the nominal sim configuration
    (no effects on); its JSON summaries go to ``diagnoses/``.
@@ -10,7 +10,7 @@
    with every candidate.
 
 Both rigs by default: the project's own model (the inverse crime: an upper bound) and
-the variant rig of :mod:`hydraulics_can.rig_recordings` (not the diagnosis's model).
+the variant rig of :mod:`hydraulics_app.rig_recordings` (not the diagnosis's model).
 
     ./hil bench diagnosis [--rig both|own|variant] [--cases 30] [--duration 24] [--out runs/blinded]
 """
@@ -81,12 +81,12 @@ RIG_TEXT = {"own": "The project's own model with the effects as the candidates h
                    "an upper bound).",
             "variant": "Not the diagnosis's model: nominal values drawn inside the bench file's tolerances, "
                        "other effect shapes (Tustin-like Stribeck curves, turbulent leakage, ...), per-channel "
-                       "latencies, coloured noise and drift (hydraulics_can.rig_recordings)."}
+                       "latencies, coloured noise and drift (hydraulics_app.rig_recordings)."}
 
 
 def run_rig(rig: str, out: Path, n_cases: int, duration: float, seed: int) -> dict:
     """Generate the ``rig``'s cases under ``out``, diagnose each one blind, score them."""
-    from hydraulics_can.rig_recordings import generate
+    from hydraulics_app.rig_recordings import generate
     from hydraulics_sim.diagnosis import diagnose
 
     key = out / "key" / "answer_key.json"        # the diagnosis below is never given this path
@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cases < 1 or not args.duration >= 12:
         parser.error(f"--cases must be at least 1 and --duration at least 12 s (the diagnosis needs a warm-up and "
                      f"a training and a held-out block of 4 s each; got {args.cases}, {args.duration})")
-    from hydraulics_can.rig_recordings import generate
+    from hydraulics_app.rig_recordings import generate
     from hydraulics_sim.diagnosis import diagnose
 
     out = Path(args.out)

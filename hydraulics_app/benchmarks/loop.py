@@ -52,8 +52,8 @@ def main(argv: list[str] | None = None) -> int:
         return dict(os.environ, HIL_RT_PRIORITY=str(args.realtime), HIL_CPUS=str(cpu % (os.cpu_count() or 1)))
 
     procs = {
-        "sim_node": subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "sim_node"], env=environment(0)),
-        "controller_node": subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "controller_node",
+        "sim_node": subprocess.Popen([sys.executable, "-m", "hydraulics_app.run", "sim_node"], env=environment(0)),
+        "controller_node": subprocess.Popen([sys.executable, "-m", "hydraulics_app.run", "controller_node",
                                              "--ros-args", "--params-file", str(config_file("controller.yaml")),
                                              "-p", "scenario:=scenario_pressure.yaml"], env=environment(1)),
     }

@@ -6,12 +6,12 @@ import importlib
 import sys
 
 BENCHMARKS = {
-    "sim": ("hydraulics_sim.benchmark", "plant solver: real-time factors, batch throughput, solve_ivp ratio"),
-    "loop": ("hydraulics_ctrl.benchmark", "closed loop sim + controller at 1 kHz: loss, jitter, latency, CPU"),
-    "can": ("hydraulics_can.benchmark", "CAN bridge under load on udp_multicast: frames/s, loss, CAN-to-topic latency, CPU"),
-    "recorder": ("hydraulics_hil.recorder_benchmark", "recorder over a long 1 kHz run: lost samples, parts, size (default 600 s)"),
-    "faults": ("hydraulics_hil.faults_benchmark", "fault injection on running nodes: time to the safe state, p99 (CPU hog)"),
-    "diagnosis": ("hydraulics_sim.diagnosis.benchmark", "blinded gap diagnosis: recordings with hidden effects, accuracy, shrink, speed"),
+    "sim": ("hydraulics_app.benchmarks.sim", "plant solver: real-time factors, batch throughput, solve_ivp ratio"),
+    "loop": ("hydraulics_app.benchmarks.loop", "closed loop sim + controller at 1 kHz: loss, jitter, latency, CPU"),
+    "can": ("hydraulics_app.benchmarks.can", "CAN bridge under load on udp_multicast: frames/s, loss, CAN-to-topic latency, CPU"),
+    "recorder": ("hydraulics_app.benchmarks.recorder", "recorder over a long 1 kHz run: lost samples, parts, size (default 600 s)"),
+    "faults": ("hydraulics_app.benchmarks.faults", "fault injection on running nodes: time to the safe state, p99 (CPU hog)"),
+    "diagnosis": ("hydraulics_app.benchmarks.diagnosis", "blinded gap diagnosis: recordings with hidden effects, accuracy, shrink, speed"),
 }
 
 

@@ -5,7 +5,7 @@ import importlib
 import signal
 import sys
 
-from hydraulics_hil.executables import EXECUTABLES
+from hydraulics_app.executables import EXECUTABLES
 
 
 def _stop_before_start(signum, frame):  # noqa: ARG001 - signal handler signature
@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def __getattr__(name: str):
-    """``hydraulics_hil.run:<executable>``: the console scripts' entry points (setup.py), so
+    """``hydraulics_app.run:<executable>``: the console scripts' entry points (setup.py), so
     that ``ros2 run hydraulics_hil <exe>`` gets the early SIGTERM handler too: the
     node's module (rclpy, numba) is imported only after it is installed."""
     if name in EXECUTABLES:

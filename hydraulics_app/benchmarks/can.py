@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from hydraulics_ctrl.benchmark import cpu_seconds
+from hydraulics_app.benchmarks.loop import cpu_seconds
 
 GROUP = "239.74.163.77"
 BUS = {"interface": "udp_multicast", "channel": GROUP}  # --interface/--channel change it (vcan0 in the VM)
@@ -141,7 +141,7 @@ def measure(rate: float, seconds: float, realtime: int = 0, startup_s: float = 3
 
     from hydraulics_hil.ros import DIAGNOSTIC_QOS, SIGNAL_QOS, signal_message
     from hydraulics_hil.signals import load_signal_table
-    bridge = subprocess.Popen([sys.executable, "-m", "hydraulics_hil.run", "can_bridge", "--ros-args", "-p",
+    bridge = subprocess.Popen([sys.executable, "-m", "hydraulics_app.run", "can_bridge", "--ros-args", "-p",
                                f"interface:={BUS['interface']}", "-p", f"channel:={BUS['channel']}",
                                "-p", f"cycle_window_s:={cycle_window_s}",
                                "-p", "authorised_controller:=/can_benchmark_monitor"],

@@ -1,0 +1,1 @@
+"""The benchmarks: ``benchmarks/<name>.py`` is ``./hil bench <name>`` (bench_dispatch)."""
