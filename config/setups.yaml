@@ -2,18 +2,23 @@
 # {config} = the config directory, {bag} = the bag directory, {interface}/{channel} = the CAN bus,
 # {scenario} = the controller's scenario file, {rig_effects} = the virtual rig's effects (comma-separated),
 # {plant_config} = the sim node's bench file (empty: the plant's own).
+# start: the node and the line it says when the run begins; --duration counts from there. The
+# sim's first step waits until its sensor topic's readers (start_subscribers: the recorder
+# and the controller) have matched, at most start_wait_s, so the bag holds the whole run.
 setups:
   sim:
     description: sim node + controller + recorder (software in the loop)
+    start: {node: sim_node, line: "first step:"}
     nodes:
       # the valve amplifier dithers in the plant, as on the rig (virtual_rig --dither 5): none from the controller
-      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "dither_amplitude_v:=5.0"]
+      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "dither_amplitude_v:=5.0", -p, "start_subscribers:=2"]
       - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   fixed-pump:
     description: sim node of the fixed pump line + its 14 s open-loop identification scenario + recorder (run 16 s)
+    start: {node: sim_node, line: "first step:"}
     nodes:
-      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=fixed_pump_line", -p, "plant_config:=\"{plant_config}\"", -p, "authorised_controller:=/hydraulics_open_loop"]
+      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=fixed_pump_line", -p, "plant_config:=\"{plant_config}\"", -p, "authorised_controller:=/hydraulics_open_loop", -p, "start_subscribers:=2"]
       - [open_loop_node, --ros-args, -p, "plant:=fixed_pump_line", -p, "duration_s:=14.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   hil-virtual:

@@ -53,11 +53,15 @@ def build(setup: dict, values: dict[str, str], loop_timeout_s: float = 0.0) -> l
     return commands
 
 
-def _forward(name: str, process: subprocess.Popen, spoke: threading.Event) -> None:
+def _forward(name: str, process: subprocess.Popen, spoke: threading.Event, started: threading.Event,
+             start_line: str | None) -> None:
     """A node's output lines to this process's stdout, each after the node's name (as
-    ``ros2 launch`` does); ``spoke`` is set at its first line."""
+    ``ros2 launch`` does); ``spoke`` is set at its first line, ``started`` at the first
+    line holding ``start_line`` (the setup's ``start``)."""
     for line in process.stdout:
         spoke.set()
+        if start_line is not None and start_line in line:
+            started.set()
         sys.stdout.write(f"[{name}] {line}")
         sys.stdout.flush()
     spoke.set()
@@ -94,6 +98,11 @@ def main(argv: list[str] | None = None) -> int:
     values = {"config": str(config_dir()), "bag": args.bag, "interface": args.interface, "channel": args.channel,
               "rig_effects": rig_effects, "scenario": args.scenario, "plant_config": args.plant_config}
     commands = build(setup, values, args.loop_timeout)
+    start = setup.get("start") or {}
+    if start and (start.get("node") not in {command[3] for command in commands} or not start.get("line")):
+        print(f"setups.yaml: setup {args.setup}'s start {start} does not name one of its nodes and a line",
+              file=sys.stderr)
+        return 2
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
@@ -103,6 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     commands.sort(key=lambda command: command[3] != "recorder")
     processes: list[tuple[str, subprocess.Popen]] = []
     spoke: dict[str, threading.Event] = {}
+    # the setup's start: the node and the line it says when the run begins (the plant's
+    # first step); without one, the run begins when every node has said its first line
+    started = threading.Event()
     died = None
     for command in commands:
         env = dict(os.environ)
@@ -112,20 +124,24 @@ def main(argv: list[str] | None = None) -> int:
         process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         processes.append((name, process))
         spoke[name] = threading.Event()
-        threading.Thread(target=_forward, args=(name, process, spoke[name]), daemon=True).start()
+        start_line = str(start["line"]) if start and start.get("node") == name else None
+        threading.Thread(target=_forward, args=(name, process, spoke[name], started, start_line),
+                         daemon=True).start()
         if name == "recorder":
             while not spoke[name].wait(0.1) and process.poll() is None and not stop:
                 pass
-    # --duration counts from when every node is up (has said its first line: importing
-    # rclpy and numba's cache takes seconds on a loaded host)
+    # --duration counts from the setup's start (the sim's first step waits until the
+    # recorder and the controller match its sensor topic: the bag holds the whole run), or
+    # from when every node is up (has said its first line: importing rclpy and numba's
+    # cache takes seconds on a loaded host)
     end, launched = None, time.monotonic()
     while not stop and died is None and (end is None or time.monotonic() < end):
         for name, process in processes:
             if process.poll() is not None:
                 died = (name, process.returncode)
                 break
-        if end is None and args.duration > 0 and (all(e.is_set() for e in spoke.values())
-                                                   or time.monotonic() - launched > UP_TIMEOUT_S):
+        up = started.is_set() if start else all(e.is_set() for e in spoke.values())
+        if end is None and args.duration > 0 and (up or time.monotonic() - launched > UP_TIMEOUT_S):
             end = time.monotonic() + args.duration
         time.sleep(0.1)
     for _name, process in reversed(processes):

@@ -146,6 +146,9 @@ class SimNode(Node):
             if not self.subscribers_matched():
                 return
             self._t0_ns = self.get_clock().now().nanoseconds
+            # the launcher counts --duration from this line (config/setups.yaml: start)
+            self.get_logger().info(f"first step: {self.publisher.publisher.get_subscription_count()} readers of "
+                                   f"{self.publisher.publisher.topic_name} matched")
         dropped = self.paced.dropped_steps
         self.paced.run(time.monotonic(), self.publish_at)
         if self.paced.dropped_steps > dropped:

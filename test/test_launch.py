@@ -1,6 +1,7 @@
 """The launcher: a whole setup from config/setups.yaml, supervised."""
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -50,6 +51,8 @@ def test_sim_setup_runs_records_and_stops_cleanly(tmp_path):
                for m in (deserialize_message(raw, DiagnosticArray) for raw in topics.get("/diagnostics", []))
                for s in m.status if s.name == "hydraulics_sim: plant"]
     assert reports, "no report of the sim in the bag"
+    # the sim's first step waited for the recorder and the controller (start_subscribers 2)
+    assert re.search(r"\[sim_node\] .*first step: [2-9] readers", result.stdout), result.stdout[-3000:]
     stamp, values = reports[-1]
     assert sum(1 for t in stamps if t <= stamp) >= int(values["steps"]), (values, len(stamps))
 
