@@ -69,19 +69,20 @@ def test_recorded_loop_reads_back_complete(tmp_path):
     assert set(again) == set(columns) and all(np.array_equal(again[k], columns[k], equal_nan=True) for k in columns)
     assert open(tmp_path / "loop.csv").readline().startswith("time [s],pump_pressure [Pa]")
     # replay through the sim: the recorded commands reproduce the recorded (lockstep) run exactly
-    from hydraulics_sim.plants.ep_bench.bench import Bench
+    from hydraulics_hil.paths import load_yaml
     from hydraulics_sim.replay import replay
-    simulated = replay(columns, Bench.from_config())
+    bench = load_yaml("bench_ep.yaml")
+    simulated = replay(columns, bench)
     for name in ("pump_pressure", "swash_angle", "pump_flow"):
         assert np.array_equal(simulated[name], columns[name]), name
-    assert np.array_equal(replay(columns, Bench.from_config())["pump_pressure"], simulated["pump_pressure"])
-    other = replay(columns, Bench.from_config(effects=["entrained_air"]))
+    assert np.array_equal(replay(columns, bench)["pump_pressure"], simulated["pump_pressure"])
+    other = replay(columns, bench, effects=["entrained_air"])
     assert not np.array_equal(other["pump_pressure"], columns["pump_pressure"])
     broken = dict(columns)
     broken["valve_voltage"] = columns["valve_voltage"].copy()
     broken["valve_voltage"][5] = np.nan
     with pytest.raises(ValueError, match="NaN commands"):
-        replay(broken, Bench.from_config())
+        replay(broken, bench)
     # play it back at a quarter of the (lockstep, faster than real time) recording's speed:
     # the same messages, in four times the recorded span
     played = []
