@@ -1,7 +1,7 @@
 """The main job (``./hil demo``): the sim-to-rig gap story end to end.
 
 1. The HIL loop: virtual rig (the EP bench with a *hidden* effect and sensor
-   noise switched on) <-CAN (config/rig.dbc)-> the bridge's link core <-> the
+   noise switched on) <-CAN (config/ep_bench/rig.dbc)-> the bridge's link core <-> the
    controller core, on config/scenario_gap_demo.yaml, in lockstep over a
    python-can virtual bus (:mod:`hydraulics_can.lockstep_hil`), recorded as the
    rig's CSV. ``--realtime`` runs ``./hil launch hil-virtual`` instead (separate

@@ -3,7 +3,7 @@ benchmark of the gap diagnosis.
 
 Each case runs the :class:`~hydraulics_can.virtual_rig.VirtualRig` (the plant of
 hydraulics_sim with the case's effects switched on, sensor noise on every case)
-behind config/rig.dbc on a python-can ``virtual`` bus, with a host that sends
+behind config/ep_bench/rig.dbc on a python-can ``virtual`` bus, with a host that sends
 the open-loop identification sequence of
 :func:`hydraulics_sim.scenarios.identification` as command frames (counter and
 CRC) and decodes the sensor frames, so every recorded value went through the

@@ -39,8 +39,8 @@ PARAMETERS = {
                                                          "is refused and reported"),
     "heartbeat_period_s": (0.01, "period of the host heartbeat frame to the rig [s]"),
     "diagnostics_period_s": (1.0, "period of /diagnostics [s]"),
-    "dbc": ("rig.dbc", "DBC file of the rig protocol (a plant's own: e.g. fixed_pump_line/rig.dbc)"),
-    "signals": ("signals.yaml", "signal table of the rig (with the DBC: e.g. fixed_pump_line/signals.yaml)"),
+    "dbc": ("ep_bench/rig.dbc", "DBC file of the rig protocol (a plant's own: e.g. fixed_pump_line/rig.dbc)"),
+    "signals": ("ep_bench/signals.yaml", "signal table of the rig (with the DBC: e.g. fixed_pump_line/signals.yaml)"),
 }
 
 

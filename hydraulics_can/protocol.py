@@ -1,4 +1,5 @@
-"""The rig's CAN protocol (config/rig.dbc) mapped onto the signal table.
+"""A rig's CAN protocol (a plant's config/<plant>/rig.dbc; the EP bench's is the default)
+mapped onto its signal table.
 
 Encoding and decoding are cantools'; this module adds what a rig link needs on
 top: which frames carry which table signals; the rolling counters and the
@@ -21,10 +22,10 @@ from hydraulics_hil.signals import SignalTable, load_signal_table
 COMMAND_MESSAGE = "HOST_COMMAND"
 HOST_HEARTBEAT = "HOST_HEARTBEAT"
 RIG_STATUS = "RIG_STATUS"
-# RIG_STATUS.rig_state (config/rig.dbc: 0 off, 1 ready, 2 running, 3 safe state, 4 fault)
+# RIG_STATUS.rig_state (config/ep_bench/rig.dbc: 0 off, 1 ready, 2 running, 3 safe state, 4 fault)
 STATE_READY, STATE_RUNNING, STATE_SAFE = 1, 2, 3
 STATE_FAULT = 4
-# HOST_HEARTBEAT.host_state (config/rig.dbc)
+# HOST_HEARTBEAT.host_state (config/ep_bench/rig.dbc)
 HOST_IDLE, HOST_ARM, HOST_RESET = 0, 1, 2
 # RIG_STATUS.fault_bits
 FAULT_COMMAND_TIMEOUT, FAULT_BAD_COMMAND, FAULT_HOST_TIMEOUT, FAULT_ESTOP = 1 << 4, 1 << 5, 1 << 6, 1 << 7
@@ -106,13 +107,13 @@ class RigProtocol:
 
     Args:
         dbc: DBC file (path, or a file in config/).
-        table: the signal table (default: config/signals.yaml).
+        table: the signal table (default: config/ep_bench/signals.yaml).
 
     Raises:
         ProtocolError: (kind ``config``) the table and the DBC disagree.
     """
 
-    def __init__(self, dbc: str = "rig.dbc", table: SignalTable | None = None) -> None:
+    def __init__(self, dbc: str = "ep_bench/rig.dbc", table: SignalTable | None = None) -> None:
         self.table = table or load_signal_table()
         self.db = cantools.database.load_file(str(config_file(dbc)))
         self.by_id = {m.frame_id: m for m in self.db.messages}

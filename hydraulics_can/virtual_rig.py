@@ -1,5 +1,5 @@
 """Virtual rig: a stand-in for the rig electronics that speaks a plant's CAN protocol
-(its DBC and signal table, e.g. config/rig.dbc) on a CAN bus, backed by one of the
+(its DBC and signal table, e.g. config/ep_bench/rig.dbc) on a CAN bus, backed by one of the
 plant models of hydraulics_sim (``--plant``, default the EP bench).
 
 Every 1 ms it takes the frames that came (command and host heartbeat), steps the

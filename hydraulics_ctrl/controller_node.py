@@ -71,7 +71,7 @@ PARAMETERS = {
     "flow_loss_c_pw": (0.0, "flow loss map pressure*speed term [m^3/(s Pa rad/s)]"),
     "drive_speed_setpoint": (157.08, "drive speed command when no scenario sets it [rad/s]"),
     "load_valve_opening": (0.4, "load valve command when no scenario sets it [1]"),
-    "signals": ("signals.yaml", "signal table file"),
+    "signals": ("ep_bench/signals.yaml", "signal table file"),
 }
 
 

@@ -45,7 +45,7 @@ def damage_check(table, names, values) -> str | None:
 
 
 def bag_to_table(path: str | Path, partial: bool = False, damaged: list | None = None,
-                 signals: str = "signals.yaml") -> dict[str, np.ndarray]:
+                 signals: str = "ep_bench/signals.yaml") -> dict[str, np.ndarray]:
     """Columns by signal name (plus ``time``) from a bag's sensor and command topics.
     Time [s] = the sensor samples' stamps; commands are held from their receive time.
     Needs no ROS install: the CDR bytes are decoded by rosbags' Jazzy type store.
@@ -112,7 +112,7 @@ def bag_to_table(path: str | Path, partial: bool = False, damaged: list | None =
     return {k: np.asarray(v, dtype=float) for k, v in columns.items()}
 
 
-def write_csv(columns: dict[str, np.ndarray], out: str | Path, signals: str = "signals.yaml") -> None:
+def write_csv(columns: dict[str, np.ndarray], out: str | Path, signals: str = "ep_bench/signals.yaml") -> None:
     table = load_signal_table(signals)
     names = [n for n in columns if n != "time"]
     with open(out, "w", newline="", encoding="utf-8") as handle:
@@ -127,7 +127,7 @@ class CsvError(ValueError):
     the row or column, and what is wrong with it."""
 
 
-def read_csv(path: str | Path, signals: str = "signals.yaml") -> dict[str, np.ndarray]:
+def read_csv(path: str | Path, signals: str = "ep_bench/signals.yaml") -> dict[str, np.ndarray]:
     """Columns by signal name from a CSV written by :func:`write_csv` (units checked).
 
     An empty cell or ``nan`` reads as NaN (a missing sample); every other cell must be a
@@ -212,7 +212,7 @@ def unwritable(path: str | Path, directory: bool = False) -> str | None:
 
 
 def table_to_bag(columns: dict[str, np.ndarray], out: str | Path, storage: str = "mcap",
-                 signals: str = "signals.yaml") -> int:
+                 signals: str = "ep_bench/signals.yaml") -> int:
     """CSV columns (as :func:`read_csv` returns them) -> a rosbag2 bag with the sensor and
     command topics (sensor_msgs/JointState, SI), the inverse of :func:`bag_to_table`:
     the command of row k is stamped and received at sample k's time, as a lockstep
@@ -250,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("csv")
     parser.add_argument("--partial", action="store_true",
                         help="export what is readable of a damaged recording (and say what is left out, where)")
-    parser.add_argument("--signals", default="signals.yaml",
+    parser.add_argument("--signals", default="ep_bench/signals.yaml",
                         help="signal table of the recording (a plant's own: e.g. fixed_pump_line/signals.yaml)")
     args = parser.parse_args(argv)
     damaged: list = []
@@ -294,7 +294,7 @@ def main_to_bag(argv: list[str] | None = None) -> int:
     parser.add_argument("csv")
     parser.add_argument("bag", help="bag directory to create (refused if it exists)")
     parser.add_argument("--storage", default="mcap", choices=("mcap", "sqlite3"))
-    parser.add_argument("--signals", default="signals.yaml",
+    parser.add_argument("--signals", default="ep_bench/signals.yaml",
                         help="signal table of the recording (a plant's own: e.g. fixed_pump_line/signals.yaml)")
     args = parser.parse_args(argv)
     try:

@@ -26,12 +26,12 @@ def config_dir() -> Path:
     """
     tried: list[Path] = []
     for path in _candidates():
-        if (path / "signals.yaml").is_file():
+        if (path / "setups.yaml").is_file():
             return path
         tried.append(path)
     raise ConfigError("cannot find the hydraulics_hil config directory (looked in "
                       + ", ".join(str(p) for p in tried)
-                      + "); set HYDRAULICS_HIL_CONFIG to the folder holding signals.yaml")
+                      + "); set HYDRAULICS_HIL_CONFIG to the folder holding setups.yaml and the plants' config folders")
 
 
 def _candidates() -> Iterator[Path]:

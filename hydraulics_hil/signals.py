@@ -1,4 +1,5 @@
-"""The signal table (config/signals.yaml): names, SI units, ranges, directions.
+"""A signal table (a plant's config/<plant>/signals.yaml; the EP bench's is the default):
+names, SI units, ranges, directions.
 
 Every topic field, CSV/bag column and CAN signal follows from this one table,
 so they cannot drift apart.
@@ -93,7 +94,7 @@ def _parse(raw: object, source: Path) -> SignalTable:
 
 
 @lru_cache(maxsize=8)
-def load_signal_table(path: str = "signals.yaml") -> SignalTable:
+def load_signal_table(path: str = "ep_bench/signals.yaml") -> SignalTable:
     """Load and check the signal table (cached per path).
 
     Raises:

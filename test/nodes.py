@@ -40,7 +40,7 @@ class Commander:
     with the node's clock, and arm / disarm / reset requests. Start the commanded node
     with ``params=commander.params()``; ``signals``: the commanded rig's signal table."""
 
-    def __init__(self, node, qos=None, signals: str = "signals.yaml") -> None:
+    def __init__(self, node, qos=None, signals: str = "ep_bench/signals.yaml") -> None:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Empty, String
 

@@ -41,7 +41,7 @@ def until(predicate, what: str, timeout_s: float = 20.0) -> None:
 def rig(request):
     """(bridge, rig bus, protocol, clock, samples) on a virtual channel of this test's own."""
     channel = f"bridge_{request.node.name}"
-    protocol = RigProtocol("rig.dbc", load_signal_table())
+    protocol = RigProtocol("ep_bench/rig.dbc", load_signal_table())
     clock, samples = Clock(), []
     rig_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     bridge = Bridge(protocol, interface="virtual", channel=channel, heartbeat_timeout_s=HEARTBEAT_TIMEOUT_S,

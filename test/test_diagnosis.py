@@ -95,7 +95,7 @@ def test_a_delay_on_one_channel_is_read_on_that_channel_alone(nominal):
 
 def test_a_rig_echo_of_voltage_and_enable_replays_the_safe_command_while_not_enabled(nominal):
     """The rig's RIG_SENSORS_5 echoes the valve voltage and the enable only. Where its
-    enable was 0 it applied every command at its safe value (config/signals.yaml): the
+    enable was 0 it applied every command at its safe value (config/ep_bench/signals.yaml): the
     replay takes the echoed voltage and enable, and the safe values for the rest there;
     elsewhere the recorded commands."""
     inputs = scenarios.identification(10.0, seed=2)

@@ -13,7 +13,7 @@ signals:
   - {name: drive_speed,        direction: sensor,  unit: rad/s,   min: -400.0, max: 400.0,  description: pump shaft speed, can: RIG_SENSORS_1.drive_speed}
   - {name: pump_flow,          direction: sensor,  unit: m^3/s,   min: -2.0e-3, max: 2.0e-3, description: pump delivered flow, can: RIG_SENSORS_2.pump_flow}
   - {name: load_flow,          direction: sensor,  unit: m^3/s,   min: -2.0e-3, max: 2.0e-3, description: flow through the load (throttle) valve, can: RIG_SENSORS_2.load_flow}
-  # --- the command the plant side applied in the step of each sample (see config/signals.yaml)
+  # --- the command the plant side applied in the step of each sample (see config/ep_bench/signals.yaml)
   - {name: applied_drive_speed_setpoint, direction: sensor, unit: rad/s, min: 0.0, max: 320.0, description: drive speed set point applied in the step}
   - {name: applied_load_valve_opening, direction: sensor, unit: "1", min: 0.0, max: 1.0,  description: load valve opening applied in the step}
   - {name: applied_enable,     direction: sensor,  unit: "1",     min: 0.0,    max: 1.0,    description: enable applied in the step (0 while disarmed)}

@@ -211,7 +211,7 @@ class HowFar:
 
 
 def load_recording(path: str | Path | dict, partial: bool, notes: list[str],
-                   signals: str = "signals.yaml") -> tuple[dict, str]:
+                   signals: str = "ep_bench/signals.yaml") -> tuple[dict, str]:
     """Columns and a name of the recording (CSV, bag directory or columns), read with the
     plant's signal table ``signals``."""
     if isinstance(path, dict):

@@ -35,7 +35,7 @@ class Prepared:
 
 
 def load(path: str | Path, partial: bool = False, damaged: list | None = None,
-         signals: str = "signals.yaml") -> dict[str, np.ndarray]:
+         signals: str = "ep_bench/signals.yaml") -> dict[str, np.ndarray]:
     """Columns of a recording (CSV from bag_to_csv, or a rosbag2 bag directory). ``partial``:
     a damaged bag's intact messages (what is left out goes to ``damaged``, see
     :func:`hydraulics_hil.csvio.bag_to_table`); ``signals``: the plant's signal table.

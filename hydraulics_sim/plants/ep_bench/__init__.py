@@ -10,8 +10,8 @@ throttle bench (detailed and reduced-order models).
 """
 
 # the plant's config files (config/): its signal table, its CAN protocol, its default bench file
-SIGNALS = "signals.yaml"
-DBC = "rig.dbc"
+SIGNALS = "ep_bench/signals.yaml"
+DBC = "ep_bench/rig.dbc"
 BENCH = "bench_ep.yaml"
 # its identification scenario, (duration [s], dt [s], seed) -> (T, command_names) (open_loop_node)
 SCENARIO = "hydraulics_sim.scenarios:identification"

@@ -3,7 +3,7 @@
 # direction: sensor = rig/sim -> host, command = host -> rig/sim.
 # Each sensor/command message is one sensor_msgs/JointState whose `name` lists
 # signal names and `position` holds their values in the units below.
-# can: MESSAGE.signal in config/rig.dbc (same name, same SI unit, scaling there).
+# can: MESSAGE.signal in config/ep_bench/rig.dbc (same name, same SI unit, scaling there).
 topics:
   sensors: /hydraulics/sensors
   command: /hydraulics/command
