@@ -4,7 +4,7 @@
     mode: pressure              # pressure (outer + inner loop) or angle (inner loop only)
     controller: model           # model (model-based) or pid (baseline)
     rate_hz: 1000.0             # command rate
-    bench_config: bench_ep.yaml # nominal unit parameters for the model-based parts
+    bench_config: ep_bench/bench.yaml # nominal unit parameters for the model-based parts
     scenario: ""                # scenario file (set points, load steps); "" = set points from the topic only
     sensor_timeout_s: 0.02      # no valid sensor message for this long -> safe state (a host that stalls processes for longer needs more: README)
     diagnostics_period_s: 1.0

@@ -2,7 +2,7 @@
 /**:
   ros__parameters:
     plant: ep_bench                 # a name from hydraulics_sim.plants.PLANTS
-    plant_config: ""                # empty: the plant's own (bench_ep.yaml; fixed_pump_line: bench_fixed_pump.yaml)
+    plant_config: ""                # empty: the plant's own (ep_bench/bench.yaml; fixed_pump_line: fixed_pump_line/bench.yaml)
     rate_hz: 1000.0                 # plant step and sensor publishing rate
     lockstep: false                 # true: one step per command, /clock published
     command_timeout_s: 0.1          # no good command for this long -> safe state

@@ -90,10 +90,10 @@ def main(argv: list[str] | None = None) -> int:
 
     phases = load_phases(load_yaml(args.scenario))
     duration = sum(p.duration_s for p in phases)
-    bench = load_yaml("bench_ep.yaml")
+    bench = load_yaml("ep_bench/bench.yaml")
     print("hydraulics_hil demo: closed-loop pressure control of the EP pump bench")
     print(f"  scenario {config_file(args.scenario)} ({duration:.0f} s), controller: {args.controller}")
-    print(f"  bench {config_file('bench_ep.yaml')}, effects on: {', '.join(bench.get('enabled_effects', []))}")
+    print(f"  bench {config_file('ep_bench/bench.yaml')}, effects on: {', '.join(bench.get('enabled_effects', []))}")
     print(f"  isolation: {os.environ.get('HIL_ISOLATION', 'none')}, ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')}")
     sim = start("sim_node", "-p", "lockstep:=true", "-p", "lockstep_subscribers:=2")  # controller + this monitor
     ctrl = start("controller_node", "--params-file", str(config_file("controller.yaml")),
@@ -177,7 +177,7 @@ def gap_demo(args) -> int:
 
     scenario = args.scenario or "scenario_gap_demo.yaml"
     duration = sum(p.duration_s for p in load_phases(load_yaml(scenario)))
-    bench = load_yaml("bench_ep.yaml")
+    bench = load_yaml("ep_bench/bench.yaml")
     sim_effects = list(bench.get("enabled_effects") or [])
     if args.seed < 0:
         print(f"--seed must be >= 0, got {args.seed}", file=sys.stderr)
@@ -234,7 +234,7 @@ def gap_demo(args) -> int:
     print("[4/4] gap diagnosis of the rig recording (the sim configuration only; the hidden effect is not told)",
           flush=True)
     try:
-        result = diagnose(out / "rig.csv", "bench_ep.yaml", time_base="index" if args.realtime else "stamps")
+        result = diagnose(out / "rig.csv", "ep_bench/bench.yaml", time_base="index" if args.realtime else "stamps")
     except DiagnosisError as error:
         print(f"diagnosis: {error}", file=sys.stderr)
         return 1

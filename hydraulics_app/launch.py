@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     setup = setups[args.setup]
     rig_effects = args.rig_effects
     if rig_effects is None:
-        rig_effects = ",".join(load_yaml("bench_ep.yaml").get("enabled_effects") or [])
+        rig_effects = ",".join(load_yaml("ep_bench/bench.yaml").get("enabled_effects") or [])
     values = {"config": str(config_dir()), "bag": args.bag, "interface": args.interface, "channel": args.channel,
               "rig_effects": rig_effects, "scenario": args.scenario, "plant_config": args.plant_config}
     commands = build(setup, values, args.loop_timeout)

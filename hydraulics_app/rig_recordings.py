@@ -253,7 +253,7 @@ def record_case(config: dict, inputs: np.ndarray, dt: float = 1e-3, channel: str
 
 
 def generate(out_dir: str | Path, n_cases: int = 30, duration_s: float = 24.0, seed: int = 1,
-             plant_config: str = "bench_ep.yaml", key_path: str | Path | None = None, progress: bool = True,
+             plant_config: str = "ep_bench/bench.yaml", key_path: str | Path | None = None, progress: bool = True,
              cases: list[dict] | None = None, variant: bool = False) -> Path:
     """Write ``n_cases`` recordings (or the given ``cases``, as :func:`plan_cases` makes
     them) to ``out_dir``/recordings and the answer key to ``key_path`` (default
@@ -292,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cases", type=int, default=30)
     parser.add_argument("--duration", type=float, default=24.0, help="seconds per recording")
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--plant-config", default="bench_ep.yaml")
+    parser.add_argument("--plant-config", default="ep_bench/bench.yaml")
     parser.add_argument("--variant", action="store_true",
                         help="record from the variant rig (other nominal values, effect shapes, latencies, noise)")
     args = parser.parse_args(argv)

@@ -12,7 +12,7 @@ stalls it is not one a replay can follow). Writes a CSV in the csvio convention 
 the command the rig applies in cycle k+1, decoded from its frame).
 
     ./hil run lockstep_hil OUT.csv [--effects a,b] [--scenario scenario_gap_demo.yaml]
-    ./hil run lockstep_hil OUT.csv --plant-config bench_fixed_pump.yaml --open-loop 14
+    ./hil run lockstep_hil OUT.csv --plant-config fixed_pump_line/bench.yaml --open-loop 14
 """
 from __future__ import annotations
 
@@ -157,7 +157,7 @@ def run(rig_config: dict, scenario: str = "scenario_gap_demo.yaml", controller: 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="lockstep_hil", description=__doc__.splitlines()[0])
     parser.add_argument("output", help="CSV to write")
-    parser.add_argument("--plant-config", default="bench_ep.yaml", help="the virtual rig's bench file")
+    parser.add_argument("--plant-config", default="ep_bench/bench.yaml", help="the virtual rig's bench file")
     parser.add_argument("--effects", default=None, help="comma-separated effects of the rig (default: the file's)")
     parser.add_argument("--scenario", default="scenario_gap_demo.yaml",
                         help="the controller's set-point scenario (EP bench)")

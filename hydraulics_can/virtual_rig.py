@@ -204,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bitrate", type=int, default=1_000_000)
     parser.add_argument("--plant", default="ep_bench", choices=sorted(PLANTS), help="plant model of this 'rig'")
     parser.add_argument("--plant-config", default=None,
-                        help="bench file (effects of this 'rig'; default: the plant's, e.g. bench_ep.yaml)")
+                        help="bench file (effects of this 'rig'; default: the plant's, e.g. ep_bench/bench.yaml)")
     parser.add_argument("--signals", default=None, help="signal table (default: the plant's)")
     parser.add_argument("--dbc", default=None, help="DBC of the rig protocol (default: the plant's)")
     parser.add_argument("--effects", default=None, help="comma-separated effects to switch on (default: the file's)")

@@ -32,7 +32,7 @@ class EPModel:
 
     @classmethod
     def from_bench(cls, bench: dict) -> EPModel:
-        """From a bench file's contents (config/bench_ep.yaml)."""
+        """From a bench file's contents (config/ep_bench/bench.yaml)."""
         p = bench["parameters"]
         return cls(**{name: float(p[name]) for name in cls.__dataclass_fields__ if name in p})
 

@@ -44,7 +44,7 @@ PARAMETERS = {
     "lockstep": (False, "answer each sensor sample with a command stamped with its time (sim node lockstep)"),
     "lockstep_subscribers": (1, "lockstep: answer the first sample only once this many subscriptions match the "
                                 "command topic (the sim's; one more per recorder or monitor), so that none misses a command"),
-    "bench_config": ("bench_ep.yaml", "bench file with the unit's nominal parameters"),
+    "bench_config": ("ep_bench/bench.yaml", "bench file with the unit's nominal parameters"),
     "scenario": ("", "scenario file with set-point phases; empty: set points from the topic"),
     "sensor_timeout_s": (0.02, "no valid sensor data for this long -> safe state [s, wall clock]"),
     "auto_arm": (True, "ask the plant side (sim node, bridge) to arm while controlling; false: never"),

@@ -3,7 +3,7 @@ commands drive the plant the bench file is for (its ``plant`` key, default the E
 bench) open loop on the recording's time base, and the sim's sensor signals are
 written beside the recorded ones for comparison.
 
-    ./hil run replay RECORDING(.csv or bag) OUT.csv [--plant-config bench_ep.yaml] [--effects a,b]
+    ./hil run replay RECORDING(.csv or bag) OUT.csv [--plant-config ep_bench/bench.yaml] [--effects a,b]
 
 The plant runs step by step through its :class:`~hydraulics_sim.plants.Plant` methods,
 the code path of the sim node and the virtual rig, so a lockstep recording of either
@@ -93,8 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="replay", description=__doc__.splitlines()[0])
     parser.add_argument("recording", help="CSV (bag_to_csv) or rosbag2 bag directory")
     parser.add_argument("output", help="CSV for the simulated signals")
-    parser.add_argument("--plant-config", default="bench_ep.yaml",
-                        help="bench file; its plant key picks the plant (e.g. bench_fixed_pump.yaml)")
+    parser.add_argument("--plant-config", default="ep_bench/bench.yaml",
+                        help="bench file; its plant key picks the plant (e.g. fixed_pump_line/bench.yaml)")
     parser.add_argument("--effects", default=None, help="comma-separated effects on (default: the file's)")
     args = parser.parse_args(argv)
     from hydraulics_hil.bag import BagError

@@ -37,7 +37,7 @@ from hydraulics_sim.plants import make_plant, plant_files
 PARAMETERS = {
     "plant": ("ep_bench", "plant model, a name from hydraulics_sim.plants.PLANTS"),
     "plant_config": ("", "plant parameter file (path, or a file in config/); empty: the plant's own "
-                         "(bench_ep.yaml, bench_fixed_pump.yaml)"),
+                         "(ep_bench/bench.yaml, fixed_pump_line/bench.yaml)"),
     "lockstep": (False, "advance one step per command stamped with the last sample's time; publish /clock"),
     "lockstep_subscribers": (1, "lockstep: publish the first sample only once this many subscriptions match the "
                                 "sensor topic (the controller's; one more per recorder or monitor), so that none "

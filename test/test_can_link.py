@@ -48,7 +48,7 @@ def drain(bus, link):
 def test_loop_closes_through_the_protocol_and_matches_the_direct_plant(buses):
     rig_bus, host_bus, _ = buses
     protocol = RigProtocol()
-    bench = load_yaml("bench_ep.yaml")
+    bench = load_yaml("ep_bench/bench.yaml")
     rig = VirtualRig(rig_bus, make_plant("ep_bench", bench), protocol, PERIOD)
     link = RigLink(protocol)
     controller = ModelBasedAngleController(EPModel.from_bench(bench), bandwidth=20.0, integral_gain=3.0)
@@ -99,7 +99,7 @@ def test_the_rig_arms_only_on_the_hosts_request_and_latches_faults_until_a_reset
     (host idle) leaves it ready, without a fault."""
     rig_bus, host_bus, _ = buses
     protocol = RigProtocol()
-    rig = VirtualRig(rig_bus, make_plant("ep_bench", load_yaml("bench_ep.yaml")), protocol, PERIOD,
+    rig = VirtualRig(rig_bus, make_plant("ep_bench", load_yaml("ep_bench/bench.yaml")), protocol, PERIOD,
                      command_timeout_s=0.02)
     link = RigLink(protocol)
     run_rig(rig, link, host_bus, 50, host_state=HOST_IDLE)
@@ -137,7 +137,7 @@ def test_the_rig_echoes_the_voltage_its_amplifier_applied_and_its_enable(buses):
     rig_bus, host_bus, _ = buses
     protocol = RigProtocol()
     amplitude = 2.5
-    rig = VirtualRig(rig_bus, make_plant("ep_bench", load_yaml("bench_ep.yaml")), protocol, PERIOD,
+    rig = VirtualRig(rig_bus, make_plant("ep_bench", load_yaml("ep_bench/bench.yaml")), protocol, PERIOD,
                      dither_amplitude_v=amplitude)
     link = RigLink(protocol)
     command = dict(GOOD, valve_voltage=6.0)
@@ -166,7 +166,7 @@ def test_bad_command_frames_are_counted_and_a_bad_counter_needs_a_reset(buses):
     resync would take the next forged frame)."""
     rig_bus, host_bus, third = buses
     protocol = RigProtocol()
-    rig = VirtualRig(rig_bus, make_plant("ep_bench", load_yaml("bench_ep.yaml")), protocol, PERIOD,
+    rig = VirtualRig(rig_bus, make_plant("ep_bench", load_yaml("ep_bench/bench.yaml")), protocol, PERIOD,
                      command_timeout_s=0.02)
     link = RigLink(protocol)
     run_rig(rig, link, host_bus, 50)
@@ -255,7 +255,7 @@ def test_the_lockstep_hil_recording_is_fixed_by_the_sensor_seed():
     from hydraulics_can.lockstep_hil import run
     from hydraulics_hil.signals import load_signal_table
 
-    bench = load_yaml("bench_ep.yaml")
+    bench = load_yaml("ep_bench/bench.yaml")
     std = 0.004
     bench = dict(bench, effects={**bench["effects"], "sensor_noise": {"relative_std": std}},
                  enabled_effects=["sensor_noise"])

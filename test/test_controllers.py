@@ -23,7 +23,7 @@ DITHER = (5.0, 100.0)  # V, Hz: enough spool force against the static friction t
 
 @pytest.fixture(scope="module")
 def bench():
-    cfg = load_yaml("bench_ep.yaml")
+    cfg = load_yaml("ep_bench/bench.yaml")
     cfg["enabled_effects"] = list(cfg["enabled_effects"]) + ["spool_friction", "sensor_noise"]
     cfg["effects"]["sensor_noise"] = {"relative_std": 0.0005}  # 0.05 % of range: 22 kPa on pressure
     return cfg
@@ -171,7 +171,7 @@ def test_the_control_loop_refuses_a_bench_file_with_impossible_line_parameters()
     from hydraulics_hil.signals import load_signal_table
 
     cfg = {name: default for name, (default, _help) in PARAMETERS.items()}
-    bench = load_yaml("bench_ep.yaml")
+    bench = load_yaml("ep_bench/bench.yaml")
     ControlLoop(load_signal_table(), cfg, bench)   # the shipped file is fine
     for key, value in (("line_volume", -1.0e-3), ("bulk_modulus", 0.0), ("piston_area", float("nan"))):
         bad = copy.deepcopy(bench)

@@ -31,7 +31,7 @@ UNITS = {s.name: s.unit for s in load_signal_table().signals}
 
 @pytest.fixture(scope="module")
 def nominal():
-    return Bench.from_config("bench_ep.yaml", effects=[])
+    return Bench.from_config("ep_bench/bench.yaml", effects=[])
 
 
 def synthetic(bench: Bench, inputs: np.ndarray, noise: float = 0.001, delay: int = 0, seed: int = 3) -> dict:
@@ -234,7 +234,7 @@ def test_known_effect_named_fitted_and_gap_shrinks(nominal):
     """Feedback-spring offset at 1.4x the configured 3 N hidden in a noisy recording."""
     inputs = scenarios.identification(12.0, seed=11)
     rig = nominal.with_effects(["feedback_offset"], feedback_offset_force=4.2)
-    result = diagnose(synthetic(rig, inputs, noise=0.0015), "bench_ep.yaml", effects=[], progress=False)
+    result = diagnose(synthetic(rig, inputs, noise=0.0015), "ep_bench/bench.yaml", effects=[], progress=False)
     assert result.outcome["verdict"] == "effect"
     assert result.outcome["named"] == ["feedback_offset"]
     assert result.how_far["parameters"]["feedback_offset"]["feedback_offset_force"] == pytest.approx(4.2, rel=0.1)
@@ -307,7 +307,7 @@ def test_no_effect_gives_no_false_positive(nominal, scenario_seed, noise_seed):
     was MSE - sigma^2: a chamber trapped on the rod's stop froze the replay's small
     initial-state error for a second (see metrics.Scorer.set_floor)."""
     inputs = scenarios.identification(12.0, seed=scenario_seed)
-    result = diagnose(synthetic(nominal, inputs, noise=0.002, seed=noise_seed), "bench_ep.yaml", effects=[],
+    result = diagnose(synthetic(nominal, inputs, noise=0.002, seed=noise_seed), "ep_bench/bench.yaml", effects=[],
                       progress=False)
     assert result.outcome["verdict"] == "no_gap"
     assert result.outcome["named"] == []
@@ -411,7 +411,7 @@ from hydraulics_app.rig_recordings import generate
 from hydraulics_sim.diagnosis import diagnose
 case, out = json.loads(sys.argv[1]), Path(sys.argv[2])
 generate(out, duration_s=24.0, key_path=out / "key.json", cases=[case], progress=False)
-result = diagnose(str(out / "recordings" / (case["case"] + ".csv")), "bench_ep.yaml", effects=[], progress=False)
+result = diagnose(str(out / "recordings" / (case["case"] + ".csv")), "ep_bench/bench.yaml", effects=[], progress=False)
 (out / "summary.json").write_text(json.dumps(result.summary(), default=float))
 """
 
@@ -477,7 +477,7 @@ def test_the_second_effect_is_sought_where_the_first_leaves_the_gap(tmp_path, li
     assert sorted(outcome["named"]) == ["entrained_air", "torque_loss"]
     assert summary["how_far"]["shrink_pct"] >= 95.0
     fitted = summary["how_far"]["parameters"]
-    configured = load_yaml("bench_ep.yaml")["effects"]
+    configured = load_yaml("ep_bench/bench.yaml")["effects"]
     assert fitted["entrained_air"]["air_fraction"] == pytest.approx(
         hidden["entrained_air"] * configured["entrained_air"]["air_fraction"], rel=0.1)
     assert fitted["torque_loss"]["torque_loss_0"] == pytest.approx(
@@ -497,7 +497,7 @@ def test_a_single_effect_is_named_alone(tmp_path, libm):
     assert summary["outcome"]["named"] == ["valve_deadband"], summary["outcome"]["text"]
     assert summary["how_far"]["shrink_pct"] >= 80.0
     fitted = summary["how_far"]["parameters"]["valve_deadband"]["valve_overlap"]
-    assert fitted == pytest.approx(0.8527473484196958 * load_yaml("bench_ep.yaml")["effects"]["valve_deadband"]["valve_overlap"],
+    assert fitted == pytest.approx(0.8527473484196958 * load_yaml("ep_bench/bench.yaml")["effects"]["valve_deadband"]["valve_overlap"],
                                    rel=0.1)
 
 
@@ -565,7 +565,7 @@ def test_a_delay_on_one_channel_is_named_as_that_channels_delay(nominal):
     columns = synthetic(nominal, scenarios.identification(12.0, seed=2), noise=0.001)
     p = columns["pump_pressure"]
     columns["pump_pressure"] = np.concatenate([np.full(6, p[0]), p[:-6]])
-    result = diagnose(columns, "bench_ep.yaml", effects=[], progress=False)
+    result = diagnose(columns, "ep_bench/bench.yaml", effects=[], progress=False)
     outcome = result.outcome
     assert outcome["named"] == ["sensor_delay:pump_pressure"], outcome["text"]
     delay = result.how_far["parameters"]["sensor_delay:pump_pressure"]["delay_s"]
@@ -592,7 +592,7 @@ def test_a_pump_only_rig_is_diagnosed_with_the_commands_and_sensors_it_has(nomin
     cylinder = ("cylinder_position", "cylinder_pressure_a", "cylinder_pressure_b")
     columns = {k: v for k, v in synthetic(nominal, inputs, noise=0.002).items()
                if k not in ("directional_valve", "enable", *cylinder)}
-    result = diagnose(columns, "bench_ep.yaml", effects=[], progress=False)
+    result = diagnose(columns, "ep_bench/bench.yaml", effects=[], progress=False)
     assert result.outcome["verdict"] == "no_gap", result.outcome["text"]
     assert set(result.unused_signals) == set(cylinder)
     assert not set(cylinder) & set(result.signals)
@@ -624,7 +624,7 @@ def test_an_effect_the_sim_has_on_is_refit_when_the_rig_shows_another_size(nomin
     inputs = scenarios.identification(12.0, seed=12)
     config = nominal.effect_settings["volumetric_loss"]
     worn = nominal.with_effects(["volumetric_loss"], leak_p=3.0 * config["leak_p"], leak_pw=3.0 * config["leak_pw"])
-    result = diagnose(synthetic(worn, inputs, noise=0.002), "bench_ep.yaml", effects=["volumetric_loss"],
+    result = diagnose(synthetic(worn, inputs, noise=0.002), "ep_bench/bench.yaml", effects=["volumetric_loss"],
                       progress=False)
     outcome = result.outcome
     assert outcome["named"] == ["volumetric_loss"], outcome["text"]
@@ -634,7 +634,7 @@ def test_an_effect_the_sim_has_on_is_refit_when_the_rig_shows_another_size(nomin
     assert result.how_far["shrink_pct"] >= 80.0
     assert any("volumetric_loss: on in the sim configuration" in n for n in result.notes)
     same = nominal.with_effects(["volumetric_loss"])
-    result = diagnose(synthetic(same, inputs, noise=0.002), "bench_ep.yaml", effects=["volumetric_loss"],
+    result = diagnose(synthetic(same, inputs, noise=0.002), "ep_bench/bench.yaml", effects=["volumetric_loss"],
                       progress=False)
     assert result.outcome["verdict"] == "no_gap", result.outcome["text"]
 
@@ -652,7 +652,7 @@ def test_nominal_values_off_within_tolerance_are_recalibrated_within_the_bands(n
     gap; no effect is named for it."""
     inputs = scenarios.identification(12.0, seed=12)
     rig = rig_with(nominal, drive_time_constant=0.005, bulk_modulus=1.45e9)
-    result = diagnose(synthetic(rig, inputs, noise=0.002), "bench_ep.yaml", effects=[], progress=False)
+    result = diagnose(synthetic(rig, inputs, noise=0.002), "ep_bench/bench.yaml", effects=[], progress=False)
     assert result.outcome["verdict"] == "recalibrate", result.outcome["text"]
     fitted = result.how_far["parameters"]["recalibrate_nominal"]
     assert fitted["drive_time_constant"] == pytest.approx(0.005, rel=0.4)   # from 50 ms
@@ -666,7 +666,7 @@ def test_a_nominal_value_outside_its_tolerance_is_reported_at_the_bound(nominal)
     the recalibration may not follow it past the band. It ends on the low end and the
     notes say the bench file's bulk modulus looks wrong."""
     inputs = scenarios.identification(12.0, seed=12)
-    result = diagnose(synthetic(rig_with(nominal, bulk_modulus=1.1e9), inputs, noise=0.002), "bench_ep.yaml",
+    result = diagnose(synthetic(rig_with(nominal, bulk_modulus=1.1e9), inputs, noise=0.002), "ep_bench/bench.yaml",
                       effects=[], progress=False)
     row = next(r for r in result.ranking if r["candidate"] == "recalibrate_nominal")
     assert row["parameters"]["bulk_modulus"] == pytest.approx(1.36e9, rel=0.01)
@@ -677,7 +677,7 @@ def test_a_nominal_value_outside_its_tolerance_is_reported_at_the_bound(nominal)
 def test_tolerances_come_from_the_bench_file_and_bad_ones_are_refused(nominal):
     from hydraulics_sim.diagnosis import candidates as cand
 
-    raw = load_yaml("bench_ep.yaml")
+    raw = load_yaml("ep_bench/bench.yaml")
     bands = cand.tolerances(raw, EPBenchDiagnosis(nominal))
     for name, (lo, hi) in bands.items():
         assert lo <= nominal.physics[name] <= hi, name
@@ -698,7 +698,7 @@ def test_an_effect_on_a_rig_whose_nominal_values_are_off_is_named_with_them(nomi
     it: spool friction is named at its size, with the nominal values found."""
     inputs = scenarios.identification(12.0, seed=12)
     rig = rig_with(nominal, drive_time_constant=0.005, bulk_modulus=1.45e9).with_effects(["spool_friction"])
-    result = diagnose(synthetic(rig, inputs, noise=0.002), "bench_ep.yaml", effects=[], progress=False)
+    result = diagnose(synthetic(rig, inputs, noise=0.002), "ep_bench/bench.yaml", effects=[], progress=False)
     outcome = result.outcome
     assert outcome["verdict"] == "effect" and outcome["named"] == ["spool_friction"], outcome["text"]
     fitted = result.how_far["parameters"]
@@ -755,7 +755,7 @@ def test_each_channels_latency_is_removed_and_a_no_effect_rig_reads_no_gap(nomin
     for j, name in enumerate(table.names):   # the latency on the clean signal, then the ADC's white noise
         x = np.interp(t - latency.get(name, 0.0), t, columns[name])
         columns[name] = x + 0.0005 * (table.ranges[j, 1] - table.ranges[j, 0]) * rng.standard_normal(t.size)
-    result = diagnose(columns, "bench_ep.yaml", effects=[], progress=False)
+    result = diagnose(columns, "ep_bench/bench.yaml", effects=[], progress=False)
     said = next(n for n in result.notes if n.startswith("channel latencies removed"))
     read = {m.group(1): float(m.group(2)) for m in re.finditer(r"(\w+) ([+-]\d+\.\d+) ms", said)}
     assert set(read) == set(latency), said
@@ -779,14 +779,14 @@ def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_mode
     from hydraulics_can.protocol import RigProtocol
     from hydraulics_hil.csvio import write_csv
 
-    base = load_yaml("bench_ep.yaml")
+    base = load_yaml("ep_bench/bench.yaml")
     case = rr.plan_variant(rr.plan_cases(20, 1, rr.VARIANT_TYPES), base, 1)[19]
     assert case["effects"] == {"valve_deadband": pytest.approx(0.63, abs=0.01)}
     columns = rr.record_case(rr.rig_config(base, case), scenarios.identification(24.0, seed=case["scenario_seed"]))
     table = SensorModel({}, DT)
     ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
     write_csv(rr.variant_sensors(columns, case["variant"], RigProtocol(), ranges), tmp_path / "rig.csv")
-    result = diagnose(tmp_path / "rig.csv", "bench_ep.yaml", effects=[], progress=False)
+    result = diagnose(tmp_path / "rig.csv", "ep_bench/bench.yaml", effects=[], progress=False)
     assert result.outcome["verdict"] == "effect" and result.outcome["named"] == ["valve_deadband"], result.outcome["text"]
     assert result.how_far["shrink_pct"] > 70
 
@@ -806,7 +806,7 @@ def test_an_effect_of_another_shape_is_named_with_its_shape_fitted(nominal):
         ["spool_friction"], spool_coulomb_friction=1.3 * f["spool_coulomb_friction"],
         spool_static_friction=2.5 * 1.3 * f["spool_coulomb_friction"],
         spool_stribeck_coefficient=4.0 * 1.3 * f["spool_stribeck_coefficient"])
-    result = diagnose(synthetic(rig, inputs, noise=0.002), "bench_ep.yaml", effects=[], progress=False)
+    result = diagnose(synthetic(rig, inputs, noise=0.002), "ep_bench/bench.yaml", effects=[], progress=False)
     assert result.outcome["named"] == ["spool_friction"], result.outcome["text"]
     top = result.ranking[0]
     assert top["candidate"] == "spool_friction"
@@ -843,7 +843,7 @@ def test_a_channel_delay_hidden_by_nominal_errors_is_named_on_the_recalibrated_r
     columns = synthetic(rig, inputs, noise=0.002)
     x = columns["swash_angle"]
     columns["swash_angle"] = np.concatenate([np.full(5, x[0]), x[:-5]])
-    result = diagnose(columns, "bench_ep.yaml", effects=[], progress=False)
+    result = diagnose(columns, "ep_bench/bench.yaml", effects=[], progress=False)
     assert result.outcome["named"] == ["sensor_delay:swash_angle"], result.outcome["text"]
     assert 3e-3 <= result.how_far["parameters"]["sensor_delay:swash_angle"]["delay_s"] <= 6e-3
     assert "recalibrate_nominal" in result.how_far["parameters"]

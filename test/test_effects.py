@@ -61,7 +61,7 @@ def test_a_stribeck_exponent_in_the_bench_file_shapes_the_spool_friction(exponen
     1: Tustin). Set under the effect's entry of a bench file, the exponent is in force."""
     from hydraulics_hil.paths import ConfigError, load_yaml
     from hydraulics_sim.plants.ep_bench import model
-    raw = load_yaml("bench_ep.yaml")
+    raw = load_yaml("ep_bench/bench.yaml")
     raw["effects"]["spool_friction"]["spool_stribeck_exponent"] = exponent
     bench = Bench.from_mapping(raw, effects=["spool_friction"])
     assert bench.shape["spool_stribeck_exponent"] == exponent

@@ -360,11 +360,11 @@ def test_bad_configuration_is_refused(tmp_path):
 ])
 def test_physically_impossible_parameters_are_refused(key, value, says):
     from hydraulics_hil.paths import ConfigError, load_yaml
-    raw = load_yaml("bench_ep.yaml")
+    raw = load_yaml("ep_bench/bench.yaml")
     raw["parameters"][key] = value
     with pytest.raises(ConfigError, match=re.escape(says)):
         Bench.from_mapping(raw, "bench.yaml")
-    raw = load_yaml("bench_ep.yaml")
+    raw = load_yaml("ep_bench/bench.yaml")
     raw["effects"]["entrained_air"] = {"air_fraction": float("nan")}
     with pytest.raises(ConfigError, match="entrained_air.*not finite"):
         Bench.from_mapping(raw, "bench.yaml")

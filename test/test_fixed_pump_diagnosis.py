@@ -24,7 +24,7 @@ DT = 1e-3
 
 @pytest.fixture
 def raw():
-    return load_yaml("bench_fixed_pump.yaml")
+    return load_yaml("fixed_pump_line/bench.yaml")
 
 
 def steady(raw: dict, command, seconds: float = 2.0) -> np.ndarray:
@@ -46,7 +46,7 @@ def test_pump_leakage_lowers_the_throttle_equilibrium_as_its_laminar_law_says(ra
     s = (-k + math.sqrt(k * k + 4 * c_l * q)) / (2 * c_l)
     assert p == pytest.approx(s * s, rel=1e-3)
     assert delivered == pytest.approx(load, rel=1e-3) and delivered == pytest.approx(q - c_l * p, rel=1e-3)
-    nominal = steady(load_yaml("bench_fixed_pump.yaml"), [omega, opening, 1.0])[0]
+    nominal = steady(load_yaml("fixed_pump_line/bench.yaml"), [omega, opening, 1.0])[0]
     assert p < 0.95 * nominal   # 4e-12 m^3/(s Pa) at ~130 bar: 4.7 % of the flow, p ~ Q^2: 9 % of the pressure
 
 
@@ -115,7 +115,7 @@ def test_the_diagnosis_names_the_effect_hidden_in_the_line(raw, effect, scale):
     names it, fits its size within 25 % and those two values within 2 %, and the held-out
     gap shrinks by more than half."""
     factors = {"bulk_modulus_pa": 1.06, "discharge_coefficient": 0.97}
-    result = diagnose(recording(raw, {effect: scale}, seed=7, nominal_factors=factors), "bench_fixed_pump.yaml",
+    result = diagnose(recording(raw, {effect: scale}, seed=7, nominal_factors=factors), "fixed_pump_line/bench.yaml",
                       progress=False)
     assert result.outcome["named"] == [effect], (result.headline(), result.notes)
     fitted = result.how_far["parameters"]
@@ -129,10 +129,10 @@ def test_the_diagnosis_names_the_effect_hidden_in_the_line(raw, effect, scale):
 def test_a_line_without_a_hidden_effect_reads_no_effect(raw):
     """The nominal line with sensor noise only: no effect is named; with its nominal values
     off inside their tolerances, the recalibration alone explains the gap."""
-    result = diagnose(recording(raw, {}, seed=11), "bench_fixed_pump.yaml", progress=False)
+    result = diagnose(recording(raw, {}, seed=11), "fixed_pump_line/bench.yaml", progress=False)
     assert result.outcome["verdict"] == "no_gap" and not result.outcome["named"], result.headline()
     moved = recording(raw, {}, seed=11, nominal_factors={"bulk_modulus_pa": 1.06, "discharge_coefficient": 0.97})
-    result = diagnose(moved, "bench_fixed_pump.yaml", progress=False)
+    result = diagnose(moved, "fixed_pump_line/bench.yaml", progress=False)
     assert result.outcome["verdict"] == "recalibrate", result.headline()
 
 
@@ -148,13 +148,13 @@ def test_an_empty_line_with_the_shaft_turning_back_stays_at_zero_gauge(raw):
 
 
 def test_diagnose_reads_a_line_recording_with_the_plants_own_signal_table(raw, tmp_path, capsys):
-    """``./hil run diagnose line.csv --plant-config bench_fixed_pump.yaml``: the CSV written
+    """``./hil run diagnose line.csv --plant-config fixed_pump_line/bench.yaml``: the CSV written
     with the plant's signal table, the bench file naming its plant; the report is written."""
     from hydraulics_hil.csvio import write_csv
     from hydraulics_sim.diagnosis.cli import main
 
     write_csv(recording(raw, {"pump_leakage": 1.6}, seed=3), tmp_path / "line.csv", "fixed_pump_line/signals.yaml")
-    status = main([str(tmp_path / "line.csv"), "--plant-config", "bench_fixed_pump.yaml", "--out",
+    status = main([str(tmp_path / "line.csv"), "--plant-config", "fixed_pump_line/bench.yaml", "--out",
                    str(tmp_path / "report"), "--no-progress"])
     out = capsys.readouterr().out
     assert status == 0 and "WHICH: pump_leakage" in out, out

@@ -23,7 +23,7 @@ def test_a_lockstep_hil_recording_of_the_line_replays_within_half_a_dbc_step():
     """The rig's sensors go over CAN at the DBC's resolution, so the replay of the
     commands the rig applied (decoded from the frames) must meet every recorded sample
     to within half a bit of its signal, and no closer model run can be told apart."""
-    bench = load_yaml("bench_fixed_pump.yaml")
+    bench = load_yaml("fixed_pump_line/bench.yaml")
     columns = run(bench, open_loop_s=6.0, seed=2)
     assert columns["time"].size == 6000
     assert np.nanmax(columns["enable"]) == 1.0 and np.nanmax(columns["pump_pressure"]) > 1e7   # it ran loaded
@@ -46,12 +46,12 @@ def test_a_speed_droop_of_the_rig_over_can_is_named_with_its_size(tmp_path):
     from hydraulics_hil.csvio import write_csv
     from hydraulics_sim.diagnosis import diagnose
 
-    rig = load_yaml("bench_fixed_pump.yaml")
+    rig = load_yaml("fixed_pump_line/bench.yaml")
     rig["effects"]["drive_speed_droop"] = {"drive_speed_droop": 0.035}
     rig["enabled_effects"] = ["drive_speed_droop"]
     columns = run(rig, open_loop_s=14.0, seed=5)
     write_csv(columns, tmp_path / "line.csv", "fixed_pump_line/signals.yaml")
-    result = diagnose(tmp_path / "line.csv", "bench_fixed_pump.yaml", progress=False)
+    result = diagnose(tmp_path / "line.csv", "fixed_pump_line/bench.yaml", progress=False)
     assert result.outcome["verdict"] == "effect" and result.outcome["named"] == ["drive_speed_droop"], \
         result.headline()
     scale = next(r for r in result.ranking if r["candidate"] == "drive_speed_droop")["scale"]

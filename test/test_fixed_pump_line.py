@@ -12,7 +12,7 @@ DT = 1e-3
 
 @pytest.fixture
 def params():
-    return load_yaml("bench_fixed_pump.yaml")
+    return load_yaml("fixed_pump_line/bench.yaml")
 
 
 def run(plant, command, seconds):

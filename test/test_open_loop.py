@@ -65,7 +65,7 @@ def _run_and_diagnose(tmp_path, plant_config: str = "") -> tuple[dict, object]:
     assert "scenario finished after 14.0 s" in run.stdout, run.stdout
     columns = bag_to_table(bag, signals=FPL_SIGNALS)
     write_csv(columns, tmp_path / "line.csv", FPL_SIGNALS)
-    return columns, diagnose(tmp_path / "line.csv", "bench_fixed_pump.yaml", progress=False)
+    return columns, diagnose(tmp_path / "line.csv", "fixed_pump_line/bench.yaml", progress=False)
 
 
 @pytest.mark.slow
@@ -80,7 +80,7 @@ def test_a_real_time_recording_of_the_line_diagnosed_against_its_own_bench_file_
 def test_a_real_time_recording_with_pump_leakage_the_diagnosis_was_not_told_of_names_it(tmp_path):
     """The sim as a rig whose pump leaks 1.6x the bench file's typical coefficient
     (3.2e-12 m^3/(s Pa): 7 % of full flow at 250 bar)."""
-    raw = yaml.safe_load((ROOT / "config" / "bench_fixed_pump.yaml").read_text())
+    raw = yaml.safe_load((ROOT / "config" / "fixed_pump_line" / "bench.yaml").read_text())
     raw["effects"]["pump_leakage"] = {"pump_leakage_coefficient": 3.2e-12}
     raw["enabled_effects"] = ["pump_leakage"]
     rig = tmp_path / "rig_bench.yaml"

@@ -71,7 +71,7 @@ def test_recorded_loop_reads_back_complete(tmp_path):
     # replay through the sim: the recorded commands reproduce the recorded (lockstep) run exactly
     from hydraulics_hil.paths import load_yaml
     from hydraulics_sim.replay import replay
-    bench = load_yaml("bench_ep.yaml")
+    bench = load_yaml("ep_bench/bench.yaml")
     simulated = replay(columns, bench)
     for name in ("pump_pressure", "swash_angle", "pump_flow"):
         assert np.array_equal(simulated[name], columns[name]), name

@@ -19,7 +19,7 @@ from hydraulics_sim.plants.ep_bench.diagnosis import EPBenchDiagnosis
 
 @pytest.fixture(scope="module")
 def planned():
-    base = load_yaml("bench_ep.yaml")
+    base = load_yaml("ep_bench/bench.yaml")
     cases = rr.plan_cases(24, seed=7, types=rr.VARIANT_TYPES)
     return base, rr.plan_variant(cases, base, seed=7)
 

@@ -41,7 +41,7 @@ def test_sim_node_rate_and_physics_across_processes(ros_node):
     armed = lambda: any(d.get("arm_state") == "armed" for d in diagnostics)  # noqa: E731
     with NodeProcess("sim_node", params_file="config/sim_node.yaml",
                      # a slow test process must not trip the sim's command timeout: this test is about physics
-                     params=commander.params(plant="fixed_pump_line", plant_config="bench_fixed_pump.yaml",
+                     params=commander.params(plant="fixed_pump_line", plant_config="fixed_pump_line/bench.yaml",
                                              command_timeout_s=2.0, diagnostics_period_s=0.2)) as sim:
         assert spin_until(ros_node, lambda: len(samples) > 0 and armed(), timeout=20.0), sim.output
         start = len(samples)
@@ -62,7 +62,7 @@ def test_sim_node_rate_and_physics_across_processes(ros_node):
     seq = np.array([s for _, s, _ in window])
     assert np.all(np.diff(seq) == 1), "lost or reordered sensor messages"
     # steady state: line pressure equals the throttle's Bernoulli pressure (seed 000 Eq. (2))
-    params = load_yaml("bench_fixed_pump.yaml")
+    params = load_yaml("fixed_pump_line/bench.yaml")
     q = params["displacement_m3_per_rev"] * OMEGA / (2 * math.pi)
     area = params["discharge_coefficient"] * params["load_valve_area_m2"] * opening
     expected = params["density_kg_m3"] / 2 * (q / area) ** 2
@@ -254,7 +254,7 @@ def test_sim_node_valve_amplifier_dither_drives_the_coil_as_its_rl_circuit(ros_n
     t = sample_indices(stamps) * 1e-3
     basis = np.column_stack([np.ones_like(t), np.sin(2 * np.pi * 100 * t), np.cos(2 * np.pi * 100 * t)])
     (mean, a, b), *_ = np.linalg.lstsq(basis, current, rcond=None)
-    p = load_yaml("bench_ep.yaml")["parameters"]
+    p = load_yaml("ep_bench/bench.yaml")["parameters"]
     r, inductance = p["coil_resistance"], p["coil_inductance"]
     assert mean == pytest.approx(6.0 / r, rel=0.02)
     assert math.hypot(a, b) == pytest.approx(5.0 / abs(complex(r, 2 * np.pi * 100 * inductance)), rel=0.05)

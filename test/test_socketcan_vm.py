@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # guest's whole run had fitted in 15 min on a faster one)
 PORTABLE_NUMBA = {"NUMBA_CPU_NAME": "generic"}
 WARM_UP = ("from hydraulics_can.lockstep_hil import run; from hydraulics_hil.paths import load_yaml; "
-           "run(load_yaml('bench_ep.yaml'), 'scenario_pressure.yaml', duration_s=0.05)")
+           "run(load_yaml('ep_bench/bench.yaml'), 'scenario_pressure.yaml', duration_s=0.05)")
 VM_TIMEOUT_S = 2400
 
 

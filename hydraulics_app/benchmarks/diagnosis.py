@@ -99,7 +99,7 @@ def run_rig(rig: str, out: Path, n_cases: int, duration: float, seed: int) -> di
     # the cases this run wrote (a folder used before may hold others)
     recordings = [out / "recordings" / f"{c['case']}.csv" for c in json.loads(key.read_text())["cases"]]
     for i, csv_path in enumerate(recordings):
-        result = diagnose(csv_path, "bench_ep.yaml", effects=[], progress=False)
+        result = diagnose(csv_path, "ep_bench/bench.yaml", effects=[], progress=False)
         (diag_dir / f"{csv_path.stem}.json").write_text(json.dumps(result.summary(), default=float))
         print(f"[{rig} {i + 1}/{len(recordings)}] {csv_path.stem}: {result.outcome['verdict']:<11} "
               f"{','.join(result.outcome['named']) or '-':<40} {result.wall_s:5.1f} s", flush=True)
@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
         generate(speed_dir, 1, args.speed_duration, args.seed + 1000, key_path=speed_key, progress=False,
                  cases=speed_case, variant="variant" in rigs)
         csv_path = next((speed_dir / "recordings").glob("*.csv"))
-        result = diagnose(csv_path, "bench_ep.yaml", effects=[], progress=False)
+        result = diagnose(csv_path, "ep_bench/bench.yaml", effects=[], progress=False)
         n_candidates = len(result.ranking) - 1
         print(f"\nspeed: {args.speed_duration:g} s recording at 1 kHz from the {rigs[-1]} rig (hidden volumetric_loss, "
               f"named: {', '.join(result.outcome['named']) or 'nothing'}), {n_candidates} candidates + "

@@ -3,7 +3,7 @@ unmodelled effect of the registry causes it, and how far the gap shrinks once it
 is added, scored on held-out data with different excitation. No ROS imports.
 
     from hydraulics_sim.diagnosis import diagnose
-    result = diagnose("rig.csv", "bench_ep.yaml")      # or a rosbag2 bag directory
+    result = diagnose("rig.csv", "ep_bench/bench.yaml")      # or a rosbag2 bag directory
     result.headline()                                  # where / which / how far
     result.write_report("report/")                     # report.html + summary.json
 

@@ -1,8 +1,8 @@
 """``./hil run diagnose RECORDING [options]``: the gap diagnosis from the command line.
 
-    ./hil run diagnose rig.csv --plant-config bench_ep.yaml --out report/
+    ./hil run diagnose rig.csv --plant-config ep_bench/bench.yaml --out report/
     ./hil run diagnose runs/rig1 --effects flow_forces,valve_deadband   # a bag, the sim's effects
-    ./hil run diagnose line.csv --plant-config bench_fixed_pump.yaml   # another plant (its bench file names it)
+    ./hil run diagnose line.csv --plant-config fixed_pump_line/bench.yaml   # another plant (its bench file names it)
 
 Prints the headline (where, which effect, how far the gap shrank) and writes
 ``report.html`` and ``summary.json`` into ``--out``. Exit 0 on a diagnosis
@@ -20,7 +20,7 @@ from hydraulics_sim.diagnosis.recording import DiagnosisError
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="diagnose", description=__doc__.splitlines()[0])
     parser.add_argument("recording", help="CSV from bag_to_csv, or a rosbag2 bag directory")
-    parser.add_argument("--plant-config", default="bench_ep.yaml", help="the sim's bench file (its `plant` key names the plant; default ep_bench)")
+    parser.add_argument("--plant-config", default="ep_bench/bench.yaml", help="the sim's bench file (its `plant` key names the plant; default ep_bench)")
     parser.add_argument("--effects", default=None,
                         help="comma-separated effects the sim has on (default: the bench file's enabled_effects)")
     parser.add_argument("--candidates", default=None, help="comma-separated candidate effects (default: all; those the sim has on are refit)")

@@ -786,7 +786,7 @@ def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
     return HowFar(figures=figures, after=after_sim[b.sim_slice])
 
 
-def diagnose(recording_path: str | Path | dict, config: str | Path = "bench_ep.yaml", effects: list[str] | None = None,
+def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/bench.yaml", effects: list[str] | None = None,
              candidates: list[str] | None = None, block_s: float = 4.0, window_s: float = 1.0,
              warmup_s: float = 0.5, progress: bool = True, seed: int = 0, time_base: str = "stamps",
              partial: bool = False) -> Diagnosis:

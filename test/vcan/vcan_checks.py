@@ -128,7 +128,7 @@ def test_hil_loop_closes_over_vcan_with_the_controller():
     from hydraulics_can.lockstep_hil import run
     from hydraulics_hil.paths import load_yaml
 
-    columns = run(load_yaml("bench_ep.yaml"), "scenario_pressure.yaml", interface="socketcan", channel=CHANNEL,
+    columns = run(load_yaml("ep_bench/bench.yaml"), "scenario_pressure.yaml", interface="socketcan", channel=CHANNEL,
                   duration_s=2.5)
     pressure = columns["pump_pressure"]
     assert np.all(np.isfinite(pressure))

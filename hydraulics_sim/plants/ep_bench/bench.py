@@ -1,7 +1,7 @@
 """The EP pump bench as a Python object: configuration -> parameter vector,
 simulation (single, batched, and the ``solve_ivp`` reference), sensor effects.
 
-    bench = Bench.from_config("bench_ep.yaml", effects=["spool_friction"])
+    bench = Bench.from_config("ep_bench/bench.yaml", effects=["spool_friction"])
     result = bench.simulate(inputs, dt=1e-3)      # inputs: (T, 5) per layout.INPUTS
     result["displacement_ratio"]                  # (T,) array, SI units
 """
@@ -92,9 +92,9 @@ class Bench:
                        self.model, dict(self.shape))
 
     @classmethod
-    def from_config(cls, path: str = "bench_ep.yaml", model: str | None = None,
+    def from_config(cls, path: str = "ep_bench/bench.yaml", model: str | None = None,
                     effects: Iterable[str] | None = None) -> Bench:
-        """Load a bench file (see config/bench_ep.yaml). ``model`` and ``effects``
+        """Load a bench file (see config/ep_bench/bench.yaml). ``model`` and ``effects``
         override the file's ``model`` and ``enabled_effects``.
 
         Raises:

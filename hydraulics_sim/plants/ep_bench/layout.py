@@ -2,7 +2,7 @@
 
 The compiled model works on plain float arrays; this module is the one place
 that says which slot holds what, with its SI unit. Parameter *values* live in
-config/bench_ep.yaml; effect parameters (switched off at their neutral value)
+config/ep_bench/bench.yaml; effect parameters (switched off at their neutral value)
 are declared in :mod:`hydraulics_sim.effects`.
 """
 from __future__ import annotations

@@ -15,7 +15,7 @@ class EPBenchPlant:
     :func:`hydraulics_sim.solver.simulate`, so a node run equals an offline run.
 
     Args:
-        params: a bench file's contents (config/bench_ep.yaml); optional keys
+        params: a bench file's contents (config/ep_bench/bench.yaml); optional keys
             ``sensor_seed`` (noise seed) and ``dt`` (step used for the sensor delay).
     """
 

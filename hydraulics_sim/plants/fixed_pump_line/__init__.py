@@ -5,7 +5,7 @@
 # the plant's config files (config/): its signal table, its CAN protocol, its default bench file
 SIGNALS = "fixed_pump_line/signals.yaml"
 DBC = "fixed_pump_line/rig.dbc"
-BENCH = "bench_fixed_pump.yaml"
+BENCH = "fixed_pump_line/bench.yaml"
 # its identification scenario, (duration [s], dt [s], seed) -> (T, command_names) (open_loop_node)
 SCENARIO = "hydraulics_sim.plants.fixed_pump_line.scenarios:identification"
 # its gap diagnosis (hydraulics_sim.diagnosis.model.DiagnosisModel)

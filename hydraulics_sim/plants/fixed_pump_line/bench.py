@@ -1,7 +1,7 @@
 """The fixed pump line's bench file as an object: nominal values, the effects on in the
 sim, the effects' reference magnitudes and the tolerances of the nominal values.
 
-A bench file (``config/bench_fixed_pump.yaml``) holds the nominal values at its top
+A bench file (``config/fixed_pump_line/bench.yaml``) holds the nominal values at its top
 level (:data:`.model.NOMINAL`, SI), ``initial_pressure_pa``, and optionally
 ``effects`` (effect -> its parameters: the size a diagnosis fits its scale from),
 ``enabled_effects`` (those the sim has on, at those sizes) and ``tolerances``.

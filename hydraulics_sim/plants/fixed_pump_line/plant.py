@@ -35,7 +35,7 @@ class FixedPumpLine:
     time through the compiled step of :mod:`.model` (the diagnosis replays the same).
 
     Args:
-        params: a bench file's contents (``config/bench_fixed_pump.yaml``): the nominal
+        params: a bench file's contents (``config/fixed_pump_line/bench.yaml``): the nominal
             values ``displacement_m3_per_rev``, ``line_volume_m3``, ``bulk_modulus_pa``,
             ``density_kg_m3``, ``discharge_coefficient``, ``load_valve_area_m2``,
             ``relief_crack_pa``, ``relief_gradient_m3_s_pa``, ``drive_time_constant_s``,
