@@ -173,7 +173,7 @@ def gap_demo(args) -> int:
     from hydraulics_app import launch
     from hydraulics_hil.csvio import bag_to_table, write_csv
     from hydraulics_sim.diagnosis import DiagnosisError, diagnose
-    from hydraulics_sim.effects import EFFECTS
+    from hydraulics_sim.plants.ep_bench.effects import EFFECTS
 
     scenario = args.scenario or "scenario_gap_demo.yaml"
     duration = sum(p.duration_s for p in load_phases(load_yaml(scenario)))

@@ -5,7 +5,7 @@ Each case runs the :class:`~hydraulics_can.virtual_rig.VirtualRig` (the plant of
 hydraulics_sim with the case's effects switched on, sensor noise on every case)
 behind config/ep_bench/rig.dbc on a python-can ``virtual`` bus, with a host that sends
 the open-loop identification sequence of
-:func:`hydraulics_sim.scenarios.identification` as command frames (counter and
+:func:`hydraulics_sim.plants.ep_bench.scenarios.identification` as command frames (counter and
 CRC) and decodes the sensor frames, so every recorded value went through the
 protocol's scaling. It writes one CSV per case (the format ``bag_to_csv``
 writes) and the answer key to a *separate* file that only the scorer reads.
@@ -34,7 +34,7 @@ from hydraulics_can.protocol import HOST_ARM, RigProtocol
 from hydraulics_can.virtual_rig import VirtualRig
 from hydraulics_hil.csvio import fail, write_csv
 from hydraulics_hil.paths import ConfigError, load_yaml
-from hydraulics_sim import scenarios
+from hydraulics_sim.plants.ep_bench import scenarios
 from hydraulics_sim.plants.ep_bench.layout import INPUTS
 from hydraulics_sim.plants import make_plant
 
@@ -127,9 +127,9 @@ def plan_variant(cases: list[dict], base: dict, seed: int) -> list[dict]:
     ``sensor_delay`` becomes ``sensor_delay:<channel>`` with its delay in ``delays_s``."""
     from hydraulics_sim.diagnosis.candidates import tolerances
     from hydraulics_sim.plants.ep_bench.diagnosis import EPBenchDiagnosis
-    from hydraulics_sim.sensors import SensorModel
+    from hydraulics_sim.plants.ep_bench.bench import sensor_model
     bands = tolerances(base, EPBenchDiagnosis.from_mapping(base, "bench file"), "bench file")
-    sensors = SensorModel({}, 1e-3).names
+    sensors = sensor_model({}, 1e-3).names
     rng = np.random.default_rng([seed, 25])
     out = []
     for case in cases:
@@ -267,8 +267,8 @@ def generate(out_dir: str | Path, n_cases: int = 30, duration_s: float = 24.0, s
         cases = plan_cases(n_cases, seed, VARIANT_TYPES if variant else HIDDEN_TYPES)
     if variant:
         cases = plan_variant(cases, base, seed)
-        from hydraulics_sim.sensors import SensorModel
-        table = SensorModel({}, 1e-3)
+        from hydraulics_sim.plants.ep_bench.bench import sensor_model
+        table = sensor_model({}, 1e-3)
         ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
     for i, case in enumerate(cases):
         inputs = scenarios.identification(duration_s, seed=case["scenario_seed"])

@@ -1,5 +1,5 @@
 """The base class of an unmodelled-effect term, for every plant's registry (the EP
-bench's is :mod:`hydraulics_sim.effects`, the fixed pump line's in its ``model.py``).
+bench's is :mod:`hydraulics_sim.plants.ep_bench.effects`, the fixed pump line's in its ``model.py``).
 
 An effect has a *size* (its ``parameters``, scaled together from their neutral values
 by the gap diagnosis's fit) and may declare *shape* parameters (:class:`Shape`): how its

@@ -13,15 +13,15 @@ import numpy as np
 import pytest
 
 from hydraulics_hil.paths import load_yaml
-from hydraulics_sim import scenarios
+from hydraulics_sim.plants.ep_bench import scenarios
 from hydraulics_sim.plants.ep_bench.bench import Bench
 from hydraulics_sim.diagnosis import DiagnosisError, diagnose, metrics, recording, where
 from hydraulics_sim.plants.ep_bench import model as ep_bench
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.plants.ep_bench.diagnosis import EPBenchDiagnosis
 from hydraulics_sim.plants.ep_bench.layout import INPUTS
-from hydraulics_sim.effects import EFFECTS
-from hydraulics_sim.sensors import SensorModel
+from hydraulics_sim.plants.ep_bench.effects import EFFECTS
+from hydraulics_sim.plants.ep_bench.bench import sensor_model
 
 EFFECT_SHAPES = {name: cls.shapes for name, cls in EFFECTS.items()}
 
@@ -41,7 +41,7 @@ def synthetic(bench: Bench, inputs: np.ndarray, noise: float = 0.001, delay: int
     first = np.empty(ep_bench.OUT_WIDTH)
     ep_bench.outputs(bench.initial_state(), inputs[0], bench.parameter_vector(), first)
     outputs = np.vstack([first[None, :ep_bench.N_OUTPUTS], result.outputs])
-    sensors = SensorModel({"sensor_noise": {"relative_std": noise}, "sensor_delay": {"delay_s": delay * DT}}, DT, seed)
+    sensors = sensor_model({"sensor_noise": {"relative_std": noise}, "sensor_delay": {"delay_s": delay * DT}}, DT, seed)
     measured = sensors.measure(outputs)
     columns = {"time": np.arange(outputs.shape[0]) * DT}
     columns.update({n: measured[:, i] for i, n in enumerate(sensors.names)})
@@ -63,7 +63,7 @@ def test_known_time_offset_is_recovered(nominal):
     columns = synthetic(nominal, inputs, delay=7)
     prepared = recording.prepare(columns, EPBenchDiagnosis(nominal))
     sim = nominal.simulate(prepared.inputs, y0=prepared.y0)
-    cols = SensorModel({}, DT).columns[prepared.columns]
+    cols = sensor_model({}, DT).columns[prepared.columns]
     alignment = metrics.align(prepared, sim.outputs[:, cols], EPBenchDiagnosis.alignment_signal)
     assert alignment.lag == 7
     assert alignment.offset_s == pytest.approx(7e-3, abs=0.5e-3)
@@ -170,8 +170,8 @@ def test_residual_is_localised_to_its_regime_and_band(nominal):
     >= 200 bar regime, the pump pressure, and the 200-500 Hz band with its peak."""
     inputs = scenarios.identification(16.0, seed=5)
     sim = nominal.simulate(inputs)
-    names = SensorModel({}, DT).names
-    cols = SensorModel({}, DT).columns
+    names = sensor_model({}, DT).names
+    cols = sensor_model({}, DT).columns
     clean = sim.outputs[:, cols]
     rig = clean.copy()
     p = rig[:, names.index("pump_pressure")]
@@ -197,8 +197,8 @@ def test_a_residual_within_the_noise_is_placed_in_no_regime(nominal):
     made one regime 3.5e290x denser than the rest in the headline)."""
     inputs = scenarios.identification(12.0, seed=5)
     sim = nominal.simulate(inputs)
-    names = SensorModel({}, DT).names
-    clean = sim.outputs[:, SensorModel({}, DT).columns]
+    names = sensor_model({}, DT).names
+    clean = sim.outputs[:, sensor_model({}, DT).columns]
     rig = clean + np.random.default_rng(2).standard_normal(clean.shape) * 1e-3 * np.abs(clean).max(axis=0)
     noise = metrics.noise_std(rig - clean, DT) * 1.05   # (the estimate a little above the truth: excess < 0)
     t = np.arange(rig.shape[0]) * DT
@@ -215,7 +215,7 @@ def test_cylinder_friction_residual_is_in_the_cylinder_after_it_first_moves(nomi
     inputs = scenarios.identification(16.0, seed=5)
     rig = nominal.with_effects(["cylinder_friction"]).simulate(inputs)
     sim = nominal.simulate(inputs)
-    sensors = SensorModel({}, DT)
+    sensors = sensor_model({}, DT)
     a, b = rig.outputs[:, sensors.columns], sim.outputs[:, sensors.columns]
     noise = np.full(a.shape[1], 1e-12)
     t = np.arange(a.shape[0]) * DT
@@ -751,7 +751,7 @@ def test_each_channels_latency_is_removed_and_a_no_effect_rig_reads_no_gap(nomin
                "drive_torque": 0.9e-3, "pump_flow": 1.2e-3}
     t = columns["time"]
     rng = np.random.default_rng(4)
-    table = SensorModel({}, DT)
+    table = sensor_model({}, DT)
     for j, name in enumerate(table.names):   # the latency on the clean signal, then the ADC's white noise
         x = np.interp(t - latency.get(name, 0.0), t, columns[name])
         columns[name] = x + 0.0005 * (table.ranges[j, 1] - table.ranges[j, 0]) * rng.standard_normal(t.size)
@@ -783,7 +783,7 @@ def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_mode
     case = rr.plan_variant(rr.plan_cases(20, 1, rr.VARIANT_TYPES), base, 1)[19]
     assert case["effects"] == {"valve_deadband": pytest.approx(0.63, abs=0.01)}
     columns = rr.record_case(rr.rig_config(base, case), scenarios.identification(24.0, seed=case["scenario_seed"]))
-    table = SensorModel({}, DT)
+    table = sensor_model({}, DT)
     ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
     write_csv(rr.variant_sensors(columns, case["variant"], RigProtocol(), ranges), tmp_path / "rig.csv")
     result = diagnose(tmp_path / "rig.csv", "ep_bench/bench.yaml", effects=[], progress=False)

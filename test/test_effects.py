@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from hydraulics_sim import scenarios
+from hydraulics_sim.plants.ep_bench import scenarios
 from hydraulics_sim.plants.ep_bench.bench import Bench, inputs_from
-from hydraulics_sim.effects import BOX_MULLER_MIN_DRAWS, EFFECTS, Effect, register_effect, standard_normal
-from hydraulics_sim.sensors import SensorModel
+from hydraulics_sim.plants.ep_bench.effects import BOX_MULLER_MIN_DRAWS, EFFECTS, Effect, register_effect, standard_normal
+from hydraulics_sim.plants.ep_bench.bench import sensor_model
 
 SPEED = scenarios.NOMINAL_SPEED
 
@@ -164,20 +164,20 @@ def test_drive_speed_ripple_appears_at_its_order(nominal):
 def test_sensor_effects(nominal):
     r = nominal.simulate(hold(seconds=0.5))
     dt = 1e-3
-    clean = SensorModel({}, dt).measure(r.outputs)
-    delayed = SensorModel({"sensor_delay": {"delay_s": 0.005}}, dt).measure(r.outputs)
+    clean = sensor_model({}, dt).measure(r.outputs)
+    delayed = sensor_model({"sensor_delay": {"delay_s": 0.005}}, dt).measure(r.outputs)
     assert np.array_equal(delayed[5:], clean[:-5])  # shifted by exactly the delay
-    noisy = SensorModel({"sensor_noise": {"relative_std": 0.001}}, dt, seed=3)
+    noisy = sensor_model({"sensor_noise": {"relative_std": 0.001}}, dt, seed=3)
     residual = noisy.measure(r.outputs) - clean
     i_p = noisy.names.index("pump_pressure")
     span = noisy.ranges[i_p, 1] - noisy.ranges[i_p, 0]
     assert np.std(residual[:, i_p]) == pytest.approx(0.001 * span, rel=0.1)
-    quantised = SensorModel({"sensor_quantisation": {"bits": 10}}, dt).measure(r.outputs)
+    quantised = sensor_model({"sensor_quantisation": {"bits": 10}}, dt).measure(r.outputs)
     lsb = span / 1023
     steps = (quantised[:, i_p] - noisy.ranges[i_p, 0]) / lsb
     assert np.allclose(steps, np.round(steps)) and np.max(np.abs(quantised - clean)[:, i_p]) <= lsb / 2 + 1e-6
     # streaming gives the same as the whole-run chain
-    stream = SensorModel({"sensor_delay": {"delay_s": 0.005}}, dt)
+    stream = sensor_model({"sensor_delay": {"delay_s": 0.005}}, dt)
     assert np.array_equal(np.array([stream.sample(row) for row in r.outputs]), delayed)
 
 
@@ -204,7 +204,7 @@ def test_saturation_keeps_a_missing_reading_missing(nominal):
     """A NaN from the plant stays NaN through the sensor chain (it must not read as a plausible
     value at a range limit); out-of-range values go to the range."""
     outputs = nominal.simulate(hold(seconds=0.01)).outputs.copy()
-    sensors = SensorModel({"sensor_quantisation": {"bits": 12}, "sensor_noise": {"relative_std": 0.001}}, 1e-3)
+    sensors = sensor_model({"sensor_quantisation": {"bits": 12}, "sensor_noise": {"relative_std": 0.001}}, 1e-3)
     i_p = sensors.names.index("pump_pressure")
     column = int(sensors.columns[i_p])
     outputs[3, column] = np.nan

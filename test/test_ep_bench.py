@@ -9,9 +9,9 @@ import re
 import numpy as np
 import pytest
 
-from hydraulics_sim import scenarios
+from hydraulics_sim.plants.ep_bench import scenarios
 from hydraulics_sim.plants.ep_bench.bench import Bench, inputs_from, reference_simulate, simulate_batch
-from hydraulics_sim.effects import EFFECTS
+from hydraulics_sim.plants.ep_bench.effects import EFFECTS
 from hydraulics_sim.plants.ep_bench.layout import STATES
 
 DT = 1e-3
@@ -373,7 +373,7 @@ def test_physically_impossible_parameters_are_refused(key, value, says):
 
 BAD_ARGUMENTS = '''
 import numpy as np
-from hydraulics_sim import scenarios, solver
+from hydraulics_sim.plants.ep_bench import scenarios, solver
 from hydraulics_sim.plants.ep_bench.bench import Bench, simulate_batch
 from hydraulics_sim.plants.ep_bench import model as ep_bench
 bench = Bench.from_config()
@@ -427,7 +427,7 @@ def test_jacobian_structure_holds_and_grouped_columns_equal_dense_differences(mo
     relief included), inputs (both valve directions, disabled) and effect magnitudes: every
     dependency the dense finite differences find is in the pattern, and the grouped
     Jacobian equals the dense one entry for entry."""
-    from hydraulics_sim import solver
+    from hydraulics_sim.plants.ep_bench import solver
     from hydraulics_sim.plants.ep_bench import model as ep_bench
     from hydraulics_sim.plants.ep_bench.layout import P
 
@@ -517,7 +517,7 @@ def test_the_substep_size_carried_between_steps_is_a_power_of_two_fraction_of_dt
     become the next step's first substep (it did: a 10 ns remainder started the next step
     at 20 ns, and the substeps took ~47 doublings back; mixed scenario, 13 % of all
     substeps). So each step hands on dt / 2^L, the level whose factored W is kept."""
-    from hydraulics_sim import solver
+    from hydraulics_sim.plants.ep_bench import solver
     from hydraulics_sim.plants.ep_bench import model as ep_bench
 
     u = scenarios.mixed(2.0)

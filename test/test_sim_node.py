@@ -173,15 +173,15 @@ def test_lockstep_says_what_sample_zero_waits_for(ros_node):
 
 
 def test_lockstep_runs_are_identical_and_equal_the_offline_simulation(ros_node):
-    from hydraulics_sim import scenarios
+    from hydraulics_sim.plants.ep_bench import scenarios
     from hydraulics_sim.plants.ep_bench.bench import Bench
-    from hydraulics_sim.sensors import SensorModel
+    from hydraulics_sim.plants.ep_bench.bench import sensor_model
 
     inputs = scenarios.full_stroke(0.5)
     first = run_lockstep(ros_node, inputs)
     second = run_lockstep(ros_node, inputs)
     assert np.array_equal(first, second)
-    offline = SensorModel({}, 1e-3).measure(Bench.from_config().simulate(inputs).outputs)
+    offline = sensor_model({}, 1e-3).measure(Bench.from_config().simulate(inputs).outputs)
     sensors = offline.shape[1]
     assert np.array_equal(first[:, :sensors], offline)
     # then the echo of the command applied in each step: sample k + 1 carries command k

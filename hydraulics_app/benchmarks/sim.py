@@ -28,12 +28,12 @@ import time
 import numba as nb
 import numpy as np
 
-from hydraulics_sim import scenarios
+from hydraulics_sim.plants.ep_bench import scenarios
 from hydraulics_sim.plants.ep_bench.bench import Bench, reference_simulate, simulate_batch
-from hydraulics_sim.effects import EFFECTS
+from hydraulics_sim.plants.ep_bench.effects import EFFECTS
 from hydraulics_sim.plants.ep_bench import model as ep_bench
 from hydraulics_sim.plants.ep_bench.layout import P
-from hydraulics_sim.sensors import SensorModel
+from hydraulics_sim.plants.ep_bench.bench import sensor_model
 
 MODEL_EFFECTS = tuple(name for name, cls in EFFECTS.items() if cls.kind == "model")
 SENSOR_EFFECTS = tuple(name for name, cls in EFFECTS.items() if cls.kind == "sensor")
@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     for model in ("detailed", "reduced"):
         for label, effects in (("off", ()), ("all on", MODEL_EFFECTS + SENSOR_EFFECTS)):
             bench = base.with_model(model).with_effects(effects)
-            sensors = SensorModel({n: bench.effect_values(n) for n in SENSOR_EFFECTS if n in effects}, 1e-3)
+            sensors = sensor_model({n: bench.effect_values(n) for n in SENSOR_EFFECTS if n in effects}, 1e-3)
             for name, inputs in runs.items():
                 rows.append({"model": model, "label": label, "effects": effects, "bench": bench, "sensors": sensors,
                              "name": name, "inputs": inputs, "wall": math.inf, "wall_sensors": math.inf})

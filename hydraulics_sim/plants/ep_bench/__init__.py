@@ -14,6 +14,6 @@ SIGNALS = "ep_bench/signals.yaml"
 DBC = "ep_bench/rig.dbc"
 BENCH = "ep_bench/bench.yaml"
 # its identification scenario, (duration [s], dt [s], seed) -> (T, command_names) (open_loop_node)
-SCENARIO = "hydraulics_sim.scenarios:identification"
+SCENARIO = "hydraulics_sim.plants.ep_bench.scenarios:identification"
 # its gap diagnosis (hydraulics_sim.diagnosis.model.DiagnosisModel)
 DIAGNOSIS = "hydraulics_sim.plants.ep_bench.diagnosis:EPBenchDiagnosis"

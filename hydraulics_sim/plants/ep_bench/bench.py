@@ -15,10 +15,11 @@ from types import MappingProxyType
 import numpy as np
 
 from hydraulics_hil.paths import ConfigError, load_yaml
-from hydraulics_sim import solver
-from hydraulics_sim.effects import EFFECTS
+from hydraulics_sim.plants.ep_bench import solver
+from hydraulics_sim.plants.ep_bench.effects import EFFECTS
 from hydraulics_sim.plants.ep_bench import model as ep_bench
 from hydraulics_sim.plants.ep_bench.layout import EFFECT_PARAMETERS, INPUTS, N_INPUTS, N_PARAMS, N_STATES, P, PHYSICS, S
+from hydraulics_sim.sensors import SensorModel
 
 # shape parameters of effects: not switched, always at these values unless the config sets them
 # (a bench file sets one under any effect's entry; the Stribeck exponents: 2 = the Gaussian
@@ -324,3 +325,13 @@ def inputs_from(columns: Mapping[str, np.ndarray | float], length: int) -> np.nd
     for name, values in columns.items():
         u[:, INPUTS.index(name)] = values
     return u
+
+
+def sensor_model(settings: dict[str, dict[str, float]], dt: float, seed: int = 0) -> SensorModel:
+    """The EP bench rig's sensor chain: the sensors of its signal table
+    (``config/ep_bench/signals.yaml``) read from the model's outputs (``model.OUTPUTS``),
+    with the sensor effects ``settings`` (effect name -> parameters; neutral: off)."""
+    from hydraulics_hil.signals import load_signal_table
+    from hydraulics_sim.plants.ep_bench import SIGNALS
+
+    return SensorModel(settings, dt, seed, outputs=ep_bench.OUTPUTS, table=load_signal_table(SIGNALS))

@@ -7,10 +7,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from hydraulics_sim import solver
+from hydraulics_sim.plants.ep_bench import solver
 from hydraulics_sim.diagnosis.model import DiagnosisModel
 from hydraulics_sim.diagnosis.where import SMOOTH_S, smooth
-from hydraulics_sim.effects import EFFECTS
+from hydraulics_sim.plants.ep_bench.effects import EFFECTS
 from hydraulics_sim.plants.ep_bench import model as ep_model
 from hydraulics_sim.plants.ep_bench.bench import Bench
 from hydraulics_sim.plants.ep_bench.layout import INPUTS, N_STATES, P, S
@@ -65,13 +65,13 @@ class EPBenchDiagnosis(DiagnosisModel):
     out_width = ep_model.OUT_WIDTH
 
     def __init__(self, bench: Bench) -> None:
-        from hydraulics_sim.sensors import SensorModel
+        from hydraulics_sim.plants.ep_bench.bench import sensor_model
 
         self.bench = bench
         self.physics = bench.physics
         self.enabled = tuple(bench.enabled)
         self.effect_settings = bench.effect_settings
-        self._sensors = SensorModel({}, 1e-3)
+        self._sensors = sensor_model({}, 1e-3)
         self.sensor_names = self._sensors.names
 
     @classmethod

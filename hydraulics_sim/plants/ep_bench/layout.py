@@ -3,7 +3,7 @@
 The compiled model works on plain float arrays; this module is the one place
 that says which slot holds what, with its SI unit. Parameter *values* live in
 config/ep_bench/bench.yaml; effect parameters (switched off at their neutral value)
-are declared in :mod:`hydraulics_sim.effects`.
+are declared in :mod:`hydraulics_sim.plants.ep_bench.effects`.
 """
 from __future__ import annotations
 

@@ -35,14 +35,9 @@ for _i, _name in enumerate(INPUTS):
 for _i, (_name, _unit) in enumerate(PARAMETERS):
     globals()[f"P_{_name.upper()}"] = _i
 
-# Allocating code (solver._run and the like) compiles with ALLOCATING; the model and the
-# solver's kernels allocate nothing and compile with JIT: without numba's reference
-# counting (NRT, the private ``_nrt`` flag; an allocation there fails to compile). With it,
-# each call of rhs incremented and decremented the counts of its 4 arrays atomically, plus
-# those of the helpers it calls. Measured (numba loop over the mixed scenario's states, best
-# of 30, 3 alternating runs): rhs of the configured detailed model 136-146 -> 110-118 ns.
-ALLOCATING = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
-JIT = dict(ALLOCATING, _nrt=False)
+# numba options (hydraulics_sim.compiled): the model and the solver's kernels allocate
+# nothing and compile with JIT, allocating code (solver._run and the like) with ALLOCATING
+from hydraulics_sim.compiled import ALLOCATING, JIT  # noqa: E402
 INLINE = dict(JIT, inline="always")  # compiled into each caller (a constant flag folds away)
 
 

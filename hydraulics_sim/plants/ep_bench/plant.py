@@ -3,16 +3,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from hydraulics_sim import solver
+from hydraulics_sim.plants.ep_bench import solver
 from hydraulics_sim.plants.ep_bench.bench import Bench
 from hydraulics_sim.plants.ep_bench import model as ep_bench
 from hydraulics_sim.plants.ep_bench.layout import INPUTS, N_STATES
-from hydraulics_sim.sensors import SensorModel
+from hydraulics_sim.plants.ep_bench.bench import sensor_model
 
 
 class EPBenchPlant:
     """One output step per :meth:`step`, the same solver and Jacobian policy as
-    :func:`hydraulics_sim.solver.simulate`, so a node run equals an offline run.
+    :func:`hydraulics_sim.plants.ep_bench.solver.simulate`, so a node run equals an offline run.
 
     Args:
         params: a bench file's contents (config/ep_bench/bench.yaml); optional keys
@@ -28,7 +28,7 @@ class EPBenchPlant:
         self.settings = {name: self.bench.effect_values(name) for name in self.bench.enabled
                          if name.startswith("sensor_")}
         self.seed = int(params.get("sensor_seed", 0))
-        self.sensors_model = SensorModel(self.settings, self.dt, self.seed)
+        self.sensors_model = sensor_model(self.settings, self.dt, self.seed)
         self.sensor_names = self.sensors_model.names
         self.rtol = solver.DEFAULT_RTOL
         self.atol = solver.model_atol(solver.atol_for(self.rtol), self.p)  # as solver.simulate does
@@ -45,7 +45,7 @@ class EPBenchPlant:
         self.u_ref = np.zeros(len(INPUTS))
         self.work, self.jac, self.w, self.piv, self.factored = solver.workspace(N_STATES)
         self.out = np.empty(ep_bench.OUT_WIDTH)
-        self.sensors_model = SensorModel(self.settings, self.dt, self.seed)
+        self.sensors_model = sensor_model(self.settings, self.dt, self.seed)
         ep_bench.outputs(self.y, np.zeros(len(INPUTS)), self.p, self.out)
         self._measured = self.sensors_model.sample(self.out[:ep_bench.N_OUTPUTS])
 
