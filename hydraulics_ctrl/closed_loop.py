@@ -1,13 +1,11 @@
-"""Offline closed loop: a controller and the simulated bench stepped together at
-a fixed rate, and the figures a test engineer asks of a step response."""
+"""Offline closed loop: a controller and a simulated plant stepped together at a fixed
+rate, and the figures a test engineer asks of a step response."""
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-
-from hydraulics_sim.plants.ep_bench.layout import INPUTS
 
 
 @dataclass
@@ -23,24 +21,28 @@ class Trace:
 
 def run(plant, control: Callable[[int, dict[str, float]], tuple[float, dict[str, float]]], steps: int,
         dt: float = 1e-3) -> Trace:
-    """Step ``plant`` (hydraulics_sim.plants) ``steps`` times. ``control(k, measured)``
-    returns ``(setpoint, command)`` with command values by input name."""
+    """Step ``plant`` (a :class:`hydraulics_sim.plants.Plant`) ``steps`` times.
+    ``control(k, measured)`` returns ``(setpoint, command)`` with command values by the
+    plant's command names. ``true`` holds the plant's true outputs where it has them
+    (``true_outputs()``), else its sensors."""
+    names = tuple(plant.command_names)
+    truth = getattr(plant, "true_outputs", None) or (lambda: dict(zip(plant.sensor_names, plant.sensors())))
     measured_log, true_log, command_log, setpoints = [], [], [], []
     measured = dict(zip(plant.sensor_names, plant.sensors()))
     for k in range(steps):
         setpoint, command = control(k, measured)
-        u = np.array([command[name] for name in INPUTS])
+        u = np.array([command[name] for name in names])
         plant.step(u, dt)
         measured = dict(zip(plant.sensor_names, plant.sensors()))
         measured_log.append(plant.sensors().copy())
-        true_log.append(list(plant.true_outputs().values()))
+        true_log.append(list(truth().values()))
         command_log.append(u)
         setpoints.append(setpoint)
-    true_names = list(plant.true_outputs())
+    true_names = list(truth())
     return Trace(time=(np.arange(steps) + 1) * dt, setpoint=np.array(setpoints),
                  measured={n: np.array(measured_log)[:, i] for i, n in enumerate(plant.sensor_names)},
                  true={n: np.array(true_log)[:, i] for i, n in enumerate(true_names)},
-                 command={n: np.array(command_log)[:, i] for i, n in enumerate(INPUTS)})
+                 command={n: np.array(command_log)[:, i] for i, n in enumerate(names)})
 
 
 def step_figures(time: np.ndarray, value: np.ndarray, start: float, end: float, before: float,

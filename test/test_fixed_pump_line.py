@@ -162,3 +162,31 @@ def test_the_virtual_rig_runs_it_on_its_own_protocol_and_refuses_what_it_lacks()
             rig.kill()
     assert rig.returncode == 0, err
     assert "virtual rig stopped after" in out and "Traceback" not in err
+
+
+def test_the_step_converges_to_the_radau_reference_at_first_order(params):
+    """The plant's backward-Euler step against its accuracy reference (solve_ivp Radau at
+    rtol 1e-9 over each 1 ms output step of the same equations, the input held), on 3 s of
+    its identification scenario with all three effects on and the relief valve reached:
+    within 0.5 % of each channel's range (rms) at the plant's 1 ms, and the error halves
+    with the step (backward Euler is first order; measured 0.22 % and a ratio of 1.99)."""
+    from hydraulics_sim.plants.fixed_pump_line import model
+    from hydraulics_sim.plants.fixed_pump_line.bench import FixedPumpBench
+    from hydraulics_sim.plants.fixed_pump_line.scenarios import identification
+
+    params["enabled_effects"] = ["pump_leakage", "entrained_air", "drive_speed_droop"]
+    bench = FixedPumpBench.from_mapping(params)
+    p, y0 = bench.parameter_vector(), bench.initial_state()
+    inputs = identification(3.0, DT, 1)
+    reference = model.reference_simulate(y0, inputs, p, DT)
+    assert reference[:, 0].max() > p[model.P["relief_crack_pa"]]   # the relief branch is in it
+
+    def rms_error(substeps):
+        out = np.empty((1, inputs.shape[0] * substeps, len(model.OUTPUTS)))
+        model.simulate_batch(y0[None, :], np.repeat(inputs, substeps, axis=0), p[None, :], DT / substeps, out)
+        error = out[0, substeps - 1::substeps] - reference
+        return np.sqrt(np.mean(error ** 2, axis=0)) / np.ptp(reference, axis=0)
+
+    at_1ms, at_half = rms_error(1), rms_error(2)
+    assert np.all(at_1ms < 0.005), dict(zip(model.OUTPUTS, at_1ms))
+    assert np.all((at_1ms / at_half > 1.7) & (at_1ms / at_half < 2.3)), dict(zip(model.OUTPUTS, at_1ms / at_half))

@@ -1,6 +1,6 @@
 """Candidate explanations of a gap and their fits.
 
-A candidate is an effect of the registry (:data:`hydraulics_sim.plants.ep_bench.effects.EFFECTS`): one the
+A candidate is an effect of the plant's registry (its :class:`~.model.DiagnosisModel`'s ``effects``): one the
 sim configuration leaves off, or one it has on, refit (scale 1 = the bench file's size);
 a sensor channel's own delay; or the baseline "recalibrate the nominal parameters only".
 An effect enters the compiled model where the physics puts it

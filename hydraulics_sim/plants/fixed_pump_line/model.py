@@ -151,3 +151,46 @@ def simulate_batch(y0, inputs, params, dt, out):
             step(y, params[b], inputs[t, 0], inputs[t, 1], inputs[t, 2], dt, o)
             for j in range(4):
                 out[b, t, j] = o[j]
+
+
+def rates(y: np.ndarray, p: np.ndarray, omega_ref: float, opening: float, enable: float) -> np.ndarray:
+    """The continuous right-hand side ``(dp/dt [Pa/s], d omega/dt [rad/s^2])`` of the
+    equations above (the module docstring), with ``beta_e`` at the present pressure: what
+    :func:`step` discretises, for the accuracy reference (:func:`reference_simulate`)."""
+    pressure = max(float(y[0]), 0.0)
+    omega_ref = omega_ref if enable >= 0.5 else 0.0
+    displacement = p[0]
+    target = max(omega_ref - p[11] * displacement * pressure / (2.0 * math.pi), 0.0)   # droop, seed 001 4.2.1
+    q_pump = displacement * float(y[1]) / (2.0 * math.pi)
+    u = min(max(opening, 0.0), 1.0)
+    q_load = p[4] * p[5] * u * math.sqrt(2.0 * pressure / p[3])                       # seed 000 Eq. (2)
+    q_relief = p[7] * max(pressure - p[6], 0.0)
+    q_leak = p[9] * pressure                                                         # seed 001 sec. 3.2
+    dp = effective_bulk_modulus(pressure, p) / p[1] * (q_pump - q_leak - q_load - q_relief)   # seed 000 Eq. (1)
+    if y[0] <= 0.0 and dp < 0.0:   # an empty line stays at 0 gauge, as step() keeps it
+        dp = 0.0
+    return np.array([dp, (target - float(y[1])) / p[8]])
+
+
+def reference_simulate(y0: np.ndarray, inputs: np.ndarray, p: np.ndarray, dt: float,
+                       rtol: float = 1e-9) -> np.ndarray:
+    """The accuracy reference of :func:`step`: ``scipy.integrate.solve_ivp`` (Radau, error
+    controlled at ``rtol``) over each output step of ``inputs`` (T, 3), the input held;
+    returns the outputs (T, 4) after each step, as :func:`simulate_batch` gives them."""
+    from scipy.integrate import solve_ivp
+
+    y = np.array(y0, dtype=float)
+    out = np.empty((inputs.shape[0], len(OUTPUTS)))
+    atol = np.array([rtol * 1e7, rtol * 100.0])   # [Pa, rad/s]: rtol of a typical 100 bar, 100 rad/s
+    for t in range(inputs.shape[0]):
+        u = tuple(float(v) for v in inputs[t])
+        solution = solve_ivp(lambda _t, x: rates(x, p, *u), (0.0, dt), y, method="Radau", rtol=rtol, atol=atol)
+        if not solution.success:
+            raise RuntimeError(f"reference: solve_ivp failed at step {t}: {solution.message}")
+        y = solution.y[:, -1]
+        y[0] = max(y[0], 0.0)
+        pressure, omega = float(y[0]), float(y[1])
+        opening = min(max(u[1], 0.0), 1.0)
+        out[t] = (pressure, omega, p[0] * omega / (2.0 * math.pi) - p[9] * pressure,
+                  p[4] * p[5] * opening * math.sqrt(2.0 / p[3]) * math.sqrt(pressure))
+    return out
