@@ -1,16 +1,17 @@
 """Recordings from the virtual rig with hidden effects, for the blinded
 benchmark of the gap diagnosis.
 
-Each case runs the :class:`~hydraulics_can.virtual_rig.VirtualRig` (the plant of
-hydraulics_sim with the case's effects switched on, sensor noise on every case)
-behind config/ep_bench/rig.dbc on a python-can ``virtual`` bus, with a host that sends
-the open-loop identification sequence of
-:func:`hydraulics_sim.plants.ep_bench.scenarios.identification` as command frames (counter and
-CRC) and decodes the sensor frames, so every recorded value went through the
-protocol's scaling. It writes one CSV per case (the format ``bag_to_csv``
-writes) and the answer key to a *separate* file that only the scorer reads.
+Each case runs the :class:`~hydraulics_can.virtual_rig.VirtualRig` (the plant the bench
+file is for, with the case's effects switched on, sensor noise on every case) behind the
+plant's DBC (``config/<plant>/rig.dbc``) on a python-can ``virtual`` bus, with a host that
+sends the plant's open-loop identification scenario (its ``SCENARIO``; the EP bench's is
+:func:`hydraulics_sim.plants.ep_bench.scenarios.identification`) as command frames
+(counter and CRC) and decodes the sensor frames, so every recorded value went through the
+protocol's scaling. It writes one CSV per case (the format ``bag_to_csv`` writes) and
+the answer key to a *separate* file that only the scorer reads.
 
     ./hil run rig_recordings OUT_DIR --cases 30 --duration 24 --seed 1
+    ./hil run rig_recordings OUT_DIR --cases 12 --plant-config fixed_pump_line/bench.yaml
 
 Row k of a CSV: the sensor frames the rig sent after cycle k and the command it
 applies in cycle k+1 (the csvio convention: command of row k drives k -> k+1),
@@ -32,14 +33,16 @@ import numpy as np
 
 from hydraulics_can.protocol import HOST_ARM, RigProtocol
 from hydraulics_can.virtual_rig import VirtualRig
+from hydraulics_ctrl.open_loop import plant_scenario
 from hydraulics_hil.csvio import fail, write_csv
 from hydraulics_hil.paths import ConfigError, load_yaml
+from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.plants import PLANTS, make_plant, plant_files
 from hydraulics_sim.plants.ep_bench import scenarios
-from hydraulics_sim.plants.ep_bench.layout import INPUTS
-from hydraulics_sim.plants import make_plant
 
-# effect types hidden in the cases: every model effect of the registry (sensor effects are
-# the alignment's and the noise floor's business, not candidates)
+# effect types hidden in the EP bench's cases: every model effect of its registry (sensor
+# effects are the alignment's and the noise floor's business, not candidates); another
+# plant's are the effects of its gap diagnosis (:func:`hidden_types`)
 HIDDEN_TYPES = ("spool_friction", "swash_friction", "valve_deadband", "volumetric_loss", "torque_loss",
                 "flow_forces", "feedback_offset", "entrained_air", "cylinder_friction", "cylinder_leakage",
                 "drive_speed_ripple")
@@ -63,6 +66,23 @@ COLOURED_CORRELATION_S = (0.0003, 0.003)
 DRIFT = (0.0002, 0.001)               # x the table's range, over the recording
 TOLERANCE_INSIDE = 0.9                # nominal values drawn over this share of each band (log)
 LEAK_REFERENCE_PA = 2.0e7             # the turbulent share of the leakage is set at 200 bar
+
+
+def plant_of(base: dict) -> str:
+    """The plant a bench file is for (its ``plant`` key, default the EP bench)."""
+    plant = str(base.get("plant", "ep_bench"))
+    if plant not in PLANTS:
+        raise ValueError(f"bench file: plant {plant!r} is not a known plant ({', '.join(sorted(PLANTS))})")
+    return plant
+
+
+def hidden_types(base: dict) -> tuple[str, ...]:
+    """The effect types a plant's cases hide: the EP bench's :data:`HIDDEN_TYPES`, another
+    plant's the effects its gap diagnosis ranks (its ``DiagnosisModel.effects``)."""
+    if plant_of(base) == "ep_bench":
+        return HIDDEN_TYPES
+    from hydraulics_sim.diagnosis.model import model_for
+    return tuple(model_for(base, "bench file").effects)
 
 
 def plan_cases(n_cases: int, seed: int, types: tuple[str, ...] = HIDDEN_TYPES) -> list[dict]:
@@ -192,8 +212,10 @@ def variant_sensors(columns: dict[str, np.ndarray], variant: dict, protocol: Rig
 
 def rig_config(base: dict, case: dict) -> dict:
     """The virtual rig's bench file for a case: the hidden effects at their scaled
-    magnitudes plus sensor noise; everything else as the nominal file. A variant case
-    (:func:`plan_variant`) brings its own nominal values and effect parameters."""
+    magnitudes plus sensor noise (where the plant models it: the EP bench's
+    ``sensor_noise``; else :func:`add_noise` adds it to the recording); everything else
+    as the nominal file. A variant case (:func:`plan_variant`) brings its own nominal
+    values and effect parameters."""
     config = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
     config["effects"] = {k: dict(v) for k, v in (base.get("effects") or {}).items()}
     variant = case.get("variant")
@@ -206,18 +228,42 @@ def rig_config(base: dict, case: dict) -> dict:
         return config
     for name, scale in case["effects"].items():
         config["effects"][name] = {k: scale * float(v) for k, v in config["effects"][name].items()}
+    if plant_of(base) != "ep_bench":
+        config["enabled_effects"] = sorted(case["effects"])
+        return config
     config["effects"]["sensor_noise"] = {"relative_std": case["noise_relative_std"]}
     config["enabled_effects"] = sorted(case["effects"]) + ["sensor_noise"]
     config["sensor_seed"] = case["noise_seed"]
     return config
 
 
+def add_noise(columns: dict[str, np.ndarray], relative_std: float, seed: int,
+              protocol: RigProtocol) -> dict[str, np.ndarray]:
+    """White sensor noise of ``relative_std`` x each sensor's range in the signal table
+    (seeded), then the DBC's resolution again: the sensor noise of a plant whose model
+    has no sensor chain (what the EP bench's ``sensor_noise`` does inside the plant)."""
+    rng = np.random.default_rng(seed)
+    resolution = protocol.resolution()
+    out = dict(columns)
+    for name in protocol.sensor_signal_names:
+        if name in protocol.table.echoes():
+            continue
+        signal = protocol.table.by_name(name)
+        x = columns[name] + relative_std * (signal.maximum - signal.minimum) * rng.standard_normal(columns[name].size)
+        lsb = resolution[name][0]
+        out[name] = np.clip(np.round(x / lsb) * lsb, signal.minimum, signal.maximum)
+    return out
+
+
 def record_case(config: dict, inputs: np.ndarray, dt: float = 1e-3, channel: str | None = None) -> dict[str, np.ndarray]:
-    """Run the virtual rig with ``config`` through ``inputs`` (T, 5) over a virtual
-    CAN bus; returns the recorded columns (signal table names, SI, ``time``)."""
-    protocol = RigProtocol()
+    """Run the virtual rig with ``config`` through ``inputs`` (T, the plant's commands) over
+    a virtual CAN bus; returns the recorded columns (signal table names, SI, ``time``)."""
+    plant_name = plant_of(config)
+    files = plant_files(plant_name)
+    protocol = RigProtocol(files.dbc, load_signal_table(files.signals))
     channel = channel or f"rig-recording-{uuid.uuid4().hex[:8]}"
-    plant = make_plant("ep_bench", config)
+    plant = make_plant(plant_name, config)
+    commands = tuple(plant.command_names)
     names = protocol.sensor_signal_names
     sensor_ids = {protocol.db.get_message_by_name(m).frame_id for m in protocol.sensor_messages}
     rows = np.empty((inputs.shape[0], len(names)))
@@ -231,10 +277,10 @@ def record_case(config: dict, inputs: np.ndarray, dt: float = 1e-3, channel: str
             if k % heartbeat_every == 0:
                 beat = protocol.encode_heartbeat(HOST_ARM, k // heartbeat_every)
                 host_bus.send(can.Message(arbitration_id=beat.arbitration_id, data=beat.data, is_extended_id=False))
-            frame = protocol.encode_command(dict(zip(INPUTS, u)), k)
+            frame = protocol.encode_command(dict(zip(commands, u)), k)
             host_bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
             decoded, counter = protocol.decode_command(frame.arbitration_id, frame.data, counter)
-            applied[k] = [decoded[n] for n in INPUTS]
+            applied[k] = [decoded[n] for n in commands]
             rig.cycle()
             values = {}
             while (message := host_bus.recv(0.0)) is not None:
@@ -247,7 +293,7 @@ def record_case(config: dict, inputs: np.ndarray, dt: float = 1e-3, channel: str
     columns = {"time": np.arange(inputs.shape[0] - 1) * dt}
     for j, name in enumerate(names):
         columns[name] = rows[:-1, j]
-    for j, name in enumerate(INPUTS):
+    for j, name in enumerate(commands):
         columns[name] = applied[1:, j]
     return columns
 
@@ -258,24 +304,36 @@ def generate(out_dir: str | Path, n_cases: int = 30, duration_s: float = 24.0, s
     """Write ``n_cases`` recordings (or the given ``cases``, as :func:`plan_cases` makes
     them) to ``out_dir``/recordings and the answer key to ``key_path`` (default
     ``out_dir``/answer_key.json, outside the recordings folder). ``variant``: from the
-    variant rig (:func:`plan_variant`), not the model's own."""
+    variant rig (:func:`plan_variant`, the EP bench's), not the model's own.
+
+    Raises:
+        ValueError: a variant rig asked of a plant that has none.
+    """
+    base = load_yaml(plant_config)
+    plant = plant_of(base)
+    if variant and plant != "ep_bench":
+        raise ValueError(f"the variant rig is the EP bench's; the {plant} plant has its own rig only")
     out = Path(out_dir)
     rec_dir = out / "recordings"
     rec_dir.mkdir(parents=True, exist_ok=True)
-    base = load_yaml(plant_config)
     if cases is None:
-        cases = plan_cases(n_cases, seed, VARIANT_TYPES if variant else HIDDEN_TYPES)
+        cases = plan_cases(n_cases, seed, VARIANT_TYPES if variant else hidden_types(base))
+    scenario, _names = plant_scenario(plant)
+    files = plant_files(plant)
+    protocol = RigProtocol(files.dbc, load_signal_table(files.signals))
     if variant:
         cases = plan_variant(cases, base, seed)
         from hydraulics_sim.plants.ep_bench.bench import sensor_model
         table = sensor_model({}, 1e-3)
         ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
     for i, case in enumerate(cases):
-        inputs = scenarios.identification(duration_s, seed=case["scenario_seed"])
+        inputs = scenario(duration_s, 1e-3, case["scenario_seed"])
         columns = record_case(rig_config(base, case), inputs)
         if variant:
-            columns = variant_sensors(columns, case["variant"], RigProtocol(), ranges)
-        write_csv(columns, rec_dir / f"{case['case']}.csv")
+            columns = variant_sensors(columns, case["variant"], protocol, ranges)
+        elif plant != "ep_bench":
+            columns = add_noise(columns, case["noise_relative_std"], case["noise_seed"], protocol)
+        write_csv(columns, rec_dir / f"{case['case']}.csv", files.signals)
         if progress:
             print(f"\rrecording {i + 1}/{len(cases)} ({duration_s:g} s each)", end="", file=sys.stderr, flush=True)
     if progress:
@@ -292,7 +350,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cases", type=int, default=30)
     parser.add_argument("--duration", type=float, default=24.0, help="seconds per recording")
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--plant-config", default="ep_bench/bench.yaml")
+    parser.add_argument("--plant-config", default="ep_bench/bench.yaml",
+                        help="bench file of the rig's plant (its plant key; e.g. fixed_pump_line/bench.yaml)")
     parser.add_argument("--variant", action="store_true",
                         help="record from the variant rig (other nominal values, effect shapes, latencies, noise)")
     args = parser.parse_args(argv)

@@ -56,3 +56,42 @@ def test_a_speed_droop_of_the_rig_over_can_is_named_with_its_size(tmp_path):
         result.headline()
     scale = next(r for r in result.ranking if r["candidate"] == "drive_speed_droop")["scale"]
     assert scale == pytest.approx(1.75, rel=0.15), result.ranking[:3]
+
+
+@pytest.mark.slow
+def test_the_blinded_benchmark_records_and_scores_the_lines_cases(tmp_path):
+    """The blinded benchmark on the fixed pump line (``./hil bench diagnosis --plant
+    fixed_pump_line``): cases recorded by its virtual rig over its DBC with white sensor
+    noise added (the line's model has no sensor chain), diagnosed blind against its bench
+    file and scored in the benchmark's table. Sizes where each effect stands out of the
+    noise (entrained air at 0.6x, 0.6 % air, reads 0.1 % of range: below the floor)."""
+    import json
+
+    from hydraulics_app.benchmarks.diagnosis import score
+    from hydraulics_app.rig_recordings import generate
+    from hydraulics_sim.diagnosis import diagnose
+
+    cases = [{"case": f"case_{i}", "effects": effects, "noise_relative_std": 0.001, "scenario_seed": 10 + i,
+              "noise_seed": 20 + i}
+             for i, effects in enumerate([{}, {"pump_leakage": 1.5}, {"drive_speed_droop": 0.7},
+                                          {"entrained_air": 1.9}])]
+    key = generate(tmp_path, duration_s=14.0, plant_config="fixed_pump_line/bench.yaml",
+                   key_path=tmp_path / "key.json", progress=False, cases=cases)
+    recordings = tmp_path / "recordings"
+    for case in cases:
+        csv = recordings / f"{case['case']}.csv"
+        result = diagnose(csv, "fixed_pump_line/bench.yaml", effects=[], progress=False)
+        (tmp_path / f"{case['case']}.json").write_text(json.dumps(result.summary(), default=float))
+    # the no-effect case is the model plus the stated noise: 0.1 % of each sensor's range
+    from hydraulics_hil.csvio import read_csv
+    from hydraulics_hil.signals import load_signal_table
+    table = load_signal_table("fixed_pump_line/signals.yaml")
+    recorded = read_csv(recordings / "case_0.csv", "fixed_pump_line/signals.yaml")
+    clean = replay(recorded, load_yaml("fixed_pump_line/bench.yaml"))
+    for name in ("pump_pressure", "drive_speed"):
+        span = table.by_name(name).maximum - table.by_name(name).minimum
+        assert 0.0008 < np.std(recorded[name] - clean[name]) / span < 0.0012, name
+    figures = score(tmp_path, key)
+    assert figures["top1_accuracy_pct"] == 100.0 and figures["exact_set_pct"] == 100.0, figures["cases"]
+    assert figures["false_positives_no_effect"] == 0 and figures["n_no_effect"] == 1
+    assert figures["median_shrink_named_right_pct"] >= 80.0, figures["cases"]

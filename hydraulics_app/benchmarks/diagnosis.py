@@ -11,8 +11,11 @@
 
 Both rigs by default: the project's own model (the inverse crime: an upper bound) and
 the variant rig of :mod:`hydraulics_app.rig_recordings` (not the diagnosis's model).
+``--plant`` runs another plant's cases (its own rig: the variant rig is the EP bench's),
+scored in the same table.
 
     ./hil bench diagnosis [--rig both|own|variant] [--cases 30] [--duration 24] [--out runs/blinded]
+    ./hil bench diagnosis --plant fixed_pump_line --cases 12 --duration 16
 """
 from __future__ import annotations
 
@@ -23,6 +26,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from hydraulics_hil.paths import load_yaml
 
 NO_EFFECT_VERDICTS = ("no_gap", "unexplained", "recalibrate")   # verdicts that name no effect
 RECALIBRATION = "recalibrate_nominal"   # named beside an effect or alone: not an effect, never scored as one
@@ -57,8 +62,8 @@ def score(diagnoses_dir: str | Path, key_path: str | Path) -> dict:
             "median_shrink_named_right_pct": float(np.median([r["shrink_pct"] for r in right])) if right else float("nan")}
 
 
-def _print_rig(rig: str, figures: dict, duration: float, generated: float) -> None:
-    print(f"\n{rig} rig: {figures['n_cases']} recordings of {duration:g} s, {figures['n_effect_types']} effect types "
+def _print_rig(rig: str, figures: dict, duration: float, generated: float, plant: str = "ep_bench") -> None:
+    print(f"\n{plant}, {rig} rig: {figures['n_cases']} recordings of {duration:g} s, {figures['n_effect_types']} effect types "
           f"hidden (generation {generated:.0f} s). {RIG_TEXT[rig]}\n")
     print(f"{'case':<16} {'hidden (x configured magnitude)':<50} {'named':<40} {'shrink %':>8}")
     for r in figures["cases"]:
@@ -84,28 +89,30 @@ RIG_TEXT = {"own": "The project's own model with the effects as the candidates h
                        "latencies, coloured noise and drift (hydraulics_app.rig_recordings)."}
 
 
-def run_rig(rig: str, out: Path, n_cases: int, duration: float, seed: int) -> dict:
-    """Generate the ``rig``'s cases under ``out``, diagnose each one blind, score them."""
+def run_rig(rig: str, out: Path, n_cases: int, duration: float, seed: int,
+            plant_config: str = "ep_bench/bench.yaml") -> dict:
+    """Generate the ``rig``'s cases of the plant of ``plant_config`` under ``out``,
+    diagnose each one blind against that bench file, score them."""
     from hydraulics_app.rig_recordings import generate
     from hydraulics_sim.diagnosis import diagnose
 
     key = out / "key" / "answer_key.json"        # the diagnosis below is never given this path
     key.parent.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
-    generate(out, n_cases, duration, seed, key_path=key, variant=rig == "variant")
+    generate(out, n_cases, duration, seed, plant_config, key_path=key, variant=rig == "variant")
     generated = time.monotonic() - started
     diag_dir = out / "diagnoses"
     diag_dir.mkdir(exist_ok=True)
     # the cases this run wrote (a folder used before may hold others)
     recordings = [out / "recordings" / f"{c['case']}.csv" for c in json.loads(key.read_text())["cases"]]
     for i, csv_path in enumerate(recordings):
-        result = diagnose(csv_path, "ep_bench/bench.yaml", effects=[], progress=False)
+        result = diagnose(csv_path, plant_config, effects=[], progress=False)
         (diag_dir / f"{csv_path.stem}.json").write_text(json.dumps(result.summary(), default=float))
         print(f"[{rig} {i + 1}/{len(recordings)}] {csv_path.stem}: {result.outcome['verdict']:<11} "
               f"{','.join(result.outcome['named']) or '-':<40} {result.wall_s:5.1f} s", flush=True)
     figures = score(diag_dir, key)
     (out / "score.json").write_text(json.dumps(figures, indent=1, default=float))
-    _print_rig(rig, figures, duration, generated)
+    _print_rig(rig, figures, duration, generated, load_yaml(plant_config).get("plant", "ep_bench"))
     return figures
 
 
@@ -116,20 +123,31 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--rig", choices=("both", "own", "variant"), default="both",
                         help="own: the project's model as the rig; variant: a rig that is not the model")
+    parser.add_argument("--plant", default="ep_bench",
+                        help="the plant whose rig is recorded (a name from hydraulics_sim.plants.PLANTS; "
+                             "another than ep_bench: its own rig only)")
     parser.add_argument("--out", default="runs/blinded")
     parser.add_argument("--speed-duration", type=float, default=60.0, help="length of the timed recording [s] (0: skip)")
     args = parser.parse_args(argv)
     if args.cases < 1 or not args.duration >= 12:
         parser.error(f"--cases must be at least 1 and --duration at least 12 s (the diagnosis needs a warm-up and "
                      f"a training and a held-out block of 4 s each; got {args.cases}, {args.duration})")
-    from hydraulics_app.rig_recordings import generate
+    from hydraulics_app.rig_recordings import generate, hidden_types
     from hydraulics_sim.diagnosis import diagnose
+    from hydraulics_sim.plants import PLANTS, plant_files
 
-    out = Path(args.out)
+    if args.plant not in PLANTS:
+        parser.error(f"--plant: unknown plant {args.plant!r} (known: {', '.join(sorted(PLANTS))})")
+    plant_config = plant_files(args.plant).bench
+    if args.plant != "ep_bench" and args.rig != "own":
+        if args.rig == "variant":
+            parser.error(f"--rig variant: the variant rig is the EP bench's; the {args.plant} plant has its own only")
+        args.rig = "own"
+    out = Path(args.out) if args.plant == "ep_bench" else Path(args.out) / args.plant
     rigs = ("own", "variant") if args.rig == "both" else (args.rig,)
-    result_json: dict = {"recording_s": args.duration}
+    result_json: dict = {"plant": args.plant, "recording_s": args.duration}
     for rig in rigs:
-        figures = run_rig(rig, out / rig, args.cases, args.duration, args.seed)
+        figures = run_rig(rig, out / rig, args.cases, args.duration, args.seed, plant_config)
         # (a figure with no case to average, e.g. pairs when none was drawn: null, not NaN)
         result_json.update({f"{rig}_{k}": ((round(float(figures[k]), 1) if np.isfinite(figures[k]) else None)
                                            if isinstance(figures[k], float) else figures[k])
@@ -141,14 +159,15 @@ def main(argv: list[str] | None = None) -> int:
         speed_key = out / "key" / "speed_key.json"
         speed_key.parent.mkdir(parents=True, exist_ok=True)
         # one hidden effect, so that the forward selection for a second one runs too
-        speed_case = [{"case": "speed", "effects": {"volumetric_loss": 1.3}, "noise_relative_std": 0.001,
+        hidden = "volumetric_loss" if args.plant == "ep_bench" else hidden_types(load_yaml(plant_config))[0]
+        speed_case = [{"case": "speed", "effects": {hidden: 1.3}, "noise_relative_std": 0.001,
                        "scenario_seed": args.seed + 1000, "noise_seed": args.seed + 1001}]
-        generate(speed_dir, 1, args.speed_duration, args.seed + 1000, key_path=speed_key, progress=False,
-                 cases=speed_case, variant="variant" in rigs)
+        generate(speed_dir, 1, args.speed_duration, args.seed + 1000, plant_config, key_path=speed_key,
+                 progress=False, cases=speed_case, variant="variant" in rigs)
         csv_path = next((speed_dir / "recordings").glob("*.csv"))
-        result = diagnose(csv_path, "ep_bench/bench.yaml", effects=[], progress=False)
+        result = diagnose(csv_path, plant_config, effects=[], progress=False)
         n_candidates = len(result.ranking) - 1
-        print(f"\nspeed: {args.speed_duration:g} s recording at 1 kHz from the {rigs[-1]} rig (hidden volumetric_loss, "
+        print(f"\nspeed: {args.speed_duration:g} s recording at 1 kHz from the {rigs[-1]} rig (hidden {hidden}, "
               f"named: {', '.join(result.outcome['named']) or 'nothing'}), {n_candidates} candidates + "
               f"recalibration: {result.wall_s:.1f} s on {os.cpu_count()} cores (target <= 30 s)")
         result_json.update(speed_recording_s=args.speed_duration, speed_candidates=n_candidates,
