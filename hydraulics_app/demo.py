@@ -241,10 +241,14 @@ def gap_demo(args) -> int:
     report = result.write_report(out / "report")
     print("\n" + result.headline())
     named = result.outcome["named"]
+    right = named[:1] == [hidden]
     print(f"\nhidden effect: {hidden}; the diagnosis named {', '.join(named) or 'nothing'} "
-          f"({'right' if named[:1] == [hidden] else 'not the hidden one'})")
+          f"({'right' if right else 'not the hidden one'})")
     print(f"report: {report}\nsummary: {report.with_name('summary.json')}\n"
           f"recordings: {out / 'rig.csv'}, {out / 'sim'} (bag); {time.monotonic() - started:.0f} s in all")
+    if not right:   # the demonstration failed: a script running it must see that
+        print(f"demo: the diagnosis did not name the hidden effect {hidden} first", file=sys.stderr)
+        return 1
     return 0
 
 

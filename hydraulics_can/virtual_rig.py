@@ -76,8 +76,9 @@ class VirtualRig:
         # commanded voltage: a host stall then cannot freeze the dither at a peak
         self.dither_amplitude = dither_amplitude_v
         self.dither_frequency = dither_frequency_hz
-        if dither_amplitude_v and "valve_voltage" not in plant.command_names:
-            raise ValueError("dither: this plant has no valve_voltage command")
+        self.dither_command = getattr(plant, "dither_command", None)
+        if dither_amplitude_v and self.dither_command is None:
+            raise ValueError("dither: this plant has no valve whose amplifier dithers (dither_command)")
         self.safe_entries = 0
         self._was_safe = True
         # the sensors of the protocol that echo the command applied in the cycle (RIG_SENSORS_5)
@@ -170,9 +171,10 @@ class VirtualRig:
         self._was_safe = self.safe
         command = dict(self.protocol.table.safe_command() if self.safe else self.command)
         if self.dither_amplitude and not self.safe:
-            limits = self.protocol.table.by_name("valve_voltage")
+            name = self.dither_command
+            limits = self.protocol.table.by_name(name)
             dither = self.dither_amplitude * math.sin(2.0 * math.pi * self.dither_frequency * self.cycles * self.period)
-            command["valve_voltage"] = min(max(command["valve_voltage"] + dither, limits.minimum), limits.maximum)
+            command[name] = min(max(command[name] + dither, limits.minimum), limits.maximum)
         self.plant.step(np.array([command[name] for name in self.plant.command_names]), self.period)
         measured = dict(zip(self.plant.sensor_names, self.plant.sensors()))
         measured.update({echo: command[name] for echo, name in self.echoes})
@@ -242,9 +244,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"the {args.plant} plant's commands {list(plant.command_names)} and sensors "
                              f"{list(plant.sensor_names)} are not those of the protocol "
                              f"({list(protocol.signal_of)})")
-        dither = args.dither if args.dither is not None else 5.0 if "valve_voltage" in plant.command_names else 0.0
-        if dither and "valve_voltage" not in plant.command_names:
-            raise ValueError(f"--dither: the {args.plant} plant has no valve_voltage command")
+        dithered = getattr(plant, "dither_command", None)
+        dither = args.dither if args.dither is not None else 5.0 if dithered else 0.0
+        if dither and not dithered:
+            raise ValueError(f"--dither: the {args.plant} plant has no valve whose amplifier dithers")
     except (ConfigError, ProtocolError, ValueError, KeyError, TypeError, OSError) as error:
         print(f"virtual_rig: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
         return 2

@@ -134,9 +134,15 @@ def run_node(make_node: Callable[[], Node], description: str,
     from rclpy.experimental import EventsExecutor
 
     stop_requested = []
+    building = [True]
 
     def request_stop(signum, frame):  # noqa: ARG001 - signal handler signature
         stop_requested.append(signum)  # finish the callback in progress, then leave the loop
+        if building[0]:
+            # nothing runs yet: leave now, not once the node is built (a plant compiling on a
+            # cold numba cache took > 10 s to notice a SIGTERM: test_sim_node's SIGTERM test
+            # after an edit of plants/ had re-keyed the cache)
+            raise SystemExit(0)
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     prog = plain[0].rsplit("/", 1)[-1]
@@ -158,6 +164,7 @@ def run_node(make_node: Callable[[], Node], description: str,
         except Exception as error:  # noqa: BLE001 - configuration errors: say what, no traceback
             print(f"{prog}: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
             return 2
+        building[0] = False
         executor = EventsExecutor()
         executor.add_node(node)
         # everything built so far (rclpy, numpy, scipy, numba, the node) lives as long as

@@ -47,10 +47,10 @@ class PacedPlant:
         self.command_index = [gate.names.index(n) for n in plant.command_names]
         self.dither = None
         if dither is not None and dither[0]:
-            if "valve_voltage" not in plant.command_names:
-                raise ValueError("dither: the plant has no valve_voltage command")
-            self.dither = (float(dither[0]), float(dither[1]), list(plant.command_names).index("valve_voltage"),
-                           dither[2])
+            name = getattr(plant, "dither_command", None)
+            if name is None:
+                raise ValueError("dither: the plant has no valve whose amplifier dithers (dither_command)")
+            self.dither = (float(dither[0]), float(dither[1]), list(plant.command_names).index(name), dither[2])
         self.steps = 0
         self.ticks = 0
         # the plant command of the last step, as applied (the gate's decision, dither included)

@@ -55,7 +55,8 @@ PARAMETERS = {
                                                          "is refused and reported"),
     "diagnostics_period_s": (1.0, "period of the /diagnostics message [s]"),
     "signals": ("", "signal table file; empty: the plant's own (signals.yaml, fixed_pump_line/signals.yaml)"),
-    "dither_amplitude_v": (0.0, "valve amplifier dither added to the commanded valve voltage [V] (0: off)"),
+    "dither_amplitude_v": (0.0, "valve amplifier dither added to the plant's dithered command (the EP bench's "
+                                "valve voltage) [V] (0: off)"),
     "dither_frequency_hz": (100.0, "valve amplifier dither frequency [Hz]"),
 }
 
@@ -73,9 +74,9 @@ class SimNode(Node):
         self.period = 1.0 / float(cfg["rate_hz"])
         dither = None
         if float(cfg["dither_amplitude_v"]):
-            if "valve_voltage" not in plant.command_names:
-                raise ValueError(f"dither_amplitude_v: plant {cfg['plant']!r} has no valve_voltage command")
-            limits = table.by_name("valve_voltage")
+            if getattr(plant, "dither_command", None) is None:
+                raise ValueError(f"dither_amplitude_v: plant {cfg['plant']!r} has no valve whose amplifier dithers")
+            limits = table.by_name(plant.dither_command)
             dither = (float(cfg["dither_amplitude_v"]), float(cfg["dither_frequency_hz"]),
                       (limits.minimum, limits.maximum))
         self.paced = PacedPlant(plant, CommandGate(table, float(cfg["command_timeout_s"])), self.period, dither)

@@ -145,7 +145,7 @@ def test_the_virtual_rig_runs_it_on_its_own_protocol_and_refuses_what_it_lacks()
 
     command = [sys.executable, "-m", "hydraulics_can.virtual_rig", "--interface", "virtual", "--channel",
                "fixed_pump_line_cli", "--plant", "fixed_pump_line"]
-    for extra, why in ((["--dither", "2"], "no valve_voltage command"), (["--effects", "valve_deadband"],
+    for extra, why in ((["--dither", "2"], "no valve whose amplifier dithers"), (["--effects", "valve_deadband"],
                                                                          "not effects of the fixed pump line")):
         refused = subprocess.run(command + extra, capture_output=True, text=True, timeout=120)
         assert refused.returncode == 2 and why in refused.stderr, refused.stderr

@@ -23,6 +23,7 @@ class RecordingPlant:
     """Steps = commands recorded; its sensor reading is its step count."""
 
     command_names = ("valve_voltage", "enable")
+    dither_command = "valve_voltage"   # the valve amplifier dithers its voltage
     sensor_names = ("steps",)
 
     def __init__(self) -> None:

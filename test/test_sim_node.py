@@ -101,6 +101,19 @@ def test_sim_node_stops_cleanly_on_sigterm():
         assert sim.stop(signal.SIGTERM) == 0, sim.output
 
 
+def test_a_sim_node_compiling_its_plant_stops_at_once_on_sigterm(tmp_path):
+    """On a cold numba cache (a fresh clone, or an edit of plants/) the EP plant compiles
+    for tens of seconds while the node is built; a SIGTERM then must end the process at
+    once with status 0, not once the build is done (it took over 10 s: the stop request
+    was only noted for the executor loop, which had not begun)."""
+    import time
+    with NodeProcess("sim_node", env={"NUMBA_CACHE_DIR": str(tmp_path)}) as sim:
+        time.sleep(2.0)
+        assert sim.alive(), sim.output
+        assert sim.stop(signal.SIGTERM) == 0, sim.output
+        assert "plant ep_bench at" not in sim.output   # it was still being built
+
+
 def test_sim_node_refuses_a_wrong_config():
     sim = NodeProcess("sim_node", params={"plant": "no_such_plant"})
     assert sim.process.wait(timeout=20) != 0

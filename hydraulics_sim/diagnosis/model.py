@@ -24,6 +24,8 @@ class DiagnosisModel:
         required_sensors: signals without which a recording cannot be judged.
         sensor_names: the measurable outputs (signal-table names), in the order of
             :meth:`output_columns` and :meth:`sensor_ranges`.
+        pressure_signal: the plant's main pressure (the regime map's axis, the mean pressure
+            of the worst windows); None: none.
         alignment_signal: the signal the global command-to-sensor lag is read from when
             recorded (the best-known dynamics, moved by no effect); None: all signals.
         excitation: (command, least std) pairs: a recording in which none of them moves
@@ -45,6 +47,7 @@ class DiagnosisModel:
     required_sensors: tuple[str, ...] = ()
     sensor_names: tuple[str, ...]
     alignment_signal: str | None = None
+    pressure_signal: str | None = None
     excitation: tuple[tuple[str, float], ...] = ()
     physics: Mapping[str, float]
     parameter_index: Mapping[str, int]

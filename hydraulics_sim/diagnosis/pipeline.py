@@ -277,7 +277,8 @@ def noise_floor(b: Baseline, seed: int) -> None:
 def locate(b: Baseline) -> dict:
     """Stage *locate* (WHERE): the gap by signal, operating regime, frequency band and time window."""
     loc = where.locate(b.prepared.signals, b.rig, b.nominal[b.sim_slice], b.inputs, b.scale, b.noise,
-                       b.prepared.dt, b.split.window >= 0, b.model.regimes, b.model.inputs, b.units)
+                       b.prepared.dt, b.split.window >= 0, b.model.regimes, b.model.inputs, b.units,
+                       pressure_signal=b.model.pressure_signal)
     for w in loc["windows"]:
         w["start_s"] = float(b.time_axis[w["start_index"]])
         w["end_s"] = w["start_s"] + 0.5
@@ -840,7 +841,8 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/b
     traces = {"time": b.time_axis, "rig": b.rig, "nominal": b.nominal[b.sim_slice], "inputs": b.inputs,
               "held_out_mask": np.isin(b.split.window, b.split.held_out), "scale": b.scale,
               "where_spectrum": loc["spectrum"],
-              "map_axis": b.model.map_axis({name: b.rig[:, j] for j, name in enumerate(b.prepared.signals)})}
+              "map_axis": b.model.map_axis({name: b.rig[:, j] for j, name in enumerate(b.prepared.signals)}),
+              "pressure_signal": b.model.pressure_signal}
     if far.after is not None:
         traces["after"] = far.after
     sp = b.split

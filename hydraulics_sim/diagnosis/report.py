@@ -1,7 +1,7 @@
 """The diagnosis as an HTML report (plots embedded, one file) and a JSON summary.
 
 Plots: rig vs sim before and after over the held-out block with the largest
-gap, per-signal gap before/after, the residual map over pump pressure x
+gap, per-signal gap before/after, the residual map over the plant's pressure x
 displacement, residual spectra against the noise floor; tables: ranking with
 held-out figures and bootstrap ranges, forward selection, regimes, bands and
 time windows.
@@ -89,11 +89,13 @@ def _gap_bars(d) -> str:
 
 
 def _regime_map(d) -> str:
-    """The residual density over pump pressure and the plant's second map variable
+    """The residual density over the plant's main pressure (``traces["pressure_signal"]``:
+    :attr:`DiagnosisModel.pressure_signal`) and its second map variable
     (``traces["map_axis"]``: :meth:`DiagnosisModel.map_axis`); none without either."""
     import matplotlib.pyplot as plt
     tr = d.traces
-    if tr.get("map_axis") is None or "pump_pressure" not in d.signals:
+    pressure = tr.get("pressure_signal")
+    if tr.get("map_axis") is None or pressure not in d.signals:
         return "<p>(no regime map for this plant or recording)</p>"
     values, label, edges = tr["map_axis"]
     keep = tr["time"] >= d.split["warmup_s"]
@@ -101,7 +103,7 @@ def _regime_map(d) -> str:
     resid = ((rig - tr["nominal"][keep]) / tr["scale"]) ** 2
     noise = np.array([(d.noise[s] / tr["scale"][j]) ** 2 for j, s in enumerate(d.signals)])
     excess = np.mean(resid - noise, axis=1)
-    p = rig[:, d.signals.index("pump_pressure")] / 1e5
+    p = rig[:, d.signals.index(pressure)] / 1e5
     x = values[keep]
     pe = np.linspace(0, max(p.max(), 1.0), 9)
     total, _, _ = np.histogram2d(p, x, [pe, edges], weights=excess)
@@ -111,7 +113,7 @@ def _regime_map(d) -> str:
     im = ax.pcolormesh(edges, pe, density, cmap="magma_r", shading="flat")
     fig.colorbar(im, ax=ax, label="residual density (1 = average)")
     ax.set_xlabel(label)
-    ax.set_ylabel("pump pressure [bar]")
+    ax.set_ylabel(f"{pressure.replace('_', ' ')} [bar]")
     ax.set_title("where the nominal sim departs (noise removed)", fontsize=9)
     return _png(fig)
 
@@ -198,7 +200,7 @@ def write_report(d, out_dir: Path) -> Path:
                             ("coherence", "coherence")]),
              "<h2>Where: time windows that contribute most</h2>",
              _table(d.where["windows"], [("start_s", "from [s]"), ("end_s", "to [s]"), ("share", "share of residual"),
-                                         ("worst_signal", "worst signal"), ("pump_pressure_bar", "mean pressure [bar]")]),
+                                         ("worst_signal", "worst signal"), ("pressure_bar", "mean pressure [bar]")]),
              "<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in d.notes) +
              f"<li>time offset {1e3 * d.alignment.offset_s:+.2f} ms (from {html.escape(d.alignment.signal)})</li>"
              f"<li>signals not in the recording: {html.escape(', '.join(d.unused_signals) or 'none')}</li>"

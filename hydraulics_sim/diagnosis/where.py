@@ -28,7 +28,8 @@ def smooth(x: np.ndarray, n: int) -> np.ndarray:
 
 def locate(signals: tuple[str, ...], rig: np.ndarray, sim: np.ndarray, inputs: np.ndarray, scale: np.ndarray,
            noise: np.ndarray, dt: float, keep: np.ndarray, regimes: Callable[..., dict[str, np.ndarray]],
-           input_names: tuple[str, ...], units: dict[str, str], window_s: float = 0.5, top_windows: int = 5) -> dict:
+           input_names: tuple[str, ...], units: dict[str, str], window_s: float = 0.5, top_windows: int = 5,
+           pressure_signal: str | None = None) -> dict:
     """The WHERE answer for aligned ``rig`` and ``sim`` (N, n_signals) and the commands
     ``inputs`` (N, len(input_names)) that produced them; ``keep`` masks out the warm-up.
     ``regimes(rig_by_signal, inputs, dt)``: the plant's operating-regime labels
@@ -104,8 +105,8 @@ def locate(signals: tuple[str, ...], rig: np.ndarray, sim: np.ndarray, inputs: n
         g = np.mean(resid[sl] ** 2, axis=0) - noise_n ** 2
         row = {"start_index": int(times[i]), "share": float(per_window[i] / (total * excess.size)),
                "worst_signal": signals[int(np.argmax(g))]}
-        if "pump_pressure" in signals:
-            row["pump_pressure_bar"] = float(np.mean(rig[sl, signals.index("pump_pressure")]) / 1e5)
+        if pressure_signal in signals:   # the plant's main pressure (DiagnosisModel.pressure_signal)
+            row["pressure_bar"] = float(np.mean(rig[sl, signals.index(pressure_signal)]) / 1e5)
         window_rows.append(row)
     return {"per_signal": per_signal, "regimes": regime_rows, "bands": band_rows, "windows": window_rows,
             "spectrum": {"f_hz": f, "excess_psd": excess_psd, "psd": psd, "floor": floor}}

@@ -22,6 +22,7 @@ class Plant(Protocol):
 
     sensor_names: tuple[str, ...]   # order of :meth:`sensors`, names from the signal table
     command_names: tuple[str, ...]  # order of the ``command`` argument of :meth:`step`
+    dither_command: str | None      # the command a valve amplifier dithers (None: no such valve)
 
     def reset(self) -> None: ...
     def step(self, command: np.ndarray, dt: float) -> None: ...

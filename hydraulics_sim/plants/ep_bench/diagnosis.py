@@ -57,6 +57,7 @@ class EPBenchDiagnosis(DiagnosisModel):
     # the coil current's RL dynamics (seed 002 (11)) are the best-known part of the model
     # and no hydraulic effect moves them
     alignment_signal = "coil_current"
+    pressure_signal = "pump_pressure"
     excitation = (("valve_voltage", 1e-3), ("load_valve_opening", 1e-4))
     parameter_index = P
     effects = {name: cls for name, cls in EFFECTS.items() if cls.kind == "model"}

@@ -20,6 +20,7 @@ class EPBenchPlant:
     """
 
     command_names = INPUTS
+    dither_command = "valve_voltage"   # the proportional valve's amplifier dithers its voltage
 
     def __init__(self, params: dict) -> None:
         self.bench = Bench.from_mapping(params, "plant_config")

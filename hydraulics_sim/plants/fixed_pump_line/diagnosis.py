@@ -24,6 +24,7 @@ class FixedPumpLineDiagnosis(DiagnosisModel):
     required_sensors = ("pump_pressure",)
     sensor_names = model.OUTPUTS
     alignment_signal = "drive_speed"   # the drive's lag: no hydraulic effect but the droop moves it
+    pressure_signal = "pump_pressure"
     excitation = (("load_valve_opening", 1e-4), ("drive_speed_setpoint", 1e-3))
     parameter_index = model.P
     effects = model.EFFECTS

@@ -44,6 +44,7 @@ class FixedPumpLine:
 
     sensor_names = model.OUTPUTS
     command_names = model.INPUTS
+    dither_command = None   # no proportional valve
 
     def __init__(self, params: dict) -> None:
         self.bench = FixedPumpBench.from_mapping(params, "plant_config")
