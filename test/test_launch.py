@@ -165,6 +165,34 @@ def test_a_real_time_hil_recording_over_can_diagnosed_against_its_own_bench_file
     assert any("on the rig's cycle count" in note for note in diagnosis.notes), diagnosis.notes
 
 
+@pytest.mark.slow
+def test_the_real_time_hil_loop_names_the_hidden_effect(tmp_path):
+    """Issue 25 item 7, what ``./hil demo --realtime`` does: ``./hil launch hil-virtual
+    --realtime 50 --loop-timeout 0.1`` on the demo's 26 s scenario, the virtual rig with the
+    bench file's effects plus entrained air and sensor noise (the diagnosis is not told of
+    the air), over udp_multicast CAN and DDS; bag_to_csv, then the diagnosis against the
+    bench file names entrained_air first. (The rig is the project's own model: this checks
+    the real-time recording path, not the diagnosis on a foreign rig.)"""
+    import yaml
+
+    from hydraulics_hil.csvio import bag_to_table, write_csv
+    from hydraulics_sim.diagnosis import diagnose
+
+    bench = yaml.safe_load((ROOT / "config" / "ep_bench" / "bench.yaml").read_text())
+    effects = ",".join([*bench["enabled_effects"], "entrained_air", "sensor_noise"])
+    bag = tmp_path / "hil_run"
+    group = f"239.75.{np.random.default_rng().integers(1, 250)}.{np.random.default_rng().integers(1, 250)}"
+    result = launch("hil-virtual", "--interface", "udp_multicast", "--channel", group, "--bag", str(bag),
+                    "--scenario", "scenario_gap_demo.yaml", "--duration", "29", "--rig-effects", effects,
+                    "--realtime", "50", "--loop-timeout", "0.1", timeout=180.0)
+    assert result.returncode == 0, result.stdout + result.stderr
+    columns = bag_to_table(bag)
+    write_csv(columns, tmp_path / "rig.csv")
+    diagnosis = diagnose(tmp_path / "rig.csv", progress=False, time_base="index")
+    assert diagnosis.outcome["verdict"] == "effect", diagnosis.headline()
+    assert diagnosis.outcome["named"][:1] == ["entrained_air"], diagnosis.headline()
+
+
 def test_loop_timeout_sets_every_watchdog_of_the_loop_and_only_there():
     """``--loop-timeout 0.1``: the rig's command and host timeouts, the bridge's command and
     heartbeat timeouts, the controller's sensor timeout, after each node's own arguments
