@@ -159,3 +159,51 @@ def test_diagnose_reads_a_line_recording_with_the_plants_own_signal_table(raw, t
     out = capsys.readouterr().out
     assert status == 0 and "WHICH: pump_leakage" in out, out
     assert (tmp_path / "report" / "report.html").stat().st_size > 10_000
+
+
+def test_two_effects_the_recording_cannot_tell_apart_get_the_regime_that_would(raw, monkeypatch):
+    """An ambiguous verdict says where the two explanations would part (issue 25 item 4):
+    both replayed at their fitted sizes, the signal and operating regime where they differ
+    most in units of the sensor noise. On the line, pump leakage (C_l p) and the drive's
+    speed droop (k_d D p / 2 pi) both take flow in proportion to the pressure; they part
+    where the pressure is high and in the shaft speed, which only the droop moves. (The
+    verdict is made ambiguous here: on this recording the diagnosis tells them apart.)"""
+    from hydraulics_sim.diagnosis import pipeline
+
+    decide = pipeline._decide
+
+    def ambiguous(ranking, total, effects):
+        decide(ranking, total, effects)
+        return ({"verdict": "ambiguous", "named": [ranking[0]["candidate"]], "text": "forced ambiguous"},
+                [ranking[0]["candidate"]])
+
+    monkeypatch.setattr(pipeline, "_decide", ambiguous)
+    result = diagnose(recording(raw, {"drive_speed_droop": 1.75}, seed=3), "fixed_pump_line/bench.yaml",
+                      progress=False)
+    separate = result.outcome.get("separate")
+    assert separate is not None, result.outcome
+    assert set(separate["effects"]) == {"drive_speed_droop", "pump_leakage"}, separate
+    regime = separate["regime"]
+    assert regime["noise_multiple"] > 3.0, separate           # far apart where they part
+    assert regime["signal"] == "drive_speed", separate        # only the droop moves the shaft
+    assert regime["variable"] == "line pressure" and regime["regime"] in ("150 bar to 250 bar", "relief open"), separate
+    assert separate["text"] in result.outcome["text"]
+
+
+def test_an_ambiguous_joint_fit_gets_the_regime_that_would_tell_them_apart(raw, monkeypatch):
+    """The same for the joint stage (each effect fitted with the nominal values): pump
+    leakage hidden on a rig whose bulk modulus and discharge coefficient are off; with the
+    ambiguity margin at 100 % every runner-up is "not told apart". Leakage and droop part
+    at high line pressure, where both take most flow."""
+    from hydraulics_sim.diagnosis import pipeline
+
+    monkeypatch.setattr(pipeline, "AMBIGUOUS_MARGIN", 1.0)
+    factors = {"bulk_modulus_pa": 1.06, "discharge_coefficient": 0.97}
+    result = diagnose(recording(raw, {"pump_leakage": 1.6}, seed=7, nominal_factors=factors),
+                      "fixed_pump_line/bench.yaml", progress=False)
+    assert result.outcome["verdict"] == "ambiguous" and "each with the nominal values" in result.outcome["text"]
+    separate = result.outcome["separate"]
+    assert separate["effects"] == ["pump_leakage", "drive_speed_droop"], separate
+    regime = separate["regime"]
+    assert regime["noise_multiple"] > 3.0, separate
+    assert regime["variable"] == "line pressure" and regime["regime"] in ("150 bar to 250 bar", "relief open"), separate

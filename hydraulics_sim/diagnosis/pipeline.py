@@ -417,6 +417,12 @@ def select(b: Baseline, gap: Gap, fits: Fits, progress: bool) -> Selection:
     ripple: 27 % each alone, 5-95 % from 19 and 8 %)."""
     scorer, sp, effect_list, ranking, all_fits = b.scorer, b.split, b.effects, fits.ranking, fits.by_name
     outcome, chosen = _decide(ranking, gap.total, effect_list)
+    if outcome["verdict"] == "ambiguous":
+        pair = [next((c for c in effect_list if c.name == r["candidate"]), None) for r in ranking[:2]]
+        if all(pair):   # two effects (not a delay or the recalibration): where their replays part
+            params = np.stack([b.evaluator.params({c: all_fits[c.name].best.settings[c.name]}) for c in pair])
+            outcome["separate"] = separating_excitation(b, [c.name for c in pair], params)
+            outcome["text"] += "; " + outcome["separate"]["text"]
     pair_rows: list[dict] = []
     best_pair = None
     partial = (outcome["verdict"] in ("unexplained", "ambiguous") and ranking[0]["candidate"] != cand.RECALIBRATE
@@ -613,7 +619,19 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
         outcome.update(verdict="ambiguous", named=[c.name],
                        text=f"{c.name} or {rows[1]['effect']}, each with the nominal values recalibrated within "
                             f"their tolerances: both remove about {best['held_out_reduction_pct']:.0f} % of the "
-                            f"held-out gap; this recording does not tell them apart (record more varied excitation)")
+                            f"held-out gap; this recording does not tell them apart")
+        pair = [r for r in rows[:2] if isinstance(r.get("candidate"), cand.Candidate)
+                and not isinstance(r["candidate"], cand.DelayCandidate)]
+        if len(pair) == 2:   # two effects, each with its nominal values: where their replays part
+            params = []
+            for r in pair:
+                p = _with_nominal(b, r["parameters"][cand.RECALIBRATE])
+                r["candidate"].apply(p, r["scale"])
+                params.append(p)
+            outcome["separate"] = separating_excitation(b, [r["effect"] for r in pair], np.stack(params))
+            outcome["text"] += "; " + outcome["separate"]["text"]
+        else:
+            outcome["text"] += " (record more varied excitation)"
     return Selection(outcome=outcome, named=[c.name], pairs=selection.pairs, best_pair=None,
                      joint={"candidate": c, "scale": best["scale"], "parameters": dict(best["parameters"])})
 
@@ -727,6 +745,45 @@ def channel_delays(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> S
                                             "channel_gap_after_pct": 100 * g1} for c, x, g0, g1 in found})
     return replace(selection, outcome=outcome, named=named, delays=[(c, x) for c, x, *_ in found],
                    before_delays=selection)
+
+
+def separating_excitation(b: Baseline, names: list[str], params: np.ndarray) -> dict:
+    """Where two explanations this recording does not tell apart would part: both replayed
+    (``params``: their two parameter vectors, each effect at its fitted size), their
+    difference per signal in units of that signal's sensor noise, over the whole recording
+    and in each of the plant's operating regimes (:meth:`DiagnosisModel.regimes`). The
+    regime where they differ most is what to record more of; if they differ by less than
+    the noise everywhere, no stretch of this recording separates them."""
+    sims = b.evaluator.simulate(params)[:, b.sim_slice]
+    keep = b.split.window >= 0                      # past the warm-up
+    signals = b.prepared.signals
+    ratio = (sims[0] - sims[1]) / np.maximum(b.noise, 1e-9 * b.scale)   # [noise std]
+    overall = np.sqrt(np.mean(ratio[keep] ** 2, axis=0))
+    labels = b.model.regimes({s: b.rig[:, j] for j, s in enumerate(signals)}, b.inputs, b.prepared.dt)
+    best = None
+    for variable, lab in labels.items():
+        for value in dict.fromkeys(lab[keep]):
+            mask = keep & (lab == value)
+            if mask.mean() < where.MIN_FRACTION:
+                continue
+            rms = np.sqrt(np.mean(ratio[mask] ** 2, axis=0))
+            j = int(np.argmax(rms))
+            if best is None or rms[j] > best["noise_multiple"]:
+                best = {"variable": variable, "regime": str(value), "signal": signals[j],
+                        "noise_multiple": float(rms[j]), "fraction": float(mask.sum() / keep.sum())}
+    j = int(np.argmax(overall))
+    out = {"effects": list(names), "signal": signals[j], "noise_multiple": float(overall[j]),
+           "regime": best}
+    if best is None or best["noise_multiple"] < 1.0:
+        out["text"] = (f"their replays differ by at most {max(overall[j], best['noise_multiple'] if best else 0):.2f}x "
+                       f"the sensor noise on any signal in any regime of this recording: none of it separates "
+                       f"them; record others (a wider range of pressure, speed and load, faster steps)")
+    else:
+        out["text"] = (f"they differ most in {best['signal']} where {best['variable']} = {best['regime']} "
+                       f"({best['noise_multiple']:.1f}x the sensor noise there, {100 * best['fraction']:.0f} % "
+                       f"of this recording; {overall[j]:.1f}x over all of it, in {signals[j]}): record more "
+                       f"of that regime to tell them apart")
+    return out
 
 
 def _named_replay(b: Baseline, fits: Fits, selection: Selection) -> tuple[np.ndarray | None, dict]:
@@ -846,10 +903,13 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/b
     if far.after is not None:
         traces["after"] = far.after
     sp = b.split
+    outcome = {**selection.outcome, "pairs": selection.pairs}
+    if outcome["verdict"] != "ambiguous" and "separate" in outcome:   # a later stage settled it
+        outcome["text"] = outcome["text"].replace("; " + outcome.pop("separate")["text"], "")
     return Diagnosis(source=source, config=str(config), duration_s=float(b.prepared.time[-1]), dt=b.prepared.dt,
                      signals=b.prepared.signals, unused_signals=b.prepared.unused, alignment=b.alignment,
                      noise={s: float(v) for s, v in zip(b.prepared.signals, b.noise)}, where=loc,
-                     ranking=fits.ranking, outcome={**selection.outcome, "pairs": selection.pairs},
+                     ranking=fits.ranking, outcome=outcome,
                      how_far=far.figures, notes=notes, wall_s=_time.monotonic() - started,
                      split={"block_s": block_s, "window_s": window_s, "warmup_s": warmup_s,
                             "train_windows": int(sp.train.size), "held_out_windows": int(sp.held_out.size),
