@@ -483,40 +483,12 @@ def select(b: Baseline, gap: Gap, fits: Fits, progress: bool) -> Selection:
     return Selection(outcome=outcome, named=chosen, pairs=pair_rows, best_pair=best_pair)
 
 
-def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0, progress: bool = True) -> Selection:
-    """Stage *joint* (WHICH, third part): a real rig never matches its datasheet, so the
-    gap may hold an effect and nominal values off within their tolerances at once. Where
-    the verdict leaves a significant held-out gap (unexplained, recalibrate, ambiguous, or
-    one effect that leaves more than GAP_SIGNIFICANT), each of the JOINT_TOP best effects
-    is fitted together with the nominal values (its scale one more coordinate of the
-    recalibration's search, from the bench file's values and the effect's size alone;
-    started from the recalibration alone, the search stayed near values that fitted the
-    training blocks without the effect and did worse held out than the effect alone). The best is named when it
-    removes MIN_REDUCTION of the gap (robustly: MIN_REDUCTION_LOW at the 5 % point of its
-    bootstrap), wins the model selection against each simpler model (its held-out gap
-    times 1 + JOINT_COMPLEXITY below the recalibration alone, the effect alone and the
-    verdict so far), at SECOND_MIN_SCALE or more of the bench file's size; and the
-    runner-up is not within AMBIGUOUS_MARGIN of it. The effects tried are those that do
-    best on top of the recalibrated nominal values (:func:`_screen_on_recalibration`).
-    A joint fit whose effect ends negligible is a recalibration, and becomes the verdict
-    when it beats the one so far."""
-
-    verdict, scorer, sp, recal = selection.outcome["verdict"], b.scorer, b.split, fits.recalibration
+def _joint_rows(b: Baseline, gap: Gap, fits: Fits, progress: bool) -> list[dict]:
+    """Stage *joint*'s fits: the JOINT_TOP effects that do best on top of the recalibrated
+    nominal values, each fitted together with them (and its shape polished), plus each
+    channel's delay read against the recalibrated replay; sorted by held-out gap."""
+    scorer, sp, recal = b.scorer, b.split, fits.recalibration
     held = lambda sse: float(scorer.total(scorer.gaps(sse, sp.held_out)))   # noqa: E731
-    if verdict in ("effect", "ambiguous") and selection.named and any(c.name == selection.named[0] for c in b.effects):
-        # (ambiguous: the gap its first candidate leaves; from the nominal gap, a joint fit that
-        # ended a recalibration turned "volumetric_loss or recalibrate_nominal, 60 % vs 59 %"
-        # into "recalibrate" on the variant rig's 60 s speed case)
-        so_far = held(fits.by_name[selection.named[0]].best.sse)
-    elif verdict == "recalibrate":
-        so_far = held(recal.best.sse)
-    elif verdict in ("unexplained", "ambiguous"):
-        so_far = gap.total
-    else:
-        return selection
-    recal_gap = held(recal.best.sse)
-    if so_far <= GAP_SIGNIFICANT or recal_gap <= GAP_SIGNIFICANT:
-        return selection
     b.evaluator.progress.close()
     n_screen = sum(len(cand._grid(c)) for c in b.effects)
     n_shapes = max((len(c.shapes) for c in b.effects), default=0) if JOINT_SHAPES else 0
@@ -556,6 +528,44 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
                      "at_bound": dict(fitted.at_bound)})
     rows += _delays_on_recalibration(b, gap, recal, fits)
     rows.sort(key=lambda r: r["held_out_gap_pct"])
+    return rows
+
+
+def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0, progress: bool = True) -> Selection:
+    """Stage *joint* (WHICH, third part): a real rig never matches its datasheet, so the
+    gap may hold an effect and nominal values off within their tolerances at once. Where
+    the verdict leaves a significant held-out gap (unexplained, recalibrate, ambiguous, or
+    one effect that leaves more than GAP_SIGNIFICANT), each of the JOINT_TOP best effects
+    is fitted together with the nominal values (its scale one more coordinate of the
+    recalibration's search, from the bench file's values and the effect's size alone;
+    started from the recalibration alone, the search stayed near values that fitted the
+    training blocks without the effect and did worse held out than the effect alone). The best is named when it
+    removes MIN_REDUCTION of the gap (robustly: MIN_REDUCTION_LOW at the 5 % point of its
+    bootstrap), wins the model selection against each simpler model (its held-out gap
+    times 1 + JOINT_COMPLEXITY below the recalibration alone, the effect alone and the
+    verdict so far), at SECOND_MIN_SCALE or more of the bench file's size; and the
+    runner-up is not within AMBIGUOUS_MARGIN of it. The effects tried are those that do
+    best on top of the recalibrated nominal values (:func:`_screen_on_recalibration`).
+    A joint fit whose effect ends negligible is a recalibration, and becomes the verdict
+    when it beats the one so far."""
+
+    verdict, scorer, sp, recal = selection.outcome["verdict"], b.scorer, b.split, fits.recalibration
+    held = lambda sse: float(scorer.total(scorer.gaps(sse, sp.held_out)))   # noqa: E731
+    if verdict in ("effect", "ambiguous") and selection.named and any(c.name == selection.named[0] for c in b.effects):
+        # (ambiguous: the gap its first candidate leaves; from the nominal gap, a joint fit that
+        # ended a recalibration turned "volumetric_loss or recalibrate_nominal, 60 % vs 59 %"
+        # into "recalibrate" on the variant rig's 60 s speed case)
+        so_far = held(fits.by_name[selection.named[0]].best.sse)
+    elif verdict == "recalibrate":
+        so_far = held(recal.best.sse)
+    elif verdict in ("unexplained", "ambiguous"):
+        so_far = gap.total
+    else:
+        return selection
+    recal_gap = held(recal.best.sse)
+    if so_far <= GAP_SIGNIFICANT or recal_gap <= GAP_SIGNIFICANT:
+        return selection
+    rows = _joint_rows(b, gap, fits, progress)
     outcome = dict(selection.outcome, joint=[{k: v for k, v in r.items() if k not in ("sse", "candidate")}
                                              for r in rows])
     # a joint fit whose effect ended negligible is a recalibration alone (one that searched
