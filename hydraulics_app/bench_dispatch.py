@@ -11,6 +11,7 @@ BENCHMARKS = {
     "can": ("hydraulics_app.benchmarks.can", "CAN bridge under load on udp_multicast: frames/s, loss, CAN-to-topic latency, CPU"),
     "recorder": ("hydraulics_app.benchmarks.recorder", "recorder over a long 1 kHz run: lost samples, parts, size (default 600 s)"),
     "faults": ("hydraulics_app.benchmarks.faults", "fault injection on running nodes: time to the safe state, p99 (CPU hog)"),
+    "espcs": ("hydraulics_app.benchmarks.espcs", "servo pump (seed 001) pressure control: PID vs compound, nominal and worn pump"),
     "diagnosis": ("hydraulics_app.benchmarks.diagnosis", "blinded gap diagnosis: recordings with hidden effects, accuracy, shrink, speed"),
 }
 

@@ -214,10 +214,11 @@ def _envelope_loss(dp, omega):
 
 
 @nb.njit(**JIT)
-def substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, decay_d, decay_q, out):
-    """Advance ``y`` by ``h`` [s] (module docstring); ``decay_d, decay_q``: ``exp(-R h /
-    L)`` of each axis. ``out[9], out[10]`` get the pump's net flow into port A [m^3/s] and
+def substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, k, out):
+    """Advance ``y`` by ``h`` [s] (module docstring); ``k``: the step's constants
+    (:func:`step`). ``out[9], out[10]`` get the pump's net flow into port A [m^3/s] and
     the motor torque [N m]."""
+    decay_d, decay_q, kp_s, ki_s, k_o, k_sv = k
     n_p, R, L_d, L_q, psi_f = p[0], p[1], p[2], p[3], p[4]
     J, D_m, i_max, u_max = p[5], p[6], p[7], p[8]
     w_s, w_c, w_max = p[9], p[10], p[11]
@@ -230,7 +231,6 @@ def substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, decay
     torque_load = D * (p_a - p_b)
 
     # --- the servo drive and the motor (sec. 3.1, Eqs. (1)-(4)) ---
-    k_t = 1.5 * n_p * psi_f
     w_e = n_p * omega
     if enable < 0.5:
         y[2] = 0.0
@@ -243,8 +243,6 @@ def substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, decay
         fluct = p[43] * abs(torque_load) + p[44] * abs(omega)      # sec. 4.2.1
         if fluct != 0.0:
             target += fluct * math.sin(y[1])
-        kp_s = J * w_s / k_t
-        ki_s = kp_s * w_s / 4.0
         e = target - omega
         i_ref = kp_s * e + ki_s * y[4]
         if (i_ref < i_max or e < 0.0) and (i_ref > -i_max or e > 0.0):
@@ -273,11 +271,10 @@ def substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, decay
     y[1] = (y[1] + h * omega) % (2.0 * math.pi)
 
     # --- flows (sec. 3.2, 3.5) at the substep's start pressures ---
-    k_o = p[19] * p[18] * math.sqrt(2.0 / rho)
     p_tr = p[20]
     q_o1, g_o1 = _orifice(p_a - p_1, k_o, p_tr)           # 13.1: port A -> chamber 1
     q_o2, g_o2 = _orifice(p_2 - p_b, k_o, p_tr)           # 13.2: chamber 2 -> port B
-    q_sv, g_sv = _orifice(p_b - p_l, p[19] * p[35] * math.sqrt(2.0 / rho), p_tr)   # 5.2: B -> L
+    q_sv, g_sv = _orifice(p_b - p_l, k_sv, p_tr)   # 5.2: B -> L
     q_pump = D * omega
     dp_ab = p_a - p_b
     loss = 0.0
@@ -335,35 +332,37 @@ def substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, decay
     q_2 = q_int - C_ep * p_2 - q_o2 + a_2 * v
     q_b = q_o2 - q_net - leak_b - q_sv + cv_b - rv_b
     q_low = leak_a + leak_b + q_sv - cv_a - cv_b + rv_a + rv_b
-    m_a = V_port / beta / h + g_o1 + g_ab + g_al
-    m_1 = V_1 / beta / h + g_o1 + C_ip + C_ep
-    m_2 = V_2 / beta / h + C_ip + g_o2 + C_ep
-    m_b = V_port / beta / h + g_o2 + g_ab + g_bl
+    bh = 1.0 / (beta * h)
+    m_a = V_port * bh + g_o1 + g_ab + g_al
+    m_1 = V_1 * bh + g_o1 + C_ip + C_ep
+    m_2 = V_2 * bh + C_ip + g_o2 + C_ep
+    m_b = V_port * bh + g_o2 + g_ab + g_bl
     m_l = c_l / h + g_al + g_bl
     # chamber 1: d1 = (q_1 + g_o1 dA + C_ip d2) / m_1; into chamber 2's row:
-    s_2 = m_2 - C_ip * C_ip / m_1
-    a2_0 = (q_2 + C_ip * q_1 / m_1) / s_2            # d2 = a2_0 + a2_a dA + a2_b dB
-    a2_a = C_ip * g_o1 / m_1 / s_2
-    a2_b = g_o2 / s_2
-    a1_0 = (q_1 + C_ip * a2_0) / m_1                  # d1 = a1_0 + a1_a dA + a1_b dB
-    a1_a = (g_o1 + C_ip * a2_a) / m_1
-    a1_b = C_ip * a2_b / m_1
+    i_1, i_l = 1.0 / m_1, 1.0 / m_l
+    i_2 = 1.0 / (m_2 - C_ip * C_ip * i_1)
+    a2_0 = (q_2 + C_ip * q_1 * i_1) * i_2             # d2 = a2_0 + a2_a dA + a2_b dB
+    a2_a = C_ip * g_o1 * i_1 * i_2
+    a2_b = g_o2 * i_2
+    a1_0 = (q_1 + C_ip * a2_0) * i_1                  # d1 = a1_0 + a1_a dA + a1_b dB
+    a1_a = (g_o1 + C_ip * a2_a) * i_1
+    a1_b = C_ip * a2_b * i_1
     # low side: dL = (q_low + g_al dA + g_bl dB) / m_l
     # port A: m_a dA - g_o1 d1 - g_ab dB - g_al dL = q_a; port B likewise
-    k_aa = m_a - g_o1 * a1_a - g_al * g_al / m_l
-    k_ab = -g_ab - g_o1 * a1_b - g_al * g_bl / m_l
-    r_a = q_a + g_o1 * a1_0 + g_al * q_low / m_l
-    k_ba = -g_ab - g_o2 * a2_a - g_bl * g_al / m_l
-    k_bb = m_b - g_o2 * a2_b - g_bl * g_bl / m_l
-    r_b = q_b + g_o2 * a2_0 + g_bl * q_low / m_l
-    det = k_aa * k_bb - k_ab * k_ba
-    d_a = (r_a * k_bb - k_ab * r_b) / det
-    d_b = (k_aa * r_b - k_ba * r_a) / det
+    k_aa = m_a - g_o1 * a1_a - g_al * g_al * i_l
+    k_ab = -g_ab - g_o1 * a1_b - g_al * g_bl * i_l
+    r_a = q_a + g_o1 * a1_0 + g_al * q_low * i_l
+    k_ba = -g_ab - g_o2 * a2_a - g_bl * g_al * i_l
+    k_bb = m_b - g_o2 * a2_b - g_bl * g_bl * i_l
+    r_b = q_b + g_o2 * a2_0 + g_bl * q_low * i_l
+    i_det = 1.0 / (k_aa * k_bb - k_ab * k_ba)
+    d_a = (r_a * k_bb - k_ab * r_b) * i_det
+    d_b = (k_aa * r_b - k_ba * r_a) * i_det
     y[7] = p_a + d_a
     y[8] = p_1 + a1_0 + a1_a * d_a + a1_b * d_b
     y[9] = p_2 + a2_0 + a2_a * d_a + a2_b * d_b
     y[10] = p_b + d_b
-    y[11] = p_l + (q_low + g_al * d_a + g_bl * d_b) / m_l
+    y[11] = p_l + (q_low + g_al * d_a + g_bl * d_b) * i_l
 
     # --- the piston (Eq. (25)) with the new pressures ---
     m, K, C = p[28], p[29], p[30]
@@ -394,9 +393,15 @@ def step(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, dt, out):
     ``out`` (11,) gets OUTPUTS then EXTRA at the step's end."""
     n = max(int(math.ceil(dt / p[39] - 1e-9)), 1)
     h = dt / n
-    decay_d, decay_q = math.exp(-p[1] * h / p[2]), math.exp(-p[1] * h / p[3])
+    # the constants of every substep: the currents' decay exp(-R h / L) per axis, the drive's
+    # speed-PI gains (its bandwidth on the rotor's inertia: kp = J w_s / k_t, the PI's zero
+    # at a quarter of it), the orifices' C_d A sqrt(2 / rho)
+    kp_s = p[5] * p[9] / (1.5 * p[0] * p[4])
+    root = math.sqrt(2.0 / p[15])
+    k = (math.exp(-p[1] * h / p[2]), math.exp(-p[1] * h / p[3]), kp_s, kp_s * p[9] / 4.0,
+         p[19] * p[18] * root, p[19] * p[35] * root)
     for _ in range(n):
-        substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, decay_d, decay_q, out)
+        substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, k, out)
     out[0] = y[0]
     out[1] = y[3]
     out[2] = y[7]
