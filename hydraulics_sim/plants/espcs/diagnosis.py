@@ -1,0 +1,112 @@
+"""The ESPCS as the gap diagnosis sees it (:class:`DiagnosisModel`): its replay
+(:func:`.model.simulate_batch` with the maps' tables), its sensors from its own signal
+table, its effects and the tolerances of its nominal values, its operating regimes."""
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.diagnosis.model import DiagnosisModel
+from hydraulics_sim.diagnosis.where import SMOOTH_S, smooth
+from hydraulics_sim.plants.espcs import SIGNALS, model
+from hydraulics_sim.plants.espcs.bench import ESPCSBench
+
+INITIAL_SAMPLES_S = 0.01   # initial pressures, position, speed: the median of the first 10 ms
+# the states read from a recording, by signal (the low side is read from port B: the
+# solenoid valve 5.2 joins them)
+STATE_OF = {"motor_speed": (0,), "pump_pressure_a": (7,), "cylinder_pressure_1": (8,), "cylinder_pressure_2": (9,),
+            "pump_pressure_b": (10, 11), "cylinder_position": (12,)}
+NON_NEGATIVE = {"cylinder_position"}
+
+
+class ESPCSDiagnosis(DiagnosisModel):
+    plant = "espcs"
+    inputs = model.INPUTS
+    assumed_commands = {"enable": (1.0, "taken as on throughout (the drive's enable was not recorded)")}
+    required_sensors = ("cylinder_pressure_1",)
+    sensor_names = model.OUTPUTS
+    alignment_signal = "motor_speed"   # the drive's speed loop, the best-known dynamics
+    pressure_signal = "cylinder_pressure_1"
+    excitation = (("motor_speed_setpoint", 1e-2),)
+    parameter_index = model.P
+    effects = model.EFFECTS
+    signed_effects = frozenset({"precharge_error"})
+    # what a data sheet leaves open when the bench file gives no tolerances
+    recalibrated = {"bulk_modulus_pa": (0.85, 1.15), "pump_leakage_coefficient_m3_s_pa": (0.75, 1.75),
+                    "load_stiffness_n_m": (0.9, 1.1)}
+    out_width = len(model.OUTPUTS) + len(model.EXTRA)
+
+    def __init__(self, bench: ESPCSBench) -> None:
+        self.bench = bench
+        self.physics = bench.physics
+        self.enabled = bench.enabled
+        self.effect_settings = bench.effect_settings
+        self.tables = model.Tables()
+        table = load_signal_table(SIGNALS)
+        self._ranges = np.array([[table.by_name(n).minimum, table.by_name(n).maximum] for n in self.sensor_names])
+
+    @classmethod
+    def from_mapping(cls, raw: Mapping, source: str, effects: list[str] | None = None) -> ESPCSDiagnosis:
+        return cls(ESPCSBench.from_mapping(raw, source, effects))
+
+    def effect_values(self, name: str) -> dict[str, float]:
+        return self.bench.effect_values(name)
+
+    def parameter_vector(self) -> np.ndarray:
+        return self.bench.parameter_vector()
+
+    def output_columns(self) -> np.ndarray:
+        return np.arange(len(self.sensor_names))
+
+    def sensor_ranges(self) -> np.ndarray:
+        return self._ranges
+
+    def initial_state(self, measured: np.ndarray, signals: tuple[str, ...], dt: float) -> np.ndarray:
+        """The bench file's state at rest, with each recorded state the median of its first
+        samples; the drive's integrators at 0 (a recording starts at rest)."""
+        y0 = self.bench.initial_state()
+        n = max(1, int(round(INITIAL_SAMPLES_S / dt)))
+        for name, states in STATE_OF.items():
+            if name in signals:
+                value = float(np.median(measured[:n, signals.index(name)]))
+                for state in states:
+                    y0[state] = max(value, 0.0) if name in NON_NEGATIVE else value
+        return y0
+
+    def initial_state_std(self, signals: tuple[str, ...], noise: np.ndarray, dt: float, n_states: int) -> np.ndarray:
+        """1.2533 sigma / sqrt(n) for a median of n samples (its asymptotic efficiency)."""
+        std = np.zeros(n_states)
+        n = max(1, int(round(INITIAL_SAMPLES_S / dt)))
+        for name, states in STATE_OF.items():
+            if name in signals:
+                for state in states:
+                    std[state] = 1.2533 / np.sqrt(n) * noise[signals.index(name)]
+        return std
+
+    def simulate_into(self, y0: np.ndarray, inputs: np.ndarray, params: np.ndarray, dt: float,
+                      out: np.ndarray) -> None:
+        t = self.tables
+        model.simulate_batch(y0, inputs, params, t.hold_p, t.hold_forward, t.hold_reverse, t.friction_v,
+                             t.friction_f, dt, out)
+
+    def regimes(self, rig: dict[str, np.ndarray], inputs: np.ndarray, dt: float) -> dict[str, np.ndarray]:
+        n = int(round(SMOOTH_S / dt))
+        out = {}
+        if "cylinder_pressure_1" in rig:
+            p_mpa = smooth(rig["cylinder_pressure_1"], n) / 1e6
+            out["chamber 1 pressure"] = np.array(["< 3 MPa", "3-6 MPa", ">= 6 MPa"], dtype=object)[
+                np.digitize(p_mpa, [3.0, 6.0])]
+            dp = np.gradient(p_mpa, dt)
+            out["dynamics"] = np.where(np.abs(dp) > 1.0, "transient", "steady state").astype(object)
+        speed = inputs[:, model.INPUTS.index("motor_speed_setpoint")]
+        out["motor"] = np.array(["reversing", "< 5 rad/s (dead zone)", ">= 5 rad/s"], dtype=object)[
+            np.digitize(speed, [0.0, 5.0])]
+        return out
+
+    def map_axis(self, rig: dict[str, np.ndarray]) -> tuple[np.ndarray, str, np.ndarray] | None:
+        if "motor_speed" not in rig:
+            return None
+        speed = rig["motor_speed"]
+        return speed, "motor speed [rad/s]", np.linspace(float(speed.min()), max(float(speed.max()), 1.0), 8)
