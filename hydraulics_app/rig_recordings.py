@@ -245,8 +245,9 @@ def add_noise(columns: dict[str, np.ndarray], relative_std: float, seed: int,
     rng = np.random.default_rng(seed)
     resolution = protocol.resolution()
     out = dict(columns)
+    echoes = protocol.table.echoes()
     for name in protocol.sensor_signal_names:
-        if name in protocol.table.echoes():
+        if name in echoes:
             continue
         signal = protocol.table.by_name(name)
         x = columns[name] + relative_std * (signal.maximum - signal.minimum) * rng.standard_normal(columns[name].size)
