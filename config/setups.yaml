@@ -21,6 +21,13 @@ setups:
       - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=fixed_pump_line", -p, "plant_config:=\"{plant_config}\"", -p, "authorised_controller:=/hydraulics_open_loop", -p, "start_subscribers:=2"]
       - [open_loop_node, --ros-args, -p, "plant:=fixed_pump_line", -p, "duration_s:=14.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
+  espcs:
+    description: sim node of the servo pump (seed 001) + its pressure controller (compound control) + recorder (run 13 s)
+    start: {node: sim_node, line: "first step:"}
+    nodes:
+      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=espcs", -p, "plant_config:=\"{plant_config}\"", -p, "start_subscribers:=2"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=espcs/bench.yaml", -p, "signals:=espcs/signals.yaml", -p, "scenario:={config}/espcs/scenario_pressure.yaml", -p, "pressure_max_pa:=1.1e7"]
+      - [recorder, --ros-args, -p, "output:={bag}"]
   hil-virtual:
     description: virtual rig + CAN bridge + controller + recorder (the whole HIL loop without hardware)
     nodes:

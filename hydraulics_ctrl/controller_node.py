@@ -6,7 +6,10 @@ comes from the last valid one, or is the safe state after the timeout); the node
 own timer keeps the command going (safe state included) when samples stop.
 
 Pressure mode runs the cascade pressure -> swash angle -> valve voltage; angle
-mode only the inner loop. Set points come from ``/hydraulics/setpoint``
+mode only the inner loop. With a servo pump's bench file (``bench_config:=espcs/bench.yaml``,
+``signals:=espcs/signals.yaml``) it controls the rodless chamber's pressure through the
+motor speed (:class:`hydraulics_ctrl.servo_pump.ServoPumpLaw`: ``pid`` or ``model``, the
+compound control). Set points come from ``/hydraulics/setpoint``
 (JointState with ``pressure_setpoint`` [Pa] or ``alpha_setpoint`` [1]) and from
 an optional scenario file. Missing or stale sensor data for longer than
 ``sensor_timeout_s`` puts the command into the safe state of the signal table
@@ -71,7 +74,11 @@ PARAMETERS = {
     "flow_loss_c_pw": (0.0, "flow loss map pressure*speed term [m^3/(s Pa rad/s)]"),
     "drive_speed_setpoint": (157.08, "drive speed command when no scenario sets it [rad/s]"),
     "load_valve_opening": (0.4, "load valve command when no scenario sets it [1]"),
-    "signals": ("ep_bench/signals.yaml", "signal table file"),
+    "speed_kp": (1.2e-4, "servo pump (espcs): pressure PI proportional gain [rad/s per Pa]"),
+    "speed_ki": (9.0e-4, "servo pump (espcs): pressure PI integral gain [rad/s per Pa s]"),
+    "pressure_ramp_pa_s": (5.0e6, "servo pump (espcs): the pressure reference's rate limit [Pa/s]"),
+    "leakage_adapt_per_s": (0.0, "servo pump (espcs), model controller: rate of the adaptive leakage estimate [1/s]"),
+    "signals": ("ep_bench/signals.yaml", "signal table file (espcs/signals.yaml for the servo pump)"),
 }
 
 

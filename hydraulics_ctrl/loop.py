@@ -60,19 +60,13 @@ def load_phases(raw: dict) -> list[Phase]:
     return phases
 
 
-class ControlLoop:
-    """One control cycle per :meth:`cycle`. Validates sensor samples against the
-    signal table, falls back to the safe command when they are stale, limits set
-    points, and runs the configured cascade."""
+class EPCascade:
+    """The EP bench's law: pressure -> swash angle -> valve voltage (``pressure`` mode),
+    or the angle loop alone (``angle``)."""
 
-    def __init__(self, table: SignalTable, cfg: dict, bench: dict) -> None:
-        self.table = table
-        self.mode = str(cfg["mode"])
-        if self.mode not in REQUIRED:
-            raise ValueError(f"mode must be one of {sorted(REQUIRED)}, not {self.mode!r}")
-        kind = str(cfg["controller"])
-        if kind not in ("model", "pid"):
-            raise ValueError(f"controller must be 'model' or 'pid', not {kind!r}")
+    def __init__(self, bench: dict, cfg: dict, table: SignalTable, kind: str, mode: str) -> None:
+        self.mode = mode
+        self.required = REQUIRED[mode]
         model = EPModel.from_bench(bench)
         dither = Dither(float(cfg["dither_amplitude_v"]), float(cfg["dither_frequency_hz"]))
         command_limits = table.by_name("valve_voltage")
@@ -103,6 +97,43 @@ class ControlLoop:
         else:
             self.outer = PIDPressureController(float(cfg["pressure_pid_kp"]), float(cfg["pressure_pid_ki"]),
                                                integration_zone=math.inf)
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.outer.reset()
+
+    def command(self, setpoint: dict[str, float], sensors: dict[str, float], dt: float) -> dict[str, float]:
+        if self.mode == "pressure":
+            alpha_ref = self.outer.update(setpoint["pressure_setpoint"], sensors, dt)
+        else:
+            alpha_ref = setpoint["alpha_setpoint"]
+        return {"valve_voltage": self.inner.update(alpha_ref, sensors, dt)}
+
+
+class ControlLoop:
+    """One control cycle per :meth:`cycle`. Validates sensor samples against the
+    signal table, falls back to the safe command when they are stale, limits set
+    points, and runs the configured cascade."""
+
+    def __init__(self, table: SignalTable, cfg: dict, bench: dict) -> None:
+        self.table = table
+        self.mode = str(cfg["mode"])
+        if self.mode not in REQUIRED:
+            raise ValueError(f"mode must be one of {sorted(REQUIRED)}, not {self.mode!r}")
+        kind = str(cfg["controller"])
+        if kind not in ("model", "pid"):
+            raise ValueError(f"controller must be 'model' or 'pid', not {kind!r}")
+        # the plant's control law (its bench file's plant key): the EP bench's cascade, or
+        # the servo pump's pressure control through the motor speed
+        plant = str(bench.get("plant", "ep_bench"))
+        if plant == "espcs":
+            from hydraulics_ctrl.servo_pump import ServoPumpLaw
+            self.law = ServoPumpLaw(bench, cfg, table, kind, self.mode)
+        elif plant == "ep_bench":
+            self.law = EPCascade(bench, cfg, table, kind, self.mode)
+        else:
+            raise ValueError(f"bench file is for plant {plant!r}: the controller has a law for ep_bench and "
+                             f"espcs only")
         self.limits = {"pressure_setpoint": (float(cfg["pressure_min_pa"]), float(cfg["pressure_max_pa"])),
                        "alpha_setpoint": (float(cfg["alpha_min"]), float(cfg["alpha_max"]))}
         for name, (low, high) in self.limits.items():
@@ -115,6 +146,7 @@ class ControlLoop:
         self.extra = {"drive_speed_setpoint": float(cfg["drive_speed_setpoint"]),
                       "load_valve_opening": float(cfg["load_valve_opening"]), "directional_valve": 0.0}
         self.setpoint = {"pressure_setpoint": 0.0, "alpha_setpoint": 0.0}
+        self.commands = set(table.names("command"))
         self.sensors: dict[str, float] | None = None
         self.rejected: Counter[str] = Counter()
         self.limited_setpoints = 0
@@ -135,7 +167,7 @@ class ControlLoop:
             if not signal.minimum <= value <= signal.maximum:
                 return self._reject("out_of_range")
             sample[name] = float(value)
-        missing = [n for n in REQUIRED[self.mode] if n not in sample]
+        missing = [n for n in self.law.required if n not in sample]
         if missing:
             return self._reject("missing_signal")
         self.sensors = sample
@@ -176,14 +208,12 @@ class ControlLoop:
         if self.stale(now):
             if not self.safe:
                 self.safe_entries += 1
-                self.inner.reset()
-                self.outer.reset()
+                self.law.reset()
             self.safe = True
             return self.table.safe_command()
         self.safe = False
-        if self.mode == "pressure":
-            alpha_ref = self.outer.update(self.setpoint["pressure_setpoint"], self.sensors, dt)
-        else:
-            alpha_ref = self.setpoint["alpha_setpoint"]
-        voltage = self.inner.update(alpha_ref, self.sensors, dt)
-        return {"valve_voltage": voltage, **self.extra, "enable": 1.0}
+        command = self.law.command(self.setpoint, self.sensors, dt)
+        # the scenario's other values, where the plant takes them as commands
+        command.update({k: v for k, v in self.extra.items() if k in self.commands})
+        command["enable"] = 1.0
+        return command

@@ -259,3 +259,43 @@ def pressure_steps(controller: PIDServoPump, plant, seed: int = 0, dt: float = 1
             "min_speed_rad_s": float(np.min(trace.true["motor_speed"])),
             "max_current_a": float(np.max(np.abs(trace.true["motor_current"]))),
             "trace": trace, "reference": reference}
+
+
+class ServoPumpLaw:
+    """The servo pump's law for :class:`hydraulics_ctrl.loop.ControlLoop` (the controller
+    node): ``pid`` is :class:`PIDServoPump`, ``model`` the compound control
+    (:class:`CompoundServoPump`, with the adaptive leakage estimate when
+    ``leakage_adapt_per_s`` > 0), designed on the bench file's nominal values. Pressure
+    mode only: the set point is the rodless chamber's pressure."""
+
+    required = ("cylinder_pressure_1", "cylinder_pressure_2", "cylinder_position")
+
+    def __init__(self, bench: dict, cfg: dict, table, kind: str, mode: str) -> None:
+        from hydraulics_sim.plants.espcs.bench import ESPCSBench
+
+        if mode != "pressure":
+            raise ValueError(f"the servo pump has a pressure mode only, not {mode!r}")
+        self.bench = ESPCSBench.from_mapping(bench, "bench_config")
+        self.kind = kind
+        self.limit = table.by_name("motor_speed_setpoint").maximum
+        self.kp = float(cfg.get("speed_kp", PID_GAINS[0]))
+        self.ki = float(cfg.get("speed_ki", PID_GAINS[1]))
+        self.ramp = float(cfg.get("pressure_ramp_pa_s", RAMP_PA_S))
+        self.adapt = float(cfg.get("leakage_adapt_per_s", 0.0))
+        bad = [n for n, v in (("speed_kp", self.kp), ("speed_ki", self.ki), ("pressure_ramp_pa_s", self.ramp))
+               if not (math.isfinite(v) and v > 0)]
+        if bad or not (math.isfinite(self.adapt) and self.adapt >= 0):
+            raise ValueError(f"servo pump law: {', '.join(bad) or 'leakage_adapt_per_s'} must be finite and positive")
+        self.reset()
+
+    def reset(self) -> None:
+        """A fresh controller: its reference starts again from the measured pressure."""
+        if self.kind == "pid":
+            self.controller = PIDServoPump(self.kp, self.ki, max_speed=self.limit, ramp_pa_s=self.ramp)
+        else:
+            self.controller = CompoundServoPump(self.kp, self.ki, max_speed=self.limit, ramp_pa_s=self.ramp,
+                                                model=ServoPumpModel.from_bench(self.bench), adapt=self.adapt)
+
+    def command(self, setpoint: dict[str, float], sensors: dict[str, float], dt: float) -> dict[str, float]:
+        u = self.controller.update(setpoint["pressure_setpoint"], sensors, dt)
+        return {"motor_speed_setpoint": min(max(u, -self.limit), self.limit)}

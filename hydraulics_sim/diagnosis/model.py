@@ -79,6 +79,12 @@ class DiagnosisModel:
         (T, len(signals))) and the bench file's initial values for the rest."""
         raise NotImplementedError
 
+    def rest_samples(self, inputs: np.ndarray) -> int | None:
+        """How many first samples show the plant still at rest before the commands
+        (``inputs`` (T-1, len(inputs))) set it moving: :meth:`initial_state` then reads only
+        those. None (the default): it reads its own window from the start."""
+        return None
+
     def initial_state_std(self, signals: tuple[str, ...], noise: np.ndarray, dt: float, n_states: int) -> np.ndarray:
         """Standard deviation of each state of :meth:`initial_state` given the sensor
         noise std per signal (0 for a state not read from a signal)."""

@@ -909,7 +909,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/b
               "held_out_mask": np.isin(b.split.window, b.split.held_out), "scale": b.scale,
               "where_spectrum": loc["spectrum"],
               "map_axis": b.model.map_axis({name: b.rig[:, j] for j, name in enumerate(b.prepared.signals)}),
-              "pressure_signal": b.model.pressure_signal}
+              "pressure_signal": b.model.pressure_signal, "table": b.table}
     if far.after is not None:
         traces["after"] = far.after
     sp = b.split

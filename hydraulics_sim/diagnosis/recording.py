@@ -176,7 +176,8 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
                      + ", ".join(n for n in names if n not in present))
     measured = np.column_stack([np.asarray(columns[n], dtype=float) for n in signals])
     measured = _fill_gaps(measured)
-    y0 = model.initial_state(measured, signals, dt)
+    rest = model.rest_samples(inputs)   # (a plant that says where its rest ends: none of the moving samples)
+    y0 = model.initial_state(measured if rest is None else measured[:max(int(rest), 1)], signals, dt)
     return Prepared(source=source, dt=dt, time=time - time[0], inputs=np.ascontiguousarray(inputs),
                     signals=signals, columns=np.array([names.index(n) for n in signals]),
                     measured=measured, y0=y0, unused=tuple(n for n in names if n not in signals))

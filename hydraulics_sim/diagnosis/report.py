@@ -51,7 +51,7 @@ def _overlay(d, names: list[str]) -> str:
     scores = {b: resid[(slot == b) & held].mean() for b in np.unique(slot[held & (t >= d.split["warmup_s"])])}
     b = max(scores, key=scores.get)
     m = (t >= 0.5 * b - 0.1) & (t < 0.5 * b + 0.5)
-    table = load_signal_table()
+    table = tr.get("table") or load_signal_table()   # the plant's own signal table (units)
     fig, axes = plt.subplots(len(names), 1, figsize=(10, 2.2 * len(names)), sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], names):
         j = d.signals.index(name)

@@ -75,6 +75,14 @@ class ESPCSDiagnosis(DiagnosisModel):
                     y0[state] = max(value, 0.0) if name in NON_NEGATIVE else value
         return y0
 
+    def rest_samples(self, inputs: np.ndarray) -> int | None:
+        """Rows up to the first step with the drive enabled and a speed asked: the pump at
+        rest (a pressure median over the first 10 ms that took in the first ramp left the
+        slow low side 260 Pa off for the whole replay of a noise-free sim recording)."""
+        moving = (inputs[:, model.INPUTS.index("enable")] >= 0.5) & (
+            inputs[:, model.INPUTS.index("motor_speed_setpoint")] != 0.0)
+        return int(np.argmax(moving)) + 1 if moving.any() else None
+
     def initial_state_std(self, signals: tuple[str, ...], noise: np.ndarray, dt: float, n_states: int) -> np.ndarray:
         """1.2533 sigma / sqrt(n) for a median of n samples (its asymptotic efficiency)."""
         std = np.zeros(n_states)

@@ -389,9 +389,11 @@ def substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, k, ou
 
 @nb.njit(**JIT)
 def step(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, dt, out):
-    """Advance ``y`` by one output step ``dt`` in substeps of at most ``substep_s``;
+    """Advance ``y`` by one output step ``dt`` in ``round(dt / substep_s)`` equal substeps;
     ``out`` (11,) gets OUTPUTS then EXTRA at the step's end."""
-    n = max(int(math.ceil(dt / p[39] - 1e-9)), 1)
+    # (rounded: a recording whose median period is 1.00001 ms must not get an 11th substep,
+    # which would change the drive's discrete control loops)
+    n = max(int(round(dt / p[39])), 1)
     h = dt / n
     # the constants of every substep: the currents' decay exp(-R h / L) per axis, the drive's
     # speed-PI gains (its bandwidth on the rotor's inertia: kp = J w_s / k_t, the PI's zero

@@ -1,0 +1,68 @@
+"""The servo pump (seed 001) in real time: ``./hil launch espcs`` runs the sim node with the
+ESPCS plant, the controller node with the compound pressure control and the recorder,
+each its own process over DDS; the chamber pressure reaches every set point of the
+scenario, and the recording, diagnosed against the bench file, reads "no gap" for the
+sim as configured and names a worn pump the diagnosis was not told of."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+SIGNALS = "espcs/signals.yaml"
+SETPOINTS = ((3.0, 3.0e6), (6.0, 6.0e6), (9.0, 8.0e6), (12.0, 4.0e6))   # phase ends [s], set points [Pa]
+
+
+def _launch(tmp_path: Path, plant_config: str = "") -> dict:
+    from hydraulics_hil.csvio import bag_to_table, write_csv
+
+    bag = tmp_path / "bag"
+    run = subprocess.run([sys.executable, "-m", "hydraulics_app.launch", "espcs", "--bag", str(bag),
+                          "--duration", "13", "--plant-config", plant_config],
+                         cwd=ROOT, capture_output=True, text=True, timeout=180)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "scenario phase 4/4" in run.stdout and "first step: 2 readers" in run.stdout, run.stdout
+    columns = bag_to_table(bag, signals=SIGNALS)
+    write_csv(columns, tmp_path / "espcs.csv", SIGNALS)
+    return columns
+
+
+@pytest.mark.slow
+def test_the_servo_pump_in_real_time_holds_each_set_point_and_reads_no_gap(tmp_path):
+    from hydraulics_sim.diagnosis import diagnose
+
+    columns = _launch(tmp_path)
+    t = columns["time"] - columns["time"][0]
+    assert t[-1] > 12.5 and np.all(np.diff(t) > 0)
+    for end, setpoint in SETPOINTS:
+        held = (t > end - 0.5) & (t < end - 0.05)
+        assert abs(float(np.mean(columns["cylinder_pressure_1"][held])) - setpoint) < 1e4, (end, setpoint)
+    result = diagnose(tmp_path / "espcs.csv", "espcs/bench.yaml", progress=False)
+    assert result.outcome["verdict"] == "no_gap", result.headline()
+
+
+@pytest.mark.slow
+def test_a_worn_pump_under_closed_loop_control_is_named_from_the_real_time_recording(tmp_path):
+    """The rig's pump leaks 60 % more than the bench file's (pump_leakage at 2x its typical
+    30 %): the controller still holds the pressures (its integral carries the leak), and
+    the diagnosis, replaying the speed the drive was given, names the leak at its size."""
+    from hydraulics_sim.diagnosis import diagnose
+
+    raw = yaml.safe_load((ROOT / "config" / "espcs" / "bench.yaml").read_text())
+    raw["effects"]["pump_leakage"] = {"pump_leakage_increase": 0.6}
+    raw["enabled_effects"] = raw["enabled_effects"] + ["pump_leakage"]
+    rig = tmp_path / "rig_bench.yaml"
+    rig.write_text(yaml.safe_dump(raw))
+    columns = _launch(tmp_path, str(rig))
+    t = columns["time"] - columns["time"][0]
+    held = (t > 8.5) & (t < 8.95)
+    assert abs(float(np.mean(columns["cylinder_pressure_1"][held])) - 8.0e6) < 1e4
+    result = diagnose(tmp_path / "espcs.csv", "espcs/bench.yaml", progress=False)
+    assert result.outcome["verdict"] == "effect" and result.outcome["named"] == ["pump_leakage"], result.headline()
+    scale = next(r for r in result.ranking if r["candidate"] == "pump_leakage")["scale"]
+    assert scale == pytest.approx(2.0, rel=0.15), result.ranking[:3]
