@@ -1,6 +1,6 @@
 # Setups for the launcher: ./hil launch SETUP [--bag DIR] [--interface I --channel C] [--duration S]
 # {config} = the config directory, {bag} = the bag directory, {interface}/{channel} = the CAN bus,
-# {scenario} = the controller's scenario file, {rig_effects} = the virtual rig's effects (comma-separated),
+# {scenario} = the controller's scenario file (--scenario, else the setup's scenario:), {rig_effects} = the virtual rig's effects (comma-separated),
 # {plant_config} = the sim node's bench file (empty: the plant's own).
 # start: the node and the line it says when the run begins; --duration counts from there. The
 # sim's first step waits until its sensor topic's readers (start_subscribers: the recorder
@@ -24,9 +24,10 @@ setups:
   espcs:
     description: sim node of the servo pump (seed 001) + its pressure controller (compound control) + recorder (run 13 s)
     start: {node: sim_node, line: "first step:"}
+    scenario: espcs/scenario_pressure.yaml      # the default of --scenario for this setup
     nodes:
       - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=espcs", -p, "plant_config:=\"{plant_config}\"", -p, "start_subscribers:=2"]
-      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=espcs/bench.yaml", -p, "signals:=espcs/signals.yaml", -p, "scenario:={config}/espcs/scenario_pressure.yaml", -p, "pressure_max_pa:=1.1e7"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=espcs/bench.yaml", -p, "signals:=espcs/signals.yaml", -p, "scenario:={scenario}", -p, "pressure_max_pa:=1.1e7"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   hil-virtual:
     description: virtual rig + CAN bridge + controller + recorder (the whole HIL loop without hardware)

@@ -15,6 +15,10 @@
    (which was never told the hidden effect): prints the headline (where, which
    effect, how far the gap shrank) and writes the HTML report.
 
+``./hil demo --plant espcs`` tells the same story on the servo pump of seed 001 (the
+ESPCS: its own DBC, its compound pressure control, a hidden pump leakage or accumulator
+pre-charge error; :func:`espcs_demo`).
+
 ``./hil demo --loop-only`` runs the earlier closed-loop pressure demo:
 starts the sim node (EP pump bench, seed 002) and the controller node
 (model-based pressure control: flow feed-forward in the spirit of seed 001 over
@@ -78,7 +82,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="runs/demo", help="where bags, CSVs and the report go")
     parser.add_argument("--realtime", action="store_true",
                         help="the HIL loop as separate real-time processes over udp_multicast (see above)")
+    parser.add_argument("--plant", default="ep_bench", choices=("ep_bench", "espcs"),
+                        help="espcs: the same story on the servo pump of seed 001 (hidden effect: pump_leakage "
+                             "or precharge_error)")
     args = parser.parse_args(argv)
+    if args.plant == "espcs":
+        if args.loop_only or args.realtime:
+            parser.error("--plant espcs: the gap story only (its HIL loop in lockstep, its sim loop in real time)")
+        return espcs_demo(args)
     if not args.loop_only:
         return gap_demo(args)
     args.scenario = args.scenario or "scenario_pressure.yaml"
@@ -165,6 +176,80 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pressure band over the settled windows (last 0.5 s of each phase): +-{worst / 1e6:.4f} MPa "
               f"(seed 001 reports +-0.12 MPa with PID and +-0.037 MPa with its compensation)")
     return 0 if codes == (0, 0) else 1
+
+
+def espcs_demo(args) -> int:
+    """``./hil demo --plant espcs``: the same story on the servo pump of seed 001. The
+    virtual rig (the ESPCS with one more effect, hidden, and white transducer noise) is
+    controlled over its CAN protocol (config/espcs/rig.dbc) by the compound pressure
+    control, in lockstep; the sim loop runs in real time (``./hil launch espcs``); the
+    rig's recording is diagnosed against the bench file."""
+    from pathlib import Path
+
+    from hydraulics_app import launch
+    from hydraulics_app.rig_recordings import add_noise
+    from hydraulics_can.lockstep_hil import run as run_hil
+    from hydraulics_can.protocol import RigProtocol
+    from hydraulics_hil.csvio import bag_to_table, write_csv
+    from hydraulics_hil.signals import load_signal_table
+    from hydraulics_sim.diagnosis import DiagnosisError, diagnose
+    from hydraulics_sim.plants.espcs.model import EFFECTS
+
+    signals, scenario = "espcs/signals.yaml", args.scenario or "espcs/scenario_gap_demo.yaml"
+    duration = sum(p.duration_s for p in load_phases(load_yaml(scenario)))
+    bench = load_yaml("espcs/bench.yaml")
+    sim_effects = list(bench.get("enabled_effects") or [])
+    choices = [n for n in EFFECTS if n not in sim_effects]
+    rng = np.random.default_rng(args.seed)
+    requested = "pump_leakage" if args.hidden_effect == "entrained_air" else args.hidden_effect   # (the EP default)
+    hidden = str(rng.choice(choices)) if requested == "random" else requested
+    if hidden not in choices or args.seed < 0:
+        print(f"--hidden-effect must be one of {', '.join(choices)} or random (and --seed >= 0)", file=sys.stderr)
+        return 2
+    out = Path(args.out) / time.strftime("espcs_%Y%m%d_%H%M%S")
+    out.mkdir(parents=True, exist_ok=True)
+    # the hidden effect at 1.5-2.5x the bench file's typical size
+    size = float(rng.uniform(1.5, 2.5))
+    rig = dict(bench, enabled_effects=sim_effects + [hidden],
+               effects={**bench["effects"], hidden: {k: v * size for k, v in bench["effects"][hidden].items()}})
+    print("hydraulics_hil demo, servo pump (seed 001): why do the sim and the rig disagree?")
+    print(f"  scenario {config_file(scenario)} ({duration:.0f} s); sim effects: {', '.join(sim_effects)}")
+    print(f"  the virtual rig has one more effect on, hidden from the diagnosis: {hidden} at {size:.2f}x the "
+          f"bench file's size; transducer noise 0.02 % of range, seed {args.seed}\n")
+    started = time.monotonic()
+    print("[1/4] HIL loop: virtual rig <-CAN (config/espcs/rig.dbc, virtual bus)-> link -> compound pressure "
+          "control, lockstep, recording", flush=True)
+    protocol = RigProtocol("espcs/rig.dbc", load_signal_table(signals))
+    tables = {"rig": add_noise(run_hil(rig, scenario), 2e-4, args.seed, protocol)}
+    print("[2/4] sim loop: sim node <-DDS-> controller node on the same scenario, real time, recording", flush=True)
+    code = launch.main(["espcs", "--bag", str(out / "sim"), "--scenario", scenario, "--duration", f"{duration + 1:.1f}"])
+    if code != 0:
+        return code
+    print("[3/4] bag -> CSV", flush=True)
+    tables["sim"] = bag_to_table(out / "sim", signals=signals)
+    for name in ("rig", "sim"):
+        write_csv(tables[name], out / f"{name}.csv", signals)
+        print(f"  {out / (name + '.csv')}: {tables[name]['time'].size} samples")
+    _compare_loops(tables["rig"], tables["sim"], 3.0, "cylinder_pressure_1")
+    print("[4/4] gap diagnosis of the rig recording (the sim configuration only; the hidden effect is not told)",
+          flush=True)
+    try:
+        result = diagnose(out / "rig.csv", "espcs/bench.yaml")
+    except DiagnosisError as error:
+        print(f"diagnosis: {error}", file=sys.stderr)
+        return 1
+    report = result.write_report(out / "report")
+    print("\n" + result.headline())
+    named = result.outcome["named"]
+    right = named[:1] == [hidden]
+    print(f"\nhidden effect: {hidden} at {size:.2f}x; the diagnosis named {', '.join(named) or 'nothing'} "
+          f"({'right' if right else 'not the hidden one'})")
+    print(f"report: {report}\nrecordings: {out / 'rig.csv'}, {out / 'sim'} (bag); "
+          f"{time.monotonic() - started:.0f} s in all")
+    if not right:
+        print(f"demo: the diagnosis did not name the hidden effect {hidden} first", file=sys.stderr)
+        return 1
+    return 0
 
 
 def gap_demo(args) -> int:
@@ -308,17 +393,17 @@ def untrusted_rig_recording(columns: dict, published: int | None = None, least_r
     return ""
 
 
-def _compare_loops(rig: dict, sim: dict, block_s: float = 4.0) -> None:
-    """Closed loop against closed loop: mean pump pressure per block (time from each
-    recording's first sample)."""
-    print(f"  closed loops compared, mean pump pressure per {block_s:g} s block [bar]:")
+def _compare_loops(rig: dict, sim: dict, block_s: float = 4.0, signal: str = "pump_pressure") -> None:
+    """Closed loop against closed loop: mean ``signal`` (a pressure) per block (time from
+    each recording's first sample)."""
+    print(f"  closed loops compared, mean {signal.replace('_', ' ')} per {block_s:g} s block [bar]:")
     t_r, t_s = rig["time"] - rig["time"][0], sim["time"] - sim["time"][0]
     end = min(t_r[-1], t_s[-1])
     rows = []
     for b in range(int(end // block_s)):
         m_r = (t_r >= b * block_s) & (t_r < (b + 1) * block_s)
         m_s = (t_s >= b * block_s) & (t_s < (b + 1) * block_s)
-        rows.append((np.mean(rig["pump_pressure"][m_r]) / BAR, np.mean(sim["pump_pressure"][m_s]) / BAR))
+        rows.append((np.mean(rig[signal][m_r]) / BAR, np.mean(sim[signal][m_s]) / BAR))
     print("    block " + "".join(f"{b:>8}" for b in range(len(rows))))
     print("    rig   " + "".join(f"{r:>8.1f}" for r, _ in rows))
     print("    sim   " + "".join(f"{s:>8.1f}" for _, s in rows))

@@ -76,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--channel", default="vcan0", help="CAN channel (hil setups)")
     parser.add_argument("--rig-effects", default=None,
                         help="effects of the virtual rig, comma-separated (default: the bench file's)")
-    parser.add_argument("--scenario", default="scenario_pressure.yaml", help="the controller's scenario file")
+    parser.add_argument("--scenario", default=None,
+                        help="the controller's scenario file (default: the setup's own, else scenario_pressure.yaml)")
     parser.add_argument("--plant-config", default="",
                         help="fixed-pump: the sim node's bench file (e.g. a copy with an effect on, as a rig "
                              "the diagnosis is not told of; default: the plant's own)")
@@ -96,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     if rig_effects is None:
         rig_effects = ",".join(load_yaml("ep_bench/bench.yaml").get("enabled_effects") or [])
     values = {"config": str(config_dir()), "bag": args.bag, "interface": args.interface, "channel": args.channel,
-              "rig_effects": rig_effects, "scenario": args.scenario, "plant_config": args.plant_config}
+              "rig_effects": rig_effects, "scenario": args.scenario or setup.get("scenario", "scenario_pressure.yaml"),
+              "plant_config": args.plant_config}
     commands = build(setup, values, args.loop_timeout)
     start = setup.get("start") or {}
     if start and (start.get("node") not in {command[3] for command in commands} or not start.get("line")):

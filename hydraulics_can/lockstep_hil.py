@@ -35,6 +35,9 @@ from hydraulics_hil.signals import SignalTable, load_signal_table
 from hydraulics_sim.plants import PLANTS, make_plant, plant_files
 
 
+CONTROLLED = ("ep_bench", "espcs")   # plants the controller core has a law for (hydraulics_ctrl.loop)
+
+
 class CommandSource(Protocol):
     """What answers the rig's samples in the lockstep loop."""
 
@@ -104,8 +107,13 @@ def run(rig_config: dict, scenario: str = "scenario_gap_demo.yaml", controller: 
         source: CommandSource = OpenLoopScenario(plant, table, open_loop_s, dt, seed)
     elif plant == "ep_bench":
         source = ScenarioController(table, controller, scenario, overrides)
+    elif plant in CONTROLLED:
+        # the controller core's law for this plant, designed on the plant's own bench file
+        # (its nominal values: the rig's effects are what a controller is not told)
+        source = ScenarioController(table, controller, scenario,
+                                    {"bench_config": files.bench, "signals": files.signals, **(overrides or {})})
     else:
-        raise ValueError(f"the closed-loop controller is the EP bench's; the {plant} plant runs its open-loop "
+        raise ValueError(f"the controller core has no law for the {plant} plant; it runs its open-loop "
                          "scenario (open_loop_s, --open-loop S)")
     steps = int(round((duration_s or source.duration_s) / dt))
     names = protocol.sensor_signal_names

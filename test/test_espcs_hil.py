@@ -61,3 +61,17 @@ def test_a_hidden_effect_of_the_servo_pump_rig_is_named_with_its_size(tmp_path, 
     scale = next(r for r in result.ranking if r["candidate"] == effect)["scale"]
     assert scale == pytest.approx(size, rel=0.1), result.ranking[:3]
     assert result.summary()["how_far"]["shrink_pct"] > 85
+
+
+def test_the_compound_control_holds_each_set_point_over_can_in_lockstep():
+    """The controller core's servo-pump law (the compound control, designed on the bench
+    file) commands the virtual rig over its DBC: the chamber pressure ends each phase of
+    config/espcs/scenario_pressure.yaml within 20 kPa of its set point (the DBC's
+    pressure resolution is 500 Pa), and the commands stay inside the drive's range."""
+    columns = run(load_yaml("espcs/bench.yaml"), "espcs/scenario_pressure.yaml")
+    t = columns["time"]
+    assert t.size == 12000
+    for end, setpoint in ((3.0, 3.0e6), (6.0, 6.0e6), (9.0, 8.0e6), (12.0, 4.0e6)):
+        held = (t > end - 0.5) & (t < end - 0.01)
+        assert abs(float(np.mean(columns["cylinder_pressure_1"][held])) - setpoint) < 2e4, (end, setpoint)
+    assert np.all(np.abs(columns["motor_speed_setpoint"][np.isfinite(columns["motor_speed_setpoint"])]) <= 314.0)

@@ -118,7 +118,8 @@ def test_sim_node_refuses_a_wrong_config():
     sim = NodeProcess("sim_node", params={"plant": "no_such_plant"})
     assert sim.process.wait(timeout=20) != 0
     sim.stop()
-    assert "available: ep_bench, fixed_pump_line" in sim.output
+    from hydraulics_sim.plants import PLANTS
+    assert "unknown plant 'no_such_plant'" in sim.output and f"available: {', '.join(sorted(PLANTS))}" in sim.output
 
 
 @pytest.mark.parametrize("exe, name, value, says", [

@@ -12,6 +12,8 @@ Measures, in one run on this machine:
   array per call);
 - what each model effect adds to one call of the right-hand side (ns, at the states of
   the mixed run with every model effect on);
+- the real-time factor of the servo pump of seed 001 (``espcs``, issue 26), effects off
+  and the bench file's on, over its identification scenario;
 - the speed ratio to ``scipy.integrate.solve_ivp`` (Radau) at equal accuracy, on
   the configured bench and with every model effect on: both are scored against
   Radau at rtol 1e-8; the cheapest Radau tolerance that is at least as accurate
@@ -132,6 +134,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{model:<9}{row['label']:<9}{name:<10}{simulated:>12.1f}{wall * 1e3:>10.1f}{rtf:>9.0f}"
               f"{row['substeps'] / inputs.shape[0]:>15.2f}{wall_sensors * 1e3:>18.2f}")
 
+    espcs_rtf(figures, 4.0 if args.quick else 12.0)
+
     # what each model effect adds to one call of the right-hand side, at the states of the
     # mixed run with every model effect on (where a real-time budget goes)
     print(f"\n{'right-hand side, ns per call':<30}{'detailed':>10}{'reduced':>10}")
@@ -218,7 +222,32 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-# the plant simulation's speed targets (issue 3): (what, figure keys (the worst counts), target)
+def espcs_rtf(figures: dict[str, float], duration: float) -> None:
+    """The servo pump of seed 001 (issue 26): its compiled step over its identification
+    scenario at 1 kHz output (10 substeps each), effects off and the bench file's on, best
+    of ROUNDS x 3 runs."""
+    from hydraulics_sim.plants.espcs import model as espcs
+    from hydraulics_sim.plants.espcs import scenarios as espcs_scenarios
+    from hydraulics_sim.plants.espcs.bench import ESPCSBench
+
+    tables = espcs.Tables()
+    t = (tables.hold_p, tables.hold_forward, tables.hold_reverse, tables.friction_v, tables.friction_f)
+    inputs = espcs_scenarios.identification(duration, 1e-3, 0)
+    print(f"\n{'servo pump (espcs)':<20}{'effects':<40}{'simulated s':>12}{'wall ms':>10}{'RTF':>9}")
+    for label, effects in (("off", []), ("on", None)):
+        bench = ESPCSBench.from_config(effects=effects)
+        params, y0 = bench.parameter_vector()[None, :], bench.initial_state()[None, :]
+        out = np.empty((1, inputs.shape[0], len(espcs.OUTPUTS) + len(espcs.EXTRA)))
+        espcs.simulate_batch(y0, inputs[:5], params, *t, 1e-3, out[:, :5])   # compile / load the cache
+        wall = min(_best_time(lambda: espcs.simulate_batch(y0, inputs, params, *t, 1e-3, out))[0] for _ in range(ROUNDS))
+        rtf = duration / wall
+        figures[f"rtf_espcs_effects_{label}"] = round(rtf, 1)
+        names = "none" if label == "off" else f"the bench file's {len(bench.enabled)} (maps, fluctuation)"
+        print(f"{'':<20}{names:<40}{duration:>12.1f}{wall * 1e3:>10.1f}{rtf:>9.0f}")
+
+
+# the plant simulation's speed targets (issue 3; the servo pump's, issue 26):
+# (what, figure keys (the worst counts), target)
 TARGETS = (
     ("detailed model RTF, every row", ("rtf_detailed_mixed_effects_off", "rtf_detailed_sweep_effects_off",
                                        "rtf_detailed_mixed_effects_on", "rtf_detailed_sweep_effects_on"), 300.0),
@@ -227,12 +256,13 @@ TARGETS = (
     ("batch of 256, configured +-10 % [sim s/s]", ("batch_recalibration_simulated_s_per_wall_s",), 1000.0),
     ("speed ratio to solve_ivp at equal accuracy", ("speedup_vs_solve_ivp_equal_accuracy",
                                                     "speedup_vs_solve_ivp_equal_accuracy_all_effects"), 40.0),
+    ("servo pump (espcs) RTF, effects off and on", ("rtf_espcs_effects_off", "rtf_espcs_effects_on"), 500.0),
 )
 
 
 def targets(figures: dict[str, float]) -> list[tuple[str, float, float, bool]]:
     """Print the targets against this run's figures; ``(what, worst measured, target, met)``."""
-    print(f"\n{'target (issue 3)':<46}{'worst here':>12}{'target':>9}  met")
+    print(f"\n{'target (issues 3, 26)':<46}{'worst here':>12}{'target':>9}  met")
     rows = []
     for what, keys, target in TARGETS:
         worst = min(figures[k] for k in keys)
