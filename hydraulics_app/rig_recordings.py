@@ -57,6 +57,9 @@ NOISE_STD = (0.0005, 0.002)     # relative sensor noise (x signal range of the t
 # latency of its own on every sensor channel, coloured (low-pass) noise and a slow drift.
 VARIANT_TYPES = HIDDEN_TYPES + ("sensor_delay",)   # sensor_delay: one channel lags 3-8 ms
 VARIANT_DELAY_CHANNELS = ("pump_pressure", "control_pressure", "swash_angle", "drive_torque")
+# another plant's channels a hidden sensor_delay may hit (its variant rig's)
+PLANT_DELAY_CHANNELS = {"espcs": ("cylinder_pressure_1", "pump_pressure_a", "motor_speed", "cylinder_position"),
+                        "fixed_pump_line": ("pump_pressure", "drive_speed")}
 CHANNEL_LATENCY_S = (0.0, 1.0e-3)     # every channel's own latency (anti-alias filter, frame slot)
 HIDDEN_DELAY_S = (3.0e-3, 8.0e-3)
 # transducer noise through its anti-alias filter (a first-order low pass at 50-500 Hz), of
@@ -111,11 +114,22 @@ def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
     return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
 
 
-def _variant_effect(name: str, scale: float, values: dict, rng: np.random.Generator, speed: float) -> dict:
+def variant_types(base: dict) -> tuple[str, ...]:
+    """The effect types a plant's variant cases hide: its own and a channel's delay."""
+    return VARIANT_TYPES if plant_of(base) == "ep_bench" else hidden_types(base) + ("sensor_delay",)
+
+
+def _variant_effect(name: str, scale: float, values: dict, rng: np.random.Generator, speed: float,
+                    plant: str = "ep_bench") -> dict:
     """The hidden effect ``name`` as the variant rig has it: ``scale`` x the bench file's
     size, in a shape of its own (the parameters, shape keys included, for the rig's file)."""
     v = {k: float(x) for k, x in values.items()}
     out = {k: scale * x for k, x in v.items()}
+    if plant != "ep_bench":
+        if name == "speed_fluctuation":   # the servo pump's (seed 001 4.2.1): its own load/speed split
+            out["speed_fluctuation_load"] *= _log_uniform(rng, 0.5, 2.0)
+            out["speed_fluctuation_speed"] *= _log_uniform(rng, 0.5, 2.0)
+        return {k: float(x) for k, x in out.items()}
     if name == "spool_friction":       # seed 002 (12b) with another curve
         out["spool_static_friction"] = out["spool_coulomb_friction"] * rng.uniform(1.1, 2.5)
         out["spool_stribeck_coefficient"] = v["spool_stribeck_coefficient"] * _log_uniform(rng, 0.3, 3.0)
@@ -144,12 +158,20 @@ def _variant_effect(name: str, scale: float, values: dict, rng: np.random.Genera
 def plan_variant(cases: list[dict], base: dict, seed: int) -> list[dict]:
     """Give each case what makes the variant rig differ from the model (module comment):
     nominal values, effect shapes, channel latencies, coloured noise and drift. A hidden
-    ``sensor_delay`` becomes ``sensor_delay:<channel>`` with its delay in ``delays_s``."""
+    ``sensor_delay`` becomes ``sensor_delay:<channel>`` with its delay in ``delays_s``.
+    Any plant with a gap diagnosis: its tolerances, its sensors; the shapes are the EP
+    bench's and the servo pump's speed fluctuation (the servo pump's maps are tables the
+    variant scales only)."""
     from hydraulics_sim.diagnosis.candidates import tolerances
-    from hydraulics_sim.plants.ep_bench.diagnosis import EPBenchDiagnosis
-    from hydraulics_sim.plants.ep_bench.bench import sensor_model
-    bands = tolerances(base, EPBenchDiagnosis.from_mapping(base, "bench file"), "bench file")
-    sensors = sensor_model({}, 1e-3).names
+    from hydraulics_sim.diagnosis.model import model_for
+    plant = plant_of(base)
+    model = model_for(base, "bench file")
+    bands = tolerances(base, model, "bench file")
+    if plant == "ep_bench":
+        from hydraulics_sim.plants.ep_bench.bench import sensor_model
+        sensors, delay_channels, speed = sensor_model({}, 1e-3).names, VARIANT_DELAY_CHANNELS, scenarios.NOMINAL_SPEED
+    else:
+        sensors, delay_channels, speed = model.sensor_names, PLANT_DELAY_CHANNELS[plant], 0.0
     rng = np.random.default_rng([seed, 25])
     out = []
     for case in cases:
@@ -158,7 +180,7 @@ def plan_variant(cases: list[dict], base: dict, seed: int) -> list[dict]:
         delays = {ch: float(rng.uniform(*CHANNEL_LATENCY_S)) for ch in sensors}
         if "sensor_delay" in effects:
             del effects["sensor_delay"]
-            channel = str(rng.choice(VARIANT_DELAY_CHANNELS))
+            channel = str(rng.choice(delay_channels))
             delays[channel] = float(rng.uniform(*HIDDEN_DELAY_S))
             effects[f"sensor_delay:{channel}"] = 1.0
         case["effects"] = effects
@@ -169,8 +191,7 @@ def plan_variant(cases: list[dict], base: dict, seed: int) -> list[dict]:
             nominal[name] = float(np.exp(rng.uniform(lo + margin, hi - margin)))
         case["variant"] = {
             "nominal": nominal,
-            "effect_parameters": {name: _variant_effect(name, scale, base["effects"][name], rng,
-                                                        scenarios.NOMINAL_SPEED)
+            "effect_parameters": {name: _variant_effect(name, scale, base["effects"][name], rng, speed, plant)
                                   for name, scale in effects.items() if not name.startswith("sensor_delay")},
             "delays_s": delays,
             "white_relative_std": case["noise_relative_std"],
@@ -220,7 +241,8 @@ def rig_config(base: dict, case: dict) -> dict:
     config["effects"] = {k: dict(v) for k, v in (base.get("effects") or {}).items()}
     variant = case.get("variant")
     if variant:
-        config["parameters"].update(variant["nominal"])
+        # (the EP bench file holds its nominal values under parameters, the others at the top)
+        (config["parameters"] if plant_of(base) == "ep_bench" else config).update(variant["nominal"])
         config["effects"].update({k: dict(v) for k, v in variant["effect_parameters"].items()})
         # (no white noise on the plant's side: variant_sensors adds it after each channel's
         # latency, as an ADC does after its anti-alias filter)
@@ -305,28 +327,31 @@ def generate(out_dir: str | Path, n_cases: int = 30, duration_s: float = 24.0, s
     """Write ``n_cases`` recordings (or the given ``cases``, as :func:`plan_cases` makes
     them) to ``out_dir``/recordings and the answer key to ``key_path`` (default
     ``out_dir``/answer_key.json, outside the recordings folder). ``variant``: from the
-    variant rig (:func:`plan_variant`, the EP bench's), not the model's own.
+    variant rig (:func:`plan_variant`; the EP bench's and the servo pump's), not the model's own.
 
     Raises:
         ValueError: a variant rig asked of a plant that has none.
     """
     base = load_yaml(plant_config)
     plant = plant_of(base)
-    if variant and plant != "ep_bench":
-        raise ValueError(f"the variant rig is the EP bench's; the {plant} plant has its own rig only")
+    if variant and plant != "ep_bench" and plant not in PLANT_DELAY_CHANNELS:
+        raise ValueError(f"the {plant} plant has no variant rig, its own rig only")
     out = Path(out_dir)
     rec_dir = out / "recordings"
     rec_dir.mkdir(parents=True, exist_ok=True)
     if cases is None:
-        cases = plan_cases(n_cases, seed, VARIANT_TYPES if variant else hidden_types(base))
+        cases = plan_cases(n_cases, seed, variant_types(base) if variant else hidden_types(base))
     scenario, _names = plant_scenario(plant)
     files = plant_files(plant)
     protocol = RigProtocol(files.dbc, load_signal_table(files.signals))
     if variant:
         cases = plan_variant(cases, base, seed)
-        from hydraulics_sim.plants.ep_bench.bench import sensor_model
-        table = sensor_model({}, 1e-3)
-        ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
+        if plant == "ep_bench":
+            from hydraulics_sim.plants.ep_bench.bench import sensor_model
+            table = sensor_model({}, 1e-3)
+            ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
+        else:
+            ranges = {s.name: s.maximum - s.minimum for s in protocol.table.of("sensor")}
     for i, case in enumerate(cases):
         inputs = scenario(duration_s, 1e-3, case["scenario_seed"])
         columns = record_case(rig_config(base, case), inputs)

@@ -185,3 +185,9 @@ def test_the_model_step_reads_every_parameter_by_its_position():
     assert len(model.PARAMETERS) == 47 and model.P["substep_s"] == 39
     assert set(model.EFFECTS) == {"pump_dead_zone", "flow_envelope", "cylinder_friction", "speed_fluctuation",
                                   "precharge_error", "pump_leakage"}
+
+
+def test_a_measured_leakage_coefficient_stands_in_for_the_gaps_sum():
+    bench = ESPCSBench.from_mapping(dict(RAW, pump_leakage_coefficient_m3_s_pa=2.5e-13), "measured.yaml")
+    assert bench.physics["pump_leakage_coefficient_m3_s_pa"] == 2.5e-13
+    assert bench.gaps["total"] == pytest.approx(hand_leakage(), rel=1e-12)

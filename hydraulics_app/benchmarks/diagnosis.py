@@ -11,7 +11,7 @@
 
 Both rigs by default: the project's own model (the inverse crime: an upper bound) and
 the variant rig of :mod:`hydraulics_app.rig_recordings` (not the diagnosis's model).
-``--plant`` runs another plant's cases (its own rig: the variant rig is the EP bench's),
+``--plant`` runs another plant's cases (the EP bench and the servo pump have a variant rig),
 scored in the same table.
 
     ./hil bench diagnosis [--rig both|own|variant] [--cases 30] [--duration 24] [--out runs/blinded]
@@ -64,7 +64,8 @@ def score(diagnoses_dir: str | Path, key_path: str | Path) -> dict:
 
 def _print_rig(rig: str, figures: dict, duration: float, generated: float, plant: str = "ep_bench") -> None:
     print(f"\n{plant}, {rig} rig: {figures['n_cases']} recordings of {duration:g} s, {figures['n_effect_types']} effect types "
-          f"hidden (generation {generated:.0f} s). {RIG_TEXT[rig]}\n")
+          f"hidden (generation {generated:.0f} s). "
+          f"{RIG_TEXT['variant_other' if rig == 'variant' and plant != 'ep_bench' else rig]}\n")
     print(f"{'case':<16} {'hidden (x configured magnitude)':<50} {'named':<40} {'shrink %':>8}")
     for r in figures["cases"]:
         hidden = ", ".join(k if k.startswith("sensor_delay") else f"{k} x{v:.2f}"
@@ -86,7 +87,14 @@ RIG_TEXT = {"own": "The project's own model with the effects as the candidates h
                    "an upper bound).",
             "variant": "Not the diagnosis's model: nominal values drawn inside the bench file's tolerances, "
                        "other effect shapes (Tustin-like Stribeck curves, turbulent leakage, ...), per-channel "
-                       "latencies, coloured noise and drift (hydraulics_app.rig_recordings)."}
+                       "latencies, coloured noise and drift (hydraulics_app.rig_recordings).",
+            # another plant's variant: the same sensor side, its own nominal values; its effects
+            # keep the bench file's forms (the servo pump's maps are tables) but for the speed
+            # fluctuation's load/speed split
+            "variant_other": "Not the diagnosis's model: nominal values drawn inside the bench file's "
+                             "tolerances, per-channel latencies, coloured noise and drift; the effects in the "
+                             "bench file's forms but for their sizes (and the servo pump's speed-fluctuation "
+                             "split): partly the candidates' own (hydraulics_app.rig_recordings)."}
 
 
 def run_rig(rig: str, out: Path, n_cases: int, duration: float, seed: int,
@@ -139,9 +147,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.plant not in PLANTS:
         parser.error(f"--plant: unknown plant {args.plant!r} (known: {', '.join(sorted(PLANTS))})")
     plant_config = plant_files(args.plant).bench
-    if args.plant != "ep_bench" and args.rig != "own":
+    from hydraulics_app.rig_recordings import PLANT_DELAY_CHANNELS
+    if args.plant not in ("ep_bench", *PLANT_DELAY_CHANNELS) and args.rig != "own":
         if args.rig == "variant":
-            parser.error(f"--rig variant: the variant rig is the EP bench's; the {args.plant} plant has its own only")
+            parser.error(f"--rig variant: the {args.plant} plant has no variant rig, its own only")
         args.rig = "own"
     out = Path(args.out) if args.plant == "ep_bench" else Path(args.out) / args.plant
     rigs = ("own", "variant") if args.rig == "both" else (args.rig,)

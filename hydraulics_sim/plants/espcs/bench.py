@@ -1,5 +1,6 @@
 """The ESPCS bench file as an object (``config/espcs/bench.yaml``): nominal values (SI),
-the pump's gap geometry summed into its leakage coefficient, the effects' sizes, the
+the pump's gap geometry summed into its leakage coefficient (or a measured
+``pump_leakage_coefficient_m3_s_pa`` in its place), the effects' sizes, the
 effects on in the sim, the tolerances of the nominal values and the initial pressure.
 """
 from __future__ import annotations
@@ -70,7 +71,9 @@ class ESPCSBench:
         except (TypeError, ValueError) as err:
             raise ValueError(f"{source}: espcs: {err}") from None
         values = dict(raw)
-        values["pump_leakage_coefficient_m3_s_pa"] = gaps["total"]
+        # the gaps' sum, unless the file gives a measured coefficient (a rig whose pump was
+        # flow-tested: that value stands, the gap geometry is only documentation then)
+        values.setdefault("pump_leakage_coefficient_m3_s_pa", gaps["total"])
         zero_ok = {"cylinder_external_leakage_m3_s_pa", "motor_damping_n_m_s", "load_damping_n_s_m", "check_crack_pa"}
         missing = [k for k in model.NOMINAL if k not in values]
         if missing:
