@@ -29,6 +29,14 @@ setups:
       - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=espcs", -p, "plant_config:=\"{plant_config}\"", -p, "start_subscribers:=2"]
       - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=espcs/bench.yaml", -p, "signals:=espcs/signals.yaml", -p, "scenario:={scenario}", -p, "pressure_max_pa:=1.1e7"]
       - [recorder, --ros-args, -p, "output:={bag}"]
+  hil-virtual-espcs:
+    description: the servo pump's virtual rig + CAN bridge on its DBC + its pressure controller + recorder (the HIL loop of seed 001 without hardware)
+    scenario: espcs/scenario_pressure.yaml
+    nodes:
+      - [virtual_rig, --plant, espcs, --interface, "{interface}", --channel, "{channel}"]
+      - [can_bridge, --ros-args, -p, "interface:={interface}", -p, "channel:={channel}", -p, "cycle_window_s:=0.02", -p, "signals:=espcs/signals.yaml", -p, "dbc:=espcs/rig.dbc"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=espcs/bench.yaml", -p, "signals:=espcs/signals.yaml", -p, "scenario:={scenario}", -p, "pressure_max_pa:=1.1e7"]
+      - [recorder, --ros-args, -p, "output:={bag}"]
   hil-virtual:
     description: virtual rig + CAN bridge + controller + recorder (the whole HIL loop without hardware)
     nodes:

@@ -75,3 +75,17 @@ def test_the_compound_control_holds_each_set_point_over_can_in_lockstep():
         held = (t > end - 0.5) & (t < end - 0.01)
         assert abs(float(np.mean(columns["cylinder_pressure_1"][held])) - setpoint) < 2e4, (end, setpoint)
     assert np.all(np.abs(columns["motor_speed_setpoint"][np.isfinite(columns["motor_speed_setpoint"])]) <= 314.0)
+
+
+def test_a_resolution_limited_channel_counts_its_quantisation_as_noise():
+    """A slow ramp read over a 500 Pa step repeats its samples most of the time: its
+    quantisation error (uniform, q / sqrt(12) rms) is its noise; a noisy channel's
+    samples rarely repeat and get no such floor."""
+    from hydraulics_sim.diagnosis.metrics import resolution_noise
+
+    t = np.arange(20000) * 1e-3
+    slow = np.round((1e6 + 3e3 * t) / 500.0) * 500.0
+    noisy = np.round((1e6 + 2e4 * np.random.default_rng(0).standard_normal(t.size)) / 500.0) * 500.0
+    floor = resolution_noise(np.column_stack([slow, noisy]))
+    assert floor[0] == pytest.approx(500.0 / np.sqrt(12.0)) and floor[1] == 0.0
+    assert np.std(slow - (1e6 + 3e3 * t)) == pytest.approx(floor[0], rel=0.05)

@@ -66,3 +66,38 @@ def test_a_worn_pump_under_closed_loop_control_is_named_from_the_real_time_recor
     assert result.outcome["verdict"] == "effect" and result.outcome["named"] == ["pump_leakage"], result.headline()
     scale = next(r for r in result.ranking if r["candidate"] == "pump_leakage")["scale"]
     assert scale == pytest.approx(2.0, rel=0.15), result.ranking[:3]
+
+
+@pytest.mark.slow
+def test_the_servo_pumps_real_time_hil_loop_over_can_reads_no_gap(tmp_path):
+    """``./hil launch hil-virtual-espcs``: the servo pump's virtual rig on its DBC over
+    udp_multicast, the CAN bridge, the compound controller and the recorder, in real time.
+    The bag holds every rig cycle from the recorder's first (its rig_cycle column), the
+    pressures reach their set points, and the recording diagnosed against the bench file
+    the rig runs names no effect (the low side moves 30 kPa over the DBC's 500 Pa step:
+    its quantisation is counted as noise). When the recorder matched before the rig's
+    first cycle, it reads "no gap"; a bag that begins mid-run (this setup has no start
+    line: the rig runs before the recorder matches) starts the replay from a low side
+    read through the open solenoid valve while oil flows, and read 0.35 % "unexplained"."""
+    from hydraulics_hil.csvio import bag_to_table, write_csv
+    from hydraulics_sim.diagnosis import diagnose
+
+    bag = tmp_path / "bag"
+    channel = f"239.74.{np.random.default_rng().integers(1, 250)}.{np.random.default_rng().integers(1, 250)}"
+    run = subprocess.run([sys.executable, "-m", "hydraulics_app.launch", "hil-virtual-espcs", "--bag", str(bag),
+                          "--interface", "udp_multicast", "--channel", channel, "--duration", "14",
+                          "--loop-timeout", "0.1"], cwd=ROOT, capture_output=True, text=True, timeout=180)
+    assert run.returncode == 0, run.stdout + run.stderr
+    columns = bag_to_table(bag, signals=SIGNALS)
+    cycles = columns["rig_cycle"]
+    assert np.all(np.diff(cycles) >= 1) and cycles[-1] - cycles[0] + 1 - cycles.size < 0.01 * cycles.size
+    t = cycles * 1e-3
+    for end, setpoint in SETPOINTS[:3]:
+        held = (t > end - 0.5) & (t < end - 0.05)
+        assert abs(float(np.mean(columns["cylinder_pressure_1"][held])) - setpoint) < 2e4, (end, setpoint)
+    write_csv(columns, tmp_path / "hil.csv", SIGNALS)
+    result = diagnose(tmp_path / "hil.csv", "espcs/bench.yaml", progress=False)
+    if cycles[0] == 0:
+        assert result.outcome["verdict"] == "no_gap", result.headline()
+    else:
+        assert result.outcome["verdict"] in ("no_gap", "unexplained"), result.headline()

@@ -20,6 +20,8 @@ signals:
   # --- the command the plant side applied in the step of each sample (see config/ep_bench/signals.yaml)
   - {name: applied_motor_speed_setpoint, direction: sensor, unit: rad/s, min: -314.0, max: 314.0, description: speed set point the drive was given in the step, can: RIG_SENSORS_3.applied_motor_speed_setpoint}
   - {name: applied_enable,      direction: sensor,  unit: "1",   min: 0.0,    max: 1.0,    description: enable applied in the step (0 while disarmed - safe torque off), can: RIG_SENSORS_3.applied_enable}
+  # --- the rig's own clock (the bridge unwraps the sensor frames' counter; not a CAN signal of its own)
+  - {name: rig_cycle,           direction: sensor,  unit: "1",   min: 0.0,    max: 1.0e12, description: the rig's cycle count since the bridge's first sample (the rig's own clock)}
   # --- commands -------------------------------------------------------------
   - {name: motor_speed_setpoint, direction: command, unit: rad/s, min: -314.0, max: 314.0, safe: 0.0, description: servo drive speed set point (3000 rpm either way), can: HOST_COMMAND.motor_speed_setpoint}
   - {name: enable,              direction: command, unit: "1",   min: 0.0,    max: 1.0,    safe: 0.0, description: drive enable (0 - safe torque off - the load pushes the oil back through the pump and the pressure falls), can: HOST_COMMAND.enable}

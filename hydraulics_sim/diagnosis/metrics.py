@@ -51,6 +51,25 @@ def noise_std(residual: np.ndarray, dt: float) -> np.ndarray:
     return np.sqrt(np.median(psd[band], axis=0) * fs / 2.0)
 
 
+RESOLUTION_LIMITED = 0.5   # a channel whose consecutive samples repeat this often reads at its resolution
+
+
+def resolution_noise(values: np.ndarray) -> np.ndarray:
+    """The quantisation noise of each column of ``values`` (T, n) that is resolution-limited
+    (its consecutive samples equal more than RESOLUTION_LIMITED of the time: a slowly moving
+    signal over a coarse CAN step), ``q / sqrt(12)`` with ``q`` its smallest step; 0 for the
+    others. Such a channel's quantisation error is a slow sawtooth, not white, so
+    :func:`noise_std` misses it (a low side moving 30 kPa over a 500 Pa step read 0.7 % of its
+    range as a gap)."""
+    out = np.zeros(values.shape[1])
+    steps = np.abs(np.diff(values, axis=0))
+    for j in range(values.shape[1]):
+        moved = steps[:, j][steps[:, j] > 0]
+        if moved.size and np.mean(steps[:, j] == 0) > RESOLUTION_LIMITED:
+            out[j] = float(np.min(moved)) / np.sqrt(12.0)
+    return out
+
+
 def signal_range(values: np.ndarray, noise: np.ndarray) -> np.ndarray:
     """Recorded span of each column (0.5-99.5 percentile), at least 20 noise stds."""
     span = np.percentile(values, 99.5, axis=0) - np.percentile(values, 0.5, axis=0)

@@ -244,7 +244,7 @@ def prepare(columns: dict, source: str, model: DiagnosisModel, candidates: list[
     rig = prepared.measured[rig_slice]
     time_axis = prepared.time[1:][sim_slice]
     sp = metrics.split(time_axis, block_s, window_s, warmup_s)
-    noise = metrics.noise_std(rig - nominal[sim_slice], prepared.dt)
+    noise = np.maximum(metrics.noise_std(rig - nominal[sim_slice], prepared.dt), metrics.resolution_noise(rig))
     rig, latencies = metrics.remove_latencies(prepared.signals, rig, nominal[sim_slice], sp.window >= 0,
                                               prepared.dt, noise)
     if latencies:

@@ -65,7 +65,11 @@ class ESPCSDiagnosis(DiagnosisModel):
 
     def initial_state(self, measured: np.ndarray, signals: tuple[str, ...], dt: float) -> np.ndarray:
         """The bench file's state at rest, with each recorded state the median of its first
-        samples; the drive's integrators at 0 (a recording starts at rest)."""
+        samples. A recording that starts with the drive already carrying a current (mid-run:
+        a bag whose recorder matched late) gets the drive in its steady state at that
+        current: ``i_q`` as measured, the speed PI's integral holding it (no speed error)
+        and the q-axis current PI's integral holding its ``R i_q`` (the drive's laws in
+        :func:`.model.substep`); at rest all three are 0."""
         y0 = self.bench.initial_state()
         n = max(1, int(round(INITIAL_SAMPLES_S / dt)))
         for name, states in STATE_OF.items():
@@ -73,6 +77,15 @@ class ESPCSDiagnosis(DiagnosisModel):
                 value = float(np.median(measured[:n, signals.index(name)]))
                 for state in states:
                     y0[state] = max(value, 0.0) if name in NON_NEGATIVE else value
+        if "motor_current" in signals:
+            p = self.physics
+            i_q = float(np.median(measured[:n, signals.index("motor_current")]))
+            k_t = 1.5 * p["pole_pairs"] * p["pm_flux_wb"]
+            kp_s = p["inertia_kg_m2"] * p["speed_loop_bandwidth_rad_s"] / k_t
+            ki_s = kp_s * p["speed_loop_bandwidth_rad_s"] / 4.0
+            y0[3] = i_q
+            y0[4] = i_q / ki_s
+            y0[6] = i_q / p["current_loop_bandwidth_rad_s"]
         return y0
 
     def rest_samples(self, inputs: np.ndarray) -> int | None:
