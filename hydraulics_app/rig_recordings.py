@@ -37,7 +37,7 @@ from hydraulics_ctrl.open_loop import plant_scenario
 from hydraulics_hil.csvio import fail, write_csv
 from hydraulics_hil.paths import ConfigError, load_yaml
 from hydraulics_hil.signals import load_signal_table
-from hydraulics_sim.plants import PLANTS, make_plant, plant_files
+from hydraulics_sim.plants import make_plant, plant_files, plant_of
 from hydraulics_sim.plants.ep_bench import scenarios
 
 # effect types hidden in the EP bench's cases: every model effect of its registry (sensor
@@ -69,14 +69,6 @@ COLOURED_CORRELATION_S = (0.0003, 0.003)
 DRIFT = (0.0002, 0.001)               # x the table's range, over the recording
 TOLERANCE_INSIDE = 0.9                # nominal values drawn over this share of each band (log)
 LEAK_REFERENCE_PA = 2.0e7             # the turbulent share of the leakage is set at 200 bar
-
-
-def plant_of(base: dict) -> str:
-    """The plant a bench file is for (its ``plant`` key, default the EP bench)."""
-    plant = str(base.get("plant", "ep_bench"))
-    if plant not in PLANTS:
-        raise ValueError(f"bench file: plant {plant!r} is not a known plant ({', '.join(sorted(PLANTS))})")
-    return plant
 
 
 def hidden_types(base: dict) -> tuple[str, ...]:

@@ -32,7 +32,7 @@ from hydraulics_ctrl.open_loop import OpenLoopCommands
 from hydraulics_hil.csvio import fail, unwritable, write_csv
 from hydraulics_hil.paths import ConfigError, load_node_parameters, load_yaml
 from hydraulics_hil.signals import SignalTable, load_signal_table
-from hydraulics_sim.plants import PLANTS, make_plant, plant_files
+from hydraulics_sim.plants import make_plant, plant_files, plant_of
 
 
 CONTROLLED = ("ep_bench", "espcs")   # plants the controller core has a law for (hydraulics_ctrl.loop)
@@ -97,9 +97,7 @@ def run(rig_config: dict, scenario: str = "scenario_gap_demo.yaml", controller: 
         ValueError: the bench file's plant is unknown, or has no controller here and no
             ``open_loop_s`` was asked for.
     """
-    plant = str(rig_config.get("plant", "ep_bench"))
-    if plant not in PLANTS:
-        raise ValueError(f"plant {plant!r} is not a known plant ({', '.join(sorted(PLANTS))})")
+    plant = plant_of(rig_config, "rig config")
     files = plant_files(plant)
     table = load_signal_table(files.signals)
     protocol = RigProtocol(files.dbc, table)

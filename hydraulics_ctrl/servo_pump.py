@@ -266,7 +266,9 @@ class ServoPumpLaw:
     node): ``pid`` is :class:`PIDServoPump`, ``model`` the compound control
     (:class:`CompoundServoPump`, with the adaptive leakage estimate when
     ``leakage_adapt_per_s`` > 0), designed on the bench file's nominal values. Pressure
-    mode only: the set point is the rodless chamber's pressure."""
+    mode only: the set point is the rodless chamber's pressure. While the plant side echoes
+    that it is not applying commands (``applied_enable`` 0) the law holds at speed 0 and
+    starts afresh when it does."""
 
     required = ("cylinder_pressure_1", "cylinder_pressure_2", "cylinder_position")
 
@@ -286,6 +288,7 @@ class ServoPumpLaw:
                if not (math.isfinite(v) and v > 0)]
         if bad or not (math.isfinite(self.adapt) and self.adapt >= 0):
             raise ValueError(f"servo pump law: {', '.join(bad) or 'leakage_adapt_per_s'} must be finite and positive")
+        self.model = ServoPumpModel.from_bench(self.bench)   # once: its maps' tables take ms to build
         self.reset()
 
     def reset(self) -> None:
@@ -294,8 +297,15 @@ class ServoPumpLaw:
             self.controller = PIDServoPump(self.kp, self.ki, max_speed=self.limit, ramp_pa_s=self.ramp)
         else:
             self.controller = CompoundServoPump(self.kp, self.ki, max_speed=self.limit, ramp_pa_s=self.ramp,
-                                                model=ServoPumpModel.from_bench(self.bench), adapt=self.adapt)
+                                                model=self.model, adapt=self.adapt)
 
     def command(self, setpoint: dict[str, float], sensors: dict[str, float], dt: float) -> dict[str, float]:
+        if sensors.get("applied_enable", 1.0) < 0.5:
+            # the plant side is not applying commands (disarmed, or not yet armed: it echoes
+            # enable 0): nothing to integrate. The law starts afresh once it applies them (a
+            # controller that integrated while the rig was not yet armed overshot 8 MPa by up
+            # to 1 MPa when the rig then took its command)
+            self.reset()
+            return {"motor_speed_setpoint": 0.0}
         u = self.controller.update(setpoint["pressure_setpoint"], sensors, dt)
         return {"motor_speed_setpoint": min(max(u, -self.limit), self.limit)}

@@ -62,3 +62,29 @@ class Effect:
         ``reference`` has (e.g. a friction's Coulomb force), so that a scale keeps its
         meaning."""
         return dict(reference), {}
+
+
+def parse_effects(raw: Mapping, registry: Mapping[str, type[Effect]], source: str, plant: str,
+                    effects: list[str] | None = None) -> tuple[dict[str, dict[str, float]], tuple[str, ...]]:
+    """A bench file's ``effects`` (effect -> its parameters at scale 1) and the effects the
+    sim has on (``enabled_effects``, or ``effects`` in their place), checked against the
+    plant's ``registry``.
+
+    Raises:
+        ValueError: naming ``source`` and the effect or parameter that is not the plant's
+        (``plant``: its name in the message)."""
+    settings = {}
+    for name, values in (raw.get("effects") or {}).items():
+        if name not in registry or not isinstance(values, Mapping):
+            raise ValueError(f"{source}: effects: {name!r} is not an effect of the {plant} "
+                             f"({', '.join(registry)}) with its parameters")
+        unknown = [k for k in values if k not in registry[name].parameters]
+        if unknown:
+            raise ValueError(f"{source}: effects: {name}: unknown parameters {unknown}")
+        settings[name] = {k: float(v) for k, v in values.items()}
+    enabled = tuple(raw.get("enabled_effects") or ()) if effects is None else tuple(effects)
+    unknown = [e for e in enabled if e not in registry]
+    if unknown:
+        raise ValueError(f"{source}: enabled effects {unknown} are not effects of the {plant} "
+                         f"({', '.join(registry)})")
+    return settings, enabled

@@ -20,7 +20,7 @@ import numpy as np
 
 from hydraulics_hil.paths import load_yaml
 from hydraulics_hil.signals import load_signal_table
-from hydraulics_sim.plants import PLANTS, Plant, make_plant, plant_files
+from hydraulics_sim.plants import Plant, make_plant, plant_files, plant_of
 
 
 def load_recording(path: str | Path) -> dict[str, np.ndarray]:
@@ -37,9 +37,7 @@ def plant_for(config: dict, effects: list[str] | None = None, dt: float = 1e-3,
               source: str = "plant_config") -> tuple[str, Plant]:
     """The plant bench file ``config`` is for (its ``plant`` key, default ``ep_bench``),
     built with ``effects`` on instead of the file's ``enabled_effects`` if given."""
-    name = str(config.get("plant", "ep_bench"))
-    if name not in PLANTS:
-        raise ValueError(f"{source}: plant {name!r} is not a known plant ({', '.join(sorted(PLANTS))})")
+    name = plant_of(config, source)
     params = dict(config, dt=dt)
     if effects is not None:
         params["enabled_effects"] = list(effects)

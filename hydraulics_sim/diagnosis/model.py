@@ -39,6 +39,12 @@ class DiagnosisModel:
         recalibrated: nominal parameter -> (low, high) factor band a rig's value may take
             when the bench file has no ``tolerances``.
         out_width: columns of :meth:`simulate_into`'s output.
+        commands_from_echo: a command missing from the recording (the command topic recorded
+            late) is taken from the plant side's echo of it (``applied_<command>``) where that
+            echo is complete.
+        sample_period_s: the plant side's fixed step, when it has one [s]: a recording whose
+            stamps' median step is within 0.5 % of it is put on it, row by row; None: the
+            stamps' median.
     """
 
     plant: str
@@ -57,6 +63,8 @@ class DiagnosisModel:
     signed_effects: frozenset[str] = frozenset()
     recalibrated: Mapping[str, tuple[float, float]] = {}
     out_width: int
+    sample_period_s: float | None = None
+    commands_from_echo: bool = False
 
     def effect_values(self, name: str) -> dict[str, float]:
         """An effect's parameters as the sim runs it (configured if on, else neutral)."""
@@ -107,19 +115,50 @@ class DiagnosisModel:
         return None
 
 
+class BenchDiagnosis(DiagnosisModel):
+    """A :class:`DiagnosisModel` over a plant's bench object (its ``physics``, ``enabled``,
+    ``effect_settings``, ``effect_values()`` and ``parameter_vector()``) whose outputs
+    begin with its sensors, in ``sensor_names`` order, and whose transducer ranges are
+    those of the signal table ``signals`` (a config file name)."""
+
+    signals: str
+
+    def __init__(self, bench) -> None:
+        from hydraulics_hil.signals import load_signal_table
+
+        self.bench = bench
+        self.physics = bench.physics
+        self.enabled = bench.enabled
+        self.effect_settings = bench.effect_settings
+        table = load_signal_table(self.signals)
+        self._ranges = np.array([[table.by_name(n).minimum, table.by_name(n).maximum] for n in self.sensor_names])
+
+    def effect_values(self, name: str) -> dict[str, float]:
+        return self.bench.effect_values(name)
+
+    def parameter_vector(self) -> np.ndarray:
+        return self.bench.parameter_vector()
+
+    def output_columns(self) -> np.ndarray:
+        return np.arange(len(self.sensor_names))
+
+    def sensor_ranges(self) -> np.ndarray:
+        return self._ranges
+
+
 def model_for(raw: Mapping, source: str, effects: list[str] | None = None) -> DiagnosisModel:
     """The diagnosis model of the plant a bench file is for (its ``plant`` key, default
     ``ep_bench``), built from the file's contents ``raw``."""
-    from hydraulics_sim.plants import PLANTS, plant_package
+    from hydraulics_sim.diagnosis.recording import DiagnosisError
+    from hydraulics_sim.plants import plant_of, plant_package
 
-    name = str(raw.get("plant", "ep_bench"))
-    if name not in PLANTS:
-        from hydraulics_sim.diagnosis.recording import DiagnosisError
-        raise DiagnosisError(f"{source}: plant {name!r} is not a known plant ({', '.join(sorted(PLANTS))})")
+    try:
+        name = plant_of(raw, source)
+    except ValueError as error:
+        raise DiagnosisError(str(error)) from None
     package = plant_package(name)
     entry = getattr(package, "DIAGNOSIS", None)
     if entry is None:
-        from hydraulics_sim.diagnosis.recording import DiagnosisError
         raise DiagnosisError(f"{source}: plant {name!r} has no gap diagnosis (its package names no DIAGNOSIS)")
     module, _, attribute = entry.partition(":")
     return getattr(importlib.import_module(module), attribute).from_mapping(raw, source, effects)

@@ -104,6 +104,22 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
     if not present:
         raise DiagnosisError(f"{source}: the recording has none of the sensor signals the model predicts "
                              f"({', '.join(names)})")
+    if getattr(model, "commands_from_echo", False):
+        # a command the plant side echoes with every sample is known where the command topic
+        # was not yet recorded (a recorder that matched the controller late): row k's command
+        # is what sample k + 1 says it applied (its last row, the last echo, held)
+        columns = dict(columns)
+        for name in inputs_names:
+            echo = np.asarray(columns.get(f"applied_{name}", []), dtype=float)
+            if name in columns and echo.size == np.size(columns[name]) and np.all(np.isfinite(echo)):
+                commanded = np.array(columns[name], dtype=float)
+                missing = ~np.isfinite(commanded)
+                if missing.any():
+                    commanded[missing] = np.append(echo[1:], echo[-1])[missing]
+                    columns[name] = commanded
+                    if notes is not None:
+                        notes.append(f"{name}: {int(missing.sum())} samples without a recorded command, taken "
+                                     f"from the plant side's echo of what it applied")
     # samples before the first command (the recorder and the plant up before the
     # controller): what the plant was commanded then is not in the recording
     known = np.all(np.isfinite(np.column_stack([np.asarray(columns[n], dtype=float) for n in inputs_names])), axis=1)
@@ -131,6 +147,17 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
         raise DiagnosisError(f"{source}: the time base is irregular (steps {steps.min() * 1e3:.3f} to "
                              f"{steps.max() * 1e3:.3f} ms); resample the recording to a fixed rate first, or, if each row is "
                              f"one rig cycle, use time_base='index' (--time-base index)")
+    period = getattr(model, "sample_period_s", None)
+    if period and dt != period and abs(dt / period - 1.0) < 0.005:
+        # the plant side steps at a fixed period (a sim node, a rig's crystal): its samples'
+        # stamps run at the host's clock rate instead (a sim's phase lock moved them 2e-5
+        # apart, and the replay of an integrating plant at the stamps' period drifted 0.2 ms
+        # over 13 s); each row is one step
+        if notes is not None:
+            notes.append(f"on the plant side's fixed {period * 1e3:g} ms step (the stamps' median step "
+                         f"{dt * 1e3:.5f} ms)")
+        time = time[0] + np.arange(time.size) * period
+        dt = period
     duration = time[-1] - time[0]
     if duration < min_duration_s:
         raise DiagnosisError(f"{source}: {duration:.1f} s of recording is too short to tell candidates apart: "

@@ -36,6 +36,17 @@ PLANTS: dict[str, str | type] = {
 }
 
 
+def plant_of(config, source: str = "bench file") -> str:
+    """The plant a bench file is for (its ``plant`` key, default ``ep_bench``).
+
+    Raises:
+        ValueError: naming ``source``, when the plant is not in :data:`PLANTS`."""
+    name = str(config.get("plant", "ep_bench"))
+    if name not in PLANTS:
+        raise ValueError(f"{source}: plant {name!r} is not a known plant ({', '.join(sorted(PLANTS))})")
+    return name
+
+
 def register_plant(name: str, cls: type | str) -> None:
     PLANTS[name] = cls
 

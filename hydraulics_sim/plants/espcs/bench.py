@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hydraulics_sim.effect import parse_effects
 from hydraulics_sim.plants.espcs import model
 
 GAP_KEYS = ("viscosity_pa_s", "pistons", "slipper_film_m", "slipper_radii_m", "piston_diameter_m", "piston_gap_m",
@@ -88,20 +89,7 @@ class ESPCSBench:
                 raise ValueError(f"{source}: espcs: {key} must be positive, got {physics[key]}")
         if physics["annulus_area_m2"] >= physics["piston_area_m2"]:
             raise ValueError(f"{source}: espcs: annulus_area_m2 must be below piston_area_m2")
-        settings = {}
-        for name, vals in (raw.get("effects") or {}).items():
-            if name not in model.EFFECTS or not isinstance(vals, Mapping):
-                raise ValueError(f"{source}: effects: {name!r} is not an effect of the ESPCS "
-                                 f"({', '.join(model.EFFECTS)}) with its parameters")
-            unknown = [k for k in vals if k not in model.EFFECTS[name].parameters]
-            if unknown:
-                raise ValueError(f"{source}: effects: {name}: unknown parameters {unknown}")
-            settings[name] = {k: float(v) for k, v in vals.items()}
-        enabled = tuple(raw.get("enabled_effects") or ()) if effects is None else tuple(effects)
-        unknown = [e for e in enabled if e not in model.EFFECTS]
-        if unknown:
-            raise ValueError(f"{source}: enabled effects {unknown} are not effects of the ESPCS "
-                             f"({', '.join(model.EFFECTS)})")
+        settings, enabled = parse_effects(raw, model.EFFECTS, source, "ESPCS", effects)
         tolerances = {}
         for key, band in (raw.get("tolerances") or {}).items():
             if key not in physics or len(band) != 2 or not float(band[0]) <= physics[key] <= float(band[1]):

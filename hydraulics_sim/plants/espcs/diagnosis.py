@@ -7,8 +7,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from hydraulics_hil.signals import load_signal_table
-from hydraulics_sim.diagnosis.model import DiagnosisModel
+from hydraulics_sim.diagnosis.model import BenchDiagnosis
 from hydraulics_sim.diagnosis.where import SMOOTH_S, smooth
 from hydraulics_sim.plants.espcs import SIGNALS, model
 from hydraulics_sim.plants.espcs.bench import ESPCSBench
@@ -21,8 +20,9 @@ STATE_OF = {"motor_speed": (0,), "pump_pressure_a": (7,), "cylinder_pressure_1":
 NON_NEGATIVE = {"cylinder_position"}
 
 
-class ESPCSDiagnosis(DiagnosisModel):
+class ESPCSDiagnosis(BenchDiagnosis):
     plant = "espcs"
+    signals = SIGNALS
     inputs = model.INPUTS
     assumed_commands = {"enable": (1.0, "taken as on throughout (the drive's enable was not recorded)")}
     required_sensors = ("cylinder_pressure_1",)
@@ -37,31 +37,19 @@ class ESPCSDiagnosis(DiagnosisModel):
     recalibrated = {"bulk_modulus_pa": (0.85, 1.15), "pump_leakage_coefficient_m3_s_pa": (0.75, 1.75),
                     "load_stiffness_n_m": (0.9, 1.1)}
     out_width = len(model.OUTPUTS) + len(model.EXTRA)
+    # the sim node's and the rig's 1 kHz step (config/espcs/rig.dbc): an integrating plant
+    # replayed at its stamps' period instead drifts (0.2 ms over 13 s: "unexplained 0.5 %")
+    sample_period_s = 1e-3
+    # its sim node and its rig echo both commands with every sample (config/espcs/signals.yaml)
+    commands_from_echo = True
 
     def __init__(self, bench: ESPCSBench) -> None:
-        self.bench = bench
-        self.physics = bench.physics
-        self.enabled = bench.enabled
-        self.effect_settings = bench.effect_settings
+        super().__init__(bench)
         self.tables = model.Tables()
-        table = load_signal_table(SIGNALS)
-        self._ranges = np.array([[table.by_name(n).minimum, table.by_name(n).maximum] for n in self.sensor_names])
 
     @classmethod
     def from_mapping(cls, raw: Mapping, source: str, effects: list[str] | None = None) -> ESPCSDiagnosis:
         return cls(ESPCSBench.from_mapping(raw, source, effects))
-
-    def effect_values(self, name: str) -> dict[str, float]:
-        return self.bench.effect_values(name)
-
-    def parameter_vector(self) -> np.ndarray:
-        return self.bench.parameter_vector()
-
-    def output_columns(self) -> np.ndarray:
-        return np.arange(len(self.sensor_names))
-
-    def sensor_ranges(self) -> np.ndarray:
-        return self._ranges
 
     def initial_state(self, measured: np.ndarray, signals: tuple[str, ...], dt: float) -> np.ndarray:
         """The bench file's state at rest, with each recorded state the median of its first

@@ -214,9 +214,10 @@ def _envelope_loss(dp, omega):
 
 
 @nb.njit(**JIT)
-def substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, k, out):
+def substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, k, fluctuation, out):
     """Advance ``y`` by ``h`` [s] (module docstring); ``k``: the step's constants
-    (:func:`step`). ``out[9], out[10]`` get the pump's net flow into port A [m^3/s] and
+    (:func:`step`); ``fluctuation``: the speed fluctuation added to the drive's target over
+    the step [rad/s]. ``out[9], out[10]`` get the pump's net flow into port A [m^3/s] and
     the motor torque [N m]."""
     decay_d, decay_q, kp_s, ki_s, k_o, k_sv = k
     n_p, R, L_d, L_q, psi_f = p[0], p[1], p[2], p[3], p[4]
@@ -240,9 +241,7 @@ def substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, k, ou
         y[6] = 0.0
     else:
         target = min(max(setpoint, -w_max), w_max)
-        fluct = p[43] * abs(torque_load) + p[44] * abs(omega)      # sec. 4.2.1
-        if fluct != 0.0:
-            target += fluct * math.sin(y[1])
+        target += fluctuation
         e = target - omega
         i_ref = kp_s * e + ki_s * y[4]
         if (i_ref < i_max or e < 0.0) and (i_ref > -i_max or e > 0.0):
@@ -402,8 +401,14 @@ def step(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, dt, out):
     root = math.sqrt(2.0 / p[15])
     k = (math.exp(-p[1] * h / p[2]), math.exp(-p[1] * h / p[3]), kp_s, kp_s * p[9] / 4.0,
          p[19] * p[18] * root, p[19] * p[35] * root)
+    # the servo speed fluctuation (sec. 4.2.1), K_l |T_L| + K_a |w| once per revolution, at
+    # the step's start and held over it: once per revolution is at most 50 Hz (3000 rpm)
+    fluctuation = 0.0
+    if p[43] != 0.0 or p[44] != 0.0:
+        torque_load = p[12] / (2.0 * math.pi) * (y[7] - y[10])
+        fluctuation = (p[43] * abs(torque_load) + p[44] * abs(y[0])) * math.sin(y[1])
     for _ in range(n):
-        substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, k, out)
+        substep(y, p, hold_p, hold_f, hold_r, fr_v, fr_f, setpoint, enable, h, k, fluctuation, out)
     out[0] = y[0]
     out[1] = y[3]
     out[2] = y[7]

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hydraulics_sim.effect import parse_effects
 from hydraulics_sim.plants.fixed_pump_line import model
 
 
@@ -38,20 +39,7 @@ class FixedPumpBench:
                 raise ValueError(f"{source}: fixed_pump_line: {key} must be a number, not {raw[key]!r}") from None
             if not physics[key] > 0:
                 raise ValueError(f"{source}: fixed_pump_line: {key} must be positive, got {physics[key]}")
-        settings = {}
-        for name, values in (raw.get("effects") or {}).items():
-            if name not in model.EFFECTS or not isinstance(values, Mapping):
-                raise ValueError(f"{source}: effects: {name!r} is not an effect of the fixed pump line "
-                                 f"({', '.join(model.EFFECTS)}) with its parameters")
-            unknown = [k for k in values if k not in model.EFFECTS[name].parameters]
-            if unknown:
-                raise ValueError(f"{source}: effects: {name}: unknown parameters {unknown}")
-            settings[name] = {k: float(v) for k, v in values.items()}
-        enabled = tuple(raw.get("enabled_effects") or ()) if effects is None else tuple(effects)
-        unknown = [e for e in enabled if e not in model.EFFECTS]
-        if unknown:
-            raise ValueError(f"{source}: enabled effects {unknown} are not effects of the fixed pump line "
-                             f"({', '.join(model.EFFECTS)})")
+        settings, enabled = parse_effects(raw, model.EFFECTS, source, "fixed pump line", effects)
         return cls(physics, settings, enabled, float(raw.get("initial_pressure_pa", 0.0)))
 
     def effect_values(self, name: str) -> dict[str, float]:

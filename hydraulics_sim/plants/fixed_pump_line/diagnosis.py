@@ -7,8 +7,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from hydraulics_hil.signals import load_signal_table
-from hydraulics_sim.diagnosis.model import DiagnosisModel
+from hydraulics_sim.diagnosis.model import BenchDiagnosis
 from hydraulics_sim.diagnosis.where import SMOOTH_S, smooth
 from hydraulics_sim.plants.fixed_pump_line import SIGNALS, model
 from hydraulics_sim.plants.fixed_pump_line.bench import FixedPumpBench
@@ -17,8 +16,9 @@ INITIAL_SAMPLES_S = 0.01   # the initial pressure and speed: the median of the f
 STATE_OF = {"pump_pressure": 0, "drive_speed": 1}   # the states read from a recording, by signal
 
 
-class FixedPumpLineDiagnosis(DiagnosisModel):
+class FixedPumpLineDiagnosis(BenchDiagnosis):
     plant = "fixed_pump_line"
+    signals = SIGNALS
     inputs = model.INPUTS
     assumed_commands = {"enable": (1.0, "taken as on throughout (1: the drive has no enable line)")}
     required_sensors = ("pump_pressure",)
@@ -34,29 +34,9 @@ class FixedPumpLineDiagnosis(DiagnosisModel):
                     "drive_time_constant_s": (0.5, 2.0)}
     out_width = len(model.OUTPUTS)
 
-    def __init__(self, bench: FixedPumpBench) -> None:
-        self.bench = bench
-        self.physics = bench.physics
-        self.enabled = bench.enabled
-        self.effect_settings = bench.effect_settings
-        table = load_signal_table(SIGNALS)
-        self._ranges = np.array([[table.by_name(n).minimum, table.by_name(n).maximum] for n in self.sensor_names])
-
     @classmethod
     def from_mapping(cls, raw: Mapping, source: str, effects: list[str] | None = None) -> FixedPumpLineDiagnosis:
         return cls(FixedPumpBench.from_mapping(raw, source, effects))
-
-    def effect_values(self, name: str) -> dict[str, float]:
-        return self.bench.effect_values(name)
-
-    def parameter_vector(self) -> np.ndarray:
-        return self.bench.parameter_vector()
-
-    def output_columns(self) -> np.ndarray:
-        return np.arange(len(self.sensor_names))
-
-    def sensor_ranges(self) -> np.ndarray:
-        return self._ranges
 
     def initial_state(self, measured: np.ndarray, signals: tuple[str, ...], dt: float) -> np.ndarray:
         """Pressure and speed: the median of their first samples, at least 0 (an empty line,
