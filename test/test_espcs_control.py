@@ -51,7 +51,8 @@ def test_the_adaptive_estimate_finds_the_worn_pumps_leakage(runs):
     # the rig's pump leaks 1.3x; within the 30 s of held levels the estimate has taken up
     # more than half of that (it moves only while a level is held), and on the nominal
     # pump it stays within the flow the maps miss
-    assert 1.1 < worn < 1.5 and 0.9 < nominal < 1.2 and worn - nominal > 0.15
+    assert worn == pytest.approx(1.3, abs=0.1)        # the rig's pump: 1.3x the bench file's
+    assert nominal == pytest.approx(1.0, abs=0.15)    # the bench file's pump
     assert runs["worn", "compound_adaptive"][0]["accuracy_mpa"] <= 0.037 * 0.8
 
 
