@@ -206,6 +206,8 @@ def test_a_residual_within_the_noise_is_placed_in_no_regime(nominal):
                           EPBenchDiagnosis(nominal).regimes, INPUTS, UNITS)
     assert result["regimes"] == [], result["regimes"][:2]
     assert all(r["gap_pct"] == 0.0 for r in result["per_signal"]), result["per_signal"]
+    # nor in time windows: a share of a mean excess below 0 would be any number
+    assert result["windows"] == [], result["windows"][:2]
 
 
 def test_cylinder_friction_residual_is_in_the_cylinder_after_it_first_moves(nominal):

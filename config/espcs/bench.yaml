@@ -70,7 +70,7 @@ precharge_pa: 5.0e5               # 5 bar gauge nitrogen
 polytropic_index: 1.4             # adiabatic (Eq. (19))
 initial_pressure_pa: 1.0e6        # the low side charged to 10 bar before a run
 
-substep_s: 1.0e-4                 # the drive's and the solver's substep: 10 kHz
+substep_s: 1.25e-4                # the drive's and the solver's substep: 8 kHz, a servo drive's PWM and current-loop rate
 
 # Effects (plants/espcs/model.py): the size each has at scale 1, and those the sim has on.
 effects:

@@ -224,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def espcs_rtf(figures: dict[str, float], duration: float) -> None:
     """The servo pump of seed 001 (issue 26): its compiled step over its identification
-    scenario at 1 kHz output (10 substeps each), effects off and the bench file's on, best
+    scenario at 1 kHz output (8 substeps each), effects off and the bench file's on, best
     of ROUNDS x 3 runs."""
     from hydraulics_sim.plants.espcs import model as espcs
     from hydraulics_sim.plants.espcs import scenarios as espcs_scenarios
@@ -244,6 +244,19 @@ def espcs_rtf(figures: dict[str, float], duration: float) -> None:
         figures[f"rtf_espcs_effects_{label}"] = round(rtf, 1)
         names = "none" if label == "off" else f"the bench file's {len(bench.enabled)} (maps, fluctuation)"
         print(f"{'':<20}{names:<40}{duration:>12.1f}{wall * 1e3:>10.1f}{rtf:>9.0f}")
+    # the substep's own error: the same run at a fifth of the substep (the drive's discrete
+    # loops then run 5x faster too, so this bounds the solver and the drive's sampling together)
+    fine_params = params.copy()
+    fine_params[0, espcs.P["substep_s"]] /= 5.0
+    fine = np.empty_like(out)
+    espcs.simulate_batch(y0, inputs, fine_params, *t, 1e-3, fine)
+    outputs = slice(0, len(espcs.OUTPUTS))
+    span = np.ptp(fine[0, :, outputs], axis=0)
+    nrmse = np.sqrt(np.mean((out[0, :, outputs] - fine[0, :, outputs]) ** 2, axis=0)) / np.where(span > 0, span, 1.0)
+    worst = int(np.argmax(nrmse))
+    figures["espcs_substep_worst_nrmse_pct"] = round(100 * float(nrmse[worst]), 4)
+    print(f"substep {1e6 * params[0, espcs.P['substep_s']]:.0f} us against a fifth of it, effects on: worst NRMSE "
+          f"{100 * nrmse[worst]:.4f} % ({espcs.OUTPUTS[worst]})")
 
 
 # the plant simulation's speed targets (issue 3; the servo pump's, issue 26):

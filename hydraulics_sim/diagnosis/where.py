@@ -98,7 +98,9 @@ def locate(signals: tuple[str, ...], rig: np.ndarray, sim: np.ndarray, inputs: n
     k = excess.size // n_w
     per_window = excess[:k * n_w].reshape(k, n_w).sum(axis=1)
     times = np.flatnonzero(keep)[:k * n_w:n_w]
-    order = np.argsort(per_window)[::-1][:top_windows]
+    # (no window ranking for a residual within the noise on average: its share of a mean
+    # excess of about 0 would be any number, as for the regimes above)
+    order = np.argsort(per_window)[::-1][:top_windows] if total > 0.0 else []
     window_rows = []
     for i in order:
         sl = slice(i * n_w, (i + 1) * n_w)

@@ -21,7 +21,7 @@ Equations (seed 001 section and number; SI units):
 - The servo drive (not in the seed; a standard field-oriented drive): a speed PI at the
   bench file's bandwidth gives ``i_q*`` within the current limit (``i_d* = 0``), a current
   PI per axis with back-EMF decoupling gives the voltages within the voltage limit; both
-  run at the substep rate (10 kHz, a drive's PWM rate). Disabled: the inverter is off
+  run at the substep rate (8 kHz, a servo drive's PWM rate). Disabled: the inverter is off
   (safe torque off), no current flows.
 - Pump, sec. 3.2: ideal flow ``D_p w / (2 pi)`` [m^3/s] from port B to A, less the
   leakage of the three gaps (slipper (13), piston (14), port plate (15), summed as
@@ -47,7 +47,7 @@ Effects (each neutral at 0): the dead zone (28) and the flow envelope (29) of Ap
 (:mod:`.maps`), the cylinder friction map (30)-(31), the servo speed fluctuation of
 sec. 4.2.1, an accumulator pre-charge error and extra pump leakage (a worn pump).
 
-Integration: fixed substeps (``substep_s``, 0.1 ms) per output step. The drive's
+Integration: fixed substeps (``substep_s``, 0.125 ms) per output step. The drive's
 currents exactly (linear ODE, voltage held over the substep); the five pressures by
 linearly implicit Euler, each element's flow linearised in its own pressure drop (so the
 scheme keeps the oil, and an orifice, a valve or the laminar gaps stay stable at any
