@@ -5,6 +5,9 @@
 # start: the node and the line it says when the run begins; --duration counts from there. The
 # sim's first step waits until its sensor topic's readers (start_subscribers: the recorder
 # and the controller) have matched, at most start_wait_s, so the bag holds the whole run.
+# Where a rig runs free (the hil setups), the controller takes no sample, commands the safe
+# state and arms nothing until its command topic's readers (the bridge and the recorder) and
+# its sensor topic's (itself and the recorder) have matched: the bag begins with the rig at rest.
 setups:
   sim:
     description: sim node + controller + recorder (software in the loop)
@@ -32,23 +35,26 @@ setups:
   hil-virtual-espcs:
     description: the servo pump's virtual rig + CAN bridge on its DBC + its pressure controller + recorder (the HIL loop of seed 001 without hardware)
     scenario: espcs/scenario_pressure.yaml
+    start: {node: controller_node, line: "control starts:"}
     nodes:
       - [virtual_rig, --plant, espcs, --interface, "{interface}", --channel, "{channel}"]
       - [can_bridge, --ros-args, -p, "interface:={interface}", -p, "channel:={channel}", -p, "cycle_window_s:=0.02", -p, "signals:=espcs/signals.yaml", -p, "dbc:=espcs/rig.dbc"]
-      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=espcs/bench.yaml", -p, "signals:=espcs/signals.yaml", -p, "scenario:={scenario}", -p, "pressure_max_pa:=1.1e7"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=espcs/bench.yaml", -p, "signals:=espcs/signals.yaml", -p, "scenario:={scenario}", -p, "pressure_max_pa:=1.1e7", -p, "start_subscribers:=2", -p, "start_sensor_subscribers:=2", -p, "start_hold_s:=0.5"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   hil-virtual:
     description: virtual rig + CAN bridge + controller + recorder (the whole HIL loop without hardware)
+    start: {node: controller_node, line: "control starts:"}
     nodes:
       - [virtual_rig, --interface, "{interface}", --channel, "{channel}", --effects, "{rig_effects}"]
       # the virtual rig is a Python process: the three sends of a cycle can be preempted for ms
       # (a rig controller sends them within ~0.4 ms: the bridge's default window is 1 ms)
       - [can_bridge, --ros-args, -p, "interface:={interface}", -p, "channel:={channel}", -p, "cycle_window_s:=0.02"]
-      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0", -p, "start_subscribers:=2", -p, "start_sensor_subscribers:=2"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   hil:
     description: CAN bridge + controller + recorder, for a real rig on the given CAN channel
+    start: {node: controller_node, line: "control starts:"}
     nodes:
       - [can_bridge, --ros-args, -p, "interface:={interface}", -p, "channel:={channel}"]
-      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}", -p, "start_subscribers:=2", -p, "start_sensor_subscribers:=2", -p, "start_hold_s:=0.5"]
       - [recorder, --ros-args, -p, "output:={bag}"]

@@ -109,6 +109,12 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
     print(f"setup {args.setup}: {setup.get('description', '')}\nrecording to {args.bag}", flush=True)
+    if not args.realtime and "can_bridge" in {command[3] for command in commands}:
+        # (hil-virtual-espcs, 14 s on this 2-core host, the bridge's round trip from the
+        # command to its echo: 2 ms with --realtime 50; without, 0-55 ms idle and 20-260 ms
+        # beside one busy process, the pressure loop then hunting to 13.2 MPa for 8)
+        print("warning: a HIL loop on normal scheduling: anything else the host runs delays its commands "
+              "by tens of ms; --realtime 50 runs the loop on SCHED_FIFO", flush=True)
     # the recorder first, and the rest only once its readers exist (it says "recording"),
     # so that the bag begins with the loop's start
     commands.sort(key=lambda command: command[3] != "recorder")

@@ -19,7 +19,9 @@ sensor topic is read for its newest sample only (a backlog of old samples must n
 keep the loop alive after the plant died), and staleness is the monotonic wall-clock
 time since the last valid sample. While it controls, the node asks the plant side to
 arm (``/hydraulics/arm``, every 0.1 s and at once on recovery) and disarms it when it
-goes to its safe state or stops.
+goes to its safe state or stops. In real time it can wait, in the safe state, for the
+readers of its topics (``start_subscribers``, ``start_sensor_subscribers``: a recorder)
+before it takes its first sample, and says "control starts:" when it does.
 """
 from __future__ import annotations
 
@@ -79,6 +81,14 @@ PARAMETERS = {
     "pressure_ramp_pa_s": (5.0e6, "servo pump (espcs): the pressure reference's rate limit [Pa/s]"),
     "leakage_adapt_per_s": (0.0, "servo pump (espcs), model controller: rate of the adaptive leakage estimate [1/s]"),
     "signals": ("ep_bench/signals.yaml", "signal table file (espcs/signals.yaml for the servo pump)"),
+    "start_subscribers": (0, "real time: take no sensor sample (stay in the safe state, arm nothing) until this many "
+                             "subscriptions match the command topic (the bridge's and a recorder's), so the bag "
+                             "holds the run from its start"),
+    "start_sensor_subscribers": (0, "real time: ... and this many the sensor topic (this node's own and a recorder's)"),
+    "start_wait_s": (10.0, "real time: start after this long anyway, with a warning, if they have not matched "
+                           "[s, wall clock from the node's start]"),
+    "start_hold_s": (0.0, "real time: once they matched, stay in the safe state this much longer, so the bag "
+                          "begins with the plant at rest for that long [s, wall clock]"),
 }
 
 
@@ -129,11 +139,55 @@ class ControllerNode(Node):
         self._last_tick: float | None = None
         self.get_logger().info(f"{cfg['controller']} {cfg['mode']} control at {cfg['rate_hz']} Hz"
                                + (f", scenario {cfg['scenario']}" if self.phases else ""))
+        self.start_subscribers = int(cfg["start_subscribers"])
+        self.start_sensor_subscribers = int(cfg["start_sensor_subscribers"])
+        self.start_deadline = time.monotonic() + float(cfg["start_wait_s"])
+        self.start_hold_s = float(cfg["start_hold_s"])
+        self._matched_at: float | None = None
+        self.started = self.lockstep   # (lockstep waits on its own: lockstep_subscribers)
+
+    def readers_matched(self) -> bool:
+        """Real time, before the first sample is taken: whether ``start_subscribers``
+        readers match the command topic and ``start_sensor_subscribers`` the sensor topic,
+        or ``start_wait_s`` has passed (then a warning says so), and ``start_hold_s`` more
+        (the bag's rest at its start, where the diagnosis reads the initial state). Until
+        then the loop has no sensors: its commands are the safe state and nothing is armed,
+        so a rig that runs free (a real one, the virtual rig) stays disabled and at rest
+        while the recorder's readers match, and the bag begins before the loop does."""
+        if self.started:
+            return True
+        now = time.monotonic()
+        if self._matched_at is not None:
+            if now - self._matched_at < self.start_hold_s:
+                return False
+            self.started = True
+            self.get_logger().info(f"control starts: {self._matched} after {self.start_hold_s:g} s at rest")
+            return True
+        commands = self.publisher.publisher.get_subscription_count()
+        sensors = self.count_subscribers(self.table.topics["sensors"])
+        if commands >= self.start_subscribers and sensors >= self.start_sensor_subscribers:
+            pass
+        elif now >= self.start_deadline:
+            self.get_logger().warning(f"starting with {commands} of {self.start_subscribers} readers of the commands "
+                                      f"and {sensors} of {self.start_sensor_subscribers} of the sensors matched after "
+                                      f"start_wait_s: a recorder not yet matched misses the start of the run")
+        else:
+            self.get_logger().info(f"control waits for {self.start_subscribers} readers of the commands and "
+                                   f"{self.start_sensor_subscribers} of the sensors ({commands} and {sensors} "
+                                   f"matched so far; parameters start_subscribers, start_sensor_subscribers)",
+                                   throttle_duration_sec=2.0)
+            return False
+        self._matched_at = now
+        self._matched = f"{commands} readers of the commands, {sensors} of the sensors"
+        # (the launcher counts --duration from the line "control starts:", config/setups.yaml: start)
+        return self.readers_matched()
 
     def on_sensors(self, msg: JointState) -> None:
         # (rclpy's EventsExecutor cannot pass message info: a (msg, info) callback fails with
         # "SystemError: null argument"; losses are counted from the samples' stamps, which
         # the sim node sets to its step times)
+        if not self.readers_matched():
+            return   # (the timer's cycles send the safe state meanwhile)
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self._first_stamp_ns is None:
             self._first_stamp_ns = stamp_ns

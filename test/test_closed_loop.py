@@ -195,3 +195,42 @@ def test_controller_rejects_nan_and_out_of_range_sensor_values(ros_node):
     # only bad samples for 1 s: the controller went safe, and came back when good ones returned
     assert any(is_safe(c) for c in bad), (len(bad), [c["valve_voltage"] for c in bad[::50]])
     assert not is_safe(good[-1])
+
+
+def test_a_real_time_controller_waits_in_the_safe_state_for_its_readers(ros_node):
+    """``start_subscribers:=2`` (the bridge and the recorder of a hil setup): with valid
+    samples coming but only one reader of its commands (this test's), the controller takes
+    no sample, commands only the safe state and asks nothing armed; once a second reader
+    subscribes, and a second reader of the sensors, it says "control starts:" and controls (a rig that runs free is then at rest
+    when the recorder's bag begins, and the bag holds the loop's start)."""
+    from std_msgs.msg import String
+
+    seen = Recorder(ros_node, sensors=False)
+    arms: list[str] = []
+    ros_node.create_subscription(String, "/hydraulics/arm", lambda m: arms.append(m.data), 10)
+    source = subprocess.Popen([sys.executable, str(Path(__file__).with_name("sample_source.py"))],
+                              cwd=Path(__file__).parent.parent, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, env={**os.environ, "HIL_RT_PRIORITY": "60"})
+    try:
+        with NodeProcess("controller_node", params_file="config/controller.yaml", env={"HIL_RT_PRIORITY": "50"},
+                         params={"start_subscribers": 2, "start_sensor_subscribers": 2, "start_wait_s": 600.0}) as ctrl:
+            # 2000 commands (2 s at 1 kHz) with the samples coming and one reader: all safe
+            assert spin_until(ros_node, lambda: len(seen.commands) >= 2000, 60.0, events=True), ctrl.output
+            assert all(is_safe(c) for _, c in seen.commands), [c for _, c in seen.commands if not is_safe(c)][:1]
+            assert "control starts" not in ctrl.output and "arm" not in arms, (ctrl.output, arms)
+            # a second reader of the commands, but the sensors' only reader is the controller itself
+            ros_node.create_subscription(JointState, "/hydraulics/command", lambda _m: None, SIGNAL_QOS)
+            assert spin_until(ros_node, lambda: "(2 and 1 matched so far" in ctrl.output, 30.0, events=True), ctrl.output
+            waited = len(seen.commands)
+            spin_until(ros_node, lambda: len(seen.commands) >= waited + 500, 30.0, events=True)
+            assert all(is_safe(c) for _, c in seen.commands), [c for _, c in seen.commands if not is_safe(c)][:1]
+            waited = len(seen.commands)
+            ros_node.create_subscription(JointState, "/hydraulics/sensors", lambda _m: None, SIGNAL_QOS)
+            assert spin_until(ros_node, lambda: any(not is_safe(c) for _, c in seen.commands[waited:]), 60.0,
+                              events=True), ctrl.output
+            assert spin_until(ros_node, lambda: "control starts: 2 readers of the commands, 2 of the sensors"
+                              in ctrl.output, 10.0, events=True), ctrl.output
+    finally:
+        source.stdin.close()
+        source.wait(timeout=10)
+    assert "arm" in arms, ("the controller never asked the plant side to arm once it controlled", arms)

@@ -70,18 +70,20 @@ def test_a_worn_pump_under_closed_loop_control_is_named_from_the_real_time_recor
 
 @pytest.mark.slow
 def test_the_servo_pumps_real_time_hil_loop_over_can_reads_no_gap(tmp_path):
-    """``./hil launch hil-virtual-espcs``: the servo pump's virtual rig on its DBC over
-    udp_multicast, the CAN bridge, the compound controller and the recorder, in real time.
-    The bag holds every rig cycle from the recorder's first (its rig_cycle column) and the
-    pressure reaches the scenario's 8 MPa. When the bag holds the rig's cycle 0, its
-    diagnosis against the bench file the rig runs reads "no gap" (the low side moves 30 kPa
-    over the DBC's 500 Pa step: its quantisation is counted as noise).
+    """``./hil launch hil-virtual-espcs --realtime 50``: the servo pump's virtual rig on its
+    DBC over udp_multicast, the CAN bridge, the compound controller and the recorder, in
+    real time on SCHED_FIFO (CI runs as root). The controller takes no sample until the
+    recorder matched ("control starts:"), so the bag begins with the rig at rest and
+    disabled (for start_hold_s, 0.5 s), and holds every rig cycle from then on (its
+    rig_cycle column). The pressure reaches the scenario's 8 MPa without overshooting by
+    more than 2 % (the benchmark's 1 % is on the model; here the round trip over DDS and
+    the bus is 2 ms and a host stall holds every process off), and the diagnosis
+    against the bench file the rig runs reads "no gap" (the low side moves 30 kPa over the
+    DBC's 500 Pa step: its quantisation is counted as noise).
 
-    Known limit: this setup has no start line, and the rig runs before the recorder
-    matches, so a bag may begin mid-run; the replay then starts from a state read mid-run
-    (the low side through the open solenoid valve while oil flows), and such bags left
-    0.3-0.9 % of range, once with pump_leakage at 0.09 named (a false alarm). That case is
-    not judged here; the fix is a controller that arms only once the recorder matched."""
+    Measured here (idle host, 14 s): --realtime 50: round trip 2 ms, peak 8.02 MPa,
+    held-out gap 0.004 %; without --realtime: round trip 0-55 ms, peak 8.31 MPa; without
+    it and one busy process beside: 20-260 ms, peak 13.2 MPa (issue 26's notes)."""
     from hydraulics_hil.csvio import bag_to_table, write_csv
     from hydraulics_sim.diagnosis import diagnose
 
@@ -89,16 +91,19 @@ def test_the_servo_pumps_real_time_hil_loop_over_can_reads_no_gap(tmp_path):
     channel = f"239.74.{np.random.default_rng().integers(1, 250)}.{np.random.default_rng().integers(1, 250)}"
     run = subprocess.run([sys.executable, "-m", "hydraulics_app.launch", "hil-virtual-espcs", "--bag", str(bag),
                           "--interface", "udp_multicast", "--channel", channel, "--duration", "14",
-                          "--loop-timeout", "0.1"], cwd=ROOT, capture_output=True, text=True, timeout=180)
+                          "--loop-timeout", "0.1", "--realtime", "50"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=180)
     assert run.returncode == 0, run.stdout + run.stderr
+    assert "control starts: 2 readers of the commands, 2 of the sensors after 0.5 s at rest" in run.stdout, run.stdout
     columns = bag_to_table(bag, signals=SIGNALS)
     cycles = columns["rig_cycle"]
     assert np.all(np.diff(cycles) >= 1) and cycles[-1] - cycles[0] + 1 - cycles.size < 0.01 * cycles.size
-    # the loop followed the scenario: the 8 MPa level, held 3 s, was reached, the relief
-    # valve (12 MPa) never. (Overshoots of 0.2-1.0 MPa past 8 MPa were seen in some runs of
-    # this test and in none by hand: under investigation, see issue 26's notes.)
-    assert 7.9e6 < float(np.max(columns["cylinder_pressure_1"])) < 1.15e7
-    if cycles[0] == 0:
-        write_csv(columns, tmp_path / "hil.csv", SIGNALS)
-        result = diagnose(tmp_path / "hil.csv", "espcs/bench.yaml", progress=False)
-        assert result.outcome["verdict"] == "no_gap", result.headline()
+    # the bag begins before the loop: the rig at rest, disabled, its motor still
+    rest = slice(0, 400)   # (0.5 s at rest: start_hold_s)
+    assert np.all(columns["applied_enable"][rest] == 0.0), columns["applied_enable"][rest]
+    assert np.all(np.abs(columns["motor_speed"][rest]) < 1.0), columns["motor_speed"][rest]
+    assert np.any(columns["applied_enable"] == 1.0)
+    assert 7.9e6 < float(np.max(columns["cylinder_pressure_1"])) < 8.16e6
+    write_csv(columns, tmp_path / "hil.csv", SIGNALS)
+    result = diagnose(tmp_path / "hil.csv", "espcs/bench.yaml", progress=False)
+    assert result.outcome["verdict"] == "no_gap", result.headline()
