@@ -20,11 +20,11 @@ def protocol():
 def test_every_table_signal_is_on_the_bus_with_its_unit_and_range(protocol):
     table = load_signal_table()
     for signal in table.signals:
-        if signal.name in ("applied_drive_speed_setpoint", "applied_load_valve_opening", "applied_directional_valve",
-                           "rig_cycle"):
+        if signal.name in ("applied_drive_speed_setpoint", "applied_load_valve_opening", "rig_cycle"):
             # (rig_cycle: the host link unwraps it from the frames' counter)
             # echoes the sim sends, not the rig: its RIG_SENSORS_5 echoes the amplifier's
-            # voltage and the enable only (with enable 1 it applies the rest as commanded)
+            # voltage, the enable and the directional valve only (with enable 1 it applies
+            # the rest as commanded)
             assert signal.can is None and signal.name not in protocol.signal_of, signal.name
             continue
         assert signal.name in protocol.signal_of, f"{signal.name} has no CAN mapping"
@@ -156,11 +156,12 @@ def test_forged_zero_filled_and_misaddressed_frames_fail_their_checksum(protocol
 def test_bus_load_at_the_default_rates_is_below_80_percent(protocol):
     assert frame_bits(8) == 135  # worst-case stuffed 8-byte standard frame
     load = protocol.bus_load(DEFAULT_RATES, bitrate=1.0e6)
-    # 5 eight-byte frames per 1 ms cycle (4 sensor frames, the command), the 4-byte echo of
-    # the applied command, plus the rig's 6-byte status and the host's 2-byte heartbeat at
-    # 100 Hz: 78.9 % with worst-case bit stuffing (the echo is 4 bytes to stay under 80 %)
-    assert frame_bits(4) == 95
-    assert load == pytest.approx((5 * 1000 * 135 + 1000 * 95 + 100 * frame_bits(6) + 100 * frame_bits(2)) / 1e6,
+    # 5 eight-byte frames per 1 ms cycle (4 sensor frames, the command), the 5-byte echo of
+    # the applied command (valve voltage, enable, directional valve), plus the rig's 6-byte
+    # status and the host's 2-byte heartbeat at 100 Hz: 79.9 % with worst-case bit stuffing
+    # (the echo has no room for the load valve's 12 bits: 6 bytes would be 80.9 %)
+    assert frame_bits(5) == 105
+    assert load == pytest.approx((5 * 1000 * 135 + 1000 * 105 + 100 * frame_bits(6) + 100 * frame_bits(2)) / 1e6,
                                  rel=1e-9)
     assert load < 0.80
 

@@ -850,3 +850,36 @@ def test_a_channel_delay_hidden_by_nominal_errors_is_named_on_the_recalibrated_r
     assert 3e-3 <= result.how_far["parameters"]["sensor_delay:swash_angle"]["delay_s"] <= 6e-3
     assert "recalibrate_nominal" in result.how_far["parameters"]
     assert result.how_far["shrink_pct"] >= 85.0
+
+
+def test_commands_the_rig_does_not_echo_are_held_from_when_it_applied_them(nominal):
+    """A rig applies its command frame 3 samples after the recorder took it, from the
+    directional valve's step at 4.257 s on 12 (a host's round trip that grew). It echoes
+    the directional valve as applied and the valve voltage with its amplifier's offset; the
+    load valve and the drive speed only the recorder has, as commanded. The prepared replay
+    holds those two from when the rig applied them (the echoed directional valve's lag at
+    its last step), so every step's inputs equal what the rig applied; without that, more
+    than 3 of 10 samples differed."""
+    commanded = scenarios.identification(10.0, seed=2)
+    n = commanded.shape[0]
+    dv, vv = INPUTS.index("directional_valve"), INPUTS.index("valve_voltage")
+    assert abs(commanded[4257, dv] - commanded[4256, dv]) > 0.05   # a step of the directional valve
+    extra = np.where(np.arange(n) < 4257, 3, 12)              # the delay beyond the recorder's [samples]
+    applied = commanded[np.maximum(np.arange(n) - extra, 0)]  # what drove each step
+    columns = synthetic(nominal, applied)
+    for j, name in enumerate(INPUTS):                          # the recorder's view: as commanded
+        columns[name] = np.append(commanded[:, j], commanded[-1, j])
+    # sample k echoes step k's command, which inputs[k - 1] drove (csvio convention)
+    columns["applied_directional_valve"] = np.append(applied[0, dv], applied[:, dv])
+    columns["applied_valve_voltage"] = np.append(applied[0, vv], applied[:, vv]) + 0.25
+    columns["applied_enable"] = np.ones(n + 1)
+    notes: list[str] = []
+    prepared = recording.prepare(columns, EPBenchDiagnosis(nominal), notes=notes)
+    for name in ("load_valve_opening", "drive_speed_setpoint", "directional_valve"):
+        j = INPUTS.index(name)
+        assert np.mean(commanded[:, j] != applied[:, j]) > 0.3, name   # the test is not trivial
+        settled = np.arange(n) >= 12   # (before: the commands before the recording's first)
+        assert np.array_equal(prepared.inputs[settled, j], applied[settled, j]), name
+    note = next(n for n in notes if "not echoed" in n)
+    assert "drive_speed_setpoint" in note and "load_valve_opening" in note and "directional_valve" in note, note
+    assert "3-12 samples" in note, note

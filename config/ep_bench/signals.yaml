@@ -26,12 +26,13 @@ signals:
   - {name: cylinder_pressure_b, direction: sensor, unit: Pa,      min: -1.0e5, max: 4.5e7,  description: cylinder rod-side chamber pressure, can: RIG_SENSORS_4.cylinder_pressure_b}
   # --- the command the plant side applied in the step of each sample (sim node: the
   # gate's decision, amplifier dither included; the rig: RIG_SENSORS_5, its amplifier's
-  # voltage and its enable; a rig without such an echo leaves the can mapping out).
+  # voltage, its enable and the directional valve; a rig without such an
+  # echo leaves the can mapping out).
   # The gap diagnosis replays these where a recording has them.
   - {name: applied_valve_voltage, direction: sensor, unit: V,     min: -24.0,  max: 24.0,   description: valve voltage applied in the step (dither included), can: RIG_SENSORS_5.applied_valve_voltage}
   - {name: applied_drive_speed_setpoint, direction: sensor, unit: rad/s, min: 0.0, max: 320.0, description: drive speed set point applied in the step}
   - {name: applied_load_valve_opening, direction: sensor, unit: "1", min: 0.0, max: 1.0,  description: load valve opening applied in the step}
-  - {name: applied_directional_valve, direction: sensor, unit: "1", min: -1.0,  max: 1.0,  description: directional valve command applied in the step}
+  - {name: applied_directional_valve, direction: sensor, unit: "1", min: -1.0,  max: 1.0,  description: directional valve command applied in the step, can: RIG_SENSORS_5.applied_directional_valve}
   - {name: applied_enable,     direction: sensor,  unit: "1",     min: 0.0,    max: 1.0,    description: enable applied in the step (0 while disarmed), can: RIG_SENSORS_5.applied_enable}
   # --- the rig's cycle count: the bridge unwraps its sensor frames' 4-bit counter (no CAN
   # signal of its own); the diagnosis puts a rig recording on it, and finds the cycles a bag lacks

@@ -178,11 +178,12 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
     # step k + 1
     echoed = [n for n in inputs_names if f"applied_{n}" in columns
               and np.all(np.isfinite(np.asarray(columns[f"applied_{n}"], dtype=float)))]
+    retime_unechoed(inputs, inputs_names, columns, echoed, table, notes)
     for name in echoed:
         inputs[:, inputs_names.index(name)] = np.asarray(columns[f"applied_{name}"], dtype=float)[1:]
     if "enable" in echoed:
         # a plant side that echoes only some commands (the rig's RIG_SENSORS_5: the valve
-        # voltage and the enable) applied every command at its safe value while its enable was 0
+        # voltage, the enable and the directional valve) applied every command at its safe value while its enable was 0
         idle = inputs[:, inputs_names.index("enable")] < 0.5
         safe = table.safe_command()
         for name in inputs_names:
@@ -208,6 +209,78 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
     return Prepared(source=source, dt=dt, time=time - time[0], inputs=np.ascontiguousarray(inputs),
                     signals=signals, columns=np.array([names.index(n) for n in signals]),
                     measured=measured, y0=y0, unused=tuple(n for n in names if n not in signals))
+
+
+# a commanded change is matched to its echo within this many rows (0.1 s at 1 kHz), and
+# an echoed command times the others only if this share of its changes is matched
+ECHO_MATCH_ROWS = 100
+ECHO_MATCHED_SHARE = 0.8
+# ... and only if it equals what was commanded (0.5 % of its range) on this share of the
+# samples: the rig's valve voltage, dithered +-5 V, did on 5 % of a real-time HIL bag
+ECHO_AGREES_SHARE = 0.5
+
+
+def retime_unechoed(inputs: np.ndarray, inputs_names: tuple[str, ...], columns: dict, echoed: list[str],
+                    table, notes: list[str] | None = None) -> None:
+    """Hold each command the plant side does not echo from when it applied it, not from
+    when the recorder received it (in place on ``inputs``, (N - 1, n_inputs)).
+
+    A recorder takes the command topic at its own receive times; the rig applies the
+    command frame (every command at once: one CAN frame) some ms later, the round trip
+    varying with the host (1-19 ms at 1 kHz on SCHED_FIFO here). An echoed command equal
+    to what was commanded (not one the amplifier dithers) shows that lag at each of its
+    changes: the sample after its commanded change that echoes the new value.
+    The others, recorded only as commanded, get the lag of the last such change (a
+    scenario's phase changes every command at once: there the lag is measured). (A
+    real-time HIL bag of the EP bench, the rig the project's own model with entrained air,
+    diagnosed against that very model: 3.4 % of range left in cylinder pressure A at
+    50-200 Hz, the load-valve and speed steps replayed 1-19 ms early; re-timed: 0.11 %,
+    within the noise.)"""
+    unechoed = [n for n in inputs_names if n not in echoed and n in columns and n != "enable"]
+    if not unechoed:
+        return
+    rows, lags, reference = [], [], []
+    for name in echoed:
+        if name == "enable":
+            continue
+        commanded = np.asarray(columns[name], dtype=float)
+        echo = np.asarray(columns[f"applied_{name}"], dtype=float)
+        signal = table.by_name(name)
+        tolerance = 0.005 * (signal.maximum - signal.minimum)
+        if np.mean(np.abs(echo[1:] - commanded[:-1]) <= tolerance) < ECHO_AGREES_SHARE:
+            continue   # an echo the plant side changes (an amplifier's dither): no clock for the others
+        changes = np.flatnonzero(np.abs(np.diff(commanded)) > tolerance) + 1
+        found_rows, found_lags = [], []
+        for r in changes:
+            # the sample of the window closest to the new value (the first of equals: a step's
+            # echo stays at it; a ramp's passes it once)
+            error = np.abs(echo[r:r + ECHO_MATCH_ROWS] - commanded[r])
+            hit = int(np.argmin(error))
+            if error[hit] <= tolerance:
+                # (row r's command drives step r + 1, whose sample r + 1 echoes it: hit 1 is
+                # no delay beyond the recorder's)
+                found_rows.append(r)
+                found_lags.append(max(hit - 1, 0))
+        if changes.size and len(found_rows) >= ECHO_MATCHED_SHARE * changes.size:
+            rows += found_rows
+            lags += found_lags
+            reference.append(name)
+    if not rows:
+        return
+    order = np.argsort(rows)
+    rows_a, lags_a = np.asarray(rows)[order], np.asarray(lags)[order]
+    n = inputs.shape[0]
+    # each row's lag: that of the last timed change at or before it (the first's before that)
+    lag = lags_a[np.maximum(np.searchsorted(rows_a, np.arange(n), side="right") - 1, 0)]
+    source_row = np.maximum(np.arange(n) - lag, 0)
+    for name in unechoed:
+        commanded = np.asarray(columns[name], dtype=float)[:-1]
+        inputs[:, inputs_names.index(name)] = commanded[source_row]
+    if notes is not None:
+        notes.append(f"{', '.join(unechoed)} (not echoed) held from when the plant side applied them, as its echo "
+                     f"of {', '.join(reference)} (the same command frame) shows: {int(lags_a.min())}-"
+                     f"{int(lags_a.max())} samples (median {float(np.median(lags_a)):g}) after the recorder took them, "
+                     f"at {lags_a.size} changes")
 
 
 def on_rig_cycles(columns: dict, table, source: str = "<recording>", notes: list[str] | None = None,
