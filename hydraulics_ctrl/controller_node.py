@@ -143,7 +143,8 @@ class ControllerNode(Node):
         self.start_sensor_subscribers = int(cfg["start_sensor_subscribers"])
         self.start_deadline = time.monotonic() + float(cfg["start_wait_s"])
         self.start_hold_s = float(cfg["start_hold_s"])
-        self._matched_at: float | None = None
+        self._matched_at: float | None = None   # when the readers matched [s, monotonic]
+        self._matched = ""                       # who they were, for the "control starts:" line
         self.started = self.lockstep   # (lockstep waits on its own: lockstep_subscribers)
 
     def readers_matched(self) -> bool:
@@ -157,30 +158,28 @@ class ControllerNode(Node):
         if self.started:
             return True
         now = time.monotonic()
-        if self._matched_at is not None:
-            if now - self._matched_at < self.start_hold_s:
-                return False
-            self.started = True
-            self.get_logger().info(f"control starts: {self._matched} after {self.start_hold_s:g} s at rest")
-            return True
-        commands = self.publisher.publisher.get_subscription_count()
-        sensors = self.count_subscribers(self.table.topics["sensors"])
-        if commands >= self.start_subscribers and sensors >= self.start_sensor_subscribers:
-            pass
-        elif now >= self.start_deadline:
-            self.get_logger().warning(f"starting with {commands} of {self.start_subscribers} readers of the commands "
-                                      f"and {sensors} of {self.start_sensor_subscribers} of the sensors matched after "
-                                      f"start_wait_s: a recorder not yet matched misses the start of the run")
-        else:
-            self.get_logger().info(f"control waits for {self.start_subscribers} readers of the commands and "
-                                   f"{self.start_sensor_subscribers} of the sensors ({commands} and {sensors} "
-                                   f"matched so far; parameters start_subscribers, start_sensor_subscribers)",
-                                   throttle_duration_sec=2.0)
+        if self._matched_at is None:
+            commands = self.publisher.publisher.get_subscription_count()
+            sensors = self.count_subscribers(self.table.topics["sensors"])
+            if commands < self.start_subscribers or sensors < self.start_sensor_subscribers:
+                if now < self.start_deadline:
+                    self.get_logger().info(f"control waits for {self.start_subscribers} readers of the commands and "
+                                           f"{self.start_sensor_subscribers} of the sensors ({commands} and {sensors} "
+                                           f"matched so far; parameters start_subscribers, start_sensor_subscribers)",
+                                           throttle_duration_sec=2.0)
+                    return False
+                self.get_logger().warning(f"starting with {commands} of {self.start_subscribers} readers of the "
+                                          f"commands and {sensors} of {self.start_sensor_subscribers} of the sensors "
+                                          f"matched after start_wait_s: a recorder not yet matched misses the start "
+                                          f"of the run")
+            self._matched_at = now
+            self._matched = f"{commands} readers of the commands, {sensors} of the sensors"
+        if now - self._matched_at < self.start_hold_s:
             return False
-        self._matched_at = now
-        self._matched = f"{commands} readers of the commands, {sensors} of the sensors"
-        # (the launcher counts --duration from the line "control starts:", config/setups.yaml: start)
-        return self.readers_matched()
+        self.started = True
+        # (the launcher counts --duration from this line: config/setups.yaml, start)
+        self.get_logger().info(f"control starts: {self._matched} after {self.start_hold_s:g} s at rest")
+        return True
 
     def on_sensors(self, msg: JointState) -> None:
         # (rclpy's EventsExecutor cannot pass message info: a (msg, info) callback fails with

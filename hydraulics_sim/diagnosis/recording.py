@@ -183,7 +183,8 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
         inputs[:, inputs_names.index(name)] = np.asarray(columns[f"applied_{name}"], dtype=float)[1:]
     if "enable" in echoed:
         # a plant side that echoes only some commands (the rig's RIG_SENSORS_5: the valve
-        # voltage, the enable and the directional valve) applied every command at its safe value while its enable was 0
+        # voltage, the enable and the directional valve) applied every command at its safe
+        # value while its enable was 0
         idle = inputs[:, inputs_names.index("enable")] < 0.5
         safe = table.safe_command()
         for name in inputs_names:
