@@ -43,3 +43,20 @@ def realtime_from_environment() -> str:
             raise ValueError(f"HIL_RT_PRIORITY={priority!r}: {error}") from None
         applied.append(f"SCHED_FIFO {level}")
     return ", ".join(applied)
+
+
+def lower_thread_priority() -> str:
+    """On SCHED_FIFO, the calling thread one priority level below the process's other
+    threads (at least 1); normal scheduling: nothing. For a thread whose bursts may wait,
+    e.g. the recorder's disk writer: closing a bag part is ~30 ms of CPU at once, and at
+    the loop's own priority FIFO does not preempt it, so the controller and the bridge on
+    the other core waited (measured: the bridge's 20 ms command timeout latched in 2 of 4
+    14 s runs of ``./hil launch hil-virtual-espcs --realtime 50``, each 0.7-1.4 s after a
+    part began). Returns what was applied."""
+    import os
+
+    if os.sched_getscheduler(0) != os.SCHED_FIFO:
+        return ""
+    level = max(os.sched_getparam(0).sched_priority - 1, os.sched_get_priority_min(os.SCHED_FIFO))
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(level))   # pid 0: this thread only (Linux)
+    return f"SCHED_FIFO {level}"

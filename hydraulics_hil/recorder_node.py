@@ -16,7 +16,8 @@ of a slow host's last stall.)
 The executor only takes messages off DDS and queues them; a writer thread writes
 them to the bag. A stall of the disk (writeback throttling on a loaded host, a
 part being closed) therefore holds the queue in memory, not the DDS reader,
-whose history is bounded (``RECORD_QOS``): with the writes on the executor, a
+whose history is bounded (``RECORD_QOS``), nor, on SCHED_FIFO, the loop beside it (the
+writer runs a level below; a part's close is ~30 ms of CPU): with the writes on the executor, a
 1.5 s stall lost a third of a 1 kHz stream, and a ci run lost 50 sensor samples
 in ten minutes. A write that fails (disk full) stops the recorder with exit
 status 1 and says why; what was written before is in the closed parts."""
@@ -33,6 +34,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from hydraulics_hil.bag import BagWriter, SplitBagWriter
+from hydraulics_hil.realtime import lower_thread_priority
 from hydraulics_hil.ros import DIAGNOSTIC_QOS, RECORD_QOS, declare_parameters, run_node
 from hydraulics_hil.signals import load_signal_table
 
@@ -97,7 +99,9 @@ class RecorderNode(Node):
         return write
 
     def _write_queued(self) -> None:
-        """The writer thread: the queued messages to the bag, in arrival order, until ``None``."""
+        """The writer thread: the queued messages to the bag, in arrival order, until ``None``;
+        on SCHED_FIFO one level below the intake (:func:`lower_thread_priority`)."""
+        lower_thread_priority()
         while (item := self._queue.get()) is not None:
             if self.failure is not None:
                 continue   # the bag cannot take more; the node is stopping

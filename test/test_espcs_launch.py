@@ -102,7 +102,15 @@ def test_the_servo_pumps_real_time_hil_loop_over_can_reads_no_gap(tmp_path):
     rest = slice(0, 400)   # (0.5 s at rest: start_hold_s)
     assert np.all(columns["applied_enable"][rest] == 0.0), columns["applied_enable"][rest]
     assert np.all(np.abs(columns["motor_speed"][rest]) < 1.0), columns["motor_speed"][rest]
-    assert np.any(columns["applied_enable"] == 1.0)
+    # armed from the start of control to the end of the run (the stop disarms: its last
+    # 0.5 s are not judged), and no watchdog latched: a part of the recorder's bag being
+    # closed at the loop's own priority starved the loop for ~30 ms, and the bridge
+    # latched its command timeout mid-run (then the pump rested, and the checks below
+    # passed on the first phase alone)
+    enabled = np.flatnonzero(columns["applied_enable"] == 1.0)
+    assert enabled.size and np.all(columns["applied_enable"][enabled[0]:-500] == 1.0), \
+        np.flatnonzero(columns["applied_enable"][enabled[0]:-500] != 1.0)[:5] + enabled[0]
+    assert "safety fault" not in run.stdout and "faults {}" in run.stdout, run.stdout
     assert 7.9e6 < float(np.max(columns["cylinder_pressure_1"])) < 8.16e6
     write_csv(columns, tmp_path / "hil.csv", SIGNALS)
     result = diagnose(tmp_path / "hil.csv", "espcs/bench.yaml", progress=False)

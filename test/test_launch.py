@@ -82,6 +82,26 @@ def test_realtime_scheduling_from_the_environment():
     assert bad.returncode != 0 and "HIL_RT_PRIORITY='high'" in bad.stderr
 
 
+def test_the_recorders_disk_writer_runs_below_the_loop_on_sched_fifo():
+    """On SCHED_FIFO 50 the recorder's writer thread lowers itself to 49 (closing a bag part
+    is ~30 ms of CPU; at the loop's own priority FIFO does not preempt it), while the
+    process's other threads keep 50; under normal scheduling nothing changes."""
+    import os
+    import subprocess
+    import sys
+
+    probe = ("import os, threading; from hydraulics_hil.realtime import realtime_from_environment as r, "
+             "lower_thread_priority as low; r(); got = []; "
+             "t = threading.Thread(target=lambda: got.append((low(), os.sched_getparam(0).sched_priority))); "
+             "t.start(); t.join(); print(got[0], os.sched_getparam(0).sched_priority)")
+    out = subprocess.run([sys.executable, "-c", probe], env=dict(os.environ, HIL_RT_PRIORITY="50"),
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "('SCHED_FIFO 49', 49) 50", out.stdout + out.stderr
+    env = {k: v for k, v in os.environ.items() if k != "HIL_RT_PRIORITY"}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "('', 0) 0", out.stdout + out.stderr
+
+
 def test_a_nice_value_from_the_environment():
     """HIL_NICE sets the process's nice value under normal scheduling (a hardware stand-in
     that must keep its rate without real-time load, CI runs as root); out of range is refused."""
