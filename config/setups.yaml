@@ -15,7 +15,9 @@ setups:
     nodes:
       # the valve amplifier dithers in the plant, as on the rig (virtual_rig --dither 5): none from the controller
       - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "dither_amplitude_v:=5.0", -p, "start_subscribers:=2"]
-      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0"]
+      # (sample_max_age_s:=0: a sim node that stalled past its catch-up stamps its plant
+      # time, from then on behind the wall clock; a rig's samples carry the receive time)
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0", -p, "sample_max_age_s:=0.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   fixed-pump:
     description: sim node of the fixed pump line + its 14 s open-loop identification scenario + recorder (run 16 s)
@@ -30,7 +32,7 @@ setups:
     scenario: espcs/scenario_pressure.yaml      # the default of --scenario for this setup
     nodes:
       - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=espcs", -p, "plant_config:=\"{plant_config}\"", -p, "start_subscribers:=2"]
-      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=espcs/bench.yaml", -p, "signals:=espcs/signals.yaml", -p, "scenario:={scenario}", -p, "pressure_max_pa:=1.1e7"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=espcs/bench.yaml", -p, "signals:=espcs/signals.yaml", -p, "scenario:={scenario}", -p, "pressure_max_pa:=1.1e7", -p, "sample_max_age_s:=0.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
   hil-virtual-espcs:
     description: the servo pump's virtual rig + CAN bridge on its DBC + its pressure controller + recorder (the HIL loop of seed 001 without hardware)

@@ -32,9 +32,16 @@ PRIORITY_NODES = (*REALTIME_NODES, "recorder")
 LOOP_TIMEOUT_ARGS = {
     "virtual_rig": ("--command-timeout", "{s}", "--host-timeout", "{s}"),
     "can_bridge": ("-p", "command_timeout_s:={s}", "-p", "heartbeat_timeout_s:={s}"),
-    "controller_node": ("-p", "sensor_timeout_s:={s}"),
+    "controller_node": ("-p", "sensor_timeout_s:={s}", "-p", "sample_max_age_s:={s}"),
     "sim_node": ("-p", "command_timeout_s:={s}"),
 }
+
+
+def _is_zero(text: str) -> bool:
+    try:
+        return float(text) == 0.0
+    except ValueError:
+        return False
 
 
 def build(setup: dict, values: dict[str, str], loop_timeout_s: float = 0.0) -> list[list[str]]:
@@ -46,7 +53,10 @@ def build(setup: dict, values: dict[str, str], loop_timeout_s: float = 0.0) -> l
             raise ConfigError(f"setups.yaml: unknown executable {exe!r}; known: {', '.join(EXECUTABLES)}")
         if loop_timeout_s > 0 and exe in LOOP_TIMEOUT_ARGS:
             extra = [part.format(s=f"{loop_timeout_s:g}") for part in LOOP_TIMEOUT_ARGS[exe]]
-            if extra[0] == "-p" and "--ros-args" not in args:
+            # a watchdog the setup switches off (``-p key:=0.0``) stays off
+            off = {part.split(":=")[0] for part in args if ":=" in part and _is_zero(part.split(":=", 1)[1])}
+            extra = [x for pair in zip(extra[::2], extra[1::2]) if pair[1].split(":=")[0] not in off for x in pair]
+            if extra and extra[0] == "-p" and "--ros-args" not in args:
                 extra.insert(0, "--ros-args")
             args += extra   # (after the node's own: a later -p wins, as does a later option)
         commands.append([sys.executable, "-m", "hydraulics_app.run", exe, *args])

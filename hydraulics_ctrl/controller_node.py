@@ -14,7 +14,9 @@ compound control). Set points come from ``/hydraulics/setpoint``
 an optional scenario file. Missing or stale sensor data for longer than
 ``sensor_timeout_s`` puts the command into the safe state of the signal table
 (valve neutral, minimum displacement, rig disabled) and says so on
-``/diagnostics``; NaN or out-of-range sensor values are rejected and counted. The
+``/diagnostics``; NaN or out-of-range sensor values are rejected and counted, and so
+is a sample older by its stamp than ``sample_max_age_s`` (a late delivery must not make
+old data look fresh: its command would reach the valve as if it were new). The
 sensor topic is read for its newest sample only (a backlog of old samples must not
 keep the loop alive after the plant died), and staleness is the monotonic wall-clock
 time since the last valid sample. While it controls, the node asks the plant side to
@@ -52,6 +54,10 @@ PARAMETERS = {
     "bench_config": ("ep_bench/bench.yaml", "bench file with the unit's nominal parameters"),
     "scenario": ("", "scenario file with set-point phases; empty: set points from the topic"),
     "sensor_timeout_s": (0.02, "no valid sensor data for this long -> safe state [s, wall clock]"),
+    "sample_max_age_s": (0.02, "real time: a sensor sample older than this by its stamp (the bridge stamps the "
+                               "kernel receive time of the rig's frames) is refused as stale_sample, whenever it "
+                               "arrived [s, wall clock]; 0: not judged (a sim node that fell behind the wall "
+                               "clock stamps its plant time)"),
     "auto_arm": (True, "ask the plant side (sim node, bridge) to arm while controlling; false: never"),
     "diagnostics_period_s": (1.0, "period of /diagnostics [s]"),
     "pressure_min_pa": (0.0, "lowest accepted pressure set point [Pa]"),
@@ -192,7 +198,8 @@ class ControllerNode(Node):
             self._first_stamp_ns = stamp_ns
         # the sim's stamps: a 1 ms grid shifted by its phase lock by < 1/4 period
         self.sensor_sequence.update(round((stamp_ns - self._first_stamp_ns) / (self.period * 1e9)))
-        reason = self.loop.on_sensors(msg.name, msg.position, time.monotonic())
+        age_s = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9   # (the node's ROS clock)
+        reason = self.loop.on_sensors(msg.name, msg.position, time.monotonic(), age_s)
         if reason is None:
             self._sample_stamp_ns = stamp_ns
             self._new_sample = True

@@ -142,6 +142,12 @@ class ControlLoop:
         # staleness on the caller's clock (the node's monotonic wall clock; lockstep: sim
         # time): the time since the last valid sample arrived, whatever the queues did
         self.timeout_s = float(cfg["sensor_timeout_s"])
+        # a sample is refused when it is older than this by its stamp (the rig's measurement
+        # time: the bridge's kernel receive stamp) on the wall clock: a queue that delivered
+        # it late must not make old data look fresh [s]; 0: not judged
+        self.max_age_s = float(cfg.get("sample_max_age_s", 0.0))
+        if not (math.isfinite(self.max_age_s) and self.max_age_s >= 0):
+            raise ValueError(f"sample_max_age_s = {self.max_age_s!r}: must be a finite number >= 0 (0: off)")
         self.last_sensor_time = -math.inf
         self.extra = {"drive_speed_setpoint": float(cfg["drive_speed_setpoint"]),
                       "load_valve_opening": float(cfg["load_valve_opening"]), "directional_valve": 0.0}
@@ -154,8 +160,19 @@ class ControlLoop:
         self.safe_entries = 0
 
     # --- inputs -------------------------------------------------------------
-    def on_sensors(self, names, values, now: float) -> str | None:
-        """A sensor message arrived at ``now`` [s]; returns why it was rejected, or None."""
+    def on_sensors(self, names, values, now: float, age_s: float | None = None) -> str | None:
+        """A sensor message arrived at ``now`` [s]; returns why it was rejected, or None.
+
+        ``age_s``: how old the sample is by its stamp on the wall clock [s] (None: not
+        judged, e.g. lockstep, where the stamp is the step's). Older than
+        ``sample_max_age_s``: ``stale_sample``; younger than minus it: ``stamp_in_future``
+        (a clock is off). A rejected sample leaves the last valid one in force, and the
+        sensor timeout then gives the safe state."""
+        if age_s is not None and self.max_age_s > 0:
+            if not math.isfinite(age_s) or age_s > self.max_age_s:
+                return self._reject("stale_sample")
+            if age_s < -self.max_age_s:
+                return self._reject("stamp_in_future")
         sample = {}
         for name, value in zip(names, values):
             try:

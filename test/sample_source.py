@@ -6,11 +6,14 @@ rightly went safe for want of them.)
 
 Good values until a line ``bad`` arrives on stdin; then NaN pump pressure for 0.5 s,
 an out-of-range pump pressure (1e9 Pa) for 0.5 s, good values for 1 s, and exit, printing
-the phases' start times (ROS time, ns) as one line of JSON. Also exits on stdin EOF."""
+the phases' start times (ROS time, ns) as one line of JSON. Also exits on stdin EOF.
+A line ``age S`` stamps the samples from then on S seconds before their publication (as a
+queue that delivers them late would; the environment's ``SAMPLE_AGE_S`` from the start)."""
 from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import threading
 import time
@@ -26,6 +29,7 @@ def main() -> int:
 
     realtime_from_environment()
     import rclpy
+    from rclpy.time import Time
 
     from hydraulics_hil.ros import SIGNAL_QOS, signal_message
     from sensor_msgs.msg import JointState
@@ -35,11 +39,14 @@ def main() -> int:
     publisher = node.create_publisher(JointState, "/hydraulics/sensors", SIGNAL_QOS)
     started = threading.Event()
     closed = threading.Event()
+    age_ns = [round(float(os.environ.get("SAMPLE_AGE_S", "0")) * 1e9)]
 
     def read_stdin() -> None:
         for line in sys.stdin:
             if line.strip() == "bad":
                 started.set()
+            elif line.startswith("age "):
+                age_ns[0] = round(float(line.split()[1]) * 1e9)
         closed.set()
 
     threading.Thread(target=read_stdin, daemon=True).start()
@@ -60,7 +67,8 @@ def main() -> int:
             starts[PHASES[phase][0]] = node.get_clock().now().nanoseconds
         if phase >= 0:
             values["pump_pressure"] = PHASES[phase][2]
-        publisher.publish(signal_message(values.keys(), values.values(), node.get_clock().now().to_msg()))
+        stamp = Time(nanoseconds=node.get_clock().now().nanoseconds - age_ns[0]).to_msg()
+        publisher.publish(signal_message(values.keys(), values.values(), stamp))
         deadline += PERIOD_S
         delay = deadline - time.monotonic()
         if delay > 0:

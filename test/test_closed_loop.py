@@ -197,6 +197,41 @@ def test_controller_rejects_nan_and_out_of_range_sensor_values(ros_node):
     assert not is_safe(good[-1])
 
 
+def test_samples_delivered_late_are_refused_by_their_stamps(ros_node):
+    """Samples that arrive at 1 kHz, valid, but stamped 60 ms before they came (a queue that
+    held them: the sensor timeout, which judges arrival, never fires) are refused as
+    ``stale_sample`` against the default ``sample_max_age_s`` of 20 ms: the controller
+    commands only the safe state and asks nothing armed; once the stamps are fresh, it
+    controls."""
+    from std_msgs.msg import String
+
+    seen = Recorder(ros_node, sensors=False)
+    arms: list[str] = []
+    ros_node.create_subscription(String, "/hydraulics/arm", lambda m: arms.append(m.data), 10)
+    source = subprocess.Popen([sys.executable, str(Path(__file__).with_name("sample_source.py"))],
+                              cwd=Path(__file__).parent.parent, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True,
+                              env={**os.environ, "HIL_RT_PRIORITY": "60", "SAMPLE_AGE_S": "0.06"})
+    try:
+        with NodeProcess("controller_node", params_file="config/controller.yaml", env={"HIL_RT_PRIORITY": "50"},
+                         params={"diagnostics_period_s": 0.2}) as ctrl:
+            assert spin_until(ros_node, lambda: len(seen.commands) >= 2000 and any(
+                int(d.get("rejected_stale_sample", 0)) > 1000 for d in seen.controller_diagnostics[-1:]),
+                60.0, events=True), (ctrl.output, seen.controller_diagnostics[-1:])
+            assert all(is_safe(c) for _, c in seen.commands), [c for _, c in seen.commands if not is_safe(c)][:1]
+            assert "arm" not in arms, arms
+            assert int(seen.controller_diagnostics[-1].get("sensor_messages", 0)) > 1000   # they did come
+            waited = len(seen.commands)
+            source.stdin.write("age 0\n")
+            source.stdin.flush()
+            assert spin_until(ros_node, lambda: any(not is_safe(c) for _, c in seen.commands[waited:]), 60.0,
+                              events=True), ctrl.output
+            assert spin_until(ros_node, lambda: "arm" in arms, 10.0, events=True), arms
+    finally:
+        source.stdin.close()
+        source.wait(timeout=10)
+
+
 def test_a_real_time_controller_waits_in_the_safe_state_for_its_readers(ros_node):
     """``start_subscribers:=2`` (the bridge and the recorder of a hil setup): with valid
     samples coming but only one reader of its commands (this test's), the controller takes

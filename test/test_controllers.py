@@ -194,3 +194,38 @@ def test_replay_refuses_a_recording_whose_commands_no_rig_takes(tmp_path):
     write_csv(columns, tmp_path / "rec.csv")
     assert replay([str(tmp_path / "rec.csv"), str(tmp_path / "sim.csv")]) == 2
     assert not (tmp_path / "sim.csv").exists()
+
+
+def test_a_sample_older_than_its_maximum_age_by_its_stamp_is_refused():
+    """A valid sample that arrives now but was measured 50 ms ago (by its stamp) is refused
+    as stale_sample at the default 20 ms, the last valid sample stays in force, and once
+    none is fresh for the sensor timeout the command is the safe state; a stamp from the
+    future (a clock off) is refused too; without an age (lockstep) nothing is judged."""
+    from hydraulics_ctrl.controller_node import PARAMETERS
+    from hydraulics_ctrl.loop import ControlLoop
+    from hydraulics_hil.signals import load_signal_table
+
+    cfg = {name: default for name, (default, _help) in PARAMETERS.items()}
+    assert cfg["sample_max_age_s"] == 0.02 and cfg["sensor_timeout_s"] == 0.02
+    table = load_signal_table()
+    loop = ControlLoop(table, cfg, load_yaml("ep_bench/bench.yaml"))
+    loop.set_setpoint("pressure_setpoint", 8.0e6)
+    sample = {"pump_pressure": 5.0e6, "swash_angle": 0.1, "drive_speed": 157.0, "load_flow": 3.0e-4,
+              "control_pressure": 2.0e6}
+    names, values = list(sample), list(sample.values())
+    assert loop.on_sensors(names, values, 0.0, age_s=0.001) is None
+    assert not loop.safe and loop.cycle(0.0, 1e-3) != table.safe_command()
+    assert loop.on_sensors(names, values, 0.010, age_s=0.050) == "stale_sample"
+    assert loop.last_sensor_time == 0.0                          # the valid one of t = 0 stays in force
+    assert loop.cycle(0.010, 1e-3) != table.safe_command()       # ... until the sensor timeout
+    assert loop.on_sensors(names, values, 0.025, age_s=0.0201) == "stale_sample"
+    assert loop.cycle(0.025, 1e-3) == table.safe_command() and loop.safe
+    assert loop.on_sensors(names, values, 0.026, age_s=-0.05) == "stamp_in_future"
+    assert loop.on_sensors(names, values, 0.027, age_s=math.nan) == "stale_sample"
+    assert loop.rejected["stale_sample"] == 3 and loop.rejected["stamp_in_future"] == 1
+    assert loop.on_sensors(names, values, 0.028, age_s=0.019) is None
+    assert loop.cycle(0.028, 1e-3) != table.safe_command() and not loop.safe
+    assert loop.on_sensors(names, values, 0.029) is None         # no age: not judged
+    for bad in (-0.01, math.inf, math.nan):
+        with pytest.raises(ValueError, match="sample_max_age_s"):
+            ControlLoop(table, {**cfg, "sample_max_age_s": bad}, load_yaml("ep_bench/bench.yaml"))

@@ -215,8 +215,9 @@ def test_the_real_time_hil_loop_names_the_hidden_effect(tmp_path):
 
 def test_loop_timeout_sets_every_watchdog_of_the_loop_and_only_there():
     """``--loop-timeout 0.1``: the rig's command and host timeouts, the bridge's command and
-    heartbeat timeouts, the controller's sensor timeout, after each node's own arguments
-    (a later -p wins); the recorder untouched; none without it."""
+    heartbeat timeouts, the controller's sensor timeout and sample age, after each node's
+    own arguments (a later -p wins), except one the setup switches off; the recorder
+    untouched; none without it."""
     from hydraulics_app import launch as launcher
     from hydraulics_hil.paths import load_yaml
 
@@ -226,8 +227,12 @@ def test_loop_timeout_sets_every_watchdog_of_the_loop_and_only_there():
     nodes = {c[3]: c[4:] for c in launcher.build(setups["hil-virtual"], values, 0.1)}
     assert nodes["virtual_rig"][-4:] == ["--command-timeout", "0.1", "--host-timeout", "0.1"]
     assert nodes["can_bridge"][-4:] == ["-p", "command_timeout_s:=0.1", "-p", "heartbeat_timeout_s:=0.1"]
-    assert nodes["controller_node"][-2:] == ["-p", "sensor_timeout_s:=0.1"]
+    assert nodes["controller_node"][-4:] == ["-p", "sensor_timeout_s:=0.1", "-p", "sample_max_age_s:=0.1"]
     assert not any("timeout" in part for part in nodes["recorder"])
+    # the sim setup switches the sample age off (its stamps are the plant's time): it stays off
+    sim = {c[3]: c[4:] for c in launcher.build(setups["sim"], values, 0.1)}
+    assert sim["controller_node"][-3:] == ["sample_max_age_s:=0.0", "-p", "sensor_timeout_s:=0.1"], sim
+    assert sim["sim_node"][-2:] == ["-p", "command_timeout_s:=0.1"]
     plain = {c[3]: c[4:] for c in launcher.build(setups["hil-virtual"], values)}
     assert not any("timeout" in part for args in plain.values() for part in args)
     result = launch("hil-virtual", "--loop-timeout", "-1")
