@@ -787,7 +787,7 @@ class HilLoop:
     """Virtual rig + bridge + controller on one udp_multicast group (SCHED_FIFO), the
     monitor, and a tap on the bus. ``timeout_s``: every watchdog of the loop (the bridge's
     command and heartbeat timeouts, the rig's command and host timeouts, the controller's
-    sensor timeout) at this one value instead of the nodes' own defaults (None)."""
+    sensor timeout and sample age) at this one value instead of the nodes' own defaults (None)."""
 
     def __init__(self, timeout_s: float | None = None) -> None:
         from hydraulics_can.protocol import RigProtocol
@@ -808,7 +808,8 @@ class HilLoop:
             "command_timeout_s": self.command_timeout_s, "heartbeat_timeout_s": self.heartbeat_timeout_s})
         self.controller = NodeProcess("controller_node", params_file="config/controller.yaml", env=RT,
                                       params={"scenario": "scenario_pressure.yaml", "dither_amplitude_v": 0.0,
-                                              "sensor_timeout_s": timeout_s or 0.05, "diagnostics_period_s": 0.2})
+                                              "sensor_timeout_s": timeout_s or 0.05,
+                                              "sample_max_age_s": timeout_s or 0.05, "diagnostics_period_s": 0.2})
         try:
             # (a start-up on a loaded host may latch a command timeout: reset while waiting)
             self.rearm(120.0)
