@@ -383,6 +383,76 @@ def swash_dynamics(phi, c, sin_phi, tan_phi, omega_s, p_a, p_h, omega_c, p):
     return (phi_s + q_s) / d_s
 
 
+@nb.njit(**INLINE)
+def unit_part(y, o, dy, voltage, p_h, omega_c, p):
+    """One EP unit of seed 002: coil (11), control valve (8), (10), (13), spool (12) or
+    (20), swash plate (3) or (23) and pushing cylinder (7) or (25), with the limit stops
+    of Remark 1. Its six states are ``y[o:o + 6]`` in layout order (swash angle, swash
+    rate, control pressure, coil current, spool position, spool velocity) and their
+    derivatives go to ``dy[o:o + 6]``; ``voltage`` [V] on the coil, supply (high)
+    pressure ``p_h`` [Pa], shaft speed ``omega_c`` [rad/s], ``p`` the unit's parameters
+    (layout.PARAMETERS). Returns ``(omega_s, q_d, tan_phi, cos2, p_a, dphi_free,
+    ds_v_free)``: the swash rate the pump flow (9) sees [rad/s], the displacement
+    system's supply flow (10) [m^3/s], tan and cos^2 of the swash angle, the control
+    pressure (reduced model: the stationary one) [Pa], and, reduced model, the swash and
+    spool rates before the stops (the outputs'). The bench and the drive train (two
+    units) share it."""
+    reduced = p[P_MODEL_REDUCED] >= 0.5
+    phi = y[o + Y_SWASH_ANGLE]
+    omega_s = y[o + Y_SWASH_RATE]
+    p_a = y[o + Y_CONTROL_PRESSURE]
+    i = y[o + Y_COIL_CURRENT]
+    s_v = y[o + Y_SPOOL_POSITION]
+    w_v = y[o + Y_SPOOL_VELOCITY]
+    phi_max = p[P_SWASH_MAX_ANGLE]
+    r_a = p[P_ACTUATOR_RADIUS]
+    a_1 = p[P_PUSHING_AREA]
+    cos_phi, sin_phi, tan_phi, cos2 = swash_trig(phi)
+
+    # coil current (11): L di/dt = -R i + u
+    dy[o + Y_COIL_CURRENT] = (voltage - p[P_COIL_RESISTANCE] * i) / p[P_COIL_INDUCTANCE]
+
+    if reduced:
+        # quasi-stationary control pressure (25)
+        p_a = stationary_control_pressure(phi, tan_phi, p_h, p)
+        q_a, q_d, f_jet = valve_flows(s_v, p_h, p_a, p)
+        # spool (20): k_v ds_v/dt = -c0 s_v - F_fb - F_jet + F_m(i), friction neglected (dither)
+        ds_v_free = spool_forces(s_v, 0.0, i, sin_phi, f_jet, p, False) / p[P_SPOOL_VISCOUS_DAMPING]
+        ds_v = ds_v_free
+        s_max = p[P_SPOOL_MAX_STROKE]
+        if (s_v >= s_max and ds_v > 0.0) or (s_v <= -s_max and ds_v < 0.0):
+            ds_v = 0.0
+        dy[o + Y_SPOOL_POSITION] = ds_v
+        dy[o + Y_SPOOL_VELOCITY] = 0.0
+        # slow swash dynamics (23): dphi/dt = cos^2(phi) q_a / (A_1 r_a)
+        dphi_free = cos2 * q_a / (a_1 * r_a)
+        dphi = dphi_free
+        if (phi >= phi_max and dphi > 0.0) or (phi <= p[P_SWASH_MIN_ANGLE] and dphi < 0.0):
+            dphi = 0.0
+        dy[o + Y_SWASH_ANGLE] = dphi
+        dy[o + Y_SWASH_RATE] = 0.0
+        dy[o + Y_CONTROL_PRESSURE] = 0.0
+        omega_s = dphi
+    else:
+        ds_v_free = 0.0
+        dphi_free = 0.0
+        q_a, q_d, f_jet = valve_flows(s_v, p_h, p_a, p)
+        # spool (12) with limit stops (Remark 1 applied to the spool)
+        a_v = spool_forces(s_v, w_v, i, sin_phi, f_jet, p, True) / p[P_SPOOL_MASS]
+        s_max = p[P_SPOOL_MAX_STROKE]
+        dy[o + Y_SPOOL_POSITION], dy[o + Y_SPOOL_VELOCITY] = stop(s_v, w_v, a_v, -s_max, s_max)
+        # swash plate (3a), (3b) with limit stops (Remark 1)
+        a_s = swash_dynamics(phi, cos_phi, sin_phi, tan_phi, omega_s, p_a, p_h, omega_c, p)
+        dy[o + Y_SWASH_ANGLE], dy[o + Y_SWASH_RATE] = stop(phi, omega_s, a_s, p[P_SWASH_MIN_ANGLE], phi_max)
+        # pushing-cylinder pressure (7)
+        volume_a = p[P_PUSHING_DEAD_VOLUME] + a_1 * r_a * tan_phi
+        q_net_a = -a_1 * r_a * dy[o + Y_SWASH_ANGLE] / cos2 + q_a
+        dy[o + Y_CONTROL_PRESSURE] = volume_stiffness(p_a, q_net_a, p) / volume_a * q_net_a
+        omega_s = dy[o + Y_SWASH_ANGLE]
+
+    return omega_s, q_d, tan_phi, cos2, p_a, dphi_free, ds_v_free
+
+
 @nb.njit(**JIT)
 def rhs(t, y, u, p, dy):
     """dy/dt of the bench, in place. ``t`` [s], ``y``/``u``/``p`` per layout.py."""
@@ -403,13 +473,6 @@ def rhs_outputs(t, y, u, p, dy, u_out, out):
 def _bench(t, y, u, p, dy, u_out, out, with_outputs):
     """The right-hand side (:func:`rhs`); with ``with_outputs`` also the outputs of ``y``
     under inputs ``u_out`` (:func:`outputs`), from the same intermediate values."""
-    reduced = p[P_MODEL_REDUCED] >= 0.5
-    phi = y[Y_SWASH_ANGLE]
-    omega_s = y[Y_SWASH_RATE]
-    p_a = y[Y_CONTROL_PRESSURE]
-    i = y[Y_COIL_CURRENT]
-    s_v = y[Y_SPOOL_POSITION]
-    w_v = y[Y_SPOOL_VELOCITY]
     p_h = y[Y_PUMP_PRESSURE]
     omega_c = shaft_speed(y, p)
     x = y[Y_CYLINDER_POSITION]
@@ -417,52 +480,11 @@ def _bench(t, y, u, p, dy, u_out, out, with_outputs):
     p_1 = y[Y_CYLINDER_PRESSURE_A]
     p_2 = y[Y_CYLINDER_PRESSURE_B]
     enabled = u[U_ENABLE] >= 0.5
-    phi_max = p[P_SWASH_MAX_ANGLE]
-    r_a = p[P_ACTUATOR_RADIUS]
-    a_1 = p[P_PUSHING_AREA]
-    cos_phi, sin_phi, tan_phi, cos2 = swash_trig(phi)
+    reduced = p[P_MODEL_REDUCED] >= 0.5
 
-    # coil current (11): L di/dt = -R i + u; a disabled rig drives no current
+    # the unit; a disabled rig drives no current
     voltage = u[U_VALVE_VOLTAGE] if enabled else 0.0
-    dy[Y_COIL_CURRENT] = (voltage - p[P_COIL_RESISTANCE] * i) / p[P_COIL_INDUCTANCE]
-
-    if reduced:
-        # quasi-stationary control pressure (25)
-        p_a = stationary_control_pressure(phi, tan_phi, p_h, p)
-        q_a, q_d, f_jet = valve_flows(s_v, p_h, p_a, p)
-        # spool (20): k_v ds_v/dt = -c0 s_v - F_fb - F_jet + F_m(i), friction neglected (dither)
-        ds_v_free = spool_forces(s_v, 0.0, i, sin_phi, f_jet, p, False) / p[P_SPOOL_VISCOUS_DAMPING]
-        ds_v = ds_v_free
-        s_max = p[P_SPOOL_MAX_STROKE]
-        if (s_v >= s_max and ds_v > 0.0) or (s_v <= -s_max and ds_v < 0.0):
-            ds_v = 0.0
-        dy[Y_SPOOL_POSITION] = ds_v
-        dy[Y_SPOOL_VELOCITY] = 0.0
-        # slow swash dynamics (23): dphi/dt = cos^2(phi) q_a / (A_1 r_a)
-        dphi_free = cos2 * q_a / (a_1 * r_a)
-        dphi = dphi_free
-        if (phi >= phi_max and dphi > 0.0) or (phi <= p[P_SWASH_MIN_ANGLE] and dphi < 0.0):
-            dphi = 0.0
-        dy[Y_SWASH_ANGLE] = dphi
-        dy[Y_SWASH_RATE] = 0.0
-        dy[Y_CONTROL_PRESSURE] = 0.0
-        omega_s = dphi
-    else:
-        ds_v_free = 0.0
-        dphi_free = 0.0
-        q_a, q_d, f_jet = valve_flows(s_v, p_h, p_a, p)
-        # spool (12) with limit stops (Remark 1 applied to the spool)
-        a_v = spool_forces(s_v, w_v, i, sin_phi, f_jet, p, True) / p[P_SPOOL_MASS]
-        s_max = p[P_SPOOL_MAX_STROKE]
-        dy[Y_SPOOL_POSITION], dy[Y_SPOOL_VELOCITY] = stop(s_v, w_v, a_v, -s_max, s_max)
-        # swash plate (3a), (3b) with limit stops (Remark 1)
-        a_s = swash_dynamics(phi, cos_phi, sin_phi, tan_phi, omega_s, p_a, p_h, omega_c, p)
-        dy[Y_SWASH_ANGLE], dy[Y_SWASH_RATE] = stop(phi, omega_s, a_s, p[P_SWASH_MIN_ANGLE], phi_max)
-        # pushing-cylinder pressure (7)
-        volume_a = p[P_PUSHING_DEAD_VOLUME] + a_1 * r_a * tan_phi
-        q_net_a = -a_1 * r_a * dy[Y_SWASH_ANGLE] / cos2 + q_a
-        dy[Y_CONTROL_PRESSURE] = volume_stiffness(p_a, q_net_a, p) / volume_a * q_net_a
-        omega_s = dy[Y_SWASH_ANGLE]
+    omega_s, q_d, tan_phi, cos2, p_a, dphi_free, ds_v_free = unit_part(y, 0, dy, voltage, p_h, omega_c, p)
 
     # drive: speed-controlled (seed 002 sec. 4: the dynamics of the shaft are not
     # considered), first-order speed loop on the mean speed; the ripple rides on the
