@@ -1,0 +1,23 @@
+# Seed 002's hydrostatic drive train (serial hydraulic hybrid): a primary EP unit on the
+# engine shaft and a secondary on the differential, coupled by a high-pressure volume
+# (sec. 2.2, (16)-(18)). Seed 002 gives no numbers: each value says where it comes from.
+# Each unit is an EP bench unit (config/ep_bench/bench.yaml: its rotating group, control
+# valve and effects), with the changes listed under it. Units: SI.
+model: detailed                # detailed (order 15: 7 + 6 unit states, p_h, T_i) or reduced (sec. 3)
+primary:
+  bench: ep_bench/bench.yaml   # the 45 cm^3/rev unit, 0 .. 17.5 deg (an open-circuit pump's stroke)
+  parameters: {}
+secondary:
+  bench: ep_bench/bench.yaml
+  parameters:
+    swash_min_angle: -0.3051   # rad: over centre, pump (braking) or motor (driving) on either side of zero
+    restoring_spring_neutral_angle: 0.0   # rad: a centring spring (no displacement at rest)
+    pushing_dead_volume: 1.52e-5   # m^3: the pushing cylinder at mid-stroke at phi = 0 (8e-6 + A1 r_a tan(phi_max))
+train:
+  coupling_volume: 1.0e-3      # m^3, V_h: hoses and manifold between the units (no accumulator, as in (18))
+  low_pressure: 2.0e6          # Pa, p_l: a closed circuit's boost pressure (typ. 20-30 bar)
+  gear_ratio: 1.0              # i_0: the engine drives the primary directly
+  engine_time_constant: 0.1    # s, 1/a_i: a torque-controlled diesel's torque response (typ. 0.05-0.2 s)
+  engine_inertia: 0.5          # kg m^2, flywheel and crank of a 100 kW class diesel
+  relief_crack_pressure: 3.5e7 # Pa, 350 bar high-pressure relief to the low side (a drive's usual 350-420 bar)
+  relief_gradient: 5.0e-10     # m^3/(s Pa), 1e-3 m^3/s per 20 bar (as the bench's relief valve)

@@ -1,0 +1,127 @@
+"""A drive-train file (``config/drive_train/train.yaml``) -> the compiled model's parameter
+vector, and runs of it: :func:`simulate` (Radau over each output step with the limit stops
+as events, :class:`hydraulics_sim.reference.StopIntegrator`)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hydraulics_hil.paths import ConfigError, load_yaml
+from hydraulics_sim.plants.drive_train import model
+from hydraulics_sim.plants.drive_train.layout import (INPUTS, N_INPUTS, N_PARAMS, N_STATES, PRIMARY, SECONDARY, S,
+                                                      TRAIN, TRAIN_AT, UNIT_1, UNIT_2)
+from hydraulics_sim.plants.ep_bench import model as unit
+from hydraulics_sim.plants.ep_bench.bench import Bench
+
+POSITIVE = ("coupling_volume", "gear_ratio", "engine_time_constant", "engine_inertia", "relief_crack_pressure")
+NON_NEGATIVE = ("low_pressure", "relief_gradient")
+
+
+@dataclass(frozen=True)
+class DriveTrain:
+    """The two units (EP benches: only their unit parameters are used) and the train's own
+    parameters; ``model``: ``detailed`` or ``reduced`` for both units."""
+
+    primary: Bench
+    secondary: Bench
+    train: dict
+    model: str = "detailed"
+
+    @classmethod
+    def from_config(cls, path: str | Path = "drive_train/train.yaml", model: str | None = None) -> DriveTrain:
+        raw = load_yaml(path)
+        if not isinstance(raw, dict):
+            raise ConfigError(f"{path}: not a mapping")
+        model = model or str(raw.get("model", "detailed"))
+        if model not in ("detailed", "reduced"):
+            raise ConfigError(f"{path}: model must be detailed or reduced, not {model!r}")
+        units = []
+        for side in ("primary", "secondary"):
+            entry = raw.get(side)
+            if not isinstance(entry, dict) or "bench" not in entry:
+                raise ConfigError(f"{path}: {side} needs a bench file (bench: ...)")
+            bench = load_yaml(entry["bench"])
+            bench["parameters"] = {**bench.get("parameters", {}), **(entry.get("parameters") or {})}
+            units.append(Bench.from_mapping(bench, f"{path}: {side}", model=model))
+        train = {k: float(v) for k, v in (raw.get("train") or {}).items()}
+        names = [n for n, _unit in TRAIN]
+        missing, unknown = [n for n in names if n not in train], [k for k in train if k not in names]
+        bad = [f"{k} = {v:g}" for k, v in train.items() if not math.isfinite(v)]
+        bad += [f"{k} = {train[k]:g} (must be > 0)" for k in POSITIVE if k in train and not train[k] > 0]
+        bad += [f"{k} = {train[k]:g} (must be >= 0)" for k in NON_NEGATIVE if k in train and not train[k] >= 0]
+        if missing or unknown or bad:
+            raise ConfigError(f"{path}: train: missing {missing}, unknown {unknown}, impossible {bad}")
+        return cls(units[0], units[1], train, model)
+
+    def parameter_vector(self) -> np.ndarray:
+        p = np.empty(N_PARAMS)
+        p[UNIT_1:UNIT_2] = self.primary.parameter_vector()
+        p[UNIT_2:TRAIN_AT] = self.secondary.parameter_vector()
+        p[TRAIN_AT:] = [self.train[name] for name, _unit in TRAIN]
+        return p
+
+    def initial_state(self, primary_speed: float = 0.0) -> np.ndarray:
+        """At rest: no current, each plate at its spring's neutral angle, the high side at
+        the low side's pressure, the engine at ``primary_speed`` [rad/s] without torque."""
+        y = np.zeros(N_STATES)
+        for offset, bench in ((PRIMARY, self.primary), (SECONDARY, self.secondary)):
+            physics = bench.physics
+            y[offset + unit.Y_SWASH_ANGLE] = min(max(physics["restoring_spring_neutral_angle"],
+                                                     physics["swash_min_angle"]), physics["swash_max_angle"])
+        y[S["high_pressure"]] = self.train["low_pressure"]
+        y[S["primary_shaft_speed"]] = primary_speed
+        return y
+
+
+@dataclass
+class TrainResult:
+    """Outputs of a run: ``result["high_pressure"]`` etc. (model.OUTPUTS), SI units."""
+
+    dt: float
+    outputs: np.ndarray
+    states: np.ndarray
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.outputs[:, model.OUTPUTS.index(name)]
+
+    @property
+    def time(self) -> np.ndarray:
+        return (np.arange(self.outputs.shape[0]) + 1) * self.dt
+
+
+RTOL = 1.0e-6
+ATOL = 1.0e-6 * model.STATE_SCALE
+
+
+def simulate(train: DriveTrain, inputs: np.ndarray, dt: float = 1e-3, y0: np.ndarray | None = None,
+             rtol: float = RTOL) -> TrainResult:
+    """Run ``inputs`` (T, layout.INPUTS), one row per output step of ``dt`` [s], held over
+    the step: Radau on :func:`model.rhs` with the plates' and spools' stops as a hybrid
+    system (seed 002 Remark 1; the reduced model's plate and spool are first-order stops)."""
+    from hydraulics_sim.reference import StopIntegrator
+
+    inputs = np.ascontiguousarray(inputs, dtype=float)
+    if inputs.ndim != 2 or inputs.shape[1] != N_INPUTS:
+        raise ValueError(f"inputs must be (T, {N_INPUTS}): {', '.join(INPUTS)}")
+    if not np.all(np.isfinite(inputs)):
+        raise ValueError("inputs must be finite")
+    if np.any(inputs[:, INPUTS.index("secondary_shaft_speed")] < 0):
+        raise ValueError("secondary_shaft_speed must be >= 0 (the torque loss (6) holds for forward motion)")
+    p = train.parameter_vector()
+    y = (train.initial_state() if y0 is None else np.array(y0, dtype=float)).copy()
+    reduced = train.model == "reduced"
+    pairs = [(int(i_x), int(i_v), *model.stop_bounds(p, k)) for k, (i_x, i_v) in enumerate(model.STOP_PAIRS)]
+    integrator = StopIntegrator(model.rhs, model.jacobian, model.held_on_stop, p, pairs, [reduced] * len(pairs),
+                                N_STATES, dt, rtol, rtol / RTOL * ATOL)
+    states = np.empty((inputs.shape[0], N_STATES))
+    out = np.empty((inputs.shape[0], model.N_OUTPUTS))
+    scratch = np.empty(N_STATES)
+    for k, u in enumerate(inputs):
+        y = integrator.step(y, u, k * dt)
+        model.project(y, p)
+        states[k] = y
+        model.outputs(y, u, p, out[k], scratch)
+    return TrainResult(dt, out, states)
