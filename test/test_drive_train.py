@@ -14,10 +14,10 @@ import pytest
 from hydraulics_sim.plants.drive_train import model
 from hydraulics_sim.plants.drive_train.layout import INPUTS, N_STATES, SECONDARY, S, U
 from hydraulics_sim.plants.drive_train.scenarios import drive_cycle
-from hydraulics_sim.plants.drive_train.train import DriveTrain, simulate
+from hydraulics_sim.plants.drive_train.train import DriveTrain, reference_simulate, simulate
 from hydraulics_sim.plants.ep_bench import model as unit
 
-RTOL = 1e-4   # (1e-6 gave the same steady state to 5 digits, 4x slower)
+NRMSE = lambda a, b: float(np.sqrt(np.mean((a - b) ** 2)) / (a.max() - a.min()))  # noqa: E731
 
 
 def held(n: int, **values: float) -> np.ndarray:
@@ -41,7 +41,7 @@ def test_engine_power_is_output_power_plus_the_modelled_losses_at_steady_state()
     and (18) conserve (without the valve dead band, so that the plates settle in 3 s)."""
     train = with_effects(DriveTrain.from_config(), ["volumetric_loss", "torque_loss"])
     r = simulate(train, held(3000, valve_voltage_1=8.0, valve_voltage_2=-5.0, engine_torque_request=100.0,
-                             secondary_shaft_speed=150.0), y0=train.initial_state(150.0), rtol=RTOL)
+                             secondary_shaft_speed=150.0), y0=train.initial_state(150.0))
     end = slice(-100, None)
     speed = r["primary_shaft_speed"]
     assert abs(speed[-1] - speed[-101]) < 1e-3 * speed[-1], speed[[-101, -1]]   # settled
@@ -88,7 +88,7 @@ def test_the_secondarys_ep_map_holds_on_both_sides_of_zero():
     angles = {}
     for volts in (5.0, -5.0):
         r = simulate(train, held(1500, valve_voltage_1=8.0, valve_voltage_2=volts, engine_torque_request=60.0,
-                                 secondary_shaft_speed=150.0), y0=train.initial_state(150.0), rtol=RTOL)
+                                 secondary_shaft_speed=150.0), y0=train.initial_state(150.0))
         angles[volts] = r["swash_angle_2"][-1]
     expected = math.asin(physics["magnet_force_gain"] * 5.0 / physics["coil_resistance"]
                          / (physics["feedback_spring_rate"] * physics["feedback_radius"]))
@@ -96,7 +96,9 @@ def test_the_secondarys_ep_map_holds_on_both_sides_of_zero():
     assert angles[-5.0] == pytest.approx(-expected, abs=2e-3), (angles, expected)
 
 
-@pytest.mark.slow
+SIGNALS = ("high_pressure", "primary_shaft_speed", "swash_angle_1", "swash_angle_2", "secondary_torque")
+
+
 def test_the_reduced_model_follows_the_detailed_one_on_a_drive_cycle():
     """The open-loop drive cycle (accelerate with the secondary motoring, cruise, brake
     with it pumping, roll; 10 s): the reduced model (seed 002 sec. 3, both units) within
@@ -106,13 +108,25 @@ def test_the_reduced_model_follows_the_detailed_one_on_a_drive_cycle():
     runs = {}
     for kind in ("detailed", "reduced"):
         train = DriveTrain.from_config(model=kind)
-        runs[kind] = simulate(train, u, y0=train.initial_state(100.0), rtol=RTOL)
+        runs[kind] = simulate(train, u, y0=train.initial_state(100.0))
     d, r = runs["detailed"], runs["reduced"]
     assert d["swash_angle_2"].min() < -0.1 and d["swash_angle_2"].max() > 0.1   # both sides of zero
-    for name in ("high_pressure", "primary_shaft_speed", "swash_angle_1", "swash_angle_2", "secondary_torque"):
-        a, b = d[name], r[name]
-        nrmse = np.sqrt(np.mean((a - b) ** 2)) / (a.max() - a.min())
-        assert nrmse < 0.02, (name, nrmse)
+    for name in SIGNALS:
+        assert NRMSE(d[name], r[name]) < 0.02, (name, NRMSE(d[name], r[name]))
+
+
+@pytest.mark.slow
+def test_the_compiled_solver_agrees_with_radau():
+    """The compiled Rosenbrock-W solver against Radau (rtol 1e-6, the stops as events) on
+    the first 4 s of the drive cycle (idle, the acceleration, cruise), detailed model:
+    within 0.1 % NRMSE on every signal (measured on the whole cycle against Radau at
+    1e-4: at most 0.006 %)."""
+    u = drive_cycle()[:4000]
+    train = DriveTrain.from_config()
+    fast = simulate(train, u, y0=train.initial_state(100.0))
+    ref = reference_simulate(train, u, y0=train.initial_state(100.0))
+    for name in SIGNALS:
+        assert NRMSE(ref[name], fast[name]) < 1e-3, (name, NRMSE(ref[name], fast[name]))
 
 
 def test_a_drive_train_file_with_impossible_values_is_refused(tmp_path):

@@ -1,6 +1,8 @@
 """A drive-train file (``config/drive_train/train.yaml``) -> the compiled model's parameter
-vector, and runs of it: :func:`simulate` (Radau over each output step with the limit stops
-as events, :class:`hydraulics_sim.reference.StopIntegrator`)."""
+vector, and runs of it: :func:`simulate` (the compiled Rosenbrock-W solver,
+:mod:`hydraulics_sim.plants.drive_train.solver`) and its accuracy reference
+:func:`reference_simulate` (Radau over each output step with the limit stops as events,
+:class:`hydraulics_sim.reference.StopIntegrator`)."""
 from __future__ import annotations
 
 import math
@@ -10,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from hydraulics_hil.paths import ConfigError, load_yaml
-from hydraulics_sim.plants.drive_train import model
+from hydraulics_sim.plants.drive_train import model, solver
 from hydraulics_sim.plants.drive_train.layout import (INPUTS, N_INPUTS, N_PARAMS, N_STATES, PRIMARY, SECONDARY, S,
                                                       TRAIN, TRAIN_AT, UNIT_1, UNIT_2)
 from hydraulics_sim.plants.ep_bench import model as unit
@@ -96,13 +98,7 @@ RTOL = 1.0e-6
 ATOL = 1.0e-6 * model.STATE_SCALE
 
 
-def simulate(train: DriveTrain, inputs: np.ndarray, dt: float = 1e-3, y0: np.ndarray | None = None,
-             rtol: float = RTOL) -> TrainResult:
-    """Run ``inputs`` (T, layout.INPUTS), one row per output step of ``dt`` [s], held over
-    the step: Radau on :func:`model.rhs` with the plates' and spools' stops as a hybrid
-    system (seed 002 Remark 1; the reduced model's plate and spool are first-order stops)."""
-    from hydraulics_sim.reference import StopIntegrator
-
+def _checked(train: DriveTrain, inputs: np.ndarray, y0: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     inputs = np.ascontiguousarray(inputs, dtype=float)
     if inputs.ndim != 2 or inputs.shape[1] != N_INPUTS:
         raise ValueError(f"inputs must be (T, {N_INPUTS}): {', '.join(INPUTS)}")
@@ -110,8 +106,33 @@ def simulate(train: DriveTrain, inputs: np.ndarray, dt: float = 1e-3, y0: np.nda
         raise ValueError("inputs must be finite")
     if np.any(inputs[:, INPUTS.index("secondary_shaft_speed")] < 0):
         raise ValueError("secondary_shaft_speed must be >= 0 (the torque loss (6) holds for forward motion)")
+    y = train.initial_state() if y0 is None else np.array(y0, dtype=float)
+    if y.shape != (N_STATES,) or not np.all(np.isfinite(y)):
+        raise ValueError(f"y0 must be {N_STATES} finite values (layout.STATES)")
+    return inputs, y.copy()
+
+
+def simulate(train: DriveTrain, inputs: np.ndarray, dt: float = 1e-3, y0: np.ndarray | None = None,
+             rtol: float = solver.DEFAULT_RTOL) -> TrainResult:
+    """Run ``inputs`` (T, layout.INPUTS), one row per output step of ``dt`` [s], held over
+    the step, through the compiled Rosenbrock-W solver (:mod:`.solver`)."""
+    inputs, y = _checked(train, inputs, y0)
+    states = np.empty((inputs.shape[0], N_STATES))
+    out = np.empty((inputs.shape[0], model.N_OUTPUTS))
+    solver.simulate(y, inputs, train.parameter_vector(), dt, rtol / solver.DEFAULT_RTOL * solver.DEFAULT_ATOL,
+                    rtol, states, out)
+    return TrainResult(dt, out, states)
+
+
+def reference_simulate(train: DriveTrain, inputs: np.ndarray, dt: float = 1e-3, y0: np.ndarray | None = None,
+                       rtol: float = RTOL) -> TrainResult:
+    """The accuracy reference of :func:`simulate`: Radau on :func:`model.rhs` over each
+    output step, the plates' and spools' stops a hybrid system (seed 002 Remark 1; the
+    reduced model's plate and spool are first-order stops)."""
+    from hydraulics_sim.reference import StopIntegrator
+
+    inputs, y = _checked(train, inputs, y0)
     p = train.parameter_vector()
-    y = (train.initial_state() if y0 is None else np.array(y0, dtype=float)).copy()
     reduced = train.model == "reduced"
     pairs = [(int(i_x), int(i_v), *model.stop_bounds(p, k)) for k, (i_x, i_v) in enumerate(model.STOP_PAIRS)]
     integrator = StopIntegrator(model.rhs, model.jacobian, model.held_on_stop, p, pairs, [reduced] * len(pairs),
