@@ -1,7 +1,8 @@
 """Seed 002's drive train (issue 28): two EP units and the coupling volume (16)-(18),
 checked against physics: the energy balance across the train, the secondary's torque and
-flow on each side of zero displacement, its EP map on both sides, the reduced model
-against the detailed one on a drive cycle."""
+flow on each side of zero displacement, its EP map on both sides, the vehicle's kinetic
+energy, the reduced model against the detailed one on a drive cycle, the compiled solver
+against Radau. (Most with the secondary's speed an input, as in the paper: with_vehicle(False).)"""
 from __future__ import annotations
 
 import dataclasses
@@ -39,7 +40,7 @@ def test_engine_power_is_output_power_plus_the_modelled_losses_at_steady_state()
     the torque losses (6) of both units and the flows lost to the low side (leakage (9),
     the EP valves' supply flows (10)) times the pressure difference, which is what (16)
     and (18) conserve (without the valve dead band, so that the plates settle in 3 s)."""
-    train = with_effects(DriveTrain.from_config(), ["volumetric_loss", "torque_loss"])
+    train = with_effects(DriveTrain.from_config().with_vehicle(False), ["volumetric_loss", "torque_loss"])
     r = simulate(train, held(3000, valve_voltage_1=8.0, valve_voltage_2=-5.0, engine_torque_request=100.0,
                              secondary_shaft_speed=150.0), y0=train.initial_state(150.0))
     end = slice(-100, None)
@@ -59,7 +60,7 @@ def test_the_secondary_pumps_on_one_side_of_zero_and_motors_on_the_other():
     delivers flow into the high side (braking the vehicle), a negative one gives torque
     (after its losses) and draws flow (driving); at zero only the losses remain: a
     positive torque (6) and a flow out of the high side (leakage)."""
-    train = DriveTrain.from_config()
+    train = DriveTrain.from_config().with_vehicle(False)
     p = train.parameter_vector()
     out, scratch = np.empty(model.N_OUTPUTS), np.empty(N_STATES)
     u = held(1, secondary_shaft_speed=150.0)[0]
@@ -83,7 +84,7 @@ def test_the_secondarys_ep_map_holds_on_both_sides_of_zero():
     """The EP map (14), (15) with the linear magnet: at equilibrium the feedback spring
     balances the magnet, sin(phi) = k_m (u / R) / (k_fb r_fb), for a positive and a
     negative current alike (a bipolar valve: the secondary swivels across zero)."""
-    train = with_effects(DriveTrain.from_config(), ["volumetric_loss", "torque_loss"])
+    train = with_effects(DriveTrain.from_config().with_vehicle(False), ["volumetric_loss", "torque_loss"])
     physics = train.secondary.physics
     angles = {}
     for volts in (5.0, -5.0):
@@ -94,6 +95,29 @@ def test_the_secondarys_ep_map_holds_on_both_sides_of_zero():
                          / (physics["feedback_spring_rate"] * physics["feedback_radius"]))
     assert angles[5.0] == pytest.approx(expected, abs=2e-3), (angles, expected)
     assert angles[-5.0] == pytest.approx(-expected, abs=2e-3), (angles, expected)
+
+
+def test_the_vehicle_gains_the_work_of_the_secondary_less_its_road_losses():
+    """With the vehicle on (3.5 t, from 36 km/h) and the secondary motoring for 5 s, its
+    kinetic energy rises by the work the secondary's shaft gives (-integral of T_2 omega_c2)
+    less rolling (c_r m g) and air resistance (rho c_d A v^2 / 2) times the distance, each
+    computed here from the recorded speed: within 0.5 % of that work."""
+    train = with_effects(DriveTrain.from_config(), ["volumetric_loss", "torque_loss"])
+    t = train.train
+    lever = t["wheel_radius"] / t["axle_ratio"]
+    start = 10.0 / lever   # 10 m/s
+    r = simulate(train, held(5000, valve_voltage_1=9.0, valve_voltage_2=-6.0, engine_torque_request=150.0),
+                 y0=train.initial_state(150.0, start))
+    omega = np.concatenate(([start], r["secondary_shaft_speed"]))
+    v = omega * lever
+    assert v[-1] > v[0] + 0.5, v[[0, -1]]   # it accelerated (a 45 cm^3 unit on 3.5 t: ~0.2 m/s^2)
+    power = np.concatenate(([r["secondary_power"][0]], r["secondary_power"]))   # T_2 omega_c2, < 0 driving
+    road = t["rolling_resistance"] * t["vehicle_mass"] * 9.81 + 0.5 * t["air_density"] * t["drag_area"] * v ** 2
+    trapz = lambda f: float(np.sum(0.5 * (f[1:] + f[:-1])) * r.dt)   # noqa: E731
+    work, losses = -trapz(power), trapz(road * v)
+    gained = 0.5 * t["vehicle_mass"] * (v[-1] ** 2 - v[0] ** 2)
+    assert work > 0 and gained == pytest.approx(work - losses, rel=5e-3 * work / (work - losses)), \
+        (gained, work, losses)
 
 
 SIGNALS = ("high_pressure", "primary_shaft_speed", "swash_angle_1", "swash_angle_2", "secondary_torque")
@@ -107,7 +131,7 @@ def test_the_reduced_model_follows_the_detailed_one_on_a_drive_cycle():
     u = drive_cycle()
     runs = {}
     for kind in ("detailed", "reduced"):
-        train = DriveTrain.from_config(model=kind)
+        train = DriveTrain.from_config(model=kind).with_vehicle(False)
         runs[kind] = simulate(train, u, y0=train.initial_state(100.0))
     d, r = runs["detailed"], runs["reduced"]
     assert d["swash_angle_2"].min() < -0.1 and d["swash_angle_2"].max() > 0.1   # both sides of zero
@@ -122,7 +146,7 @@ def test_the_compiled_solver_agrees_with_radau():
     within 0.1 % NRMSE on every signal (measured on the whole cycle against Radau at
     1e-4: at most 0.006 %)."""
     u = drive_cycle()[:4000]
-    train = DriveTrain.from_config()
+    train = DriveTrain.from_config().with_vehicle(False)
     fast = simulate(train, u, y0=train.initial_state(100.0))
     ref = reference_simulate(train, u, y0=train.initial_state(100.0))
     for name in SIGNALS:

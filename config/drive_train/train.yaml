@@ -21,3 +21,10 @@ train:
   engine_inertia: 0.5          # kg m^2, flywheel and crank of a 100 kW class diesel
   relief_crack_pressure: 3.5e7 # Pa, 350 bar high-pressure relief to the low side (a drive's usual 350-420 bar)
   relief_gradient: 5.0e-10     # m^3/(s Pa), 1e-3 m^3/s per 20 bar (as the bench's relief valve)
+  # the vehicle on the secondary, one mass (beyond the paper; 0 mass: the secondary's speed is an input)
+  vehicle_mass: 3500.0         # kg, a 3.5 t delivery van
+  wheel_radius: 0.35           # m, 225/75 R16 tyre
+  axle_ratio: 4.1              # the differential: 300 rad/s at the secondary = 92 km/h
+  rolling_resistance: 0.01     # c_r of a van tyre on asphalt
+  drag_area: 0.9               # m^2, c_d A (0.36 x 2.5 m^2)
+  air_density: 1.2             # kg/m^3 at 20 degC

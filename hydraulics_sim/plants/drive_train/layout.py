@@ -18,6 +18,8 @@ STATES = (
     ("primary_shaft_speed", "rad/s"),   # omega_c1, (16)
     ("high_pressure", "Pa"),            # p_h, the coupling volume, (18)
     ("engine_torque", "N*m"),           # T_i, the torque-controlled engine, (17)
+    ("secondary_shaft_speed", "rad/s"),  # omega_c2: the one-mass vehicle (beyond the paper); with
+                                         # vehicle_mass 0 it follows the input of the same name
 )
 N_STATES = len(STATES)
 S = {name: i for i, (name, _unit) in enumerate(STATES)}
@@ -27,7 +29,8 @@ INPUTS = (
     "valve_voltage_1",           # V, the primary unit's EP valve
     "valve_voltage_2",           # V, the secondary's (a bipolar current: it swivels across zero)
     "engine_torque_request",     # N*m, hat T_i of (17), at the engine shaft
-    "secondary_shaft_speed",     # rad/s, omega_c2: the vehicle speed through the differential (seed 002 sec. 2.2)
+    "secondary_shaft_speed",     # rad/s, omega_c2 imposed (seed 002 sec. 2.2: a measured input), used when
+                                 # vehicle_mass is 0; with a vehicle it is the vehicle's (a state)
     "enable",                    # 1: the commands apply; 0: no valve current, no engine torque request
 )
 N_INPUTS = len(INPUTS)
@@ -41,6 +44,9 @@ TRAIN = (
     ("engine_inertia", "kg*m^2"),      # at the engine shaft; reflected as i_0^2 J_e onto the primary shaft
     ("relief_crack_pressure", "Pa"),   # the high-pressure relief valve to the low side (beyond the paper)
     ("relief_gradient", "m^3/(s*Pa)"),
+    # the one-mass vehicle on the secondary (beyond the paper; 0 mass: its speed is an input)
+    ("vehicle_mass", "kg"), ("wheel_radius", "m"), ("axle_ratio", "1"),   # omega_c2 = axle_ratio v / r_w
+    ("rolling_resistance", "1"), ("drag_area", "m^2"), ("air_density", "kg/m^3"),
 )
 N_TRAIN = len(TRAIN)
 T = {name: i for i, (name, _unit) in enumerate(TRAIN)}

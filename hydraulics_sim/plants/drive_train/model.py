@@ -8,7 +8,8 @@ on the differential, its shaft speed an input (seed 002 sec. 2.2: "it is assumed
 omega_c2 is a measured external input"). The low-pressure side is held at ``p_l``.
 
 Where this goes beyond the paper's text, it says so: the engine's inertia reflected onto
-the primary shaft, a relief valve from the high to the low side, the make-up check valves
+the primary shaft, a one-mass vehicle on the secondary (its speed an input when the
+vehicle's mass is 0), a relief valve from the high to the low side, the make-up check valves
 of a closed circuit (the high side never falls below the low side), an engine that cannot
 be driven backwards. Layout: :mod:`hydraulics_sim.plants.drive_train.layout`. All SI.
 """
@@ -25,7 +26,8 @@ from hydraulics_sim.plants.drive_train.layout import (N_STATES, PRIMARY, SECONDA
                                                       UNIT_2)
 
 INLINE = dict(JIT, inline="always")
-Y_OMEGA_1, Y_P_H, Y_T_I = S["primary_shaft_speed"], S["high_pressure"], S["engine_torque"]
+Y_OMEGA_1, Y_P_H, Y_T_I, Y_OMEGA_2 = (S[n] for n in ("primary_shaft_speed", "high_pressure", "engine_torque",
+                                                      "secondary_shaft_speed"))
 Y_P_A1, Y_P_A2 = PRIMARY + unit.Y_CONTROL_PRESSURE, SECONDARY + unit.Y_CONTROL_PRESSURE
 U_V_1, U_V_2, U_T_REQ, U_OMEGA_2, U_ENABLE = (U[n] for n in ("valve_voltage_1", "valve_voltage_2",
                                                                "engine_torque_request", "secondary_shaft_speed",
@@ -33,6 +35,10 @@ U_V_1, U_V_2, U_T_REQ, U_OMEGA_2, U_ENABLE = (U[n] for n in ("valve_voltage_1", 
 T_V_H, T_P_L, T_I0, T_TAU, T_J_E, T_CRACK, T_GRAD = (TRAIN_AT + T[n] for n in (
     "coupling_volume", "low_pressure", "gear_ratio", "engine_time_constant", "engine_inertia",
     "relief_crack_pressure", "relief_gradient"))
+T_M, T_R_W, T_I_D, T_C_R, T_CDA, T_RHO = (TRAIN_AT + T[n] for n in (
+    "vehicle_mass", "wheel_radius", "axle_ratio", "rolling_resistance", "drag_area", "air_density"))
+ROLLING_SIGN_SPEED = 0.05   # m/s: sign(v) of the rolling resistance regularised over it
+G = 9.81
 FLOOR_BAND = 0.5e5   # Pa: a falling pressure this close to its floor slows down (as ep_bench.cavitation_floor)
 
 OUTPUTS = ("high_pressure", "swash_angle_1", "swash_angle_2", "control_pressure_1", "control_pressure_2",
@@ -73,7 +79,8 @@ def _train(t, y, u, p, dy, out, with_outputs):
     p_l = p[T_P_L]
     dp = p_h - p_l
     omega_1 = y[Y_OMEGA_1]
-    omega_2 = u[U_OMEGA_2]
+    vehicle = p[T_M] > 0.0
+    omega_2 = y[Y_OMEGA_2] if vehicle else u[U_OMEGA_2]
     i0 = p[T_I0]
     v_1 = u[U_V_1] if enabled else 0.0
     v_2 = u[U_V_2] if enabled else 0.0
@@ -108,8 +115,23 @@ def _train(t, y, u, p, dy, out, with_outputs):
     rate = unit.volume_stiffness(p_h, q_net, p1) / p[T_V_H] * q_net
     dy[Y_P_H] = floored_rate(p_h, rate, p_l)   # make-up check valves from the low side
 
+    # the vehicle (beyond the paper): one mass through the differential, rolling and air
+    # resistance, J_v domega_c2/dt = -T_2 - (r_w / i_d) (F_roll + F_air), J_v = m (r_w / i_d)^2;
+    # at rest it does not roll backwards (flat road)
+    torque_2 = shaft_torque(tan_2, dp, omega_2, p2)
+    if vehicle:
+        lever = p[T_R_W] / p[T_I_D]
+        v = omega_2 * lever
+        resistance = (p[T_C_R] * p[T_M] * G * math.tanh(v / ROLLING_SIGN_SPEED)
+                      + 0.5 * p[T_RHO] * p[T_CDA] * v * abs(v))
+        accel = (-torque_2 - lever * resistance) / (p[T_M] * lever * lever)
+        if omega_2 <= 0.0 and accel < 0.0:
+            accel = 0.0
+        dy[Y_OMEGA_2] = accel
+    else:
+        dy[Y_OMEGA_2] = 0.0   # (the input's speed)
+
     if with_outputs:
-        torque_2 = shaft_torque(tan_2, dp, omega_2, p2)
         out[0] = p_h
         out[1] = y[PRIMARY + unit.Y_SWASH_ANGLE]
         out[2] = y[SECONDARY + unit.Y_SWASH_ANGLE]
@@ -189,9 +211,10 @@ def project(y, p):
             y[i_v] = max(y[i_v], 0.0)
     y[Y_P_H] = max(y[Y_P_H], p[T_P_L])
     y[Y_OMEGA_1] = max(y[Y_OMEGA_1], 0.0)
+    y[Y_OMEGA_2] = max(y[Y_OMEGA_2], 0.0)
 
 
-STATE_SCALE = np.array([0.3, 100.0, 1.0e7, 1.0, 1.0e-3, 10.0] * 2 + [100.0, 1.0e7, 100.0])
+STATE_SCALE = np.array([0.3, 100.0, 1.0e7, 1.0, 1.0e-3, 10.0] * 2 + [100.0, 1.0e7, 100.0, 100.0])
 assert STATE_SCALE.size == N_STATES
 
 

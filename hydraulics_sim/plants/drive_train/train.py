@@ -18,8 +18,9 @@ from hydraulics_sim.plants.drive_train.layout import (INPUTS, N_INPUTS, N_PARAMS
 from hydraulics_sim.plants.ep_bench import model as unit
 from hydraulics_sim.plants.ep_bench.bench import Bench
 
-POSITIVE = ("coupling_volume", "gear_ratio", "engine_time_constant", "engine_inertia", "relief_crack_pressure")
-NON_NEGATIVE = ("low_pressure", "relief_gradient")
+POSITIVE = ("coupling_volume", "gear_ratio", "engine_time_constant", "engine_inertia", "relief_crack_pressure",
+            "wheel_radius", "axle_ratio")
+NON_NEGATIVE = ("low_pressure", "relief_gradient", "vehicle_mass", "rolling_resistance", "drag_area", "air_density")
 
 
 @dataclass(frozen=True)
@@ -65,9 +66,10 @@ class DriveTrain:
         p[TRAIN_AT:] = [self.train[name] for name, _unit in TRAIN]
         return p
 
-    def initial_state(self, primary_speed: float = 0.0) -> np.ndarray:
+    def initial_state(self, primary_speed: float = 0.0, secondary_speed: float = 0.0) -> np.ndarray:
         """At rest: no current, each plate at its spring's neutral angle, the high side at
-        the low side's pressure, the engine at ``primary_speed`` [rad/s] without torque."""
+        the low side's pressure, the engine at ``primary_speed`` [rad/s] without torque, the
+        vehicle's secondary shaft at ``secondary_speed`` [rad/s]."""
         y = np.zeros(N_STATES)
         for offset, bench in ((PRIMARY, self.primary), (SECONDARY, self.secondary)):
             physics = bench.physics
@@ -75,7 +77,14 @@ class DriveTrain:
                                                      physics["swash_min_angle"]), physics["swash_max_angle"])
         y[S["high_pressure"]] = self.train["low_pressure"]
         y[S["primary_shaft_speed"]] = primary_speed
+        y[S["secondary_shaft_speed"]] = secondary_speed
         return y
+
+    def with_vehicle(self, on: bool) -> DriveTrain:
+        """The same train with its vehicle (the file's mass) or with the secondary's speed
+        an input (mass 0)."""
+        mass = self.train["vehicle_mass"] if on else 0.0
+        return DriveTrain(self.primary, self.secondary, {**self.train, "vehicle_mass": mass}, self.model)
 
 
 @dataclass
