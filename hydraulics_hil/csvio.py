@@ -250,19 +250,44 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("csv")
     parser.add_argument("--partial", action="store_true",
                         help="export what is readable of a damaged recording (and say what is left out, where)")
-    parser.add_argument("--signals", default="ep_bench/signals.yaml",
-                        help="signal table of the recording (a plant's own: e.g. fixed_pump_line/signals.yaml)")
+    parser.add_argument("--signals", default=None,
+                        help="signal table of the recording (a plant's own: e.g. fixed_pump_line/signals.yaml; "
+                             "default: the EP bench's, or the one plant's whose table names the bag's signals)")
     args = parser.parse_args(argv)
     damaged: list = []
     try:
-        columns = bag_to_table(args.bag, partial=args.partial, damaged=damaged, signals=args.signals)
-        write_csv(columns, args.csv, args.signals)
+        signals = args.signals or "ep_bench/signals.yaml"
+        try:
+            columns = bag_to_table(args.bag, partial=args.partial, damaged=damaged, signals=signals)
+        except BagError as error:
+            other = None if args.signals else _table_naming(str(error))
+            if other is None:
+                raise
+            print(f"bag_to_csv: the signals are {other}'s (not the EP bench's): read with it", file=sys.stderr)
+            signals, damaged = other, []
+            columns = bag_to_table(args.bag, partial=args.partial, damaged=damaged, signals=signals)
+        write_csv(columns, args.csv, signals)
     except (BagError, ValueError, OSError) as error:
         return fail("bag_to_csv", error)
     report_damage("bag_to_csv", args.bag, damaged, columns["time"])
     print(f"{args.csv}: {columns['time'].size} rows, {len(columns) - 1} signals, "
           f"{columns['time'][-1] - columns['time'][0]:.3f} s")
     return 0
+
+
+def _table_naming(message: str) -> str | None:
+    """The one plant's signal table that names the signal an ``unknown signal name 'x'``
+    error is about (a recording of another plant read with the EP bench's table), or None."""
+    import re
+
+    from hydraulics_sim.plants import PLANTS, plant_files
+
+    found = re.search(r"unknown signal name '([^']+)'", message)
+    if not found:
+        return None
+    tables = [plant_files(name).signals for name in PLANTS]
+    naming = [t for t in tables if found.group(1) in {s.name for s in load_signal_table(t).signals}]
+    return naming[0] if len(naming) == 1 else None
 
 
 def report_damage(prog: str, path, damaged: list, time: np.ndarray) -> None:

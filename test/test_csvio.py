@@ -184,3 +184,26 @@ def test_a_plants_own_signal_table_gives_its_own_columns(tmp_path):
     write(tmp_path / "ep.csv", "time [s],swash_angle [rad]\n0,0.1\n")
     with pytest.raises(CsvError, match="swash_angle.*fixed_pump_line/signals.yaml"):
         read_csv(tmp_path / "ep.csv", signals)
+
+
+def test_a_bag_of_another_plant_is_read_with_that_plants_table(tmp_path, capsys):
+    """bag_to_csv without --signals on a servo pump's bag: the EP bench's table does not
+    name its signals; the one plant table that does is taken, and it says so; with the EP
+    bench's table asked for by name, the bag is refused (exit 2), nothing written."""
+    from hydraulics_hil.csvio import table_to_bag
+    from hydraulics_hil.signals import load_signal_table
+
+    n = 50
+    table = load_signal_table("espcs/signals.yaml")
+    columns = {"time": np.arange(n) * 1e-3}
+    for signal in table.signals:
+        if signal.name != "rig_cycle":
+            columns[signal.name] = np.full(n, 0.5 * (signal.minimum + signal.maximum))
+    bag = tmp_path / "espcs_bag"
+    table_to_bag(columns, bag, signals="espcs/signals.yaml")
+    assert bag_to_csv([str(bag), str(tmp_path / "a.csv")]) == 0
+    assert "espcs/signals.yaml's (not the EP bench's)" in capsys.readouterr().err
+    back = read_csv(tmp_path / "a.csv", signals="espcs/signals.yaml")
+    assert np.array_equal(back["cylinder_pressure_1"], columns["cylinder_pressure_1"])
+    assert bag_to_csv([str(bag), str(tmp_path / "b.csv"), "--signals", "ep_bench/signals.yaml"]) == 2
+    assert not (tmp_path / "b.csv").exists()
