@@ -26,6 +26,13 @@ setups:
       - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=fixed_pump_line", -p, "plant_config:=\"{plant_config}\"", -p, "authorised_controller:=/hydraulics_open_loop", -p, "start_subscribers:=2"]
       - [open_loop_node, --ros-args, -p, "plant:=fixed_pump_line", -p, "duration_s:=14.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
+  drive-train:
+    description: sim node of seed 002's drive train (two EP units, engine, vehicle) + its 14 s open-loop identification scenario + recorder (run 16 s)
+    start: {node: sim_node, line: "first step:"}
+    nodes:
+      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=drive_train", -p, "plant_config:=\"{plant_config}\"", -p, "authorised_controller:=/hydraulics_open_loop", -p, "start_subscribers:=2"]
+      - [open_loop_node, --ros-args, -p, "plant:=drive_train", -p, "duration_s:=14.0"]
+      - [recorder, --ros-args, -p, "output:={bag}"]
   espcs:
     description: sim node of the servo pump (seed 001) + its pressure controller (compound control) + recorder (run 13 s)
     start: {node: sim_node, line: "first step:"}

@@ -33,6 +33,7 @@ PLANTS: dict[str, str | type] = {
     "ep_bench": "hydraulics_sim.plants.ep_bench.plant:EPBenchPlant",
     "fixed_pump_line": "hydraulics_sim.plants.fixed_pump_line.plant:FixedPumpLine",
     "espcs": "hydraulics_sim.plants.espcs.plant:ESPCSPlant",
+    "drive_train": "hydraulics_sim.plants.drive_train.plant:DriveTrainPlant",
 }
 
 

@@ -8,7 +8,16 @@ IFAC-PapersOnLine 48-1, 2015, sec. 2.2 and 3, equations (16)-(18)); issue 28.
 - ``train.py``: a drive-train file (``config/drive_train/train.yaml``) -> the units' and
   the train's parameters, and ``simulate`` (Radau with the limit stops as events).
 
-Status: the model core and its physics tests (``test/test_drive_train.py``). Not yet a
-plant of :data:`hydraulics_sim.plants.PLANTS`: its signal table, DBC, step adapter,
-controllers and diagnosis cases are the rest of issue 28.
+- ``solver.py``: the compiled Rosenbrock-W solver (the EP bench's method);
+- ``plant.py``: the step-by-step adapter the sim node and the virtual rig run;
+- ``scenarios.py``: the open-loop drive cycle and the identification scenario.
+
+Not yet (issue 28): the torque controllers and the diagnosis's cases of this plant.
 """
+
+# the plant's config files (config/): its signal table, its CAN protocol, its default bench file
+SIGNALS = "drive_train/signals.yaml"
+DBC = "drive_train/rig.dbc"
+BENCH = "drive_train/train.yaml"
+# its identification scenario, (duration [s], dt [s], seed) -> (T, command_names) (open_loop_node)
+SCENARIO = "hydraulics_sim.plants.drive_train.scenarios:identification"

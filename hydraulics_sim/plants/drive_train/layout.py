@@ -42,6 +42,8 @@ TRAIN = (
     ("gear_ratio", "1"),               # i_0 of (16): the engine's torque at the primary shaft is i_0 T_i
     ("engine_time_constant", "s"),     # 1 / a_i of (17)
     ("engine_inertia", "kg*m^2"),      # at the engine shaft; reflected as i_0^2 J_e onto the primary shaft
+    ("engine_max_speed", "rad/s"),     # the governor's cut-off (beyond the paper): no torque above it
+    ("engine_governor_band", "rad/s"), # ... falling linearly to 0 over this band below it
     ("relief_crack_pressure", "Pa"),   # the high-pressure relief valve to the low side (beyond the paper)
     ("relief_gradient", "m^3/(s*Pa)"),
     # the one-mass vehicle on the secondary (beyond the paper; 0 mass: its speed is an input)

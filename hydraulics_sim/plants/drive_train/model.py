@@ -8,7 +8,7 @@ on the differential, its shaft speed an input (seed 002 sec. 2.2: "it is assumed
 omega_c2 is a measured external input"). The low-pressure side is held at ``p_l``.
 
 Where this goes beyond the paper's text, it says so: the engine's inertia reflected onto
-the primary shaft, a one-mass vehicle on the secondary (its speed an input when the
+the primary shaft and its maximum-speed governor, a one-mass vehicle on the secondary (its speed an input when the
 vehicle's mass is 0), a relief valve from the high to the low side, the make-up check valves
 of a closed circuit (the high side never falls below the low side), an engine that cannot
 be driven backwards. Layout: :mod:`hydraulics_sim.plants.drive_train.layout`. All SI.
@@ -35,6 +35,7 @@ U_V_1, U_V_2, U_T_REQ, U_OMEGA_2, U_ENABLE = (U[n] for n in ("valve_voltage_1", 
 T_V_H, T_P_L, T_I0, T_TAU, T_J_E, T_CRACK, T_GRAD = (TRAIN_AT + T[n] for n in (
     "coupling_volume", "low_pressure", "gear_ratio", "engine_time_constant", "engine_inertia",
     "relief_crack_pressure", "relief_gradient"))
+T_W_MAX, T_W_BAND = TRAIN_AT + T["engine_max_speed"], TRAIN_AT + T["engine_governor_band"]
 T_M, T_R_W, T_I_D, T_C_R, T_CDA, T_RHO = (TRAIN_AT + T[n] for n in (
     "vehicle_mass", "wheel_radius", "axle_ratio", "rolling_resistance", "drag_area", "air_density"))
 ROLLING_SIGN_SPEED = 0.05   # m/s: sign(v) of the rolling resistance regularised over it
@@ -60,6 +61,14 @@ def floored_rate(value, rate, floor):
             z = max(z, 0.0)
             return rate * z * z * (3.0 - 2.0 * z)
     return rate
+
+
+@nb.njit(**JIT)
+def governor(speed, max_speed, band):
+    """Share of the engine's torque its governor lets through at engine ``speed`` [rad/s]
+    (beyond the paper: a torque-controlled engine still has its maximum-speed cut-off):
+    1 up to ``max_speed - band``, falling linearly to 0 at ``max_speed``."""
+    return min(max((max_speed - speed) / band, 0.0), 1.0)
 
 
 @nb.njit(**JIT)
@@ -97,7 +106,8 @@ def _train(t, y, u, p, dy, out, with_outputs):
     d_c1 = p1[unit.P_BARREL_INERTIA] + 0.5 * k_p * (2.0 + tan_1 * tan_1) + i0 * i0 * p[T_J_E]
     dd_c1 = k_p * tan_1 / cos2_1
     torque_1 = shaft_torque(tan_1, dp, omega_1, p1)
-    domega = (i0 * y[Y_T_I] - torque_1 - dd_c1 * om_s1 * omega_1) / d_c1
+    engine = i0 * y[Y_T_I] * governor(i0 * omega_1, p[T_W_MAX], p[T_W_BAND])
+    domega = (engine - torque_1 - dd_c1 * om_s1 * omega_1) / d_c1
     if omega_1 <= 0.0 and domega < 0.0:
         domega = 0.0   # the engine is not driven backwards (it stalls)
     dy[Y_OMEGA_1] = domega
@@ -149,7 +159,7 @@ def _train(t, y, u, p, dy, out, with_outputs):
         out[14] = q_relief
         out[15] = tan_1 / p1[unit.P_TAN_SWASH_MAX_ANGLE]
         out[16] = tan_2 / p2[unit.P_TAN_SWASH_MAX_ANGLE]
-        out[17] = i0 * y[Y_T_I] * omega_1                           # engine power [W]
+        out[17] = engine * omega_1                                  # engine power at the primary shaft [W]
         out[18] = torque_2 * omega_2                                # the secondary shaft's input [W] (< 0: it drives)
         out[19] = (unit.torque_loss(dp, omega_1, p1) * omega_1      # torque loss (6) [W]
                    + unit.torque_loss(dp, omega_2, p2) * omega_2)

@@ -33,3 +33,27 @@ def drive_cycle(dt: float = 1e-3, start_speed: float = 20.0) -> np.ndarray:
         u[rows, U["secondary_shaft_speed"]] = speed + (speed_end - speed) * (t[rows] - begin) / (stop - begin)
         begin, speed = stop, speed_end
     return u
+
+
+def identification(duration: float = 24.0, dt: float = 1e-3, seed: int = 0) -> np.ndarray:
+    """Open-loop excitation of the drive train as a plant (its four commands, in
+    ``plant.COMMANDS`` order): held phases of 0.4-1.5 s, each with its own primary valve
+    voltage (3-10 V), secondary valve voltage (motoring, -7..-2 V, in 7 of 10 phases, so
+    that the vehicle moves; pumping, 1..6 V, in the others) and engine torque request
+    (60-200 N m), drawn from ``seed``; the enable on after 0.1 s."""
+    from hydraulics_sim.plants.drive_train.plant import COMMANDS
+
+    rng = np.random.default_rng(seed)
+    n = int(round(duration / dt))
+    out = np.zeros((n, len(COMMANDS)))
+    k = int(round(0.1 / dt))
+    while k < n:
+        length = int(round(rng.uniform(0.4, 1.5) / dt))
+        out[k:k + length, COMMANDS.index("valve_voltage_1")] = rng.uniform(3.0, 10.0)
+        motoring = rng.uniform() < 0.7
+        out[k:k + length, COMMANDS.index("valve_voltage_2")] = rng.uniform(-7.0, -2.0) if motoring else \
+            rng.uniform(1.0, 6.0)
+        out[k:k + length, COMMANDS.index("engine_torque_request")] = rng.uniform(60.0, 200.0)
+        k += length
+    out[int(round(0.1 / dt)):, COMMANDS.index("enable")] = 1.0
+    return out

@@ -19,7 +19,7 @@ from hydraulics_sim.plants.ep_bench import model as unit
 from hydraulics_sim.plants.ep_bench.bench import Bench
 
 POSITIVE = ("coupling_volume", "gear_ratio", "engine_time_constant", "engine_inertia", "relief_crack_pressure",
-            "wheel_radius", "axle_ratio")
+            "wheel_radius", "axle_ratio", "engine_max_speed", "engine_governor_band")
 NON_NEGATIVE = ("low_pressure", "relief_gradient", "vehicle_mass", "rolling_resistance", "drag_area", "air_density")
 
 
@@ -33,9 +33,16 @@ class DriveTrain:
     train: dict
     model: str = "detailed"
 
+    initial: dict | None = None
+
     @classmethod
     def from_config(cls, path: str | Path = "drive_train/train.yaml", model: str | None = None) -> DriveTrain:
-        raw = load_yaml(path)
+        return cls.from_mapping(load_yaml(path), str(path), model)
+
+    @classmethod
+    def from_mapping(cls, raw, path: str = "<drive train>", model: str | None = None) -> DriveTrain:
+        """As :meth:`from_config`, from a loaded mapping. A top-level ``enabled_effects``
+        (a replay's or a rig's ``--effects``) replaces both units' lists."""
         if not isinstance(raw, dict):
             raise ConfigError(f"{path}: not a mapping")
         model = model or str(raw.get("model", "detailed"))
@@ -48,6 +55,8 @@ class DriveTrain:
                 raise ConfigError(f"{path}: {side} needs a bench file (bench: ...)")
             bench = load_yaml(entry["bench"])
             bench["parameters"] = {**bench.get("parameters", {}), **(entry.get("parameters") or {})}
+            if raw.get("enabled_effects") is not None:
+                bench["enabled_effects"] = list(raw["enabled_effects"])
             units.append(Bench.from_mapping(bench, f"{path}: {side}", model=model))
         train = {k: float(v) for k, v in (raw.get("train") or {}).items()}
         names = [n for n, _unit in TRAIN]
@@ -57,7 +66,13 @@ class DriveTrain:
         bad += [f"{k} = {train[k]:g} (must be >= 0)" for k in NON_NEGATIVE if k in train and not train[k] >= 0]
         if missing or unknown or bad:
             raise ConfigError(f"{path}: train: missing {missing}, unknown {unknown}, impossible {bad}")
-        return cls(units[0], units[1], train, model)
+        initial = {k: float(v) for k, v in (raw.get("initial") or {}).items()}
+        wrong = [k for k, v in initial.items()
+                 if k not in ("primary_shaft_speed", "secondary_shaft_speed") or not (math.isfinite(v) and v >= 0)]
+        if wrong:
+            raise ConfigError(f"{path}: initial: {wrong}: only primary_shaft_speed and secondary_shaft_speed, "
+                              f"finite and >= 0 [rad/s]")
+        return cls(units[0], units[1], train, model, initial)
 
     def parameter_vector(self) -> np.ndarray:
         p = np.empty(N_PARAMS)
@@ -66,10 +81,14 @@ class DriveTrain:
         p[TRAIN_AT:] = [self.train[name] for name, _unit in TRAIN]
         return p
 
-    def initial_state(self, primary_speed: float = 0.0, secondary_speed: float = 0.0) -> np.ndarray:
+    def initial_state(self, primary_speed: float | None = None, secondary_speed: float | None = None) -> np.ndarray:
         """At rest: no current, each plate at its spring's neutral angle, the high side at
         the low side's pressure, the engine at ``primary_speed`` [rad/s] without torque, the
-        vehicle's secondary shaft at ``secondary_speed`` [rad/s]."""
+        vehicle's secondary shaft at ``secondary_speed`` [rad/s] (default: the file's
+        ``initial``, else 0)."""
+        given = self.initial or {}
+        primary_speed = given.get("primary_shaft_speed", 0.0) if primary_speed is None else primary_speed
+        secondary_speed = given.get("secondary_shaft_speed", 0.0) if secondary_speed is None else secondary_speed
         y = np.zeros(N_STATES)
         for offset, bench in ((PRIMARY, self.primary), (SECONDARY, self.secondary)):
             physics = bench.physics
@@ -84,7 +103,7 @@ class DriveTrain:
         """The same train with its vehicle (the file's mass) or with the secondary's speed
         an input (mass 0)."""
         mass = self.train["vehicle_mass"] if on else 0.0
-        return DriveTrain(self.primary, self.secondary, {**self.train, "vehicle_mass": mass}, self.model)
+        return DriveTrain(self.primary, self.secondary, {**self.train, "vehicle_mass": mass}, self.model, self.initial)
 
 
 @dataclass

@@ -1,0 +1,82 @@
+"""Seed 002's drive train as a rig over CAN (issue 28): its virtual rig on its own DBC
+(config/drive_train/rig.dbc) in the lockstep HIL loop, commanded by its open-loop
+identification scenario; the recording replayed through the plant; the plant's contract."""
+from __future__ import annotations
+
+import cantools
+import numpy as np
+import pytest
+
+from hydraulics_can.lockstep_hil import run
+from hydraulics_can.protocol import RigProtocol
+from hydraulics_hil.paths import config_file, load_yaml
+from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.plants import make_plant, plant_files
+from hydraulics_sim.replay import replay
+
+
+def _scales() -> dict[str, float]:
+    db = cantools.database.load_file(str(config_file("drive_train/rig.dbc")))
+    return {s.name: float(s.scale) for m in db.messages if m.name.startswith("RIG_SENSORS") for s in m.signals}
+
+
+def test_a_lockstep_hil_recording_of_the_drive_train_replays_within_half_a_dbc_step():
+    """The rig's nine sensors go over CAN at the DBC's resolution, so the replay of the
+    commands the rig applied must meet every recorded sample within half a bit of its
+    signal (the plant starts from the rest it settles in under the safe command: the
+    rig's first sample is one step on from there), and a sample off in time is far
+    outside it. The run moves: the secondary motors and pumps, the vehicle rolls."""
+    bench = load_yaml("drive_train/train.yaml")
+    columns = run(bench, open_loop_s=6.0, seed=2)
+    assert columns["time"].size == 6000
+    assert np.nanmin(columns["swash_angle_2"]) < -0.1 < 0.1 < np.nanmax(columns["swash_angle_2"])
+    assert np.nanmax(columns["high_pressure"]) > 2.0e7 and np.nanmax(columns["secondary_shaft_speed"]) > 3.0
+    simulated = replay(columns, bench)
+    scales = _scales()
+    for name in make_plant("drive_train", bench).sensor_names:
+        recorded = columns[name]
+        assert np.all(np.isfinite(recorded)), name
+        error = np.abs(simulated[name] - recorded)
+        assert error.max() <= 0.5 * scales[name] * (1 + 1e-6), (name, error.max() / scales[name])
+        if name != "secondary_shaft_speed":   # (the vehicle's speed moves under a bit per ms)
+            assert np.abs(simulated[name][1:] - recorded[:-1]).max() > 10 * scales[name], name
+
+
+def test_the_drive_trains_protocol_carries_its_plant():
+    """The plant's commands and sensors are the DBC's (the virtual rig checks the same at
+    start), the command frame's safe state is the signal table's, and the bus at 1 kHz
+    stays under 80 %."""
+    files = plant_files("drive_train")
+    table = load_signal_table(files.signals)
+    protocol = RigProtocol(files.dbc, table)
+    plant = make_plant("drive_train", load_yaml(files.bench))
+    assert set(plant.command_names) == set(table.names("command")) <= set(protocol.signal_of)
+    assert set(plant.sensor_names) == set(protocol.sensor_signal_names) - set(table.echoes())
+    assert set(table.echoes().values()) == set(plant.command_names)   # every command echoed
+    rates = {m: 1000.0 for m in protocol.sensor_messages} | {"HOST_COMMAND": 1000.0, "RIG_STATUS": 100.0,
+                                                             "HOST_HEARTBEAT": 100.0}
+    assert protocol.bus_load(rates) < 0.8, protocol.bus_load(rates)
+    assert table.safe_command() == {"valve_voltage_1": 0.0, "valve_voltage_2": 0.0, "engine_torque_request": 0.0,
+                                    "enable": 0.0}
+
+
+def test_a_non_finite_command_puts_the_drive_train_plant_into_its_safe_state():
+    """NaN in any command: the plant takes every input at 0 (no valve current, no torque
+    request, disabled) instead of integrating NaN."""
+    plant = make_plant("drive_train", load_yaml("drive_train/train.yaml"))
+    for _ in range(500):
+        plant.step(np.array([8.0, -5.0, 150.0, 1.0]), 1e-3)
+    plant.step(np.array([np.nan, -5.0, 150.0, 1.0]), 1e-3)
+    assert np.all(np.isfinite(plant.sensors()))
+    current = plant.sensor_names.index("coil_current_1")
+    before = plant.sensors()[current]
+    for _ in range(50):
+        plant.step(np.array([np.inf, 0.0, 0.0, 1.0]), 1e-3)
+    assert abs(plant.sensors()[current]) < 0.5 * abs(before), (before, plant.sensors()[current])   # decays: R/L
+
+
+def test_the_plant_needs_its_vehicle():
+    bench = load_yaml("drive_train/train.yaml")
+    bench["train"] = {**bench["train"], "vehicle_mass": 0.0}
+    with pytest.raises(ValueError, match="needs its vehicle"):
+        make_plant("drive_train", bench)
