@@ -146,6 +146,9 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.plant not in PLANTS:
         parser.error(f"--plant: unknown plant {args.plant!r} (known: {', '.join(sorted(PLANTS))})")
+    from hydraulics_sim.plants import plant_package
+    if not hasattr(plant_package(args.plant), "DIAGNOSIS"):
+        parser.error(f"--plant: the {args.plant} plant has no gap diagnosis yet (its package names no DIAGNOSIS)")
     plant_config = plant_files(args.plant).bench
     from hydraulics_app.rig_recordings import PLANT_DELAY_CHANNELS
     if args.plant not in ("ep_bench", *PLANT_DELAY_CHANNELS) and args.rig != "own":

@@ -14,6 +14,8 @@ Measures, in one run on this machine:
   the mixed run with every model effect on);
 - the real-time factor of the servo pump of seed 001 (``espcs``, issue 26), effects off
   and the bench file's on, over its identification scenario;
+- the real-time factor of seed 002's drive train (issue 28), detailed and reduced, over
+  its open-loop drive cycle, and its accuracy against Radau (no target yet);
 - the speed ratio to ``scipy.integrate.solve_ivp`` (Radau) at equal accuracy, on
   the configured bench and with every model effect on: both are scored against
   Radau at rtol 1e-8; the cheapest Radau tolerance that is at least as accurate
@@ -135,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{row['substeps'] / inputs.shape[0]:>15.2f}{wall_sensors * 1e3:>18.2f}")
 
     espcs_rtf(figures, 4.0 if args.quick else 12.0)
+    drive_train_rtf(figures)
 
     # what each model effect adds to one call of the right-hand side, at the states of the
     # mixed run with every model effect on (where a real-time budget goes)
@@ -257,6 +260,37 @@ def espcs_rtf(figures: dict[str, float], duration: float) -> None:
     figures["espcs_substep_worst_nrmse_pct"] = round(100 * float(nrmse[worst]), 4)
     print(f"substep {1e6 * params[0, espcs.P['substep_s']]:.0f} us against a fifth of it, effects on: worst NRMSE "
           f"{100 * nrmse[worst]:.4f} % ({espcs.OUTPUTS[worst]})")
+
+
+def drive_train_rtf(figures: dict[str, float]) -> None:
+    """Seed 002's drive train (issue 28): its compiled solver over the 10 s open-loop drive
+    cycle at 1 kHz output, the secondary's speed prescribed (the paper's case), detailed
+    and reduced, best of ROUNDS x 3 runs; and the detailed run's accuracy against Radau
+    (rtol 1e-6) on the cycle's first 2 s."""
+    from hydraulics_sim.plants.drive_train.scenarios import drive_cycle
+    from hydraulics_sim.plants.drive_train.train import DriveTrain, reference_simulate, simulate as train_simulate
+
+    inputs = drive_cycle()
+    duration = inputs.shape[0] * 1e-3
+    print(f"\n{'drive train (seed 002)':<24}{'model':<36}{'simulated s':>12}{'wall ms':>10}{'RTF':>9}")
+    for model in ("detailed", "reduced"):
+        train = DriveTrain.from_config(model=model).with_vehicle(False)
+        y0 = train.initial_state(100.0)
+        train_simulate(train, inputs[:5], y0=y0)   # compile / load the cache
+        wall = min(_best_time(lambda train=train, y0=y0: train_simulate(train, inputs, y0=y0))[0]
+                   for _ in range(ROUNDS))
+        figures[f"rtf_drive_train_{model}"] = round(duration / wall, 1)
+        print(f"{'':<24}{model + ' (units: bench file effects)':<36}{duration:>12.1f}"
+              f"{wall * 1e3:>10.1f}{duration / wall:>9.0f}")
+    train = DriveTrain.from_config().with_vehicle(False)
+    short = inputs[:2000]
+    fast = train_simulate(train, short, y0=train.initial_state(100.0))
+    ref = reference_simulate(train, short, y0=train.initial_state(100.0))
+    worst = max((nrmse(ref[n], fast[n]), n) for n in ("high_pressure", "primary_shaft_speed", "swash_angle_1",
+                                                        "swash_angle_2", "secondary_torque"))
+    figures["drive_train_worst_nrmse_vs_radau_pct"] = round(100 * worst[0], 4)
+    print(f"detailed model against Radau rtol 1e-6, the cycle's first 2 s: worst NRMSE {100 * worst[0]:.4f} % "
+          f"({worst[1]})")
 
 
 # the plant simulation's speed targets (issue 3; the servo pump's, issue 26):
