@@ -29,6 +29,7 @@ class EPModel:
     valve_discharge_coefficient: float
     density: float                   # [kg/m^3]
     feedback_offset: float = 0.0     # F_0 [N], if known
+    swash_min_angle: float = 0.0     # phi_min [rad]; below 0 an over-centre unit (alpha down to its tan ratio)
 
     @classmethod
     def from_bench(cls, bench: dict) -> EPModel:
@@ -37,7 +38,8 @@ class EPModel:
         return cls(**{name: float(p[name]) for name in cls.__dataclass_fields__ if name in p})
 
     def angle(self, alpha: float) -> float:
-        return math.atan(min(max(alpha, 0.0), 1.0) * math.tan(self.swash_max_angle))
+        low = math.tan(self.swash_min_angle) / math.tan(self.swash_max_angle)   # (0.0 for a pump to 0)
+        return math.atan(min(max(alpha, low), 1.0) * math.tan(self.swash_max_angle))
 
     def alpha(self, phi: float) -> float:
         return math.tan(phi) / math.tan(self.swash_max_angle)

@@ -23,12 +23,12 @@ signals:
   # --- the command the plant side applied in the step of each sample (see config/ep_bench/signals.yaml)
   - {name: applied_valve_voltage_1, direction: sensor, unit: V, min: -24.0, max: 24.0, description: primary valve voltage applied in the step (0 in the safe state), can: RIG_SENSORS_4.applied_valve_voltage_1}
   - {name: applied_valve_voltage_2, direction: sensor, unit: V, min: -24.0, max: 24.0, description: secondary valve voltage applied in the step, can: RIG_SENSORS_4.applied_valve_voltage_2}
-  - {name: applied_engine_torque_request, direction: sensor, unit: N*m, min: 0.0, max: 400.0, description: engine torque request applied in the step, can: RIG_SENSORS_4.applied_engine_torque_request}
+  - {name: applied_engine_torque_request, direction: sensor, unit: N*m, min: -100.0, max: 400.0, description: engine torque request applied in the step, can: RIG_SENSORS_4.applied_engine_torque_request}
   - {name: applied_enable,       direction: sensor, unit: "1",   min: 0.0,    max: 1.0,   description: enable applied in the step (0 while disarmed), can: RIG_SENSORS_4.applied_enable}
   # --- the rig's own clock (the bridge unwraps the sensor frames' counter; not a CAN signal of its own)
   - {name: rig_cycle,            direction: sensor, unit: "1",   min: 0.0,    max: 1.0e12, description: the rig's cycle count since the bridge's first sample (the rig's own clock)}
   # --- commands -------------------------------------------------------------
   - {name: valve_voltage_1,      direction: command, unit: V,   min: -24.0, max: 24.0,  safe: 0.0, description: primary EP valve voltage (safe - no current, the plate at its spring's small neutral stroke), can: HOST_COMMAND.valve_voltage_1}
   - {name: valve_voltage_2,      direction: command, unit: V,   min: -24.0, max: 24.0,  safe: 0.0, description: secondary EP valve voltage (safe - centred, no torque at the wheels), can: HOST_COMMAND.valve_voltage_2}
-  - {name: engine_torque_request, direction: command, unit: N*m, min: 0.0,  max: 400.0, safe: 0.0, description: the torque-controlled engine's request (seed 002 (17); safe - none), can: HOST_COMMAND.engine_torque_request}
+  - {name: engine_torque_request, direction: command, unit: N*m, min: -100.0, max: 400.0, safe: 0.0, description: the torque-controlled engine's request (seed 002 (17); below 0 its drag with the fuel off, an engine brake; safe - none), can: HOST_COMMAND.engine_torque_request}
   - {name: enable,               direction: command, unit: "1", min: 0.0,   max: 1.0,   safe: 0.0, description: rig enable (1 = run), can: HOST_COMMAND.enable}

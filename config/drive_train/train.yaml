@@ -6,8 +6,11 @@
 plant: drive_train
 model: detailed                # detailed (order 15 as seed 002: 7 + 6 unit states, p_h, T_i; 16 with the vehicle) or reduced (sec. 3)
 primary:
-  bench: ep_bench/bench.yaml   # the 45 cm^3/rev unit, 0 .. 17.5 deg (an open-circuit pump's stroke)
-  parameters: {}
+  bench: ep_bench/bench.yaml   # the 45 cm^3/rev unit
+  parameters:
+    swash_min_angle: -0.3051   # rad: over centre as a hydrostatic drive's pump: braking, it motors the engine
+    pushing_dead_volume: 1.52e-5   # m^3: the pushing cylinder at mid-stroke at phi = 0 (as the secondary's)
+    # (the restoring spring's 0.05 rad neutral stays: the self-supplied unit needs a stroke at rest to build pressure)
 secondary:
   bench: ep_bench/bench.yaml
   parameters:

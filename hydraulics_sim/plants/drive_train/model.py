@@ -106,7 +106,9 @@ def _train(t, y, u, p, dy, out, with_outputs):
     d_c1 = p1[unit.P_BARREL_INERTIA] + 0.5 * k_p * (2.0 + tan_1 * tan_1) + i0 * i0 * p[T_J_E]
     dd_c1 = k_p * tan_1 / cos2_1
     torque_1 = shaft_torque(tan_1, dp, omega_1, p1)
-    engine = i0 * y[Y_T_I] * governor(i0 * omega_1, p[T_W_MAX], p[T_W_BAND])
+    # (a negative T_i is the engine's drag, motored with the fuel off: the governor cuts fuel only)
+    t_i = y[Y_T_I]
+    engine = i0 * (t_i * governor(i0 * omega_1, p[T_W_MAX], p[T_W_BAND]) if t_i > 0.0 else t_i)
     domega = (engine - torque_1 - dd_c1 * om_s1 * omega_1) / d_c1
     if omega_1 <= 0.0 and domega < 0.0:
         domega = 0.0   # the engine is not driven backwards (it stalls)
