@@ -35,7 +35,7 @@ from hydraulics_hil.signals import SignalTable, load_signal_table
 from hydraulics_sim.plants import make_plant, plant_files, plant_of
 
 
-CONTROLLED = ("ep_bench", "espcs")   # plants the controller core has a law for (hydraulics_ctrl.loop)
+CONTROLLED = ("ep_bench", "espcs", "drive_train")   # plants the controller core has a law for (hydraulics_ctrl.loop)
 
 
 class CommandSource(Protocol):

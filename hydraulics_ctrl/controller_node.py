@@ -64,6 +64,8 @@ PARAMETERS = {
     "pressure_max_pa": (3.0e7, "highest accepted pressure set point [Pa]"),
     "alpha_min": (0.0, "lowest displacement set point [1]"),
     "alpha_max": (1.0, "highest displacement set point [1]"),
+    "wheel_torque_min_nm": (-1000.0, "drive train: lowest wheel torque set point (braking) [N m]"),
+    "wheel_torque_max_nm": (1000.0, "drive train: highest wheel torque set point [N m]"),
     "dither_amplitude_v": (5.0, "dither on the valve voltage [V]"),
     "dither_frequency_hz": (100.0, "dither frequency [Hz]"),
     "angle_bandwidth_rad_s": (20.0, "model-based angle loop bandwidth [rad/s]"),

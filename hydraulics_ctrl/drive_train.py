@@ -182,3 +182,32 @@ class DriveTrainTorqueControl:
     def _phi_max(self, unit: int) -> float:
         angle = self.angle_1 if unit == 1 else self.angle_2
         return angle.model.swash_max_angle if hasattr(angle, "model") else math.atan(angle.tan_max)
+
+
+class DriveTrainLaw:
+    """The drive train's law for :class:`hydraulics_ctrl.loop.ControlLoop` (the controller
+    node; ``bench_config:=drive_train/train.yaml signals:=drive_train/signals.yaml``):
+    :class:`DriveTrainTorqueControl` of ``kind`` on the file's nominal values, the set
+    point ``wheel_torque_setpoint`` [N m]. While the plant side echoes that it is not
+    applying commands (``applied_enable`` 0) the law holds every command at 0 and starts
+    afresh when it does (as the servo pump's law)."""
+
+    required = ("high_pressure", "swash_angle_1", "swash_angle_2", "primary_shaft_speed", "secondary_shaft_speed")
+
+    def __init__(self, bench: dict, kind: str, mode: str) -> None:
+        from hydraulics_sim.plants.drive_train.train import DriveTrain
+
+        if mode != "pressure":   # (the node's default mode; the train has one: wheel torque)
+            raise ValueError(f"the drive train has its wheel-torque control only, not mode {mode!r}")
+        self.control = DriveTrainTorqueControl.from_train(DriveTrain.from_mapping(bench, "bench_config"), kind)
+
+    def reset(self) -> None:
+        self.control.reset()
+
+    def command(self, setpoint: dict[str, float], sensors: dict[str, float], dt: float) -> dict[str, float]:
+        if sensors.get("applied_enable", 1.0) < 0.5:
+            self.reset()
+            return {"valve_voltage_1": 0.0, "valve_voltage_2": 0.0, "engine_torque_request": 0.0}
+        command = self.control.command(setpoint["wheel_torque_setpoint"], sensors, dt)
+        command.pop("enable")
+        return command

@@ -20,7 +20,7 @@ class Phase:
     values: dict[str, float]
 
 
-SETPOINTS = ("pressure_setpoint", "alpha_setpoint")
+SETPOINTS = ("pressure_setpoint", "alpha_setpoint", "wheel_torque_setpoint")
 PHASE_VALUES = SETPOINTS + ("drive_speed_setpoint", "load_valve_opening", "directional_valve")  # ControlLoop.extra
 
 
@@ -131,11 +131,16 @@ class ControlLoop:
             self.law = ServoPumpLaw(bench, cfg, table, kind, self.mode)
         elif plant == "ep_bench":
             self.law = EPCascade(bench, cfg, table, kind, self.mode)
+        elif plant == "drive_train":
+            from hydraulics_ctrl.drive_train import DriveTrainLaw
+            self.law = DriveTrainLaw(bench, kind, self.mode)
         else:
-            raise ValueError(f"bench file is for plant {plant!r}: the controller has a law for ep_bench and "
-                             f"espcs only")
+            raise ValueError(f"bench file is for plant {plant!r}: the controller has a law for ep_bench, "
+                             f"espcs and drive_train only")
         self.limits = {"pressure_setpoint": (float(cfg["pressure_min_pa"]), float(cfg["pressure_max_pa"])),
-                       "alpha_setpoint": (float(cfg["alpha_min"]), float(cfg["alpha_max"]))}
+                       "alpha_setpoint": (float(cfg["alpha_min"]), float(cfg["alpha_max"])),
+                       "wheel_torque_setpoint": (float(cfg.get("wheel_torque_min_nm", -1000.0)),
+                                                 float(cfg.get("wheel_torque_max_nm", 1000.0)))}
         for name, (low, high) in self.limits.items():
             if not low <= high:   # (a clip into an empty range would hold every set point at one end)
                 raise ValueError(f"{name} limits: the lowest {low:g} is above the highest {high:g}")
@@ -151,7 +156,7 @@ class ControlLoop:
         self.last_sensor_time = -math.inf
         self.extra = {"drive_speed_setpoint": float(cfg["drive_speed_setpoint"]),
                       "load_valve_opening": float(cfg["load_valve_opening"]), "directional_valve": 0.0}
-        self.setpoint = {"pressure_setpoint": 0.0, "alpha_setpoint": 0.0}
+        self.setpoint = {"pressure_setpoint": 0.0, "alpha_setpoint": 0.0, "wheel_torque_setpoint": 0.0}
         self.commands = set(table.names("command"))
         self.sensors: dict[str, float] | None = None
         self.rejected: Counter[str] = Counter()

@@ -47,3 +47,28 @@ def test_braking_the_secondary_pumps_and_the_primary_stops_feeding_the_high_side
     assert np.max(r["engine_torque_request"][braking]) < 50.0
     error = r["wanted"][braking] - r["wheel"][braking]
     assert np.sqrt(np.mean(error ** 2)) < 0.15 * 500.0, np.sqrt(np.mean(error ** 2))
+
+
+def test_the_controller_nodes_core_runs_the_drive_trains_law():
+    """ControlLoop (the controller node's core) with the drive train's file: a wheel torque
+    set point is limited to the node's bounds, a valid sample gives the four commands
+    (enable on), and while the plant echoes enable 0 every command is held at 0."""
+    from hydraulics_ctrl.controller_node import PARAMETERS
+    from hydraulics_ctrl.loop import ControlLoop
+    from hydraulics_hil.paths import load_yaml
+    from hydraulics_hil.signals import load_signal_table
+
+    cfg = {name: default for name, (default, _help) in PARAMETERS.items()}
+    table = load_signal_table("drive_train/signals.yaml")
+    loop = ControlLoop(table, cfg, load_yaml("drive_train/train.yaml"))
+    assert loop.set_setpoint("wheel_torque_setpoint", 5000.0) and loop.setpoint["wheel_torque_setpoint"] == 1000.0
+    sample = {"high_pressure": 2.0e7, "swash_angle_1": 0.1, "swash_angle_2": -0.1, "primary_shaft_speed": 160.0,
+              "secondary_shaft_speed": 50.0, "applied_enable": 1.0}
+    assert loop.on_sensors(list(sample), list(sample.values()), 0.0) is None
+    command = loop.cycle(0.0, 1e-3)
+    assert set(command) == set(table.names("command")) and command["enable"] == 1.0
+    assert command["valve_voltage_2"] < 0.0   # propulsion: the secondary swivels to motor
+    sample["applied_enable"] = 0.0
+    loop.on_sensors(list(sample), list(sample.values()), 0.001)
+    held = loop.cycle(0.001, 1e-3)
+    assert held["valve_voltage_1"] == held["valve_voltage_2"] == held["engine_torque_request"] == 0.0

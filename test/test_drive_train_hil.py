@@ -80,3 +80,21 @@ def test_the_plant_needs_its_vehicle():
     bench["train"] = {**bench["train"], "vehicle_mass": 0.0}
     with pytest.raises(ValueError, match="needs its vehicle"):
         make_plant("drive_train", bench)
+
+
+def test_the_wheel_torque_control_drives_the_rig_over_can_in_lockstep():
+    """The controller core (ControlLoop with the drive train's model-based law, as the
+    controller node runs it) on config/drive_train/scenario_drive.yaml, over the DBC in
+    lockstep: accelerating the secondary motors and the van gains speed, braking it pumps
+    and the van slows, the engine is held near its 160 rad/s, the pressure stays below the
+    35 MPa relief. Measured: 29.3-31.4 MPa accelerating, secondary median -0.275 / +0.168 rad."""
+    cols = run(load_yaml("drive_train/train.yaml"), scenario="drive_train/scenario_drive.yaml")
+    t = cols["time"]
+    assert t.size == 16000 and np.all(np.isfinite(cols["high_pressure"][1:]))
+    phase = lambda a, b: (t >= a) & (t < b)   # noqa: E731
+    speed = cols["secondary_shaft_speed"]
+    assert np.nanmedian(cols["swash_angle_2"][phase(3, 7)]) < -0.1 and speed[6990] > speed[2010] + 20.0
+    assert np.nanmedian(cols["swash_angle_2"][phase(11.5, 14)]) > 0.05 and speed[13990] < speed[11010] - 1.0
+    assert np.all(np.abs(cols["primary_shaft_speed"][phase(3, 16)] - 160.0) < 15.0)
+    assert np.nanmax(cols["high_pressure"]) < 3.5e7
+    assert np.all(cols["enable"][phase(0.1, 16)] == 1.0)
