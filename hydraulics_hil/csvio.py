@@ -276,16 +276,17 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _table_naming(message: str) -> str | None:
-    """The one plant's signal table that names the signal an ``unknown signal name 'x'``
-    error is about (a recording of another plant read with the EP bench's table), or None."""
+    """The one plant's signal table (``config/<plant>/signals.yaml``) that names the signal
+    an ``unknown signal name 'x'`` error is about (a recording of another plant read with the
+    EP bench's table), or None."""
     import re
 
-    from hydraulics_sim.plants import PLANTS, plant_files
+    from hydraulics_hil.paths import config_dir
 
     found = re.search(r"unknown signal name '([^']+)'", message)
     if not found:
         return None
-    tables = [plant_files(name).signals for name in PLANTS]
+    tables = [f"{path.parent.name}/signals.yaml" for path in sorted(config_dir().glob("*/signals.yaml"))]
     naming = [t for t in tables if found.group(1) in {s.name for s in load_signal_table(t).signals}]
     return naming[0] if len(naming) == 1 else None
 

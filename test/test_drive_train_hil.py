@@ -98,3 +98,35 @@ def test_the_wheel_torque_control_drives_the_rig_over_can_in_lockstep():
     assert np.all(np.abs(cols["primary_shaft_speed"][phase(3, 16)] - 160.0) < 15.0)
     assert np.nanmax(cols["high_pressure"]) < 3.5e7
     assert np.all(cols["enable"][phase(0.1, 16)] == 1.0)
+
+
+def _rig_with(effect: str | None) -> dict:
+    """The drive-train file as a rig, with ``effect`` (``<unit>.<effect>``) on in that unit
+    beside its bench file's (the diagnosis is not told)."""
+    rig = load_yaml("drive_train/train.yaml")
+    if effect:
+        unit, name = effect.split(".")
+        rig[unit] = {**rig[unit], "enabled_effects": [*load_yaml(rig[unit]["bench"])["enabled_effects"], name]}
+    return rig
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("effect", ["secondary.spool_friction", "primary.spool_friction", None])
+def test_a_hidden_effect_of_one_unit_is_named_on_that_unit(tmp_path, effect):
+    """A lockstep HIL recording over the DBC (12 s of the identification scenario) of a
+    rig whose one unit has spool friction the sim lacks: the diagnosis names that effect
+    on that unit (the other unit has the same candidate), and the gap shrinks by more than
+    90 %; the rig as the bench file reads "no gap". The rig is the project's own model (the
+    inverse crime): this checks the per-unit registry and the replay, not the diagnosis
+    on a foreign rig. Measured (16 s): secondary 2.104 -> 0.000 %, primary 3.583 -> 0.011 %."""
+    from hydraulics_hil.csvio import write_csv
+    from hydraulics_sim.diagnosis import diagnose
+
+    columns = run(_rig_with(effect), open_loop_s=12.0, seed=3)
+    write_csv(columns, tmp_path / "rig.csv", "drive_train/signals.yaml")
+    result = diagnose(tmp_path / "rig.csv", "drive_train/train.yaml", progress=False)
+    if effect is None:
+        assert result.outcome["verdict"] == "no_gap", result.headline()
+        return
+    assert result.outcome["named"] == [effect], result.headline()
+    assert result.how_far["shrink_pct"] > 90.0, result.how_far

@@ -12,7 +12,9 @@ IFAC-PapersOnLine 48-1, 2015, sec. 2.2 and 3, equations (16)-(18)); issue 28.
 - ``plant.py``: the step-by-step adapter the sim node and the virtual rig run;
 - ``scenarios.py``: the open-loop drive cycle and the identification scenario.
 
-Not yet (issue 28): the torque controllers and the diagnosis's cases of this plant.
+- ``diagnosis.py``: the plant as the gap diagnosis sees it (each unit's effects apart).
+
+Not yet (issue 28): its cases in the blinded benchmark.
 """
 
 # the plant's config files (config/): its signal table, its CAN protocol, its default bench file
@@ -21,3 +23,5 @@ DBC = "drive_train/rig.dbc"
 BENCH = "drive_train/train.yaml"
 # its identification scenario, (duration [s], dt [s], seed) -> (T, command_names) (open_loop_node)
 SCENARIO = "hydraulics_sim.plants.drive_train.scenarios:identification"
+# its gap diagnosis (hydraulics_sim.diagnosis.model.DiagnosisModel)
+DIAGNOSIS = "hydraulics_sim.plants.drive_train.diagnosis:DriveTrainDiagnosis"

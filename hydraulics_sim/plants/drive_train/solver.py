@@ -20,7 +20,8 @@ import numpy as np
 
 from hydraulics_sim.compiled import ALLOCATING, JIT
 from hydraulics_sim.plants.drive_train import model
-from hydraulics_sim.plants.drive_train.layout import N_STATES
+from hydraulics_sim.plants.drive_train.layout import N_STATES, TRAIN_AT, UNIT_1, UNIT_2
+from hydraulics_sim.plants.ep_bench import model as ep_bench
 from hydraulics_sim.plants.ep_bench.solver import _lu_factor
 
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
@@ -156,3 +157,22 @@ def simulate(y0, inputs, p, dt, atol, rtol, out_y, out):
         out_y[k] = y
         model.outputs(y, inputs[k], p, out[k], scratch)
     return total
+
+
+@nb.njit(parallel=True, **ALLOCATING)
+def simulate_batch(y0, inputs, params, dt, atol, rtol, out):
+    """Parameter sets ``params`` (B, N_PARAMS) on the same ``inputs`` (T, n_inputs) from
+    ``y0`` (B, n), in parallel over the batch: :func:`model.outputs` after each step to
+    ``out`` (B, T, >= N_OUTPUTS). Each set's unit blocks are derived first
+    (``ep_bench.model.derive``: a recalibrated density or angle moves its derived slots)."""
+    for b in nb.prange(params.shape[0]):
+        p = params[b].copy()
+        ep_bench.derive(p[UNIT_1:UNIT_2])
+        ep_bench.derive(p[UNIT_2:TRAIN_AT])
+        y = y0[b].copy()
+        work, jac, w, piv = workspace()
+        scratch = np.empty(N_STATES)
+        h = dt
+        for k in range(inputs.shape[0]):
+            h, _substeps, _rejected = step(k * dt, y, inputs[k], p, dt, h, atol, rtol, work, jac, w, piv)
+            model.outputs(y, inputs[k], p, out[b, k], scratch)

@@ -41,8 +41,9 @@ class DriveTrain:
 
     @classmethod
     def from_mapping(cls, raw, path: str = "<drive train>", model: str | None = None) -> DriveTrain:
-        """As :meth:`from_config`, from a loaded mapping. A top-level ``enabled_effects``
-        (a replay's or a rig's ``--effects``) replaces both units' lists."""
+        """As :meth:`from_config`, from a loaded mapping. A unit's ``enabled_effects``
+        replaces its bench file's; a top-level ``enabled_effects`` (a replay's or a rig's
+        ``--effects``) replaces both units' lists."""
         if not isinstance(raw, dict):
             raise ConfigError(f"{path}: not a mapping")
         model = model or str(raw.get("model", "detailed"))
@@ -55,6 +56,8 @@ class DriveTrain:
                 raise ConfigError(f"{path}: {side} needs a bench file (bench: ...)")
             bench = load_yaml(entry["bench"])
             bench["parameters"] = {**bench.get("parameters", {}), **(entry.get("parameters") or {})}
+            if entry.get("enabled_effects") is not None:   # this unit's own (a rig's hidden effect)
+                bench["enabled_effects"] = list(entry["enabled_effects"])
             if raw.get("enabled_effects") is not None:
                 bench["enabled_effects"] = list(raw["enabled_effects"])
             units.append(Bench.from_mapping(bench, f"{path}: {side}", model=model))
