@@ -146,6 +146,19 @@ class BenchDiagnosis(DiagnosisModel):
         return self._ranges
 
 
+def median_state_std(state_of: Mapping[str, int], signals: tuple[str, ...], noise: np.ndarray, dt: float,
+                     n_states: int, window_s: float) -> np.ndarray:
+    """:meth:`DiagnosisModel.initial_state_std` of states each read as the median of a
+    signal's first ``window_s`` (``state_of``: signal -> state): 1.2533 sigma / sqrt(n) for
+    a median of n samples (its asymptotic efficiency for normal noise), 0 for the rest."""
+    std = np.zeros(n_states)
+    n = max(1, int(round(window_s / dt)))
+    for name, state in state_of.items():
+        if name in signals:
+            std[state] = 1.2533 / np.sqrt(n) * noise[signals.index(name)]
+    return std
+
+
 def model_for(raw: Mapping, source: str, effects: list[str] | None = None) -> DiagnosisModel:
     """The diagnosis model of the plant a bench file is for (its ``plant`` key, default
     ``ep_bench``), built from the file's contents ``raw``."""

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from hydraulics_sim.diagnosis.model import BenchDiagnosis
+from hydraulics_sim.diagnosis.model import BenchDiagnosis, median_state_std
 from hydraulics_sim.effect import Effect
 from hydraulics_sim.plants.drive_train import SIGNALS, model, solver
 from hydraulics_sim.plants.drive_train.layout import INPUTS, TRAIN, TRAIN_AT, T, U, UNIT_1, UNIT_2
@@ -153,13 +153,7 @@ class DriveTrainDiagnosis(BenchDiagnosis):
         return y0
 
     def initial_state_std(self, signals: tuple[str, ...], noise: np.ndarray, dt: float, n_states: int) -> np.ndarray:
-        """1.2533 sigma / sqrt(n) for a median of n samples."""
-        std = np.zeros(n_states)
-        n = max(1, int(round(INITIAL_SAMPLES_S / dt)))
-        for name, state in STATE_OF.items():
-            if name in signals:
-                std[state] = 1.2533 / np.sqrt(n) * noise[signals.index(name)]
-        return std
+        return median_state_std(STATE_OF, signals, noise, dt, n_states, INITIAL_SAMPLES_S)
 
     def simulate_into(self, y0: np.ndarray, inputs: np.ndarray, params: np.ndarray, dt: float,
                       out: np.ndarray) -> None:

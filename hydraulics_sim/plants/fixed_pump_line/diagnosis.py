@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from hydraulics_sim.diagnosis.model import BenchDiagnosis
+from hydraulics_sim.diagnosis.model import BenchDiagnosis, median_state_std
 from hydraulics_sim.diagnosis.where import SMOOTH_S, smooth
 from hydraulics_sim.plants.fixed_pump_line import SIGNALS, model
 from hydraulics_sim.plants.fixed_pump_line.bench import FixedPumpBench
@@ -49,13 +49,7 @@ class FixedPumpLineDiagnosis(BenchDiagnosis):
         return y0
 
     def initial_state_std(self, signals: tuple[str, ...], noise: np.ndarray, dt: float, n_states: int) -> np.ndarray:
-        """1.2533 sigma / sqrt(n) for a median of n samples (its asymptotic efficiency)."""
-        std = np.zeros(n_states)
-        n = max(1, int(round(INITIAL_SAMPLES_S / dt)))
-        for name, state in STATE_OF.items():
-            if name in signals:
-                std[state] = 1.2533 / np.sqrt(n) * noise[signals.index(name)]
-        return std
+        return median_state_std(STATE_OF, signals, noise, dt, n_states, INITIAL_SAMPLES_S)
 
     def simulate_into(self, y0: np.ndarray, inputs: np.ndarray, params: np.ndarray, dt: float,
                       out: np.ndarray) -> None:
