@@ -241,7 +241,10 @@ def rig_config(base: dict, case: dict) -> dict:
         config["enabled_effects"] = sorted(variant["effect_parameters"])
         return config
     for name, scale in case["effects"].items():
-        config["effects"][name] = {k: scale * float(v) for k, v in config["effects"][name].items()}
+        # (a plant whose file has no effects section of its own, the drive train's units
+        # theirs: the sizes the diagnosis takes as scale 1)
+        reference = config["effects"].get(name) or _configured(base, name)
+        config["effects"][name] = {k: scale * float(v) for k, v in reference.items()}
     if plant_of(base) != "ep_bench":
         config["enabled_effects"] = sorted(case["effects"])
         return config
@@ -249,6 +252,12 @@ def rig_config(base: dict, case: dict) -> dict:
     config["enabled_effects"] = sorted(case["effects"]) + ["sensor_noise"]
     config["sensor_seed"] = case["noise_seed"]
     return config
+
+
+def _configured(base: dict, name: str) -> dict[str, float]:
+    """Effect ``name``'s configured size as the plant's gap diagnosis reads it (scale 1)."""
+    from hydraulics_sim.diagnosis.model import model_for
+    return dict(model_for(base, "bench file").effect_settings[name])
 
 
 def add_noise(columns: dict[str, np.ndarray], relative_std: float, seed: int,

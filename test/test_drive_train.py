@@ -168,3 +168,23 @@ def test_a_drive_train_file_with_impossible_values_is_refused(tmp_path):
         with pytest.raises(ConfigError, match=re.escape(expect)):
             DriveTrain.from_config(path)
 
+
+
+def test_a_drive_train_file_names_effects_per_unit():
+    """Top-level effects and enabled_effects with a unit's name (as the blinded benchmark
+    writes a rig case) go to that unit only; names without one go to both units; a unit's
+    own list replaces its bench file's."""
+    from hydraulics_hil.paths import load_yaml
+
+    raw = load_yaml("drive_train/train.yaml")
+    scoped = {**raw, "effects": {"secondary.spool_friction": {"secondary.spool_static_friction": 12.0,
+                                                               "secondary.spool_coulomb_friction": 8.0}},
+              "enabled_effects": ["secondary.spool_friction"]}
+    train = DriveTrain.from_mapping(scoped)
+    assert train.primary.enabled == () and train.secondary.enabled == ("spool_friction",)
+    assert train.secondary.effect_values("spool_friction")["spool_static_friction"] == 12.0
+    assert train.primary.effect_values("spool_friction")["spool_static_friction"] == 0.0   # off: neutral
+    both = DriveTrain.from_mapping({**raw, "enabled_effects": ["torque_loss"]})
+    assert both.primary.enabled == both.secondary.enabled == ("torque_loss",)
+    own = DriveTrain.from_mapping({**raw, "primary": {**raw["primary"], "enabled_effects": ["swash_friction"]}})
+    assert own.primary.enabled == ("swash_friction",) and "swash_friction" not in own.secondary.enabled

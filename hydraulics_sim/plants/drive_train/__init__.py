@@ -14,7 +14,7 @@ IFAC-PapersOnLine 48-1, 2015, sec. 2.2 and 3, equations (16)-(18)); issue 28.
 
 - ``diagnosis.py``: the plant as the gap diagnosis sees it (each unit's effects apart).
 
-Not yet (issue 28): its cases in the blinded benchmark.
+Not yet (issue 28): a variant rig for its blinded-benchmark cases (its own rig's are scored).
 """
 
 # the plant's config files (config/): its signal table, its CAN protocol, its default bench file

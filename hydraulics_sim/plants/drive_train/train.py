@@ -43,23 +43,35 @@ class DriveTrain:
     def from_mapping(cls, raw, path: str = "<drive train>", model: str | None = None) -> DriveTrain:
         """As :meth:`from_config`, from a loaded mapping. A unit's ``enabled_effects``
         replaces its bench file's; a top-level ``enabled_effects`` (a replay's or a rig's
-        ``--effects``) replaces both units' lists."""
+        ``--effects``) replaces both units' lists: names with a unit
+        (``secondary.spool_friction``) each that unit's, names without one both units'."""
         if not isinstance(raw, dict):
             raise ConfigError(f"{path}: not a mapping")
         model = model or str(raw.get("model", "detailed"))
         if model not in ("detailed", "reduced"):
             raise ConfigError(f"{path}: model must be detailed or reduced, not {model!r}")
         units = []
+        top = list(raw["enabled_effects"]) if raw.get("enabled_effects") is not None else None
+        scoped = top is not None and all("." in e for e in top)
         for side in ("primary", "secondary"):
             entry = raw.get(side)
             if not isinstance(entry, dict) or "bench" not in entry:
                 raise ConfigError(f"{path}: {side} needs a bench file (bench: ...)")
             bench = load_yaml(entry["bench"])
             bench["parameters"] = {**bench.get("parameters", {}), **(entry.get("parameters") or {})}
+            # a top-level effects section names each effect and parameter with its unit
+            # ("secondary.spool_friction": {"secondary.spool_static_friction": 12.0}; a rig
+            # case of the blinded benchmark): merged into that unit's
+            for name, values in (raw.get("effects") or {}).items():
+                unit, _, effect = str(name).partition(".")
+                if unit == side:
+                    bench["effects"] = {**bench.get("effects", {}), effect: {
+                        k.partition(".")[2]: v for k, v in (values or {}).items()}}
             if entry.get("enabled_effects") is not None:   # this unit's own (a rig's hidden effect)
                 bench["enabled_effects"] = list(entry["enabled_effects"])
-            if raw.get("enabled_effects") is not None:
-                bench["enabled_effects"] = list(raw["enabled_effects"])
+            if top is not None:   # both units' (unscoped names) or each its own (scoped)
+                bench["enabled_effects"] = ([e.partition(".")[2] for e in top if e.partition(".")[0] == side]
+                                            if scoped else top)
             units.append(Bench.from_mapping(bench, f"{path}: {side}", model=model))
         train = {k: float(v) for k, v in (raw.get("train") or {}).items()}
         names = [n for n, _unit in TRAIN]
