@@ -58,6 +58,15 @@ setups:
       - [can_bridge, --ros-args, -p, "interface:={interface}", -p, "channel:={channel}", -p, "cycle_window_s:=0.02", -p, "signals:=espcs/signals.yaml", -p, "dbc:=espcs/rig.dbc"]
       - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=espcs/bench.yaml", -p, "signals:=espcs/signals.yaml", -p, "scenario:={scenario}", -p, "pressure_max_pa:=1.1e7", -p, "start_subscribers:=2", -p, "start_sensor_subscribers:=2", -p, "start_hold_s:=0.5"]
       - [recorder, --ros-args, -p, "output:={bag}"]
+  hil-virtual-drive-train:
+    description: the drive train's virtual rig + CAN bridge on its DBC + its wheel-torque controller + recorder (the HIL loop of seed 002's drive train without hardware)
+    scenario: drive_train/scenario_drive.yaml
+    start: {node: controller_node, line: "control starts:"}
+    nodes:
+      - [virtual_rig, --plant, drive_train, --interface, "{interface}", --channel, "{channel}"]
+      - [can_bridge, --ros-args, -p, "interface:={interface}", -p, "channel:={channel}", -p, "cycle_window_s:=0.02", -p, "signals:=drive_train/signals.yaml", -p, "dbc:=drive_train/rig.dbc"]
+      - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=drive_train/train.yaml", -p, "signals:=drive_train/signals.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0", -p, "start_subscribers:=2", -p, "start_sensor_subscribers:=2", -p, "start_hold_s:=0.5"]
+      - [recorder, --ros-args, -p, "output:={bag}"]
   hil-virtual:
     description: virtual rig + CAN bridge + controller + recorder (the whole HIL loop without hardware)
     start: {node: controller_node, line: "control starts:"}
