@@ -21,7 +21,7 @@ speed the units' losses take the power; faster, the primary motors the engine, w
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from hydraulics_ctrl.angle import EPModel, ModelBasedAngleController, PIDAngleController
 from hydraulics_ctrl.pid import PID
@@ -114,7 +114,6 @@ class DriveTrainTorqueControl:
     gear_ratio: float
     torque_min: float = -100.0       # N m: the engine's drag with the fuel off
     torque_max: float = 400.0
-    _alpha_1: float = field(default=0.0)
 
     @classmethod
     def from_train(cls, train, kind: str = "model") -> DriveTrainTorqueControl:
