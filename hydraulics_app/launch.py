@@ -16,6 +16,7 @@ import threading
 import time
 
 from hydraulics_app.executables import EXECUTABLES
+from hydraulics_app.processes import dump_stacks_and_kill
 from hydraulics_hil.paths import ConfigError, config_dir, load_yaml
 
 UP_TIMEOUT_S = 60.0  # --duration runs from here on even if a node has not said a word yet
@@ -134,6 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     # first step); without one, the run begins when every node has said its first line
     started = threading.Event()
     died = None
+    forwarders: list[threading.Thread] = []
     for command in commands:
         env = dict(os.environ)
         if args.realtime and command[3] in PRIORITY_NODES:
@@ -143,8 +145,9 @@ def main(argv: list[str] | None = None) -> int:
         processes.append((name, process))
         spoke[name] = threading.Event()
         start_line = str(start["line"]) if start and start.get("node") == name else None
-        threading.Thread(target=_forward, args=(name, process, spoke[name], started, start_line),
-                         daemon=True).start()
+        forwarders.append(threading.Thread(target=_forward, args=(name, process, spoke[name], started, start_line),
+                                           daemon=True))
+        forwarders[-1].start()
         if name == "recorder":
             while not spoke[name].wait(0.1) and process.poll() is None and not stop:
                 pass
@@ -170,8 +173,10 @@ def main(argv: list[str] | None = None) -> int:
         try:
             codes[name] = process.wait(timeout=15)
         except subprocess.TimeoutExpired:
-            process.kill()
-            codes[name] = process.wait()
+            dump_stacks_and_kill(process)
+            codes[name] = process.returncode
+    for forwarder in forwarders:   # the last lines (a killed node's stacks) before the verdict
+        forwarder.join(timeout=2.0)
     if died is not None:
         print(f"node {died[0]} died (exit status {died[1]}); stopped the others", file=sys.stderr)
         return 1

@@ -25,6 +25,20 @@ def _die_with_parent() -> None:
         pass
 
 
+def dump_stacks_and_kill(process: subprocess.Popen, wait_s: float = 1.0) -> None:
+    """Kill a node that outlived its stop request, after asking it for every thread's stack
+    (SIGQUIT, answered from C by the node's faulthandler: see hydraulics_hil.ros.run_node),
+    so that its output says where it hung."""
+    try:
+        process.send_signal(signal.SIGQUIT)
+        process.wait(timeout=wait_s)
+    except subprocess.TimeoutExpired:
+        pass
+    if process.poll() is None:
+        process.kill()
+    process.wait()
+
+
 class NodeProcess:
     """A project executable started as its own process (``python -m hydraulics_app.run``)."""
 
@@ -75,8 +89,7 @@ class NodeProcess:
         try:
             self.process.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
+            dump_stacks_and_kill(self.process)
             self._reader.join(timeout=5.0)
             raise RuntimeError(f"{self.command} did not stop within {timeout} s:\n{self.output}")
         self._reader.join(timeout=5.0)

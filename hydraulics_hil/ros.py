@@ -2,9 +2,11 @@
 and the ``main()`` runner. The only module of hydraulics_hil that imports rclpy."""
 from __future__ import annotations
 
+import atexit
 import gc
 import math
 import os
+import signal
 import sys
 import time
 from array import array
@@ -129,9 +131,9 @@ def run_node(make_node: Callable[[], Node], description: str,
         print(f"unexpected arguments {plain[1:]}; node parameters go after --ros-args "
               f"(see --help)", file=sys.stderr)
         return 2
-    import signal
-
     from rclpy.experimental import EventsExecutor
+
+    import faulthandler
 
     stop_requested = []
     building = [True]
@@ -141,10 +143,33 @@ def run_node(make_node: Callable[[], Node], description: str,
         if building[0]:
             # nothing runs yet: leave now, not once the node is built (a plant compiling on a
             # cold numba cache took > 10 s to notice a SIGTERM: test_sim_node's SIGTERM test
-            # after an edit of plants/ had re-keyed the cache)
+            # after an edit of plants/ had re-keyed the cache). Raised inside a ctypes
+            # callback (llvmlite's object cache, during numba's compile) the exit is printed
+            # as "ignored" and the build goes on (a CI run: still there 10 s later): if the
+            # build still goes on BUILD_EXIT_RETRY_S later, the process leaves without
+            # unwinding (nothing of the node runs yet; atexit cancels the timer, before the
+            # interpreter's finalisation resets SIGALRM to its default, fatal, action)
+            signal.signal(signal.SIGALRM, _leave_if_still_building)
+            atexit.register(signal.setitimer, signal.ITIMER_REAL, 0.0)
+            signal.setitimer(signal.ITIMER_REAL, BUILD_EXIT_RETRY_S)
             raise SystemExit(0)
+        elif len(stop_requested) == 1:
+            # the loop ends at the next return of spin_once (0.1 s) or after the recorder's
+            # drain (2 s at most); one that never returns (a hung C call) ends the process
+            # from C with the stacks, where the teardown's watchdogs would never start
+            faulthandler.dump_traceback_later(LOOP_STOP_BACKSTOP_S, exit=True, file=sys.stderr)
+
+    def _leave_if_still_building(signum, frame):  # noqa: ARG001 - signal handler signature
+        if building[0]:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(0)
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    # every thread's stack on SIGQUIT from C, without the GIL: what a process that will not
+    # stop was doing, even when the main thread holds the GIL in a hung C call (the launcher
+    # and NodeProcess send it before they kill a node that outlived its stop request)
+    faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
     prog = plain[0].rsplit("/", 1)[-1]
     try:
         applied = realtime_from_environment()  # before rclpy.init: the DDS threads inherit it
@@ -162,9 +187,15 @@ def run_node(make_node: Callable[[], Node], description: str,
         try:
             node = make_node()
         except Exception as error:  # noqa: BLE001 - configuration errors: say what, no traceback
+            if stop_requested:
+                # the exit raised in a ctypes callback broke the compile there instead
+                # ("no compiled object yet for <Library ...>"): the stop was asked for
+                print(f"{prog}: stopped while starting", file=sys.stderr)
+                return 0
             print(f"{prog}: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
             return 2
         building[0] = False
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
         executor = EventsExecutor()
         executor.add_node(node)
         # everything built so far (rclpy, numpy, scipy, numba, the node) lives as long as
@@ -209,6 +240,12 @@ def run_node(make_node: Callable[[], Node], description: str,
 
 
 SHUTDOWN_TIMEOUT_S = 8.0  # a node's teardown after a stop request (normally < 0.1 s)
+# a teardown that hangs with the GIL held (the timer thread above can then never run): C's
+# watchdog (faulthandler) dumps the stacks and ends the process with status 1 this much later
+SHUTDOWN_BACKSTOP_S = 2.0
+LOOP_STOP_BACKSTOP_S = 6.0  # a stop request to the end of the executor loop, at most [s]
+BUILD_EXIT_RETRY_S = 0.5  # a stop request while the node is built: the hard exit after this [s]
+STACKS_SIGNAL = signal.SIGQUIT  # every thread's stack to stderr (see run_node)
 
 
 def _shutdown_watchdog(prog: str, phase: list[str], timeout_s: float | None = None):
@@ -231,7 +268,21 @@ def _shutdown_watchdog(prog: str, phase: list[str], timeout_s: float | None = No
     timer = threading.Timer(timeout_s, give_up)
     timer.daemon = True
     timer.start()
-    return timer
+    faulthandler.dump_traceback_later(timeout_s + SHUTDOWN_BACKSTOP_S, exit=True, file=sys.stderr)
+    return _Watchdog(timer)
+
+
+class _Watchdog:
+    """The teardown's two watchdogs: the Python timer and faulthandler's C thread."""
+
+    def __init__(self, timer) -> None:
+        self.timer = timer
+
+    def cancel(self) -> None:
+        import faulthandler
+
+        self.timer.cancel()
+        faulthandler.cancel_dump_traceback_later()
 
 
 class Throttle:

@@ -115,10 +115,14 @@ def test_controller_goes_safe_within_three_cycles_when_the_sim_dies(ros_node):
         safe = [stamp for stamp, c in seen.commands if stamp > last_answers[0] and is_safe(c)]
         return bool(safe) and seen.commands[-1][0] > max(safe[0] + 0.2e9, last_answers[0] + 1.0e9)
 
+    # sample_max_age_s 0, as in every sim setup of config/setups.yaml: the sim node stamps
+    # plant time, and a loaded CI host's sim, behind its schedule, stamped its samples over
+    # 20 ms old; the controller refused every one (stale_sample) and never took control.
+    # What this test is about is the sensor timeout.
     with NodeProcess("sim_node") as sim, NodeProcess(
             "controller_node", params_file="config/controller.yaml",
             params={"scenario": "scenario_pressure.yaml", "sensor_timeout_s": TIMEOUT_S,
-                    "diagnostics_period_s": 0.2}) as ctrl:
+                    "sample_max_age_s": 0.0, "diagnostics_period_s": 0.2}) as ctrl:
         # until the controller has taken control (its start-up can outlast the sim's 2000
         # samples in a loaded run: seen once, "never took control" at that point)
         assert spin_until(ros_node, lambda: seen.controller_diagnostics and int(

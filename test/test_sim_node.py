@@ -114,6 +114,25 @@ def test_a_sim_node_compiling_its_plant_stops_at_once_on_sigterm(tmp_path):
         assert "plant ep_bench at" not in sim.output   # it was still being built
 
 
+def test_a_node_asked_for_its_stacks_prints_them_and_keeps_running():
+    """SIGQUIT: every thread's stack from C (what the launcher and NodeProcess ask a node
+    that outlived its stop request for, before they kill it: twice a CI run killed a node
+    that said nothing of where it hung); the node goes on and then stops cleanly."""
+    import time
+
+    from hydraulics_hil.ros import STACKS_SIGNAL
+    with NodeProcess("controller_node") as ctrl:
+        deadline = time.monotonic() + 60.0
+        while "model pressure control" not in ctrl.output and time.monotonic() < deadline:
+            time.sleep(0.1)
+        ctrl.process.send_signal(STACKS_SIGNAL)
+        while "most recent call first" not in ctrl.output and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert "most recent call first" in ctrl.output and 'File "' in ctrl.output, ctrl.output
+        assert ctrl.alive(), ctrl.output
+        assert ctrl.stop() == 0, ctrl.output
+
+
 def test_sim_node_refuses_a_wrong_config():
     sim = NodeProcess("sim_node", params={"plant": "no_such_plant"})
     assert sim.process.wait(timeout=20) != 0
