@@ -133,13 +133,13 @@ def displacement_fraction(x_c, p):
 
 
 @nb.njit(**JIT)
-def flows(y, u, p, q):
-    """Every flow of the circuit [m^3/s] into ``q``: 0 pump (ideal), 1 drain orifice,
+def pump_flows(y, omega, p, q):
+    """The pump's own flows [m^3/s] into ``q[0:8]``: 0 pump (ideal), 1 drain orifice,
     2 FC P->line, 3 FC line->T, 4 FC land leakage P->line (3), 5 PC line->piston,
-    6 PC P->piston, 7 bleed S1 piston->T, 8 load (ball valve)."""
+    6 PC P->piston, 7 bleed S1 piston->T."""
     p_s, p_f, p_c = y[Y_PS], y[Y_PF], y[Y_PC]
     x_f, x_p = y[Y_XF], y[Y_XP]
-    q[0] = p[D_MAX] * displacement_fraction(y[Y_XC], p) * u[U_OMEGA]
+    q[0] = p[D_MAX] * displacement_fraction(y[Y_XC], p) * omega
     q[1] = orifice(p[A_DRAIN], p_s - p[P_T], p)
     q[2] = orifice(p[FC_W] * max(0.0, x_f - p[FC_XP]), p_s - p_f, p)
     q[3] = orifice(p[FC_W] * max(0.0, p[FC_XT] - x_f), p_f - p[P_T], p)
@@ -148,20 +148,27 @@ def flows(y, u, p, q):
     q[5] = orifice(min(p[A_CTRL], p[PC_W] * max(0.0, p[PC_XF] - x_p)), p_f - p_c, p)
     q[6] = orifice(p[PC_W] * max(0.0, x_p - p[PC_XP]), p_s - p_c, p)
     q[7] = orifice(p[A_BLEED], p_c - p[P_T], p)
-    q[8] = max(0.0, orifice(u[U_AREA], p_s - u[U_PL], p))   # the relief valve downstream only takes flow
 
 
 @nb.njit(**JIT)
-def rhs(y, u, p, dy, q):
-    """dy/dt of the pump on its stand; ``q`` (9 floats) receives the flows (see ``flows``)."""
-    flows(y, u, p, q)
+def flows(y, u, p, q):
+    """Every flow of the stand [m^3/s] into ``q``: the pump's (``pump_flows``) and 8, the
+    load (the ball valve)."""
+    pump_flows(y, u[U_OMEGA], p, q)
+    q[8] = max(0.0, orifice(u[U_AREA], y[Y_PS] - u[U_PL], p))   # the relief valve downstream only takes flow
+
+
+@nb.njit(**JIT)
+def pump_part(y, p_ls, q_load, p, dy, q):
+    """dy/dt of the pump's 9 states (y[0:9]) with the flows ``q[0:8]`` of ``pump_flows``, the
+    load-sensed pressure ``p_ls`` [Pa] on the FC's chamber D and ``q_load`` [m^3/s] taken
+    from the outlet: the part the stand and the excavator share."""
     p_s, p_f, p_c = y[Y_PS], y[Y_PF], y[Y_PC]
     x_c, v_c = y[Y_XC], y[Y_VC]
     x_f, v_f = y[Y_XF], y[Y_VF]
     x_p, v_p = y[Y_XP], y[Y_VP]
-    p_ls = u[U_PL]
     # (1) for the three volumes
-    dy[Y_PS] = p[BETA] / p[V_PUMP] * (q[0] - q[1] - q[2] - q[4] - q[6] - q[8])
+    dy[Y_PS] = p[BETA] / p[V_PUMP] * (q[0] - q[1] - q[2] - q[4] - q[6] - q_load)
     dy[Y_PF] = p[BETA] / p[FC_V] * (q[2] + q[4] - q[3] - q[5])
     v_ctrl = p[V_C0] + p[A_C] * x_c
     dy[Y_PC] = p[BETA] / v_ctrl * (q[5] + q[6] - q[7] - p[A_C] * v_c)
@@ -185,6 +192,13 @@ def rhs(y, u, p, dy, q):
     f -= friction(v_p, p[PC_FS], p[PC_FC], p[PC_VS], p[PC_CV], p[V_STICK])
     dy[Y_XP] = v_p
     dy[Y_VP] = (f + end_stops(x_p, v_p, 0.0, p[PC_XMAX], p)) / p[PC_M]
+
+
+@nb.njit(**JIT)
+def rhs(y, u, p, dy, q):
+    """dy/dt of the pump on its stand; ``q`` (9 floats) receives the flows (see ``flows``)."""
+    flows(y, u, p, q)
+    pump_part(y, u[U_PL], q[8], p, dy, q)
 
 
 # ---------------------------------------------------------------- parameters
@@ -306,13 +320,41 @@ def regulating_state(p: np.ndarray, load_pressure: float, displacement: float = 
     return y
 
 
+# the Jacobian's forward-difference steps per state (a pressure by 1 kPa, a position by
+# 0.1 um, a velocity by 10 um/s): scipy's own steps scale with |y| and, on a spool at rest
+# (v ~ 1e-9 m/s), drowned in rounding; Radau's Newton then failed and its steps fell to
+# 1e-9 s (a saturated pump: 262 s for 1 s, 3.6 s with these)
+FD_STEPS = np.array([1e3, 1e3, 1e3, 1e-7, 1e-5, 1e-7, 1e-5, 1e-7, 1e-5])
+
+
+def radau(f, y0: np.ndarray, t_end: float, dt_out: float, rtol: float, atol: np.ndarray,
+          steps: np.ndarray, what: str):
+    """scipy's Radau on ``f(t, y)`` with the Jacobian by forward differences on ``steps``,
+    output every ``dt_out``; a failure raises, naming ``what`` and where."""
+    from scipy.integrate import solve_ivp
+
+    def jac(t, y):
+        f0 = f(t, y)
+        j = np.empty((y.size, y.size))
+        for k in range(y.size):
+            yk = y.copy()
+            yk[k] += steps[k]
+            j[:, k] = (f(t, yk) - f0) / steps[k]
+        return j
+
+    t_out = np.arange(0.0, t_end + 0.5 * dt_out, dt_out)
+    sol = solve_ivp(f, (0.0, t_out[-1]), y0, method="Radau", t_eval=t_out, rtol=rtol, atol=atol,
+                    max_step=2e-3, jac=jac)
+    if not sol.success:
+        raise RuntimeError(f"{what}: the integration failed at t = {sol.t[-1]:.4f} s: {sol.message}")
+    return sol
+
+
 def simulate(p: np.ndarray, inputs, t_end: float, y0: np.ndarray | None = None, dt_out: float = 1e-3,
              rtol: float = 1e-6, atol: np.ndarray | None = None) -> Run:
     """Integrate the stand from ``y0`` (default :func:`rest_state`) to ``t_end`` [s] with
     scipy's Radau; ``inputs(t)`` gives (load orifice area [m^2], load pressure [Pa], shaft
     speed [rad/s]). Output every ``dt_out`` [s]."""
-    from scipy.integrate import solve_ivp
-
     y0 = rest_state(p) if y0 is None else np.asarray(y0, dtype=float)
     if atol is None:   # per state: 1 Pa, 1 um, 1 um/s
         atol = np.array([1.0, 1.0, 1.0, 1e-7, 1e-6, 1e-7, 1e-6, 1e-7, 1e-6])
@@ -323,26 +365,7 @@ def simulate(p: np.ndarray, inputs, t_end: float, y0: np.ndarray | None = None, 
         rhs(y, np.asarray(inputs(t), dtype=np.float64), p, dy, scratch)
         return dy
 
-    # the Jacobian by forward differences on a fixed scale per state (a pressure by 1 kPa, a
-    # position by 0.1 um, a velocity by 10 um/s): scipy's own steps scale with |y| and, on a
-    # spool at rest (v ~ 1e-9 m/s), drowned in rounding; Radau's Newton then failed and its
-    # steps fell to 1e-9 s (a saturated pump: 262 s for 1 s)
-    steps = np.array([1e3, 1e3, 1e3, 1e-7, 1e-5, 1e-7, 1e-5, 1e-7, 1e-5])
-
-    def jac(t, y):
-        f0 = f(t, y)
-        j = np.empty((N_STATES, N_STATES))
-        for k in range(N_STATES):
-            yk = y.copy()
-            yk[k] += steps[k]
-            j[:, k] = (f(t, yk) - f0) / steps[k]
-        return j
-
-    t_out = np.arange(0.0, t_end + 0.5 * dt_out, dt_out)
-    sol = solve_ivp(f, (0.0, t_out[-1]), y0, method="Radau", t_eval=t_out, rtol=rtol, atol=atol,
-                    max_step=2e-3, jac=jac)
-    if not sol.success:
-        raise RuntimeError(f"the LS pump's integration failed at t = {sol.t[-1]:.4f} s: {sol.message}")
+    sol = radau(f, y0, t_end, dt_out, rtol, atol, FD_STEPS, "the LS pump")
     u = np.array([inputs(t) for t in sol.t], dtype=np.float64)
     q = np.empty((sol.t.size, len(FLOWS)))
     for k in range(sol.t.size):
