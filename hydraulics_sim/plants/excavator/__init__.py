@@ -8,9 +8,12 @@
   compiled right-hand side and ``simulate`` (scipy's Radau);
 - ``valve_block.py``: the pump driving the valve block (three sections with ideal
   pressure compensators, the shuttle network's LS pressure) and the boom, arm and bucket
-  cylinders, their rods under imposed forces.
+  cylinders, their rods under imposed forces;
+- ``links.py``: the front as a planar three-link chain (Euler-Lagrange, gravity, the
+  cylinders' lever arms from their attachment geometry, the soil on the bucket's tip);
+- ``machine.py``: all of it together, and the paper's Table 2 duty cycle.
 
-Not yet (issue 27): the 2D excavator links that load the rods and the Table 2 duty cycle;
-a compiled fixed-step solver (the RTF target); the plant contract (config files, signal
+Not yet (issue 27): a compiled fixed-step solver (the RTF target: Radau runs the 13 s
+cycle in about 35 s); the report with plots; the plant contract (config files, signal
 table, DBC, sim node, virtual rig); effects and diagnosis cases.
 """

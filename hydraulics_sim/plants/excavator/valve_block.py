@@ -55,6 +55,8 @@ N_CYL = len(CYLINDER)
 A_A, A_B, STROKE, V_A0, V_B0, MASS, B_VISC, C_LI, A_VALVE, DP_COMP = range(N_CYL)
 
 U_VALVE, U_FORCE, U_OMEGA = 0, 3, 6
+MAKE_UP_AREA = 2.0e-5   # each chamber's anti-cavitation check valve at full opening [m^2]
+VAPOUR_PRESSURE = -0.99e5   # gauge [Pa]
 N_INPUTS = 7
 
 
@@ -76,6 +78,27 @@ def section_flows(p_s, pa, pb, u, c, k, p):
 
 
 @nb.njit(**JIT)
+def chamber_bulk_modulus(pressure, p):
+    """beta [Pa] of (1) in a cylinder chamber: the oil's above tank pressure, falling
+    linearly to 1e-3 of it at vapour pressure (-0.99 bar gauge) as the dissolved air comes
+    out: a chamber that an overrunning load empties faster than oil comes in stays above
+    vacuum (with beta constant the arm's piston side fell to -14 bar gauge)."""
+    if pressure >= p[pump.P_T]:
+        return p[pump.BETA]
+    return p[pump.BETA] * max(1e-3, (pressure - VAPOUR_PRESSURE) / (p[pump.P_T] - VAPOUR_PRESSURE))
+
+
+@nb.njit(**JIT)
+def make_up(pressure, p):
+    """The section's anti-cavitation check valve from tank into a chamber whose pressure
+    falls below tank pressure (without it, a trapped chamber of a swinging link went to
+    -9 bar gauge: below vacuum) [m^3/s]."""
+    if pressure >= p[pump.P_T]:
+        return 0.0
+    return pump.orifice(MAKE_UP_AREA, p[pump.P_T] - pressure, p)
+
+
+@nb.njit(**JIT)
 def rhs(y, u, p, c, dy, q):
     """dy/dt of the pump, valve block and cylinders; ``q`` (8 + 3 floats): the pump's flows
     (``pump.pump_flows``) and the sections' meter-in flows. Returns the LS pressure [Pa]."""
@@ -87,6 +110,8 @@ def rhs(y, u, p, c, dy, q):
         o = N_PUMP + k * N_SECTION_STATES
         x, v, pa, pb = y[o], y[o + 1], y[o + 2], y[o + 3]
         q_in, q_a, q_b, sensed = section_flows(p_s, pa, pb, u[U_VALVE + k], c, k, p)
+        q_a += make_up(pa, p)
+        q_b += make_up(pb, p)
         q[8 + k] = q_in
         q_load += q_in
         p_ls = max(p_ls, sensed)          # the shuttle network
@@ -95,8 +120,9 @@ def rhs(y, u, p, c, dy, q):
         f = pa * c[k, A_A] - pb * c[k, A_B] - c[k, B_VISC] * v + u[U_FORCE + k] \
             + pump.end_stops(x, v, 0.0, c[k, STROKE], p)
         dy[o + 1] = f / c[k, MASS]
-        dy[o + 2] = p[pump.BETA] / (c[k, V_A0] + c[k, A_A] * x) * (q_a - c[k, A_A] * v - leak)
-        dy[o + 3] = p[pump.BETA] / (c[k, V_B0] + c[k, A_B] * (c[k, STROKE] - x)) * (q_b + c[k, A_B] * v + leak)
+        dy[o + 2] = chamber_bulk_modulus(pa, p) / (c[k, V_A0] + c[k, A_A] * x) * (q_a - c[k, A_A] * v - leak)
+        dy[o + 3] = chamber_bulk_modulus(pb, p) / (c[k, V_B0] + c[k, A_B] * (c[k, STROKE] - x)) \
+            * (q_b + c[k, A_B] * v + leak)
     pump.pump_part(y, p_ls, q_load, p, dy, q)
     return p_ls
 
