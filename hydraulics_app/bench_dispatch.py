@@ -13,6 +13,7 @@ BENCHMARKS = {
     "faults": ("hydraulics_app.benchmarks.faults", "fault injection on running nodes: time to the safe state, p99 (CPU hog)"),
     "espcs": ("hydraulics_app.benchmarks.espcs", "servo pump (seed 001) pressure control: PID vs compound, nominal and worn pump"),
     "drive-train": ("hydraulics_app.benchmarks.drive_train", "seed 002 drive train wheel-torque control: cascade PID vs model-based on a driver cycle"),
+    "excavator": ("hydraulics_app.benchmarks.excavator", "seed 000 excavator: Table 2 duty cycle, margins, stall on the PC, plots, RTF"),
     "diagnosis": ("hydraulics_app.benchmarks.diagnosis", "blinded gap diagnosis: recordings with hidden effects, accuracy, shrink, speed"),
 }
 
