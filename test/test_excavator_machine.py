@@ -94,3 +94,12 @@ def test_a_stalled_cylinder_brings_the_pressure_compensator_in():
     assert 250 * BAR <= np.mean(run.y["pump_pressure"][tail]) <= 256 * BAR
     assert np.mean(run.y["pc_spool_position"][tail]) > 2.10e-3
     assert np.mean(1.0 - run.y["control_piston_position"][tail] / P[pump.X_C_MAX]) < 0.05
+
+
+def test_the_main_relief_valve_bounds_the_spike_when_every_section_closes(cycle):
+    """Table 2 closes every section at once at 7.5 and 10 s; the PC is too slow to catch the
+    outlet (the pump spiked to 287 bar without a relief valve): the main relief (270 bar,
+    the pump's whole flow 10 bar above) holds it below 282 bar."""
+    run, _valves, _highest = cycle
+    p_s = run.y["pump_pressure"]
+    assert np.max(p_s) < P[pump.RELIEF_CRACK] + 12 * BAR, np.max(p_s) / BAR

@@ -32,7 +32,7 @@ def steady(area: float, load_pressure: float) -> dict:
     means["swash_angle"] = float(np.mean(run.swash_angle(P)[tail]))
     # (1) over the window: what flowed into the outlet volume against what it stored
     t, q = run.t[tail], run.q
-    net = q["pump_ideal"] - q["drain"] - q["fc_supply"] - q["fc_land_leakage"] - q["pc_supply"] - q["load"]
+    net = q["pump_ideal"] - q["drain"] - q["fc_supply"] - q["fc_land_leakage"] - q["pc_supply"] - q["relief"] - q["load"]
     means["outlet_net_volume"] = float(np.trapezoid(net[tail], t))
     means["outlet_stored_volume"] = float(P[pump.V_PUMP] / P[pump.BETA]
                                           * (run.y["pump_pressure"][tail][-1] - run.y["pump_pressure"][tail][0]))

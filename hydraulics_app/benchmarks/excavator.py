@@ -41,7 +41,7 @@ def run() -> dict:
         w = (cycle.t >= t0) & (cycle.t < t1)
         margins[name] = float(np.mean(cycle.y["pump_pressure"][w] - cycle.out[w, mc.OUT_LS]))
     tail = stall.t > 4.5
-    return {"cycle": cycle, "stall": stall, "valves": valves, "wall_s": wall, "margins": margins,
+    return {"peak_pressure_bar": float(np.max(cycle.y["pump_pressure"]) / BAR),"cycle": cycle, "stall": stall, "valves": valves, "wall_s": wall, "margins": margins,
             "p": p, "sections": vb.SECTIONS,
             "stall_pressure_bar": float(np.mean(stall.y["pump_pressure"][tail]) / BAR),
             "stall_pc_travel_mm": float(np.mean(stall.y["pc_spool_position"][tail]) * 1e3),
@@ -113,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'stretch of Table 2':<22}{'margin bar':>12}")
     for name, m in r["margins"].items():
         print(f"{name:<22}{m / BAR:>12.2f}")
-    print(f"\nstalled bucket: pump {r['stall_pressure_bar']:.1f} bar (PC set 250), PC travel "
+    print(f"\npeak pump pressure over the cycle {r['peak_pressure_bar']:.1f} bar (main relief cracks at 270)")
+    print(f"stalled bucket: pump {r['stall_pressure_bar']:.1f} bar (PC set 250), PC travel "
           f"{r['stall_pc_travel_mm']:.2f} mm (opens at 2.10), displacement {r['stall_displacement_pct']:.1f} %")
     print(f"13 s cycle in {r['wall_s']:.1f} s: real-time factor {rtf:.2f} (target {RTF_TARGET:g}: "
           f"{'met' if rtf >= RTF_TARGET else 'NOT met, Radau; a compiled fixed-step solver is still to come'})")
@@ -122,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"plot: {path}")
     figures = {f"margin_{name.replace(' ', '_').replace(',', '')}_bar": round(m / BAR, 2)
                for name, m in r["margins"].items()}
-    figures.update({"stall_pump_pressure_bar": round(r["stall_pressure_bar"], 2),
+    figures.update({"peak_pump_pressure_bar": round(r["peak_pressure_bar"], 1),
+                    "stall_pump_pressure_bar": round(r["stall_pressure_bar"], 2),
                     "stall_pc_travel_mm": round(r["stall_pc_travel_mm"], 3),
                     "stall_displacement_pct": round(r["stall_displacement_pct"], 2),
                     "rtf_excavator_radau": round(rtf, 3)})

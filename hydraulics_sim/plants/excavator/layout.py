@@ -41,6 +41,7 @@ PARAMETERS = (
     # pump
     ("max_displacement", "m^3/rad"), ("max_swash_angle", "rad"), ("pump_volume", "m^3"),
     ("drain_orifice_area", "m^2"),      # element 13: internal leakage to the case
+    ("relief_crack_pressure", "Pa"), ("relief_gradient", "m^3/(s*Pa)"),   # the main relief valve
     # control piston and the grey-box balance (6)/(7)
     ("control_piston_area", "m^2"), ("control_piston_stroke", "m"), ("control_dead_volume", "m^3"),
     ("control_piston_mass", "kg"), ("control_piston_damping", "N*s/m"),

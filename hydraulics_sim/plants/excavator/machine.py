@@ -34,7 +34,7 @@ N_OUT = 8
 
 @nb.njit(**ALLOCATING)
 def rhs(y, u, p, c, g, dy, q, out):
-    """dy/dt of the machine; ``q`` (8 + 3): the pump's flows and the sections' meter-in
+    """dy/dt of the machine; ``q`` (N_PUMP_FLOWS + 3): the pump's flows and the sections' meter-in
     flows; ``out`` (8): the LS pressure [Pa], the cylinder forces (3) [N], the rod
     positions (3) [m], the soil force [N]."""
     lengths = np.empty(3)
@@ -52,7 +52,7 @@ def rhs(y, u, p, c, g, dy, q, out):
         q_in, q_a, q_b, sensed = vb.section_flows(p_s, pa, pb, u[k], c, k, p)
         q_a += vb.make_up(pa, p)
         q_b += vb.make_up(pb, p)
-        q[8 + k] = q_in
+        q[pump.N_PUMP_FLOWS + k] = q_in
         q_load += q_in
         p_ls = max(p_ls, sensed)          # the shuttle network
         leak = c[k, vb.C_LI] * (pa - pb)
@@ -134,7 +134,7 @@ def simulate(p, c, g, t_end: float = 13.0, y0: np.ndarray | None = None, valves=
     """The machine through ``valves(t)`` (default: Table 2) from ``y0`` (default: held at
     rest at START_ANGLES), scipy's Radau (``pump.radau``)."""
     y0 = hold_state(p, c, g) if y0 is None else y0
-    q = np.zeros(8 + 3)
+    q = np.zeros(pump.N_PUMP_FLOWS + 3)
     out = np.zeros(N_OUT)
     atol = np.concatenate([[1.0, 1.0, 1.0, 1e-7, 1e-6, 1e-7, 1e-6, 1e-7, 1e-6], [1e-6] * 3, [1e-5] * 3, [1.0] * 6])
     steps = np.concatenate([pump.FD_STEPS, [1e-6] * 3, [1e-5] * 3, [1e3] * 6])
@@ -150,7 +150,7 @@ def simulate(p, c, g, t_end: float = 13.0, y0: np.ndarray | None = None, valves=
     dy = np.empty(N_STATES)
     for i in range(sol.t.size):
         rhs(sol.y[:, i], np.array([*valves(sol.t[i]), omega]), p, c, g, dy, q, out)
-        meter_in[i] = q[8:]
+        meter_in[i] = q[pump.N_PUMP_FLOWS:]
         outs[i] = out
     return Run(t=sol.t, y=dict(zip(STATE_NAMES, sol.y)), meter_in=meter_in, out=outs)
 

@@ -74,8 +74,10 @@ PC_XP, PC_XF, PC_W, PC_XMAX = P["pc_supply_opening"], P["pc_pass_closing"], P["p
 PC_FS, PC_FC, PC_VS, PC_CV = (P["pc_static_friction"], P["pc_coulomb_friction"], P["pc_stribeck_velocity"],
                               P["pc_viscous_friction"])
 THETA, V_STICK, K_END, C_END = P["flow_force_angle"], P["stick_velocity"], P["stop_stiffness"], P["stop_damping"]
+RELIEF_CRACK, RELIEF_GRADIENT = P["relief_crack_pressure"], P["relief_gradient"]
 
 U_AREA, U_PL, U_OMEGA = 0, 1, 2
+N_PUMP_FLOWS = 9   # the pump's own flows in ``q`` (see ``pump_flows``); a load's come after
 
 
 @nb.njit(**JIT)
@@ -134,9 +136,9 @@ def displacement_fraction(x_c, p):
 
 @nb.njit(**JIT)
 def pump_flows(y, omega, p, q):
-    """The pump's own flows [m^3/s] into ``q[0:8]``: 0 pump (ideal), 1 drain orifice,
-    2 FC P->line, 3 FC line->T, 4 FC land leakage P->line (3), 5 PC line->piston,
-    6 PC P->piston, 7 bleed S1 piston->T."""
+    """The pump's own flows [m^3/s] into ``q[0:N_PUMP_FLOWS]``: 0 pump (ideal), 1 drain
+    orifice, 2 FC P->line, 3 FC line->T, 4 FC land leakage P->line (3), 5 PC line->piston,
+    6 PC P->piston, 7 bleed S1 piston->T, 8 the main relief valve P->T."""
     p_s, p_f, p_c = y[Y_PS], y[Y_PF], y[Y_PC]
     x_f, x_p = y[Y_XF], y[Y_XP]
     q[0] = p[D_MAX] * displacement_fraction(y[Y_XC], p) * omega
@@ -148,19 +150,24 @@ def pump_flows(y, omega, p, q):
     q[5] = orifice(min(p[A_CTRL], p[PC_W] * max(0.0, p[PC_XF] - x_p)), p_f - p_c, p)
     q[6] = orifice(p[PC_W] * max(0.0, x_p - p[PC_XP]), p_s - p_c, p)
     q[7] = orifice(p[A_BLEED], p_c - p[P_T], p)
+    # the main relief valve (not in the paper's pump model; every LS circuit has one): a
+    # linear characteristic above its cracking pressure. Without it the outlet spiked to
+    # 287 bar, above the PC's 250, when Table 2 closed every section at once.
+    q[8] = p[RELIEF_GRADIENT] * max(0.0, p_s - p[RELIEF_CRACK])
 
 
 @nb.njit(**JIT)
 def flows(y, u, p, q):
-    """Every flow of the stand [m^3/s] into ``q``: the pump's (``pump_flows``) and 8, the
-    load (the ball valve)."""
+    """Every flow of the stand [m^3/s] into ``q``: the pump's (``pump_flows``) and
+    N_PUMP_FLOWS, the load (the ball valve)."""
     pump_flows(y, u[U_OMEGA], p, q)
-    q[8] = max(0.0, orifice(u[U_AREA], y[Y_PS] - u[U_PL], p))   # the relief valve downstream only takes flow
+    # the stand's relief valve downstream of the ball valve only takes flow
+    q[N_PUMP_FLOWS] = max(0.0, orifice(u[U_AREA], y[Y_PS] - u[U_PL], p))
 
 
 @nb.njit(**JIT)
 def pump_part(y, p_ls, q_load, p, dy, q):
-    """dy/dt of the pump's 9 states (y[0:9]) with the flows ``q[0:8]`` of ``pump_flows``, the
+    """dy/dt of the pump's 9 states (y[0:9]) with the flows ``q[0:N_PUMP_FLOWS]`` of ``pump_flows``, the
     load-sensed pressure ``p_ls`` [Pa] on the FC's chamber D and ``q_load`` [m^3/s] taken
     from the outlet: the part the stand and the excavator share."""
     p_s, p_f, p_c = y[Y_PS], y[Y_PF], y[Y_PC]
@@ -168,7 +175,7 @@ def pump_part(y, p_ls, q_load, p, dy, q):
     x_f, v_f = y[Y_XF], y[Y_VF]
     x_p, v_p = y[Y_XP], y[Y_VP]
     # (1) for the three volumes
-    dy[Y_PS] = p[BETA] / p[V_PUMP] * (q[0] - q[1] - q[2] - q[4] - q[6] - q_load)
+    dy[Y_PS] = p[BETA] / p[V_PUMP] * (q[0] - q[1] - q[2] - q[4] - q[6] - q[8] - q_load)
     dy[Y_PF] = p[BETA] / p[FC_V] * (q[2] + q[4] - q[3] - q[5])
     v_ctrl = p[V_C0] + p[A_C] * x_c
     dy[Y_PC] = p[BETA] / v_ctrl * (q[5] + q[6] - q[7] - p[A_C] * v_c)
@@ -196,9 +203,9 @@ def pump_part(y, p_ls, q_load, p, dy, q):
 
 @nb.njit(**JIT)
 def rhs(y, u, p, dy, q):
-    """dy/dt of the pump on its stand; ``q`` (9 floats) receives the flows (see ``flows``)."""
+    """dy/dt of the pump on its stand; ``q`` (len(FLOWS)) receives the flows (see ``flows``)."""
     flows(y, u, p, q)
-    pump_part(y, u[U_PL], q[8], p, dy, q)
+    pump_part(y, u[U_PL], q[N_PUMP_FLOWS], p, dy, q)
 
 
 # ---------------------------------------------------------------- parameters
@@ -245,6 +252,8 @@ def parameters(design: PumpDesign | None = None, **override: float) -> np.ndarra
         "max_displacement": 84e-6 / (2.0 * math.pi), "max_swash_angle": math.radians(17.0),
         "pump_volume": 1.0e-3,              # outlet, hose and the stand's manifold
         "drain_orifice_area": 2.5e-7,       # ~2.5 l/min to the case at 250 bar
+        "relief_crack_pressure": 270.0 * BAR,   # 20 bar above the PC: it never opens while the PC governs
+        "relief_gradient": 84e-6 * 1000 / 60 / (10.0 * BAR),   # the pump's whole flow 10 bar above cracking
         "control_piston_area": math.pi * 0.025 ** 2 / 4.0, "control_piston_stroke": 15e-3,
         "control_dead_volume": 5.0e-6, "control_piston_mass": 0.8, "control_piston_damping": 400.0,
         "balance_gain_at_stop": 0.362, "balance_offset_at_stop": 6.02 * BAR,
@@ -296,7 +305,7 @@ class Run:
 
 
 FLOWS = ("pump_ideal", "drain", "fc_supply", "fc_tank", "fc_land_leakage", "pc_pass", "pc_supply",
-         "bleed", "load")
+         "bleed", "relief", "load")
 
 
 def rest_state(p: np.ndarray, pressure: float = 0.0) -> np.ndarray:

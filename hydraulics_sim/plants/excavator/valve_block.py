@@ -100,7 +100,7 @@ def make_up(pressure, p):
 
 @nb.njit(**JIT)
 def rhs(y, u, p, c, dy, q):
-    """dy/dt of the pump, valve block and cylinders; ``q`` (8 + 3 floats): the pump's flows
+    """dy/dt of the pump, valve block and cylinders; ``q`` (N_PUMP_FLOWS + 3 floats): the pump's flows
     (``pump.pump_flows``) and the sections' meter-in flows. Returns the LS pressure [Pa]."""
     p_s = y[pump.Y_PS]
     pump.pump_flows(y, u[U_OMEGA], p, q)
@@ -112,7 +112,7 @@ def rhs(y, u, p, c, dy, q):
         q_in, q_a, q_b, sensed = section_flows(p_s, pa, pb, u[U_VALVE + k], c, k, p)
         q_a += make_up(pa, p)
         q_b += make_up(pb, p)
-        q[8 + k] = q_in
+        q[pump.N_PUMP_FLOWS + k] = q_in
         q_load += q_in
         p_ls = max(p_ls, sensed)          # the shuttle network
         leak = c[k, C_LI] * (pa - pb)
@@ -175,7 +175,7 @@ def simulate(p: np.ndarray, c: np.ndarray, inputs, t_end: float, y0: np.ndarray,
     """scipy's Radau from ``y0`` to ``t_end`` [s]; ``inputs(t)``: the 7 inputs (see the
     module docstring). The Jacobian by forward differences on fixed per-state steps (the
     pump's reason, ``pump.simulate``)."""
-    q = np.zeros(8 + N_SECTIONS)
+    q = np.zeros(pump.N_PUMP_FLOWS + N_SECTIONS)
     steps = np.concatenate([pump.FD_STEPS, [1e-6, 1e-5, 1e3, 1e3] * N_SECTIONS])
     atol = np.array([1.0, 1.0, 1.0, 1e-7, 1e-6, 1e-7, 1e-6, 1e-7, 1e-6, *([1e-7, 1e-6, 1.0, 1.0] * N_SECTIONS)])
 
@@ -190,7 +190,7 @@ def simulate(p: np.ndarray, c: np.ndarray, inputs, t_end: float, y0: np.ndarray,
     dy = np.empty(N_STATES)
     for i in range(sol.t.size):
         ls[i] = rhs(sol.y[:, i], np.asarray(inputs(sol.t[i]), dtype=np.float64), p, c, dy, q)
-        meter_in[i] = q[8:]
+        meter_in[i] = q[pump.N_PUMP_FLOWS:]
     return Run(t=sol.t, y=dict(zip(STATE_NAMES, sol.y)), meter_in=meter_in, ls_pressure=ls)
 
 
