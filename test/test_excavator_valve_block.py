@@ -28,6 +28,13 @@ def run(valves: tuple[float, float, float], forces: tuple[float, float, float], 
     means["ls_pressure"] = float(np.mean(r.ls_pressure[tail]))
     for k, name in enumerate(vb.SECTIONS):
         means[f"{name}_meter_in"] = float(np.mean(r.meter_in[tail, k]))
+    # the pump's own flows over the window, from its states (pump.pump_flows)
+    states = np.array(list(r.y.values())).T[tail]
+    flows = np.zeros((len(states), pump.N_PUMP_FLOWS))
+    for row, y in zip(flows, states):
+        pump.pump_flows(y, OMEGA, P, row)
+    for i, name in enumerate(pump.FLOWS[:pump.N_PUMP_FLOWS]):
+        means[f"{name}_flow"] = float(np.mean(flows[:, i]))
     return means
 
 
@@ -66,7 +73,11 @@ def test_with_every_section_closed_the_pump_idles_at_standby_and_the_rods_hold()
     # (about 2 bar above the margin under flow: with so little pressure across it the FC's
     # supply edge opens further to feed the control line's bleed, against its spring)
     assert 16 * BAR <= s["pump_pressure"] <= 22 * BAR
-    assert 1.0 - s["control_piston_position"] / P[pump.X_C_MAX] < 0.1
+    # nearly destroked: the pump delivers only what its own drain and control line take
+    # (no section takes any), and that is a few per cent of its 84 l/min
+    losses = s["drain_flow"] + s["fc_supply_flow"] + s["fc_land_leakage_flow"] + s["pc_supply_flow"] + s["relief_flow"]
+    assert s["pump_ideal_flow"] == pytest.approx(losses, rel=0.02)
+    assert 0.0 < s["pump_ideal_flow"] < 0.1 * P[pump.D_MAX] * OMEGA
     # only the internal leakage across the piston lets a rod creep: at most the leak over
     # the smaller area, C_li (p_A - p_B) / A_B (the boom: ~0.07 mm/s)
     for k, name in enumerate(vb.SECTIONS):
