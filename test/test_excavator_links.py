@@ -47,7 +47,8 @@ def kinetic(q: np.ndarray, dq: np.ndarray, h: float = 1e-7) -> float:
 
 def acceleration(q, dq, tau):
     ddq = np.empty(3)
-    links.accelerations(np.asarray(q, float), np.asarray(dq, float), np.asarray(tau, float), G, ddq)
+    links.accelerations(np.asarray(q, float), np.asarray(dq, float), np.asarray(tau, float), G, ddq,
+                       links.workspace())
     return ddq
 
 
@@ -69,7 +70,7 @@ def test_the_free_chain_conserves_its_energy():
 
     def f(t, y):
         ddq = np.empty(3)
-        links.accelerations(y[:3], y[3:], np.zeros(3), g, ddq)
+        links.accelerations(y[:3], y[3:], np.zeros(3), g, ddq, links.workspace())
         return np.concatenate([y[3:], ddq])
 
     sol = solve_ivp(f, (0.0, 2.0), np.concatenate([q0, dq0]), method="DOP853", rtol=1e-11, atol=1e-12,

@@ -21,13 +21,11 @@ OMEGA = 1000.0 * 2.0 * math.pi / 60.0
 WINDOWS = {"boom lowering": (0.8, 1.9), "arm and bucket in": (4.0, 7.0),
            "boom up, arm out": (8.5, 9.8), "bucket out": (11.0, 12.8)}
 
-pytestmark = pytest.mark.slow   # the 13 s cycle: about 35 s of Radau
-
-
 @pytest.fixture(scope="module")
 def cycle():
     run = mc.simulate(P, C, G)
-    valves = np.array([mc.duty_cycle(t) for t in run.t])
+    valves = run.u[:, :3]   # the openings each row was computed with (held over its step)
+    assert np.allclose(valves[1:], [mc.duty_cycle(t - 0.5e-3) for t in run.t[1:]])
     port = np.zeros_like(valves)
     for k, name in enumerate(vb.SECTIONS):
         pa, pb = run.y[f"piston_pressure_{name}"], run.y[f"rod_pressure_{name}"]
@@ -94,6 +92,27 @@ def test_a_stalled_cylinder_brings_the_pressure_compensator_in():
     assert 250 * BAR <= np.mean(run.y["pump_pressure"][tail]) <= 256 * BAR
     assert np.mean(run.y["pc_spool_position"][tail]) > 2.10e-3
     assert np.mean(1.0 - run.y["control_piston_position"][tail] / P[pump.X_C_MAX]) < 0.05
+
+
+def test_the_compiled_solver_follows_scipys_radau():
+    """The fixed-step Rosenbrock-W solver against scipy's Radau at rtol 1e-6 on the first
+    3.5 s of Table 2 (boom lowering, then arm and bucket in, the tip digging), the
+    spools' static and Coulomb friction off: with them the stick-slip makes either run
+    one of many equally right trajectories. Pressures within 0.5 % of their range
+    (NRMSE), angles within 0.1 % (measured: 0.02-0.07 % and 0.01 %)."""
+    p = P.copy()
+    for name in ("fc_static_friction", "fc_coulomb_friction", "pc_static_friction", "pc_coulomb_friction"):
+        p[pump.P[name]] = 0.0
+    fast = mc.simulate(p, C, G, t_end=3.5)
+    reference = mc.simulate(p, C, G, t_end=3.5, method="radau")
+    assert fast.t.shape == reference.t.shape
+    for name in ("pump_pressure", "control_pressure", *(f"{part}_{s}" for part in ("piston_pressure", "rod_pressure")
+                                                        for s in vb.SECTIONS)):
+        a, b = fast.y[name], reference.y[name]
+        assert np.sqrt(np.mean((a - b) ** 2)) < 0.005 * np.ptp(b), name
+    for s in vb.SECTIONS:
+        a, b = fast.y[f"angle_{s}"], reference.y[f"angle_{s}"]
+        assert np.sqrt(np.mean((a - b) ** 2)) < 0.001 * np.ptp(b), s
 
 
 def test_the_main_relief_valve_bounds_the_spike_when_every_section_closes(cycle):

@@ -4,8 +4,10 @@ issue 27): the load-sensing pump, the valve block and the front's links
 pressures across the FC (LS and pump, Figs. 26/27), the actuator pressures (Figs. 23-25),
 the FC and PC spool travels (Figs. 28/29), the swash angle (Fig. 30), the actuator forces
 (Fig. 22); then a bucket stalled at its stroke end, which brings the PC in. Writes the
-plots and prints the figures with the real-time factor of the run (scipy's Radau: the
-compiled fixed-step solver that the 50x target needs is not there yet).
+plots and prints the figures with the real-time factor of the run on the compiled
+Rosenbrock-W solver (:mod:`hydraulics_sim.plants.excavator.solver`; the best of three
+runs of the cycle, one core). ``--reference`` also runs scipy's Radau at rtol 1e-6 and
+prints how far the two runs are apart.
 """
 from __future__ import annotations
 
@@ -23,26 +25,40 @@ WINDOWS = {"boom lowering": (0.8, 1.9), "arm and bucket in": (4.0, 7.0),
            "boom up, arm out": (8.5, 9.8), "bucket out": (11.0, 12.8)}
 
 
-def run() -> dict:
+def run(reference: bool = False) -> dict:
     from hydraulics_sim.plants.excavator import links, pump
     from hydraulics_sim.plants.excavator import machine as mc
     from hydraulics_sim.plants.excavator import valve_block as vb
 
     p, g, c = pump.parameters(), links.Front().vector(), mc.cylinder_parameters()
     mc.simulate(p, c, g, t_end=0.01)             # compile first: the timing is the run's
-    start = time.perf_counter()
-    cycle = mc.simulate(p, c, g)
-    wall = time.perf_counter() - start
+    walls = []
+    for _ in range(3):
+        start = time.perf_counter()
+        cycle = mc.simulate(p, c, g)
+        walls.append(time.perf_counter() - start)
+    wall = min(walls)
+    agreement, wall_radau = {}, None
+    if reference:
+        start = time.perf_counter()
+        radau = mc.simulate(p, c, g, method="radau")
+        wall_radau = time.perf_counter() - start
+        for name in ("pump_pressure", "control_pressure", *(f"{part}_{s}" for part in
+                                                           ("piston_pressure", "rod_pressure", "angle")
+                                                           for s in vb.SECTIONS)):
+            a, b = cycle.y[name], radau.y[name]
+            agreement[name] = float(100 * np.sqrt(np.mean((a - b) ** 2)) / np.ptp(b))
     y0 = mc.hold_state(p, c, g, angles=(mc.START_ANGLES[0], mc.START_ANGLES[1], math.radians(-80.0)))
     stall = mc.simulate(p, c, g, t_end=5.0, y0=y0, valves=lambda t: (0.0, 0.0, 1.0))
-    valves = np.array([mc.duty_cycle(t) for t in cycle.t])
+    valves = cycle.u[:, :3]
     margins = {}
     for name, (t0, t1) in WINDOWS.items():
         w = (cycle.t >= t0) & (cycle.t < t1)
         margins[name] = float(np.mean(cycle.y["pump_pressure"][w] - cycle.out[w, mc.OUT_LS]))
     tail = stall.t > 4.5
-    return {"peak_pressure_bar": float(np.max(cycle.y["pump_pressure"]) / BAR),"cycle": cycle, "stall": stall, "valves": valves, "wall_s": wall, "margins": margins,
-            "p": p, "sections": vb.SECTIONS,
+    return {"peak_pressure_bar": float(np.max(cycle.y["pump_pressure"]) / BAR), "cycle": cycle, "stall": stall,
+            "valves": valves, "wall_s": wall, "margins": margins, "p": p, "sections": vb.SECTIONS,
+            "agreement_pct": agreement, "wall_radau_s": wall_radau,
             "stall_pressure_bar": float(np.mean(stall.y["pump_pressure"][tail]) / BAR),
             "stall_pc_travel_mm": float(np.mean(stall.y["pc_spool_position"][tail]) * 1e3),
             "stall_displacement_pct": float(100 * np.mean(1 - stall.y["control_piston_position"][tail]
@@ -107,8 +123,10 @@ def plot(r: dict, path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench excavator", description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="runs/excavator", help="directory of the plot")
+    parser.add_argument("--reference", action="store_true",
+                        help="also run scipy's Radau (rtol 1e-6, ~25 s) and print the two runs' distance")
     args = parser.parse_args(argv)
-    r = run()
+    r = run(args.reference)
     rtf = 13.0 / r["wall_s"]
     print(f"{'stretch of Table 2':<22}{'margin bar':>12}")
     for name, m in r["margins"].items():
@@ -116,8 +134,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\npeak pump pressure over the cycle {r['peak_pressure_bar']:.1f} bar (main relief cracks at 270)")
     print(f"stalled bucket: pump {r['stall_pressure_bar']:.1f} bar (PC set 250), PC travel "
           f"{r['stall_pc_travel_mm']:.2f} mm (opens at 2.10), displacement {r['stall_displacement_pct']:.1f} %")
-    print(f"13 s cycle in {r['wall_s']:.1f} s: real-time factor {rtf:.2f} (target {RTF_TARGET:g}: "
-          f"{'met' if rtf >= RTF_TARGET else 'NOT met, Radau; a compiled fixed-step solver is still to come'})")
+    print(f"13 s cycle in {r['wall_s']:.2f} s (best of 3, compiled Rosenbrock-W at 1 ms output): real-time "
+          f"factor {rtf:.1f} (target {RTF_TARGET:g}: "
+          f"{'met' if rtf >= RTF_TARGET else 'NOT met: the spools stick and slip, ~8 substeps per ms'})")
+    if r["agreement_pct"]:
+        print(f"\nagainst scipy's Radau at rtol 1e-6 ({r['wall_radau_s']:.1f} s), NRMSE in % of the reference's range:")
+        for name, value in r["agreement_pct"].items():
+            print(f"  {name:<26}{value:>8.3f}")
     path = Path(args.out) / "duty_cycle.png"
     plot(r, path)
     print(f"plot: {path}")
@@ -127,7 +150,10 @@ def main(argv: list[str] | None = None) -> int:
                     "stall_pump_pressure_bar": round(r["stall_pressure_bar"], 2),
                     "stall_pc_travel_mm": round(r["stall_pc_travel_mm"], 3),
                     "stall_displacement_pct": round(r["stall_displacement_pct"], 2),
-                    "rtf_excavator_radau": round(rtf, 3)})
+                    "rtf_excavator": round(rtf, 2)})
+    if r["agreement_pct"]:
+        figures["max_nrmse_vs_radau_pct"] = round(max(r["agreement_pct"].values()), 3)
+        figures["rtf_excavator_radau"] = round(13.0 / r["wall_radau_s"], 3)
     print(json.dumps(figures))
     return 0
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from hydraulics_sim.compiled import ALLOCATING, JIT
+from hydraulics_sim.compiled import JIT
 
 GRAVITY = 9.81
 
@@ -108,35 +108,40 @@ def tip(q, g):
     return x, y, j1x, j1y, j2x, j2y, j3x, j3y
 
 
-@nb.njit(**ALLOCATING)
-def accelerations(q, dq, tau, g, ddq):
+@nb.njit(**JIT)
+def accelerations(q, dq, tau, g, ddq, work):
     """q'' [rad/s^2] into ``ddq`` from the joint torques ``tau`` [N m]: Euler-Lagrange with
-    M, h and G as in the module docstring, solved by Gaussian elimination (3 x 3)."""
+    M, h and G as in the module docstring, solved by Gaussian elimination (3 x 3).
+    ``work``: (5, 4) scratch (:func:`workspace`); rows 0-2 hold [M | rhs], rows 3-4 a
+    centre of mass' Jacobian (x, y)."""
     phi = (q[0], q[0] + q[1], q[0] + q[1] + q[2])
     w = (dq[0], dq[0] + dq[1], dq[0] + dq[1] + dq[2])
-    m = np.zeros((3, 4))   # [M | rhs]
+    m = work
     for j in range(3):
+        for k in range(3):
+            m[j, k] = 0.0
         m[j, 3] = tau[j]
     for i in range(3):
         # centre of mass of link i: sum_{k<i} L_k e(phi_k) + c_i e(phi_i)
-        jx = np.zeros(3)
-        jy = np.zeros(3)
+        for j in range(3):
+            m[3, j] = 0.0   # d x_i / d q_j
+            m[4, j] = 0.0   # d y_i / d q_j
         ax = ay = 0.0
         for k in range(i + 1):
             r = g[COM + i] if k == i else g[LINK_LENGTH + k]
             c, s = math.cos(phi[k]), math.sin(phi[k])
             for j in range(k + 1):          # link k's angle phi_k moves with every joint j <= k
-                jx[j] += -r * s
-                jy[j] += r * c
+                m[3, j] += -r * s
+                m[4, j] += r * c
             ax += -r * w[k] * w[k] * c      # centripetal acceleration (J' q')
             ay += -r * w[k] * w[k] * s
         mi = g[MASS + i]
         for a in range(3):
             for b in range(3):
-                m[a, b] += mi * (jx[a] * jx[b] + jy[a] * jy[b])
+                m[a, b] += mi * (m[3, a] * m[3, b] + m[4, a] * m[4, b])
                 if a <= i and b <= i:
                     m[a, b] += g[INERTIA + i]
-            m[a, 3] -= mi * (jx[a] * ax + jy[a] * ay) + mi * GRAVITY * jy[a]
+            m[a, 3] -= mi * (m[3, a] * ax + m[4, a] * ay) + mi * GRAVITY * m[4, a]
     for col in range(3):   # M is symmetric positive definite: no pivoting needed
         for row in range(col + 1, 3):
             f = m[row, col] / m[col, col]
@@ -147,6 +152,11 @@ def accelerations(q, dq, tau, g, ddq):
         for k in range(row + 1, 3):
             acc -= m[row, k] * ddq[k]
         ddq[row] = acc / m[row, row]
+
+
+def workspace() -> np.ndarray:
+    """The scratch :func:`accelerations` needs."""
+    return np.empty((5, 4))
 
 
 @nb.njit(**JIT)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from hydraulics_sim.compiled import ALLOCATING
+from hydraulics_sim.compiled import JIT
 from hydraulics_sim.plants.excavator import links, pump
 from hydraulics_sim.plants.excavator import valve_block as vb
 from hydraulics_sim.plants.excavator.layout import N_STATES as N_PUMP
@@ -32,19 +32,25 @@ OUT_LS, OUT_FORCE, OUT_ROD, OUT_SOIL = 0, 1, 4, 7   # what ``rhs`` writes into `
 N_OUT = 8
 
 
-@nb.njit(**ALLOCATING)
-def rhs(y, u, p, c, g, dy, q, out):
+def workspace() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scratch :func:`rhs` needs: (lengths, tau, ddq) rows, dl/dq, the links' own."""
+    return np.empty((3, 3)), np.empty((3, 3)), np.empty((5, 4))
+
+
+@nb.njit(**JIT)
+def rhs(y, u, p, c, g, dy, q, out, work):
     """dy/dt of the machine; ``q`` (N_PUMP_FLOWS + 3): the pump's flows and the sections' meter-in
     flows; ``out`` (8): the LS pressure [Pa], the cylinder forces (3) [N], the rod
-    positions (3) [m], the soil force [N]."""
-    lengths = np.empty(3)
-    dl = np.empty((3, 3))
+    positions (3) [m], the soil force [N]; ``work``: :func:`workspace`. Allocates nothing."""
+    vectors, dl, acc = work
+    lengths, tau, ddq = vectors[0], vectors[1], vectors[2]
     links.cylinders(y[Q0:Q0 + 3], g, lengths, dl)
     pump.pump_flows(y, u[U_OMEGA], p, q)
     p_s = y[pump.Y_PS]
     p_ls = p[pump.P_T]
     q_load = 0.0
-    tau = np.zeros(3)
+    for j in range(3):
+        tau[j] = 0.0
     for k in range(3):
         x = lengths[k] - g[links.CYL_MIN + k]
         v = dl[k, 0] * y[DQ0] + dl[k, 1] * y[DQ0 + 1] + dl[k, 2] * y[DQ0 + 2]
@@ -67,8 +73,7 @@ def rhs(y, u, p, c, g, dy, q, out):
         out[OUT_FORCE + k] = force
         out[OUT_ROD + k] = x
     out[OUT_SOIL] = links.soil_torques(y[Q0:Q0 + 3], y[DQ0:DQ0 + 3], g, tau)
-    ddq = np.empty(3)
-    links.accelerations(y[Q0:Q0 + 3], y[DQ0:DQ0 + 3], tau, g, ddq)
+    links.accelerations(y[Q0:Q0 + 3], y[DQ0:DQ0 + 3], tau, g, ddq, acc)
     for j in range(3):
         dy[Q0 + j] = y[DQ0 + j]
         dy[DQ0 + j] = ddq[j]
@@ -94,6 +99,7 @@ class Run:
     y: dict
     meter_in: np.ndarray   # (T, 3) [m^3/s]
     out: np.ndarray        # (T, N_OUT): see OUT_*
+    u: np.ndarray          # (T, N_INPUTS): the inputs each row's outputs were computed with
 
 
 START_ANGLES = (math.radians(20.0), math.radians(-100.0), math.radians(-50.0))   # chosen: the paper's Fig. 21 is lost
@@ -111,13 +117,13 @@ def hold_state(p: np.ndarray, c: np.ndarray, g: np.ndarray, angles=START_ANGLES,
     links.cylinders(q, g, lengths, dl)
     ddq, tau = np.empty(3), np.zeros(3)
     # G(q): the torques that give zero acceleration at rest, by linearity of q'' in tau
-    links.accelerations(q, np.zeros(3), tau, g, ddq)
+    links.accelerations(q, np.zeros(3), tau, g, ddq, links.workspace())
     m = np.empty((3, 3))
     for j in range(3):
         e = np.zeros(3)
         e[j] = 1.0
         a = np.empty(3)
-        links.accelerations(q, np.zeros(3), e, g, a)
+        links.accelerations(q, np.zeros(3), e, g, a, links.workspace())
         m[:, j] = a - ddq
     gravity_torque = np.linalg.solve(m, -ddq)
     forces = np.linalg.solve(dl.T, gravity_torque)
@@ -130,29 +136,53 @@ def hold_state(p: np.ndarray, c: np.ndarray, g: np.ndarray, angles=START_ANGLES,
 
 
 def simulate(p, c, g, t_end: float = 13.0, y0: np.ndarray | None = None, valves=duty_cycle,
-             omega: float = 1000.0 * 2.0 * math.pi / 60.0, dt_out: float = 1e-3, rtol: float = 1e-6) -> Run:
+             omega: float = 1000.0 * 2.0 * math.pi / 60.0, dt_out: float = 1e-3, method: str = "rosw",
+             rtol: float | None = None) -> Run:
     """The machine through ``valves(t)`` (default: Table 2) from ``y0`` (default: held at
-    rest at START_ANGLES), scipy's Radau (``pump.radau``)."""
-    y0 = hold_state(p, c, g) if y0 is None else y0
+    rest at START_ANGLES), one row every ``dt_out`` from t = 0.
+
+    ``method``: ``"rosw"``, the compiled fixed-output-step solver (:mod:`.solver`; the
+    valves held over each output step at their value at its middle, rtol default 1e-3), or
+    ``"radau"``, scipy's Radau on the continuous ``valves(t)`` (``pump.radau``, rtol
+    default 1e-6; ~25 s for the 13 s cycle), the reference."""
+    from hydraulics_sim.plants.excavator import solver
+
+    y0 = hold_state(p, c, g) if y0 is None else np.asarray(y0, dtype=float)
+    n = int(round(t_end / dt_out))
+    t = np.arange(n + 1) * dt_out
     q = np.zeros(pump.N_PUMP_FLOWS + 3)
     out = np.zeros(N_OUT)
-    atol = np.concatenate([[1.0, 1.0, 1.0, 1e-7, 1e-6, 1e-7, 1e-6, 1e-7, 1e-6], [1e-6] * 3, [1e-5] * 3, [1.0] * 6])
-    steps = np.concatenate([pump.FD_STEPS, [1e-6] * 3, [1e-5] * 3, [1e3] * 6])
-
-    def f(t, y):
-        dy = np.empty(N_STATES)
-        rhs(y, np.array([*valves(t), omega]), p, c, g, dy, q, out)
-        return dy
-
-    sol = pump.radau(f, y0, t_end, dt_out, rtol, atol, steps, "the excavator")
-    meter_in = np.empty((sol.t.size, 3))
-    outs = np.empty((sol.t.size, N_OUT))
+    work = workspace()
     dy = np.empty(N_STATES)
-    for i in range(sol.t.size):
-        rhs(sol.y[:, i], np.array([*valves(sol.t[i]), omega]), p, c, g, dy, q, out)
-        meter_in[i] = q[pump.N_PUMP_FLOWS:]
-        outs[i] = out
-    return Run(t=sol.t, y=dict(zip(STATE_NAMES, sol.y)), meter_in=meter_in, out=outs)
+    if method == "rosw":
+        u = np.array([[*valves(t[0]), omega]] + [[*valves(tk + 0.5 * dt_out), omega] for tk in t[:-1]])
+        ys, flows, outs, _substeps, _rejected = solver.run(p, c, g, u[1:], y0, dt=dt_out,
+                                                          rtol=solver.DEFAULT_RTOL if rtol is None else rtol)
+        rhs(y0, u[0], p, c, g, dy, q, out, work)
+        y = np.vstack([y0, ys])
+        meter_in = np.vstack([q[pump.N_PUMP_FLOWS:], flows[:, pump.N_PUMP_FLOWS:]])
+        outs = np.vstack([out, outs])
+    elif method == "radau":
+        atol = np.concatenate([[1.0, 1.0, 1.0, 1e-7, 1e-6, 1e-7, 1e-6, 1e-7, 1e-6], [1e-6] * 3, [1e-5] * 3,
+                               [1.0] * 6])
+
+        def f(tt, yy):
+            d = np.empty(N_STATES)
+            rhs(yy, np.array([*valves(tt), omega]), p, c, g, d, q, out, work)
+            return d
+
+        sol = pump.radau(f, y0, t[-1], dt_out, 1e-6 if rtol is None else rtol, atol, solver.FD_STEPS, "the excavator")
+        y = sol.y.T
+        u = np.array([[*valves(tk), omega] for tk in sol.t])
+        meter_in = np.empty((sol.t.size, 3))
+        outs = np.empty((sol.t.size, N_OUT))
+        for i in range(sol.t.size):
+            rhs(y[i], u[i], p, c, g, dy, q, out, work)
+            meter_in[i] = q[pump.N_PUMP_FLOWS:]
+            outs[i] = out
+    else:
+        raise ValueError(f"excavator.simulate: method {method!r} is not 'rosw' or 'radau'")
+    return Run(t=t, y=dict(zip(STATE_NAMES, y.T)), meter_in=meter_in, out=outs, u=u)
 
 
 def cylinder_parameters(front: links.Front | None = None) -> np.ndarray:
