@@ -41,6 +41,13 @@ setups:
       - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=drive_train", -p, "plant_config:=\"{plant_config}\"", -p, "start_subscribers:=2"]
       - [controller_node, --ros-args, --params-file, "{config}/controller.yaml", -p, "bench_config:=drive_train/train.yaml", -p, "signals:=drive_train/signals.yaml", -p, "scenario:={scenario}", -p, "dither_amplitude_v:=0.0", -p, "sample_max_age_s:=0.0"]
       - [recorder, --ros-args, -p, "output:={bag}"]
+  excavator:
+    description: sim node of seed 000's excavator (LS pump, valve block, boom/arm/bucket) + an operator's 14 s of joystick strokes on the command topic (its open-loop identification scenario) + recorder (run 16 s)
+    start: {node: sim_node, line: "first step:"}
+    nodes:
+      - [sim_node, --ros-args, --params-file, "{config}/sim_node.yaml", -p, "plant:=excavator", -p, "plant_config:=\"{plant_config}\"", -p, "authorised_controller:=/hydraulics_open_loop", -p, "start_subscribers:=2"]
+      - [open_loop_node, --ros-args, -p, "plant:=excavator", -p, "duration_s:=14.0"]
+      - [recorder, --ros-args, -p, "output:={bag}"]
   espcs:
     description: sim node of the servo pump (seed 001) + its pressure controller (compound control) + recorder (run 13 s)
     start: {node: sim_node, line: "first step:"}

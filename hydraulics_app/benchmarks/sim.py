@@ -16,6 +16,8 @@ Measures, in one run on this machine:
   and the bench file's on, over its identification scenario;
 - the real-time factor of seed 002's drive train (issue 28), detailed and reduced, over
   its open-loop drive cycle, and its accuracy against Radau (no target yet);
+- the real-time factor of seed 000's whole excavator (issue 27) over the paper's Table 2
+  cycle (13 s) on its compiled solver (target 50x);
 - the speed ratio to ``scipy.integrate.solve_ivp`` (Radau) at equal accuracy, on
   the configured bench and with every model effect on: both are scored against
   Radau at rtol 1e-8; the cheapest Radau tolerance that is at least as accurate
@@ -138,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
 
     espcs_rtf(figures, 4.0 if args.quick else 12.0)
     drive_train_rtf(figures)
+    excavator_rtf(figures)
 
     # what each model effect adds to one call of the right-hand side, at the states of the
     # mixed run with every model effect on (where a real-time budget goes)
@@ -293,6 +296,21 @@ def drive_train_rtf(figures: dict[str, float]) -> None:
           f"({worst[1]})")
 
 
+def excavator_rtf(figures: dict[str, float]) -> None:
+    """Seed 000's excavator (issue 27): the pump, valve block and front through Table 2
+    (13 s) on the compiled Rosenbrock-W solver at 1 kHz output, best of ROUNDS runs
+    (~0.7 s each). Its accuracy against Radau: ``./hil bench excavator --reference``."""
+    from hydraulics_sim.plants.excavator import links, pump
+    from hydraulics_sim.plants.excavator import machine as mc
+
+    p, g, c = pump.parameters(), links.Front().vector(), mc.cylinder_parameters()
+    mc.simulate(p, c, g, t_end=0.01)   # compile / load the cache
+    wall = min(_best_time(lambda: mc.simulate(p, c, g), 1)[0] for _ in range(ROUNDS))
+    figures["rtf_excavator_table_2"] = round(13.0 / wall, 1)
+    print(f"\n{'excavator (seed 000)':<24}{'Table 2 duty cycle':<36}{13.0:>12.1f}{wall * 1e3:>10.1f}"
+          f"{13.0 / wall:>9.0f}")
+
+
 # the plant simulation's speed targets (issue 3; the servo pump's, issue 26):
 # (what, figure keys (the worst counts), target)
 TARGETS = (
@@ -304,12 +322,13 @@ TARGETS = (
     ("speed ratio to solve_ivp at equal accuracy", ("speedup_vs_solve_ivp_equal_accuracy",
                                                     "speedup_vs_solve_ivp_equal_accuracy_all_effects"), 40.0),
     ("servo pump (espcs) RTF, effects off and on", ("rtf_espcs_effects_off", "rtf_espcs_effects_on"), 500.0),
+    ("excavator RTF, Table 2 (issue 27)", ("rtf_excavator_table_2",), 50.0),
 )
 
 
 def targets(figures: dict[str, float]) -> list[tuple[str, float, float, bool]]:
     """Print the targets against this run's figures; ``(what, worst measured, target, met)``."""
-    print(f"\n{'target (issues 3, 26)':<46}{'worst here':>12}{'target':>9}  met")
+    print(f"\n{'target (issues 3, 26, 27)':<46}{'worst here':>12}{'target':>9}  met")
     rows = []
     for what, keys, target in TARGETS:
         worst = min(figures[k] for k in keys)

@@ -34,6 +34,7 @@ PLANTS: dict[str, str | type] = {
     "fixed_pump_line": "hydraulics_sim.plants.fixed_pump_line.plant:FixedPumpLine",
     "espcs": "hydraulics_sim.plants.espcs.plant:ESPCSPlant",
     "drive_train": "hydraulics_sim.plants.drive_train.plant:DriveTrainPlant",
+    "excavator": "hydraulics_sim.plants.excavator.plant:ExcavatorPlant",
 }
 
 

@@ -22,7 +22,7 @@ from hydraulics_sim.compiled import ALLOCATING, JIT
 from hydraulics_sim.plants.drive_train import model
 from hydraulics_sim.plants.drive_train.layout import N_STATES, TRAIN_AT, UNIT_1, UNIT_2
 from hydraulics_sim.plants.ep_bench import model as ep_bench
-from hydraulics_sim.plants.ep_bench.solver import _lu_factor
+from hydraulics_sim.plants.ep_bench.solver import _lu_factor, embedded_error
 
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 MAX_HALVINGS = 12
@@ -67,6 +67,29 @@ def _factor(jac, w, piv, h):
     _lu_factor(w, piv)
 
 
+@nb.njit(inline="always", **JIT)   # inlined in each plant's step: a call cost ~5 % of the excavator's
+def stage_one(y, f0, k1, ytmp, w, piv, h):
+    """ROS2's first stage: ``k1`` = (I - gamma h J)^-1 f(y) from ``w``'s factors
+    (:func:`_factor`), and ``ytmp`` = y + h k1, where the caller evaluates f for the second."""
+    n = y.shape[0]
+    for k in range(n):
+        k1[k] = f0[k]
+    _lu_solve(w, piv, k1)
+    for k in range(n):
+        ytmp[k] = y[k] + h * k1[k]
+
+
+@nb.njit(inline="always", **JIT)
+def stage_two(y, k1, k2, ftmp, err, w, piv, h, atol, rtol):
+    """ROS2's second stage from ``ftmp`` = f(y + h k1): ``k2``, then the new solution and
+    its error test (:func:`ep_bench.solver.embedded_error`: ``(too_large, small)``)."""
+    n = y.shape[0]
+    for k in range(n):
+        k2[k] = ftmp[k] - 2.0 * k1[k]
+    _lu_solve(w, piv, k2)
+    return embedded_error(y, k1, k2, err, h, atol, rtol)
+
+
 @nb.njit(**JIT)
 def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv):
     """Advance ``y`` in place from ``t`` to ``t + dt`` under the held input ``u``. Returns
@@ -91,25 +114,9 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv):
         if factored != h:
             _factor(jac, w, piv, h)
             factored = h
-        for k in range(n):
-            k1[k] = f0[k]
-        _lu_solve(w, piv, k1)
-        for k in range(n):
-            ytmp[k] = y[k] + h * k1[k]
+        stage_one(y, f0, k1, ytmp, w, piv, h)
         model.rhs(tt + h, ytmp, u, p, ftmp)
-        for k in range(n):
-            k2[k] = ftmp[k] - 2.0 * k1[k]
-        _lu_solve(w, piv, k2)
-        too_large = False
-        small = True
-        for k in range(n):
-            err[k] = y[k] + 1.5 * h * k1[k] + 0.5 * h * k2[k]
-            scale = atol[k] + rtol * max(abs(y[k]), abs(err[k]))
-            e = abs(0.5 * h * (k1[k] + k2[k]))
-            if not e <= scale:
-                too_large = True
-            if not e < 0.25 * scale:
-                small = False
+        too_large, small = stage_two(y, k1, k2, ftmp, err, w, piv, h, atol, rtol)
         if too_large and h > h_min:
             h_prop *= 0.5
             while h_prop >= h:

@@ -294,6 +294,26 @@ S_CS_REDUCED, S_C_REDUCED, S_RS_REDUCED, S_R_REDUCED = _groups(STAGE_COLOURS_RED
 
 
 @nb.njit(**INLINE)
+def embedded_error(y, k1, k2, err, h, atol, rtol):
+    """ROS2's new solution y + 1.5 h k1 + 0.5 h k2 into ``err``, and the error of its
+    embedded first-order one (y + h k1), 0.5 h (k1 + k2), against its scale
+    atol + rtol max(|y|, |y_new|) per state. Returns ``(too_large, small)``: too large (or
+    not finite) anywhere; below a quarter of it everywhere (the substep may double).
+    Compared, not divided (13 divisions per substep)."""
+    too_large = False
+    small = True
+    for k in range(y.shape[0]):
+        err[k] = y[k] + 1.5 * h * k1[k] + 0.5 * h * k2[k]
+        scale = atol[k] + rtol * max(abs(y[k]), abs(err[k]))
+        e = abs(0.5 * h * (k1[k] + k2[k]))
+        if not e <= scale:
+            too_large = True
+        if not e < 0.25 * scale:
+            small = False
+    return too_large, small
+
+
+@nb.njit(**INLINE)
 def _grouped_differences(t, y, u, p, f0, jac, ytmp, ftmp, column_start, columns, row_start, rows):
     """Forward differences of the columns with a colour, one rhs call per colour (columns
     of one colour share no row of the pattern; index lists from :func:`_groups`); the other
@@ -618,20 +638,7 @@ def step(t, y, u, p, dt, h_try, atol, rtol, work, jac, w, piv, refresh, factored
         for k in range(n):
             k2[k] = ftmp[k] - 2.0 * k1[k]
         _solve_stage(reduced, ws, ps, lead, rest, jac, gh, k2, scratch)
-        # error of the embedded first-order solution y + h k1: 0.5 h (k1 + k2), against
-        # its scale atol + rtol |y|: too large (or not finite) anywhere, or below a
-        # quarter of it everywhere (the substep may double). Compared, not divided
-        # (13 divisions per substep)
-        too_large = False
-        small = True
-        for k in range(n):
-            err[k] = y[k] + 1.5 * h * k1[k] + 0.5 * h * k2[k]
-            scale = atol[k] + rtol * max(abs(y[k]), abs(err[k]))
-            e = abs(0.5 * h * (k1[k] + k2[k]))
-            if not e <= scale:
-                too_large = True
-            if not e < 0.25 * scale:
-                small = False
+        too_large, small = embedded_error(y, k1, k2, err, h, atol, rtol)
         # A substep that runs into a limit stop is not refined further than dt/8: the
         # stop makes the right-hand side jump, so the error estimate would not shrink
         # with h and the step size would collapse towards the contact (Zeno).

@@ -11,9 +11,21 @@
   cylinders, their rods under imposed forces;
 - ``links.py``: the front as a planar three-link chain (Euler-Lagrange, gravity, the
   cylinders' lever arms from their attachment geometry, the soil on the bucket's tip);
-- ``machine.py``: all of it together, and the paper's Table 2 duty cycle.
+- ``machine.py``: all of it together, and the paper's Table 2 duty cycle;
+- ``solver.py``: the compiled Rosenbrock-W solver (the drive train's method), ~18x real
+  time on Table 2;
+- ``bench.py``: a bench file (``config/excavator/bench.yaml``) -> the model's arrays;
+- ``plant.py``: the step-by-step adapter the sim node and the virtual rig run: the three
+  section openings (an operator's joystick) and the enable in, twelve sensors out;
+- ``scenarios.py``: Table 2 as commands, and the open-loop identification strokes.
 
-Not yet (issue 27): a compiled fixed-step solver (the RTF target: Radau runs the 13 s
-cycle in about 35 s); the report with plots; the plant contract (config files, signal
-table, DBC, sim node, virtual rig); effects and diagnosis cases.
+Not yet (issue 27): the RTF target (50x); the effects (FC/PC friction are parameters,
+not switchable effects), the gap diagnosis and excavator cases in the blinded benchmark.
 """
+
+# the plant's config files (config/): its signal table, its CAN protocol, its default bench file
+SIGNALS = "excavator/signals.yaml"
+DBC = "excavator/rig.dbc"
+BENCH = "excavator/bench.yaml"
+# its identification scenario, (duration [s], dt [s], seed) -> (T, command_names) (open_loop_node)
+SCENARIO = "hydraulics_sim.plants.excavator.scenarios:identification"

@@ -49,8 +49,8 @@ N_GEOMETRY = 30
 
 
 @nb.njit(**JIT)
-def _rot(phi, x, y):
-    c, s = math.cos(phi), math.sin(phi)
+def _rot(c, s, x, y):
+    """(x, y) turned by the angle of cosine ``c`` and sine ``s``."""
     return c * x - s * y, s * x + c * y
 
 
@@ -61,20 +61,21 @@ def cylinders(q, g, lengths, dl):
     phi1 = q[0]
     phi2 = phi1 + q[1]
     phi3 = phi2 + q[2]
-    o2x, o2y = g[LINK_LENGTH] * math.cos(phi1), g[LINK_LENGTH] * math.sin(phi1)
-    o3x, o3y = o2x + g[LINK_LENGTH + 1] * math.cos(phi2), o2y + g[LINK_LENGTH + 1] * math.sin(phi2)
+    cos = (math.cos(phi1), math.cos(phi2), math.cos(phi3))
+    sin = (math.sin(phi1), math.sin(phi2), math.sin(phi3))
+    o2x, o2y = g[LINK_LENGTH] * cos[0], g[LINK_LENGTH] * sin[0]
+    o3x, o3y = o2x + g[LINK_LENGTH + 1] * cos[1], o2y + g[LINK_LENGTH + 1] * sin[1]
     origins_x = (0.0, o2x, o3x)
     origins_y = (0.0, o2y, o3y)
-    phis = (phi1, phi2, phi3)
     for k in range(3):
         # A on body k-1 (the world for the boom), B on body k; bodies indexed 0..2
         if k == 0:
             ax, ay = g[CYL_A], g[CYL_A + 1]
         else:
-            ax, ay = _rot(phis[k - 1], g[CYL_A + 2 * k], g[CYL_A + 2 * k + 1])
+            ax, ay = _rot(cos[k - 1], sin[k - 1], g[CYL_A + 2 * k], g[CYL_A + 2 * k + 1])
             ax += origins_x[k - 1]
             ay += origins_y[k - 1]
-        bx, by = _rot(phis[k], g[CYL_B + 2 * k], g[CYL_B + 2 * k + 1])
+        bx, by = _rot(cos[k], sin[k], g[CYL_B + 2 * k], g[CYL_B + 2 * k + 1])
         bx += origins_x[k]
         by += origins_y[k]
         dx, dy = bx - ax, by - ay
@@ -114,7 +115,11 @@ def accelerations(q, dq, tau, g, ddq, work):
     M, h and G as in the module docstring, solved by Gaussian elimination (3 x 3).
     ``work``: (5, 4) scratch (:func:`workspace`); rows 0-2 hold [M | rhs], rows 3-4 a
     centre of mass' Jacobian (x, y)."""
-    phi = (q[0], q[0] + q[1], q[0] + q[1] + q[2])
+    phi1 = q[0]
+    phi2 = phi1 + q[1]
+    phi3 = phi2 + q[2]
+    cos = (math.cos(phi1), math.cos(phi2), math.cos(phi3))   # once each: ~10 ns a call
+    sin = (math.sin(phi1), math.sin(phi2), math.sin(phi3))
     w = (dq[0], dq[0] + dq[1], dq[0] + dq[1] + dq[2])
     m = work
     for j in range(3):
@@ -129,7 +134,7 @@ def accelerations(q, dq, tau, g, ddq, work):
         ax = ay = 0.0
         for k in range(i + 1):
             r = g[COM + i] if k == i else g[LINK_LENGTH + k]
-            c, s = math.cos(phi[k]), math.sin(phi[k])
+            c, s = cos[k], sin[k]
             for j in range(k + 1):          # link k's angle phi_k moves with every joint j <= k
                 m[3, j] += -r * s
                 m[4, j] += r * c

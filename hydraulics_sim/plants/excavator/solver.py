@@ -29,13 +29,11 @@ Deterministic: the same inputs give bit-identical results.
 """
 from __future__ import annotations
 
-import math
-
 import numba as nb
 import numpy as np
 
 from hydraulics_sim.compiled import ALLOCATING, JIT
-from hydraulics_sim.plants.drive_train.solver import _factor, _lu_solve
+from hydraulics_sim.plants.drive_train.solver import _factor, stage_one, stage_two
 from hydraulics_sim.plants.excavator import machine, pump
 from hydraulics_sim.plants.excavator.machine import N_OUT, N_STATES
 
@@ -127,29 +125,16 @@ def step(y, u, p, c, g, dt, h_try, atol, rtol, steps, vectors, jac, w, piv, q, o
         if factored != h:
             _factor(jac, w, piv, h)
             factored = h
-        for k in range(n):
-            k1[k] = f0[k]
-        _lu_solve(w, piv, k1)
-        for k in range(n):
-            ytmp[k] = y[k] + h * k1[k]
+        stage_one(y, f0, k1, ytmp, w, piv, h)
         machine.rhs(ytmp, u, p, c, g, ftmp, q, out, work)
-        for k in range(n):
-            k2[k] = ftmp[k] - 2.0 * k1[k]
-        _lu_solve(w, piv, k2)
-        ratio = 0.0       # the largest scaled error (a NaN counts as infinite: rejected)
-        for k in range(n):
-            err[k] = y[k] + 1.5 * h * k1[k] + 0.5 * h * k2[k]
-            scale = atol[k] + rtol * max(abs(y[k]), abs(err[k]))
-            e = abs(0.5 * h * (k1[k] + k2[k])) / scale
-            if not e <= ratio:
-                ratio = e if e == e else math.inf
-        if ratio > 1.0 and h > h_min:
+        too_large, small = stage_two(y, k1, k2, ftmp, err, w, piv, h, atol, rtol)
+        if too_large and h > h_min:
             rejected += 1
             if not (fresh or renewed):   # first the Jacobian anew (a spool stuck or freed, a contact made), then a shorter step
                 jacobian_columns(y, u, p, c, g, f0, jac, ytmp, ftmp, q, out, work, steps, HOT)
                 renewed = True
                 fresh = True
-                age[0] = 1
+                age[0] = 1   # (the other columns kept 10 more steps: their states are smooth)
                 factored = -1.0
                 continue
             h_prop *= 0.5
@@ -162,7 +147,7 @@ def step(y, u, p, c, g, dt, h_try, atol, rtol, steps, vectors, jac, w, piv, q, o
         fresh = False
         remaining -= h
         substeps += 1
-        if ratio < 0.25 and h == h_prop:
+        if small and h == h_prop:
             h_prop = min(2.0 * h_prop, dt)
     return h_prop, substeps, rejected
 

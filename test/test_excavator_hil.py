@@ -1,0 +1,153 @@
+"""Seed 000's excavator as a plant (issue 27): its contract (bench file, signal table, DBC),
+its virtual rig on config/excavator/rig.dbc in the lockstep HIL loop commanded by an
+operator's joystick strokes (its open-loop identification scenario), the recording
+replayed through the plant, a command that is none, and the sim node commanded over the
+command topic in real time."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import cantools
+import numpy as np
+import pytest
+
+from hydraulics_can.lockstep_hil import run
+from hydraulics_can.protocol import RigProtocol
+from hydraulics_hil.paths import config_file, load_yaml
+from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.plants import make_plant, plant_files
+from hydraulics_sim.replay import replay
+
+from nodes import ROOT
+
+BENCH = "excavator/bench.yaml"
+COMMANDS = ("boom_valve", "arm_valve", "bucket_valve", "enable")
+
+
+def _scales() -> dict[str, float]:
+    db = cantools.database.load_file(str(config_file("excavator/rig.dbc")))
+    return {s.name: float(s.scale) for m in db.messages if m.name.startswith("RIG_SENSORS") for s in m.signals}
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return make_plant("excavator", load_yaml(BENCH))
+
+
+def test_a_lockstep_hil_recording_of_the_excavator_replays_within_half_a_dbc_step():
+    """The rig's twelve sensors go over CAN at the DBC's resolution, so the replay of the
+    commands the rig applied must meet every recorded sample within half a bit of its
+    signal, and a sample off in time is far outside it.
+
+    The rig's first sample is one step on from the rest it starts in (the virtual rig steps,
+    then sends), and the replay starts at the rest. The excavator's rest is not stationary
+    (at standby the FC's friction lets it hunt: 0.25 bit of the swash angle per step), so
+    the replay gets that step in front: one row under the safe command."""
+    bench = load_yaml(BENCH)
+    columns = run(bench, open_loop_s=6.0, seed=2)
+    assert columns["time"].size == 6000
+    assert np.all(columns["enable"][100:] == 1.0) and np.all(columns["enable"][:100] == 0.0)
+    for name in ("boom", "arm", "bucket"):   # the strokes move every cylinder
+        assert np.ptp(columns[f"{name}_rod_position"]) > 0.01, name   # 25 bits and more
+    assert np.nanmax(columns["pump_pressure"]) > 8.0e6 and np.nanmax(columns["ls_pressure"]) > 6.0e6
+    before = {k: np.concatenate([[v[0] - 1e-3 if k == "time" else (0.0 if k in COMMANDS else np.nan)], v])
+              for k, v in columns.items()}
+    simulated = {k: v[1:] for k, v in replay(before, bench).items()}
+    scales = _scales()
+    for name in make_plant("excavator", bench).sensor_names:
+        recorded = columns[name]
+        assert np.all(np.isfinite(recorded)), name
+        error = np.abs(simulated[name] - recorded)
+        assert error.max() <= 0.5 * scales[name] * (1 + 1e-6), (name, error.max() / scales[name])
+    for name in ("pump_pressure", "ls_pressure", "swash_angle"):
+        assert np.abs(simulated[name][1:] - columns[name][:-1]).max() > 10 * scales[name], name
+
+
+def test_the_excavators_protocol_carries_its_plant(plant):
+    """The plant's commands and sensors are the DBC's, every command is echoed, the safe
+    command closes every section and disables, and the bus at 1 kHz stays under 80 %."""
+    files = plant_files("excavator")
+    table = load_signal_table(files.signals)
+    protocol = RigProtocol(files.dbc, table)
+    assert set(plant.command_names) == set(table.names("command")) <= set(protocol.signal_of)
+    assert set(plant.sensor_names) == set(protocol.sensor_signal_names) - set(table.echoes())
+    assert set(table.echoes().values()) == set(plant.command_names)
+    rates = {m: 1000.0 for m in protocol.sensor_messages} | {"HOST_COMMAND": 1000.0, "RIG_STATUS": 100.0,
+                                                             "HOST_HEARTBEAT": 100.0}
+    assert protocol.bus_load(rates) < 0.8, protocol.bus_load(rates)
+    assert table.safe_command() == dict.fromkeys(COMMANDS, 0.0)
+    # every sensor inside its signal's range at rest (a chamber near vapour pressure included)
+    for name, value in zip(plant.sensor_names, plant.sensors()):
+        signal = table.by_name(name)
+        assert signal.minimum <= value <= signal.maximum, (name, value)
+
+
+@pytest.mark.parametrize("none", [np.nan, np.inf, "disabled"])
+def test_a_command_that_is_none_closes_every_section_and_the_front_holds(plant, none):
+    """After 1 s of boom up and arm in, a NaN, infinite or disabled command: no section
+    passes flow any more, so the LS line is vented (0), the pump falls to its standby
+    (the FC's margin over nothing, under 25 bar), and the rods stand (closed centre and
+    load-holding checks: what they move in 0.5 s is the leakage creep, under 0.5 mm)."""
+    plant.reset()
+    for _ in range(1000):
+        plant.step(np.array([0.8, 0.6, 0.0, 1.0]), 1e-3)
+    names = plant.sensor_names
+    moving = plant.sensors()
+    assert moving[names.index("ls_pressure")] > 3.0e6
+    command = np.array([0.8, 0.6, 0.0, 0.0]) if none == "disabled" else np.array([0.8, none, 0.0, 1.0])
+    for _ in range(100):
+        plant.step(command, 1e-3)
+    held = plant.sensors()
+    for _ in range(500):
+        plant.step(command, 1e-3)
+    after = plant.sensors()
+    assert after[names.index("ls_pressure")] == 0.0
+    assert after[names.index("pump_pressure")] < 25e5
+    for name in ("boom", "arm", "bucket"):
+        k = names.index(f"{name}_rod_position")
+        assert abs(after[k] - held[k]) < 0.5e-3, (name, after[k] - held[k])
+    assert np.all(np.isfinite(after))
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"shaft_speed": -10.0}, "shaft_speed must be > 0"),
+    ({"pump": {"no_such_slot": 1.0}}, "pump.no_such_slot is not a pump parameter"),
+    ({"pump": {"bulk_modulus": float("nan")}}, "pump.bulk_modulus: nan is not finite"),
+    ({"sections": {"stick": {"valve_area": 1e-5}}}, "sections.stick is not a section"),
+    ({"initial": {"boom": 1.5}}, "the boom cylinder's rod is at"),
+    ({"pump_design": {"pc_set": 5.0e7}}, "pump_design.pc_set"),
+    ({"enabled_effects": ["spool_friction"]}, "no registered effects"),
+    ({"wheels": 4}, "unknown key"),
+])
+def test_a_wrong_bench_file_is_refused_naming_the_key(change, message):
+    bench = {**load_yaml(BENCH), **change}
+    with pytest.raises(ValueError, match=message):
+        make_plant("excavator", bench)
+
+
+@pytest.mark.slow
+def test_the_sim_node_runs_the_excavator_on_joystick_commands_from_the_command_topic(tmp_path):
+    """``./hil launch excavator``: the sim node in real time, the open-loop node sending an
+    operator's joystick strokes on the command topic (authorised publisher), the recorder.
+    The bag holds the strokes as the sim node applied them (its echo) and a machine that
+    answers them: while the boom's section is open to raise, its rod extends, and while
+    it is open to lower, it retracts; the pump meets the LS demand with its margin."""
+    from hydraulics_hil.csvio import bag_to_table
+
+    bag = tmp_path / "bag"
+    done = subprocess.run([sys.executable, "-m", "hydraulics_app.launch", "excavator", "--bag", str(bag),
+                           "--duration", "16"], cwd=ROOT, capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "scenario finished after 14.0 s" in done.stdout, done.stdout
+    columns = bag_to_table(bag, signals="excavator/signals.yaml")
+    t = columns["time"]
+    assert t[-1] - t[0] > 14.0
+    applied = columns["applied_boom_valve"]
+    rod = columns["boom_rod_position"]
+    rate = np.gradient(rod, t)
+    assert np.count_nonzero(applied > 0.3) > 500 and np.count_nonzero(applied < -0.3) > 500
+    assert np.median(rate[applied > 0.3]) > 5e-3 and np.median(rate[applied < -0.3]) < -5e-3
+    flowing = columns["ls_pressure"] > 5e5
+    margin = columns["pump_pressure"][flowing] - columns["ls_pressure"][flowing]
+    assert 14e5 < np.median(margin) < 22e5, np.median(margin)
