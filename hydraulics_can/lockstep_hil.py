@@ -179,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.effects is not None:
             config["enabled_effects"] = [e for e in args.effects.split(",") if e]
         columns = run(config, args.scenario, open_loop_s=args.open_loop, seed=args.seed)
-        write_csv(columns, args.output)
+        write_csv(columns, args.output, plant_files(plant_of(config, args.plant_config)).signals)
     except (ConfigError, ValueError, KeyError, OSError, RuntimeError) as error:
         return fail("lockstep_hil", error)
     print(f"{args.output}: {columns['time'].size} samples of the lockstep HIL loop "

@@ -115,9 +115,12 @@ def bag_to_table(path: str | Path, partial: bool = False, damaged: list | None =
 def write_csv(columns: dict[str, np.ndarray], out: str | Path, signals: str = "ep_bench/signals.yaml") -> None:
     table = load_signal_table(signals)
     names = [n for n in columns if n != "time"]
+    # the header first: a column the table lacks raises before ``out`` is opened (an
+    # existing file is not truncated to nothing)
+    head = ["time [s]"] + [header(n, table.by_name(n).unit) for n in names]
     with open(out, "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
-        writer.writerow(["time [s]"] + [header(n, table.by_name(n).unit) for n in names])
+        writer.writerow(head)
         for i in range(columns["time"].size):
             writer.writerow([repr(float(columns["time"][i]))] + [repr(float(columns[n][i])) for n in names])
 

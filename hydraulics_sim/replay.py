@@ -23,14 +23,15 @@ from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.plants import Plant, make_plant, plant_files, plant_of
 
 
-def load_recording(path: str | Path) -> dict[str, np.ndarray]:
-    """Columns of a recording: a CSV from bag_to_csv, or a rosbag2 bag directory."""
+def load_recording(path: str | Path, signals: str = "ep_bench/signals.yaml") -> dict[str, np.ndarray]:
+    """Columns of a recording: a CSV from bag_to_csv, or a rosbag2 bag directory, read on
+    the signal table ``signals`` (the plant's)."""
     path = Path(path)
     if path.is_dir():
         from hydraulics_hil.csvio import bag_to_table
-        return bag_to_table(path)
+        return bag_to_table(path, signals=signals)
     from hydraulics_hil.csvio import read_csv
-    return read_csv(path)
+    return read_csv(path, signals)
 
 
 def plant_for(config: dict, effects: list[str] | None = None, dt: float = 1e-3,
@@ -101,9 +102,10 @@ def main(argv: list[str] | None = None) -> int:
     effects = None if args.effects is None else [e for e in args.effects.split(",") if e]
     try:
         config = load_yaml(args.plant_config)
-        recording = load_recording(args.recording)
+        signals = plant_files(plant_of(config, args.plant_config)).signals   # the plant's own table
+        recording = load_recording(args.recording, signals)
         simulated = replay(recording, config, effects, args.plant_config)
-        write_csv(simulated, args.output)
+        write_csv(simulated, args.output, signals)
     except (BagError, ConfigError, ValueError, KeyError, OSError) as error:
         return fail("replay", error)
     on = effects if effects is not None else config.get("enabled_effects") or []

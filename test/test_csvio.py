@@ -46,6 +46,13 @@ def test_write_then_read_is_exact_and_empty_cells_are_missing_samples(tmp_path):
     assert np.isnan(gap["pump_pressure"][1]) and gap["valve_voltage"][1] == 2.0
 
 
+
+def test_a_column_the_signal_table_lacks_leaves_an_existing_file_as_it_was(tmp_path):
+    out = write(tmp_path / "kept.csv", HEADER + "0,1,2\n")
+    with pytest.raises(KeyError, match="ls_pressure"):
+        write_csv({"time": np.zeros(2), "ls_pressure": np.ones(2)}, out)   # not an EP bench signal
+    assert out.read_text(encoding="utf-8") == HEADER + "0,1,2\n"
+
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_a_file_that_is_not_a_recording_is_named_with_its_fault(tmp_path, case):
     content, message = BAD[case]

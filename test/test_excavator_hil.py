@@ -151,3 +151,19 @@ def test_the_sim_node_runs_the_excavator_on_joystick_commands_from_the_command_t
     flowing = columns["ls_pressure"] > 5e5
     margin = columns["pump_pressure"][flowing] - columns["ls_pressure"][flowing]
     assert 14e5 < np.median(margin) < 22e5, np.median(margin)
+
+
+def test_the_lockstep_and_replay_commands_write_the_excavators_own_signals(tmp_path):
+    """``./hil run lockstep_hil`` and ``./hil run replay`` on the excavator's bench file read
+    and write its signal table (they wrote the EP bench's and refused every other plant's
+    columns, leaving an empty file)."""
+    from hydraulics_can.lockstep_hil import main as lockstep_main
+    from hydraulics_hil.csvio import read_csv
+    from hydraulics_sim.replay import main as replay_main
+
+    rig, sim = tmp_path / "rig.csv", tmp_path / "sim.csv"
+    assert lockstep_main([str(rig), "--plant-config", BENCH, "--open-loop", "1"]) == 0
+    assert replay_main([str(rig), str(sim), "--plant-config", BENCH]) == 0
+    recorded, replayed = read_csv(rig, "excavator/signals.yaml"), read_csv(sim, "excavator/signals.yaml")
+    assert recorded["time"].size == replayed["time"].size == 1000
+    assert set(make_plant("excavator", load_yaml(BENCH)).sensor_names) <= set(replayed)
