@@ -64,6 +64,20 @@ class Effect:
         return dict(reference), {}
 
 
+def registrar(registry: dict[str, type[Effect]], slots: Mapping[str, int], where: str):
+    """A class decorator that adds a model effect to ``registry`` under its name, once its
+    parameter and shape slots are all in ``slots`` (the plant's parameter names; ``where``
+    names their layout file in the error)."""
+    def register(cls: type[Effect]) -> type[Effect]:
+        if cls.kind == "model":
+            unknown = [k for k in (*cls.parameters, *cls.shape_slots) if k not in slots]
+            if unknown:
+                raise ValueError(f"effect {cls.name!r}: {unknown} are not model parameters ({where})")
+        registry[cls.name] = cls
+        return cls
+    return register
+
+
 def parse_effects(raw: Mapping, registry: Mapping[str, type[Effect]], source: str, plant: str,
                     effects: list[str] | None = None) -> tuple[dict[str, dict[str, float]], tuple[str, ...]]:
     """A bench file's ``effects`` (effect -> its parameters at scale 1) and the effects the

@@ -41,9 +41,10 @@ def test_a_lockstep_hil_recording_of_the_excavator_replays_within_half_a_dbc_ste
     signal, and a sample off in time is far outside it.
 
     The rig's first sample is one step on from the rest it starts in (the virtual rig steps,
-    then sends), and the replay starts at the rest. The excavator's rest is not stationary
-    (at standby the FC's friction lets it hunt: 0.25 bit of the swash angle per step), so
-    the replay gets that step in front: one row under the safe command."""
+    then sends), and the replay starts at the rest. The excavator's rest is not quite
+    stationary (the rods creep by their leakage, 0.01 bit a step; with the spools'
+    friction on the FC hunts at standby, 0.25 bit of the swash angle a step), so the
+    replay gets that step in front: one row under the safe command."""
     bench = load_yaml(BENCH)
     columns = run(bench, open_loop_s=6.0, seed=2)
     assert columns["time"].size == 6000
@@ -117,7 +118,10 @@ def test_a_command_that_is_none_closes_every_section_and_the_front_holds(plant, 
     ({"sections": {"stick": {"valve_area": 1e-5}}}, "sections.stick is not a section"),
     ({"initial": {"boom": 1.5}}, "the boom cylinder's rod is at"),
     ({"pump_design": {"pc_set": 5.0e7}}, "pump_design.pc_set"),
-    ({"enabled_effects": ["spool_friction"]}, "no registered effects"),
+    ({"enabled_effects": ["spool_friction"]}, "not effects of the excavator"),
+    ({"effects": {}, "enabled_effects": ["fc_friction"]}, r"enabled effects \['fc_friction'\] have no values"),
+    ({"pump": {"fc_static_friction": 2.0}}, "belongs to an effect: set it under effects"),
+    ({"effects": {"ls_line_delay": {"ls_line_time_constant": -0.01}}}, "must be finite and >= 0"),
     ({"wheels": 4}, "unknown key"),
 ])
 def test_a_wrong_bench_file_is_refused_naming_the_key(change, message):

@@ -15,4 +15,21 @@ initial:                       # rad: the front held at rest here (the paper's F
   boom: 0.349066               # 20 deg above the horizontal
   arm: -1.745329               # -100 deg against the boom
   bucket: -0.872665            # -50 deg against the arm
-enabled_effects: []            # none is registered for this plant yet (issue 27)
+# the unmodelled effects (hydraulics_sim/plants/excavator/effects.py) at their typical size;
+# a rig's are what the gap diagnosis looks for. Off unless named in enabled_effects.
+effects:
+  fc_friction:                 # the FC spool (6 mm): what the paper's Karnopp model carries
+    fc_static_friction: 1.0    # N, breakaway
+    fc_coulomb_friction: 0.6   # N, sliding
+  pc_friction:                 # the PC spool (4 mm)
+    pc_static_friction: 1.5    # N
+    pc_coulomb_friction: 1.0   # N
+  swash_friction:
+    swash_coulomb_friction: 150.0   # N on the 25 mm control piston (~3 bar of its pressure)
+  compensator_leakage:
+    compensator_leakage: 2.0e-12    # m^3/(s Pa): 0.5 l/min at 250 bar into the control chamber
+  entrained_air:
+    air_fraction: 0.005        # 0.5 % free air at atmospheric pressure
+  ls_line_delay:
+    ls_line_time_constant: 0.02     # s: a long LS hose with the shuttle network's orifices
+enabled_effects: []            # the nominal model (the paper's spool friction: fc_friction, pc_friction)

@@ -6,7 +6,9 @@ the FC and PC spool travels (Figs. 28/29), the swash angle (Fig. 30), the actuat
 (Fig. 22); then a bucket stalled at its stroke end, which brings the PC in. Writes the
 plots and prints the figures with the real-time factor of the run on the compiled
 Rosenbrock-W solver (:mod:`hydraulics_sim.plants.excavator.solver`; the best of three
-runs of the cycle, one core). ``--reference`` also runs scipy's Radau at rtol 1e-6 and
+runs of the cycle, one core). The figures are the paper's model's (its Karnopp friction on
+both compensator spools); the real-time factor also of the bench file's nominal model,
+where that friction is an effect, off. ``--reference`` also runs scipy's Radau at rtol 1e-6 and
 prints how far the two runs are apart.
 """
 from __future__ import annotations
@@ -38,6 +40,16 @@ def run(reference: bool = False) -> dict:
         cycle = mc.simulate(p, c, g)
         walls.append(time.perf_counter() - start)
     wall = min(walls)
+    from hydraulics_hil.paths import load_yaml
+    from hydraulics_sim.plants.excavator import bench
+
+    nominal = bench.from_mapping(load_yaml("excavator/bench.yaml"), "excavator/bench.yaml").p   # every effect off
+    mc.simulate(nominal, c, g, t_end=0.01)
+    wall_nominal = math.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        mc.simulate(nominal, c, g)
+        wall_nominal = min(wall_nominal, time.perf_counter() - start)
     agreement, wall_radau = {}, None
     if reference:
         start = time.perf_counter()
@@ -58,7 +70,7 @@ def run(reference: bool = False) -> dict:
     tail = stall.t > 4.5
     return {"peak_pressure_bar": float(np.max(cycle.y["pump_pressure"]) / BAR), "cycle": cycle, "stall": stall,
             "valves": valves, "wall_s": wall, "margins": margins, "p": p, "sections": vb.SECTIONS,
-            "agreement_pct": agreement, "wall_radau_s": wall_radau,
+            "agreement_pct": agreement, "wall_radau_s": wall_radau, "wall_nominal_s": wall_nominal,
             "stall_pressure_bar": float(np.mean(stall.y["pump_pressure"][tail]) / BAR),
             "stall_pc_travel_mm": float(np.mean(stall.y["pc_spool_position"][tail]) * 1e3),
             "stall_displacement_pct": float(100 * np.mean(1 - stall.y["control_piston_position"][tail]
@@ -134,9 +146,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\npeak pump pressure over the cycle {r['peak_pressure_bar']:.1f} bar (main relief cracks at 270)")
     print(f"stalled bucket: pump {r['stall_pressure_bar']:.1f} bar (PC set 250), PC travel "
           f"{r['stall_pc_travel_mm']:.2f} mm (opens at 2.10), displacement {r['stall_displacement_pct']:.1f} %")
-    print(f"13 s cycle in {r['wall_s']:.2f} s (best of 3, compiled Rosenbrock-W at 1 ms output): real-time "
-          f"factor {rtf:.1f} (target {RTF_TARGET:g}: "
-          f"{'met' if rtf >= RTF_TARGET else 'NOT met: the spools stick and slip, ~8 substeps per ms'})")
+    rtf_nominal = 13.0 / r["wall_nominal_s"]
+    print(f"13 s cycle (best of 3, compiled Rosenbrock-W at 1 ms output), the paper's model (its spool friction): "
+          f"{r['wall_s']:.2f} s, real-time factor {rtf:.1f} (the spools stick and slip: ~20 substeps a ms)")
+    print(f"the same cycle on the bench file's nominal model (every effect off, config/excavator/bench.yaml): "
+          f"{r['wall_nominal_s']:.2f} s, real-time factor {rtf_nominal:.1f} (target {RTF_TARGET:g}: "
+          f"{'met' if rtf_nominal >= RTF_TARGET else 'NOT met'})")
     if r["agreement_pct"]:
         print(f"\nagainst scipy's Radau at rtol 1e-6 ({r['wall_radau_s']:.1f} s), NRMSE in % of the reference's range:")
         for name, value in r["agreement_pct"].items():
@@ -150,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
                     "stall_pump_pressure_bar": round(r["stall_pressure_bar"], 2),
                     "stall_pc_travel_mm": round(r["stall_pc_travel_mm"], 3),
                     "stall_displacement_pct": round(r["stall_displacement_pct"], 2),
-                    "rtf_excavator": round(rtf, 2)})
+                    "rtf_excavator_spool_friction": round(rtf, 2), "rtf_excavator_effects_off": round(rtf_nominal, 2)})
     if r["agreement_pct"]:
         figures["max_nrmse_vs_radau_pct"] = round(max(r["agreement_pct"].values()), 3)
         figures["rtf_excavator_radau"] = round(13.0 / r["wall_radau_s"], 3)

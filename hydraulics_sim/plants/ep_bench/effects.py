@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 
-from hydraulics_sim.effect import Effect, Shape
+from hydraulics_sim.effect import Effect, Shape, registrar
 from hydraulics_sim.plants.ep_bench.layout import P
 from hydraulics_sim.sensors import BOX_MULLER_MIN_DRAWS, SENSOR_EFFECTS, standard_normal  # noqa: F401
 
@@ -26,15 +26,8 @@ __all__ = ["EFFECTS", "Effect", "Shape", "register_effect"]
 EFFECTS: dict[str, type[Effect]] = {}
 
 
-def register_effect(cls: type[Effect]) -> type[Effect]:
-    """Class decorator: add ``cls`` to :data:`EFFECTS` under ``cls.name``."""
-    if cls.kind == "model":
-        unknown = [k for k in (*cls.parameters, *cls.shape_slots) if k not in P]
-        if unknown:
-            raise ValueError(f"effect {cls.name!r}: {unknown} are not model parameters "
-                             f"(hydraulics_sim/plants/ep_bench/layout.py)")
-    EFFECTS[cls.name] = cls
-    return cls
+register_effect = registrar(EFFECTS, P, "hydraulics_sim/plants/ep_bench/layout.py")
+"""Class decorator: add ``cls`` to :data:`EFFECTS` under ``cls.name``."""
 
 
 def _ratio(a: float, b: float, default: float = 1.0) -> float:

@@ -14,8 +14,9 @@ Keys (SI units; every one optional but ``plant``):
   compensator drop);
 - ``initial``: the joint angles [rad] the machine starts held at (``boom``, ``arm``,
   ``bucket``; :func:`machine.hold_state`);
-- ``enabled_effects``: the unmodelled effects switched on (none is registered for this
-  plant yet: the list must be empty);
+- ``effects``: each unmodelled effect's parameters at scale 1 (:mod:`.effects`);
+  ``enabled_effects``: the ones the sim has on (every other one is off exactly, its
+  parameters at their neutral values, whatever ``pump`` or the model's defaults say);
 - ``sensor_effects``, ``sensor_seed``: as for every plant (:mod:`hydraulics_sim.sensors`).
 """
 from __future__ import annotations
@@ -26,11 +27,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hydraulics_sim.effect import parse_effects
 from hydraulics_sim.plants.excavator import links, machine, pump
 from hydraulics_sim.plants.excavator import valve_block as vb
+from hydraulics_sim.plants.excavator.effects import EFFECTS
 
 KEYS = {"plant", "description", "shaft_speed", "pump_design", "pump", "front", "sections", "initial",
-        "enabled_effects", "sensor_effects", "sensor_seed", "dt"}
+        "effects", "enabled_effects", "sensor_effects", "sensor_seed", "dt"}
+EFFECT_SLOTS = {k for cls in EFFECTS.values() for k in cls.parameters}
 
 
 @dataclass
@@ -42,6 +46,8 @@ class Excavator:
     g: np.ndarray          # the front's geometry (links.N_GEOMETRY)
     shaft_speed: float     # rad/s
     angles: tuple[float, float, float]   # rad: boom, arm, bucket at the start
+    enabled: tuple[str, ...] = ()        # the effects on
+    effect_settings: dict | None = None  # effect -> its parameters at scale 1 (the bench file's)
 
     def hold_state(self) -> np.ndarray:
         return machine.hold_state(self.p, self.c, self.g, angles=self.angles)
@@ -80,30 +86,41 @@ def _fields(cls, values: dict, where: str) -> dict:
     return out
 
 
-def from_mapping(config: dict, source: str = "plant_config") -> Excavator:
-    """The excavator of a bench file's contents.
+def from_mapping(config: dict, source: str = "plant_config", effects: list[str] | None = None) -> Excavator:
+    """The excavator of a bench file's contents; ``effects``: the effects on instead of
+    its ``enabled_effects``.
 
     Raises:
         ValueError: naming ``source`` and the key, for an unknown key, a value that is not a
-            finite number, a non-positive shaft speed, or an effect name (none is registered).
+            finite number, a non-positive shaft speed, an unknown effect or effect
+            parameter, an effect on without its values, or an effect's parameter set
+            under ``pump`` (its place is ``effects``).
     """
     if not isinstance(config, dict):
         raise ValueError(f"{source}: an excavator bench file is a mapping")
     unknown = sorted(set(config) - KEYS)
     if unknown:
         raise ValueError(f"{source}: unknown key(s) {unknown}; known: {sorted(KEYS)}")
-    effects = config.get("enabled_effects") or []
-    if effects:
-        raise ValueError(f"{source}: enabled_effects {list(effects)}: the excavator has no registered "
-                         "effects yet (issue 27)")
+    settings, enabled = parse_effects(config, EFFECTS, source, "excavator", effects)
+    missing = [e for e in enabled if e not in settings]
+    if missing:
+        raise ValueError(f"{source}: enabled effects {missing} have no values under effects")
     design = pump.PumpDesign(**_fields(pump.PumpDesign, _mapping(config, "pump_design", source),
                                        f"{source}: pump_design"))
     overrides = {}
     for name, value in _mapping(config, "pump", source).items():
         if name not in pump.P:
             raise ValueError(f"{source}: pump.{name} is not a pump parameter; known: {sorted(pump.P)}")
+        if name in EFFECT_SLOTS:
+            raise ValueError(f"{source}: pump.{name} belongs to an effect: set it under effects")
         overrides[name] = _number(value, f"{source}: pump.{name}")
     p = pump.parameters(design, **overrides)
+    for name, cls in EFFECTS.items():   # off exactly unless on, then at the file's values
+        for slot, neutral in cls.parameters.items():
+            p[pump.P[slot]] = settings[name].get(slot, neutral) if name in enabled else neutral
+        for slot, value in settings.get(name, {}).items():
+            if not (math.isfinite(value) and value >= 0.0):   # every one a magnitude
+                raise ValueError(f"{source}: effects: {name}: {slot} = {value!r} must be finite and >= 0")
     front = links.Front(**_fields(links.Front, _mapping(config, "front", source), f"{source}: front"))
     c = machine.cylinder_parameters(front)
     rows = {name: i for i, (name, _unit) in enumerate(vb.CYLINDER)}
@@ -138,4 +155,6 @@ def from_mapping(config: dict, source: str = "plant_config") -> Excavator:
         if not 0.0 <= rod <= c[k, vb.STROKE]:
             raise ValueError(f"{source}: initial: at these angles the {name} cylinder's rod is at {rod:.3f} m, "
                              f"outside its stroke 0..{c[k, vb.STROKE]:.3f} m")
-    return Excavator(p=p, c=c, g=g, shaft_speed=speed, angles=angles)
+    return Excavator(p=p, c=c, g=g, shaft_speed=speed, angles=angles, enabled=tuple(enabled),
+                     effect_settings=settings)
+

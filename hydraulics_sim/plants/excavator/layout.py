@@ -73,6 +73,13 @@ PARAMETERS = (
     ("flow_force_angle", "rad"),        # 69 degrees (5)
     ("stick_velocity", "m/s"),          # the regularised sign of the friction (Karnopp's band)
     ("stop_stiffness", "N/m"), ("stop_damping", "N*s/m"),
+    # unmodelled effects beyond the paper's model (effects.py; each 0 is off exactly, the
+    # FC's and PC's static and Coulomb friction above are effects too)
+    ("swash_coulomb_friction", "N"),    # on the control piston: the swash plate's bearings and slippers
+    ("compensator_leakage", "m^3/(s*Pa)"),   # worn FC/PC lands: laminar, the outlet into the control chamber
+    ("air_fraction", "1"),              # entrained air's volume fraction at atmospheric pressure
+    ("air_polytropic_index", "1"),      # its compression's n (1 isothermal .. 1.4 adiabatic)
+    ("ls_line_time_constant", "s"),     # the LS line from the shuttle network to the FC as a first-order lag
 )
 N_PARAMS = len(PARAMETERS)
 P = {name: i for i, (name, _unit) in enumerate(PARAMETERS)}

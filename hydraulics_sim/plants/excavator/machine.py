@@ -3,7 +3,10 @@ compensated sections (``valve_block.section_flows``), the three cylinders and th
 three links (``links``), with gravity and the soil; the Table 2 duty cycle.
 
 State layout: the pump's 9 states, the joint angles q (3) [rad], their rates (3) [rad/s],
-the piston-side pressures p_A (3) [Pa] and the rod-side p_B (3) [Pa]. Each cylinder's rod
+the piston-side pressures p_A (3) [Pa] and the rod-side p_B (3) [Pa], and the LS pressure
+at the FC [Pa] (the ``ls_line_delay`` effect: the line from the shuttle network as a
+first-order lag, dp/dt = (p_shuttle - p) / tau; with tau = 0 the FC sees the shuttle's
+pressure itself and this state rests). Each cylinder's rod
 position is l_k(q) minus its retracted length (``links.cylinders``), its speed
 (dl_k/dq) q'; its force p_A A_A - p_B A_B - b l_k' (plus the stroke's end contacts)
 drives the joints through (dl/dq)^T (virtual work). Inputs: the three valve commands
@@ -22,10 +25,11 @@ from hydraulics_sim.plants.excavator import links, pump
 from hydraulics_sim.plants.excavator import valve_block as vb
 from hydraulics_sim.plants.excavator.layout import N_STATES as N_PUMP
 
-Q0, DQ0, PA0, PB0 = N_PUMP, N_PUMP + 3, N_PUMP + 6, N_PUMP + 9
-N_STATES = N_PUMP + 12
+Q0, DQ0, PA0, PB0, LS0 = N_PUMP, N_PUMP + 3, N_PUMP + 6, N_PUMP + 9, N_PUMP + 12
+N_STATES = N_PUMP + 13
 STATE_NAMES = tuple(name for name, _unit in pump.STATES) + tuple(
-    f"{part}_{s}" for part in ("angle", "rate", "piston_pressure", "rod_pressure") for s in vb.SECTIONS)
+    f"{part}_{s}" for part in ("angle", "rate", "piston_pressure", "rod_pressure") for s in vb.SECTIONS) + (
+    "fc_ls_pressure",)
 U_OMEGA = 3
 N_INPUTS = 4
 OUT_LS, OUT_FORCE, OUT_ROD, OUT_SOIL = 0, 1, 4, 7   # what ``rhs`` writes into ``out``
@@ -77,8 +81,13 @@ def rhs(y, u, p, c, g, dy, q, out, work):
     for j in range(3):
         dy[Q0 + j] = y[DQ0 + j]
         dy[DQ0 + j] = ddq[j]
-    pump.pump_part(y, p_ls, q_load, p, dy, q)
     out[OUT_LS] = p_ls
+    if p[pump.TAU_LS] > 0.0:   # the ls_line_delay effect: the FC sees the line's end
+        dy[LS0] = (p_ls - y[LS0]) / p[pump.TAU_LS]
+        p_ls = y[LS0]
+    else:
+        dy[LS0] = 0.0
+    pump.pump_part(y, p_ls, q_load, p, dy, q)
 
 
 def duty_cycle(t: float) -> tuple[float, float, float]:
@@ -164,7 +173,7 @@ def simulate(p, c, g, t_end: float = 13.0, y0: np.ndarray | None = None, valves=
         outs = np.vstack([out, outs])
     elif method == "radau":
         atol = np.concatenate([[1.0, 1.0, 1.0, 1e-7, 1e-6, 1e-7, 1e-6, 1e-7, 1e-6], [1e-6] * 3, [1e-5] * 3,
-                               [1.0] * 6])
+                               [1.0] * 7])
 
         def f(tt, yy):
             d = np.empty(N_STATES)

@@ -75,6 +75,8 @@ PC_FS, PC_FC, PC_VS, PC_CV = (P["pc_static_friction"], P["pc_coulomb_friction"],
                               P["pc_viscous_friction"])
 THETA, V_STICK, K_END, C_END = P["flow_force_angle"], P["stick_velocity"], P["stop_stiffness"], P["stop_damping"]
 RELIEF_CRACK, RELIEF_GRADIENT = P["relief_crack_pressure"], P["relief_gradient"]
+SWASH_FC, LEAK_COMP, AIR, AIR_N, TAU_LS = (P["swash_coulomb_friction"], P["compensator_leakage"], P["air_fraction"],
+                                          P["air_polytropic_index"], P["ls_line_time_constant"])
 
 U_AREA, U_PL, U_OMEGA = 0, 1, 2
 N_PUMP_FLOWS = 9   # the pump's own flows in ``q`` (see ``pump_flows``); a load's come after
@@ -90,6 +92,22 @@ def orifice(area, dp, p):
     d_h = math.sqrt(4.0 * area / math.pi)
     cd = p[CD] * math.tanh(2.0 * d_h * speed / p[NU] / p[LAMBDA_CRIT])
     return math.copysign(cd * area * speed, dp)
+
+
+@nb.njit(**JIT)
+def bulk_modulus(pressure, p):
+    """The oil's bulk modulus [Pa] at gauge ``pressure`` [Pa] in (1): beta, or with entrained
+    air (the ``entrained_air`` effect) the mixture law of Merritt, Hydraulic Control
+    Systems, sec. 2.5: air volume fraction x at atmospheric p0, polytropic index n,
+    beta_e = beta (1 + x (p0/p)^(1/n)) / (1 + x (p0/p)^(1/n) beta / (n p)), p absolute.
+    ``air_fraction = 0``: beta exactly."""
+    beta = p[BETA]
+    x = p[AIR]
+    if x <= 0.0:
+        return beta
+    p_abs = max(pressure + 1.0e5, 1.0e4)
+    r = x * (1.0e5 / p_abs) ** (1.0 / p[AIR_N])
+    return beta * (1.0 + r) / (1.0 + r * beta / (p[AIR_N] * p_abs))
 
 
 @nb.njit(**JIT)
@@ -175,12 +193,17 @@ def pump_part(y, p_ls, q_load, p, dy, q):
     x_f, v_f = y[Y_XF], y[Y_VF]
     x_p, v_p = y[Y_XP], y[Y_VP]
     # (1) for the three volumes
-    dy[Y_PS] = p[BETA] / p[V_PUMP] * (q[0] - q[1] - q[2] - q[4] - q[6] - q[8] - q_load)
-    dy[Y_PF] = p[BETA] / p[FC_V] * (q[2] + q[4] - q[3] - q[5])
+    # the compensator_leakage effect: worn lands pass oil from the outlet into the control chamber
+    leak = p[LEAK_COMP] * (p_s - p_c)
+    dy[Y_PS] = bulk_modulus(p_s, p) / p[V_PUMP] * (q[0] - q[1] - q[2] - q[4] - q[6] - q[8] - q_load - leak)
+    dy[Y_PF] = bulk_modulus(p_f, p) / p[FC_V] * (q[2] + q[4] - q[3] - q[5])
     v_ctrl = p[V_C0] + p[A_C] * x_c
-    dy[Y_PC] = p[BETA] / v_ctrl * (q[5] + q[6] - q[7] - p[A_C] * v_c)
-    # (4) the control piston against the grey-box balance (6)/(7)
+    dy[Y_PC] = bulk_modulus(p_c, p) / v_ctrl * (q[5] + q[6] - q[7] + leak - p[A_C] * v_c)
+    # (4) the control piston against the grey-box balance (6)/(7); the swash_friction
+    # effect: Coulomb friction of the plate's bearings and slippers, on the piston
     f = p[A_C] * (p_c - balance(x_c, p_s, p)) - p[C_C] * v_c + end_stops(x_c, v_c, 0.0, p[X_C_MAX], p)
+    if p[SWASH_FC] > 0.0:
+        f -= p[SWASH_FC] * math.tanh(v_c / p[V_STICK])
     dy[Y_XC] = v_c
     dy[Y_VC] = f / p[M_C]
     # (4) the FC spool: pump pressure on chamber A against the LS pressure on chamber D and
@@ -276,6 +299,9 @@ def parameters(design: PumpDesign | None = None, **override: float) -> np.ndarra
         "pc_viscous_friction": 5.0,
         "flow_force_angle": math.radians(69.0), "stick_velocity": 1e-4,
         "stop_stiffness": 1.0e7, "stop_damping": 2.0e3,
+        # the effects beyond the paper: off (effects.py; a bench file switches them on)
+        "swash_coulomb_friction": 0.0, "compensator_leakage": 0.0, "air_fraction": 0.0,
+        "air_polytropic_index": 1.0, "ls_line_time_constant": 0.0,
     }
     unknown = set(override) - set(values)
     if unknown:

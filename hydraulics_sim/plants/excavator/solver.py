@@ -48,8 +48,8 @@ DEFAULT_RTOL = 1.0e-3
 # position, 0.1 mm/s in its velocity (the spools stick and slip: 1 um/s took 3x the
 # substeps for 0.1 % of range in the pressures), 1 urad and 10 urad/s in a joint
 DEFAULT_ATOL = np.concatenate([[1e2, 1e2, 1e2, 1e-8, 1e-4, 1e-8, 1e-4, 1e-8, 1e-4],
-                               [1e-6] * 3, [1e-5] * 3, [1e2] * 6])
-FD_STEPS = np.concatenate([pump.FD_STEPS, [1e-6] * 3, [1e-5] * 3, [1e3] * 6])
+                               [1e-6] * 3, [1e-5] * 3, [1e2] * 7])
+FD_STEPS = np.concatenate([pump.FD_STEPS, [1e-6] * 3, [1e-5] * 3, [1e3] * 7])
 N_FLOWS = pump.N_PUMP_FLOWS + 3
 
 

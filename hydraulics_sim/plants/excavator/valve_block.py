@@ -84,8 +84,8 @@ def chamber_bulk_modulus(pressure, p):
     out: a chamber that an overrunning load empties faster than oil comes in stays above
     vacuum (with beta constant the arm's piston side fell to -14 bar gauge)."""
     if pressure >= p[pump.P_T]:
-        return p[pump.BETA]
-    return p[pump.BETA] * max(1e-3, (pressure - VAPOUR_PRESSURE) / (p[pump.P_T] - VAPOUR_PRESSURE))
+        return pump.bulk_modulus(pressure, p)   # (entrained air, when that effect is on)
+    return pump.bulk_modulus(p[pump.P_T], p) * max(1e-3, (pressure - VAPOUR_PRESSURE) / (p[pump.P_T] - VAPOUR_PRESSURE))
 
 
 @nb.njit(**JIT)
