@@ -59,7 +59,8 @@ VARIANT_TYPES = HIDDEN_TYPES + ("sensor_delay",)   # sensor_delay: one channel l
 VARIANT_DELAY_CHANNELS = ("pump_pressure", "control_pressure", "swash_angle", "drive_torque")
 # another plant's channels a hidden sensor_delay may hit (its variant rig's)
 PLANT_DELAY_CHANNELS = {"espcs": ("cylinder_pressure_1", "pump_pressure_a", "motor_speed", "cylinder_position"),
-                        "fixed_pump_line": ("pump_pressure", "drive_speed")}
+                        "fixed_pump_line": ("pump_pressure", "drive_speed"),
+                        "excavator": ("pump_pressure", "ls_pressure", "boom_pressure_a", "swash_angle")}
 CHANNEL_LATENCY_S = (0.0, 1.0e-3)     # every channel's own latency (anti-alias filter, frame slot)
 HIDDEN_DELAY_S = (3.0e-3, 8.0e-3)
 # transducer noise through its anti-alias filter (a first-order low pass at 50-500 Hz), of

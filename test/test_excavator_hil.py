@@ -171,3 +171,55 @@ def test_the_lockstep_and_replay_commands_write_the_excavators_own_signals(tmp_p
     recorded, replayed = read_csv(rig, "excavator/signals.yaml"), read_csv(sim, "excavator/signals.yaml")
     assert recorded["time"].size == replayed["time"].size == 1000
     assert set(make_plant("excavator", load_yaml(BENCH)).sensor_names) <= set(replayed)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("effect", ["ls_line_delay", None])
+def test_a_hidden_ls_line_delay_is_named_from_a_lockstep_hil_recording(tmp_path, effect):
+    """A lockstep HIL recording over the DBC (9 s of joystick strokes) of a rig whose LS
+    line lags (tau 20 ms) where the bench file's does not: the gap diagnosis, among the
+    plant's effects that need no spool friction (the frictions' stick-slip makes their
+    replays ~3x slower: with every candidate, a 12 s recording took 14 min beside a CI
+    run), names the lag at its size and the held-out gap shrinks by more than 80 %; the
+    rig as the bench file reads "no gap". The rig is the project's own model (the inverse
+    crime): this checks the excavator's diagnosis contract (replay, parameter vector,
+    initial state, alignment on a rod), not the diagnosis on a foreign rig. Measured:
+    tau 0.02048 s, 1.847 -> 0.169 % (91 %); no effect: 0.010 %, no gap (~2.5 min and 50 s)."""
+    from hydraulics_hil.csvio import write_csv
+    from hydraulics_sim.diagnosis import diagnose
+
+    rig = load_yaml(BENCH)
+    rig["enabled_effects"] = [effect] if effect else []
+    columns = run(rig, open_loop_s=9.0, seed=3)
+    write_csv(columns, tmp_path / "rig.csv", "excavator/signals.yaml")
+    result = diagnose(tmp_path / "rig.csv", BENCH, progress=False,
+                      candidates=["ls_line_delay", "compensator_leakage", "swash_friction", "entrained_air"])
+    if effect is None:
+        assert result.outcome["verdict"] == "no_gap", result.headline()
+        return
+    assert result.outcome["named"] == ["ls_line_delay"], result.headline()
+    assert result.how_far["shrink_pct"] > 80.0, result.how_far
+    scale = next(r for r in result.ranking if r["candidate"] == "ls_line_delay")["scale"]
+    assert scale == pytest.approx(1.0, rel=0.2), result.ranking[:3]
+
+
+def test_the_diagnosis_replays_a_parameter_set_as_the_plant_runs_it(plant):
+    """The gap diagnosis's batch replay (its parameter vector, the compiled solver in
+    parallel) gives the plant's sensors step by step, bit for bit, for every set of a
+    batch; a set with another bulk modulus gives others."""
+    from hydraulics_sim.diagnosis.model import model_for
+
+    model = model_for(load_yaml(BENCH), BENCH)
+    commands = np.array([[0.6, -0.4, 0.3, 1.0]] * 400 + [[0.0, 0.5, -0.8, 1.0]] * 400)
+    plant.reset()
+    expected = []
+    for row in commands:
+        plant.step(row, 1e-3)
+        expected.append(plant.sensors())
+    params = np.tile(model.parameter_vector(), (3, 1))
+    params[2, model.parameter_index["bulk_modulus"]] *= 0.8
+    out = np.empty((3, len(commands), model.out_width))
+    model.simulate_into(np.tile(plant.rest, (3, 1)), commands, params, 1e-3, out)
+    np.testing.assert_array_equal(out[0], np.array(expected))
+    np.testing.assert_array_equal(out[1], out[0])
+    assert np.abs(out[2] - out[0]).max() > 1e3

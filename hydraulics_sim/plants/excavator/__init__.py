@@ -17,10 +17,14 @@
 - ``bench.py``: a bench file (``config/excavator/bench.yaml``) -> the model's arrays;
 - ``plant.py``: the step-by-step adapter the sim node and the virtual rig run: the three
   section openings (an operator's joystick) and the enable in, twelve sensors out;
-- ``scenarios.py``: Table 2 as commands, and the open-loop identification strokes.
+- ``scenarios.py``: Table 2 as commands, and the open-loop identification strokes;
+- ``effects.py``: the unmodelled effects (the FC's and PC's friction, swash friction,
+  compensator leakage, entrained air, the LS line's lag), each off exactly at neutral;
+- ``diagnosis.py``: the plant as the gap diagnosis sees it.
 
-Not yet (issue 27): the RTF target (50x); the effects (FC/PC friction are parameters,
-not switchable effects), the gap diagnosis and excavator cases in the blinded benchmark.
+Not yet (issue 27): excavator cases scored in the blinded benchmark (its own rig works
+through ``./hil bench diagnosis --plant excavator``, ~14 min a 12 s case), a variant rig
+for it, and a controller.
 """
 
 # the plant's config files (config/): its signal table, its CAN protocol, its default bench file
@@ -29,3 +33,5 @@ DBC = "excavator/rig.dbc"
 BENCH = "excavator/bench.yaml"
 # its identification scenario, (duration [s], dt [s], seed) -> (T, command_names) (open_loop_node)
 SCENARIO = "hydraulics_sim.plants.excavator.scenarios:identification"
+# its gap diagnosis (hydraulics_sim.diagnosis.model.DiagnosisModel)
+DIAGNOSIS = "hydraulics_sim.plants.excavator.diagnosis:ExcavatorDiagnosis"

@@ -90,6 +90,27 @@ def rhs(y, u, p, c, g, dy, q, out, work):
     pump.pump_part(y, p_ls, q_load, p, dy, q)
 
 
+SENSORS = ("pump_pressure", "ls_pressure", "swash_angle",
+           *(f"{s}_pressure_{side}" for s in vb.SECTIONS for side in ("a", "b")),
+           *(f"{s}_rod_position" for s in vb.SECTIONS))
+
+
+@nb.njit(**JIT)
+def sensor_values(y, out, p, values):
+    """:data:`SENSORS` into ``values`` from the state ``y`` and :func:`rhs`'s outputs
+    ``out``: the pump and LS pressures [Pa], the swash angle [rad] (the ideal pump's law:
+    tan(alpha) proportional to the displacement), each cylinder's chamber pressures [Pa]
+    and its rod position [m]."""
+    values[0] = y[pump.Y_PS]
+    values[1] = out[OUT_LS]
+    fraction = min(max(1.0 - y[pump.Y_XC] / p[pump.X_C_MAX], 0.0), 1.0)
+    values[2] = math.atan(fraction * math.tan(p[pump.ALPHA_MAX]))
+    for k in range(3):
+        values[3 + 2 * k] = y[PA0 + k]
+        values[4 + 2 * k] = y[PB0 + k]
+        values[9 + k] = out[OUT_ROD + k]
+
+
 def duty_cycle(t: float) -> tuple[float, float, float]:
     """The paper's Table 2: the boom, arm and bucket valve openings (fractions, + extend,
     - retract) at time ``t`` [s] of the 13 s cycle."""

@@ -9,8 +9,6 @@ pressures and the rod position of each cylinder.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from hydraulics_sim.plants.excavator import machine, pump, solver
@@ -18,24 +16,10 @@ from hydraulics_sim.plants.excavator import valve_block as vb
 from hydraulics_sim.plants.excavator.bench import Excavator, from_mapping
 
 COMMANDS = ("boom_valve", "arm_valve", "bucket_valve", "enable")
-SENSORS = ("pump_pressure", "ls_pressure", "swash_angle",
-           *(f"{s}_pressure_{side}" for s in vb.SECTIONS for side in ("a", "b")),
-           *(f"{s}_rod_position" for s in vb.SECTIONS))
+SENSORS = machine.SENSORS
 # 2 s at 1 ms under the safe command from the held start: the pump settles at standby and
 # the chambers at the pressures that hold the front (the rods creep by leakage only)
 SETTLE_STEPS = 2000
-
-
-def sensor_values(y: np.ndarray, out: np.ndarray, p: np.ndarray, values: np.ndarray) -> None:
-    """:data:`SENSORS` from the state ``y`` and :func:`machine.rhs`'s outputs ``out``."""
-    values[0] = y[pump.Y_PS]
-    values[1] = out[machine.OUT_LS]
-    fraction = min(max(1.0 - y[pump.Y_XC] / p[pump.X_C_MAX], 0.0), 1.0)
-    values[2] = math.atan(fraction * math.tan(p[pump.ALPHA_MAX]))   # the ideal pump's linear law
-    for k in range(vb.N_SECTIONS):
-        values[3 + 2 * k] = y[machine.PA0 + k]
-        values[4 + 2 * k] = y[machine.PB0 + k]
-        values[9 + k] = out[machine.OUT_ROD + k]
 
 
 class ExcavatorPlant:
@@ -81,7 +65,7 @@ class ExcavatorPlant:
     def _outputs(self) -> None:
         m = self.machine
         machine.rhs(self.y, self._u, m.p, m.c, m.g, self._dy, self.work.q, self.work.out, self.work.model)
-        sensor_values(self.y, self.work.out, m.p, self._values)
+        machine.sensor_values(self.y, self.work.out, m.p, self._values)
 
     def step(self, command: np.ndarray, dt: float) -> None:
         command = np.asarray(command, dtype=float)

@@ -34,7 +34,8 @@ import numpy as np
 
 from hydraulics_sim.compiled import ALLOCATING, JIT
 from hydraulics_sim.plants.drive_train.solver import _factor, stage_one, stage_two
-from hydraulics_sim.plants.excavator import machine, pump
+from hydraulics_sim.plants.excavator import links, machine, pump
+from hydraulics_sim.plants.excavator import valve_block as vb
 from hydraulics_sim.plants.excavator.machine import N_OUT, N_STATES
 
 MAX_HALVINGS = 14
@@ -153,6 +154,16 @@ def step(y, u, p, c, g, dt, h_try, atol, rtol, steps, vectors, jac, w, piv, q, o
 
 
 @nb.njit(**ALLOCATING)
+def scratch():
+    """What :func:`step` works in: ``(vectors (6, n): f0 k1 k2 ytmp ftmp err, jac, w, piv,
+    q (flows), out (machine.rhs's outputs), work (machine.workspace's), dy, age)``."""
+    return (np.zeros((6, N_STATES)), np.empty((N_STATES, N_STATES)), np.empty((N_STATES, N_STATES)),
+            np.empty(N_STATES, dtype=np.int64), np.zeros(N_FLOWS), np.zeros(N_OUT),
+            (np.empty((3, 3)), np.empty((3, 3)), np.empty((5, 4))), np.empty(N_STATES),
+            np.full(1, -1, dtype=np.int64))
+
+
+@nb.njit(**ALLOCATING)
 def simulate(y0, inputs, p, c, g, dt, atol, rtol, steps, out_y, out_flows, out):
     """Run ``inputs`` (T, machine.N_INPUTS) from ``y0``, one output step of ``dt`` per row:
     the states to ``out_y`` (T, n), the flows to ``out_flows`` (T, N_FLOWS) and
@@ -162,15 +173,7 @@ def simulate(y0, inputs, p, c, g, dt, atol, rtol, steps, out_y, out_flows, out):
             or out_flows.shape[0] != inputs.shape[0]:
         raise ValueError("excavator.solver.simulate: y0 (n,), out_y (T, n), out_flows (T, N_FLOWS), out (T, N_OUT)")
     y = y0.copy()
-    vectors = np.zeros((6, N_STATES))
-    jac = np.empty((N_STATES, N_STATES))
-    w = np.empty((N_STATES, N_STATES))
-    piv = np.empty(N_STATES, dtype=np.int64)
-    q = np.zeros(N_FLOWS)
-    o = np.zeros(N_OUT)
-    work = (np.empty((3, 3)), np.empty((3, 3)), np.empty((5, 4)))
-    dy = np.empty(N_STATES)
-    age = np.full(1, -1, dtype=np.int64)
+    vectors, jac, w, piv, q, o, work, dy, age = scratch()
     h = dt
     substeps = 0
     rejected = 0
@@ -183,6 +186,48 @@ def simulate(y0, inputs, p, c, g, dt, atol, rtol, steps, out_y, out_flows, out):
         out_flows[k] = q
         out[k] = o
     return substeps, rejected
+
+
+# a flat parameter vector of the machine (one row per set in simulate_batch): the pump's
+# (layout.PARAMETERS), the sections' (3 x valve_block.CYLINDER), the front's
+# (links.N_GEOMETRY), the shaft speed [rad/s]
+N_P = pump.N_PARAMS
+N_C = 3 * vb.N_CYL
+N_G = links.N_GEOMETRY
+N_FLAT = N_P + N_C + N_G + 1
+
+
+def flat(p: np.ndarray, c: np.ndarray, g: np.ndarray, shaft_speed: float) -> np.ndarray:
+    return np.concatenate([p, c.ravel(), g, [shaft_speed]])
+
+
+@nb.njit(parallel=True, **ALLOCATING)
+def simulate_batch(y0, commands, params, dt, atol, rtol, steps, out):
+    """Parameter sets ``params`` (B, N_FLAT) under the plant's commands ``commands`` (T, 4:
+    the three openings and the enable, ``plant.COMMANDS``; disabled: every section
+    closed) from ``y0`` (B, n), in parallel over the batch: :func:`machine.sensor_values`
+    after each step into ``out`` (B, T, >= 12)."""
+    for b in nb.prange(params.shape[0]):
+        p = params[b, :N_P].copy()
+        c = params[b, N_P:N_P + N_C].copy().reshape((3, vb.N_CYL))
+        g = params[b, N_P + N_C:N_P + N_C + N_G].copy()
+        y = y0[b].copy()
+        vectors, jac, w, piv, q, o, work, dy, age = scratch()
+        u = np.zeros(machine.N_INPUTS)
+        u[machine.U_OMEGA] = params[b, N_FLAT - 1]
+        values = np.empty(12)
+        h = dt
+        for k in range(commands.shape[0]):
+            on = commands[k, 3] >= 0.5
+            for j in range(3):
+                x = commands[k, j]
+                u[j] = min(max(x, -1.0), 1.0) if on and x == x else 0.0
+            h, _s, _r = step(y, u, p, c, g, dt, max(h, dt / 64), atol, rtol, steps, vectors, jac, w, piv, q, o,
+                             work, age)
+            machine.rhs(y, u, p, c, g, dy, q, o, work)
+            machine.sensor_values(y, o, p, values)
+            for j in range(12):
+                out[b, k, j] = values[j]
 
 
 def run(p, c, g, inputs: np.ndarray, y0: np.ndarray, dt: float = 1e-3, rtol: float = DEFAULT_RTOL,
