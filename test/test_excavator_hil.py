@@ -123,6 +123,8 @@ def test_a_command_that_is_none_closes_every_section_and_the_front_holds(plant, 
     ({"pump": {"fc_static_friction": 2.0}}, "belongs to an effect: set it under effects"),
     ({"effects": {"ls_line_delay": {"ls_line_time_constant": -0.01}}}, "must be finite and >= 0"),
     ({"wheels": 4}, "unknown key"),
+    ({"pump": {"bulk_modulus": -1.5e9}}, "pump.bulk_modulus must be > 0"),
+    ({"pump": {"air_polytropic_index": 0.0}}, "air_polytropic_index must be 1"),
 ])
 def test_a_wrong_bench_file_is_refused_naming_the_key(change, message):
     bench = {**load_yaml(BENCH), **change}

@@ -35,6 +35,9 @@ from hydraulics_sim.plants.excavator.effects import EFFECTS
 KEYS = {"plant", "description", "shaft_speed", "pump_design", "pump", "front", "sections", "initial",
         "effects", "enabled_effects", "sensor_effects", "sensor_seed", "dt"}
 EFFECT_SLOTS = {k for cls in EFFECTS.values() for k in cls.parameters}
+POSITIVE = ("bulk_modulus", "density", "kinematic_viscosity", "pump_volume", "fc_line_volume", "control_dead_volume",
+            "control_piston_mass", "fc_mass", "pc_mass", "control_piston_stroke", "max_displacement",
+            "stick_velocity", "fc_stribeck_velocity", "pc_stribeck_velocity")
 
 
 @dataclass
@@ -115,6 +118,11 @@ def from_mapping(config: dict, source: str = "plant_config", effects: list[str] 
             raise ValueError(f"{source}: pump.{name} belongs to an effect: set it under effects")
         overrides[name] = _number(value, f"{source}: pump.{name}")
     p = pump.parameters(design, **overrides)
+    for name in POSITIVE:   # what (1)-(4) divide by
+        if not p[pump.P[name]] > 0.0:
+            raise ValueError(f"{source}: pump.{name} must be > 0, not {p[pump.P[name]]:g}")
+    if not 1.0 <= p[pump.P["air_polytropic_index"]] <= 1.4:
+        raise ValueError(f"{source}: pump.air_polytropic_index must be 1 (isothermal) .. 1.4 (adiabatic)")
     for name, cls in EFFECTS.items():   # off exactly unless on, then at the file's values
         for slot, neutral in cls.parameters.items():
             p[pump.P[slot]] = settings[name].get(slot, neutral) if name in enabled else neutral
