@@ -27,29 +27,30 @@ WINDOWS = {"boom lowering": (0.8, 1.9), "arm and bucket in": (4.0, 7.0),
            "boom up, arm out": (8.5, 9.8), "bucket out": (11.0, 12.8)}
 
 
+def _best_of_three(simulate):
+    """The shortest wall time [s] of three runs of ``simulate`` (after one that compiles or
+    loads the cache), and the last run's result."""
+    simulate()
+    best, result = math.inf, None
+    for _ in range(3):
+        start = time.perf_counter()
+        result = simulate()
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
 def run(reference: bool = False) -> dict:
     from hydraulics_sim.plants.excavator import links, pump
     from hydraulics_sim.plants.excavator import machine as mc
     from hydraulics_sim.plants.excavator import valve_block as vb
 
-    p, g, c = pump.parameters(), links.Front().vector(), mc.cylinder_parameters()
-    mc.simulate(p, c, g, t_end=0.01)             # compile first: the timing is the run's
-    walls = []
-    for _ in range(3):
-        start = time.perf_counter()
-        cycle = mc.simulate(p, c, g)
-        walls.append(time.perf_counter() - start)
-    wall = min(walls)
     from hydraulics_hil.paths import load_yaml
     from hydraulics_sim.plants.excavator import bench
 
+    p, g, c = pump.parameters(), links.Front().vector(), mc.cylinder_parameters()
     nominal = bench.from_mapping(load_yaml("excavator/bench.yaml"), "excavator/bench.yaml").p   # every effect off
-    mc.simulate(nominal, c, g, t_end=0.01)
-    wall_nominal = math.inf
-    for _ in range(3):
-        start = time.perf_counter()
-        mc.simulate(nominal, c, g)
-        wall_nominal = min(wall_nominal, time.perf_counter() - start)
+    wall, cycle = _best_of_three(lambda: mc.simulate(p, c, g))
+    wall_nominal, _ = _best_of_three(lambda: mc.simulate(nominal, c, g))
     agreement, wall_radau = {}, None
     if reference:
         start = time.perf_counter()

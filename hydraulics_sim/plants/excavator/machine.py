@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from hydraulics_sim.compiled import JIT
+from hydraulics_sim.compiled import ALLOCATING, JIT
 from hydraulics_sim.plants.excavator import links, pump
 from hydraulics_sim.plants.excavator import valve_block as vb
 from hydraulics_sim.plants.excavator.layout import N_STATES as N_PUMP
@@ -36,7 +36,8 @@ OUT_LS, OUT_FORCE, OUT_ROD, OUT_SOIL = 0, 1, 4, 7   # what ``rhs`` writes into `
 N_OUT = 8
 
 
-def workspace() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+@nb.njit(**ALLOCATING)
+def workspace():
     """The scratch :func:`rhs` needs: (lengths, tau, ddq) rows, dl/dq, the links' own."""
     return np.empty((3, 3)), np.empty((3, 3)), np.empty((5, 4))
 

@@ -58,13 +58,7 @@ class Workspace:
     """The scratch of :func:`step` (allocated once per plant)."""
 
     def __init__(self) -> None:
-        self.vectors = np.zeros((6, N_STATES))              # f0, k1, k2, ytmp, ftmp, err
-        self.jac = np.empty((N_STATES, N_STATES))
-        self.w = np.empty((N_STATES, N_STATES))
-        self.piv = np.empty(N_STATES, dtype=np.int64)
-        self.q = np.zeros(N_FLOWS)
-        self.out = np.zeros(N_OUT)
-        self.model = machine.workspace()
+        self.vectors, self.jac, self.w, self.piv, self.q, self.out, self.model, _dy, _age = scratch()
 
     def args(self):
         return self.vectors, self.jac, self.w, self.piv, self.q, self.out, self.model
@@ -159,7 +153,7 @@ def scratch():
     q (flows), out (machine.rhs's outputs), work (machine.workspace's), dy, age)``."""
     return (np.zeros((6, N_STATES)), np.empty((N_STATES, N_STATES)), np.empty((N_STATES, N_STATES)),
             np.empty(N_STATES, dtype=np.int64), np.zeros(N_FLOWS), np.zeros(N_OUT),
-            (np.empty((3, 3)), np.empty((3, 3)), np.empty((5, 4))), np.empty(N_STATES),
+            machine.workspace(), np.empty(N_STATES),
             np.full(1, -1, dtype=np.int64))
 
 
