@@ -133,7 +133,7 @@ def test_compensator_leakage_enters_the_control_chambers_volume_balance():
 def test_swash_friction_opposes_the_control_pistons_motion():
     """The same state with and without the effect: the piston's acceleration differs by
     -F tanh(v / v_stick) / m, against its velocity, whichever way it moves."""
-    force = 150.0
+    force = BENCH["effects"]["swash_friction"]["swash_coulomb_friction"]
     on = bench.from_mapping({**BENCH, "enabled_effects": ["swash_friction"]})
     off = bench.from_mapping(BENCH)
     y = mc.hold_state(off.p, off.c, off.g)

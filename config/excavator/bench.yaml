@@ -18,18 +18,24 @@ initial:                       # rad: the front held at rest here (the paper's F
 # the unmodelled effects (hydraulics_sim/plants/excavator/effects.py) at their typical size;
 # a rig's are what the gap diagnosis looks for. Off unless named in enabled_effects.
 effects:
-  fc_friction:                 # the FC spool (6 mm): what the paper's Karnopp model carries
+  # (what each does to the 12 sensors at 0.5x / 1x / 2x of the size below, on a 12 s
+  # identification recording: the held-out gap the diagnosis reads, against its 0.20 % floor)
+  fc_friction:                 # the FC spool (6 mm): what the paper's Karnopp model carries.
+    # 0.18 / 0.17 / 0.19 %: under the floor at any of these sizes, and flat (with a spool's
+    # friction on, the stick-slip puts a run on another of its equally right paths)
     fc_static_friction: 1.0    # N, breakaway
     fc_coulomb_friction: 0.6   # N, sliding
-  pc_friction:                 # the PC spool (4 mm)
+  pc_friction:                 # the PC spool (4 mm): 0.27 / 0.35 / 0.64 %
     pc_static_friction: 1.5    # N
     pc_coulomb_friction: 1.0   # N
   swash_friction:
-    swash_coulomb_friction: 150.0   # N on the 25 mm control piston (~3 bar of its pressure)
+    # 0.15 / 0.92 % / the plate sticks (117 %): a threshold effect; 150 N read 0.14 %
+    swash_coulomb_friction: 400.0   # N on the 25 mm control piston (~8 bar of its pressure)
   compensator_leakage:
+    # 0.88 / 2.6 / 25 %
     compensator_leakage: 2.0e-12    # m^3/(s Pa): 0.5 l/min at 250 bar into the control chamber
-  entrained_air:
+  entrained_air:               # 1.0 / 2.4 / 4.2 %
     air_fraction: 0.005        # 0.5 % free air at atmospheric pressure
-  ls_line_delay:
+  ls_line_delay:               # 0.66 / 1.5 / 2.9 %
     ls_line_time_constant: 0.02     # s: a long LS hose with the shuttle network's orifices
 enabled_effects: []            # the nominal model (the paper's spool friction: fc_friction, pc_friction)

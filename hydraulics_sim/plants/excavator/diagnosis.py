@@ -60,7 +60,11 @@ class ExcavatorDiagnosis(BenchDiagnosis):
     assumed_commands = {"enable": (1.0, "taken as on throughout (the enable was not recorded)")}
     required_sensors = ("pump_pressure",)
     sensor_names = SENSORS
-    alignment_signal = "boom_rod_position"   # the compensated sections: flow by the opening, moved by no effect
+    # the time offset from all signals together: the rods (0.4 mm per bit on the DBC) step
+    # once every ~13 ms at 30 mm/s, and their staircase put the offset 2 samples off on an
+    # own-rig recording whose true offset is 0 (boom_rod_position: +1.6 ms; all signals,
+    # pump_pressure, boom_pressure_a or swash_angle: 0)
+    alignment_signal = None
     pressure_signal = "pump_pressure"
     excitation = (("boom_valve", 1e-2), ("arm_valve", 1e-2), ("bucket_valve", 1e-2))
     parameter_index = INDEX
