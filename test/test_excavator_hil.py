@@ -175,18 +175,45 @@ def test_the_lockstep_and_replay_commands_write_the_excavators_own_signals(tmp_p
     assert set(make_plant("excavator", load_yaml(BENCH)).sensor_names) <= set(replayed)
 
 
+def test_a_recording_with_the_echo_is_on_the_rigs_cycle_and_one_without_is_aligned():
+    """The rig echoes each command in the cycle of the sensors it samples: with the echo
+    recorded the diagnosis replays on that cycle (offset 0, not searched); without it, the
+    sensors shifted 5 samples later than the commands (a transport delay) are found 5
+    samples late, from all signals."""
+    from hydraulics_sim.diagnosis import pipeline
+    from hydraulics_sim.diagnosis.model import model_for
+
+    rig = load_yaml(BENCH)
+    columns = run(rig, open_loop_s=6.0, seed=4)
+    model = model_for(rig, BENCH)
+    table = load_signal_table(plant_files("excavator").signals)
+
+    def alignment(cols):
+        return pipeline.prepare(cols, "<columns>", model, None, 2.0, 1.0, 0.5, "stamps", [], None, table).alignment
+
+    echoed = alignment(columns)
+    assert (echoed.lag, echoed.offset_s) == (0, 0.0) and "echo" in echoed.signal, echoed
+    late = {k: v for k, v in columns.items() if not k.startswith("applied_")}
+    for name in model.sensor_names:   # sample k holds what the sensor read at k - 5
+        late[name] = np.concatenate([np.repeat(columns[name][:1], 5), columns[name][:-5]])
+    searched = alignment(late)
+    assert searched.signal == "all signals" and searched.lag == 5, searched
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("effect", ["ls_line_delay", None])
 def test_a_hidden_ls_line_delay_is_named_from_a_lockstep_hil_recording(tmp_path, effect):
     """A lockstep HIL recording over the DBC (9 s of joystick strokes) of a rig whose LS
     line lags (tau 20 ms) where the bench file's does not: the gap diagnosis, among the
     plant's effects that need no spool friction (the frictions' stick-slip makes their
-    replays ~3x slower: with every candidate, a 12 s recording took 14 min beside a CI
-    run), names the lag at its size and the held-out gap shrinks by more than 80 %; the
-    rig as the bench file reads "no gap". The rig is the project's own model (the inverse
-    crime): this checks the excavator's diagnosis contract (replay, parameter vector,
-    initial state, alignment on a rod), not the diagnosis on a foreign rig. Measured:
-    tau 0.02048 s, 1.847 -> 0.169 % (91 %); no effect: 0.010 %, no gap (~2.5 min and 50 s)."""
+    replays ~3x slower), names the lag at its size (within 5 %) and the held-out gap
+    shrinks by more than 90 %; the rig as the bench file reads "no gap", and neither
+    recording is shifted in time (the rig echoes its commands in its sensors' cycle: read
+    against the nominal replay instead, the lag biased the offset to -3.5 ms and the fit
+    to 81 %). The rig is the project's own model (the inverse crime): this checks the
+    excavator's diagnosis contract (replay, parameter vector, initial state, time base),
+    not the diagnosis on a foreign rig. Measured: tau 0.02008 s, 1.778 -> 0.019 % (99 %);
+    no effect: 0.010 %, no gap (43 s and 32 s)."""
     from hydraulics_hil.csvio import write_csv
     from hydraulics_sim.diagnosis import diagnose
 
@@ -196,13 +223,14 @@ def test_a_hidden_ls_line_delay_is_named_from_a_lockstep_hil_recording(tmp_path,
     write_csv(columns, tmp_path / "rig.csv", "excavator/signals.yaml")
     result = diagnose(tmp_path / "rig.csv", BENCH, progress=False,
                       candidates=["ls_line_delay", "compensator_leakage", "swash_friction", "entrained_air"])
+    assert result.alignment.lag == 0 and result.alignment.offset_s == 0.0, result.alignment
     if effect is None:
         assert result.outcome["verdict"] == "no_gap", result.headline()
         return
     assert result.outcome["named"] == ["ls_line_delay"], result.headline()
-    assert result.how_far["shrink_pct"] > 80.0, result.how_far
+    assert result.how_far["shrink_pct"] > 90.0, result.how_far
     scale = next(r for r in result.ranking if r["candidate"] == "ls_line_delay")["scale"]
-    assert scale == pytest.approx(1.0, rel=0.2), result.ranking[:3]
+    assert scale == pytest.approx(1.0, rel=0.05), result.ranking[:3]
 
 
 def test_the_diagnosis_replays_a_parameter_set_as_the_plant_runs_it(plant):

@@ -28,6 +28,11 @@ class DiagnosisModel:
             of the worst windows); None: none.
         alignment_signal: the signal the global command-to-sensor lag is read from when
             recorded (the best-known dynamics, moved by no effect); None: all signals.
+        offset_from_echo: the plant has no such signal, and its plant side echoes every
+            command in the cycle of the sensors it samples: a recording with every command
+            echoed is replayed on that cycle, so its global offset is 0 and not searched
+            (against the nominal replay, any effect that delays a response biases it). A
+            channel's own lag is still read (stage locate, stage delays).
         excitation: (command, least std) pairs: a recording in which none of them moves
             this much has nothing to diagnose from.
         physics: nominal parameter name -> value (SI), as the bench file says.
@@ -53,6 +58,7 @@ class DiagnosisModel:
     required_sensors: tuple[str, ...] = ()
     sensor_names: tuple[str, ...]
     alignment_signal: str | None = None
+    offset_from_echo: bool = False
     pressure_signal: str | None = None
     excitation: tuple[tuple[str, float], ...] = ()
     physics: Mapping[str, float]

@@ -60,11 +60,14 @@ class ExcavatorDiagnosis(BenchDiagnosis):
     assumed_commands = {"enable": (1.0, "taken as on throughout (the enable was not recorded)")}
     required_sensors = ("pump_pressure",)
     sensor_names = SENSORS
-    # the time offset from all signals together: the rods (0.4 mm per bit on the DBC) step
-    # once every ~13 ms at 30 mm/s, and their staircase put the offset 2 samples off on an
-    # own-rig recording whose true offset is 0 (boom_rod_position: +1.6 ms; all signals,
-    # pump_pressure, boom_pressure_a or swash_angle: 0)
+    # No signal follows the commands unmoved by every effect: read against the nominal
+    # replay, the offset of own-rig recordings whose true offset is 0 came out at +1.6 ms
+    # from boom_rod_position (0.4 mm per bit on the DBC: at 30 mm/s a step every ~13 ms)
+    # with a spool friction hidden, and at -3.5 ms from all signals (-8 to +6 ms from any
+    # one) with a 20 ms LS line lag hidden. The rig echoes every command in its sensors'
+    # cycle: with the echo recorded, the offset is 0.
     alignment_signal = None
+    offset_from_echo = True
     pressure_signal = "pump_pressure"
     excitation = (("boom_valve", 1e-2), ("arm_valve", 1e-2), ("bucket_valve", 1e-2))
     parameter_index = INDEX
