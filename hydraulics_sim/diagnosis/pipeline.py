@@ -239,8 +239,7 @@ def prepare(columns: dict, source: str, model: DiagnosisModel, candidates: list[
     evaluator = cand.Evaluator(prepared, None, base, model)  # scorer set below
     nominal = evaluator.simulate(base[None, :])[0]
     metrics.check_units(prepared, nominal, evaluator.limits)
-    if model.offset_from_echo and all(np.all(np.isfinite(np.asarray(columns.get(f"applied_{n}", [np.nan]), dtype=float)))
-                                      for n in model.inputs):
+    if model.offset_from_echo and set(model.inputs) <= set(prepared.echoed):
         alignment = metrics.Alignment(0, 0.0, "the plant side's echo (the sensors' own cycle)", np.zeros((0, 2)))
     else:
         alignment = metrics.align(prepared, nominal, model.alignment_signal)

@@ -32,6 +32,7 @@ class Prepared:
     measured: np.ndarray          # (T, n_signals) recorded values, SI
     y0: np.ndarray                # initial state of the replay
     unused: tuple[str, ...]       # sensor signals of the model the recording lacks
+    echoed: tuple[str, ...] = ()  # commands replayed as the plant side echoed them (applied_<command>)
 
 
 def load(path: str | Path, partial: bool = False, damaged: list | None = None,
@@ -209,7 +210,8 @@ def prepare(columns: dict[str, np.ndarray], model: DiagnosisModel, source: str =
     y0 = model.initial_state(measured if rest is None else measured[:max(int(rest), 1)], signals, dt)
     return Prepared(source=source, dt=dt, time=time - time[0], inputs=np.ascontiguousarray(inputs),
                     signals=signals, columns=np.array([names.index(n) for n in signals]),
-                    measured=measured, y0=y0, unused=tuple(n for n in names if n not in signals))
+                    measured=measured, y0=y0, unused=tuple(n for n in names if n not in signals),
+                    echoed=tuple(echoed))
 
 
 # a commanded change is matched to its echo within this many rows (0.1 s at 1 kHz), and
