@@ -54,7 +54,9 @@ NOISE_STD = (0.0005, 0.002)     # relative sensor noise (x signal range of the t
 # values inside the bench file's tolerances, effect shapes other than the bench file's (a
 # Tustin-like Stribeck exponent instead of the Gaussian, another static/Coulomb ratio and
 # Stribeck velocity, a turbulent share of the leakage, another polytropic index, ...), a
-# latency of its own on every sensor channel, coloured (low-pass) noise and a slow drift.
+# friction law the registry does not have (the cylinder seal's LuGre dynamic friction: presliding
+# and frictional lag, where every candidate is a static map), a latency of its own on every
+# sensor channel, coloured (low-pass) noise and a slow drift.
 VARIANT_TYPES = HIDDEN_TYPES + ("sensor_delay",)   # sensor_delay: one channel lags 3-8 ms
 VARIANT_DELAY_CHANNELS = ("pump_pressure", "control_pressure", "swash_angle", "drive_torque")
 # another plant's channels a hidden sensor_delay may hit (its variant rig's)
@@ -70,6 +72,11 @@ COLOURED_CORRELATION_S = (0.0003, 0.003)
 DRIFT = (0.0002, 0.001)               # x the table's range, over the recording
 TOLERANCE_INSIDE = 0.9                # nominal values drawn over this share of each band (log)
 LEAK_REFERENCE_PA = 2.0e7             # the turbulent share of the leakage is set at 200 bar
+# the cylinder seal's LuGre friction (Canudas de Wit et al. 1995): the bristles' deflection at
+# the Coulomb force F_c / sigma_0 (presliding distance; tens of um for elastomer seals), and
+# their micro-damping sigma_1 as a damping ratio against the load mass, sigma_1 / (2 sqrt(sigma_0 m))
+BRISTLE_DEFLECTION_M = (2.0e-5, 1.0e-4)
+BRISTLE_DAMPING_RATIO = (0.1, 0.7)
 
 
 def hidden_types(base: dict) -> tuple[str, ...]:
@@ -113,9 +120,11 @@ def variant_types(base: dict) -> tuple[str, ...]:
 
 
 def _variant_effect(name: str, scale: float, values: dict, rng: np.random.Generator, speed: float,
-                    plant: str = "ep_bench") -> dict:
+                    plant: str = "ep_bench", law: np.random.Generator | None = None, load_mass: float = 0.0) -> dict:
     """The hidden effect ``name`` as the variant rig has it: ``scale`` x the bench file's
-    size, in a shape of its own (the parameters, shape keys included, for the rig's file)."""
+    size, in a shape of its own (the parameters, shape keys included, for the rig's file).
+    ``law``: the draws of a cylinder friction's LuGre bristles (their own stream, so that
+    the other cases' draws stay as they were; None: the static map)."""
     v = {k: float(x) for k, x in values.items()}
     out = {k: scale * x for k, x in v.items()}
     if plant != "ep_bench":
@@ -131,6 +140,10 @@ def _variant_effect(name: str, scale: float, values: dict, rng: np.random.Genera
         out["cylinder_static_friction"] = out["cylinder_coulomb_friction"] * rng.uniform(1.1, 2.5)
         out["cylinder_stribeck_velocity"] = _log_uniform(rng, 3e-3, 3e-2)
         out["cylinder_stribeck_exponent"] = rng.uniform(0.6, 1.2)
+        if law is not None:   # a seal's dynamic friction (LuGre), where the registry has a static map
+            stiffness = out["cylinder_coulomb_friction"] / _log_uniform(law, *BRISTLE_DEFLECTION_M)
+            out["cylinder_bristle_stiffness"] = stiffness
+            out["cylinder_bristle_damping"] = law.uniform(*BRISTLE_DAMPING_RATIO) * 2.0 * np.sqrt(stiffness * load_mass)
     elif name == "volumetric_loss":     # part of the loss through a turbulent gap (sqrt law)
         laminar = rng.uniform(0.3, 0.8)
         at_reference = out["leak_p"] * LEAK_REFERENCE_PA + out["leak_pw"] * LEAK_REFERENCE_PA * speed
@@ -184,7 +197,9 @@ def plan_variant(cases: list[dict], base: dict, seed: int) -> list[dict]:
             nominal[name] = float(np.exp(rng.uniform(lo + margin, hi - margin)))
         case["variant"] = {
             "nominal": nominal,
-            "effect_parameters": {name: _variant_effect(name, scale, base["effects"][name], rng, speed, plant)
+            "effect_parameters": {name: _variant_effect(name, scale, base["effects"][name], rng, speed, plant,
+                                                        law=np.random.default_rng([case["scenario_seed"], 26]),
+                                                        load_mass=float(base["parameters"].get("load_mass", 0.0)))
                                   for name, scale in effects.items() if not name.startswith("sensor_delay")},
             "delays_s": delays,
             "white_relative_std": case["noise_relative_std"],

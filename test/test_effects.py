@@ -10,6 +10,7 @@ from hydraulics_sim.plants.ep_bench import scenarios
 from hydraulics_sim.plants.ep_bench.bench import Bench, inputs_from
 from hydraulics_sim.plants.ep_bench.effects import BOX_MULLER_MIN_DRAWS, EFFECTS, Effect, register_effect, standard_normal
 from hydraulics_sim.plants.ep_bench.bench import sensor_model
+from hydraulics_sim.plants.ep_bench.layout import S
 
 SPEED = scenarios.NOMINAL_SPEED
 
@@ -293,3 +294,68 @@ def test_a_leakage_split_keeps_the_flow_at_its_reference_point_and_follows_the_r
     assert flows["split"][0] == pytest.approx(flows["laminar"][0], rel=1e-3)
     expected = flows["laminar"][0] * (0.4 * flows["laminar"][1] / flows["laminar"][0] + 0.6 * 0.5)
     assert flows["split"][1] == pytest.approx(expected, rel=1e-3)
+
+
+def _lugre(stiffness: float, damping: float) -> Bench:
+    """The bench file's cylinder friction as LuGre's dynamic law (bristles of this stiffness)."""
+    from hydraulics_hil.paths import load_yaml
+    raw = load_yaml("ep_bench/bench.yaml")
+    raw["effects"]["cylinder_friction"].update(cylinder_bristle_stiffness=stiffness, cylinder_bristle_damping=damping)
+    return Bench.from_mapping(raw, effects=["cylinder_friction"])
+
+
+def test_lugre_cylinder_friction_slides_on_the_stribeck_map_and_presliding_is_the_bristles_spring():
+    """LuGre (Canudas de Wit et al., IEEE TAC 40(3) 1995, eqs (1)-(3)), integrated here with
+    scipy from the model's dz/dt: in steady sliding z = g(v) sign(v) / sigma_0 and F = g(v)
+    sign(v) + b v, the static Stribeck map (their (4)); from rest, a displacement x far below
+    F_c / sigma_0 deflects the bristles as a spring, F - (sigma_1 + b) v = sigma_0 x."""
+    from scipy.integrate import solve_ivp
+    from hydraulics_hil.paths import ConfigError, load_yaml
+    from hydraulics_sim.plants.ep_bench import model
+    sigma_0, sigma_1 = 1.0e7, 1.0e4       # N/m (F_c / sigma_0 = 30 um), N s/m
+    bench = _lugre(sigma_0, sigma_1)
+    p = bench.parameter_vector()
+    f = bench.effect_values("cylinder_friction")
+    f_c, f_s = f["cylinder_coulomb_friction"], f["cylinder_static_friction"]
+    v_s, b = bench.shape["cylinder_stribeck_velocity"], bench.physics["cylinder_viscous_friction"]
+    assert bench.shape["cylinder_stribeck_exponent"] == 2.0
+    for v in (0.3 * v_s, v_s, 3.0 * v_s, -v_s):
+        sol = solve_ivp(lambda _t, z: [model.cylinder_friction(v, z[0], p)[1]], (0.0, 2.0), [0.0],
+                        method="LSODA", rtol=1e-11, atol=1e-15)
+        z = sol.y[0, -1]
+        g = f_c + (f_s - f_c) * math.exp(-(v / v_s) ** 2)
+        assert z == pytest.approx(math.copysign(g, v) / sigma_0, rel=1e-6)
+        assert model.cylinder_friction(v, z, p)[0] == pytest.approx(math.copysign(g, v) + b * v, rel=1e-6)
+    v = 1.0e-3                            # m/s, for 1 ms: x = 1 um, 3 % of the bristles' reach
+    sol = solve_ivp(lambda _t, z: [model.cylinder_friction(v, z[0], p)[1]], (0.0, 1.0e-3), [0.0],
+                    method="LSODA", rtol=1e-11, atol=1e-16)
+    force = model.cylinder_friction(v, sol.y[0, -1], p)[0]
+    assert force - (sigma_1 + b) * v == pytest.approx(sigma_0 * v * 1.0e-3, rel=0.03)
+    # at rest nothing creeps: the bristles hold their deflection (the static map's tanh creeps)
+    assert model.cylinder_friction(0.0, 2.0e-5, p) == (pytest.approx(sigma_0 * 2.0e-5), 0.0)
+    raw = load_yaml("ep_bench/bench.yaml")
+    raw["effects"]["cylinder_friction"]["cylinder_bristle_stiffness"] = -1.0
+    with pytest.raises(ConfigError, match="cylinder_bristle_stiffness"):
+        Bench.from_mapping(raw, effects=["cylinder_friction"])
+
+
+def test_a_lugre_cylinder_moves_as_its_static_map_once_sliding(nominal):
+    """Through the bench: the rod's travel under LuGre friction is the static map's once
+    it slides (the same steady force, above): of what friction costs the travel, the law
+    changes less than 5 %. Its bristles stay within F_s / sigma_0 of rest; under the static
+    map the bristle state is never touched."""
+    u = hold(voltage=9.0, opening=0.2, seconds=1.0, direction=0.5)
+    static = nominal.with_effects(["cylinder_friction"])
+    sigma_0 = 1.0e7
+    lugre = _lugre(sigma_0, 0.3 * 2.0 * math.sqrt(sigma_0 * nominal.physics["load_mass"]))
+    a, b = static.simulate(u), lugre.simulate(u)
+    z = S["cylinder_bristle_deflection"]
+    assert np.all(a.states[:, z] == 0.0)
+    f_s = static.effect_values("cylinder_friction")["cylinder_static_friction"]
+    assert 0.0 < np.abs(b.states[:, z]).max() <= f_s / sigma_0
+    def travel(result):
+        return result["cylinder_position"][-1] - result["cylinder_position"][0]
+    # what friction costs the rod (0.7 mm of 181 mm here), and what the law changes of it
+    cost = travel(nominal.simulate(u)) - travel(a)
+    assert travel(a) > 0.01 and cost > 1e-4
+    assert abs(travel(b) - travel(a)) < 0.05 * cost

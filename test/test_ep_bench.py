@@ -449,7 +449,11 @@ def test_jacobian_structure_holds_and_grouped_columns_equal_dense_differences(mo
         y = np.array([rng.uniform(0.0, phys["swash_max_angle"]), rng.normal(0, 1.0), rng.uniform(-0.9e5, 3e7),
                       rng.uniform(-1, 2.5), rng.uniform(-s_max, s_max), rng.normal(0, 0.05),
                       rng.uniform(-0.9e5, 3.6e7), rng.uniform(0, 200), rng.uniform(0, stroke), rng.normal(0, 0.2),
-                      rng.uniform(-0.9e5, 3e7), rng.uniform(-0.9e5, 3e7), rng.uniform(0, 2 * math.pi)])
+                      rng.uniform(-0.9e5, 3e7), rng.uniform(-0.9e5, 3e7), rng.uniform(0, 2 * math.pi),
+                      rng.normal(0, 3e-5)])
+        if trial % 2:  # the cylinder's friction as LuGre's (its bristle state read)
+            p[P["cylinder_bristle_stiffness"]] = rng.uniform(1e6, 3e7)
+            p[P["cylinder_bristle_damping"]] = rng.uniform(0.0, 5e4)
         if trial % 5 == 0:  # on a stop
             y[0] = phys["swash_max_angle"] if trial % 10 else 0.0
             y[4] = s_max if trial % 10 else -s_max

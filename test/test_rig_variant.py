@@ -15,6 +15,7 @@ from hydraulics_hil.paths import load_yaml
 from hydraulics_sim.diagnosis.candidates import tolerances
 from hydraulics_sim.plants.ep_bench.bench import Bench
 from hydraulics_sim.plants.ep_bench.diagnosis import EPBenchDiagnosis
+from hydraulics_sim.plants.ep_bench.layout import P
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +66,16 @@ def test_effect_shapes_are_not_the_bench_files(planned):
     assert bench.shape["spool_stribeck_exponent"] == case["variant"]["effect_parameters"]["spool_friction"][
         "spool_stribeck_exponent"]
     assert bench.physics["bulk_modulus"] == case["variant"]["nominal"]["bulk_modulus"]
+    # the cylinder seal's friction is LuGre's dynamic law, where every candidate is a static map,
+    # and the rig's bench file puts it in force (the model's bristle state is then read)
+    case = next(c for c in cases if "cylinder_friction" in c["effects"])
+    seal = case["variant"]["effect_parameters"]["cylinder_friction"]
+    presliding = seal["cylinder_coulomb_friction"] / seal["cylinder_bristle_stiffness"]
+    assert rr.BRISTLE_DEFLECTION_M[0] <= presliding <= rr.BRISTLE_DEFLECTION_M[1]
+    assert seal["cylinder_bristle_damping"] > 0
+    p = Bench.from_mapping(rr.rig_config(base, case)).parameter_vector()
+    assert p[P["cylinder_bristle_stiffness"]] == seal["cylinder_bristle_stiffness"]
+    assert Bench.from_mapping(base).parameter_vector()[P["cylinder_bristle_stiffness"]] == 0.0
 
 
 def test_a_hidden_delay_is_one_named_channel_beyond_the_latencies(planned):

@@ -73,6 +73,9 @@ effects:
   flow_forces: {flow_force_factor: 1.0}
   feedback_offset: {feedback_offset_force: 3.0}
   entrained_air: {air_fraction: 0.01}
+  # (shape keys an entry may set: cylinder_stribeck_velocity, cylinder_stribeck_exponent, and
+  # cylinder_bristle_stiffness [N/m] with cylinder_bristle_damping [N s/m] for LuGre's dynamic
+  # friction; the stiffness at 0, the default, is the static Stribeck map)
   cylinder_friction: {cylinder_coulomb_friction: 300.0, cylinder_static_friction: 500.0}
   cylinder_leakage: {cylinder_internal_leakage: 1.0e-12, cylinder_external_leakage: 0.0}
   drive_speed_ripple: {speed_ripple_amplitude: 0.01}

@@ -26,7 +26,10 @@ from hydraulics_sim.sensors import SensorModel
 # curve of seed 002 (12b), model.spool_forces)
 SHAPE_DEFAULTS = {"spool_friction_velocity": 1.0e-3, "spool_stribeck_exponent": 2.0,
                   "cylinder_stribeck_velocity": 0.01, "cylinder_stribeck_exponent": 2.0,
-                  "air_polytropic_index": 1.4, "speed_ripple_order": 9.0}
+                  "air_polytropic_index": 1.4, "speed_ripple_order": 9.0,
+                  "cylinder_bristle_stiffness": 0.0, "cylinder_bristle_damping": 0.0}
+# shape parameters that may be 0: the cylinder friction's LuGre bristles (0: its static map)
+ZERO_SHAPES = ("cylinder_bristle_stiffness", "cylinder_bristle_damping")
 OUTPUTS = ep_bench.OUTPUTS
 # every effect slot of the parameter vector is owned by a registered effect or is a shape
 # parameter (else parameter_vector would leave it 0); checked once: registering adds owners
@@ -122,9 +125,10 @@ class Bench:
         shape = dict(SHAPE_DEFAULTS)   # a shape key under an effect's entry is in force (not ignored)
         for values in settings.values():
             shape.update({k: v for k, v in values.items() if k in SHAPE_DEFAULTS})
-        bad = [f"{k} = {v:g}" for k, v in shape.items() if not v > 0]
+        bad = [f"{k} = {v:g}" for k, v in shape.items() if not (v >= 0 if k in ZERO_SHAPES else v > 0)]
         if bad:
-            raise ConfigError(f"{path}: effect shape parameters must be > 0: {', '.join(bad)}")
+            raise ConfigError(f"{path}: effect shape parameters must be > 0 (>= 0: {', '.join(ZERO_SHAPES)}): "
+                              f"{', '.join(bad)}")
         bench = cls(physics=physics, effect_settings=settings, shape=shape,
                     model=model or str(raw.get("model", "detailed")))
         for name, values in settings.items():

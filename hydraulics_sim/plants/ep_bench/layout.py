@@ -22,6 +22,7 @@ STATES = (
     ("cylinder_pressure_a", "Pa"),    # p_1, cap side
     ("cylinder_pressure_b", "Pa"),    # p_2, rod side
     ("shaft_angle", "rad"),           # theta_c, for the drive speed ripple (wrapped to 2 pi)
+    ("cylinder_bristle_deflection", "m"),  # z of the cylinder's LuGre friction (model.cylinder_friction); 0 unless on
 )
 N_STATES = len(STATES)
 S = {name: i for i, (name, _unit) in enumerate(STATES)}
@@ -83,6 +84,9 @@ EFFECT_PARAMETERS = (
     # cylinder_friction (Stribeck)
     ("cylinder_coulomb_friction", "N"), ("cylinder_static_friction", "N"), ("cylinder_stribeck_velocity", "m/s"),
     ("cylinder_stribeck_exponent", "1"),
+    # ... as LuGre dynamic friction (Canudas de Wit et al. 1995): bristle stiffness sigma_0 (0: the
+    # static Stribeck map above) and micro-damping sigma_1
+    ("cylinder_bristle_stiffness", "N/m"), ("cylinder_bristle_damping", "N*s/m"),
     # cylinder_leakage, seed 001 sec. 3.4
     ("cylinder_internal_leakage", "m^3/(s*Pa)"), ("cylinder_external_leakage", "m^3/(s*Pa)"),
     # drive_speed_ripple

@@ -276,7 +276,7 @@ def friction_slopes(y, p, out):
             c = math.cos(y[Y_SWASH_ANGLE])
             out[1] = abs(p[P_SWASH_COULOMB_FRICTION]) / (swash_inertia(c, p) * SWASH_FRICTION_VELOCITY) * _sech2(
                 y[Y_SWASH_RATE] / SWASH_FRICTION_VELOCITY)
-    if cylinder_friction_on(p):
+    if cylinder_friction_on(p) and not cylinder_bristles_on(p):   # (LuGre's has no sign term)
         v_eps = cylinder_friction_sign_velocity(p)
         force = max(abs(p[P_CYLINDER_STATIC_FRICTION]), abs(p[P_CYLINDER_COULOMB_FRICTION]))
         out[2] = force / (p[P_LOAD_MASS] * v_eps) * _sech2(y[Y_CYLINDER_VELOCITY] / v_eps)
@@ -291,20 +291,44 @@ def _sech2(x):
 
 
 @nb.njit(**JIT)
-def cylinder_friction(v, p):
-    """Stribeck friction of the cylinder [N]: ``(F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v/v_eps)``
-    plus viscous ``b v`` (the seed 001 sec. 4.2.4 measurement fitted a Fourier map; this is
-    the physical form it approximates)."""
+def cylinder_bristles_on(p):
+    """The cylinder's friction is LuGre's dynamic law (a bristle stiffness is set)."""
+    return p[P_CYLINDER_BRISTLE_STIFFNESS] > 0.0 and cylinder_friction_on(p)
+
+
+@nb.njit(**JIT)
+def cylinder_friction(v, z, p):
+    """Friction of the cylinder [N] and the rate of its bristle deflection dz/dt [m/s].
+
+    Static map (bristle stiffness 0): Stribeck friction ``(F_c + (F_s - F_c)
+    exp(-|v/v_s|^delta)) tanh(v/v_eps)`` plus viscous ``b v`` (the seed 001 sec. 4.2.4
+    measurement fitted a Fourier map; this is the physical form it approximates); z is
+    not used and dz/dt = 0.
+
+    LuGre (Canudas de Wit, Olsson, Astrom, Lischinsky, IEEE TAC 40(3) 1995, eqs (1)-(3)),
+    with the same curve as g(v): ``dz/dt = v - sigma_0 |v| z / g(v)``, ``F = sigma_0 z +
+    sigma_1 dz/dt + b v``. In steady sliding z = g(v) sign(v) / sigma_0 and F is the static
+    map's (their (4)); below breakaway the rod rests on bristles of stiffness sigma_0
+    (presliding, no creep) and friction lags a velocity reversal (hysteresis)."""
     f = p[P_CYLINDER_VISCOUS_FRICTION] * v
-    if cylinder_friction_on(p) and v != 0.0:   # (at rest the Stribeck term is F_s tanh(0) = 0: its exp
-        # and tanh are not evaluated; the same result to the sign of zero, F_s >= 0)
-        f_c = p[P_CYLINDER_COULOMB_FRICTION]
-        f_s = p[P_CYLINDER_STATIC_FRICTION]
-        v_s = p[P_CYLINDER_STRIBECK_VELOCITY]
-        delta = p[P_CYLINDER_STRIBECK_EXPONENT]   # 2: Gaussian; 1: Tustin (as the spool's, above)
+    if not cylinder_friction_on(p):
+        return f, 0.0
+    f_c = p[P_CYLINDER_COULOMB_FRICTION]
+    f_s = p[P_CYLINDER_STATIC_FRICTION]
+    v_s = p[P_CYLINDER_STRIBECK_VELOCITY]
+    delta = p[P_CYLINDER_STRIBECK_EXPONENT]   # 2: Gaussian; 1: Tustin (as the spool's, spool_forces)
+    sigma_0 = p[P_CYLINDER_BRISTLE_STIFFNESS]
+    if sigma_0 > 0.0:
+        x = (v / v_s) ** 2 if delta == 2.0 else abs(v / v_s) ** delta
+        # g > 0 (LuGre's (3)); floored at 1 % of the larger force, for an F_c of 0
+        g = max(f_c + (f_s - f_c) * math.exp(-x), 0.01 * max(abs(f_c), abs(f_s)))
+        dz = v - sigma_0 * abs(v) * z / g
+        return f + sigma_0 * z + p[P_CYLINDER_BRISTLE_DAMPING] * dz, dz
+    if v != 0.0:   # (at rest the Stribeck term is F_s tanh(0) = 0: its exp and tanh are not
+        # evaluated; the same result to the sign of zero, F_s >= 0)
         x = (v / v_s) ** 2 if delta == 2.0 else abs(v / v_s) ** delta
         f += (f_c + (f_s - f_c) * math.exp(-x)) * math.tanh(v / cylinder_friction_sign_velocity(p))
-    return f
+    return f, 0.0
 
 
 @nb.njit(**JIT)
@@ -505,7 +529,9 @@ def _bench(t, y, u, p, dy, u_out, out, with_outputs):
     a_c2 = p[P_CYLINDER_AREA_B]
     q_int = p[P_CYLINDER_INTERNAL_LEAKAGE] * (p_1 - p_2)
     c_ext = p[P_CYLINDER_EXTERNAL_LEAKAGE]
-    force = p_1 * a_c1 - p_2 * a_c2 - p[P_LOAD_FORCE] - cylinder_friction(v, p)
+    f_friction, dz = cylinder_friction(v, y[Y_CYLINDER_BRISTLE_DEFLECTION], p)
+    dy[Y_CYLINDER_BRISTLE_DEFLECTION] = dz
+    force = p_1 * a_c1 - p_2 * a_c2 - p[P_LOAD_FORCE] - f_friction
     dy[Y_CYLINDER_POSITION], dy[Y_CYLINDER_VELOCITY] = stop(x, v, force / p[P_LOAD_MASS], 0.0,
                                                             p[P_CYLINDER_STROKE])
     v_eff = dy[Y_CYLINDER_POSITION]
@@ -706,10 +732,11 @@ _DETAILED_READS = {
     "pump_pressure": _SWASH + ("spool_position", "cylinder_pressure_a", "cylinder_pressure_b"),  # (18), (9), (10)
     "drive_speed": ("drive_speed",),
     "cylinder_position": _CYLINDER,
-    "cylinder_velocity": _CYLINDER,
+    "cylinder_velocity": _CYLINDER + ("cylinder_bristle_deflection",),   # LuGre's F = sigma_0 z + ...
     "cylinder_pressure_a": _CYLINDER + ("pump_pressure",),
     "cylinder_pressure_b": _CYLINDER + ("pump_pressure",),
     "shaft_angle": ("drive_speed", "shaft_angle"),
+    "cylinder_bristle_deflection": ("cylinder_velocity", "cylinder_bristle_deflection"),   # LuGre (1)
 }
 _REDUCED_PLATE = ("swash_angle", "spool_position", "pump_pressure")  # (23) with p_a from (25)
 _REDUCED_READS = {

@@ -50,7 +50,8 @@ MAX_HALVINGS = 10
 # typical magnitude of each state: finite-difference steps and absolute tolerances
 # (velocities of the fast mechanical states are checked loosely: their error reaches the
 # positions, which are checked tightly, only integrated over a substep)
-STATE_SCALE = np.array([0.3, 100.0, 1.0e7, 1.0, 1.0e-3, 10.0, 1.0e7, 100.0, 0.1, 1.0, 1.0e7, 1.0e7, 10.0])
+STATE_SCALE = np.array([0.3, 100.0, 1.0e7, 1.0, 1.0e-3, 10.0, 1.0e7, 100.0, 0.1, 1.0, 1.0e7, 1.0e7, 10.0,
+                        1.0e-4])  # (bristle deflection: F_c / sigma_0 is 10-100 um on a cylinder seal)
 assert STATE_SCALE.size == N_STATES
 DEFAULT_RTOL = 1.0e-2  # measured: NRMSE vs Radau 1e-8 is the same at 1e-3 and 1e-2 (0.22 %), set by the stops
 DEFAULT_ATOL = 1.0e-4 * STATE_SCALE  # at rtol 1e-3; see atol_for
@@ -192,7 +193,7 @@ COLOURS_REDUCED = _colour_columns(PATTERN_REDUCED)
 #   points (e.g. d(dv)/dv ~ -1.7e9 1/s at a cylinder stop) no longer enter W.
 _MOVING_DETAILED = PATTERN_DETAILED.any(axis=0) | PATTERN_DETAILED.any(axis=1)
 _MOVING_DETAILED[[ep_bench.Y_CYLINDER_POSITION, ep_bench.Y_CYLINDER_VELOCITY,
-                  ep_bench.Y_DRIVE_SPEED, ep_bench.Y_SHAFT_ANGLE]] = False
+                  ep_bench.Y_DRIVE_SPEED, ep_bench.Y_SHAFT_ANGLE, ep_bench.Y_CYLINDER_BRISTLE_DEFLECTION]] = False
 ACTIVE_DETAILED = np.flatnonzero(_MOVING_DETAILED).astype(np.int64)
 STAGE_PATTERN_DETAILED = PATTERN_DETAILED & np.outer(_MOVING_DETAILED, _MOVING_DETAILED)
 STAGE_COLOURS_DETAILED = _colour_columns(STAGE_PATTERN_DETAILED)
