@@ -794,6 +794,40 @@ def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_mode
 
 
 @pytest.mark.slow
+def test_on_the_variant_rig_a_pair_beside_nominal_errors_is_named_by_the_joint_pair_fit(tmp_path):
+    """Variant-rig case 11 of the benchmark's plan (seed 1): a leakage x1.69 with a
+    turbulent share and a drive speed ripple x1.65, the rig's own nominal values,
+    latencies, coloured noise and drift. With the nominal values recalibrated, the leakage
+    alone leaves 0.89 % of range held out; stage joint's pair step puts the ripple beside
+    it (its best size on top of the leakage's fit, zoomed in, then both sizes and the
+    nominal values refit together): 0.64 %, under the 3/4 the model selection asks of a
+    second term, and the ripple removes 24 % of what the leakage leaves at the bootstrap's
+    5 % point (15 % asked). Both are named: the leakage 11 % under its hidden size (the
+    variant's turbulent share), the ripple 33 % over it (its phase drifts with the drive
+    speed, and the held-out error is read in time). (Without the zoom, 0.69 %: refused.)"""
+    from hydraulics_app import rig_recordings as rr
+    from hydraulics_can.protocol import RigProtocol
+    from hydraulics_hil.csvio import write_csv
+
+    base = load_yaml("ep_bench/bench.yaml")
+    case = rr.plan_variant(rr.plan_cases(20, 1, rr.VARIANT_TYPES), base, 1)[11]
+    hidden = case["effects"]
+    assert set(hidden) == {"volumetric_loss", "drive_speed_ripple"}
+    columns = rr.record_case(rr.rig_config(base, case), scenarios.identification(24.0, seed=case["scenario_seed"]))
+    table = sensor_model({}, DT)
+    ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
+    write_csv(rr.variant_sensors(columns, case["variant"], RigProtocol(), ranges), tmp_path / "rig.csv")
+    result = diagnose(tmp_path / "rig.csv", "ep_bench/bench.yaml", effects=[], progress=False)
+    outcome = result.outcome
+    assert outcome["verdict"] == "effects" and set(outcome["named"]) == set(hidden), outcome["text"]
+    pair = outcome["joint_pair"]
+    sizes = dict(zip(pair["effects"], pair["scales"]))
+    assert sizes["volumetric_loss"] == pytest.approx(hidden["volumetric_loss"], rel=0.25), sizes
+    assert 0.5 * hidden["drive_speed_ripple"] < sizes["drive_speed_ripple"] < 1.6 * hidden["drive_speed_ripple"], sizes
+    assert result.how_far["shrink_pct"] > 80
+
+
+@pytest.mark.slow
 def test_an_effect_of_another_shape_is_named_with_its_shape_fitted(nominal):
     """The rig's spool friction has a curve of its own: breakaway 2.5 x the Coulomb force
     (the bench file says 1.5), a Stribeck coefficient 4 x (a narrower curve) and Tustin's

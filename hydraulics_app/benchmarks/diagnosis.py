@@ -86,8 +86,8 @@ def _print_rig(rig: str, figures: dict, duration: float, generated: float, plant
 RIG_TEXT = {"own": "The project's own model with the effects as the candidates have them (the inverse crime: "
                    "an upper bound).",
             "variant": "Not the diagnosis's model: nominal values drawn inside the bench file's tolerances, "
-                       "other effect shapes (Tustin-like Stribeck curves, turbulent leakage, ...), per-channel "
-                       "latencies, coloured noise and drift (hydraulics_app.rig_recordings).",
+                       "other effect shapes (Tustin-like Stribeck curves, a LuGre cylinder seal, turbulent leakage, "
+                       "...), per-channel latencies, coloured noise and drift (hydraulics_app.rig_recordings).",
             # another plant's variant: the same sensor side, its own nominal values; its effects
             # keep the bench file's forms (the servo pump's maps are tables) but for the speed
             # fluctuation's load/speed split

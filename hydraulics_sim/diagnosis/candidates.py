@@ -384,7 +384,7 @@ def _parabola(scales: list[float], losses: list[float]) -> float | None:
 def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[str, tuple[float, float]] | None = None,
                       iterations: int = 4, step: float = 0.05, start: dict[str, float] | None = None,
                       effect: Candidate | None = None, wide: bool | None = None, shape: bool = False,
-                      pattern: bool = True) -> Fit:
+                      pattern: bool = True, also: Candidate | None = None) -> Fit:
     """Baseline: the nominal parameters within ``bounds`` (:func:`tolerances`) fitted on
     the training windows, in log factors; no effect term is added. First a coordinate
     pattern search over each band (:data:`RECAL_ROUNDS` rounds, all points of a round in
@@ -402,16 +402,21 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
     sign kept from ``start[effect.name]``, which must then be given); with ``shape``, the
     effect's shape parameters too (each within its physical bounds, from ``effect.shape``;
     in ``best.settings`` as ``<effect>:<shape>``; one on a bound is in ``at_bound``).
-    ``pattern=False``: the LM polish alone, from ``start``."""
+    ``also``: a second effect whose scale is fitted jointly as well (an effect pair with
+    the nominal values; its start and sign from ``start[also.name]``, its shape its own,
+    not fitted). ``pattern=False``: the LM polish alone, from ``start``."""
     bounds = tolerances(None, model) if bounds is None else bounds
     names = [n for n in bounds if model.physics.get(n, 0.0) > 0.0 and bounds[n][1] > bounds[n][0]]
     lower = [np.log(bounds[n][0] / model.physics[n]) for n in names]
     upper = [np.log(bounds[n][1] / model.physics[n]) for n in names]
-    sign = 1.0
-    if effect is not None:
-        sign = float(np.sign(start[effect.name]) or 1.0)
+    if also is not None and effect is None:
+        raise ValueError("fit_recalibration: also= needs effect=")
+    sized = [c for c in (effect, also) if c is not None]   # the effects whose scales are coordinates
+    signs = [float(np.sign(start[c.name]) or 1.0) for c in sized]
+    for _c in sized:
         lower.append(np.log(SCALES[0]))
         upper.append(np.log(SCALES[-1]))
+    n_sized = len(sized)
     shape_names = list(effect.shapes) if effect is not None and shape else []
     for key in shape_names:
         sh = effect.shapes[key]
@@ -425,12 +430,13 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
 
     def shape_at(theta: np.ndarray) -> dict[str, float]:
         return {key: float(np.exp(t) if effect.shapes[key].log else t)
-                for key, t in zip(shape_names, theta[n_nominal + 1:])}
+                for key, t in zip(shape_names, theta[n_nominal + n_sized:])}
 
     def settings_of(theta: np.ndarray) -> dict[str, float]:
         out = dict(zip(names, np.exp(theta[:n_nominal])))
+        for k, (c, sign) in enumerate(zip(sized, signs)):
+            out[c.name] = sign * float(np.exp(theta[n_nominal + k]))
         if effect is not None:
-            out[effect.name] = sign * float(np.exp(theta[n_nominal]))
             out.update({f"{effect.name}:{k}": v for k, v in shape_at(theta).items()})
         return out
 
@@ -440,7 +446,9 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
             p[model.parameter_index[name]] = model.physics[name] * np.exp(t)
         if effect is not None:
             shaped = effect.with_shape(shape_at(theta)) if shape_names else effect
-            shaped.apply(p, sign * np.exp(theta[n_nominal]))
+            shaped.apply(p, signs[0] * np.exp(theta[n_nominal]))
+        if also is not None:
+            also.apply(p, signs[1] * np.exp(theta[n_nominal + 1]))
         return p
 
     # the LM's residuals are weighted so that their squares sum, window by window, to the
@@ -467,8 +475,7 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
     theta = np.zeros(lower.size)
     if start is not None:
         first = [np.log(start.get(n, 1.0)) for n in names]
-        if effect is not None:
-            first.append(np.log(max(abs(start[effect.name]), SCALES[0])))
+        first += [np.log(max(abs(start[c.name]), SCALES[0])) for c in sized]
         first += [np.log(effect.shape[k]) if effect.shapes[k].log else effect.shape[k] for k in shape_names]
         theta = np.clip(np.array(first), lower, upper)
     current = evaluate([theta])[0]
@@ -539,7 +546,7 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
     evaluator.evaluations.extend(evals)
     parameters = {n: model.physics[n] * current.settings[n] for n in names}
     # (the nominal factors' and the shapes' coordinates: the effect's size has no bound to report)
-    keep = [*range(n_nominal), *range(n_nominal + 1, n_nominal + 1 + len(shape_names))]
+    keep = [*range(n_nominal), *range(n_nominal + n_sized, n_nominal + n_sized + len(shape_names))]
     labels = [*names, *(f"{effect.name}:{k}" for k in shape_names)]
     fitted, lower, upper = theta[keep], lower[keep], upper[keep]
     width = np.maximum(width[keep], 1e-12)

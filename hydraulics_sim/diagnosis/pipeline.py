@@ -42,6 +42,8 @@ JOINT_POLISH = 3            # ... else their shapes polished by this many LM ste
 # what no candidate has: drift, another friction curve; flow forces at 0.57 and torque loss at
 # 0.59 of the recalibration's gap, the runner-up at 0.97-1.3.)
 JOINT_COMPLEXITY = 1.0 / 3.0
+JOINT_PAIR_STEPS = 3        # stage joint's pairs: LM steps of both effects and the nominal values together ...
+JOINT_PAIR_ZOOM = (0.6, 0.8, 1.25, 1.6)   # ... from the second one's size zoomed in around its grid's best
 BOOTSTRAP = 300
 
 
@@ -599,6 +601,21 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
             recal_gap = min(recal_gap, ablated_gap)
             outcome["ablated_gap_pct"] = 100 * ablated_gap
             gain = wins()
+    pair = _joint_pair(b, gap, best, recal_gap, so_far, seed, progress) if best is not None else None
+    if pair is not None:
+        outcome["joint_pair"] = {k: v for k, v in pair.items() if k not in ("sse", "candidates")}
+        if pair["accepted"]:
+            (c1, c2), (s1, s2) = pair["candidates"], pair["scales"]
+            nominal = pair["parameters"][cand.RECALIBRATE]
+            moved = ", ".join(f"{n} {v:.4g}" for n, v in nominal.items() if abs(v / b.model.physics[n] - 1.0) > 0.01)
+            outcome.update(verdict="effects", named=[c1.name, c2.name], recalibrated=nominal,
+                           text=f"{c1.name} and {c2.name} together, with the nominal values recalibrated within "
+                                f"their tolerances ({moved or 'all within 1 % of the bench file'}; joint fit): "
+                                f"held-out gap -{pair['held_out_reduction_pct']:.0f} %, against "
+                                f"-{best['held_out_reduction_pct']:.0f} % for {c1.name} alone with them")
+            return Selection(outcome=outcome, named=[c1.name, c2.name], pairs=selection.pairs, best_pair=None,
+                             joint={"candidate": c1, "scale": s1, "also": (c2, s2),
+                                    "parameters": dict(pair["parameters"])})
     if best is None or not (best["held_out_reduction_pct"] >= 100 * MIN_REDUCTION and robust and gain):
         # no effect earns its place; a joint fit that ended with a negligible effect may still be
         # the better recalibration, and better than the verdict so far (an effect named alone
@@ -647,6 +664,92 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
             outcome["text"] += " (record more varied excitation)"
     return Selection(outcome=outcome, named=[c.name], pairs=selection.pairs, best_pair=None,
                      joint={"candidate": c, "scale": best["scale"], "parameters": dict(best["parameters"])})
+
+
+def _joint_pair(b: Baseline, gap: Gap, best: dict, recal_gap: float, so_far: float, seed: int,
+                progress: bool) -> dict | None:
+    """Stage joint's pairs (issue 25 item 4): the best effect with the nominal values and
+    each of the JOINT_TOP - 1 effects that do best on top of its fit, all refit together
+    (both sizes and the nominal values: LM steps from the best one's fit and the second
+    one's best size on top of it). Stage select's pairs fit a second effect with the first
+    frozen and no recalibration; on a rig whose nominal values are off, the first one has
+    soaked up part of the second there.
+    The best pair is accepted by the model selection: its held-out gap x (1 +
+    JOINT_COMPLEXITY)^2 below the best single's x (1 + JOINT_COMPLEXITY) and below the
+    recalibration alone and the verdict so far; both sizes at SECOND_MIN_SCALE or more;
+    and the second effect removes MIN_REDUCTION_LOW of what the single leaves in 95 % of
+    the bootstrap resamples. Returns the best pair's row (``accepted`` says whether it
+    won), or None where there is no pair to try."""
+    held = lambda sse: float(b.scorer.total(b.scorer.gaps(sse, b.split.held_out)))   # noqa: E731
+    single = best["held_out_gap_pct"] / 100
+    c1 = best["candidate"]
+    if single <= GAP_SIGNIFICANT or isinstance(c1, cand.DelayCandidate):
+        return None
+    b.evaluator.progress.close()
+    n = len(b.tolerances) + 2
+    others = [c for c in b.effects if c.name != c1.name]
+    b.evaluator.progress = Progress(sum(len(cand._grid(c)) for c in others)
+                                    + (JOINT_TOP - 1) * (len(JOINT_PAIR_ZOOM) + 1 + JOINT_PAIR_STEPS * (n + 4)),
+                                    label=f"effect pairs with {c1.name}", enabled=progress)
+    start = {name: v / b.model.physics[name] for name, v in best["parameters"][cand.RECALIBRATE].items()}
+    start[c1.name] = best["scale"]
+    on_best = _with_nominal(b, best["parameters"][cand.RECALIBRATE])
+    c1.apply(on_best, best["scale"])
+    # every other effect's size on top of the best one's fit (its log grid, one batched run),
+    # the JOINT_TOP - 1 best refit: the second effect is the one that does best beside the
+    # first (the runners-up alone with the nominal values missed a flow force beside a
+    # feedback offset), and its size fitted alone holds what the first explains (a speed
+    # ripple at 8.7x, hidden at 1.6x beside a spool friction; the LM from there stayed at
+    # 8.9x and did worse held out than the spool friction alone)
+    labelled = []
+    for c in others:
+        for scale in cand._grid(c):
+            q = on_best.copy()
+            c.apply(q, float(scale))
+            labelled.append((c.name, {c.name: float(scale)}, q))
+    screened: dict[str, cand.Evaluation] = {}
+    for e in b.evaluator.run(labelled):
+        name = next(iter(e.settings))
+        if name not in screened or b.scorer.train_loss(e.sse) < b.scorer.train_loss(screened[name].sse):
+            screened[name] = e
+    others = sorted(others, key=lambda c: float(b.scorer.train_loss(screened[c.name].sse)))
+    screen = {c.name: {"scale": screened[c.name].settings[c.name],
+                       "train_loss": float(b.scorer.train_loss(screened[c.name].sse))} for c in others}
+    others = others[:JOINT_TOP - 1]
+    pairs = []
+    for c2 in others:
+        # (its size zoomed in around the grid's best: the LM from the grid point seldom moved it)
+        s2 = screened[c2.name].settings[c2.name]
+        zoom = []
+        for factor in JOINT_PAIR_ZOOM:
+            q = on_best.copy()
+            c2.apply(q, s2 * factor)
+            zoom.append((c2.name, {c2.name: s2 * factor}, q))
+        screened[c2.name] = min([screened[c2.name]] + b.evaluator.run(zoom),
+                                key=lambda e: float(b.scorer.train_loss(e.sse)))
+        fitted = cand.fit_recalibration(b.evaluator, b.model, b.tolerances, iterations=JOINT_PAIR_STEPS,
+                                        start=dict(start, **screened[c2.name].settings), effect=c1, also=c2,
+                                        pattern=False)
+        s1, s2 = fitted.best.settings[c1.name], fitted.best.settings[c2.name]
+        g = held(fitted.best.sse)
+        pairs.append({"effects": [c1.name, c2.name], "candidates": [c1, c2], "scales": [float(s1), float(s2)],
+                      "held_out_gap_pct": 100 * g, "held_out_reduction_pct": 100 * (1 - g / gap.total),
+                      "sse": fitted.best.sse,
+                      "parameters": {c1.name: c1.values(s1), c2.name: c2.values(s2),
+                                     cand.RECALIBRATE: dict(fitted.parameters)}})
+    pair = min(pairs, key=lambda q: q["held_out_gap_pct"])
+    g = pair["held_out_gap_pct"] / 100
+    k = 1 + JOINT_COMPLEXITY
+    beyond = np.percentile(_bootstrap_reduction(b.scorer, best["sse"], pair["sse"][None],
+                                                np.random.default_rng([seed, 5]))[:, 0], 5)
+    pair["second_removes_5pct"] = float(100 * beyond)
+    pair["screen"] = screen
+    pair["tried"] = [{k: q[k] for k in ("effects", "scales", "held_out_gap_pct")} for q in pairs]
+    pair["single_train_loss"] = float(b.scorer.train_loss(best["sse"]))
+    pair["accepted"] = bool(min(abs(x) for x in pair["scales"]) >= SECOND_MIN_SCALE
+                            and k * k * g < k * single and k * k * g < min(recal_gap, so_far)
+                            and beyond >= MIN_REDUCTION_LOW)
+    return pair
 
 
 def _delays_on_recalibration(b: Baseline, gap: Gap, recal: cand.Fit, fits: Fits) -> list[dict]:
@@ -809,6 +912,8 @@ def _named_replay(b: Baseline, fits: Fits, selection: Selection) -> tuple[np.nda
         j = selection.joint
         p_after = _with_nominal(b, j["parameters"][cand.RECALIBRATE])
         j["candidate"].apply(p_after, j["scale"])
+        if "also" in j:   # (a pair fitted together with the nominal values)
+            j["also"][0].apply(p_after, j["also"][1])
         parameters = j["parameters"]
         if isinstance(j["candidate"], cand.DelayCandidate):   # (a delay moves the replay's outputs)
             after_sim = cand.delayed(b.evaluator.simulate(p_after[None, :])[0], j["candidate"].column, j["scale"])
