@@ -50,6 +50,9 @@ class DiagnosisModel:
         sample_period_s: the plant side's fixed step, when it has one [s]: a recording whose
             stamps' median step is within 0.5 % of it is put on it, row by row; None: the
             stamps' median.
+        periodic: effect -> (shaft speed signal, order parameter): effects that are a line
+            at a fixed order of a shaft's rotation, judged in the frequency domain
+            (:mod:`hydraulics_sim.diagnosis.periodic`), not on the time-domain residual.
     """
 
     plant: str
@@ -71,6 +74,7 @@ class DiagnosisModel:
     out_width: int
     sample_period_s: float | None = None
     commands_from_echo: bool = False
+    periodic: Mapping[str, tuple[str, str]] = {}
 
     def effect_values(self, name: str) -> dict[str, float]:
         """An effect's parameters as the sim runs it (configured if on, else neutral)."""

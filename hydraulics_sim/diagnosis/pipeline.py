@@ -15,7 +15,7 @@ import numpy as np
 from hydraulics_hil.paths import load_yaml
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.diagnosis import candidates as cand
-from hydraulics_sim.diagnosis import metrics, recording, where
+from hydraulics_sim.diagnosis import metrics, periodic, recording, where
 from hydraulics_sim.diagnosis.model import DiagnosisModel, model_for
 from hydraulics_sim.diagnosis.recording import DiagnosisError
 
@@ -202,6 +202,8 @@ class Selection:
     joint: dict | None = None          # stage joint: the effect named with recalibrated nominal values
     delays: list = field(default_factory=list)     # stage delays: (DelayCandidate, samples) named beside it
     before_delays: Selection | None = None         # the selection before stage delays (its replay)
+    periodic: dict = field(default_factory=dict)   # stage periodic: effect -> its line (periodic.judge), named
+    before_periodic: Selection | None = None       # the selection before stage periodic (its replay)
 
 
 @dataclass
@@ -335,6 +337,64 @@ def nominal_gap(b: Baseline, notes: list[str]) -> Gap:
                      f"magnitudes are poorly determined (see their 5-95 % ranges); record training blocks that work "
                      f"the same parts of the bench (e.g. the cylinder) in another way")
     return Gap(nominal_sse=sse, held_out=held, total=total, train_total=train)
+
+
+def periodic_lines(b: Baseline, notes: list[str]) -> dict:
+    """Stage *periodic* (WHICH, first part): each of the plant's periodic effects
+    (:attr:`DiagnosisModel.periodic`, a line at a fixed order of a shaft's rotation) judged
+    in the frequency domain (:func:`.periodic.judge`), where the phase of the sim's line,
+    drifting against the rig's, does not matter. An effect whose line is absent is no
+    candidate in the time-domain stages (unless the sim has it on: its size is refit
+    there): on the variant rig the time-domain fit of a ripple soaked up coloured noise
+    and drift, and stood in for a real second effect in 16 of the 19 best pairs. Its
+    lines, by effect; a line judged is also a note."""
+    signals, keep = b.prepared.signals, b.split.window >= 0
+    lines = {}
+    for name, (speed_signal, order_key) in b.model.periodic.items():
+        c = next((c for c in b.effects if c.name == name), None)
+        if c is None:
+            continue
+        if speed_signal not in signals:
+            notes.append(f"{name}: {speed_signal} not recorded, its line is not judged in the frequency domain; it is "
+                         f"a time-domain candidate like the others")
+            continue
+        params = np.repeat(b.base[None, :], 2, axis=0)
+        c.apply(params[0], 0.0)
+        c.apply(params[1], 1.0)
+        off, on = b.evaluator.simulate(params)[:, b.sim_slice]
+        line = periodic.judge(b.rig, off, on, b.rig[:, signals.index(speed_signal)], keep,
+                              float(b.base[b.model.parameter_index[order_key]]), b.prepared.dt, signals, speed_signal)
+        lines[name] = line
+        judged = line["ratio"] is not None
+        if judged and not line["present"] and not c.refit:
+            b.effects = [e for e in b.effects if e.name != name]
+        notes.append(f"{name}: {line['text']}" + ("; not a candidate in the time domain"
+                                                  if judged and not line["present"] and not c.refit else ""))
+    return lines
+
+
+def periodic_named(b: Baseline, selection: Selection, lines: dict) -> Selection:
+    """Stage *periodic* (WHICH, last part): a periodic effect whose line is present, at
+    SECOND_MIN_SCALE or more of the bench file's size, is named beside what the verdict
+    names when the time-domain stages did not name it (they cannot place its phase: on the
+    variant rig a ripple at 1.25x, its line 70x the background, read "recalibrate").
+    A gap below the significance floor names nothing new: the line is in the notes."""
+    verdict = selection.outcome["verdict"]
+    found = {n: line for n, line in lines.items()
+             if line["present"] and line["scale"] >= SECOND_MIN_SCALE and n not in selection.named}
+    if not found or verdict == "no_gap":
+        return selection
+    effects = [n for n in selection.named if n != cand.RECALIBRATE] if verdict != "unexplained" else []
+    named = effects + list(found)
+    text = selection.outcome["text"].replace("; no unmodelled effect is needed", "")
+    said = [f"{n}: {line['text']}, judged in the frequency domain (the sim's line drifts in phase against the "
+            f"rig's: the time-domain fit cannot place it)" for n, line in found.items()]
+    text = "; ".join(said) + f"; beyond it, {text}" if verdict == "unexplained" else \
+        text + "".join("; and " + x for x in said)
+    new_verdict = "ambiguous" if verdict == "ambiguous" else ("effect" if len(named) == 1 else "effects")
+    outcome = dict(selection.outcome, verdict=new_verdict, named=named, text=text,
+                   periodic={n: {k: v for k, v in line.items() if k != "text"} for n, line in found.items()})
+    return replace(selection, outcome=outcome, named=named, periodic=found, before_periodic=selection)
 
 
 def fit(b: Baseline, gap: Gap, seed: int, delays: list | None = None) -> Fits:
@@ -942,10 +1002,12 @@ def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
     """Stage *how far* (HOW FAR): the sim with what was named, replayed and scored on the
     held-out blocks against the nominal sim's gap."""
     chosen = selection.named
-    after_sim, parameters = _named_replay(b, fits, selection.before_delays or selection)
-    if after_sim is None and selection.delays:
+    # (a periodic effect named in stage periodic is not in the replay: its phase is the sim's own)
+    timed = selection.before_periodic or selection
+    after_sim, parameters = _named_replay(b, fits, timed.before_delays or timed)
+    if after_sim is None and timed.delays:
         after_sim = b.nominal
-    for c, samples in selection.delays:   # (stage delays: on top of the verdict's replay)
+    for c, samples in timed.delays:   # (stage delays: on top of the verdict's replay)
         after_sim = cand.delayed(after_sim, c.column, samples)
         parameters = dict(parameters, **{c.name: c.values(samples)})
     figures = {"before_pct": 100 * gap.total,
@@ -959,6 +1021,9 @@ def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
                    added=chosen, parameters=parameters,
                    parameter_range_5_95={n: next((r["parameter_range_5_95"] for r in fits.ranking
                                                   if r["candidate"] == n), {}) for n in chosen})
+    if selection.periodic:
+        figures["periodic"] = {n: {"scale": line["scale"], "line_to_background": line["ratio"],
+                                   "in_replay": False} for n, line in selection.periodic.items()}
     return HowFar(figures=figures, after=after_sim[b.sim_slice])
 
 
@@ -1002,6 +1067,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/b
     loc = locate(b)
     notes += channel_lag_notes(loc["channel_lags"])
     gap = nominal_gap(b, notes)
+    lines = periodic_lines(b, notes)
     b.evaluator.progress = Progress(cand.expected_runs([len(cand._grid(c)) for c in b.effects])
                                     + sum(cand.shape_runs(len(c.shapes)) for c in
                                           sorted(b.effects, key=lambda c: -len(c.shapes))[:SHAPE_TOP])
@@ -1011,6 +1077,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/b
                                                    b.prepared.dt))
     notes += recalibration_bound_notes(fits.recalibration, b.tolerances)
     selection = channel_delays(b, gap, fits, joint(b, gap, fits, select(b, gap, fits, progress), seed, progress))
+    selection = periodic_named(b, selection, lines)
     b.evaluator.progress.close()
     far = how_far(b, gap, fits, selection)
     traces = {"time": b.time_axis, "rig": b.rig, "nominal": b.nominal[b.sim_slice], "inputs": b.inputs,

@@ -62,6 +62,8 @@ class EPBenchDiagnosis(DiagnosisModel):
     parameter_index = P
     effects = {name: cls for name, cls in EFFECTS.items() if cls.kind == "model"}
     signed_effects = frozenset({"feedback_offset"})
+    # the drive's speed ripple, 1 + a sin(k theta) on the shaft speed (model.shaft_speed)
+    periodic = {"drive_speed_ripple": ("drive_speed", "speed_ripple_order")}
     recalibrated = RECALIBRATED
     out_width = ep_model.OUT_WIDTH
 
