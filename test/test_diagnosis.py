@@ -16,6 +16,7 @@ from hydraulics_hil.paths import load_yaml
 from hydraulics_sim.plants.ep_bench import scenarios
 from hydraulics_sim.plants.ep_bench.bench import Bench
 from hydraulics_sim.diagnosis import DiagnosisError, diagnose, metrics, recording, where
+from hydraulics_sim.diagnosis.periodic import PRESENT_RATIO
 from hydraulics_sim.plants.ep_bench import model as ep_bench
 from hydraulics_hil.signals import load_signal_table
 from hydraulics_sim.plants.ep_bench.diagnosis import EPBenchDiagnosis
@@ -791,6 +792,40 @@ def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_mode
     result = diagnose(tmp_path / "rig.csv", "ep_bench/bench.yaml", effects=[], progress=False)
     assert result.outcome["verdict"] == "effect" and result.outcome["named"] == ["valve_deadband"], result.outcome["text"]
     assert result.how_far["shrink_pct"] > 70
+    # no ripple hidden: no line at 9x shaft speed, and the ripple is no time-domain candidate
+    assert any(n.startswith("drive_speed_ripple: no line") and "not a candidate" in n for n in result.notes)
+    assert "drive_speed_ripple" not in {r["candidate"] for r in result.ranking}
+
+
+@pytest.mark.slow
+def test_on_the_variant_rig_a_ripple_is_named_by_its_line_where_its_phase_drifts(tmp_path):
+    """Variant-rig case 17 of the benchmark's plan (seed 1): a drive speed ripple x1.25,
+    the rig's own nominal values (the drive's time constant among them), latencies,
+    coloured noise and drift. The sim's shaft runs off the rig's, its ripple drifts in
+    phase: with the nominal values recalibrated, the ripple fitted in time at 1.20x left
+    0.84 of the recalibration's held-out gap, and "recalibrate" was the verdict, as it was
+    on the two no-effect cases (0.85, 0.86). Its line at 9x the shaft speed is 70x the
+    background in the recorded drive speed: named beside the recalibration, at its size
+    within the variant's other anti-alias filter (read 1.00x)."""
+    from hydraulics_app import rig_recordings as rr
+    from hydraulics_can.protocol import RigProtocol
+    from hydraulics_hil.csvio import write_csv
+
+    base = load_yaml("ep_bench/bench.yaml")
+    case = rr.plan_variant(rr.plan_cases(20, 1, rr.VARIANT_TYPES), base, 1)[17]
+    hidden = case["effects"]
+    assert set(hidden) == {"drive_speed_ripple"}
+    columns = rr.record_case(rr.rig_config(base, case), scenarios.identification(24.0, seed=case["scenario_seed"]))
+    table = sensor_model({}, DT)
+    ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
+    write_csv(rr.variant_sensors(columns, case["variant"], RigProtocol(), ranges), tmp_path / "rig.csv")
+    result = diagnose(tmp_path / "rig.csv", "ep_bench/bench.yaml", effects=[], progress=False)
+    outcome = result.outcome
+    assert outcome["verdict"] == "effect" and outcome["named"] == ["drive_speed_ripple"], outcome["text"]
+    line = outcome["periodic"]["drive_speed_ripple"]
+    assert line["ratio"] > 10 * PRESENT_RATIO
+    assert 0.6 * hidden["drive_speed_ripple"] < line["scale"] < 1.4 * hidden["drive_speed_ripple"], line
+    assert result.how_far["periodic"]["drive_speed_ripple"]["in_replay"] is False
 
 
 @pytest.mark.slow
