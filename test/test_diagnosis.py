@@ -369,7 +369,8 @@ def test_blinded_slice_end_to_end(tmp_path):
         assert run.returncode == 0, run.stderr
         assert "WHERE:" in run.stdout and "WHICH:" in run.stdout and "HOW FAR" in run.stdout
         html = (report / "report.html").read_text()
-        assert html.count("<img src=\"data:image/png;base64,") >= 4 and "reduction 5-95 %" in html
+        assert html.count("<img src=\"data:image/png;base64,") >= 5 and "reduction 5-95 %" in html
+        assert "lines at a shaft order (judged by their spectrum)" in html   # the ripple's, absent here
         (out / f"{case['case']}.json").write_text((report / "summary.json").read_text())
     figures = score(out, key)
     by_case = {r["case"]: r for r in figures["cases"]}

@@ -33,6 +33,7 @@ MAX_FREQUENCY = 0.4           # ... and lies below this share of the sample rate
 REFERENCE_OFFSETS = (-0.24, -0.18, -0.12, 0.12, 0.18, 0.24)   # background bins, x the line's frequency
 PRESENT_RATIO = 4.0           # line power / background power at which the line is present
 MIN_WINDOWS = 20              # fewer usable windows: the line is not judged
+SPECTRUM_ORDERS = (0.7, 1.3, 0.01)   # the report's order spectrum: from, to, step (x the line's order)
 
 
 def windows(speed: np.ndarray, keep: np.ndarray, order: float, dt: float) -> list[tuple[int, float]]:
@@ -93,6 +94,13 @@ def judge(rig: np.ndarray, replay_off: np.ndarray, replay_on: np.ndarray, speed:
                        f"the line at {order:g}x shaft speed is not judged")
         return out
     line, back = line_power(rig, wins, dt)
+    own_column = signals.index(speed_signal) if speed_signal in signals else None
+    if own_column is not None:   # (for the report's plot: the speed channel's power by order around the line)
+        orders = np.round(np.arange(SPECTRUM_ORDERS[0], SPECTRUM_ORDERS[1] + 1e-9, SPECTRUM_ORDERS[2]) * order, 6)
+        power = [line_power(rig[:, own_column:own_column + 1], [(s, f * k / order) for s, f in wins], dt)[0][0]
+                 for k in orders]
+        out["order_spectrum"] = {"order": orders.tolist(),
+                                 "power_to_background": (np.array(power) / back[own_column]).tolist()}
     model_line, model_back = line_power(replay_on - replay_off, wins, dt)
     for j, name in enumerate(signals):
         ratio = float(line[j] / back[j]) if back[j] > 0 else float("inf")

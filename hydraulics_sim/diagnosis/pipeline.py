@@ -393,7 +393,8 @@ def periodic_named(b: Baseline, selection: Selection, lines: dict) -> Selection:
         text + "".join("; and " + x for x in said)
     new_verdict = "ambiguous" if verdict == "ambiguous" else ("effect" if len(named) == 1 else "effects")
     outcome = dict(selection.outcome, verdict=new_verdict, named=named, text=text,
-                   periodic={n: {k: v for k, v in line.items() if k != "text"} for n, line in found.items()})
+                   periodic={n: {k: v for k, v in line.items() if k not in ("text", "order_spectrum")}
+                             for n, line in found.items()})
     return replace(selection, outcome=outcome, named=named, periodic=found, before_periodic=selection)
 
 
@@ -1084,7 +1085,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/b
               "held_out_mask": np.isin(b.split.window, b.split.held_out), "scale": b.scale,
               "where_spectrum": loc["spectrum"],
               "map_axis": b.model.map_axis({name: b.rig[:, j] for j, name in enumerate(b.prepared.signals)}),
-              "pressure_signal": b.model.pressure_signal, "table": b.table}
+              "pressure_signal": b.model.pressure_signal, "table": b.table, "periodic": lines}
     if far.after is not None:
         traces["after"] = far.after
     sp = b.split

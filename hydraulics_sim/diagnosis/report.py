@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from hydraulics_hil.signals import load_signal_table
+from hydraulics_sim.diagnosis.periodic import PRESENT_RATIO
 
 DISPLAY = {"Pa": (1e-5, "bar"), "m^3/s": (6e4, "l/min"), "rad": (180 / np.pi, "deg"), "m": (1e3, "mm")}
 
@@ -135,6 +136,28 @@ def _spectra(d, names: list[str]) -> str:
     return _png(fig)
 
 
+def _order_spectra(d) -> str:
+    """The periodic lines judged (stage periodic): the shaft-speed channel's power by
+    order around each line, over the background beside it."""
+    import matplotlib.pyplot as plt
+    lines = {n: line for n, line in d.traces.get("periodic", {}).items() if "order_spectrum" in line}
+    if not lines:
+        return ""
+    fig, axes = plt.subplots(1, len(lines), figsize=(10, 3.2), squeeze=False)
+    for ax, (name, line) in zip(axes[0], lines.items()):
+        sp = line["order_spectrum"]
+        ax.semilogy(sp["order"], sp["power_to_background"], lw=0.9)
+        ax.axvline(line["order"], color="k", ls=":", lw=0.8)
+        ax.axhline(PRESENT_RATIO, color="r", ls="--", lw=0.8, label=f"present at {PRESENT_RATIO:g}x")
+        ax.set_xlabel(f"order [per revolution of the shaft, from {line['speed_signal']}]")
+        ax.set_ylabel("power / background beside the line", fontsize=8)
+        ax.set_title(f"{name}: {'present' if line['present'] else 'absent'}, {line['ratio']:.1f}x at order "
+                     f"{line['order']:g} ({line['windows']} windows)", fontsize=9)
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3, which="both")
+    return "<h2>Which effect: lines at a shaft order (judged by their spectrum)</h2>" + _png(fig)
+
+
 CSS = """body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em;color:#222}
 table{border-collapse:collapse;font-size:12px;margin:0.5em 0}td,th{border:1px solid #ccc;padding:3px 6px;text-align:right}
 th{background:#eee}td:first-child{text-align:left}.headline{background:#f4f7fb;border-left:4px solid #36c;padding:0.6em 1em;
@@ -183,6 +206,7 @@ def write_report(d, out_dir: Path) -> Path:
                                    ("held_out_gap_pct", "held-out gap %"),
                                    ("held_out_reduction_pct", "reduction %"), ("ci", "reduction 5-95 %"),
                                    ("p_top_pct", "top in % of bootstraps"), ("fitted", "fitted (5-95 % range)")]),
+             _order_spectra(d),
              ("<h3>Forward selection: a second effect on top of the first</h3>" +
               _table(pairs, [("effects", "effects"), ("held_out_gap_pct", "held-out gap %"),
                              ("held_out_reduction_pct", "reduction %")])) if pairs else "",
