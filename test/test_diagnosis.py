@@ -775,10 +775,11 @@ def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_mode
     x0.63 whose overlap and leak area are scaled apart, its own nominal values inside the
     tolerances, latencies, coloured noise, drift): the effect alone leaves 4 times what the
     recalibration + dead band leaves (0.58 % of range), and the recalibration alone,
-    searched again from the joint fit's values, 1.42 %. The complexity penalty (x 4/3 per
-    named term) names the dead band, with the nominal values recalibrated. (Case 2 of the
-    same plan, flow forces x1.37, was this test's case before the window cap: 1.07 %
-    against 1.37 % for the recalibration, under the penalty's 4/3, now "recalibrate".)"""
+    searched again from the joint fit's values, 1.42 %. The complexity penalty (the
+    effect's gap x 10/9 against the recalibration's) names the dead band, with the nominal
+    values recalibrated. (Case 2 of the same plan, flow forces x1.37, was this test's case
+    before the window cap; it read "recalibrate" under the penalty's 4/3 of before, 1.25 %
+    against 1.42 %, and is named at 10/9.)"""
     from hydraulics_app import rig_recordings as rr
     from hydraulics_can.protocol import RigProtocol
     from hydraulics_hil.csvio import write_csv

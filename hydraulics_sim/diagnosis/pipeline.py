@@ -42,6 +42,14 @@ JOINT_POLISH = 3            # ... else their shapes polished by this many LM ste
 # what no candidate has: drift, another friction curve; flow forces at 0.57 and torque loss at
 # 0.59 of the recalibration's gap, the runner-up at 0.97-1.3.)
 JOINT_COMPLEXITY = 1.0 / 3.0
+# ... except for one effect against the recalibration alone (and against the effect alone, and
+# the verdict so far): a term that removes a tenth of what the simpler model leaves. The
+# quarter was set against the drive speed ripple, which soaked up coloured noise and drift on
+# the no-effect cases (0.85, 0.86 of the recalibration's gap); stage periodic now judges it by
+# its line and keeps it out. On the variant rig's 20 cases (seed 1) the other effects' joint
+# fits, where no right one was among them, read 0.99 and 1.2 of the recalibration's gap; the
+# right ones 0.18-0.53, and 0.80 (a LuGre seal) and 0.89 (flow forces x1.37) where 3/4 refused them
+JOINT_EFFECT_COMPLEXITY = 1.0 / 9.0
 JOINT_PAIR_STEPS = 3        # stage joint's pairs: LM steps of both effects and the nominal values together ...
 JOINT_PAIR_ZOOM = (0.6, 0.8, 1.25, 1.6)   # ... from the second one's size zoomed in around its grid's best
 BOOTSTRAP = 300
@@ -608,7 +616,7 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
     training blocks without the effect and did worse held out than the effect alone). The best is named when it
     removes MIN_REDUCTION of the gap (robustly: MIN_REDUCTION_LOW at the 5 % point of its
     bootstrap), wins the model selection against each simpler model (its held-out gap
-    times 1 + JOINT_COMPLEXITY below the recalibration alone, the effect alone and the
+    times 1 + JOINT_EFFECT_COMPLEXITY below the recalibration alone, the effect alone and the
     verdict so far), at SECOND_MIN_SCALE or more of the bench file's size; and the
     runner-up is not within AMBIGUOUS_MARGIN of it. The effects tried are those that do
     best on top of the recalibrated nominal values (:func:`_screen_on_recalibration`).
@@ -646,7 +654,7 @@ def joint(b: Baseline, gap: Gap, fits: Fits, selection: Selection, seed: int = 0
         clear = len(rows) < 2 or best["held_out_reduction_pct"] - rows[1]["held_out_reduction_pct"] >= \
             100 * AMBIGUOUS_MARGIN
         def wins() -> bool:   # the model selection against each simpler model
-            return (1 + JOINT_COMPLEXITY) * best["held_out_gap_pct"] < 100 * min(recal_gap, so_far,
+            return (1 + JOINT_EFFECT_COMPLEXITY) * best["held_out_gap_pct"] < 100 * min(recal_gap, so_far,
                                                                                  best["alone_gap_pct"] / 100)
         gain = wins()
         if gain:
