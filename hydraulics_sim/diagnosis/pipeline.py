@@ -770,17 +770,7 @@ def _joint_pair(b: Baseline, gap: Gap, best: dict, recal_gap: float, so_far: flo
     # feedback offset), and its size fitted alone holds what the first explains (a speed
     # ripple at 8.7x, hidden at 1.6x beside a spool friction; the LM from there stayed at
     # 8.9x and did worse held out than the spool friction alone)
-    labelled = []
-    for c in others:
-        for scale in cand._grid(c):
-            q = on_best.copy()
-            c.apply(q, float(scale))
-            labelled.append((c.name, {c.name: float(scale)}, q))
-    screened: dict[str, cand.Evaluation] = {}
-    for e in b.evaluator.run(labelled):
-        name = next(iter(e.settings))
-        if name not in screened or b.scorer.train_loss(e.sse) < b.scorer.train_loss(screened[name].sse):
-            screened[name] = e
+    screened = _grid_screen(b, on_best, others)
     others = sorted(others, key=lambda c: float(b.scorer.train_loss(screened[c.name].sse)))
     screen = {c.name: {"scale": screened[c.name].settings[c.name],
                        "train_loss": float(b.scorer.train_loss(screened[c.name].sse))} for c in others}
@@ -864,21 +854,27 @@ def _screen_on_recalibration(b: Baseline, recal: cand.Fit) -> tuple[list, dict[s
     one's best scale. (Ranked by the effects alone, the nominal error hid the right one: a
     swash friction was not among the first five alone on a rig with its drive time
     constant and spring pretension off.)"""
-    p = _with_nominal(b, recal.parameters)
+    best = _grid_screen(b, _with_nominal(b, recal.parameters), b.effects)
+    loss = {n: float(b.scorer.train_loss(e.sse)) for n, e in best.items()}
+    order = sorted(b.effects, key=lambda c: loss[c.name])   # (stable: ties keep the registry's order)
+    return order[:JOINT_TOP], {n: e.settings[n] for n, e in best.items()}
+
+
+def _grid_screen(b: Baseline, p: np.ndarray, effects: list) -> dict[str, cand.Evaluation]:
+    """Each of ``effects`` over its log grid on top of the parameter vector ``p`` (one
+    batched run): its best evaluation by training loss (the first of equal ones), by name."""
     labelled = []
-    for c in b.effects:
+    for c in effects:
         for scale in cand._grid(c):
             q = p.copy()
             c.apply(q, float(scale))
             labelled.append((c.name, {c.name: float(scale)}, q))
-    best: dict[str, tuple[float, float]] = {}
+    best: dict[str, cand.Evaluation] = {}
     for e in b.evaluator.run(labelled):
         name = next(iter(e.settings))
-        loss = float(b.scorer.train_loss(e.sse))
-        if name not in best or loss < best[name][0]:
-            best[name] = (loss, e.settings[name])
-    order = sorted(b.effects, key=lambda c: best[c.name][0])   # (stable: ties keep the registry's order)
-    return order[:JOINT_TOP], {n: s for n, (_loss, s) in best.items()}
+        if name not in best or b.scorer.train_loss(e.sse) < b.scorer.train_loss(best[name].sse):
+            best[name] = e
+    return best
 
 
 def channel_delays(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> Selection:
