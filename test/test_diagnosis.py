@@ -769,6 +769,23 @@ def test_each_channels_latency_is_removed_and_a_no_effect_rig_reads_no_gap(nomin
     assert result.how_far["before_pct"] < 0.02, result.how_far["before_per_signal_pct"]
 
 
+def diagnose_variant_case(index: int, tmp_path) -> tuple[dict, object]:
+    """Case ``index`` of the variant rig's benchmark plan (seed 1, 20 cases): recorded over
+    the DBC, the variant's transducers added, and diagnosed against the bench file."""
+    from hydraulics_app import rig_recordings as rr
+    from hydraulics_can.protocol import RigProtocol
+    from hydraulics_hil.csvio import write_csv
+
+    base = load_yaml("ep_bench/bench.yaml")
+    case = rr.plan_variant(rr.plan_cases(20, 1, rr.VARIANT_TYPES), base, 1)[index]
+    columns = rr.record_case(rr.rig_config(base, case), scenarios.identification(24.0, seed=case["scenario_seed"]))
+    table = sensor_model({}, DT)
+    ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
+    write_csv(rr.variant_sensors(columns, case["variant"], RigProtocol(), ranges), tmp_path / "rig.csv")
+    result = diagnose(tmp_path / "rig.csv", "ep_bench/bench.yaml", effects=[], progress=False)
+    return case, result
+
+
 @pytest.mark.slow
 def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_model_selection(tmp_path):
     """A variant-rig case (hydraulics_app.rig_recordings, seed 1, case 19: a valve dead band
@@ -780,18 +797,8 @@ def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_mode
     values recalibrated. (Case 2 of the same plan, flow forces x1.37, was this test's case
     before the window cap; it read "recalibrate" under the penalty's 4/3 of before, 1.25 %
     against 1.42 %, and is named at 10/9.)"""
-    from hydraulics_app import rig_recordings as rr
-    from hydraulics_can.protocol import RigProtocol
-    from hydraulics_hil.csvio import write_csv
-
-    base = load_yaml("ep_bench/bench.yaml")
-    case = rr.plan_variant(rr.plan_cases(20, 1, rr.VARIANT_TYPES), base, 1)[19]
+    case, result = diagnose_variant_case(19, tmp_path)
     assert case["effects"] == {"valve_deadband": pytest.approx(0.63, abs=0.01)}
-    columns = rr.record_case(rr.rig_config(base, case), scenarios.identification(24.0, seed=case["scenario_seed"]))
-    table = sensor_model({}, DT)
-    ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
-    write_csv(rr.variant_sensors(columns, case["variant"], RigProtocol(), ranges), tmp_path / "rig.csv")
-    result = diagnose(tmp_path / "rig.csv", "ep_bench/bench.yaml", effects=[], progress=False)
     assert result.outcome["verdict"] == "effect" and result.outcome["named"] == ["valve_deadband"], result.outcome["text"]
     assert result.how_far["shrink_pct"] > 70
     # no ripple hidden: no line at 9x shaft speed, and the ripple is no time-domain candidate
@@ -809,19 +816,9 @@ def test_on_the_variant_rig_a_ripple_is_named_by_its_line_where_its_phase_drifts
     on the two no-effect cases (0.85, 0.86). Its line at 9x the shaft speed is 70x the
     background in the recorded drive speed: named beside the recalibration, at its size
     within the variant's other anti-alias filter (read 1.00x)."""
-    from hydraulics_app import rig_recordings as rr
-    from hydraulics_can.protocol import RigProtocol
-    from hydraulics_hil.csvio import write_csv
-
-    base = load_yaml("ep_bench/bench.yaml")
-    case = rr.plan_variant(rr.plan_cases(20, 1, rr.VARIANT_TYPES), base, 1)[17]
+    case, result = diagnose_variant_case(17, tmp_path)
     hidden = case["effects"]
     assert set(hidden) == {"drive_speed_ripple"}
-    columns = rr.record_case(rr.rig_config(base, case), scenarios.identification(24.0, seed=case["scenario_seed"]))
-    table = sensor_model({}, DT)
-    ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
-    write_csv(rr.variant_sensors(columns, case["variant"], RigProtocol(), ranges), tmp_path / "rig.csv")
-    result = diagnose(tmp_path / "rig.csv", "ep_bench/bench.yaml", effects=[], progress=False)
     outcome = result.outcome
     assert outcome["verdict"] == "effect" and outcome["named"] == ["drive_speed_ripple"], outcome["text"]
     line = outcome["periodic"]["drive_speed_ripple"]
@@ -842,19 +839,9 @@ def test_on_the_variant_rig_a_pair_beside_nominal_errors_is_named_by_the_joint_p
     5 % point (15 % asked). Both are named: the leakage 11 % under its hidden size (the
     variant's turbulent share), the ripple 33 % over it (its phase drifts with the drive
     speed, and the held-out error is read in time). (Without the zoom, 0.69 %: refused.)"""
-    from hydraulics_app import rig_recordings as rr
-    from hydraulics_can.protocol import RigProtocol
-    from hydraulics_hil.csvio import write_csv
-
-    base = load_yaml("ep_bench/bench.yaml")
-    case = rr.plan_variant(rr.plan_cases(20, 1, rr.VARIANT_TYPES), base, 1)[11]
+    case, result = diagnose_variant_case(11, tmp_path)
     hidden = case["effects"]
     assert set(hidden) == {"volumetric_loss", "drive_speed_ripple"}
-    columns = rr.record_case(rr.rig_config(base, case), scenarios.identification(24.0, seed=case["scenario_seed"]))
-    table = sensor_model({}, DT)
-    ranges = dict(zip(table.names, table.ranges[:, 1] - table.ranges[:, 0]))
-    write_csv(rr.variant_sensors(columns, case["variant"], RigProtocol(), ranges), tmp_path / "rig.csv")
-    result = diagnose(tmp_path / "rig.csv", "ep_bench/bench.yaml", effects=[], progress=False)
     outcome = result.outcome
     assert outcome["verdict"] == "effects" and set(outcome["named"]) == set(hidden), outcome["text"]
     pair = outcome["joint_pair"]
