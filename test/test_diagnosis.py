@@ -803,28 +803,33 @@ def test_on_the_variant_rig_an_effect_beside_nominal_errors_is_named_by_the_mode
     assert result.how_far["shrink_pct"] > 70
     # no ripple hidden: no line at 9x shaft speed, and the ripple is no time-domain candidate
     assert any(n.startswith("drive_speed_ripple: no line") and "not a candidate" in n for n in result.notes)
+    assert not result.outcome["lines"]["drive_speed_ripple"]["present"]
+    assert result.outcome["lines"]["drive_speed_ripple"]["ratio"] < 0.5 * PRESENT_RATIO
     assert "drive_speed_ripple" not in {r["candidate"] for r in result.ranking}
 
 
 @pytest.mark.slow
-def test_on_the_variant_rig_a_ripple_is_named_by_its_line_where_its_phase_drifts(tmp_path):
-    """Variant-rig case 17 of the benchmark's plan (seed 1): a drive speed ripple x1.25,
-    the rig's own nominal values (the drive's time constant among them), latencies,
-    coloured noise and drift. The sim's shaft runs off the rig's, its ripple drifts in
-    phase: with the nominal values recalibrated, the ripple fitted in time at 1.20x left
-    0.84 of the recalibration's held-out gap, and "recalibrate" was the verdict, as it was
-    on the two no-effect cases (0.85, 0.86). Its line at 9x the shaft speed is 70x the
-    background in the recorded drive speed: named beside the recalibration, at its size
-    within the variant's other anti-alias filter (read 1.00x)."""
-    case, result = diagnose_variant_case(17, tmp_path)
+def test_on_the_variant_rig_a_ripple_beside_a_friction_is_named_by_its_line(tmp_path):
+    """Variant-rig case 7 of the benchmark's plan (seed 1): a spool friction x1.14 with a
+    Tustin-like curve and a drive speed ripple x1.63, the rig's own nominal values (the
+    drive's time constant among them), latencies, coloured noise and drift. The sim's shaft
+    runs off the rig's, so its ripple drifts in phase: in the time domain the ripple beside
+    the friction fitted at several times its size and did worse held out than the friction
+    alone, and the verdict was the friction alone. Its line at 9x the shaft speed is 163x
+    the background in the recorded drive speed: named beside the friction, at its size
+    within the variant's other anti-alias filter (read 1.61x), and left out of the replay
+    (its phase is the sim's own)."""
+    case, result = diagnose_variant_case(7, tmp_path)
     hidden = case["effects"]
-    assert set(hidden) == {"drive_speed_ripple"}
+    assert set(hidden) == {"spool_friction", "drive_speed_ripple"}
     outcome = result.outcome
-    assert outcome["verdict"] == "effect" and outcome["named"] == ["drive_speed_ripple"], outcome["text"]
+    assert outcome["verdict"] == "effects" and outcome["named"] == ["spool_friction", "drive_speed_ripple"], \
+        outcome["text"]
     line = outcome["periodic"]["drive_speed_ripple"]
     assert line["ratio"] > 10 * PRESENT_RATIO
     assert 0.6 * hidden["drive_speed_ripple"] < line["scale"] < 1.4 * hidden["drive_speed_ripple"], line
     assert result.how_far["periodic"]["drive_speed_ripple"]["in_replay"] is False
+    assert outcome["lines"]["drive_speed_ripple"]["present"]
 
 
 @pytest.mark.slow

@@ -1093,7 +1093,10 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/b
     if far.after is not None:
         traces["after"] = far.after
     sp = b.split
-    outcome = {**selection.outcome, "pairs": selection.pairs}
+    outcome = {**selection.outcome, "pairs": selection.pairs,
+               # every line judged in stage periodic, present or not, named by it or not
+               "lines": {n: {k: v for k, v in line.items() if k not in ("text", "order_spectrum")}
+                         for n, line in lines.items()}}
     if outcome["verdict"] != "ambiguous" and "separate" in outcome:   # a later stage settled it
         outcome["text"] = outcome["text"].replace("; " + outcome.pop("separate")["text"], "")
     return Diagnosis(source=source, config=str(config), duration_s=float(b.prepared.time[-1]), dt=b.prepared.dt,
