@@ -269,7 +269,9 @@ def test_a_real_time_controller_waits_in_the_safe_state_for_its_readers(ros_node
                               events=True), ctrl.output
             assert spin_until(ros_node, lambda: "control starts: 2 readers of the commands, 2 of the sensors"
                               in ctrl.output, 10.0, events=True), ctrl.output
+            # the request is on its own topic: it may be taken after the first command in control
+            assert spin_until(ros_node, lambda: "arm" in arms, 10.0, events=True), (
+                "the controller never asked the plant side to arm once it controlled", arms)
     finally:
         source.stdin.close()
         source.wait(timeout=10)
-    assert "arm" in arms, ("the controller never asked the plant side to arm once it controlled", arms)
