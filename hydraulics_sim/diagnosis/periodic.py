@@ -61,21 +61,24 @@ def windows(speed: np.ndarray, keep: np.ndarray, order: float, dt: float) -> lis
 def line_power(x: np.ndarray, wins: list[tuple[int, float]], dt: float) -> tuple[np.ndarray, np.ndarray]:
     """(line, background): each column of ``x`` (T, n)'s Hann-windowed DFT power at the
     line's frequency, and the mean of it at the reference bins, summed over ``wins``."""
+    power = powers(x, wins, dt, 1.0 + np.array((0.0,) + REFERENCE_OFFSETS))
+    return power[0], power[1:].mean(axis=0)
+
+
+def powers(x: np.ndarray, wins: list[tuple[int, float]], dt: float, factors: np.ndarray) -> np.ndarray:
+    """(factors, n): each column of ``x`` (T, n)'s Hann-windowed DFT power at ``factors`` x
+    each window's line frequency, summed over ``wins`` (each window's mean and trend out)."""
     n = max(16, int(round(WINDOW_S / dt)))
     t = np.arange(n) * dt
     hann = np.hanning(n)
-    ramp = np.vstack([np.ones(n), t - t.mean()]).T        # mean and trend out of each window
-    line = np.zeros(x.shape[1])
-    back = np.zeros(x.shape[1])
-    offsets = np.array((0.0,) + REFERENCE_OFFSETS)
+    ramp = np.vstack([np.ones(n), t - t.mean()]).T
+    total = np.zeros((len(factors), x.shape[1]))
     for start, f in wins:
         seg = x[start:start + n]
         seg = seg - ramp @ np.linalg.lstsq(ramp, seg, rcond=None)[0]
-        basis = np.exp(-2j * np.pi * np.outer(f * (1.0 + offsets), t)) * hann   # (offsets, n)
-        power = np.abs(basis @ seg) ** 2                                        # (offsets, columns)
-        line += power[0]
-        back += power[1:].mean(axis=0)
-    return line, back
+        basis = np.exp(-2j * np.pi * np.outer(f * np.asarray(factors), t)) * hann   # (factors, n)
+        total += np.abs(basis @ seg) ** 2
+    return total
 
 
 def judge(rig: np.ndarray, replay_off: np.ndarray, replay_on: np.ndarray, speed: np.ndarray, keep: np.ndarray,
@@ -97,10 +100,8 @@ def judge(rig: np.ndarray, replay_off: np.ndarray, replay_on: np.ndarray, speed:
     own_column = signals.index(speed_signal) if speed_signal in signals else None
     if own_column is not None:   # (for the report's plot: the speed channel's power by order around the line)
         orders = np.round(np.arange(SPECTRUM_ORDERS[0], SPECTRUM_ORDERS[1] + 1e-9, SPECTRUM_ORDERS[2]) * order, 6)
-        power = [line_power(rig[:, own_column:own_column + 1], [(s, f * k / order) for s, f in wins], dt)[0][0]
-                 for k in orders]
-        out["order_spectrum"] = {"order": orders.tolist(),
-                                 "power_to_background": (np.array(power) / back[own_column]).tolist()}
+        power = powers(rig[:, own_column:own_column + 1], wins, dt, orders / order)[:, 0]
+        out["order_spectrum"] = {"order": orders.tolist(), "power_to_background": (power / back[own_column]).tolist()}
     model_line, model_back = line_power(replay_on - replay_off, wins, dt)
     for j, name in enumerate(signals):
         ratio = float(line[j] / back[j]) if back[j] > 0 else float("inf")

@@ -319,16 +319,22 @@ def cylinder_friction(v, z, p):
     delta = p[P_CYLINDER_STRIBECK_EXPONENT]   # 2: Gaussian; 1: Tustin (as the spool's, spool_forces)
     sigma_0 = p[P_CYLINDER_BRISTLE_STIFFNESS]
     if sigma_0 > 0.0:
-        x = (v / v_s) ** 2 if delta == 2.0 else abs(v / v_s) ** delta
         # g > 0 (LuGre's (3)); floored at 1 % of the larger force, for an F_c of 0
-        g = max(f_c + (f_s - f_c) * math.exp(-x), 0.01 * max(abs(f_c), abs(f_s)))
+        g = max(_stribeck_curve(v, f_c, f_s, v_s, delta), 0.01 * max(abs(f_c), abs(f_s)))
         dz = v - sigma_0 * abs(v) * z / g
         return f + sigma_0 * z + p[P_CYLINDER_BRISTLE_DAMPING] * dz, dz
     if v != 0.0:   # (at rest the Stribeck term is F_s tanh(0) = 0: its exp and tanh are not
         # evaluated; the same result to the sign of zero, F_s >= 0)
-        x = (v / v_s) ** 2 if delta == 2.0 else abs(v / v_s) ** delta
-        f += (f_c + (f_s - f_c) * math.exp(-x)) * math.tanh(v / cylinder_friction_sign_velocity(p))
+        f += _stribeck_curve(v, f_c, f_s, v_s, delta) * math.tanh(v / cylinder_friction_sign_velocity(p))
     return f, 0.0
+
+
+@nb.njit(**JIT)
+def _stribeck_curve(v, f_c, f_s, v_s, delta):
+    """The cylinder's Stribeck curve ``F_c + (F_s - F_c) exp(-|v/v_s|^delta)`` [N] of
+    :func:`cylinder_friction` (its g(v) in LuGre); delta 2 squared, not powered."""
+    x = (v / v_s) ** 2 if delta == 2.0 else abs(v / v_s) ** delta
+    return f_c + (f_s - f_c) * math.exp(-x)
 
 
 @nb.njit(**JIT)
