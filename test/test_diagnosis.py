@@ -94,6 +94,38 @@ def test_a_delay_on_one_channel_is_read_on_that_channel_alone(nominal):
     assert not others, others
 
 
+def test_a_search_replays_up_to_the_fit_horizon_and_agrees_there_with_the_whole_replay(nominal):
+    """With a fit horizon of 12 s on a 30 s recording, the training windows are those of
+    the blocks at 0.5-4 and 8-12 s, and a search's replay (``partial``) stops just after the
+    last of them. The replay is causal, so on every training window its residual sums are the
+    whole replay's, bit for bit; the held-out windows after the horizon are NaN, and their gap
+    is refused until the run is completed over the whole recording."""
+    from hydraulics_sim.diagnosis import pipeline
+
+    columns = synthetic(nominal, scenarios.identification(30.0, seed=2), noise=0.001)
+    notes: list[str] = []
+    b = pipeline.prepare(columns, "<test>", EPBenchDiagnosis(nominal), None, 4.0, 1.0, 0.5, "stamps", notes,
+                         fit_horizon_s=12.0)
+    sp = b.split
+    assert sorted(sp.train.tolist()) == [0, 1, 2, 3, 8, 9, 10, 11], sp.train
+    assert sp.held_out.tolist() == [4, 5, 6, 7, 12, 13, 14, 15, 20, 21, 22, 23, 28, 29], sp.held_out
+    assert any("first 12 s" in n and "8 windows" in n for n in notes), notes
+    p = np.repeat(b.base[None, :], 2, axis=0)
+    for c in b.effects[:2]:
+        c.apply(p[1], 2.0)
+    whole, part = b.evaluator.window_sse(p), b.evaluator.window_sse(p, partial=True)
+    assert b.evaluator.simulate(p[:1], partial=True).shape[1] < 0.45 * b.evaluator.simulate(p[:1]).shape[1]
+    assert np.array_equal(part[:, sp.train], whole[:, sp.train])
+    assert np.isnan(part[:, 12:]).all() and np.isfinite(whole).all()
+    with pytest.raises(ValueError, match="partial"):
+        b.scorer.gaps(part[1], sp.held_out)
+    run = b.evaluator.run([("two effects", {}, p[1])], partial=True)[0]
+    assert run.partial and b.scorer.train_loss(run.sse) == b.scorer.train_loss(whole[1])
+    done = b.evaluator.complete(run)
+    assert not done.partial and np.array_equal(done.sse, whole[1])
+    assert b.scorer.total(b.scorer.gaps(done.sse, sp.held_out)) > 0.0
+
+
 def test_a_rig_echo_of_voltage_and_enable_replays_the_safe_command_while_not_enabled(nominal):
     """The rig's RIG_SENSORS_5 echoes the valve voltage and the enable only. Where its
     enable was 0 it applied every command at its safe value (config/ep_bench/signals.yaml): the

@@ -199,12 +199,24 @@ def fit_delays(scorer: Scorer, nominal: np.ndarray, candidates: list[DelayCandid
 class Evaluation:
     label: str
     settings: dict[str, float]        # candidate -> scale (recalibration: parameter -> factor)
-    sse: np.ndarray                   # (n_windows, n_signals)
+    sse: np.ndarray                   # (n_windows, n_signals); NaN outside the fit windows of a partial run
+    params: np.ndarray | None = None  # the parameter vector of a partial run (:meth:`Evaluator.complete`)
+
+    @property
+    def partial(self) -> bool:
+        return self.params is not None
 
 
 @dataclass
 class Evaluator:
-    """Runs parameter sets through the replay and keeps every evaluation."""
+    """Runs parameter sets through the replay and keeps every evaluation.
+
+    A search compares its trials by the training loss alone, and the training windows end at
+    the fit horizon (:func:`.metrics.split`): ``partial=True`` replays only up to there (their
+    last sample and the one after it, for the one-sample tolerance), the windows beyond are
+    NaN, and :meth:`complete` replays a search's result over the whole recording before its
+    held-out gap is read (:meth:`.metrics.Scorer.gaps` refuses a NaN). On a 60 s recording
+    with the default 24 s horizon a search run costs a third of a whole replay."""
 
     prepared: Prepared
     scorer: Scorer
@@ -218,45 +230,73 @@ class Evaluator:
         self.columns = self.model.output_columns()[self.prepared.columns]
         self.limits = self.model.sensor_ranges()[self.prepared.columns]   # transducer range
 
-    def _replay(self, params: np.ndarray, y0: np.ndarray) -> np.ndarray:
-        """(B, T-1, out_width) outputs into one reused buffer (no per-run temporaries)."""
-        n = params.shape[0]
-        if getattr(self, "_buffer", None) is None or self._buffer.shape[0] < n:
-            self._buffer = np.empty((max(n, BATCH), self.prepared.inputs.shape[0], self.model.out_width))
-        out = self._buffer[:n]
+    def _rows(self, partial: bool) -> int:
+        """Sim rows a replay needs: all, or (partial) up to the sample after the last training one."""
+        total = self.prepared.inputs.shape[0]
+        if not partial:
+            return total
+        sc = self.scorer
+        return min(total, sc.sim_slice.start + sc.fit_rows)
+
+    def _replay(self, params: np.ndarray, y0: np.ndarray, partial: bool = False) -> np.ndarray:
+        """(B, T, out_width) outputs (T: :meth:`_rows`) into one reused buffer (no per-run temporaries)."""
+        n, rows = params.shape[0], self._rows(partial)
+        size = n * rows * self.model.out_width
+        if getattr(self, "_buffer", None) is None or self._buffer.size < size:
+            self._buffer = np.empty(max(n, BATCH) * self.prepared.inputs.shape[0] * self.model.out_width)
+        out = self._buffer[:size].reshape(n, rows, self.model.out_width)
         y0 = np.ascontiguousarray(np.broadcast_to(y0, (n, self.prepared.y0.size)), dtype=float)
-        self.model.simulate_into(y0, self.prepared.inputs, np.ascontiguousarray(params, dtype=float),
-                                 self.prepared.dt, out)
+        self.model.simulate_into(y0, np.ascontiguousarray(self.prepared.inputs[:rows]),
+                                 np.ascontiguousarray(params, dtype=float), self.prepared.dt, out)
         return out
 
-    def simulate(self, params: np.ndarray, y0: np.ndarray | None = None) -> np.ndarray:
-        """Measured-signal outputs (B, T-1, n_signals) of parameter sets ``params``, from
-        the recording's initial state or from ``y0`` ((n,) or (B, n))."""
-        out = self._replay(params, self.prepared.y0 if y0 is None else y0)
+    def simulate(self, params: np.ndarray, y0: np.ndarray | None = None, partial: bool = False) -> np.ndarray:
+        """Measured-signal outputs (B, T, n_signals) of parameter sets ``params``, from
+        the recording's initial state or from ``y0`` ((n,) or (B, n)); ``partial``: up to
+        the fit horizon only (:meth:`_rows`)."""
+        out = self._replay(params, self.prepared.y0 if y0 is None else y0, partial)
         # what the rig's transducers would read: saturated at their range
         return np.clip(out[:, :, self.columns], self.limits[:, 0], self.limits[:, 1])
 
-    def window_sse(self, params: np.ndarray) -> np.ndarray:
-        """(B, n_windows, n_signals) of parameter sets ``params``, reduced by a compiled kernel."""
-        out = self._replay(params, self.prepared.y0)
+    def window_sse(self, params: np.ndarray, partial: bool = False) -> np.ndarray:
+        """(B, n_windows, n_signals) of parameter sets ``params``, reduced by a compiled kernel;
+        ``partial``: the training windows only, the others NaN."""
+        out = self._replay(params, self.prepared.y0, partial)
         sc = self.scorer
-        return batch_window_sse(out, self.columns, np.ascontiguousarray(self.limits[:, 0]),
-                                np.ascontiguousarray(self.limits[:, 1]), sc.sim_slice.start, sc.rig, sc.scale,
-                                sc.split.window, sc.split.n_windows)
+        n = sc.fit_rows if partial else sc.rig.shape[0]
+        sse = batch_window_sse(out, self.columns, np.ascontiguousarray(self.limits[:, 0]),
+                               np.ascontiguousarray(self.limits[:, 1]), sc.sim_slice.start, sc.rig[:n], sc.scale,
+                               sc.split.window[:n], sc.split.n_windows)
+        if partial:
+            sse[:, sc.beyond_fit, :] = np.nan
+        return sse
 
-    def run(self, labelled: list[tuple[str, dict[str, float], np.ndarray]]) -> list[Evaluation]:
-        """Evaluate (label, settings, parameter vector) triples in batches."""
+    def run(self, labelled: list[tuple[str, dict[str, float], np.ndarray]], partial: bool = False) -> list[Evaluation]:
+        """Evaluate (label, settings, parameter vector) triples in batches (``partial``: up
+        to the fit horizon; :meth:`complete` the one whose held-out gap is wanted)."""
         done = []
+        train = self.scorer.split.train
         for start in range(0, len(labelled), BATCH):
             chunk = labelled[start:start + BATCH]
-            for (label, settings, _p), sse in zip(chunk, self.window_sse(np.array([c[2] for c in chunk]))):
-                if not np.all(np.isfinite(sse)):   # a run that left the model's valid range
+            for (label, settings, p), sse in zip(chunk, self.window_sse(np.array([c[2] for c in chunk]), partial)):
+                if not np.all(np.isfinite(sse[train] if partial else sse)):   # a run that left the model's valid range
                     sse = np.full_like(sse, np.inf)
                     self.failed += 1
-                done.append(Evaluation(label, settings, sse))
+                done.append(Evaluation(label, settings, sse, p.copy() if partial else None))
             self.progress(len(chunk))
         self.evaluations.extend(done)
         return done
+
+    def complete(self, evaluation: Evaluation) -> Evaluation:
+        """``evaluation`` over the whole recording (a partial one replayed again; a whole one as it is)."""
+        if not evaluation.partial:
+            return evaluation
+        sse = self.window_sse(evaluation.params[None, :])[0]
+        self.progress(1)
+        if not np.all(np.isfinite(sse)):
+            sse = np.full_like(sse, np.inf)
+            self.failed += 1
+        return Evaluation(evaluation.label, evaluation.settings, sse)
 
     def params(self, settings: dict[Candidate, float]) -> np.ndarray:
         p = self.base.copy()
@@ -294,7 +334,7 @@ def fit_effects(evaluator: Evaluator, candidates: list[Candidate], fixed: dict[C
         for s in grids[c.name]:
             first.append((label_prefix + c.name, {c.name: float(s)}, evaluator.params({**fixed, c: float(s)})))
     by_name: dict[str, list[Evaluation]] = {c.name: [] for c in candidates}
-    for e in evaluator.run(first):
+    for e in evaluator.run(first, partial=True):
         by_name[next(iter(e.settings))].append(e)
     # zoom in. The loss over a magnitude is rugged where an event (a stop contact, a
     # lightly damped chamber) comes or goes with the magnitude: minima of almost equal
@@ -312,7 +352,7 @@ def fit_effects(evaluator: Evaluator, candidates: list[Candidate], fixed: dict[C
             for x in _zoom_points([e.settings[c.name] for e in by_name[c.name]],
                                   [score(e.sse) for e in by_name[c.name]], n_points, basins):
                 batch.append((label_prefix + c.name, {c.name: float(x)}, evaluator.params({**fixed, c: float(x)})))
-        for e in evaluator.run(batch):
+        for e in evaluator.run(batch, partial=True):
             by_name[next(iter(e.settings))].append(e)
     active = ranked()[:ZOOM_DEEP]
     third = []
@@ -320,11 +360,11 @@ def fit_effects(evaluator: Evaluator, candidates: list[Candidate], fixed: dict[C
         s_best = _parabola([e.settings[c.name] for e in by_name[c.name]], [score(e.sse) for e in by_name[c.name]])
         if s_best is not None and not np.any(np.isclose(s_best, [e.settings[c.name] for e in by_name[c.name]], rtol=1e-4)):
             third.append((label_prefix + c.name, {c.name: s_best}, evaluator.params({**fixed, c: s_best})))
-    for e in evaluator.run(third):
+    for e in evaluator.run(third, partial=True):
         by_name[next(iter(e.settings))].append(e)
     fits = {}
     for c in candidates:
-        best = min(by_name[c.name], key=lambda e: score(e.sse))
+        best = evaluator.complete(min(by_name[c.name], key=lambda e: score(e.sse)))
         fits[c.name] = Fit(label_prefix + c.name, by_name[c.name], best, c.values(best.settings[c.name]))
     return fits
 
@@ -466,9 +506,10 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
     def evaluate(thetas: list[np.ndarray]) -> list[Evaluation]:
         # (the compiled per-window kernel: the same sums as scorer.window_sse of the
         # saturated outputs, without the (B, T, S) temporaries)
-        sse = evaluator.window_sse(np.array([params_for(t) for t in thetas]))
+        ps = np.array([params_for(t) for t in thetas])
+        sse = evaluator.window_sse(ps, partial=True)
         evaluator.progress(len(thetas))
-        done = [Evaluation(RECALIBRATE, settings_of(t), s) for t, s in zip(thetas, sse)]
+        done = [Evaluation(RECALIBRATE, settings_of(t), s, q) for t, s, q in zip(thetas, sse, ps)]
         evals.extend(done)
         return done
 
@@ -519,7 +560,7 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
         weight = scorer.window_weights(current.sse, train_windows)[position]
         thetas = [theta] + [theta + (step if theta[j] + step <= upper[j] else -step) * np.eye(theta.size)[j]
                             for j in range(theta.size)]
-        sims = evaluator.simulate(np.array([params_for(t) for t in thetas]))
+        sims = evaluator.simulate(np.array([params_for(t) for t in thetas]), partial=True)
         evaluator.progress(len(thetas))
         r0 = residual(sims[0])
         jac = np.column_stack([(residual(s) - r0) / (t - theta)[j] for j, (s, t) in enumerate(zip(sims[1:], thetas[1:]))])
@@ -544,6 +585,7 @@ def fit_recalibration(evaluator: Evaluator, model: DiagnosisModel, bounds: dict[
         else:
             lam *= 100
     evaluator.evaluations.extend(evals)
+    current = evaluator.complete(current)
     parameters = {n: model.physics[n] * current.settings[n] for n in names}
     # (the nominal factors' and the shapes' coordinates: the effect's size has no bound to report)
     keep = [*range(n_nominal), *range(n_nominal + n_sized, n_nominal + n_sized + len(shape_names))]
@@ -577,8 +619,8 @@ def fit_shape(evaluator: Evaluator, model: DiagnosisModel, candidate: Candidate,
     scale = settings[candidate.name]
     own = Evaluation(candidate.name, {candidate.name: scale}, searched.best.sse)
     local = evaluator.run([(candidate.name, {candidate.name: scale * f}, evaluator.params({shaped: scale * f}))
-                           for f in SHAPE_LOCAL])
-    best = min([own, *local], key=lambda e: score(e.sse))
+                           for f in SHAPE_LOCAL], partial=True)
+    best = evaluator.complete(min([own, *local], key=lambda e: score(e.sse)))
     return shaped, Fit(candidate.name, [own, *local], best, shaped.values(best.settings[candidate.name]),
                        at_bound=dict(searched.at_bound))
 

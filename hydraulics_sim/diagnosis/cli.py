@@ -13,7 +13,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+import numpy as np
+
 from hydraulics_hil.paths import ConfigError
+from hydraulics_sim.diagnosis.pipeline import FIT_HORIZON_S
 from hydraulics_sim.diagnosis.recording import DiagnosisError
 
 
@@ -31,7 +34,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--partial", action="store_true",
                         help="a damaged bag: diagnose its intact messages (what is left out is in the notes)")
+    parser.add_argument("--fit-horizon", type=float, default=FIT_HORIZON_S,
+                        help=f"the fits train on the training blocks of the first this many seconds [s] (default "
+                             f"{FIT_HORIZON_S:g}; 0: all of them, slower on a long recording); the held-out blocks "
+                             f"all judge")
     args = parser.parse_args(argv)
+    if args.fit_horizon < 0 or not np.isfinite(args.fit_horizon):
+        parser.error(f"--fit-horizon must be a finite number of seconds >= 0, got {args.fit_horizon}")
     from hydraulics_sim.diagnosis import diagnose
 
     def split(text):
@@ -44,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = diagnose(args.recording, args.plant_config, effects=split(args.effects),
                           candidates=split(args.candidates), block_s=args.block, progress=not args.no_progress,
-                          time_base=args.time_base, partial=args.partial)
+                          time_base=args.time_base, partial=args.partial, fit_horizon_s=args.fit_horizon or None)
     except (DiagnosisError, ConfigError) as error:
         print(f"diagnose: {error}", file=sys.stderr)
         return 2

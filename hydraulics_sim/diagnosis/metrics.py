@@ -234,11 +234,14 @@ class Split:
     window_start_s: np.ndarray    # (n_windows,)
 
 
-def split(time: np.ndarray, block_s: float, window_s: float, warmup_s: float) -> Split:
+def split(time: np.ndarray, block_s: float, window_s: float, warmup_s: float,
+          fit_horizon_s: float | None = None) -> Split:
     """Blocks of ``block_s`` alternate: even blocks train, odd blocks are held out
     (the generator's even blocks are step sequences, odd ones smooth multisines:
     different excitation). Each block is cut into windows of ``window_s`` (the unit
-    of the bootstrap)."""
+    of the bootstrap). ``fit_horizon_s``: only the training windows that start before
+    it train (the fits' searches then replay up to there only, :class:`.candidates.Evaluator`);
+    the held-out windows are all of them; None: no horizon."""
     per_block = max(1, int(round(block_s / window_s)))
     window = np.floor(time / window_s).astype(int)
     window[time < warmup_s] = -1
@@ -247,6 +250,8 @@ def split(time: np.ndarray, block_s: float, window_s: float, warmup_s: float) ->
     full = np.flatnonzero(counts >= 0.5 * window_s / max(np.median(np.diff(time)), 1e-12))
     block = full // per_block
     train, held = full[block % 2 == 0], full[block % 2 == 1]
+    if fit_horizon_s is not None:
+        train = train[train * window_s < fit_horizon_s]
     if train.size == 0 or held.size == 0:
         raise DiagnosisError(f"{time[-1] - time[0]:.1f} s of recording is too short to tell candidates apart: "
                              f"need at least {warmup_s + 2 * block_s:.1f} s (a training and a held-out block "
@@ -380,9 +385,29 @@ class Scorer:
         # and the noise level the floor was built on is known only to noise_rel_error
         return fl, np.hypot(spread * np.sqrt(1.0 + 1.0 / k), fl * self.noise_rel_error)
 
+    @cached_property
+    def fit_rows(self) -> int:
+        """Aligned samples a training loss reads: up to the one after the last training sample
+        (:func:`tolerant_square`'s one-sample tolerance)."""
+        last = int(np.flatnonzero(np.isin(self.split.window, self.split.train))[-1])
+        return min(self.rig.shape[0], last + 2)
+
+    @cached_property
+    def beyond_fit(self) -> np.ndarray:
+        """Windows not wholly inside :attr:`fit_rows` (NaN in a partial run)."""
+        inside = np.bincount(self.split.window[:self.fit_rows][self.split.window[:self.fit_rows] >= 0],
+                             minlength=self.split.n_windows)
+        return np.flatnonzero(inside < self.counts)
+
     def gaps(self, sse: np.ndarray, windows: np.ndarray) -> np.ndarray:
         """Per-signal gap (fraction of range, beyond the floor) over ``windows``.
-        ``sse``: (n_windows, n_signals) or (B, n_windows, n_signals)."""
+        ``sse``: (n_windows, n_signals) or (B, n_windows, n_signals).
+
+        Raises:
+            ValueError: ``sse`` is a partial run's (NaN in ``windows``): a search's result
+                must be replayed whole (:meth:`.candidates.Evaluator.complete`) first."""
+        if np.isnan(sse[..., windows, :]).any():
+            raise ValueError("Scorer.gaps: windows of a partial replay (the fit horizon's) read as held out")
         counts = self.counts[windows]
         mse = self.capped(sse, windows).sum(axis=-2) / counts.sum()
         fl, se = self.floor_mse(windows)

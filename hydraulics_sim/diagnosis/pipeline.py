@@ -53,6 +53,11 @@ JOINT_EFFECT_COMPLEXITY = 1.0 / 9.0
 JOINT_PAIR_STEPS = 3        # stage joint's pairs: LM steps of both effects and the nominal values together ...
 JOINT_PAIR_ZOOM = (0.6, 0.8, 1.25, 1.6)   # ... from the second one's size zoomed in around its grid's best
 BOOTSTRAP = 300
+# the fits train on the training blocks of the recording's first 24 s (the benchmark's
+# recordings: all of them), and judge on every held-out block. A search then replays 24 s,
+# not the whole recording: the 60 s speed case took 122 s on 2 cores, a search run's replay
+# the whole 60 s (issue 25: <= 30 s asked)
+FIT_HORIZON_S = 24.0
 
 
 class Progress:
@@ -238,7 +243,7 @@ def load_recording(path: str | Path | dict, partial: bool, notes: list[str],
 
 def prepare(columns: dict, source: str, model: DiagnosisModel, candidates: list[str] | None, block_s: float,
             window_s: float, warmup_s: float, time_base: str, notes: list[str],
-            tolerances: dict | None = None, table=None) -> Baseline:
+            tolerances: dict | None = None, table=None, fit_horizon_s: float | None = None) -> Baseline:
     """Stage *prepare*: check and resample the recording, pick the candidates, replay it with
     the nominal sim, check the units, remove the time offset, split, read the noise."""
     prepared = recording.prepare(columns, model, source, min_duration_s=warmup_s + 2 * block_s,
@@ -258,7 +263,12 @@ def prepare(columns: dict, source: str, model: DiagnosisModel, candidates: list[
     sim_slice, rig_slice = alignment.slices(prepared.time.size)
     rig = prepared.measured[rig_slice]
     time_axis = prepared.time[1:][sim_slice]
-    sp = metrics.split(time_axis, block_s, window_s, warmup_s)
+    sp = metrics.split(time_axis, block_s, window_s, warmup_s, fit_horizon_s)
+    left = metrics.split(time_axis, block_s, window_s, warmup_s).train.size - sp.train.size
+    if left:
+        notes.append(f"fitted on the training blocks of the first {fit_horizon_s:g} s ({sp.train.size} windows of "
+                     f"{window_s:g} s; {left} later training windows not used, --fit-horizon to change it); "
+                     f"judged on every held-out block ({sp.held_out.size} windows)")
     noise = np.maximum(metrics.noise_std(rig - nominal[sim_slice], prepared.dt), metrics.resolution_noise(rig))
     rig, latencies = metrics.remove_latencies(prepared.signals, rig, nominal[sim_slice], sp.window >= 0,
                                               prepared.dt, noise)
@@ -373,11 +383,10 @@ def periodic_lines(b: Baseline, notes: list[str]) -> dict:
         line = periodic.judge(b.rig, off, on, b.rig[:, signals.index(speed_signal)], keep,
                               float(b.base[b.model.parameter_index[order_key]]), b.prepared.dt, signals, speed_signal)
         lines[name] = line
-        judged = line["ratio"] is not None
-        if judged and not line["present"] and not c.refit:
+        dropped = line["ratio"] is not None and not line["present"] and not c.refit
+        if dropped:
             b.effects = [e for e in b.effects if e.name != name]
-        notes.append(f"{name}: {line['text']}" + ("; not a candidate in the time domain"
-                                                  if judged and not line["present"] and not c.refit else ""))
+        notes.append(f"{name}: {line['text']}" + ("; not a candidate in the time domain" if dropped else ""))
     return lines
 
 
@@ -784,7 +793,7 @@ def _joint_pair(b: Baseline, gap: Gap, best: dict, recal_gap: float, so_far: flo
             q = on_best.copy()
             c2.apply(q, s2 * factor)
             zoom.append((c2.name, {c2.name: s2 * factor}, q))
-        screened[c2.name] = min([screened[c2.name]] + b.evaluator.run(zoom),
+        screened[c2.name] = min([screened[c2.name]] + b.evaluator.run(zoom, partial=True),
                                 key=lambda e: float(b.scorer.train_loss(e.sse)))
         fitted = cand.fit_recalibration(b.evaluator, b.model, b.tolerances, iterations=JOINT_PAIR_STEPS,
                                         start=dict(start, **screened[c2.name].settings), effect=c1, also=c2,
@@ -870,7 +879,7 @@ def _grid_screen(b: Baseline, p: np.ndarray, effects: list) -> dict[str, cand.Ev
             c.apply(q, float(scale))
             labelled.append((c.name, {c.name: float(scale)}, q))
     best: dict[str, cand.Evaluation] = {}
-    for e in b.evaluator.run(labelled):
+    for e in b.evaluator.run(labelled, partial=True):
         name = next(iter(e.settings))
         if name not in best or b.scorer.train_loss(e.sse) < b.scorer.train_loss(best[name].sse):
             best[name] = e
@@ -1035,7 +1044,7 @@ def how_far(b: Baseline, gap: Gap, fits: Fits, selection: Selection) -> HowFar:
 def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/bench.yaml", effects: list[str] | None = None,
              candidates: list[str] | None = None, block_s: float = 4.0, window_s: float = 1.0,
              warmup_s: float = 0.5, progress: bool = True, seed: int = 0, time_base: str = "stamps",
-             partial: bool = False) -> Diagnosis:
+             partial: bool = False, fit_horizon_s: float | None = FIT_HORIZON_S) -> Diagnosis:
     """Diagnose the gap between a rig recording and the sim: the stages above in order
     (prepare, noise floor, locate, gap, fit, select, how far), then the report's data.
 
@@ -1049,6 +1058,9 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/b
         window_s: bootstrap unit [s]; warmup_s: start of the replay not scored [s].
         time_base: ``stamps`` or ``index`` (see :func:`.recording.prepare`).
         partial: a damaged bag's intact messages only; what is left out is in the notes.
+        fit_horizon_s: the fits train on the training blocks that start before it [s] (their
+            searches replay up to there only), the verdict reads every held-out block; None:
+            every training block.
 
     Raises:
         DiagnosisError: unreadable recording, missing signals, wrong units, too short.
@@ -1067,7 +1079,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/b
     notes: list[str] = []
     columns, source = load_recording(recording_path, partial, notes, signals)
     b = prepare(columns, source, model, candidates, block_s, window_s, warmup_s, time_base, notes, tolerances,
-                table)
+                table, fit_horizon_s)
     noise_floor(b, seed)
     loc = locate(b)
     notes += channel_lag_notes(loc["channel_lags"])
@@ -1105,6 +1117,7 @@ def diagnose(recording_path: str | Path | dict, config: str | Path = "ep_bench/b
                      ranking=fits.ranking, outcome=outcome,
                      how_far=far.figures, notes=notes, wall_s=_time.monotonic() - started,
                      split={"block_s": block_s, "window_s": window_s, "warmup_s": warmup_s,
+                            "fit_horizon_s": fit_horizon_s,
                             "train_windows": int(sp.train.size), "held_out_windows": int(sp.held_out.size),
                             "rule": "alternating blocks: even blocks train, odd blocks held out",
                             "excitation_difference": _excitation_difference(b.inputs, sp, b.model, b.table)},
