@@ -268,7 +268,7 @@ def gap_demo(args) -> int:
         print(f"--seed must be >= 0, got {args.seed}", file=sys.stderr)
         return 2
     rng = np.random.default_rng(args.seed)
-    choices = [n for n, c in EFFECTS.items() if c.kind == "model" and n not in sim_effects and n != "drive_speed_ripple"]
+    choices = [n for n, c in EFFECTS.items() if c.kind == "model" and n not in sim_effects]
     hidden = str(rng.choice(choices)) if args.hidden_effect == "random" else args.hidden_effect
     if hidden not in choices:
         print(f"--hidden-effect must be one of {', '.join(choices)} or random", file=sys.stderr)
