@@ -94,6 +94,17 @@ def test_a_delay_on_one_channel_is_read_on_that_channel_alone(nominal):
     assert not others, others
 
 
+def test_a_fit_horizon_before_the_first_training_window_is_refused_with_the_reason():
+    """A warm-up of 1.5 s leaves window 1 (1-2 s) the first training one: a horizon of 1 s
+    leaves no training window, and the error says where the first one starts; one of 1.5 s
+    keeps window 1 alone, the held-out blocks all of theirs."""
+    t = np.arange(1, 24001) * DT
+    with pytest.raises(DiagnosisError, match=r"fit horizon of 1 s leaves no training window \(the first starts at 1 s"):
+        metrics.split(t, 4.0, 1.0, 1.5, fit_horizon_s=1.0)
+    sp = metrics.split(t, 4.0, 1.0, 1.5, fit_horizon_s=1.5)
+    assert sp.train.tolist() == [1] and sp.held_out.tolist() == metrics.split(t, 4.0, 1.0, 1.5).held_out.tolist()
+
+
 def test_a_search_replays_up_to_the_fit_horizon_and_agrees_there_with_the_whole_replay(nominal):
     """With a fit horizon of 12 s on a 30 s recording, the training windows are those of
     the blocks at 0.5-4 and 8-12 s, and a search's replay (``partial``) stops just after the

@@ -252,6 +252,10 @@ def split(time: np.ndarray, block_s: float, window_s: float, warmup_s: float,
     train, held = full[block % 2 == 0], full[block % 2 == 1]
     if fit_horizon_s is not None:
         train = train[train * window_s < fit_horizon_s]
+        if train.size == 0 and held.size > 0:
+            raise DiagnosisError(f"a fit horizon of {fit_horizon_s:g} s leaves no training window (the first starts "
+                                 f"at {full[block % 2 == 0][0] * window_s:g} s, after the {warmup_s:g} s warm-up): "
+                                 f"give a longer one, or 0 for every training block")
     if train.size == 0 or held.size == 0:
         raise DiagnosisError(f"{time[-1] - time[0]:.1f} s of recording is too short to tell candidates apart: "
                              f"need at least {warmup_s + 2 * block_s:.1f} s (a training and a held-out block "
