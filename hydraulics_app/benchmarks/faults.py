@@ -493,14 +493,23 @@ def settle(monitor: Monitor, armed: Callable[[Monitor], bool], steady_s: float =
     for ``steady_s`` by what this process has received (a transient safe state of the
     controller just before the fault would be measured as the node's delay). A loop that
     latched a fault of its own meanwhile (a node starved of the CPU: see bridge_quiet) is
-    reset and waited for again, up to ``attempts`` times of 5 s."""
+    reset and waited for again, up to ``attempts`` times of 5 s. The error after the last
+    names what the node's report said after each attempt (the fault it latched, if any)."""
+    seen = []
     for attempt in range(attempts):
         try:
             _settle_once(monitor, armed, steady_s)
             return
-        except RuntimeError:
-            if attempt == attempts - 1 or not status:
+        except RuntimeError as error:
+            if not status:
                 raise
+            latest = monitor.latest(status)
+            seen.append("no report" if latest is None else
+                        f"{latest[3].get('arm_state', '?')}/{latched_fault(latest[3]) or '-'}/rig_state "
+                        f"{latest[3].get('rig_state', '?')}: {latest[2]}")
+            if attempt == attempts - 1:
+                raise RuntimeError(f"{error}; {status} after each of the {attempts} attempts (arm state/latched "
+                                   f"fault/rig state: message): {' | '.join(seen)}") from None
             rearm(monitor, armed, status, 20.0)
 
 
