@@ -2,7 +2,6 @@
 and the ``main()`` runner. The only module of hydraulics_hil that imports rclpy."""
 from __future__ import annotations
 
-import atexit
 import gc
 import math
 import os
@@ -143,16 +142,12 @@ def run_node(make_node: Callable[[], Node], description: str,
         if building[0]:
             # nothing runs yet: leave now, not once the node is built (a plant compiling on a
             # cold numba cache took > 10 s to notice a SIGTERM: test_sim_node's SIGTERM test
-            # after an edit of plants/ had re-keyed the cache). Raised inside a ctypes
-            # callback (llvmlite's object cache, during numba's compile) the exit is printed
-            # as "ignored" and the build goes on (a CI run: still there 10 s later): if the
-            # build still goes on BUILD_EXIT_RETRY_S later, the process leaves without
-            # unwinding (nothing of the node runs yet; atexit cancels the timer, before the
-            # interpreter's finalisation resets SIGALRM to its default, fatal, action)
-            signal.signal(signal.SIGALRM, _leave_if_still_building)
-            atexit.register(signal.setitimer, signal.ITIMER_REAL, 0.0)
-            signal.setitimer(signal.ITIMER_REAL, BUILD_EXIT_RETRY_S)
-            raise SystemExit(0)
+            # after an edit of plants/ had re-keyed the cache), and without unwinding: a
+            # SystemExit raised inside a ctypes callback (llvmlite's object cache, during
+            # numba's compile) was printed as "ignored" and the build went on, and one that
+            # did unwind out of the compile ended the process in SIGSEGV (exit -11, a CI run
+            # of 0fbd4e2). Nothing of the node runs yet: no topic, no file written.
+            _leave_if_still_building(signum, frame)
         elif len(stop_requested) == 1:
             # the loop ends at the next return of spin_once (0.1 s) or after the recorder's
             # drain (2 s at most); one that never returns (a hung C call) ends the process
@@ -195,7 +190,6 @@ def run_node(make_node: Callable[[], Node], description: str,
             print(f"{prog}: cannot start: {type(error).__name__}: {error}", file=sys.stderr)
             return 2
         building[0] = False
-        signal.setitimer(signal.ITIMER_REAL, 0.0)
         executor = EventsExecutor()
         executor.add_node(node)
         # everything built so far (rclpy, numpy, scipy, numba, the node) lives as long as
@@ -244,7 +238,6 @@ SHUTDOWN_TIMEOUT_S = 8.0  # a node's teardown after a stop request (normally < 0
 # watchdog (faulthandler) dumps the stacks and ends the process with status 1 this much later
 SHUTDOWN_BACKSTOP_S = 2.0
 LOOP_STOP_BACKSTOP_S = 6.0  # a stop request to the end of the executor loop, at most [s]
-BUILD_EXIT_RETRY_S = 0.5  # a stop request while the node is built: the hard exit after this [s]
 STACKS_SIGNAL = signal.SIGQUIT  # every thread's stack to stderr (see run_node)
 
 
