@@ -279,9 +279,7 @@ class Evaluator:
         for start in range(0, len(labelled), BATCH):
             chunk = labelled[start:start + BATCH]
             for (label, settings, p), sse in zip(chunk, self.window_sse(np.array([c[2] for c in chunk]), partial)):
-                if not np.all(np.isfinite(sse[train] if partial else sse)):   # a run that left the model's valid range
-                    sse = np.full_like(sse, np.inf)
-                    self.failed += 1
+                sse = self._finite_or_failed(sse, train if partial else slice(None))
                 done.append(Evaluation(label, settings, sse, p.copy() if partial else None))
             self.progress(len(chunk))
         self.evaluations.extend(done)
@@ -291,12 +289,17 @@ class Evaluator:
         """``evaluation`` over the whole recording (a partial one replayed again; a whole one as it is)."""
         if not evaluation.partial:
             return evaluation
-        sse = self.window_sse(evaluation.params[None, :])[0]
+        sse = self._finite_or_failed(self.window_sse(evaluation.params[None, :])[0], slice(None))
         self.progress(1)
-        if not np.all(np.isfinite(sse)):
-            sse = np.full_like(sse, np.inf)
-            self.failed += 1
         return Evaluation(evaluation.label, evaluation.settings, sse)
+
+    def _finite_or_failed(self, sse: np.ndarray, windows) -> np.ndarray:
+        """``sse``, or all inf (and counted in :attr:`failed`) for a run that left the model's
+        valid range: a non-finite sum in ``windows``."""
+        if np.all(np.isfinite(sse[windows])):
+            return sse
+        self.failed += 1
+        return np.full_like(sse, np.inf)
 
     def params(self, settings: dict[Candidate, float]) -> np.ndarray:
         p = self.base.copy()
